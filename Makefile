@@ -1,0 +1,44 @@
+# Set-up, build, test, demo and benchmarks of the ATM decision-support workspace.
+# `make setup` is idempotent: it reinstalls only when requirements change and rebuilds
+# only when something under src/ changes.
+
+SHELL := /bin/bash
+PYTHON ?= python3
+VENV := .venv
+STAMP_VENV := $(VENV)/.requirements.stamp
+STAMP_BUILD := install/.build.stamp
+SOURCES := $(shell find src -type f -not -name '*.pyc' -not -path '*/__pycache__/*' 2>/dev/null)
+RUN := bash scripts/with_env.sh
+
+.PHONY: setup build test demo bench clean
+
+setup: $(STAMP_BUILD)
+
+$(STAMP_VENV): requirements.txt constraints.txt scripts/repair_ros_wheels.py scripts/venv_local_setup.sh
+	test -x $(VENV)/bin/python || $(PYTHON) -m venv $(VENV)
+	$(VENV)/bin/python -m pip install --quiet --disable-pip-version-check \
+		-r requirements.txt -c constraints.txt
+	$(VENV)/bin/python scripts/repair_ros_wheels.py $(VENV)
+	cp scripts/venv_local_setup.sh $(VENV)/local_setup.sh
+	cp scripts/venv_local_setup.sh $(VENV)/local_setup.bash
+	touch $@
+
+$(STAMP_BUILD): $(STAMP_VENV) $(SOURCES)
+	$(RUN) --venv-only colcon build --merge-install \
+		--cmake-args -DBUILD_TESTING=OFF -G Ninja
+	touch $@
+
+build: $(STAMP_BUILD)
+
+test: setup
+	$(RUN) python -m pytest tests
+
+demo: setup
+	$(RUN) atm-demo
+
+bench: setup
+	mkdir -p benchmarks/results
+	$(RUN) python benchmarks/bench_sim.py --out benchmarks/results/bench_sim.json
+
+clean:
+	rm -rf build install log

@@ -1,0 +1,3 @@
+# The weather cells valid at one time.
+builtin_interfaces/Time valid_time
+WeatherCell[] cells

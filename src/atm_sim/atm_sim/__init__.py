@@ -1,0 +1,54 @@
+"""atm_sim: the traffic, wind and weather simulator of the ATM decision-support stack.
+
+The core (this package minus ``simulator``) imports numpy, scipy, PyYAML and OpenAP only.
+"""
+
+from .airspace import (
+    JFK_TYPE_PROBABILITIES,
+    LANDING_SPEED,
+    AirspaceGraph,
+    ArrivalSpec,
+    Edge,
+    WakeCategory,
+    generate_arrivals,
+)
+from .engine import (
+    AircraftSnapshot,
+    Command,
+    CommandRejected,
+    CommandType,
+    FlightMode,
+    LandingRecord,
+    Simulation,
+)
+from .scenario import (
+    EnRouteSpec,
+    FlightEnvelope,
+    Scenario,
+    ScenarioError,
+    WeatherSpec,
+    default_scenario,
+    default_scenario_path,
+    load_scenario,
+    parse_scenario,
+)
+from .weather import StormCell, StormTruth, ellipse_shape_matrix, rotation
+from .wind import (
+    PolynomialWind,
+    WindModel,
+    monomial_exponents,
+    relative_displacement_covariance,
+    sample_correlated_wind,
+    spatial_correlation,
+)
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "JFK_TYPE_PROBABILITIES", "LANDING_SPEED", "AirspaceGraph", "ArrivalSpec", "Edge", "WakeCategory",
+    "generate_arrivals", "AircraftSnapshot", "Command", "CommandRejected", "CommandType", "FlightMode",
+    "LandingRecord", "Simulation", "EnRouteSpec", "FlightEnvelope", "Scenario", "ScenarioError", "WeatherSpec",
+    "default_scenario", "default_scenario_path", "load_scenario", "parse_scenario", "StormCell", "StormTruth",
+    "ellipse_shape_matrix", "rotation", "PolynomialWind", "WindModel", "monomial_exponents",
+    "relative_displacement_covariance", "sample_correlated_wind", "spatial_correlation", "__version__",
+]

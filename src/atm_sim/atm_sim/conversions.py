@@ -1,0 +1,148 @@
+"""Conversions between the simulator core's types and atm_msgs messages."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from atm_msgs.msg import (
+    AircraftCommand,
+    AircraftState,
+    AircraftStateArray,
+    WeatherCell,
+    WeatherForecast,
+    WeatherSnapshot,
+    WindField,
+    WindPolynomial,
+)
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import Point, Vector3
+from std_msgs.msg import Header
+
+from .engine import AircraftSnapshot, Command
+from .weather import StormCell
+from .wind import WindModel
+
+
+def to_time(seconds: float) -> Time:
+    """Sim time [s] -> builtin_interfaces/Time."""
+    whole = math.floor(seconds)
+    nanoseconds = int(round((seconds - whole) * 1e9))
+    if nanoseconds >= 1_000_000_000:
+        whole, nanoseconds = whole + 1, nanoseconds - 1_000_000_000
+    return Time(sec=int(whole), nanosec=nanoseconds)
+
+
+def from_time(stamp: Time) -> float:
+    """builtin_interfaces/Time -> seconds."""
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def header(seconds: float, frame_id: str) -> Header:
+    return Header(stamp=to_time(seconds), frame_id=frame_id)
+
+
+class StateArrayBuilder:
+    """Builds AircraftStateArray messages, reusing one AircraftState object per callsign.
+
+    Creating a message object costs far more than setting its fields, and a state
+    stream of hundreds of aircraft is published many times per wall second when the
+    simulation runs faster than real time.
+    """
+
+    def __init__(self, frame_id: str) -> None:
+        self.frame_id = frame_id
+        self._states: dict[str, AircraftState] = {}
+
+    def build(self, snapshots: list[AircraftSnapshot], seconds: float) -> AircraftStateArray:
+        """Aircraft snapshots at sim time ``seconds`` -> AircraftStateArray."""
+        states = []
+        for s in snapshots:
+            state = self._states.get(s.callsign)
+            if state is None:
+                state = self._states[s.callsign] = AircraftState(
+                    callsign=s.callsign, wake_category=s.wake_category, icao_type=s.icao_type,
+                    entry_time=s.entry_time)
+            position, velocity = state.position, state.ground_velocity
+            position.x, position.y, position.z = s.position
+            velocity.x, velocity.y, velocity.z = s.ground_velocity
+            state.true_airspeed = s.true_airspeed
+            state.heading = s.heading
+            state.turn_rate = s.turn_rate
+            state.flight_path_angle = s.flight_path_angle
+            state.mass = s.mass
+            state.flight_mode = s.flight_mode
+            state.edge_from = s.edge_from
+            state.edge_to = s.edge_to
+            state.edge_progress = s.edge_progress
+            state.route = list(s.route)
+            state.holds_remaining = min(s.holds_remaining, 255)
+            state.runway = s.runway
+            states.append(state)
+        if len(self._states) > 2 * len(snapshots) + 64:
+            live = {s.callsign for s in snapshots}
+            self._states = {c: m for c, m in self._states.items() if c in live}
+        return AircraftStateArray(header=header(seconds, self.frame_id), aircraft=states)
+
+
+def command_from_message(message: AircraftCommand) -> Command:
+    """AircraftCommand -> core Command (values are checked by the engine)."""
+    return Command(
+        callsign=message.callsign, command_type=int(message.command_type), turn_rate=message.turn_rate,
+        heading=message.heading, airspeed=message.airspeed, altitude=message.altitude, holds=int(message.holds),
+        node=message.node, route=tuple(message.route), runway=message.runway,
+    )
+
+
+def weather_cell(cell: StormCell) -> WeatherCell:
+    return WeatherCell(
+        id=int(cell.cell_id),
+        center=Point(x=float(cell.center[0]), y=float(cell.center[1]), z=float(cell.altitude)),
+        shape_matrix=[float(v) for v in cell.shape_matrix.ravel()],
+        center_drift=Vector3(x=float(cell.drift[0]), y=float(cell.drift[1]), z=0.0),
+        center_diffusion=[float(v) for v in cell.diffusion.ravel()],
+        rotation_bound=float(cell.rotation_bound),
+        protected_radius=float(cell.protected_radius),
+        vertical_semi_axis=float(cell.vertical_semi_axis),
+    )
+
+
+def cell_from_message(message: WeatherCell) -> StormCell:
+    """WeatherCell -> core StormCell (raises ValueError on an invalid cell)."""
+    return StormCell(
+        cell_id=int(message.id), center=np.array([message.center.x, message.center.y]), altitude=message.center.z,
+        shape_matrix=np.asarray(message.shape_matrix, dtype=float).reshape(2, 2),
+        drift=np.array([message.center_drift.x, message.center_drift.y]),
+        diffusion=np.asarray(message.center_diffusion, dtype=float).reshape(2, 2),
+        rotation_bound=message.rotation_bound, protected_radius=message.protected_radius,
+        vertical_semi_axis=message.vertical_semi_axis,
+    )
+
+
+def weather_forecast(times: list[float] | np.ndarray, snapshots: list[list[StormCell]], issue_time: float,
+                     forecast_id: int, step: float, frame_id: str) -> WeatherForecast:
+    """Cells at valid times -> WeatherForecast."""
+    return WeatherForecast(
+        header=header(issue_time, frame_id), forecast_id=forecast_id, step=float(step),
+        snapshots=[WeatherSnapshot(valid_time=to_time(t), cells=[weather_cell(c) for c in cells])
+                   for t, cells in zip(times, snapshots)],
+    )
+
+
+def wind_field(model: WindModel, seconds: float, frame_id: str) -> WindField:
+    """The wind now (and its forecast keyframes ahead) -> WindField."""
+    future = [(t, k) for t, k in zip(model.keyframe_times, model.keyframes) if t > seconds]
+    entries = [(seconds, model.polynomial_at(seconds))] + future
+    east_min, east_max, north_min, north_max = model.domain
+    return WindField(
+        header=header(seconds, frame_id),
+        origin_east=float(model.origin[0]), origin_north=float(model.origin[1]),
+        length_scale=float(model.length_scale),
+        east_min=float(east_min), east_max=float(east_max), north_min=float(north_min), north_max=float(north_max),
+        forecast=[WindPolynomial(valid_time=to_time(t), degree=p.degree,
+                                 east_coefficients=[float(c) for c in p.east_coefficients],
+                                 north_coefficients=[float(c) for c in p.north_coefficients])
+                  for t, p in entries],
+        forecast_std=float(model.forecast_std), sigma=float(model.sigma), beta=float(model.beta),
+        sample_period=float(model.sample_period),
+    )

@@ -1,0 +1,266 @@
+"""ROS 2 node `simulator`: runs the simulation core on sim time and obeys commands.
+
+Publishes ``/clock`` every physics step, ``/aircraft_states`` at ``publish_rate`` (Hz of
+sim time), ``/wind``, ``/weather/forecast`` and ``/weather/truth`` (latched),
+``/sim/markers`` for RViz and ``/diagnostics``; subscribes to ``/aircraft_commands``.
+The node paces itself on the wall clock (steady time), never on ``/clock``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import rclpy
+from atm_msgs.msg import AircraftCommand, AircraftStateArray, WeatherForecast, WindField
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock as ClockMessage
+from visualization_msgs.msg import MarkerArray
+
+from . import conversions
+from .engine import CommandRejected, CommandType, Simulation
+from .markers import scene_markers
+from .scenario import ScenarioError, default_scenario_path, load_scenario
+from .units import format_clock
+
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+STREAM = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+COMMANDS = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE)
+TICK_PERIOD = 0.01          # wall seconds between pacing ticks
+TICK_BUDGET = 0.05          # most wall seconds of stepping per tick
+WIND_PERIOD = 60.0          # sim seconds between /wind messages
+MARKER_PERIOD = 1.0         # wall seconds between RViz marker updates (for people, not for nodes)
+
+
+def _descriptor(description: str, read_only: bool = False, low: float | None = None,
+                high: float | None = None) -> ParameterDescriptor:
+    descriptor = ParameterDescriptor(description=description, read_only=read_only)
+    if low is not None:
+        descriptor.floating_point_range = [FloatingPointRange(from_value=low, to_value=high, step=0.0)]
+    return descriptor
+
+
+class SimulatorNode(Node):
+    """The simulator node; see the module docstring for its topics."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__("simulator", **kwargs)
+        self.declare_parameter("scenario", "", _descriptor(
+            "Scenario YAML file; empty = the embedded default scenario", read_only=True))
+        self.declare_parameter("seed", 0, _descriptor("Random seed: same seed and commands, same run", read_only=True))
+        self.declare_parameter("physics_step", 1.0, _descriptor(
+            "Integration step [s of sim time]", read_only=True, low=0.01, high=60.0))
+        self.declare_parameter("publish_rate", 1.0, _descriptor(
+            "Aircraft states per second of sim time [Hz]", low=0.01, high=100.0))
+        self.declare_parameter("real_time_factor", 1.0, _descriptor(
+            "Sim seconds per wall second; 0 = as fast as possible", low=0.0, high=100000.0))
+        self.declare_parameter("duration", 0.0, _descriptor(
+            "Sim seconds to run; 0 = the scenario's duration", read_only=True, low=0.0, high=1.0e7))
+        self.declare_parameter("stop_at_end", True, _descriptor(
+            "Exit when the scenario ends (otherwise keep the last state published)", read_only=True))
+        self.declare_parameter("progress_period", 600.0, _descriptor(
+            "Sim seconds between progress log lines", low=1.0, high=1.0e6))
+
+        scenario_path = self.get_parameter("scenario").value or str(default_scenario_path())
+        seed = int(self.get_parameter("seed").value)
+        self.scenario = load_scenario(scenario_path, seed=seed)   # ScenarioError handled in main()
+        self.sim = Simulation(self.scenario, seed=seed, physics_step=float(self.get_parameter("physics_step").value))
+        duration = float(self.get_parameter("duration").value)
+        self.end_time = self.scenario.start_time + (duration if duration > 0 else self.scenario.duration)
+        self.stop_at_end = bool(self.get_parameter("stop_at_end").value)
+        self.publish_rate = float(self.get_parameter("publish_rate").value)
+        self.real_time_factor = float(self.get_parameter("real_time_factor").value)
+        self.progress_period = float(self.get_parameter("progress_period").value)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+        frame = self.scenario.frame_id
+        self.frame_id = frame
+        self.clock_pub = self.create_publisher(ClockMessage, "/clock", STREAM)
+        self.states_pub = self.create_publisher(AircraftStateArray, "/aircraft_states", STREAM)
+        self.wind_pub = self.create_publisher(WindField, "/wind", LATCHED)
+        self.forecast_pub = self.create_publisher(WeatherForecast, "/weather/forecast", LATCHED)
+        self.truth_pub = self.create_publisher(WeatherForecast, "/weather/truth", LATCHED)
+        self.markers_pub = self.create_publisher(MarkerArray, "/sim/markers", LATCHED)
+        self.diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", STREAM)
+        self.create_subscription(AircraftCommand, "/aircraft_commands", self._on_command, COMMANDS)
+
+        self.states = conversions.StateArrayBuilder(frame)
+        self.forecast_id = 0
+        self.done = False
+        self._next = {"states": self.sim.time, "wind": self.sim.time, "forecast": self.sim.time,
+                      "truth": self.sim.time, "progress": self.sim.time}
+        self._last_rejection = ""
+        self._wall_start = time.monotonic()
+        self._anchor()
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(TICK_PERIOD, self._tick, clock=steady)
+        self.create_timer(1.0, self._publish_diagnostics, clock=steady)
+        self.create_timer(MARKER_PERIOD, self._publish_markers, clock=steady)
+        self.get_logger().info(
+            f"scenario '{self.scenario.name}' ({scenario_path}), seed {seed}: {len(self.scenario.en_route)} en-route, "
+            f"{len(self.scenario.arrivals.aircraft) if self.scenario.arrivals else 0} arrivals, "
+            f"{len(self.scenario.weather.cells)} storm cells; {format_clock(self.sim.time)} to "
+            f"{format_clock(self.end_time)}, step {self.sim.dt:g} s, "
+            f"{'as fast as possible' if self.real_time_factor == 0 else f'{self.real_time_factor:g}x real time'}")
+        self._publish_due()
+
+    # ------------------------------------------------------------------ parameters
+    def _on_set_parameters(self, parameters) -> SetParametersResult:
+        for parameter in parameters:
+            if parameter.name in ("publish_rate", "real_time_factor", "progress_period"):
+                value = float(parameter.value)
+                if not math.isfinite(value) or value < 0 or (value == 0 and parameter.name != "real_time_factor"):
+                    return SetParametersResult(successful=False, reason=f"{parameter.name} must be positive")
+        for parameter in parameters:
+            if parameter.name == "publish_rate":
+                self.publish_rate = float(parameter.value)
+            elif parameter.name == "real_time_factor":
+                self.real_time_factor = float(parameter.value)
+                self._anchor()
+            elif parameter.name == "progress_period":
+                self.progress_period = float(parameter.value)
+        return SetParametersResult(successful=True)
+
+    def _anchor(self) -> None:
+        self._anchor_wall = time.monotonic()
+        self._anchor_sim = self.sim.time
+        self._behind = False
+
+    # ------------------------------------------------------------------ stepping
+    def _tick(self) -> None:
+        if self.done:
+            return
+        started = time.monotonic()
+        if self.real_time_factor > 0:
+            target = self._anchor_sim + (started - self._anchor_wall) * self.real_time_factor
+        else:
+            target = math.inf
+        while self.sim.time + self.sim.dt <= target + 1e-9 and self.sim.time < self.end_time - 1e-9:
+            self.sim.step()
+            self.clock_pub.publish(ClockMessage(clock=conversions.to_time(self.sim.time)))
+            self._publish_due()
+            if time.monotonic() - started > TICK_BUDGET:
+                break
+        if self.real_time_factor > 0 and target - self.sim.time > 10 * self.sim.dt and not self._behind:
+            self._behind = True
+            self.get_logger().warning(
+                f"falling behind the requested {self.real_time_factor:g}x real time "
+                f"({target - self.sim.time:.0f} sim s late)")
+        if self.sim.time >= self.end_time - 1e-9:
+            self._finish()
+
+    def _publish_due(self) -> None:
+        now = self.sim.time
+        for event in self.sim.pop_events():
+            self.get_logger().info(f"{format_clock(now)} {event}")
+        if now >= self._next["states"] - 1e-9:
+            self.states_pub.publish(self.states.build(self.sim.snapshot(), now))
+            self.sim.remove_landed()
+            self._next["states"] = now + 1.0 / self.publish_rate
+        if now >= self._next["wind"] - 1e-9:
+            self.wind_pub.publish(conversions.wind_field(self.scenario.wind, now, self.frame_id))
+            self._next["wind"] = now + WIND_PERIOD
+        weather = self.scenario.weather
+        if weather.cells and now >= self._next["forecast"] - 1e-9:
+            self.forecast_id += 1
+            times, cells = self.sim.forecast_cells()
+            self.forecast_pub.publish(conversions.weather_forecast(
+                times, cells, now, self.forecast_id, weather.forecast_step, self.frame_id))
+            self._next["forecast"] = now + weather.forecast_period
+        if now >= self._next["truth"] - 1e-9:
+            truth = self.sim.true_cells()
+            if weather.cells:
+                self.truth_pub.publish(conversions.weather_forecast(
+                    [now], [truth], now, self.forecast_id, 0.0, self.frame_id))
+            self._next["truth"] = now + weather.truth_period
+        if now >= self._next["progress"] - 1e-9:
+            self._log_progress()
+            self._next["progress"] = now + self.progress_period
+
+    def _log_progress(self) -> None:
+        holding = sum(1 for a in self.sim.arrivals if a.hold_remaining > 0)
+        wall = time.monotonic() - self._wall_start
+        speed = (self.sim.time - self.scenario.start_time) / wall if wall > 0 else 0.0
+        self.get_logger().info(
+            f"{format_clock(self.sim.time)} | en-route {len(self.sim.callsigns)} | arrivals {len(self.sim.arrivals)} "
+            f"(holding {holding}) | landed {len(self.sim.landings)} | commands {self.sim.commands_accepted} ok, "
+            f"{self.sim.commands_rejected} rejected | {speed:.0f}x real time")
+
+    def _finish(self) -> None:
+        self.done = True
+        wall = time.monotonic() - self._wall_start
+        simulated = self.sim.time - self.scenario.start_time
+        self._log_progress()
+        self._publish_diagnostics()
+        self.get_logger().info(
+            f"finished: simulated {simulated:.0f} s in {wall:.2f} s wall ({simulated / max(wall, 1e-9):.0f}x real time), "
+            f"{len(self.sim.landings)} landings, {self.sim.commands_accepted} commands obeyed, "
+            f"{self.sim.commands_rejected} rejected")
+
+    # ------------------------------------------------------------------ commands
+    def _on_command(self, message: AircraftCommand) -> None:
+        try:
+            if message.command_type not in {int(c) for c in CommandType}:
+                raise CommandRejected(f"unknown command type {message.command_type}")
+            self.sim.apply_command(conversions.command_from_message(message))
+        except (CommandRejected, ValueError) as error:
+            self.sim.reject()
+            self._last_rejection = f"{message.callsign or '<no callsign>'}: {error}"
+            self.get_logger().warning(f"{format_clock(self.sim.time)} command rejected, {self._last_rejection}")
+            return
+        self.get_logger().info(
+            f"{format_clock(self.sim.time)} {message.callsign}: {CommandType(message.command_type).name} obeyed")
+
+    def _publish_markers(self) -> None:
+        self.markers_pub.publish(scene_markers(self.sim.snapshot(), self.sim.true_cells(), self.sim.time,
+                                               self.frame_id))
+
+    # ------------------------------------------------------------------ diagnostics
+    def _publish_diagnostics(self) -> None:
+        wall = time.monotonic() - self._wall_start
+        achieved = (self.sim.time - self.scenario.start_time) / wall if wall > 0 else 0.0
+        level = DiagnosticStatus.WARN if self._behind else DiagnosticStatus.OK
+        holding = sum(1 for a in self.sim.arrivals if a.hold_remaining > 0)
+        values = {
+            "sim_time": f"{self.sim.time:.1f}", "clock": format_clock(self.sim.time),
+            "real_time_factor_target": f"{self.real_time_factor:g}", "real_time_factor_achieved": f"{achieved:.1f}",
+            "aircraft_en_route": str(len(self.sim.callsigns)), "arrivals_active": str(len(self.sim.arrivals)),
+            "arrivals_holding": str(holding), "landings": str(len(self.sim.landings)),
+            "commands_accepted": str(self.sim.commands_accepted), "commands_rejected": str(self.sim.commands_rejected),
+            "last_rejection": self._last_rejection, "forecast_id": str(self.forecast_id),
+            "finished": str(self.done).lower(),
+        }
+        status = DiagnosticStatus(
+            level=level, name="atm_sim: simulator", hardware_id="atm_sim",
+            message="falling behind real time" if self._behind else ("finished" if self.done else "running"),
+            values=[KeyValue(key=k, value=v) for k, v in values.items()],
+        )
+        self.diagnostics_pub.publish(DiagnosticArray(header=conversions.header(self.sim.time, ""), status=[status]))
+
+
+def main(args: list[str] | None = None) -> None:
+    """Entry point of ``ros2 run atm_sim simulator``."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = SimulatorNode()
+        while rclpy.ok() and not (node.done and node.stop_at_end):
+            rclpy.spin_once(node, timeout_sec=0.1)
+    except ScenarioError as error:
+        rclpy.logging.get_logger("simulator").fatal(f"cannot start: {error}")
+        raise SystemExit(2) from None
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()

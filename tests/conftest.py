@@ -1,0 +1,17 @@
+"""Test-session isolation: every pytest session gets its own DDS domain, kept on loopback.
+
+Set before rclpy is imported anywhere, so every node started in-process or as a
+subprocess (which inherits the environment) joins this session's domain only.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+os.environ.pop("ROS_LOCALHOST_ONLY", None)
+if "ATM_TEST_DOMAIN_ID" in os.environ:
+    os.environ["ROS_DOMAIN_ID"] = os.environ["ATM_TEST_DOMAIN_ID"]
+else:
+    # Domain ids 1-100 are valid on Linux with the default port mapping.
+    os.environ["ROS_DOMAIN_ID"] = str(1 + os.getpid() % 100)

@@ -1,0 +1,114 @@
+"""Helpers of the node integration tests: start nodes as ROS would, listen to topics."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import threading
+import time
+from collections import defaultdict
+from pathlib import Path
+from typing import Any, Callable
+
+import rclpy
+from ament_index_python.packages import get_package_prefix
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import QoSProfile
+
+
+def executable(package: str, name: str) -> Path:
+    """Where ``ros2 run package name`` finds the executable: <prefix>/lib/<package>/<name>."""
+    path = Path(get_package_prefix(package)) / "lib" / package / name
+    if not os.access(path, os.X_OK):
+        raise FileNotFoundError(f"{path} is not an executable; run `make setup`")
+    return path
+
+
+def ros_args(parameters: dict[str, Any]) -> list[str]:
+    arguments = ["--ros-args"]
+    for key, value in parameters.items():
+        if isinstance(value, bool):
+            value = "true" if value else "false"
+        arguments += ["-p", f"{key}:={value}"]
+    return arguments
+
+
+class NodeProcess:
+    """A node in its own process group, its output in a log file; stopped with SIGINT."""
+
+    def __init__(self, package: str, name: str, parameters: dict[str, Any], log_path: Path) -> None:
+        self.log_path = log_path
+        self._log = open(log_path, "w")
+        self.process = subprocess.Popen(
+            [str(executable(package, name)), *ros_args(parameters)],
+            stdout=self._log, stderr=subprocess.STDOUT, start_new_session=True,
+        )
+
+    def running(self) -> bool:
+        return self.process.poll() is None
+
+    def stop(self, timeout: float = 15.0) -> int:
+        """SIGINT the process group, wait, and return the exit code (kill if it hangs)."""
+        if self.process.poll() is None:
+            os.killpg(self.process.pid, signal.SIGINT)
+            try:
+                self.process.wait(timeout=timeout)
+            except subprocess.TimeoutExpired:
+                os.killpg(self.process.pid, signal.SIGKILL)
+                self.process.wait()
+        self._log.close()
+        return self.process.returncode
+
+    def output(self) -> str:
+        self._log.flush()
+        return self.log_path.read_text()
+
+
+class Listener:
+    """An rclpy node on its own context and executor thread that records messages by topic."""
+
+    def __init__(self, name: str = "test_listener") -> None:
+        self.context = Context()
+        rclpy.init(context=self.context)
+        self.node = Node(name, context=self.context)
+        self.messages: dict[str, list] = defaultdict(list)
+        self._lock = threading.Lock()
+        self._executor = SingleThreadedExecutor(context=self.context)
+        self._executor.add_node(self.node)
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        while self.context.ok():
+            try:
+                self._executor.spin_once(timeout_sec=0.05)
+            except Exception:  # the context was shut down while spinning
+                break
+
+    def subscribe(self, message_type, topic: str, qos: QoSProfile | int = 10) -> None:
+        def record(message) -> None:
+            with self._lock:
+                self.messages[topic].append(message)
+
+        self.node.create_subscription(message_type, topic, record, qos)
+
+    def received(self, topic: str) -> list:
+        with self._lock:
+            return list(self.messages[topic])
+
+    def wait_for(self, predicate: Callable[[], bool], timeout: float, what: str) -> None:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if predicate():
+                return
+            time.sleep(0.05)
+        raise AssertionError(f"timed out after {timeout:.0f} s waiting for {what}")
+
+    def close(self) -> None:
+        self._executor.shutdown(timeout_sec=1.0)
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+        self._thread.join(timeout=2.0)
