@@ -34,7 +34,7 @@ test: setup
 	$(RUN) python -m pytest tests
 
 demo: setup
-	$(RUN) atm-demo
+	$(RUN) install/lib/atm_bringup/demo $(DEMO_ARGS)
 
 bench: setup
 	mkdir -p benchmarks/results

@@ -11,3 +11,5 @@ case ":${PATH}:" in
 esac
 export VIRTUAL_ENV="${_atm_venv_prefix}"
 unset _atm_venv_prefix
+# Keep DDS discovery on this machine unless the user chose otherwise.
+export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"

@@ -95,6 +95,7 @@ class SimulatorNode(Node):
         self._next = {"states": self.sim.time, "wind": self.sim.time, "forecast": self.sim.time,
                       "truth": self.sim.time, "progress": self.sim.time}
         self._last_rejection = ""
+        self._last_progress = math.nan
         self._wall_start = time.monotonic()
         self._anchor()
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -183,6 +184,7 @@ class SimulatorNode(Node):
             self._next["progress"] = now + self.progress_period
 
     def _log_progress(self) -> None:
+        self._last_progress = self.sim.time
         holding = sum(1 for a in self.sim.arrivals if a.hold_remaining > 0)
         wall = time.monotonic() - self._wall_start
         speed = (self.sim.time - self.scenario.start_time) / wall if wall > 0 else 0.0
@@ -195,7 +197,8 @@ class SimulatorNode(Node):
         self.done = True
         wall = time.monotonic() - self._wall_start
         simulated = self.sim.time - self.scenario.start_time
-        self._log_progress()
+        if self._last_progress != self.sim.time:
+            self._log_progress()
         self._publish_diagnostics()
         self.get_logger().info(
             f"finished: simulated {simulated:.0f} s in {wall:.2f} s wall ({simulated / max(wall, 1e-9):.0f}x real time), "

@@ -161,7 +161,7 @@ def spatial_correlation(positions: np.ndarray, beta: float) -> np.ndarray:
         Shape (n, n), symmetric positive semi-definite, ones on the diagonal.
     """
     points = np.atleast_2d(np.asarray(positions, dtype=float))[:, :2]
-    return np.exp(-0.8*beta * cdist(points, points))
+    return np.exp(-beta * cdist(points, points))
 
 
 def sample_correlated_wind(
