@@ -38,7 +38,10 @@ demo: setup
 
 bench: setup
 	mkdir -p benchmarks/results
-	$(RUN) python benchmarks/bench_sim.py --out benchmarks/results/bench_sim.json
+	for script in benchmarks/bench_*.py; do \
+		name=$$(basename $$script .py); \
+		$(RUN) python $$script --out benchmarks/results/$$name.json || exit 1; \
+	done
 
 clean:
 	rm -rf build install log

@@ -249,7 +249,8 @@ class Simulation:
         self.position[:, 2] += dt * self.vertical_speed
         reached = np.flatnonzero(climbing)[np.abs(self.target_altitude[climbing] - self.position[climbing, 2]) < 1e-6]
         self.target_altitude[reached] = np.nan
-        self.mode[reached] = FlightMode.CONTROL_SPEED
+        self.mode[reached] = np.where(np.isnan(self.target_heading[reached]), FlightMode.CONTROL_SPEED,
+                                      FlightMode.CONTROL_HEADING)
         self.heading = wrap_angle(self.heading + dt * (self.turn_rate + self.turn_noise))
         # A turn ordered for one step (a HEADING capture) ends with it.
         self.turn_rate[np.flatnonzero(steering)[np.isnan(self.target_heading[steering])]] = 0.0
@@ -298,8 +299,12 @@ class Simulation:
         arrival.speed = arrival.speed_at.pop(node, LANDING_SPEED[arrival.spec.wake_category] * edge.speed_factor)
 
     def _spawn(self) -> None:
+        joined = False
         while self._pending_en_route and self._pending_en_route[0].spawn_time <= self.time + 1e-9:
             self._add_en_route(self._pending_en_route.pop(0))
+            joined = True
+        if joined:
+            self._resample_wind_if_due(force=True)
         specs = self.scenario.arrivals
         while self._pending_arrivals and self._pending_arrivals[0].entry_time <= self.time + 1e-9:
             spec = self._pending_arrivals.pop(0)
@@ -329,7 +334,6 @@ class Simulation:
         self.target_altitude = np.append(self.target_altitude, np.nan)
         self.mode = np.append(self.mode, int(FlightMode.CONTROL_SPEED))
         self.events.append(f"{spec.callsign} ({spec.icao_type}) appeared")
-        self._resample_wind_if_due(force=True)
 
     def _remove_departed(self) -> None:
         east_min, east_max, north_min, north_max = self.scenario.domain
@@ -400,7 +404,7 @@ class Simulation:
         envelope = self.scenario.envelope
         kind = command.command_type
         ahead = arrival.route[arrival.leg + 1:]         # nodes not yet reached
-        at_node = arrival.progress == 0.0               # still at route[leg] (entering or holding)
+        at_node = arrival.hold_remaining > 0 or arrival.progress == 0.0   # still at route[leg]
         if kind == CommandType.SPEED:
             value = _finite(command.airspeed, "airspeed")
             node = command.node or arrival.route[arrival.leg]

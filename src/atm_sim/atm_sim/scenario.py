@@ -232,7 +232,10 @@ def _parse_wind(section: dict, start_time: float, domain: tuple[float, float, fl
         north = np.zeros(size)
         if "east_kt" in raw or "north_kt" in raw:
             for target, key in ((east, "east_kt"), (north, "north_kt")):
-                values = np.asarray(raw.get(key, [0.0]), dtype=float) * KNOT
+                try:
+                    values = np.asarray(raw.get(key, [0.0]), dtype=float) * KNOT
+                except (TypeError, ValueError):
+                    raise ScenarioError(f"{here}: '{key}' must be a list of numbers") from None
                 if values.size > size or not np.all(np.isfinite(values)):
                     raise ScenarioError(f"{here}: '{key}' has more than {size} coefficients or a non-finite one")
                 target[: values.size] = values
@@ -262,7 +265,10 @@ def _parse_wind(section: dict, start_time: float, domain: tuple[float, float, fl
 def _parse_cell(raw: dict, index: int) -> StormCell:
     where = f"weather.cells[{index}]"
     noise = raw.get("center_noise_km2_per_min", 0.0)
-    noise_matrix = np.asarray(noise, dtype=float)
+    try:
+        noise_matrix = np.asarray(noise, dtype=float)
+    except (TypeError, ValueError):
+        raise ScenarioError(f"{where}: 'center_noise_km2_per_min' must be a number or a 2x2 matrix") from None
     if noise_matrix.ndim == 0:
         noise_matrix = float(noise_matrix) * np.eye(2)
     try:
@@ -348,6 +354,8 @@ def _parse_arrivals(section: dict, rng: np.random.Generator) -> ArrivalSpecs:
             raise ScenarioError(f"{where}.traffic: {error}") from None
     for index, raw in enumerate(section.get("aircraft") or []):
         here = f"{where}.aircraft[{index}]"
+        if "callsign" not in raw:
+            raise ScenarioError(f"{here}: 'callsign' is required")
         wake = _wake(raw.get("wake", "LARGE"), where=here)
         entry = str(raw.get("entry_node"))
         if entry not in graph.positions:
@@ -362,12 +370,15 @@ def _parse_arrivals(section: dict, rng: np.random.Generator) -> ArrivalSpecs:
             raise ScenarioError(f"{where}: no route from {spec.entry_node} to runway {default_runway}")
     if len({a.callsign for a in aircraft}) != len(aircraft):
         raise ScenarioError(f"{where}: callsigns must be unique")
+    holding_time = _number(section, "holding_time_min", 3.0, where=where) * MINUTE
+    if holding_time <= 0:
+        raise ScenarioError(f"{where}: 'holding_time_min' must be positive")
     return ArrivalSpecs(
         graph=graph,
         aircraft=tuple(sorted(aircraft, key=lambda a: a.entry_time)),
         default_runway=default_runway,
         entry_altitude=_number(section, "entry_altitude_ft", 11000.0, where=where) * FOOT,
-        holding_time=_number(section, "holding_time_min", 3.0, where=where) * MINUTE,
+        holding_time=holding_time,
         airport=_vector(section, "airport_km", 2, where=where, default=[0.0, 0.0]) * KILOMETRE,
     )
 
@@ -387,7 +398,7 @@ def _parse_en_route(entries: list, start_time: float) -> tuple[EnRouteSpec, ...]
             heading=float(compass_to_yaw(_number(raw, "heading_deg", where=where))),
             airspeed=_number(raw, "speed_kt", where=where) * KNOT,
             spawn_time=_clock(raw.get("spawn", start_time), where=where),
-            mass=float(raw["mass_kg"]) if raw.get("mass_kg") is not None else None,
+            mass=_number(raw, "mass_kg", where=where) if raw.get("mass_kg") is not None else None,
         ))
     if len({a.callsign for a in aircraft}) != len(aircraft):
         raise ScenarioError("en_route: callsigns must be unique")

@@ -20,6 +20,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMessage
+from threadpoolctl import threadpool_limits
 from visualization_msgs.msg import MarkerArray
 
 from . import conversions
@@ -248,6 +249,9 @@ class SimulatorNode(Node):
 
 def main(args: list[str] | None = None) -> None:
     """Entry point of ``ros2 run atm_sim simulator``."""
+    # Multi-threaded BLAS slows the small per-sample Cholesky factorisations down by orders
+    # of magnitude when the cores are shared with the other nodes of the graph.
+    threadpool_limits(limits=1, user_api="blas")
     rclpy.init(args=args)
     node = None
     try:

@@ -45,6 +45,8 @@ def parse_clock(value: str | int | float) -> float:
         raise ValueError(f"clock time must look like HH:MM or HH:MM:SS, got {value!r}")
     hours, minutes = parts[0], parts[1]
     seconds = parts[2] if len(parts) == 3 else 0.0
+    if hours < 0 or not 0 <= minutes < 60 or not 0 <= seconds < 60:
+        raise ValueError(f"clock time {value!r} has minutes or seconds outside [0, 60)")
     return hours * HOUR + minutes * MINUTE + seconds
 
 

@@ -109,7 +109,8 @@ class StormTruth:
     def step(self, dt: float) -> None:
         """Advance every true centre by ``dt`` [s]: c += b dt + N(0, Q dt)."""
         for index, cell in enumerate(self.nominal):
-            noise = self._rng.multivariate_normal(np.zeros(2), np.diag(np.diag(cell.diffusion)) * dt, method=self._noise_methods[index]) \
+            method = self._noise_methods[index]
+            noise = self._rng.multivariate_normal(np.zeros(2), cell.diffusion * dt, method=method) \
                 if np.any(cell.diffusion) else np.zeros(2)
             self.centers[index] += cell.drift * dt + noise
 
