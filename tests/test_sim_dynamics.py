@@ -500,3 +500,19 @@ def test_runway_without_route_rejected():
     with pytest.raises(CommandRejected):
         sim.apply_command(Command("T1", CommandType.RUNWAY, runway="31L"))
     assert _arrival_state(sim) == before
+
+
+def _trajectory(seed: int, steps: int = 300) -> np.ndarray:
+    from atm_sim import Simulation, default_scenario
+
+    sim = Simulation(default_scenario(seed=seed), seed=seed)
+    for _ in range(steps):
+        sim.step()
+    return np.array([s.position for s in sim.snapshot()])
+
+
+def test_same_seed_same_run_other_seed_other_run():
+    """The run is a function of the seed: equal seeds give equal states, another seed differs."""
+    first, again, other = _trajectory(5), _trajectory(5), _trajectory(6)
+    assert np.array_equal(first, again)
+    assert first.shape != other.shape or not np.allclose(first, other)
