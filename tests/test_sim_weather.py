@@ -245,3 +245,22 @@ def test_engine_redraws_rotation_every_rotation_period():
     valid, cells = sim.forecast_cells()
     assert valid == pytest.approx(sim.time + 300.0 * np.arange(7))
     assert len(cells) == 7
+
+
+def test_true_shape_is_the_forecast_shape_at_issue_times():
+    """Eq. 4.3: theta = 0 when a forecast is issued (the truth is observed), uniform in [-a, a] after."""
+    doc = {"duration_min": 30, "start_time": "20:00",
+           "weather": {"rotation_period_min": 1, "forecast_period_min": 5,
+                       "cells": [{"center_km": [0, 0], "semi_axes_km": [10, 5], "rotation_bound_deg": 30}]}}
+    sim = Simulation(scenario.parse_scenario(doc), seed=2, physics_step=60.0)
+    angles = {0: sim.storms.angles[0]}
+    for minute in range(1, 21):
+        sim.step()
+        angles[minute] = sim.storms.angles[0]
+    for minute, angle in angles.items():
+        if minute % 5 == 0:
+            assert angle == 0.0, minute
+            assert np.allclose(sim.scenario.weather.cells[0].shape_matrix,
+                               scenario.parse_scenario(doc).weather.cells[0].shape_matrix)
+        else:
+            assert 0.0 < abs(angle) <= math.pi / 6, minute

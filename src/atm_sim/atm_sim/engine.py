@@ -212,10 +212,21 @@ class Simulation:
                                         self.vertical_speed, wind.sample_period)
 
     def _resample_rotation_if_due(self) -> None:
-        index = int(math.floor((self.time - self.scenario.start_time) / self.scenario.weather.rotation_period + 1e-9))
+        """Redraw the cells' rotation every rotation period (Eq. 4.3).
+
+        At a forecast issue time the truth is observed, so its rotation is zero there
+        (theta_t = 0 in Eq. 4.3) and drawn uniformly from [-a, a] at the periods after it.
+        """
+        weather = self.scenario.weather
+        elapsed = self.time - self.scenario.start_time
+        index = int(math.floor(elapsed / weather.rotation_period + 1e-9))
         if index != self._rotation_index:
             self._rotation_index = index
-            self.storms.resample_rotation()
+            since_issue = math.remainder(index * weather.rotation_period, weather.forecast_period)
+            if abs(since_issue) < 1e-6:
+                self.storms.angles = np.zeros(len(self.storms.nominal))
+            else:
+                self.storms.resample_rotation()
 
     def deterministic_wind(self, positions: np.ndarray) -> np.ndarray:
         """Deterministic wind now at ENU positions (n, 2) [m] -> (n, 2) [m/s]."""
