@@ -253,14 +253,13 @@ def test_true_shape_is_the_forecast_shape_at_issue_times():
            "weather": {"rotation_period_min": 1, "forecast_period_min": 5,
                        "cells": [{"center_km": [0, 0], "semi_axes_km": [10, 5], "rotation_bound_deg": 30}]}}
     sim = Simulation(scenario.parse_scenario(doc), seed=2, physics_step=60.0)
-    angles = {0: sim.storms.angles[0]}
-    for minute in range(1, 21):
-        sim.step()
-        angles[minute] = sim.storms.angles[0]
-    for minute, angle in angles.items():
+    nominal = ellipse_shape_matrix((10_000.0, 5_000.0), 0.0)
+    for minute in range(0, 21):
+        if minute:
+            sim.step()
+        angle, shape = sim.storms.angles[0], sim.true_cells()[0].shape_matrix
         if minute % 5 == 0:
-            assert angle == 0.0, minute
-            assert np.allclose(sim.scenario.weather.cells[0].shape_matrix,
-                               scenario.parse_scenario(doc).weather.cells[0].shape_matrix)
+            assert angle == 0.0 and np.allclose(shape, nominal, rtol=1e-12, atol=0.0), minute
         else:
             assert 0.0 < abs(angle) <= math.pi / 6, minute
+            assert not np.allclose(shape, nominal, rtol=1e-6, atol=0.0), minute
