@@ -28,6 +28,7 @@ from .weather import StormCell, StormTruth
 from .wind import sample_correlated_wind
 
 GLIDE_SLOPE = math.radians(3.0)
+FUEL_PERIOD = 60.0      # [s] fuel is burnt in steps of this length (mass changes slowly)
 
 
 class FlightMode(enum.IntEnum):
@@ -166,6 +167,7 @@ class Simulation:
         self.stochastic_wind = np.zeros((0, 2))
         self.turn_noise = np.zeros(0)
         self._wind_sample_index = -1
+        self._fuel_index = -1
         # Arrivals.
         self._pending_arrivals = list(scenario.arrivals.aircraft) if scenario.arrivals else []
         self.arrivals: list[Arrival] = []
@@ -184,6 +186,7 @@ class Simulation:
         """Advance the world by one physics step."""
         dt = self.dt
         self._resample_wind_if_due()
+        self._burn_fuel_if_due()
         self._fly_en_route(dt)
         self._fly_arrivals(dt)
         self.storms.step(dt)
@@ -196,8 +199,7 @@ class Simulation:
     def _resample_wind_if_due(self, force: bool = False) -> None:
         """Draw the stochastic wind and turn-rate noise at each sample-period boundary.
 
-        ``force`` redraws them now (the fleet changed); fuel is burnt only at boundaries,
-        for the period ahead.
+        ``force`` redraws them now (the fleet changed).
         """
         wind = self.scenario.wind
         index = int(math.floor((self.time - self.scenario.start_time) / wind.sample_period + 1e-9))
@@ -207,9 +209,14 @@ class Simulation:
         self._wind_sample_index = index
         self.stochastic_wind = sample_correlated_wind(self.position[:, :2], wind.sigma, wind.beta, self._rng)
         self.turn_noise = self.scenario.turn_rate_noise_std * self._rng.standard_normal(len(self.callsigns))
-        if boundary:
+
+    def _burn_fuel_if_due(self) -> None:
+        """Burn fuel for the fuel period ahead at each fuel-period boundary (OpenAP fuel flow)."""
+        index = int(math.floor((self.time - self.scenario.start_time) / FUEL_PERIOD + 1e-9))
+        if index != self._fuel_index:
+            self._fuel_index = index
             self.mass = self._fuel.burn(self.icao_types, self.mass, self.airspeed, self.position[:, 2],
-                                        self.vertical_speed, wind.sample_period)
+                                        self.vertical_speed, FUEL_PERIOD)
 
     def _resample_rotation_if_due(self) -> None:
         """Redraw the cells' rotation every rotation period (Eq. 4.3).

@@ -221,6 +221,8 @@ class SimulatorNode(Node):
             f"{format_clock(self.sim.time)} {message.callsign}: {CommandType(message.command_type).name} obeyed")
 
     def _publish_markers(self) -> None:
+        if self.markers_pub.get_subscription_count() == 0:
+            return
         self.markers_pub.publish(scene_markers(self.sim.snapshot(), self.sim.true_cells(), self.sim.time,
                                                self.frame_id))
 

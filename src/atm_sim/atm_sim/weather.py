@@ -13,6 +13,7 @@ A forecast issued at time ``t`` starts from the true centre at ``t`` (the thesis
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -86,13 +87,13 @@ class StormCell:
         return np.einsum("ni,ij,nj->n", offsets, self.shape_matrix, offsets) <= 1.0
 
 
-def _factorisation(covariance: np.ndarray) -> str:
-    """The multivariate_normal method for ``covariance``: Cholesky if it has one, else eigh."""
+def _noise_factor(covariance: np.ndarray) -> np.ndarray:
+    """A matrix L with L L^T = covariance: Cholesky if it has one, else a symmetric square root."""
     try:
-        np.linalg.cholesky(covariance)
-        return "cholesky"
+        return np.linalg.cholesky(covariance)
     except np.linalg.LinAlgError:
-        return "eigh"
+        eigenvalues, eigenvectors = np.linalg.eigh(covariance)
+        return eigenvectors * np.sqrt(np.clip(eigenvalues, 0.0, None))
 
 
 class StormTruth:
@@ -103,15 +104,13 @@ class StormTruth:
         self.centers = np.array([c.center for c in cells], dtype=float).reshape(len(cells), 2)
         self.angles = np.zeros(len(cells))
         self._rng = rng
-        # A singular (positive semi-definite) Q is valid but has no Cholesky factor.
-        self._noise_methods = [_factorisation(c.diffusion) for c in cells]
+        # Factors of Q (a singular, positive semi-definite Q is valid too); Q dt = (L sqrt(dt))(...)^T.
+        self._noise_factors = [_noise_factor(c.diffusion) for c in cells]
 
     def step(self, dt: float) -> None:
         """Advance every true centre by ``dt`` [s]: c += b dt + N(0, Q dt)."""
         for index, cell in enumerate(self.nominal):
-            method = self._noise_methods[index]
-            noise = self._rng.multivariate_normal(np.zeros(2), cell.diffusion * dt, method=method) \
-                if np.any(cell.diffusion) else np.zeros(2)
+            noise = math.sqrt(dt) * self._noise_factors[index] @ self._rng.standard_normal(2)
             self.centers[index] += cell.drift * dt + noise
 
     def resample_rotation(self) -> None:
