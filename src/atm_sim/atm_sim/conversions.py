@@ -21,7 +21,7 @@ from std_msgs.msg import Header
 
 from .engine import AircraftSnapshot, Command
 from .weather import StormCell
-from .wind import WindModel
+from .wind import PolynomialWind, WindModel
 
 
 def to_time(seconds: float) -> Time:
@@ -146,3 +146,36 @@ def wind_field(model: WindModel, seconds: float, frame_id: str) -> WindField:
         forecast_std=float(model.forecast_std), sigma=float(model.sigma), beta=float(model.beta),
         sample_period=float(model.sample_period),
     )
+
+
+def wind_from_message(message: WindField) -> WindModel:
+    """WindField -> core WindModel whose keyframes are the message's forecast entries.
+
+    Raises:
+        ValueError: a field is non-finite, the forecast is empty or its times do not increase.
+    """
+    keyframes = tuple(
+        PolynomialWind(int(entry.degree), np.asarray(entry.east_coefficients, dtype=float),
+                       np.asarray(entry.north_coefficients, dtype=float))
+        for entry in message.forecast
+    )
+    scalars = [message.origin_east, message.origin_north, message.length_scale, message.east_min,
+               message.east_max, message.north_min, message.north_max, message.forecast_std, message.sigma,
+               message.beta, message.sample_period]
+    if not all(math.isfinite(v) for v in scalars):
+        raise ValueError("wind field has a non-finite parameter")
+    return WindModel(
+        origin=(message.origin_east, message.origin_north), length_scale=message.length_scale,
+        domain=(message.east_min, message.east_max, message.north_min, message.north_max),
+        keyframe_times=np.array([from_time(entry.valid_time) for entry in message.forecast]),
+        keyframes=keyframes, forecast_std=message.forecast_std, sigma=message.sigma, beta=message.beta,
+        sample_period=message.sample_period,
+    )
+
+
+def forecast_from_message(message: WeatherForecast) -> tuple[np.ndarray, list[list[StormCell]]]:
+    """WeatherForecast -> (valid times [s], cells at each time); raises ValueError on an invalid cell."""
+    times = np.array([from_time(snapshot.valid_time) for snapshot in message.snapshots])
+    if np.any(np.diff(times) < 0):
+        raise ValueError("weather snapshots must be ordered by valid time")
+    return times, [[cell_from_message(cell) for cell in snapshot.cells] for snapshot in message.snapshots]
