@@ -402,16 +402,11 @@ class Simulation:
             self.target_heading[index] = wrap_angle(_finite(command.heading, "heading"))
             self.mode[index] = FlightMode.CONTROL_HEADING
         elif kind == CommandType.SPEED:
-            value = _finite(command.airspeed, "airspeed")
-            if not envelope.min_speed <= value <= envelope.max_speed:
-                raise CommandRejected(f"airspeed {value:.1f} m/s outside [{envelope.min_speed:.1f}, {envelope.max_speed:.1f}]")
-            self.airspeed[index] = value
+            self.airspeed[index] = _within(command.airspeed, envelope.min_speed, envelope.max_speed, "airspeed", "m/s")
             self.mode[index] = FlightMode.CONTROL_SPEED
         elif kind == CommandType.ALTITUDE:
-            value = _finite(command.altitude, "altitude")
-            if not envelope.min_altitude <= value <= envelope.max_altitude:
-                raise CommandRejected(f"altitude {value:.0f} m outside [{envelope.min_altitude:.0f}, {envelope.max_altitude:.0f}]")
-            self.target_altitude[index] = value
+            self.target_altitude[index] = _within(command.altitude, envelope.min_altitude, envelope.max_altitude,
+                                                  "altitude", "m")
             self.mode[index] = FlightMode.CONTROL_ALTITUDE
         else:
             raise CommandRejected(f"command type {kind} does not apply to en-route aircraft {self.callsigns[index]}")
@@ -557,4 +552,11 @@ def _finite(value: float, name: str) -> float:
     number = float(value)
     if not math.isfinite(number):
         raise CommandRejected(f"{name} is not finite ({value})")
+    return number
+
+
+def _within(value: float, low: float, high: float, name: str, unit: str) -> float:
+    number = _finite(value, name)
+    if not low <= number <= high:
+        raise CommandRejected(f"{name} {number:.1f} {unit} outside [{low:.1f}, {high:.1f}]")
     return number
