@@ -1,0 +1,333 @@
+#!/usr/bin/env python3
+"""Benchmark of the reach-avoid core (atm_reach): table build times, memory, reference values.
+
+Figures (each heavy one in a fresh worker process, reaped with ``os.wait4``, so that its
+wall time, CPU time and peak RSS are its own):
+
+* ``conflict_build_s`` / ``conflict_peak_rss_mb``: the section 3.4 Model 1 table on the
+  full 90 x 67 x 65 grid, 25 steps, from scratch (kernel construction + dynamic
+  programme, in-process timer of the worker; ``conflict_worker_wall_s`` adds interpreter
+  start-up, imports and writing the table file). Goal: <= 5 s, <= 1.5 GB.
+* ``weather_rebuild_s``: case study 2 (201 x 101 x 40, 30 steps) rebuilt from a forecast:
+  Monte Carlo covering functions + kernel + Theorem 4.1 recursion. Goal: <= 10 s.
+* ``hj_reachability_s``: the deterministic air3d solve of the optional ``hj-reachability``
+  (JAX) on the same grid and horizon, in this interpreter or in ``--hj-python`` (a
+  separate virtual environment: it is never a project dependency); null with a reason
+  when it is not installed.
+* ``query_p99_ms`` and ``pair_tick_100_ms`` are null: the reach-avoid node measures them
+  (a ROS round trip and a tick inside the node), not the core.
+
+Reference states (values next to the thesis's, see ``reference``): collision
+probability at (6.79 km, 2.55 km, 3 pi/4) with both readings of sigma / sigma_a and both
+out-of-domain conventions, with a closed-loop Monte Carlo of the synthesized policies;
+case study 1 success at (-60 km, -10 km, -0.1571) and case study 2 at (3620 km, 830 km,
+-0.0785) for the readings of the storm drift. ``--refinement`` adds the conflict value at
+the reference state on grids refined 1.5x and 2x (minutes; about 2.6 GB at 2x).
+
+Every figure is a wall time on a shared 2-core machine; ``contention`` says how much CPU
+other processes took meanwhile, and the workers' CPU times are given beside the walls.
+
+Usage, from the workspace root:
+
+    .venv/bin/python benchmarks/bench_reach.py --out benchmarks/results/bench_reach.json
+    .venv/bin/python benchmarks/bench_reach.py --out /tmp/r.json --hj-python /tmp/hj-venv/bin/python --refinement
+
+Exit status: 0 when the core figures were measured, 1 when a worker failed, 2 on bad arguments.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import pathlib
+import sys
+import tempfile
+import time
+from typing import Any
+
+_HERE = pathlib.Path(__file__).resolve().parent
+if str(_HERE) not in sys.path:
+    sys.path.insert(0, str(_HERE))
+
+from _common import (  # noqa: E402
+    REPO_ROOT,
+    ContentionMeter,
+    emit_worker_result,
+    format_table,
+    machine_info,
+    run_measured,
+    worker_result,
+    write_json,
+)
+
+SOURCES = [REPO_ROOT / "src" / "atm_reach", REPO_ROOT / "src" / "atm_sim"]
+KM = 1000.0
+THESIS = {"conflict": 0.013, "weather_cs1": 0.8308, "weather_cs2": 0.933}
+CONFLICT_REFERENCE = (6.79 * KM, 2.55 * KM, 3 * math.pi / 4)
+CS1_REFERENCE = (-60.0 * KM, -10.0 * KM, -0.1571)
+CS2_REFERENCE = (3620.0 * KM, 830.0 * KM, -0.0785)
+
+
+def _core_path() -> None:
+    for source in reversed(SOURCES):
+        if str(source) not in sys.path:
+            sys.path.insert(0, str(source))
+
+
+# --------------------------------------------------------------------------- workers
+
+
+def worker_conflict(out: pathlib.Path) -> dict[str, Any]:
+    """Build the full Model 1 table from scratch and write it."""
+    started = time.perf_counter()
+    cpu = time.process_time()
+    _core_path()
+    from atm_reach.problems import PROBLEMS
+    from atm_reach.tables import save_table
+
+    imported = time.perf_counter()
+    problem = PROBLEMS["conflict"]
+    build_started = time.perf_counter()
+    table = problem.build(problem.defaults, None)
+    build_s = time.perf_counter() - build_started
+    save_started = time.perf_counter()
+    save_table(table, out)
+    return {"build_s": build_s, "save_s": time.perf_counter() - save_started, "import_s": imported - started,
+            "cpu_s": time.process_time() - cpu, "kernel_build_s": table.metadata["kernel"]["kernel_build_s"],
+            "solve_s": table.metadata["solve_s"], "nnz": table.metadata["kernel"]["nnz"],
+            "max_tail_mass_per_step": table.metadata["kernel"]["max_tail_mass_per_step"],
+            "file_mb": out.stat().st_size / 1e6}
+
+
+def worker_weather(out: pathlib.Path) -> dict[str, Any]:
+    """Rebuild case study 2 from its forecast."""
+    _core_path()
+    from atm_reach.problems import PROBLEMS
+
+    problem = PROBLEMS["weather-cs2"]
+    cpu = time.process_time()
+    started = time.perf_counter()
+    table = problem.build(problem.defaults, None)
+    return {"build_s": time.perf_counter() - started, "cpu_s": time.process_time() - cpu,
+            "covering_s": table.metadata["timings"]["covering_s"], "solve_s": table.metadata["solve_s"]}
+
+
+def worker_hj(out: pathlib.Path) -> dict[str, Any]:
+    """hj-reachability's air3d backward reachable tube on the conflict grid (km, min units)."""
+    try:
+        import hj_reachability as hj
+        import jax.numpy as jnp
+    except ImportError as error:
+        return {"available": False, "reason": f"hj_reachability not importable: {error}"}
+    grid = hj.Grid.from_lattice_parameters_and_boundary_conditions(
+        hj.sets.Box(jnp.array([-7.0, -10.0, 0.0]), jnp.array([20.0, 10.0, 2 * jnp.pi])), (90, 67, 65), periodic_dims=2)
+    values = jnp.linalg.norm(grid.states[..., :2], axis=-1) - 5.0
+    dynamics = hj.systems.Air3d(evader_speed=5.0, pursuer_speed=5.0, evader_max_turn_rate=1.0,
+                                pursuer_max_turn_rate=1.0)
+    settings = hj.SolverSettings.with_accuracy("low", hamiltonian_postprocessor=hj.solver.backwards_reachable_tube)
+    started = time.perf_counter()
+    result = hj.step(settings, dynamics, grid, 0.0, values, -2.5, progress_bar=False)
+    result.block_until_ready()
+    solve_s = time.perf_counter() - started
+    import jax
+
+    return {"available": True, "solve_s": solve_s, "version": getattr(hj, "__version__", "unknown"),
+            "jax": jax.__version__, "accuracy": "low", "includes_jit_compile": True,
+            "unsafe_fraction": float((result <= 0).mean())}
+
+
+WORKERS = {"conflict": worker_conflict, "weather": worker_weather, "hj": worker_hj}
+
+
+def run_worker(name: str, python: str, timeout_s: float, workdir: pathlib.Path) -> tuple[dict | None, Any]:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(s) for s in SOURCES] + [env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
+    out = workdir / f"{name}.atmr"
+    command = [python, str(pathlib.Path(__file__).resolve()), "--worker", name, "--worker-out", str(out)]
+    run = run_measured(command, timeout_s=timeout_s, log_path=workdir / f"{name}.log", env=env, cwd=REPO_ROOT)
+    return worker_result(run.output), run
+
+
+# --------------------------------------------------------------------------- reference values
+
+
+def conflict_reference(table_path: pathlib.Path | None, samples: int, seed: int) -> dict[str, Any]:
+    """Collision probability at the thesis's reference state, readings, conventions, Monte Carlo."""
+    _core_path()
+    import numpy as np
+    from dataclasses import replace
+
+    from atm_reach.models.conflict import ConflictParameters, simulate_closed_loop
+    from atm_reach.problems import PROBLEMS
+    from atm_reach.query import PolicyLookup
+    from atm_reach.tables import load_table
+
+    state = np.array([CONFLICT_REFERENCE])
+    report: dict[str, Any] = {"state_km_rad": [6.79, 2.55, 3 * math.pi / 4], "thesis": THESIS["conflict"]}
+    default = load_table(table_path) if table_path and table_path.exists() else \
+        PROBLEMS["conflict"].build(PROBLEMS["conflict"].defaults, None)
+    lookup = PolicyLookup(default)
+    report["default_reading"] = float(lookup.query(state, default.n_steps).probability[0])
+    report["default_reading_maneuver"] = int(lookup.query(state, default.n_steps).maneuver[0])
+    parameters = PROBLEMS["conflict"].defaults
+    rng = np.random.default_rng(seed)
+    starts = np.repeat(state, samples, axis=0)
+    own = lambda x, s: np.maximum(lookup.query(x, s).maneuver, 0)  # noqa: E731
+    worst = lambda x, a, s, live: np.maximum(lookup.adversary_reply(x, a, s), 0)  # noqa: E731
+    report["monte_carlo_policy_vs_table_adversary"] = float(simulate_closed_loop(parameters, starts, own, worst, rng,
+                                                                                 default.grid).mean())
+    report["monte_carlo_samples"] = samples
+    variants = {
+        "other_reading": ConflictParameters.thesis(sigma_reading="brownian", sigma_a_reading="per_step_heading_std"),
+        "other_sigma_only": ConflictParameters.thesis(sigma_reading="brownian"),
+        "other_sigma_a_only": ConflictParameters.thesis(sigma_a_reading="per_step_heading_std"),
+        # atm_sim draws an independent turn-rate noise per aircraft: the relative heading gets sqrt(2) x.
+        "simulator_relative_heading_noise": replace(parameters,
+                                                    heading_noise_std=math.sqrt(2) * parameters.heading_noise_std),
+        "exit_value_1": replace(parameters, exit_value=1.0),
+        "linear_position_scheme": replace(parameters, integration="linear", window=4),
+    }
+    for name, variant in variants.items():
+        table = PROBLEMS["conflict"].build(variant, None)
+        report[name] = float(PolicyLookup(table).query(state, table.n_steps).probability[0])
+    cooperative = PROBLEMS["conflict-cooperative"].build(PROBLEMS["conflict-cooperative"].defaults, None)
+    report["cooperative"] = float(PolicyLookup(cooperative).query(state, cooperative.n_steps).probability[0])
+    return report
+
+
+def refinement_study() -> list[dict[str, Any]]:
+    """The reference-state value on grids refined 1.5x and 2x (same domain, horizon, readings)."""
+    _core_path()
+    import numpy as np
+    from dataclasses import replace
+
+    from atm_reach.problems import PROBLEMS
+    from atm_reach.query import PolicyLookup
+
+    rows = []
+    for factor in (1.0, 1.5, 2.0):
+        shape = (int(round(89 * factor)) + 1, int(round(66 * factor)) + 1, int(round(65 * factor)))
+        started = time.perf_counter()
+        table = PROBLEMS["conflict"].build(replace(PROBLEMS["conflict"].defaults, shape=shape), None)
+        value = PolicyLookup(table).query(np.array([CONFLICT_REFERENCE]), table.n_steps).probability[0]
+        rows.append({"factor": factor, "shape": list(shape), "value": float(value),
+                     "build_s": round(time.perf_counter() - started, 2)})
+        del table
+    return rows
+
+
+def weather_reference() -> dict[str, Any]:
+    """Case study 1 and 2 success probabilities for the readings of the storm's drift."""
+    _core_path()
+    import numpy as np
+    from dataclasses import replace
+
+    from atm_reach.models.weather import thesis_cell
+    from atm_reach.problems import PROBLEMS
+    from atm_reach.query import PolicyLookup
+
+    minute = 60.0
+    report: dict[str, Any] = {"cs1_state": [-60.0, -10.0, -0.1571], "cs2_state": [3620.0, 830.0, -0.0785],
+                              "cs1_thesis": THESIS["weather_cs1"], "cs2_thesis": THESIS["weather_cs2"]}
+    cs1 = PROBLEMS["weather-cs1"]
+    for name, drift in (("drift_per_minute", (7.1 * KM / minute, 6.4 * KM / minute)),
+                        ("drift_per_5_min", (7.1 * KM / (5 * minute), 6.4 * KM / (5 * minute))),
+                        ("stationary_cell", (0.0, 0.0))):
+        table = cs1.build(replace(cs1.defaults, drift=drift), None)
+        answer = PolicyLookup(table).query(np.array([CS1_REFERENCE]), table.n_steps)
+        report[f"cs1_{name}"] = float(answer.probability[0])
+    cs2 = PROBLEMS["weather-cs2"]
+    for name, per in (("drift_per_minute", "minute"), ("drift_per_5_min", "forecast_interval")):
+        table = cs2.build(replace(cs2.defaults, cells=(thesis_cell(per),)), None)
+        answer = PolicyLookup(table).query(np.array([CS2_REFERENCE]), table.n_steps)
+        report[f"cs2_{name}"] = float(answer.probability[0])
+    return report
+
+
+# --------------------------------------------------------------------------- main
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--out", type=pathlib.Path, help="JSON results file")
+    parser.add_argument("--hj-python", default=None, help="interpreter of a venv holding hj-reachability (optional)")
+    parser.add_argument("--refinement", action="store_true", help="also run the grid-refinement study (slow)")
+    parser.add_argument("--mc-samples", type=int, default=20000, help="Monte Carlo runs at the reference state")
+    parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--worker", choices=sorted(WORKERS), help=argparse.SUPPRESS)
+    parser.add_argument("--worker-out", type=pathlib.Path, help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    if args.worker:
+        emit_worker_result(WORKERS[args.worker](args.worker_out))
+        return 0
+    if args.out is None:
+        parser.error("--out is required")
+    meter = ContentionMeter()
+    goals = {"conflict_build_s": 5.0, "conflict_peak_rss_mb": 1536, "weather_rebuild_s": 10.0}
+    results: dict[str, Any] = {"machine": machine_info(), "goals": goals}
+    failed = False
+    with tempfile.TemporaryDirectory(prefix="bench_reach_") as temporary:
+        workdir = pathlib.Path(temporary)
+        conflict, run = run_worker("conflict", sys.executable, 600, workdir)
+        if conflict is None or run.returncode != 0:
+            failed = True
+            results["conflict_error"] = run.tail()
+        results["conflict_build_s"] = round(conflict["build_s"], 3) if conflict else None
+        results["conflict_peak_rss_mb"] = round(run.peak_rss_mb, 1) if run.peak_rss_mb else None
+        results["conflict_worker_wall_s"] = round(run.wall_s, 3)
+        results["conflict_worker_cpu_s"] = round(run.cpu_s, 3) if run.cpu_s is not None else None
+        results["conflict_details"] = conflict
+        weather, run = run_worker("weather", sys.executable, 600, workdir)
+        if weather is None or run.returncode != 0:
+            failed = True
+            results["weather_error"] = run.tail()
+        results["weather_rebuild_s"] = round(weather["build_s"], 3) if weather else None
+        results["weather_peak_rss_mb"] = round(run.peak_rss_mb, 1) if run.peak_rss_mb else None
+        results["weather_worker_cpu_s"] = round(run.cpu_s, 3) if run.cpu_s is not None else None
+        results["weather_details"] = weather
+        hj_python = args.hj_python or sys.executable
+        hj, run = run_worker("hj", hj_python, 900, workdir)
+        if hj and hj.get("available"):
+            results["hj_reachability_s"] = round(hj["solve_s"], 3)
+        else:
+            results["hj_reachability_s"] = None
+            results["hj_reachability_note"] = (hj or {}).get("reason", run.tail(3))
+        results["hj_details"] = hj
+        results["query_p99_ms"] = None
+        results["pair_tick_100_ms"] = None
+        results["node_figures_note"] = ("query_p99_ms and pair_tick_100_ms are measured by the reach-avoid node's "
+                                        "benchmark (a ROS round trip, a tick inside the node), not by the core")
+        conflict_values = conflict_reference(workdir / "conflict.atmr", args.mc_samples, args.seed)
+        results["reference"] = {"conflict": conflict_values, "weather": weather_reference()}
+        if args.refinement:
+            results["reference"]["conflict_refinement"] = refinement_study()
+    results["contention"] = meter.report()
+    write_json(args.out, results)
+    conflict_ref = results["reference"]["conflict"]
+    weather_ref = results["reference"]["weather"]
+    rows = [
+        ("conflict_build_s", str(results["conflict_build_s"]), "goal <= 5 s (kernel + 25 DP steps, full grid)"),
+        ("conflict_peak_rss_mb", str(results["conflict_peak_rss_mb"]), "goal <= 1536 MiB (fresh worker)"),
+        ("weather_rebuild_s", str(results["weather_rebuild_s"]), "goal <= 10 s (covering + DP, 201x101x40)"),
+        ("hj_reachability_s", str(results["hj_reachability_s"]), "deterministic air3d, optional"),
+        ("conflict P(collision)", f"{conflict_ref['default_reading']:.4f}", f"thesis {THESIS['conflict']}"),
+        ("  other sigma readings", f"{conflict_ref['other_reading']:.4f}", "Brownian wind, per-step heading std"),
+        ("  sim heading noise", f"{conflict_ref['simulator_relative_heading_noise']:.4f}", "sqrt(2) x (two aircraft)"),
+        ("  exit value 1", f"{conflict_ref['exit_value_1']:.4f}", "conservative out-of-domain bound"),
+        ("  Monte Carlo", f"{conflict_ref['monte_carlo_policy_vs_table_adversary']:.4f}",
+         "table policy vs table adversary, continuous dynamics"),
+        ("cs1 success", f"{weather_ref['cs1_drift_per_minute']:.4f}", f"thesis {THESIS['weather_cs1']}"),
+        ("  stationary cell", f"{weather_ref['cs1_stationary_cell']:.4f}", "b = 0"),
+        ("cs2 success", f"{weather_ref['cs2_drift_per_minute']:.4f}", f"thesis {THESIS['weather_cs2']}"),
+        ("  drift per 5 min", f"{weather_ref['cs2_drift_per_5_min']:.4f}", "other reading of b"),
+    ]
+    for row in results["reference"].get("conflict_refinement", []):
+        rows.append((f"  grid x{row['factor']}", f"{row['value']:.4f}", "x".join(map(str, row["shape"]))))
+    print(format_table(rows))
+    print(f"contention: {results['contention']}")
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

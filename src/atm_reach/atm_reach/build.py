@@ -1,0 +1,99 @@
+"""Table builder: ``atm-reach-build --problem NAME --out FILE``.
+
+Installed as the ``build_tables`` executable of the ``atm_reach`` package
+(``ros2 run atm_reach build_tables --problem conflict --out conflict.atmr``; without the
+ROS command line, ``install/lib/atm_reach/build_tables``). ament_python cannot install a
+second, top-level console script, so ``atm-reach-build`` is ``python -m atm_reach.build``.
+
+Examples::
+
+    python -m atm_reach.build --list
+    python -m atm_reach.build --problem conflict --out tables/conflict.atmr
+    python -m atm_reach.build --problem conflict --out /tmp/c.atmr --set integration='"cell"' --set exit_value=1
+    python -m atm_reach.build --problem weather-cs2 --out /tmp/cs2.atmr --set n_rotation_samples=64
+
+``--set KEY=VALUE`` overrides a parameter; VALUE is JSON (``1``, ``0.5``, ``"cell"``,
+``[90, 67, 65]``), bare words are taken as strings; dotted keys reach nested groups
+(``aircraft.speed=100``). Exit status 0 on success, 2 on bad arguments, 1 on a failed build.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any, Sequence
+
+
+def _parse_overrides(items: Sequence[str]) -> dict[str, Any]:
+    overrides: dict[str, Any] = {}
+    for item in items:
+        if "=" not in item:
+            raise argparse.ArgumentTypeError(f"--set needs KEY=VALUE, got {item!r}")
+        key, text = item.split("=", 1)
+        try:
+            overrides[key.strip()] = json.loads(text)
+        except json.JSONDecodeError:
+            overrides[key.strip()] = text
+    return overrides
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``build_tables`` / ``python -m atm_reach.build``."""
+    from .problems import PROBLEMS
+    from .tables import save_table
+
+    parser = argparse.ArgumentParser(prog="atm-reach-build", description="Build a stochastic reach-avoid policy table.")
+    parser.add_argument("--problem", choices=sorted(PROBLEMS), help="which problem to solve")
+    parser.add_argument("--out", type=Path, help="table file to write (.atmr)")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                        help="override a parameter (repeatable)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--list", action="store_true", help="list the problems and their default parameters")
+    args = parser.parse_args(argv)
+    if args.list:
+        for name, problem in PROBLEMS.items():
+            print(f"{name:24s} {problem.description}")
+        return 0
+    if args.problem is None or args.out is None:
+        parser.error("--problem and --out are required (or --list)")
+    try:
+        overrides = _parse_overrides(args.overrides)
+    except argparse.ArgumentTypeError as error:
+        parser.error(str(error))
+    problem = PROBLEMS[args.problem]
+    try:
+        from .problems import parameters_with
+
+        parameters = parameters_with(problem, overrides) if overrides else problem.defaults
+    except (KeyError, TypeError, ValueError) as error:
+        parser.error(f"bad --set: {error}")
+    bar = None
+    progress = None
+    if not args.no_progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=problem.steps(parameters), desc=args.problem, unit="step", file=sys.stderr)
+        progress = bar.update
+    started = time.perf_counter()
+    try:
+        table = problem.build(parameters, progress)
+        digest = save_table(table, args.out)
+    except (MemoryError, OSError, ValueError) as error:
+        if bar is not None:
+            bar.close()
+        print(f"atm-reach-build: {args.problem} failed: {error}", file=sys.stderr)
+        return 1
+    if bar is not None:
+        bar.close()
+    wall = time.perf_counter() - started
+    size_mb = args.out.stat().st_size / 1e6
+    print(f"{args.problem}: grid {'x'.join(map(str, table.grid.shape))}, {table.n_steps} steps, "
+          f"built and written in {wall:.2f} s -> {args.out} ({size_mb:.1f} MB, content {digest[:16]})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
