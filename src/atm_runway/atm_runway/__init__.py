@@ -1,0 +1,88 @@
+"""atm_runway: runway-configuration switching and arrival scheduling (thesis chapter 5).
+
+The core (everything here) imports numpy, scipy, highspy and atm_sim's core only; the
+ROS node that runs it in receding horizon is a thin layer on top.
+
+* ``separation``: Table 5.1 and the distance rule it comes from.
+* ``wind_feasibility``: Stage 1 - crosswind/tailwind probabilities, Eq. 5.2, the switch window.
+* ``arrival_times``: arrival-time sets as unions of intervals (speed range, holds).
+* ``landing_problem``: the static aircraft landing problem behind Problems 5.7 and 5.8.
+* ``exact``: exact first-come-first-served algorithms (greedy; label setting with runway choice).
+* ``milp``: the HiGHS MILP for the general problem (runway choice, position shifting, any costs).
+* ``schedule``: Stage 2 - Problem 5.7 at the merge fixes, Problem 5.8 per switch time, the sweep.
+* ``jfk``: the JFK case study of section 5.4 and its sensitivity study.
+"""
+
+from .arrival_times import ArrivalControlSettings, ArrivalTimeSet, edge_speed
+from .exact import earliest_schedule, first_come_first_served_runways, solve_fixed_order
+from .jfk import (
+    THESIS_FIGURES,
+    JfkCase,
+    JfkCaseSettings,
+    SensitivityStudy,
+    jfk_case,
+    perturbed_arrivals,
+    run_stage2,
+    sensitivity_study,
+)
+from .landing_problem import LandingProblem, LandingSchedule, SolveStatus, schedule_cost, separation_violations
+from .milp import MilpSettings, build_model, solve_milp
+from .schedule import (
+    ArrivalPlan,
+    ArrivalRoute,
+    MergeSchedule,
+    Stage2Settings,
+    SwitchResult,
+    SwitchSweep,
+    configurations_at,
+    nominal_times,
+    plan_routes,
+    solve_merge_nodes,
+    solve_switch_time,
+    sweep_switch_times,
+    switch_problem,
+)
+from .separation import (
+    CATEGORIES,
+    LANDING_SPEEDS,
+    RUNWAY_SEPARATION,
+    TABLE_5_1_MINUTES,
+    WAKE_SEPARATION_NMI,
+    distance_rule_separation,
+    pairwise_triangle_inequality,
+    satisfies_triangle_inequality,
+    separation_matrix,
+    time_separation,
+)
+from .wind_feasibility import (
+    ConfigurationPlan,
+    RunwayWindProbability,
+    WindLimits,
+    configuration_feasible,
+    limit_probabilities,
+    plan_configurations,
+    plan_from_wind_model,
+    runway_direction,
+    runway_heading_deg,
+    wind_components,
+)
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "ArrivalControlSettings", "ArrivalTimeSet", "edge_speed",
+    "earliest_schedule", "first_come_first_served_runways", "solve_fixed_order",
+    "THESIS_FIGURES", "JfkCase", "JfkCaseSettings", "SensitivityStudy", "jfk_case", "perturbed_arrivals",
+    "run_stage2", "sensitivity_study",
+    "LandingProblem", "LandingSchedule", "SolveStatus", "schedule_cost", "separation_violations",
+    "MilpSettings", "build_model", "solve_milp",
+    "ArrivalPlan", "ArrivalRoute", "MergeSchedule", "Stage2Settings", "SwitchResult", "SwitchSweep",
+    "configurations_at", "nominal_times", "plan_routes", "solve_merge_nodes", "solve_switch_time",
+    "sweep_switch_times", "switch_problem",
+    "CATEGORIES", "LANDING_SPEEDS", "RUNWAY_SEPARATION", "TABLE_5_1_MINUTES", "WAKE_SEPARATION_NMI",
+    "distance_rule_separation", "pairwise_triangle_inequality", "satisfies_triangle_inequality",
+    "separation_matrix", "time_separation",
+    "ConfigurationPlan", "RunwayWindProbability", "WindLimits", "configuration_feasible", "limit_probabilities",
+    "plan_configurations", "plan_from_wind_model", "runway_direction", "runway_heading_deg", "wind_components",
+    "__version__",
+]
