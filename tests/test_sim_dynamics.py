@@ -516,3 +516,18 @@ def test_same_seed_same_run_other_seed_other_run():
     first, again, other = _trajectory(5), _trajectory(5), _trajectory(6)
     assert np.array_equal(first, again)
     assert first.shape != other.shape or not np.allclose(first, other)
+
+
+def test_commands_for_an_arrival_not_yet_entered_apply_at_entry():
+    """Holds at the entry fix and a runway given before the aircraft enters: it enters, holds
+    twice (360 s) at its entry fix, then lands on the commanded runway's node at the matching time."""
+    sim = arrival_sim(entry_time="20:00:03")
+    assert sim.arrivals == []
+    sim.apply_command(Command("T1", CommandType.HOLD, holds=2, node="E"))
+    sim.apply_command(Command("T1", CommandType.RUNWAY, runway="31R"))
+    with pytest.raises(CommandRejected):
+        sim.apply_command(Command("T1", CommandType.RUNWAY, runway="09X"))
+    landing = run_until_landed(sim)
+    expected = 72003.0 + 2 * HOLDING_TIME + edge_time(("E", "M")) + edge_time(("M", "R2"))
+    assert landing.time == pytest.approx(expected, abs=1e-6)
+    assert landing.runway == "31R"

@@ -170,6 +170,8 @@ class Simulation:
         self._fuel_index = -1
         # Arrivals.
         self._pending_arrivals = list(scenario.arrivals.aircraft) if scenario.arrivals else []
+        # Arrivals not yet in the airspace that already received commands (known flight plans).
+        self._announced: dict[str, Arrival] = {}
         self.arrivals: list[Arrival] = []
         # Weather.
         self.storms = StormTruth(list(scenario.weather.cells), self._rng)
@@ -323,19 +325,28 @@ class Simulation:
             joined = True
         if joined:
             self._resample_wind_if_due(force=True)
-        specs = self.scenario.arrivals
         while self._pending_arrivals and self._pending_arrivals[0].entry_time <= self.time + 1e-9:
             spec = self._pending_arrivals.pop(0)
-            runway_node = specs.graph.runway_node_of(specs.default_runway)
-            arrival = Arrival(spec=spec, route=specs.graph.shortest_route(spec.entry_node, runway_node),
-                              runway=specs.default_runway,
-                              mass=self._fuel.initial_mass(spec.icao_type, spec.wake_category, landing=True))
-            arrival.node_times[spec.entry_node] = spec.entry_time
-            self._enter_node(arrival, 0, specs.holding_time)
-            # It crossed the entry fix at entry_time, possibly inside the last step.
-            arrival.progress = arrival.speed * (self.time - spec.entry_time)
+            arrival = self._announced.pop(spec.callsign, None) or self._new_arrival(spec)
+            # It crossed the entry fix at entry_time, possibly inside the last step: holds there first.
+            late = self.time - spec.entry_time
+            held = min(late, arrival.hold_remaining)
+            arrival.hold_remaining -= held
+            arrival.hold_elapsed += held
+            arrival.progress = arrival.speed * (late - held)
             self.arrivals.append(arrival)
             self.events.append(f"{spec.callsign} ({WakeCategory(spec.wake_category).name}) entered at {spec.entry_node}")
+
+    def _new_arrival(self, spec: ArrivalSpec) -> Arrival:
+        """An arrival at its entry fix: default route and runway, nominal speed, holds not yet assigned."""
+        specs = self.scenario.arrivals
+        runway_node = specs.graph.runway_node_of(specs.default_runway)
+        arrival = Arrival(spec=spec, route=specs.graph.shortest_route(spec.entry_node, runway_node),
+                          runway=specs.default_runway,
+                          mass=self._fuel.initial_mass(spec.icao_type, spec.wake_category, landing=True))
+        arrival.node_times[spec.entry_node] = spec.entry_time
+        self._enter_node(arrival, 0, specs.holding_time)
+        return arrival
 
     def _add_en_route(self, spec: EnRouteSpec) -> None:
         self.callsigns.append(spec.callsign)
@@ -382,11 +393,24 @@ class Simulation:
         if command.callsign in self.callsigns:
             self._command_en_route(self.callsigns.index(command.callsign), command)
         else:
-            arrival = next((a for a in self.arrivals if a.spec.callsign == command.callsign), None)
+            arrival = next((a for a in self.arrivals if a.spec.callsign == command.callsign), None) \
+                or self._announced_arrival(command.callsign)
             if arrival is None:
                 raise CommandRejected(f"unknown callsign {command.callsign!r}")
             self._command_arrival(arrival, command)
         self.commands_accepted += 1
+
+    def _announced_arrival(self, callsign: str) -> Arrival | None:
+        """The arrival that will enter under ``callsign``, prepared at its entry fix, or None.
+
+        Commands for it (e.g. holds at the entry fix, a runway) take effect when it enters.
+        """
+        if callsign in self._announced:
+            return self._announced[callsign]
+        spec = next((s for s in self._pending_arrivals if s.callsign == callsign), None)
+        if spec is None:
+            return None
+        return self._announced.setdefault(callsign, self._new_arrival(spec))
 
     def _command_en_route(self, index: int, command: Command) -> None:
         envelope = self.scenario.envelope
