@@ -112,3 +112,14 @@ class Listener:
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
         self._thread.join(timeout=2.0)
+
+
+def call_service(client, request, timeout: float = 10.0):
+    """Call a service from a Listener's client and wait for the response (its executor spins it)."""
+    future = client.call_async(request)
+    deadline = time.monotonic() + timeout
+    while not future.done():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"service call timed out after {timeout:.0f} s")
+        time.sleep(0.005)
+    return future.result()

@@ -26,6 +26,7 @@ setup(
     entry_points={
         "console_scripts": [
             "build_tables = atm_reach.build:main",
+            "reach_avoid = atm_reach.reach_node:main",
         ],
     },
 )

@@ -1,0 +1,464 @@
+"""ROS 2 node `reach_avoid`: serves reach-avoid policy tables and watches every aircraft pair.
+
+* Loads the conflict table (Model 1, thesis section 3.4) at start; a missing file is built
+  in a background worker (a few seconds) and written for the next start; a corrupted or
+  mismatched file is refused with an error line and queries answer NO_TABLE.
+* Serves ``/reach/query_policy`` (atm_msgs/srv/QueryPolicy): relative state and steps to
+  go -> maneuver, probability, in-domain flag.
+* Every ``tick_period`` of (sim) time it evaluates every en-route pair within range in one
+  vectorised lookup, each aircraft as own ship in its own frame (Eq. 3.29), and publishes
+  ``/conflict_advisories`` (latched) and ``/reach/markers``; with ``auto_resolve`` it sends
+  each own ship the recommended turn of its most dangerous pair.
+* On every ``/weather/forecast`` it rebuilds the weather table (Theorem 4.1, case study 2
+  around the forecast cells) in the worker and swaps it in when done; queries with
+  ``table: weather`` take the aircraft's own ENU position and heading.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import rclpy
+from atm_msgs.msg import (
+    AircraftCommand,
+    AircraftState,
+    AircraftStateArray,
+    ConflictAdvisory,
+    ConflictAdvisoryArray,
+    WeatherForecast,
+)
+from atm_msgs.srv import QueryPolicy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Point, Vector3
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import ColorRGBA, Header
+from threadpoolctl import threadpool_limits
+from visualization_msgs.msg import Marker, MarkerArray
+
+from .models import weather as weather_model
+from .pairs import candidate_pairs, relative_states
+from .problems import PROBLEMS
+from .query import PolicyLookup
+from .tables import TableError, load_table, save_table
+
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+STREAM = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+COMMANDS = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE)
+EN_ROUTE_MODES = {AircraftState.CONTROL_SPEED, AircraftState.CONTROL_HEADING, AircraftState.CONTROL_ALTITUDE}
+KM = 1000.0
+
+
+def _range(low: float, high: float) -> list[FloatingPointRange]:
+    return [FloatingPointRange(from_value=low, to_value=high, step=0.0)]
+
+
+def _descriptor(description: str, read_only: bool = False, low: float | None = None,
+                high: float | None = None) -> ParameterDescriptor:
+    descriptor = ParameterDescriptor(description=description, read_only=read_only)
+    if low is not None:
+        descriptor.floating_point_range = _range(low, high)
+    return descriptor
+
+
+class ServedTable:
+    """A loaded table with what the node says about it."""
+
+    def __init__(self, name: str, lookup: PolicyLookup, table_id: str) -> None:
+        self.name = name
+        self.lookup = lookup
+        self.table_id = table_id
+        self.kind = str(lookup.table.metadata.get("event", lookup.table.problem))
+        self.time_step = float(lookup.table.metadata.get("time_step_s", lookup.table.parameters.get("time_step", 0.0)))
+
+
+class ReachAvoidNode(Node):
+    """The reach-avoid node; see the module docstring."""
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__("reach_avoid", **kwargs)
+        default_table = str(Path.home() / ".cache" / "atm_reach" / "conflict.atmr")
+        self.declare_parameter("conflict_table", default_table, _descriptor(
+            "Conflict table file (built there if missing)", read_only=True))
+        self.declare_parameter("conflict_problem", "conflict", _descriptor(
+            "Problem to build when the conflict table file is missing", read_only=True))
+        self.declare_parameter("tick_period", 1.0, _descriptor("Seconds between pair evaluations", low=0.05, high=60.0))
+        self.declare_parameter("pair_range", 40_000.0, _descriptor(
+            "Evaluate pairs closer than this horizontally [m]", low=1000.0, high=500_000.0))
+        self.declare_parameter("vertical_separation", 300.0, _descriptor(
+            "Evaluate pairs closer than this vertically [m]", low=0.0, high=10_000.0))
+        self.declare_parameter("alert_threshold", 0.05, _descriptor(
+            "Collision probability above which an own ship is told to turn", low=0.0, high=1.0))
+        self.declare_parameter("auto_resolve", False, _descriptor("Send the recommended turns to the simulator"))
+        self.declare_parameter("frame_id", "map", _descriptor("ENU frame the aircraft states must be in",
+                                                              read_only=True))
+        self.declare_parameter("weather_rebuild", True, _descriptor(
+            "Rebuild the weather table on every new forecast", read_only=True))
+        self.declare_parameter("weather_box", [-660_000.0, -460_000.0, -250_000.0, -150_000.0], _descriptor(
+            "Weather table domain and safe box [east_min, east_max, north_min, north_max] [m]", read_only=True))
+        self.declare_parameter("weather_target", [-493_000.0, -467_000.0, -213_000.0, -187_000.0], _descriptor(
+            "Weather table target box [east_min, east_max, north_min, north_max] [m]", read_only=True))
+        self.declare_parameter("weather_speed", 7.1 * KM / 60.0, _descriptor(
+            "Aircraft speed of the weather table [m/s]", read_only=True, low=10.0, high=400.0))
+        self.declare_parameter("weather_shape", [201, 101, 40], _descriptor(
+            "Weather table grid nodes (east, north, heading)", read_only=True))
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+        self.frame_id = str(self.get_parameter("frame_id").value)
+        self.tables: dict[str, ServedTable] = {}          # replaced whole, never mutated: atomic swaps
+        self._lock = threading.Lock()
+        self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="reach_tables")
+        self._weather_job: Future | None = None
+        self._pending_forecast: WeatherForecast | None = None
+        self._latest_states: AircraftStateArray | None = None
+        self._commanded: dict[str, float] = {}
+        self._stats = {"ticks": 0, "pairs": 0, "tick_ms": 0.0, "invalid_states": 0, "rejected_messages": 0,
+                       "max_probability": 0.0, "weather_rebuild_s": math.nan, "weather_forecast_id": -1,
+                       "last_error": ""}
+
+        queries = MutuallyExclusiveCallbackGroup()
+        ticks = self._ticks_group = MutuallyExclusiveCallbackGroup()
+        self.create_service(QueryPolicy, "/reach/query_policy", self._on_query, callback_group=queries)
+        self.create_subscription(AircraftStateArray, "/aircraft_states", self._on_states, STREAM,
+                                 callback_group=ticks)
+        self.create_subscription(WeatherForecast, "/weather/forecast", self._on_forecast, LATCHED,
+                                 callback_group=ticks)
+        self.advisories_pub = self.create_publisher(ConflictAdvisoryArray, "/conflict_advisories", LATCHED)
+        self.markers_pub = self.create_publisher(MarkerArray, "/reach/markers", LATCHED)
+        self.commands_pub = self.create_publisher(AircraftCommand, "/aircraft_commands", COMMANDS)
+        self.diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", STREAM)
+        self._tick_timer = self.create_timer(float(self.get_parameter("tick_period").value), self._tick,
+                                             callback_group=ticks)
+        self.create_timer(1.0, self._publish_diagnostics, callback_group=ticks)
+        self._load_conflict_table()
+
+    # ------------------------------------------------------------------ parameters
+    def _on_set_parameters(self, parameters) -> SetParametersResult:
+        for parameter in parameters:
+            if parameter.name in ("tick_period", "pair_range", "alert_threshold", "vertical_separation"):
+                value = float(parameter.value)
+                if not math.isfinite(value) or value < 0:
+                    return SetParametersResult(successful=False, reason=f"{parameter.name} must be finite, >= 0")
+        for parameter in parameters:
+            if parameter.name == "tick_period":
+                self._tick_timer.cancel()
+                self._tick_timer = self.create_timer(float(parameter.value), self._tick,
+                                                     callback_group=self._ticks_group)
+        return SetParametersResult(successful=True)
+
+    # ------------------------------------------------------------------ tables
+    def _install(self, table: ServedTable) -> None:
+        with self._lock:
+            tables = dict(self.tables)
+            tables[table.name] = table
+            self.tables = tables
+
+    def _load_conflict_table(self) -> None:
+        path = Path(str(self.get_parameter("conflict_table").value)).expanduser()
+        problem = str(self.get_parameter("conflict_problem").value)
+        if path.exists():
+            try:
+                table = load_table(path)
+            except TableError as error:
+                self._stats["last_error"] = str(error)
+                self.get_logger().error(f"conflict table refused, serving NO_TABLE: {error}")
+                return
+            self._install(ServedTable("conflict", PolicyLookup(table), table.content_hash[:16]))
+            self.get_logger().info(f"conflict table {path} loaded ({table.problem}, "
+                                   f"{'x'.join(map(str, table.grid.shape))}, {table.n_steps} steps, "
+                                   f"id {table.content_hash[:16]})")
+            return
+        if problem not in PROBLEMS:
+            self.get_logger().error(f"no table at {path} and unknown problem {problem!r} to build")
+            return
+        self.get_logger().info(f"no conflict table at {path}: building '{problem}' in the background")
+        self._worker.submit(self._build_conflict_table, problem, path)
+
+    def _build_conflict_table(self, problem: str, path: Path) -> None:
+        started = time.perf_counter()
+        try:
+            with threadpool_limits(limits=1, user_api="blas"):
+                table = PROBLEMS[problem].build(PROBLEMS[problem].defaults, None)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            digest = save_table(table, path)
+        except (OSError, ValueError, MemoryError) as error:
+            self._stats["last_error"] = f"conflict table build failed: {error}"
+            self.get_logger().error(self._stats["last_error"])
+            return
+        self._install(ServedTable("conflict", PolicyLookup(table), digest[:16]))
+        self.get_logger().info(f"conflict table built in {time.perf_counter() - started:.1f} s and written to {path}")
+
+    def _on_forecast(self, message: WeatherForecast) -> None:
+        if not bool(self.get_parameter("weather_rebuild").value):
+            return
+        if not message.snapshots or not message.snapshots[0].cells:
+            self.get_logger().warning(f"forecast {message.forecast_id} has no cells: weather table kept",
+                                      throttle_duration_sec=30.0)
+            return
+        with self._lock:
+            self._pending_forecast = message
+            busy = self._weather_job is not None and not self._weather_job.done()
+        if not busy:
+            self._weather_job = self._worker.submit(self._rebuild_weather)
+
+    def _weather_parameters(self, message: WeatherForecast) -> weather_model.CaseStudy2Parameters:
+        from atm_sim.conversions import forecast_from_message
+
+        times, snapshots = forecast_from_message(message)
+        lead = times - times[0]
+        cells = [weather_model.CellForecast.from_storm_cells(snapshots, lead, index)
+                 for index in range(len(snapshots[0]))]
+        defaults = weather_model.CaseStudy2Parameters()
+        return replace(
+            defaults, cells=tuple(cells),
+            aircraft=replace(defaults.aircraft, speed=float(self.get_parameter("weather_speed").value)),
+            box=tuple(float(v) for v in self.get_parameter("weather_box").value),
+            target=tuple(float(v) for v in self.get_parameter("weather_target").value),
+            shape=tuple(int(v) for v in self.get_parameter("weather_shape").value),
+        )
+
+    def _rebuild_weather(self) -> None:
+        """Build weather tables until no newer forecast is waiting (a burst of forecasts builds once)."""
+        while True:
+            with self._lock:
+                message, self._pending_forecast = self._pending_forecast, None
+            if message is None:
+                return
+            started = time.perf_counter()
+            try:
+                parameters = self._weather_parameters(message)
+                with threadpool_limits(limits=1, user_api="blas"):
+                    table = PROBLEMS["weather-cs2"].build(parameters, None)
+            except (ValueError, MemoryError) as error:
+                self._stats["last_error"] = f"weather table for forecast {message.forecast_id} failed: {error}"
+                self.get_logger().error(self._stats["last_error"] + "; the previous weather table stays")
+                continue
+            seconds = time.perf_counter() - started
+            table_id = f"forecast-{message.forecast_id}:{table.content_hash[:16]}"
+            self._install(ServedTable("weather", PolicyLookup(table), table_id))
+            self._stats["weather_rebuild_s"] = seconds
+            self._stats["weather_forecast_id"] = int(message.forecast_id)
+            self.get_logger().info(f"weather table for forecast {message.forecast_id} built in {seconds:.1f} s "
+                                   f"(id {table_id})")
+
+    # ------------------------------------------------------------------ queries
+    def _on_query(self, request: QueryPolicy.Request, response: QueryPolicy.Response) -> QueryPolicy.Response:
+        name = request.table or "conflict"
+        served = self.tables.get(name)
+        if served is None:
+            response.status = QueryPolicy.Response.NO_TABLE
+            response.status_message = f"no '{name}' table loaded" + (
+                "" if name in ("conflict", "weather") else " (tables: conflict, weather)")
+            response.probability = math.nan
+            return response
+        lookup = served.lookup
+        steps = int(request.steps_to_go) or lookup.n_steps
+        state = np.array([[request.relative_x, request.relative_y, request.relative_heading]])
+        if name == "weather":
+            state[0, 2] = math.remainder(state[0, 2], 2 * math.pi)
+        elif math.isfinite(state[0, 2]):
+            state[0, 2] = math.fmod(state[0, 2], 2 * math.pi) % (2 * math.pi)
+        answer = lookup.query(state, steps)
+        response.table_id = served.table_id
+        response.table_kind = served.kind
+        response.in_domain = bool(answer.in_domain[0])
+        response.probability = float(answer.probability[0])
+        if not answer.valid[0]:
+            response.status = QueryPolicy.Response.INVALID_INPUT
+            response.status_message = (f"non-finite state or steps_to_go {request.steps_to_go} outside "
+                                       f"1..{lookup.n_steps}")
+        elif not answer.in_domain[0]:
+            response.status = QueryPolicy.Response.OUT_OF_DOMAIN
+            response.status_message = "state outside the table's grid"
+        else:
+            response.status = QueryPolicy.Response.OK
+            response.maneuver, response.turn_rate = self._maneuver(float(answer.action[0, 0]))
+        return response
+
+    @staticmethod
+    def _maneuver(turn_rate: float) -> tuple[int, float]:
+        """Turn rate [rad/s] -> (ConflictAdvisory maneuver constant, turn rate)."""
+        if not math.isfinite(turn_rate):
+            return ConflictAdvisory.STRAIGHT, 0.0
+        if turn_rate > 0:
+            return ConflictAdvisory.LEFT, turn_rate
+        if turn_rate < 0:
+            return ConflictAdvisory.RIGHT, turn_rate
+        return ConflictAdvisory.STRAIGHT, 0.0
+
+    # ------------------------------------------------------------------ pairs
+    def _on_states(self, message: AircraftStateArray) -> None:
+        if message.header.frame_id != self.frame_id:
+            self._stats["rejected_messages"] += 1
+            self.get_logger().warning(f"aircraft states in frame '{message.header.frame_id}', expected "
+                                      f"'{self.frame_id}': ignored", throttle_duration_sec=10.0)
+            return
+        self._latest_states = message
+
+    def _tick(self) -> None:
+        message = self._latest_states
+        served = self.tables.get("conflict")
+        if message is None:
+            return
+        started = time.perf_counter()
+        header = Header(stamp=message.header.stamp, frame_id=self.frame_id)
+        en_route = [a for a in message.aircraft if a.flight_mode in EN_ROUTE_MODES]
+        values = np.array([[a.position.x, a.position.y, a.position.z, a.heading, a.true_airspeed]
+                           for a in en_route]).reshape(-1, 5)
+        finite = np.all(np.isfinite(values), axis=1)
+        if not np.all(finite):
+            bad = [en_route[i].callsign for i in np.flatnonzero(~finite)]
+            self._stats["invalid_states"] += len(bad)
+            self.get_logger().warning(f"non-finite state for {', '.join(bad)}: left out of the pair check",
+                                      throttle_duration_sec=10.0)
+        aircraft = [a for a, ok in zip(en_route, finite) if ok]
+        values = values[finite]
+        advisories = ConflictAdvisoryArray(header=header)
+        own = intruder = np.zeros(0, dtype=int)
+        probability = np.zeros(0)
+        if len(aircraft) >= 2:
+            own, intruder = candidate_pairs(values[:, :2], values[:, 2],
+                                            float(self.get_parameter("pair_range").value),
+                                            float(self.get_parameter("vertical_separation").value))
+        if len(own) and served is None:
+            advisories.advisories = [
+                ConflictAdvisory(ownship=aircraft[i].callsign, intruder=aircraft[j].callsign,
+                                 status=ConflictAdvisory.NO_TABLE, status_message="no conflict table loaded yet",
+                                 collision_probability=math.nan)
+                for i, j in zip(own, intruder)]
+        elif len(own):
+            states = relative_states(values[:, :2], values[:, 3], own, intruder)
+            answer = served.lookup.query(states, served.lookup.n_steps)
+            probability = answer.probability
+            advisories.advisories = self._advisories(aircraft, values, own, intruder, states, answer, served)
+        self.advisories_pub.publish(advisories)
+        self.markers_pub.publish(self._markers(header, values, own, intruder, probability))
+        if bool(self.get_parameter("auto_resolve").value):
+            self._resolve(aircraft, advisories.advisories)
+        self._stats["ticks"] += 1
+        self._stats["pairs"] = len(own)
+        self._stats["tick_ms"] = (time.perf_counter() - started) * 1e3
+        finite_probability = probability[np.isfinite(probability)]
+        self._stats["max_probability"] = float(finite_probability.max()) if finite_probability.size else 0.0
+
+    def _advisories(self, aircraft, values, own, intruder, states, answer, served) -> list[ConflictAdvisory]:
+        parameters = served.lookup.table.parameters
+        speeds = [parameters.get("own_speed"), parameters.get("intruder_speed")]
+        horizon = served.lookup.n_steps * served.time_step
+        advisories = []
+        for k, (i, j) in enumerate(zip(own.tolist(), intruder.tolist())):
+            advisory = ConflictAdvisory(
+                ownship=aircraft[i].callsign, intruder=aircraft[j].callsign,
+                relative_x=float(states[k, 0]), relative_y=float(states[k, 1]),
+                relative_heading=float(states[k, 2]), horizon=horizon, table_id=served.table_id,
+                collision_probability=float(answer.probability[k]))
+            if answer.in_domain[k]:
+                advisory.status = ConflictAdvisory.OK
+                advisory.maneuver, advisory.turn_rate = self._maneuver(float(answer.action[k, 0]))
+                if None not in speeds and (abs(values[i, 4] - speeds[0]) > 0.1 * speeds[0]
+                                           or abs(values[j, 4] - speeds[1]) > 0.1 * speeds[1]):
+                    advisory.status_message = (f"speeds {values[i, 4]:.0f}/{values[j, 4]:.0f} m/s differ from the "
+                                               f"table's {speeds[0]:.0f}/{speeds[1]:.0f} m/s")
+            else:
+                advisory.status = ConflictAdvisory.OUT_OF_DOMAIN
+                advisory.status_message = "relative state outside the table's grid"
+            advisories.append(advisory)
+        return advisories
+
+    def _resolve(self, aircraft, advisories: list[ConflictAdvisory]) -> None:
+        """Command each own ship with the turn of its most dangerous alerting pair (or straight again)."""
+        threshold = float(self.get_parameter("alert_threshold").value)
+        worst: dict[str, ConflictAdvisory] = {}
+        for advisory in advisories:
+            if advisory.status == ConflictAdvisory.OK and advisory.collision_probability > threshold:
+                best = worst.get(advisory.ownship)
+                if best is None or advisory.collision_probability > best.collision_probability:
+                    worst[advisory.ownship] = advisory
+        wanted = {callsign: advisory.turn_rate for callsign, advisory in worst.items()}
+        for callsign in list(self._commanded):
+            if callsign not in wanted:
+                wanted[callsign] = 0.0            # the conflict is over: fly straight again
+        for callsign, turn_rate in wanted.items():
+            if self._commanded.get(callsign) == turn_rate:
+                continue
+            self.commands_pub.publish(AircraftCommand(
+                header=Header(stamp=self.get_clock().now().to_msg(), frame_id=self.frame_id),
+                callsign=callsign, command_type=AircraftCommand.TURN_RATE, turn_rate=turn_rate))
+            if turn_rate == 0.0 and callsign not in worst:
+                del self._commanded[callsign]
+            else:
+                self._commanded[callsign] = turn_rate
+            reason = worst.get(callsign)
+            self.get_logger().info(
+                f"{callsign}: turn rate {turn_rate:+.4f} rad/s"
+                + (f" (p = {reason.collision_probability:.3f} against {reason.intruder})" if reason else " (clear)"))
+
+    def _markers(self, header: Header, values: np.ndarray, own: np.ndarray, intruder: np.ndarray,
+                 probability: np.ndarray) -> MarkerArray:
+        """A line per evaluated pair, green (safe) to red (collision probability 1)."""
+        line = Marker(header=header, ns="conflict_pairs", id=0, type=Marker.LINE_LIST, action=Marker.ADD,
+                      scale=Vector3(x=500.0, y=0.0, z=0.0))
+        line.pose.orientation.w = 1.0
+        for k, (i, j) in enumerate(zip(own.tolist(), intruder.tolist())):
+            if i > j:
+                continue
+            p = float(probability[k]) if k < len(probability) and math.isfinite(probability[k]) else 0.0
+            colour = ColorRGBA(r=min(1.0, 2 * p), g=max(0.0, 1.0 - 2 * p), b=0.0, a=1.0)
+            line.points += [Point(x=values[i, 0], y=values[i, 1], z=values[i, 2]),
+                            Point(x=values[j, 0], y=values[j, 1], z=values[j, 2])]
+            line.colors += [colour, colour]
+        markers = [Marker(header=header, action=Marker.DELETEALL)]
+        if line.points:
+            markers.append(line)
+        return MarkerArray(markers=markers)
+
+    # ------------------------------------------------------------------ diagnostics
+    def _publish_diagnostics(self) -> None:
+        tables = self.tables
+        values = {name: str(value) for name, value in self._stats.items()}
+        for name, served in tables.items():
+            values[f"table_{name}"] = served.table_id
+        conflict_loaded = "conflict" in tables
+        status = DiagnosticStatus(
+            level=DiagnosticStatus.OK if conflict_loaded else DiagnosticStatus.WARN,
+            name="atm_reach: reach_avoid", hardware_id="atm_reach",
+            message="serving" if conflict_loaded else "no conflict table yet",
+            values=[KeyValue(key=k, value=v) for k, v in values.items()])
+        self.diagnostics_pub.publish(DiagnosticArray(
+            header=Header(stamp=self.get_clock().now().to_msg()), status=[status]))
+
+    def destroy_node(self) -> None:
+        self._worker.shutdown(wait=False, cancel_futures=True)
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> None:
+    """Entry point of ``ros2 run atm_reach reach_avoid``."""
+    threadpool_limits(limits=1, user_api="blas")
+    rclpy.init(args=args)
+    node = None
+    executor = MultiThreadedExecutor(num_threads=2)
+    try:
+        node = ReachAvoidNode()
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        executor.shutdown()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()
