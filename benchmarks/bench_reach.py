@@ -14,8 +14,9 @@ wall time, CPU time and peak RSS are its own):
   (JAX) on the same grid and horizon, in this interpreter or in ``--hj-python`` (a
   separate virtual environment: it is never a project dependency); null with a reason
   when it is not installed.
-* ``query_p99_ms`` and ``pair_tick_100_ms`` are null: the reach-avoid node measures them
-  (a ROS round trip and a tick inside the node), not the core.
+* ``query_p99_ms`` and ``pair_tick_100_ms``: the reach-avoid node serving the conflict table
+  (reach_node_figures.py): service round trips from this process, and the node's own
+  tick time with 100 aircraft and every ordered pair evaluated. Goals: <= 2 ms, <= 10 ms.
 
 Reference states (values next to the thesis's, see ``reference``): collision
 probability at (6.79 km, 2.55 km, 3 pi/4) with both readings of sigma / sigma_a and both
@@ -264,7 +265,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.out is None:
         parser.error("--out is required")
     meter = ContentionMeter()
-    goals = {"conflict_build_s": 5.0, "conflict_peak_rss_mb": 1536, "weather_rebuild_s": 10.0}
+    goals = {"conflict_build_s": 5.0, "conflict_peak_rss_mb": 1536, "weather_rebuild_s": 10.0,
+             "query_p99_ms": 2.0, "pair_tick_100_ms": 10.0}
     results: dict[str, Any] = {"machine": machine_info(), "goals": goals}
     failed = False
     with tempfile.TemporaryDirectory(prefix="bench_reach_") as temporary:
@@ -294,10 +296,13 @@ def main(argv: list[str] | None = None) -> int:
             results["hj_reachability_s"] = None
             results["hj_reachability_note"] = (hj or {}).get("reason", run.tail(3))
         results["hj_details"] = hj
-        results["query_p99_ms"] = None
-        results["pair_tick_100_ms"] = None
-        results["node_figures_note"] = ("query_p99_ms and pair_tick_100_ms are measured by the reach-avoid node's "
-                                        "benchmark (a ROS round trip, a tick inside the node), not by the core")
+        from reach_node_figures import measure
+
+        node = measure(workdir / "conflict.atmr", log=workdir / "reach_avoid.log") \
+            if (workdir / "conflict.atmr").exists() else {"available": False, "reason": "no conflict table"}
+        results["query_p99_ms"] = node.get("query_p99_ms")
+        results["pair_tick_100_ms"] = node.get("pair_tick_ms_median")
+        results["node_details"] = node
         conflict_values = conflict_reference(workdir / "conflict.atmr", args.mc_samples, args.seed)
         results["reference"] = {"conflict": conflict_values, "weather": weather_reference()}
         if args.refinement:
@@ -311,6 +316,8 @@ def main(argv: list[str] | None = None) -> int:
         ("conflict_peak_rss_mb", str(results["conflict_peak_rss_mb"]), "goal <= 1536 MiB (fresh worker)"),
         ("weather_rebuild_s", str(results["weather_rebuild_s"]), "goal <= 10 s (covering + DP, 201x101x40)"),
         ("hj_reachability_s", str(results["hj_reachability_s"]), "deterministic air3d, optional"),
+        ("query_p99_ms", str(results["query_p99_ms"]), "goal <= 2 ms (service round trip through ROS)"),
+        ("pair_tick_100_ms", str(results["pair_tick_100_ms"]), "goal <= 10 ms (9900 ordered pairs, in the node)"),
         ("conflict P(collision)", f"{conflict_ref['default_reading']:.4f}", f"thesis {THESIS['conflict']}"),
         ("  other sigma readings", f"{conflict_ref['other_reading']:.4f}", "Brownian wind, per-step heading std"),
         ("  sim heading noise", f"{conflict_ref['simulator_relative_heading_noise']:.4f}", "sqrt(2) x (two aircraft)"),

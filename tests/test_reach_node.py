@@ -48,7 +48,7 @@ def reach_node(small_table, tmp_path_factory):
     publisher = listener.node.create_publisher(AircraftStateArray, "/aircraft_states", 10)
     client = listener.node.create_client(QueryPolicy, "/reach/query_policy")
     process = NodeProcess("atm_reach", "reach_avoid", {
-        "conflict_table": str(small_table), "tick_period": 0.2, "weather_rebuild": False,
+        "conflict_table": str(small_table), "tick_period": 0.2, "weather_rebuild": False, "report_threshold": 0.0,
     }, tmp_path_factory.mktemp("reach") / "reach_avoid.log")
     try:
         assert client.wait_for_service(timeout_sec=30.0), "query service did not appear"
@@ -91,12 +91,14 @@ def test_query_service_statuses(reach_node):
 
 def test_collision_course_alerts_and_separated_pair_does_not(reach_node):
     """Two aircraft head-on 8 km apart get a high collision probability; a pair flying parallel
-    6.5 km apart a low one; pairs far apart or at other altitudes are not evaluated."""
+    6.5 km apart a low one; pairs far apart, at other altitudes or beyond the table's grid get none."""
     listener, publisher, _, _ = reach_node
     scene = states(
         aircraft("HEAD1", 0.0, 0.0, 0.0), aircraft("HEAD2", 8000.0, 0.0, math.pi),
         aircraft("PAR1", 0.0, 100_000.0, math.pi / 2), aircraft("PAR2", -6500.0, 100_000.0, math.pi / 2),
         aircraft("FAR1", 300_000.0, 0.0, 0.0), aircraft("HIGH1", 1000.0, 0.0, 0.0, altitude=12_000.0),
+        # In range (30 km) but beyond the table's grid: no advice.
+        aircraft("OUT1", 0.0, 200_000.0, 0.0), aircraft("OUT2", 30_000.0, 200_000.0, 0.0),
     )
     sent = time.monotonic()
     publisher.publish(scene)

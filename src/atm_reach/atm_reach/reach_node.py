@@ -98,6 +98,8 @@ class ReachAvoidNode(Node):
             "Evaluate pairs closer than this vertically [m]", low=0.0, high=10_000.0))
         self.declare_parameter("alert_threshold", 0.05, _descriptor(
             "Collision probability above which an own ship is told to turn", low=0.0, high=1.0))
+        self.declare_parameter("report_threshold", 1e-3, _descriptor(
+            "Advise only pairs whose collision probability reaches this (0 = every evaluated pair)", low=0.0, high=1.0))
         self.declare_parameter("auto_resolve", False, _descriptor("Send the recommended turns to the simulator"))
         self.declare_parameter("frame_id", "map", _descriptor("ENU frame the aircraft states must be in",
                                                               read_only=True))
@@ -121,7 +123,7 @@ class ReachAvoidNode(Node):
         self._pending_forecast: WeatherForecast | None = None
         self._latest_states: AircraftStateArray | None = None
         self._commanded: dict[str, float] = {}
-        self._stats = {"ticks": 0, "pairs": 0, "tick_ms": 0.0, "invalid_states": 0, "rejected_messages": 0,
+        self._stats = {"ticks": 0, "pairs": 0, "advised": 0, "tick_ms": 0.0, "evaluation_ms": 0.0, "invalid_states": 0, "rejected_messages": 0,
                        "max_probability": 0.0, "weather_rebuild_s": math.nan, "weather_forecast_id": -1,
                        "last_error": ""}
 
@@ -144,7 +146,8 @@ class ReachAvoidNode(Node):
     # ------------------------------------------------------------------ parameters
     def _on_set_parameters(self, parameters) -> SetParametersResult:
         for parameter in parameters:
-            if parameter.name in ("tick_period", "pair_range", "alert_threshold", "vertical_separation"):
+            if parameter.name in ("tick_period", "pair_range", "alert_threshold", "vertical_separation",
+                                  "report_threshold"):
                 value = float(parameter.value)
                 if not math.isfinite(value) or value < 0:
                     return SetParametersResult(successful=False, reason=f"{parameter.name} must be finite, >= 0")
@@ -339,9 +342,17 @@ class ReachAvoidNode(Node):
             states = relative_states(values[:, :2], values[:, 3], own, intruder)
             answer = served.lookup.query(states, served.lookup.n_steps)
             probability = answer.probability
-            advisories.advisories = self._advisories(aircraft, values, own, intruder, states, answer, served)
+            self._stats["evaluation_ms"] = (time.perf_counter() - started) * 1e3
+            # Pairs outside the table's grid or below the threshold need no advice (the table
+            # assumes no collision once the relative state leaves its grid).
+            threshold = float(self.get_parameter("report_threshold").value)
+            advised = np.flatnonzero(answer.in_domain & (np.nan_to_num(probability, nan=-1.0) >= threshold))
+            advisories.advisories = self._advisories(aircraft, values, own[advised], intruder[advised],
+                                                     states[advised], answer, advised, served)
+        self._stats["advised"] = len(advisories.advisories)
         self.advisories_pub.publish(advisories)
-        self.markers_pub.publish(self._markers(header, values, own, intruder, probability))
+        if self.markers_pub.get_subscription_count():
+            self.markers_pub.publish(self._markers(header, aircraft, values, advisories.advisories))
         if bool(self.get_parameter("auto_resolve").value):
             self._resolve(aircraft, advisories.advisories)
         self._stats["ticks"] += 1
@@ -350,20 +361,21 @@ class ReachAvoidNode(Node):
         finite_probability = probability[np.isfinite(probability)]
         self._stats["max_probability"] = float(finite_probability.max()) if finite_probability.size else 0.0
 
-    def _advisories(self, aircraft, values, own, intruder, states, answer, served) -> list[ConflictAdvisory]:
+    def _advisories(self, aircraft, values, own, intruder, states, answer, rows, served) -> list[ConflictAdvisory]:
+        """Advisories of the given pairs; ``rows`` index their answers in ``answer``."""
         parameters = served.lookup.table.parameters
         speeds = [parameters.get("own_speed"), parameters.get("intruder_speed")]
         horizon = served.lookup.n_steps * served.time_step
         advisories = []
-        for k, (i, j) in enumerate(zip(own.tolist(), intruder.tolist())):
+        for k, (i, j, row) in enumerate(zip(own.tolist(), intruder.tolist(), rows.tolist())):
             advisory = ConflictAdvisory(
                 ownship=aircraft[i].callsign, intruder=aircraft[j].callsign,
                 relative_x=float(states[k, 0]), relative_y=float(states[k, 1]),
                 relative_heading=float(states[k, 2]), horizon=horizon, table_id=served.table_id,
-                collision_probability=float(answer.probability[k]))
-            if answer.in_domain[k]:
+                collision_probability=float(answer.probability[row]))
+            if answer.in_domain[row]:
                 advisory.status = ConflictAdvisory.OK
-                advisory.maneuver, advisory.turn_rate = self._maneuver(float(answer.action[k, 0]))
+                advisory.maneuver, advisory.turn_rate = self._maneuver(float(answer.action[row, 0]))
                 if None not in speeds and (abs(values[i, 4] - speeds[0]) > 0.1 * speeds[0]
                                            or abs(values[j, 4] - speeds[1]) > 0.1 * speeds[1]):
                     advisory.status_message = (f"speeds {values[i, 4]:.0f}/{values[j, 4]:.0f} m/s differ from the "
@@ -402,16 +414,18 @@ class ReachAvoidNode(Node):
                 f"{callsign}: turn rate {turn_rate:+.4f} rad/s"
                 + (f" (p = {reason.collision_probability:.3f} against {reason.intruder})" if reason else " (clear)"))
 
-    def _markers(self, header: Header, values: np.ndarray, own: np.ndarray, intruder: np.ndarray,
-                 probability: np.ndarray) -> MarkerArray:
-        """A line per evaluated pair, green (safe) to red (collision probability 1)."""
+    def _markers(self, header: Header, aircraft, values: np.ndarray,
+                 advisories: list[ConflictAdvisory]) -> MarkerArray:
+        """A line per advised pair, green (safe) to red (collision probability 1)."""
         line = Marker(header=header, ns="conflict_pairs", id=0, type=Marker.LINE_LIST, action=Marker.ADD,
                       scale=Vector3(x=500.0, y=0.0, z=0.0))
         line.pose.orientation.w = 1.0
-        for k, (i, j) in enumerate(zip(own.tolist(), intruder.tolist())):
-            if i > j:
-                continue
-            p = float(probability[k]) if k < len(probability) and math.isfinite(probability[k]) else 0.0
+        index = {a.callsign: k for k, a in enumerate(aircraft)}
+        for advisory in advisories:
+            if advisory.ownship > advisory.intruder or advisory.status != ConflictAdvisory.OK:
+                continue            # one line per unordered pair
+            i, j = index[advisory.ownship], index[advisory.intruder]
+            p = float(advisory.collision_probability)
             colour = ColorRGBA(r=min(1.0, 2 * p), g=max(0.0, 1.0 - 2 * p), b=0.0, a=1.0)
             line.points += [Point(x=values[i, 0], y=values[i, 1], z=values[i, 2]),
                             Point(x=values[j, 0], y=values[j, 1], z=values[j, 2])]
