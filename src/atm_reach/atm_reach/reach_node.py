@@ -123,6 +123,7 @@ class ReachAvoidNode(Node):
         self._pending_forecast: WeatherForecast | None = None
         self._latest_states: AircraftStateArray | None = None
         self._commanded: dict[str, float] = {}
+        self._advisory_pool: dict[tuple[str, str], ConflictAdvisory] = {}
         self._stats = {"ticks": 0, "pairs": 0, "advised": 0, "tick_ms": 0.0, "evaluation_ms": 0.0, "invalid_states": 0, "rejected_messages": 0,
                        "max_probability": 0.0, "weather_rebuild_s": math.nan, "weather_forecast_id": -1,
                        "last_error": ""}
@@ -362,27 +363,34 @@ class ReachAvoidNode(Node):
         self._stats["max_probability"] = float(finite_probability.max()) if finite_probability.size else 0.0
 
     def _advisories(self, aircraft, values, own, intruder, states, answer, rows, served) -> list[ConflictAdvisory]:
-        """Advisories of the given pairs; ``rows`` index their answers in ``answer``."""
+        """Advisories (status OK) of the given in-domain pairs; ``rows`` index their answers in ``answer``.
+
+        One message object per pair is kept and updated from tick to tick: creating
+        hundreds of message objects costs more than the whole table lookup.
+        """
         parameters = served.lookup.table.parameters
-        speeds = [parameters.get("own_speed"), parameters.get("intruder_speed")]
+        speeds = np.array([parameters.get("own_speed", np.nan), parameters.get("intruder_speed", np.nan)], float)
         horizon = served.lookup.n_steps * served.time_step
+        turn = answer.action[rows, 0]
+        turn = np.where(np.isfinite(turn), turn, 0.0)
+        maneuver = np.where(turn > 0, ConflictAdvisory.LEFT, np.where(turn < 0, ConflictAdvisory.RIGHT,
+                                                                      ConflictAdvisory.STRAIGHT))
+        off_speed = (np.abs(values[own, 4] - speeds[0]) > 0.1 * speeds[0]) | \
+            (np.abs(values[intruder, 4] - speeds[1]) > 0.1 * speeds[1])
+        pool, self._advisory_pool = self._advisory_pool, {}
         advisories = []
-        for k, (i, j, row) in enumerate(zip(own.tolist(), intruder.tolist(), rows.tolist())):
-            advisory = ConflictAdvisory(
-                ownship=aircraft[i].callsign, intruder=aircraft[j].callsign,
-                relative_x=float(states[k, 0]), relative_y=float(states[k, 1]),
-                relative_heading=float(states[k, 2]), horizon=horizon, table_id=served.table_id,
-                collision_probability=float(answer.probability[row]))
-            if answer.in_domain[row]:
-                advisory.status = ConflictAdvisory.OK
-                advisory.maneuver, advisory.turn_rate = self._maneuver(float(answer.action[row, 0]))
-                if None not in speeds and (abs(values[i, 4] - speeds[0]) > 0.1 * speeds[0]
-                                           or abs(values[j, 4] - speeds[1]) > 0.1 * speeds[1]):
-                    advisory.status_message = (f"speeds {values[i, 4]:.0f}/{values[j, 4]:.0f} m/s differ from the "
-                                               f"table's {speeds[0]:.0f}/{speeds[1]:.0f} m/s")
-            else:
-                advisory.status = ConflictAdvisory.OUT_OF_DOMAIN
-                advisory.status_message = "relative state outside the table's grid"
+        for i, j, x, y, h, p, m, r, slow in zip(own.tolist(), intruder.tolist(), states[:, 0].tolist(),
+                                                 states[:, 1].tolist(), states[:, 2].tolist(),
+                                                 answer.probability[rows].tolist(), maneuver.tolist(), turn.tolist(),
+                                                 off_speed.tolist()):
+            key = (aircraft[i].callsign, aircraft[j].callsign)
+            advisory = pool.get(key) or ConflictAdvisory(ownship=key[0], intruder=key[1], status=ConflictAdvisory.OK)
+            advisory.relative_x, advisory.relative_y, advisory.relative_heading = x, y, h
+            advisory.collision_probability, advisory.maneuver, advisory.turn_rate = p, m, r
+            advisory.horizon, advisory.table_id = horizon, served.table_id
+            advisory.status_message = (f"speeds {values[i, 4]:.0f}/{values[j, 4]:.0f} m/s differ from the table's "
+                                       f"{speeds[0]:.0f}/{speeds[1]:.0f} m/s") if slow else ""
+            self._advisory_pool[key] = advisory
             advisories.append(advisory)
         return advisories
 
