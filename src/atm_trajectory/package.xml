@@ -1,0 +1,21 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>atm_trajectory</name>
+  <version>0.1.0</version>
+  <description>Two-stage mode-insertion optimal control of constrained switched systems (thesis chapter 2) on an A320 model from OpenAP, with CasADi and IPOPT; re-plans warm when storm cells move.</description>
+  <maintainer email="maintainers@atm-decision-support.org">ATM decision-support maintainers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>atm_msgs</exec_depend>
+  <exec_depend>nav_msgs</exec_depend>
+  <exec_depend>visualization_msgs</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>
