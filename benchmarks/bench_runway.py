@@ -27,7 +27,17 @@ Problem 5.8 for every switch time. Figures:
   min: distribution of t_s*, the fraction inside 20:35-20:38 (the thesis's band) and
   inside the same band placed around our own t_s*, holds, delays, J savings.
 * ``seed_spread``: the same case on other arrival seeds, for context.
-* ``replan_latency_s``: null here; the runway_manager node measures it.
+* ``replan_latency_s``: in the runway_manager node, the wall time from publishing a trigger
+  to receiving the schedule it causes, p50 and max over ``--node-triggers`` triggers of
+  each kind - a new arrival in ``/aircraft_states`` and a changed ``/wind`` forecast (its
+  forecast_std alternated between 3 and 3.5 kt) - on the default scenario's JFK traffic
+  (seeded as ``--seed``). A worker process (inside ``scripts/with_env.sh``, own
+  ROS_DOMAIN_ID, loopback DDS) starts the installed node with use_sim_time and
+  auto_command, and plays the simulator itself: it owns /clock, flies the simulation core
+  (``atm_sim.engine``) and obeys the node's commands, so the traffic follows the plans; the
+  node's periodic re-solve is switched off so that only the triggers cause solves.
+  Includes DDS transport, Stage 1 and the whole Stage 2 sweep on every arrival still to
+  land, and publishing. ``--node-triggers 0`` skips it (figure null).
 
 A PNG (``--plot``, default next to ``--out``) shows J(t_s), the sensitivity histogram
 and the landing schedule at t_s*.
@@ -47,8 +57,14 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
+import os
 import pathlib
+import signal
+import subprocess
 import sys
+import tempfile
+import threading
 import time
 from collections.abc import Sequence
 from typing import Any
@@ -59,8 +75,23 @@ _HERE = pathlib.Path(__file__).resolve().parent
 if str(_HERE) not in sys.path:
     sys.path.insert(0, str(_HERE))
 
-from _common import REPO_ROOT, ContentionMeter, format_table, load_average, machine_info, write_json  # noqa: E402
+from _common import (  # noqa: E402
+    REPO_ROOT,
+    WITH_ENV,
+    ContentionMeter,
+    emit_worker_result,
+    format_table,
+    load_average,
+    machine_info,
+    run_measured,
+    worker_result,
+    write_json,
+)
 
+if sys.argv[1:2] == ["--latency-worker"] and (REPO_ROOT / "src" / "atm_sim").is_dir():
+    # The latency worker's feeder simulation runs the workspace's source of the simulation
+    # core (install/ may lag behind it); the node under test runs as installed.
+    sys.path.insert(0, str(REPO_ROOT / "src" / "atm_sim"))
 for _package in ("atm_sim", "atm_runway"):  # the source tree when the workspace is not built or sourced
     try:
         __import__(_package)
@@ -155,8 +186,6 @@ def run_benchmark(args: argparse.Namespace) -> dict[str, Any]:
     report["milp_mean_s"] = float(np.mean(milp.solve_times))
     report["milp_max_s"] = float(np.max(milp.solve_times))
     report["milp_vs_exact_max_cost_difference_s"] = float(np.max(np.abs(milp.costs - fixed.costs)))
-    report["replan_latency_s"] = None
-    report["replan_latency_note"] = "measured by the runway_manager node (not part of the core benchmark)"
 
     report["jfk"] = _summary(sweep)
     report["jfk"]["cost_curve_min"] = [round(float(c) / MINUTE, 3) for c in sweep.costs]
@@ -240,10 +269,215 @@ def run_benchmark(args: argparse.Namespace) -> dict[str, Any]:
         "sensitivity": "81% of t_s* in 20:35-20:38, fewer than 6 holds in every run, savings >= 10 min",
         "cplex_mean_s": THESIS_FIGURES["cplex_mean_solve_time"],
     }
+    latency = measure_replan_latency(args)
+    report["replan_latency_s"] = latency.pop("replan_latency_s")
+    report["replan_latency"] = latency
     report["goals"] = {"sweep_exact_s": 1.0, "sweep_milp_s": 10.0}
     report["contention"] = contention.report()
     report["load_average_at_end"] = load_average()
     return report
+
+
+# --------------------------------------------------------------------------- node latency
+def measure_replan_latency(args: argparse.Namespace) -> dict[str, Any]:
+    """Run the latency worker (inside the workspace environment); {'replan_latency_s': {...} or None, ...}."""
+    executable = REPO_ROOT / "install" / "lib" / "atm_runway" / "runway_manager"
+    if args.node_triggers <= 0:
+        return {"replan_latency_s": None, "note": "skipped (--node-triggers 0)"}
+    if not executable.exists():
+        return {"replan_latency_s": None, "note": f"runway_manager not built: {executable} does not exist"}
+    spec = {"seed": args.seed, "triggers": args.node_triggers, "domain_id": args.domain_id,
+            "executable": str(executable), "timeout": args.node_timeout}
+    with tempfile.TemporaryDirectory(prefix="bench_runway_") as folder:
+        spec_path = pathlib.Path(folder) / "spec.json"
+        spec_path.write_text(json.dumps(spec))
+        run = run_measured(["bash", str(WITH_ENV), "python", str(pathlib.Path(__file__).resolve()), "--latency-worker",
+                            str(spec_path)], timeout_s=args.node_timeout + 60.0,
+                           log_path=pathlib.Path(folder) / "latency_worker.log")
+    result = worker_result(run.output)
+    if result is None:
+        return {"replan_latency_s": None, "note": f"latency worker failed (exit {run.returncode}): {run.tail()}"}
+    return result
+
+
+def _percentiles(values: list[float]) -> dict[str, Any]:
+    return {"p50": float(np.median(values)) if values else None, "max": float(np.max(values)) if values else None,
+            "count": len(values)}
+
+
+def latency_worker(spec: dict[str, Any]) -> dict[str, Any]:
+    """Measure the runway_manager's trigger-to-schedule latency, playing the simulator (see the module docstring)."""
+    import rclpy
+    from atm_msgs.msg import AircraftCommand, AircraftStateArray, RunwaySchedule, WindField
+    from atm_sim import conversions
+    from atm_sim.engine import CommandRejected, Simulation
+    from atm_sim.scenario import default_scenario
+    from atm_sim.units import KNOT
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from rclpy.signals import SignalHandlerOptions
+    from rosgraph_msgs.msg import Clock
+
+    seed, triggers, domain_id = int(spec["seed"]), int(spec["triggers"]), int(spec["domain_id"])
+    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    history = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    stream = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+    scenario = default_scenario(seed=seed)
+    simulation = Simulation(scenario, seed=seed, physics_step=1.0)
+    states = conversions.StateArrayBuilder(scenario.frame_id)
+    lock = threading.Lock()
+    received: list[tuple[float, Any]] = []
+    rejected: list[str] = []
+
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
+    node = rclpy.create_node("bench_runway_latency", context=context)
+    clock_pub = node.create_publisher(Clock, "/clock", stream)
+    states_pub = node.create_publisher(AircraftStateArray, "/aircraft_states", stream)
+    wind_pub = node.create_publisher(WindField, "/wind", latched)
+
+    def on_schedule(message) -> None:
+        with lock:
+            received.append((time.perf_counter(), message))
+
+    def on_command(message) -> None:
+        with lock:
+            try:
+                simulation.apply_command(conversions.command_from_message(message))
+            except (CommandRejected, ValueError) as error:
+                rejected.append(f"{message.callsign}: {error}")
+
+    node.create_subscription(RunwaySchedule, "/runway/schedule", on_schedule, history)
+    node.create_subscription(AircraftCommand, "/aircraft_commands", on_command, QoSProfile(
+        depth=200, reliability=ReliabilityPolicy.RELIABLE))
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    spinning = threading.Event()
+    spinning.set()
+
+    def spin() -> None:
+        while spinning.is_set() and context.ok():
+            executor.spin_once(timeout_sec=0.05)
+
+    spinner = threading.Thread(target=spin, name="bench_runway_latency", daemon=True)
+    spinner.start()
+
+    def publish_now(with_states: bool = True) -> None:
+        with lock:
+            now = simulation.time
+            message = states.build(simulation.snapshot(), now) if with_states else None
+            simulation.remove_landed()
+        clock_pub.publish(Clock(clock=conversions.to_time(now)))
+        if message is not None:
+            states_pub.publish(message)
+
+    def wait_schedule(after: int, timeout: float) -> tuple[float, Any] | None:
+        deadline = time.perf_counter() + timeout
+        while time.perf_counter() < deadline:
+            with lock:
+                fresh = [(t, m) for t, m in received[after:] if m.schedule_id > 0]
+            if fresh:
+                return fresh[0]
+            time.sleep(0.002)
+        return None
+
+    def settle(quiet: float, timeout: float = 60.0) -> None:
+        """Wait until no schedule has arrived for ``quiet`` seconds (no solve left in flight)."""
+        deadline = time.perf_counter() + timeout
+        while time.perf_counter() < deadline:
+            with lock:
+                count = len(received)
+            time.sleep(quiet)
+            with lock:
+                if len(received) == count:
+                    return
+
+    parameters = {"use_sim_time": "true", "seed": str(seed), "auto_command": "true", "replan_period": "86400.0",
+                  "freeze_horizon": "180.0"}
+    command = [spec["executable"], "--ros-args"] + [a for k, v in parameters.items() for a in ("-p", f"{k}:={v}")]
+    log = open(pathlib.Path(tempfile.gettempdir()) / f"bench_runway_node_{os.getpid()}.log", "w")
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    process = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, start_new_session=True, env=env)
+    result: dict[str, Any] = {"seed": seed, "aircraft": len(scenario.arrivals.aircraft)}
+    latencies: dict[str, list[float]] = {"entry": [], "wind": []}
+    solve_times: list[float] = []
+    planned: list[int] = []
+    statuses: list[str] = []
+    try:
+        wind_message = conversions.wind_field(scenario.wind, simulation.time, scenario.frame_id)
+        first_deadline = time.perf_counter() + spec["timeout"] / 2
+        while time.perf_counter() < first_deadline:
+            publish_now()
+            wind_pub.publish(wind_message)
+            with lock:
+                ready = any(m.status == RunwaySchedule.OK and not m.stale for _, m in received)
+            if ready:
+                break
+            time.sleep(0.2)
+        else:
+            raise RuntimeError("no feasible schedule from runway_manager")
+        with lock:
+            first_solve = max(m.solve_time for _, m in received)
+        settle(max(1.0, 2.0 * first_solve))   # triggers that piled up during the first solve
+        stds = (3.5 * KNOT, 3.0 * KNOT)
+        for index in range(2 * triggers):
+            kind = "entry" if index % 2 == 0 else "wind"
+            with lock:
+                seen = len(received)
+            if kind == "entry":
+                with lock:
+                    inside = {a.spec.callsign for a in simulation.arrivals}
+                while True:
+                    with lock:
+                        simulation.step()
+                        entered = any(a.spec.callsign not in inside for a in simulation.arrivals)
+                    if entered:
+                        break
+                    publish_now()
+                time.sleep(0.05)   # let the clock and states before the entry arrive first
+                with lock:
+                    seen = len(received)
+                started = time.perf_counter()
+                publish_now()
+            else:
+                wind_message = conversions.wind_field(scenario.wind, simulation.time, scenario.frame_id)
+                wind_message.forecast_std = stds[(index // 2) % 2]
+                started = time.perf_counter()
+                wind_pub.publish(wind_message)
+            answer = wait_schedule(seen, 60.0)
+            if answer is None:
+                statuses.append(f"{kind}: no schedule within 60 s")
+                continue
+            arrived, schedule = answer
+            latencies[kind].append(arrived - started)
+            solve_times.append(schedule.solve_time)
+            planned.append(len(schedule.arrivals))
+            statuses.append("OK" if schedule.status == RunwaySchedule.OK and not schedule.stale
+                            else f"status {schedule.status}: {schedule.status_message}")
+            settle(max(0.3, 1.5 * schedule.solve_time))   # commands applied, no solve left in flight
+    finally:
+        spinning.clear()
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGINT)
+            try:
+                process.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                os.killpg(process.pid, signal.SIGKILL)
+                process.wait()
+        log.close()
+        spinner.join(timeout=2.0)
+        executor.shutdown()
+        node.destroy_node()
+        context.try_shutdown()
+    everything = latencies["entry"] + latencies["wind"]
+    result.update(
+        replan_latency_s=_percentiles(everything),
+        by_trigger={kind: _percentiles(values) for kind, values in latencies.items()},
+        solve_time_s=_percentiles(solve_times), arrivals_in_schedule=_percentiles([float(n) for n in planned]),
+        statuses={status: statuses.count(status) for status in set(statuses)},
+        commands_rejected=len(rejected), first_rejections=rejected[:3],
+        sim_time_reached=format_clock(simulation.time), node_exit_code=process.returncode)
+    return result
 
 
 def _plot(report: dict[str, Any], path: pathlib.Path) -> str | None:
@@ -307,7 +541,24 @@ def _rows(report: dict[str, Any]) -> list[tuple[str, str, str]]:
          f"{sens['band_around_ours'][0]}-{sens['band_around_ours'][1]}"),
         ("sensitivity max holds", f"{sens['final_edge_holds_max']} / {sens['holds_max']}",
          "Problem 5.8 only / all; thesis: fewer than 6"),
+        ("replan_latency_s", _latency_text(report.get("replan_latency_s")),
+         f"p50 / max, runway_manager node, trigger -> schedule; {report['replan_latency'].get('note', '')}"
+         f"{_latency_detail(report['replan_latency'])}"),
     ]
+
+
+def _latency_text(figure: dict[str, Any] | None) -> str:
+    if not figure or figure.get("p50") is None:
+        return "-"
+    return f"{figure['p50']:.3f} / {figure['max']:.3f}"
+
+
+def _latency_detail(latency: dict[str, Any]) -> str:
+    if "by_trigger" not in latency:
+        return ""
+    entry, wind = latency["by_trigger"]["entry"], latency["by_trigger"]["wind"]
+    return (f"entry {_latency_text(entry)}, wind {_latency_text(wind)} s over {entry['count']} + {wind['count']} "
+            f"triggers; solve {_latency_text(latency['solve_time_s'])} s")
 
 
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
@@ -323,6 +574,11 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
                         help="PNG of J(t_s), the sensitivity histogram and the schedule (default: next to --out)")
     parser.add_argument("--milp-time-limit", type=float, default=30.0,
                         help="time limit of the single MILPs with runway choice / position shifting [s]")
+    parser.add_argument("--node-triggers", type=int, default=8,
+                        help="replan-latency triggers of each kind (new arrival, new wind) in the node; 0 = skip")
+    parser.add_argument("--node-timeout", type=float, default=300.0, help="wall-time limit of the node measurement [s]")
+    parser.add_argument("--domain-id", type=int, default=int(os.environ.get("ROS_DOMAIN_ID") or 1 + os.getpid() % 100),
+                        help="ROS_DOMAIN_ID of the node measurement (default: ROS_DOMAIN_ID, else one from the pid)")
     args = parser.parse_args(argv)
     if args.runs < 1 or args.repeats < 1 or args.milp_time_limit <= 0:
         parser.error("--runs and --repeats must be >= 1 and --milp-time-limit > 0")
@@ -330,6 +586,10 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ["--latency-worker"] and len(argv) == 2:
+        emit_worker_result(latency_worker(json.loads(pathlib.Path(argv[1]).read_text())))
+        return 0
     args = parse_args(argv)
     report = run_benchmark(args)
     plot = args.plot or args.out.with_suffix(".png")

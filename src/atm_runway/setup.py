@@ -23,6 +23,8 @@ setup(
                 "Stage 2 exact and MILP landing schedules).",
     license="Apache-2.0",
     entry_points={
-        "console_scripts": [],
+        "console_scripts": [
+            "runway_manager = atm_runway.runway_node:main",
+        ],
     },
 )

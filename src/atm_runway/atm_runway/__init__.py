@@ -11,6 +11,9 @@ ROS node that runs it in receding horizon is a thin layer on top.
 * ``milp``: the HiGHS MILP for the general problem (runway choice, position shifting, any costs).
 * ``schedule``: Stage 2 - Problem 5.7 at the merge fixes, Problem 5.8 per switch time, the sweep.
 * ``jfk``: the JFK case study of section 5.4 and its sensitivity study.
+* ``receding_horizon``: Stage 1 and 2 re-solved from live traffic (fixed times of passed
+  nodes, a freeze horizon, committed switches, the commands that follow) - the core of
+  the ``runway_manager`` node (``runway_node``, the only module that imports rclpy).
 """
 
 from .arrival_times import ArrivalControlSettings, ArrivalTimeSet, edge_speed
@@ -41,6 +44,20 @@ from .schedule import (
     solve_switch_time,
     sweep_switch_times,
     switch_problem,
+)
+from .receding_horizon import (
+    ArrivalCommand,
+    ArrivalObservation,
+    ArrivalTracker,
+    CommandLedger,
+    InvalidInput,
+    RecedingHorizonPlanner,
+    RecedingHorizonSettings,
+    RunwayPlan,
+    ScheduledFlight,
+    ScheduleStatus,
+    default_configurations,
+    parse_configurations,
 )
 from .separation import (
     CATEGORIES,
@@ -79,6 +96,9 @@ __all__ = [
     "ArrivalPlan", "ArrivalRoute", "MergeSchedule", "Stage2Settings", "SwitchResult", "SwitchSweep",
     "configurations_at", "nominal_times", "plan_routes", "solve_merge_nodes", "solve_switch_time",
     "sweep_switch_times", "switch_problem",
+    "ArrivalCommand", "ArrivalObservation", "ArrivalTracker", "CommandLedger", "InvalidInput",
+    "RecedingHorizonPlanner", "RecedingHorizonSettings", "RunwayPlan", "ScheduledFlight", "ScheduleStatus",
+    "default_configurations", "parse_configurations",
     "CATEGORIES", "LANDING_SPEEDS", "RUNWAY_SEPARATION", "TABLE_5_1_MINUTES", "WAKE_SEPARATION_NMI",
     "distance_rule_separation", "pairwise_triangle_inequality", "satisfies_triangle_inequality",
     "separation_matrix", "time_separation",
