@@ -36,11 +36,10 @@ from atm_msgs.msg import (
 from atm_msgs.srv import QueryPolicy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, Vector3
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import ColorRGBA, Header
 from threadpoolctl import threadpool_limits
 from visualization_msgs.msg import Marker, MarkerArray
@@ -50,24 +49,13 @@ from .pairs import candidate_pairs, relative_states
 from .problems import PROBLEMS
 from .query import PolicyLookup
 from .tables import TableError, load_table, save_table
+from atm_sim.ros_common import COMMANDS, LATCHED, STREAM, parameter_descriptor
 
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-STREAM = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-COMMANDS = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE)
 EN_ROUTE_MODES = {AircraftState.CONTROL_SPEED, AircraftState.CONTROL_HEADING, AircraftState.CONTROL_ALTITUDE}
 KM = 1000.0
 
 
-def _range(low: float, high: float) -> list[FloatingPointRange]:
-    return [FloatingPointRange(from_value=low, to_value=high, step=0.0)]
 
-
-def _descriptor(description: str, read_only: bool = False, low: float | None = None,
-                high: float | None = None) -> ParameterDescriptor:
-    descriptor = ParameterDescriptor(description=description, read_only=read_only)
-    if low is not None:
-        descriptor.floating_point_range = _range(low, high)
-    return descriptor
 
 
 class ServedTable:
@@ -87,31 +75,31 @@ class ReachAvoidNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__("reach_avoid", **kwargs)
         default_table = str(Path.home() / ".cache" / "atm_reach" / "conflict.atmr")
-        self.declare_parameter("conflict_table", default_table, _descriptor(
+        self.declare_parameter("conflict_table", default_table, parameter_descriptor(
             "Conflict table file (built there if missing)", read_only=True))
-        self.declare_parameter("conflict_problem", "conflict", _descriptor(
+        self.declare_parameter("conflict_problem", "conflict", parameter_descriptor(
             "Problem to build when the conflict table file is missing", read_only=True))
-        self.declare_parameter("tick_period", 1.0, _descriptor("Seconds between pair evaluations", low=0.05, high=60.0))
-        self.declare_parameter("pair_range", 40_000.0, _descriptor(
+        self.declare_parameter("tick_period", 1.0, parameter_descriptor("Seconds between pair evaluations", low=0.05, high=60.0))
+        self.declare_parameter("pair_range", 40_000.0, parameter_descriptor(
             "Evaluate pairs closer than this horizontally [m]", low=1000.0, high=500_000.0))
-        self.declare_parameter("vertical_separation", 300.0, _descriptor(
+        self.declare_parameter("vertical_separation", 300.0, parameter_descriptor(
             "Evaluate pairs closer than this vertically [m]", low=0.0, high=10_000.0))
-        self.declare_parameter("alert_threshold", 0.05, _descriptor(
+        self.declare_parameter("alert_threshold", 0.05, parameter_descriptor(
             "Collision probability above which an own ship is told to turn", low=0.0, high=1.0))
-        self.declare_parameter("report_threshold", 1e-3, _descriptor(
+        self.declare_parameter("report_threshold", 1e-3, parameter_descriptor(
             "Advise only pairs whose collision probability reaches this (0 = every evaluated pair)", low=0.0, high=1.0))
-        self.declare_parameter("auto_resolve", False, _descriptor("Send the recommended turns to the simulator"))
-        self.declare_parameter("frame_id", "map", _descriptor("ENU frame the aircraft states must be in",
+        self.declare_parameter("auto_resolve", False, parameter_descriptor("Send the recommended turns to the simulator"))
+        self.declare_parameter("frame_id", "map", parameter_descriptor("ENU frame the aircraft states must be in",
                                                               read_only=True))
-        self.declare_parameter("weather_rebuild", True, _descriptor(
+        self.declare_parameter("weather_rebuild", True, parameter_descriptor(
             "Rebuild the weather table on every new forecast", read_only=True))
-        self.declare_parameter("weather_box", [-660_000.0, -460_000.0, -250_000.0, -150_000.0], _descriptor(
+        self.declare_parameter("weather_box", [-660_000.0, -460_000.0, -250_000.0, -150_000.0], parameter_descriptor(
             "Weather table domain and safe box [east_min, east_max, north_min, north_max] [m]", read_only=True))
-        self.declare_parameter("weather_target", [-493_000.0, -467_000.0, -213_000.0, -187_000.0], _descriptor(
+        self.declare_parameter("weather_target", [-493_000.0, -467_000.0, -213_000.0, -187_000.0], parameter_descriptor(
             "Weather table target box [east_min, east_max, north_min, north_max] [m]", read_only=True))
-        self.declare_parameter("weather_speed", 7.1 * KM / 60.0, _descriptor(
+        self.declare_parameter("weather_speed", 7.1 * KM / 60.0, parameter_descriptor(
             "Aircraft speed of the weather table [m/s]", read_only=True, low=10.0, high=400.0))
-        self.declare_parameter("weather_shape", [201, 101, 40], _descriptor(
+        self.declare_parameter("weather_shape", [201, 101, 40], parameter_descriptor(
             "Weather table grid nodes (east, north, heading)", read_only=True))
         self.add_on_set_parameters_callback(self._on_set_parameters)
 

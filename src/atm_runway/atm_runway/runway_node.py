@@ -53,11 +53,10 @@ from atm_sim.units import KNOT, format_clock
 from atm_sim.wind import WindModel
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, Pose, Vector3
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import ColorRGBA, Header
 from visualization_msgs.msg import Marker, MarkerArray
 
@@ -77,10 +76,8 @@ from .receding_horizon import (
 )
 from .schedule import Stage2Settings
 from .wind_feasibility import WindLimits
+from atm_sim.ros_common import COMMANDS, LATCHED, STREAM, parameter_descriptor
 
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-STREAM = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-COMMANDS = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE)
 COMMAND_BATCH = 50              # commands published back to back before a pause
 COMMAND_PAUSE = 0.02            # wall seconds between batches, so the receiver's queue of 200 never overflows
 WARNING_PERIOD = 10.0           # wall seconds between repetitions of the same warning
@@ -90,14 +87,6 @@ WAITING = "waiting for the wind forecast and aircraft states"
 COMMAND_TYPES = {"SPEED": AircraftCommand.SPEED, "HOLD": AircraftCommand.HOLD, "RUNWAY": AircraftCommand.RUNWAY}
 
 
-def _descriptor(description: str, read_only: bool = False, low: float | None = None, high: float | None = None,
-                integer: bool = False) -> ParameterDescriptor:
-    descriptor = ParameterDescriptor(description=description, read_only=read_only)
-    if low is not None and integer:
-        descriptor.integer_range = [IntegerRange(from_value=int(low), to_value=int(high), step=1)]
-    elif low is not None:
-        descriptor.floating_point_range = [FloatingPointRange(from_value=low, to_value=high, step=0.0)]
-    return descriptor
 
 
 #: Parameters that change the plan: name -> (default, description, low, high).
@@ -125,22 +114,22 @@ class RunwayManagerNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__("runway_manager", **kwargs)
-        self.declare_parameter("scenario", "", _descriptor(
+        self.declare_parameter("scenario", "", parameter_descriptor(
             "Scenario YAML file the simulator runs (its flight plans); empty = the embedded default", read_only=True))
-        self.declare_parameter("seed", 0, _descriptor("Seed of the scenario's generated traffic (the simulator's)",
+        self.declare_parameter("seed", 0, parameter_descriptor("Seed of the scenario's generated traffic (the simulator's)",
                                                       read_only=True))
-        self.declare_parameter("initial_configuration", "", _descriptor(
+        self.declare_parameter("initial_configuration", "", parameter_descriptor(
             "Runways in use at the start, e.g. '22L,22R'; empty = the runway node of the scenario's default runway",
             read_only=True))
-        self.declare_parameter("candidate_configurations", "", _descriptor(
+        self.declare_parameter("candidate_configurations", "", parameter_descriptor(
             "Configurations that may follow, e.g. '31L,31R;4L,4R'; empty = every other runway node's runways",
             read_only=True))
         for name, (default, description, low, high) in PLANNING_PARAMETERS.items():
-            self.declare_parameter(name, default, _descriptor(description, low=low, high=high,
+            self.declare_parameter(name, default, parameter_descriptor(description, low=low, high=high,
                                                               integer=isinstance(default, int)))
         for name, (default, options) in CHOICES.items():
-            self.declare_parameter(name, default, _descriptor(f"One of {', '.join(options)}"))
-        self.declare_parameter("auto_command", False, _descriptor(
+            self.declare_parameter(name, default, parameter_descriptor(f"One of {', '.join(options)}"))
+        self.declare_parameter("auto_command", False, parameter_descriptor(
             "Send the planned speeds, holds and runways to /aircraft_commands"))
 
         scenario_path = self.get_parameter("scenario").value or str(default_scenario_path())

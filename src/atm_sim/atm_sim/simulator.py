@@ -14,11 +14,10 @@ import time
 import rclpy
 from atm_msgs.msg import AircraftCommand, AircraftStateArray, WeatherForecast, WindField
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMessage
 from threadpoolctl import threadpool_limits
 from visualization_msgs.msg import MarkerArray
@@ -28,22 +27,14 @@ from .engine import CommandRejected, CommandType, Simulation
 from .markers import scene_markers
 from .scenario import ScenarioError, default_scenario_path, load_scenario
 from .units import format_clock
+from .ros_common import COMMANDS, LATCHED, STREAM, parameter_descriptor
 
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-STREAM = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-COMMANDS = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE)
 TICK_PERIOD = 0.01          # wall seconds between pacing ticks
 TICK_BUDGET = 0.05          # most wall seconds of stepping per tick
 WIND_PERIOD = 60.0          # sim seconds between /wind messages
 MARKER_PERIOD = 1.0         # wall seconds between RViz marker updates (for people, not for nodes)
 
 
-def _descriptor(description: str, read_only: bool = False, low: float | None = None,
-                high: float | None = None) -> ParameterDescriptor:
-    descriptor = ParameterDescriptor(description=description, read_only=read_only)
-    if low is not None:
-        descriptor.floating_point_range = [FloatingPointRange(from_value=low, to_value=high, step=0.0)]
-    return descriptor
 
 
 class SimulatorNode(Node):
@@ -51,20 +42,20 @@ class SimulatorNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__("simulator", **kwargs)
-        self.declare_parameter("scenario", "", _descriptor(
+        self.declare_parameter("scenario", "", parameter_descriptor(
             "Scenario YAML file; empty = the embedded default scenario", read_only=True))
-        self.declare_parameter("seed", 0, _descriptor("Random seed: same seed and commands, same run", read_only=True))
-        self.declare_parameter("physics_step", 1.0, _descriptor(
+        self.declare_parameter("seed", 0, parameter_descriptor("Random seed: same seed and commands, same run", read_only=True))
+        self.declare_parameter("physics_step", 1.0, parameter_descriptor(
             "Integration step [s of sim time]", read_only=True, low=0.01, high=60.0))
-        self.declare_parameter("publish_rate", 1.0, _descriptor(
+        self.declare_parameter("publish_rate", 1.0, parameter_descriptor(
             "Aircraft states per second of sim time [Hz]", low=0.01, high=100.0))
-        self.declare_parameter("real_time_factor", 1.0, _descriptor(
+        self.declare_parameter("real_time_factor", 1.0, parameter_descriptor(
             "Sim seconds per wall second; 0 = as fast as possible", low=0.0, high=100000.0))
-        self.declare_parameter("duration", 0.0, _descriptor(
+        self.declare_parameter("duration", 0.0, parameter_descriptor(
             "Sim seconds to run; 0 = the scenario's duration", read_only=True, low=0.0, high=1.0e7))
-        self.declare_parameter("stop_at_end", True, _descriptor(
+        self.declare_parameter("stop_at_end", True, parameter_descriptor(
             "Exit when the scenario ends (otherwise keep the last state published)", read_only=True))
-        self.declare_parameter("progress_period", 600.0, _descriptor(
+        self.declare_parameter("progress_period", 600.0, parameter_descriptor(
             "Sim seconds between progress log lines", low=1.0, high=1.0e6))
 
         scenario_path = self.get_parameter("scenario").value or str(default_scenario_path())

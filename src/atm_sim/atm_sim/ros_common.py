@@ -1,0 +1,24 @@
+"""What every node of the graph shares: QoS profiles and parameter descriptors."""
+
+from __future__ import annotations
+
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+#: Data a late joiner must get (tables, the latest forecast, plan or schedule).
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+#: State streams.
+STREAM = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+#: Aircraft commands: bursts of a few hundred must not overwrite each other.
+COMMANDS = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE)
+
+
+def parameter_descriptor(description: str, read_only: bool = False, low: float | None = None,
+                         high: float | None = None, integer: bool = False) -> ParameterDescriptor:
+    """A ParameterDescriptor with a description and, given ``low``/``high``, a range (integer or float)."""
+    descriptor = ParameterDescriptor(description=description, read_only=read_only)
+    if low is not None and integer:
+        descriptor.integer_range = [IntegerRange(from_value=int(low), to_value=int(high), step=1)]
+    elif low is not None:
+        descriptor.floating_point_range = [FloatingPointRange(from_value=low, to_value=high, step=0.0)]
+    return descriptor
