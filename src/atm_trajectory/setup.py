@@ -22,6 +22,8 @@ setup(
     description="Mode-insertion trajectory optimisation (switched systems, A320) of the ATM decision-support stack.",
     license="Apache-2.0",
     entry_points={
-        "console_scripts": [],
+        "console_scripts": [
+            "trajectory_planner = atm_trajectory.trajectory_node:main",
+        ],
     },
 )

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from enum import IntEnum
 
 import casadi as ca
@@ -97,6 +97,10 @@ class PlannerSettings:
         stage2: Stage-2 search settings.
         armijo: Armijo settings.
         max_iterations: largest number of insertions.
+        solver_iterations: IPOPT's iteration limit per Stage-1 solve (an online planner
+            wants a failure quickly rather than a solution late).
+        goal_tolerance: a plan whose end is farther from the goal is a local minimum of
+            the soft terminal cost, not a plan: it is reported SOLVER_FAILED [m].
     """
 
     vertical: bool = False
@@ -113,11 +117,14 @@ class PlannerSettings:
     stage2: Stage2Settings = field(default_factory=Stage2Settings)
     armijo: ArmijoSettings = field(default_factory=ArmijoSettings)
     max_iterations: int = 6
+    solver_iterations: int = 1000
+    goal_tolerance: float = 5000.0
 
     def algorithm(self) -> AlgorithmSettings:
         return AlgorithmSettings(
             max_modes=self.max_modes, theta_tolerance=self.theta_tolerance, max_iterations=self.max_iterations,
-            stage1=Stage1Settings(scheme=self.scheme, samples_per_mode=self.samples_per_mode),
+            stage1=Stage1Settings(scheme=self.scheme, samples_per_mode=self.samples_per_mode,
+                                  max_iter=self.solver_iterations),
             stage2=self.stage2, armijo=self.armijo, simulation=SimulationSettings(max_step=self.dense_step))
 
 
@@ -256,7 +263,7 @@ class TrajectoryPlanner:
              obstacles: Sequence[EllipsoidObstacle] = (), previous: Plan | None = None,
              initial_modes: tuple[int, ...] | None = None,
              on_iteration: Callable[[IterationRecord], None] | None = None,
-             should_stop: Callable[[], bool] | None = None) -> Plan:
+             should_stop: Callable[[], bool] | None = None, elapsed: float = 0.0) -> Plan:
         """Plan from ``initial`` to ``goal`` around ``obstacles``.
 
         Args:
@@ -269,6 +276,12 @@ class TrajectoryPlanner:
             initial_modes: sigma^0 of a cold start (default settings.initial_modes).
             on_iteration: progress callback (one call per Algorithm 2.1 pass).
             should_stop: polled between stages (preemption).
+            elapsed: time since the start of ``previous`` at which ``initial`` is taken [s]
+                (a receding-horizon re-plan). Then Stage 1 starts from ``previous``'s
+                solution moved forward by that time (:meth:`shifted_guess`) with IPOPT's
+                cold-start barrier: its warm-start options (tiny mu, tiny pushes) suit a
+                problem that changed a little, but from a moved initial state they took
+                34-174 iterations where the cold barrier took 18-23 (A320, 60-200 s on).
 
         Returns:
             The plan; ``status`` says whether it may be flown.
@@ -295,15 +308,64 @@ class TrajectoryPlanner:
         warm = None
         if previous is not None and previous.warm_start is not None and previous.model_key == request["model_key"] \
                 and previous.warm_start.settings == settings.stage1:
-            warm = previous.warm_start
-            modes = warm.modes  # the NLP's sequence (may hold modes shrunk to zero length)
-            guess = None
+            modes = previous.warm_start.modes  # the NLP's sequence (may hold modes shrunk to zero length)
+            warm, guess = previous.warm_start, None
+            if elapsed > 0.0:
+                warm, shifted = None, self.shifted_guess(previous, elapsed)
+                if shifted is not None:
+                    modes, guess = shifted
+            if warm is None and guess is None:    # the previous plan is flown to its end: start afresh
+                modes = tuple(initial_modes or self.settings.initial_modes)
+                guess = self.initial_guess(model, x0, params, goal, wind, obstacles, modes)
         else:
             modes = tuple(initial_modes or self.settings.initial_modes)
             guess = self.initial_guess(model, x0, params, goal, wind, obstacles, modes)
         result = solve(model.system, x0, params, modes, guess=guess, warm_start=warm, settings=settings,
                        on_iteration=on_iteration, should_stop=should_stop)
         return self._plan_from(model, result, params, started, request)
+
+    def shifted_guess(self, plan: Plan, elapsed: float) -> tuple[tuple[int, ...], Stage1Guess] | None:
+        """``plan``'s Stage-1 solution moved forward by ``elapsed`` seconds (receding horizon).
+
+        The modes flown during ``elapsed`` lose that much duration, front first, and
+        modes left without duration are dropped. The states and inputs are the old
+        solution's, read at the new node and knot times (each mode's remaining part).
+
+        Args:
+            plan: a plan of this planner with a Stage-1 solution.
+            elapsed: time flown since the plan's start [s], >= 0.
+
+        Returns:
+            (the remaining mode sequence, its guess), or None when ``elapsed`` reaches the
+            plan's end.
+        """
+        warm = plan.warm_start
+        model = self.model(plan.model_key[1])
+        old = warm.durations
+        if elapsed >= float(np.sum(old)) - 1e-6:
+            return None
+        cut = np.clip(elapsed - np.concatenate([[0.0], np.cumsum(old)[:-1]]), 0.0, old)   # flown part of each mode
+        new = old - cut
+        n_s = warm.settings.samples_per_mode
+        fractions = np.arange(0, n_s + 1) / n_s
+        knot_fractions = np.arange(warm.settings.knots_per_mode) / n_s
+        bounds = np.concatenate([[0.0], np.cumsum(old)])
+        # Modes without remaining duration (flown, or shrunk to nothing by Stage 1) are dropped.
+        kept = [i for i in range(len(old)) if new[i] > self.settings.algorithm().prune_duration]
+        blocks, inputs = [], []
+        for i in kept:
+            nodes = np.arange(i * n_s, (i + 1) * n_s + 1)
+            read = bounds[i] + cut[i] + new[i] * fractions
+            block = np.stack([np.interp(read, warm.node_times[nodes], row) for row in warm.states[:, nodes]])
+            blocks.append(block if not blocks else block[:, 1:])     # modes share their boundary node
+            active = list(model.system.mode(warm.modes[i]).active_inputs)
+            old_knots = bounds[i] + old[i] * knot_fractions
+            read_knots = bounds[i] + cut[i] + new[i] * knot_fractions
+            inputs.append(np.stack([np.interp(read_knots, old_knots, row) for row in warm.inputs[i][active]]))
+        if not kept:
+            return None
+        modes = tuple(warm.modes[i] for i in kept)
+        return modes, Stage1Guess(durations=new[kept], states=np.concatenate(blocks, axis=1), inputs=tuple(inputs))
 
     def prepare_replan(self, plan: Plan) -> float:
         """Build the warm-start solver of ``plan``'s sequence now (so the next re-plan is fast).
@@ -343,6 +405,11 @@ class TrajectoryPlanner:
         terms = {"distance": float(weights.distance * np.sum(miss**2) / weights.distance_unit**2),
                  "mass": float(-weights.mass * (final[index["m"]] - request["initial_state"].mass) / weights.mass_unit),
                  "time": float(weights.time * control.final_time)}
+        distance_to_goal = float(np.linalg.norm(miss))
+        if status == PlanStatus.OK and distance_to_goal > self.settings.goal_tolerance:
+            status = PlanStatus.SOLVER_FAILED
+            result = replace(result, message=f"local minimum: the plan ends {distance_to_goal / 1000:.1f} km from "
+                                             f"the goal (tolerance {self.settings.goal_tolerance / 1000:.1f} km)")
         gamma = np.zeros(times.size)
         if model.vertical:  # level modes hold a frozen gamma state: their flight-path angle is 0
             climbing = np.array([control.mode_at(t) == CONTROL_ALTITUDE for t in times])
