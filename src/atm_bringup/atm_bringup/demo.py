@@ -2,14 +2,19 @@
 
 Works without the ROS command line: executables are found the way ``ros2 run`` finds
 them (``<prefix>/lib/<package>/<executable>`` through the ament index), parameters come
-from atm_bringup's ``config/atm_params.yaml``. Every node's log goes to the output
-folder and, tidied, to the terminal; Ctrl-C stops every process cleanly.
+from atm_bringup's ``config/atm_params.yaml``. The recorder and the decision-support
+nodes start first and the simulator once they are ready; a progress line every few wall
+seconds tells the sim time, the aircraft, the active conflicts, the trajectory plans and
+the runway configuration. At the end (or on Ctrl-C, which stops every process cleanly) it
+prints and writes the summary, renders the pictures from the recording, and names the
+output folder: node logs, ``summary.json``, ``recording/`` (rosbag2, MCAP) and the PNGs.
 """
 
 from __future__ import annotations
 
 import argparse
 import datetime
+import json
 import os
 import re
 import selectors
@@ -51,19 +56,38 @@ def tidy(line: str) -> str:
     return f"[{match['node']}] {level}{line[match.end():]}"
 
 
-def graph_nodes(arguments: argparse.Namespace) -> list[NodeSpec]:
-    """The nodes the demo starts."""
+NODES = ("reach_avoid", "trajectory_planner", "runway_manager")
+#: What each node logs when it is ready to serve (the simulator starts once all are).
+READY = {"recorder": re.compile(r"recording|bag"), "reach_avoid": re.compile(r"conflict table .*(loaded|built)"),
+         "trajectory_planner": re.compile(r"\bready\b"), "runway_manager": re.compile(r"scenario '")}
+QUIET = re.compile(r": (HEADING|SPEED|TURN_RATE|ALTITUDE|HOLD|RUNWAY|ROUTE) obeyed$|commands sent$")
+READY_TIMEOUT = 180.0       # wall seconds a node may take to get ready (a first run builds the conflict table)
+
+
+def graph_nodes(arguments: argparse.Namespace, output: Path) -> list[NodeSpec]:
+    """The nodes the demo starts, in start order (the simulator last)."""
     simulator: dict[str, object] = {"seed": arguments.seed}
+    common: dict[str, object] = {}
     if arguments.scenario:
-        simulator["scenario"] = str(Path(arguments.scenario).resolve())
+        simulator["scenario"] = common["scenario"] = str(Path(arguments.scenario).resolve())
     if arguments.real_time_factor is not None:
         simulator["real_time_factor"] = arguments.real_time_factor
     if arguments.duration is not None:
         simulator["duration"] = arguments.duration
-    return [NodeSpec("atm_sim", "simulator", simulator)]
+    chosen = [name.strip() for name in arguments.nodes.split(",") if name.strip()]
+    unknown = sorted(set(chosen) - set(NODES))
+    if unknown:
+        raise SystemExit(f"unknown node(s) {', '.join(unknown)}; choose from {', '.join(NODES)}")
+    specs = [NodeSpec("atm_bringup", "recorder", {"output": str(output / "recording")})] if arguments.record else []
+    packages = {"reach_avoid": "atm_reach", "trajectory_planner": "atm_trajectory", "runway_manager": "atm_runway"}
+    for name in NODES:
+        if name in chosen:
+            parameters = {"seed": arguments.seed, **common} if name == "runway_manager" else {}
+            specs.append(NodeSpec(packages[name], name, parameters))
+    return specs + [NodeSpec("atm_sim", "simulator", simulator)]
 
 
-def stop(processes: dict[str, subprocess.Popen], timeout: float = 10.0) -> None:
+def stop(processes: dict[str, subprocess.Popen], timeout: float = 15.0) -> None:
     """SIGINT every process group, then wait (SIGKILL what does not exit in time)."""
     for process in processes.values():
         if process.poll() is None:
@@ -77,15 +101,75 @@ def stop(processes: dict[str, subprocess.Popen], timeout: float = 10.0) -> None:
             process.wait()
 
 
+class Graph:
+    """The node processes, their logs, and the pump that moves their output to the terminal."""
+
+    def __init__(self, output: Path, params_file: Path) -> None:
+        self.output, self.params_file = output, params_file
+        self.processes: dict[str, subprocess.Popen] = {}
+        self.logs: dict[str, object] = {}
+        self.seen: dict[str, list[str]] = {}
+        self.selector = selectors.DefaultSelector()
+
+    def start(self, spec: NodeSpec) -> None:
+        process = subprocess.Popen(spec.command(self.params_file), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                   start_new_session=True, text=True, bufsize=1)
+        self.processes[spec.executable] = process
+        self.logs[spec.executable] = open(self.output / f"{spec.executable}.log", "w")
+        self.seen[spec.executable] = []
+        self.selector.register(process.stdout, selectors.EVENT_READ, spec.executable)
+        print(f"[demo] started {spec.package} {spec.executable} (pid {process.pid})", flush=True)
+
+    def pump(self, timeout: float) -> None:
+        for key, _ in self.selector.select(timeout=timeout):
+            line = key.fileobj.readline()
+            if not line:
+                self.selector.unregister(key.fileobj)
+                continue
+            self._line(key.data, line.rstrip("\n"))
+
+    def _line(self, name: str, line: str) -> None:
+        self.logs[name].write(line + "\n")
+        self.seen[name].append(line)
+        if not QUIET.search(line):
+            print(tidy(line), flush=True)
+
+    def wait_ready(self, name: str, interrupted) -> bool:
+        pattern = READY.get(name)
+        deadline = time.monotonic() + READY_TIMEOUT
+        while pattern is not None and time.monotonic() < deadline and not interrupted():
+            if any(pattern.search(line) for line in self.seen[name]):
+                return True
+            if self.processes[name].poll() is not None:
+                print(f"[demo] {name} exited with {self.processes[name].returncode} before it was ready", flush=True)
+                return False
+            self.pump(0.2)
+        return pattern is None
+
+    def finish(self) -> dict[str, int]:
+        """Stop the decision-support nodes, then the recorder (so it records to the end); drain the logs."""
+        recorder = {k: v for k, v in self.processes.items() if k == "recorder"}
+        stop({k: v for k, v in self.processes.items() if k != "recorder"})
+        stop(recorder)
+        for name, process in self.processes.items():
+            rest = process.stdout.read() if process.stdout else ""
+            for line in rest.splitlines():
+                self._line(name, line)
+            self.logs[name].close()
+        return {name: process.returncode for name, process in self.processes.items()}
+
+
 def run(arguments: argparse.Namespace) -> int:
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     output = Path(arguments.output or Path("output") / datetime.datetime.now().strftime("demo-%Y%m%d-%H%M%S"))
     output.mkdir(parents=True, exist_ok=True)
     params_file = Path(arguments.params_file or Path(get_package_share_directory("atm_bringup")) / "config"
                        / "atm_params.yaml")
-    processes: dict[str, subprocess.Popen] = {}
-    logs = {}
-    selector = selectors.DefaultSelector()
+    from .monitor import GraphSummary, Monitor, summary_text
+
+    graph = Graph(output, params_file)
+    summary = GraphSummary()
+    monitor = Monitor(summary)
     interrupted = False
 
     def on_sigint(signum, frame) -> None:  # noqa: ARG001
@@ -93,37 +177,43 @@ def run(arguments: argparse.Namespace) -> int:
         interrupted = True
 
     previous = signal.signal(signal.SIGINT, on_sigint)
+    started = time.monotonic()
     try:
-        for spec in graph_nodes(arguments):
-            process = subprocess.Popen(spec.command(params_file), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                       start_new_session=True, text=True, bufsize=1)
-            processes[spec.executable] = process
-            logs[spec.executable] = open(output / f"{spec.executable}.log", "w")
-            selector.register(process.stdout, selectors.EVENT_READ, spec.executable)
-            print(f"[demo] started {spec.package} {spec.executable} (pid {process.pid})", flush=True)
-        simulator = processes["simulator"]
-        while not interrupted and simulator.poll() is None:
-            for key, _ in selector.select(timeout=0.2):
-                line = key.fileobj.readline()
-                if not line:
-                    selector.unregister(key.fileobj)
-                    continue
-                logs[key.data].write(line)
-                print(tidy(line.rstrip("\n")), flush=True)
+        for spec in graph_nodes(arguments, output):
+            graph.start(spec)
+            if spec.executable != "simulator" and not graph.wait_ready(spec.executable, lambda: interrupted):
+                print(f"[demo] {spec.executable} is not ready; going on without waiting", flush=True)
+            if interrupted:
+                break
+        simulator = graph.processes.get("simulator")
+        next_progress = time.monotonic() + arguments.progress_period
+        while not interrupted and simulator is not None and simulator.poll() is None:
+            graph.pump(0.2)
+            if time.monotonic() >= next_progress:
+                print(f"[demo] {summary.progress_line()}", flush=True)
+                next_progress += arguments.progress_period
         if interrupted:
             print("[demo] interrupted: stopping every node", flush=True)
-        stop(processes)
-        for process_name, process in processes.items():
-            rest = process.stdout.read() if process.stdout else ""
-            for line in rest.splitlines():
-                logs[process_name].write(line + "\n")
-                print(tidy(line), flush=True)
+        codes = graph.finish()
     finally:
         signal.signal(signal.SIGINT, previous)
-        stop(processes)
-        for log in logs.values():
-            log.close()
-    codes = {name: process.returncode for name, process in processes.items()}
+        stop(graph.processes)
+        monitor.close()
+    figures = summary.summary()
+    figures["wall_time_s"] = round(time.monotonic() - started, 1)
+    (output / "summary.json").write_text(json.dumps(figures, indent=2) + "\n")
+    print("[demo] summary:", flush=True)
+    for line in summary_text(figures):
+        print(f"[demo]   {line}", flush=True)
+    bag = output / "recording"
+    if bag.exists():
+        try:
+            from .pictures import render
+
+            for picture in render(bag, output):
+                print(f"[demo] picture {picture}", flush=True)
+        except Exception as error:  # noqa: BLE001 - the recording stays usable without pictures
+            print(f"[demo] pictures failed: {type(error).__name__}: {error}", flush=True)
     print(f"[demo] exit codes: {codes}", flush=True)
     print(f"[demo] output folder: {output.resolve()}", flush=True)
     return 0 if all(code == 0 for code in codes.values()) else 1
@@ -134,9 +224,13 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--scenario", help="scenario YAML file (default: the embedded default scenario)")
     parser.add_argument("--seed", type=int, default=0, help="random seed of the simulator")
     parser.add_argument("--real-time-factor", type=float, default=None,
-                        help="sim seconds per wall second (default from the params file: 60)")
+                        help="sim seconds per wall second (default from the params file)")
     parser.add_argument("--duration", type=float, default=None, help="sim seconds to run (default: the scenario's)")
     parser.add_argument("--params-file", help="parameters YAML keyed by node name")
+    parser.add_argument("--nodes", default=",".join(NODES),
+                        help=f"decision-support nodes to start with the simulator (default: {','.join(NODES)})")
+    parser.add_argument("--no-record", dest="record", action="store_false", help="do not record a rosbag2 (MCAP)")
+    parser.add_argument("--progress-period", type=float, default=5.0, help="wall seconds between progress lines")
     parser.add_argument("--output", help="output folder (default: output/demo-<date>-<time>)")
     sys.exit(run(parser.parse_args(argv)))
 

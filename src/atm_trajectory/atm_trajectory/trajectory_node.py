@@ -234,6 +234,10 @@ class TrajectoryPlannerNode(Node):
         goal = list(self.get_parameter("goal").value) if goal is None else goal
         if not callsign:
             return None
+        if len(goal) not in (2, 3) or not all(math.isfinite(float(v)) for v in goal):
+            self.get_logger().error(f"standing request for {callsign} ignored: goal {goal} is not [east, north] or "
+                                    "[east, north, altitude] in metres")
+            return None
         return Request(callsign=callsign, goal=tuple(float(v) for v in goal))
 
     def _on_set_parameters(self, parameters) -> SetParametersResult:
