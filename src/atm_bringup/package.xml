@@ -8,10 +8,18 @@
   <license>Apache-2.0</license>
 
   <exec_depend>atm_sim</exec_depend>
+  <exec_depend>atm_trajectory</exec_depend>
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>atm_msgs</exec_depend>
+  <exec_depend>atm_reach</exec_depend>
+  <exec_depend>atm_runway</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

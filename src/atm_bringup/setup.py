@@ -13,7 +13,7 @@ setup(
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
         ("share/" + package_name + "/launch", glob("launch/*launch.[pxy][yma]*")),
-        ("share/" + package_name + "/config", glob("config/*.yaml")),
+        ("share/" + package_name + "/config", glob("config/*.yaml") + glob("config/*.rviz")),
     ],
     install_requires=["setuptools"],
     zip_safe=False,
@@ -24,6 +24,8 @@ setup(
     entry_points={
         "console_scripts": [
             "demo = atm_bringup.demo:main",
+            "recorder = atm_bringup.recorder:main",
+            "pictures = atm_bringup.pictures:main",
         ],
     },
 )

@@ -25,6 +25,7 @@ setup(
     entry_points={
         "console_scripts": [
             "simulator = atm_sim.simulator:main",
+            "player = atm_sim.player:main",
         ],
     },
 )

@@ -1,0 +1,298 @@
+"""Pictures from a bag: written here with rosbags from messages of known geometry, rendered, checked.
+
+The bag holds a right-angle crossing that meets head on at t = 150 s (so the relative
+trajectory is known in closed form), a storm cell, a plan around it, and the runway
+schedule of the static Stage 2 on ``data/runway_switch_scenario.yaml`` (seed 4), whose
+file states the answer: the switch at 10:19 is the cheapest of its +-5 min window.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+from atm_bringup.pictures import Recording, Tracks, conflict_pairs, ellipse_outline, render, switch_costs
+from atm_bringup.recorder import MessageTypes
+from atm_msgs.msg import (
+    AircraftState,
+    AircraftStateArray,
+    ConflictAdvisory,
+    ConflictAdvisoryArray,
+    RunwaySchedule,
+    ScheduledArrival,
+    TrajectoryPlan,
+    WeatherCell,
+    WeatherForecast,
+    WeatherSnapshot,
+)
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import Point, Vector3
+from rosbags.interfaces import Nodetype
+from rosbags.rosbag2 import StoragePlugin, Writer
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Header
+
+from ros_helpers import executable
+
+START = 10 * 3600.0                      # 10:00 [s]
+SPEED = 5000.0 / 60.0                    # 5 km/min [m/s]
+MEET = 150.0                             # [s] after START the two aircraft are at the same place
+SWITCH_SCENARIO = Path(__file__).parent / "data" / "runway_switch_scenario.yaml"
+SWITCH_SEED = 4
+BEST_SWITCH = 10 * 3600.0 + 19 * 60.0    # 10:19, as the scenario file states
+ALL_TOPICS = ("/clock", "/aircraft_states", "/conflict_advisories", "/weather/forecast", "/weather/truth",
+              "/trajectory/plan", "/runway/schedule")
+
+
+def stamp(seconds: float) -> Time:
+    return Time(sec=int(math.floor(seconds)), nanosec=int(round((seconds - math.floor(seconds)) * 1e9)))
+
+
+def header(seconds: float) -> Header:
+    return Header(stamp=stamp(seconds), frame_id="map")
+
+
+def aircraft(callsign: str, x: float, y: float, heading: float) -> AircraftState:
+    return AircraftState(callsign=callsign, position=Point(x=x, y=y, z=10_000.0), heading=heading,
+                         true_airspeed=SPEED, flight_mode=AircraftState.CONTROL_SPEED)
+
+
+def crossing(t: float) -> list[AircraftState]:
+    """OWN1 flies east, INT1 north, both reach (-387.5 km, 0) at MEET; FAR1 stays 200 km away."""
+    return [aircraft("OWN1", -400_000.0 + SPEED * t, 0.0, 0.0),
+            aircraft("INT1", -400_000.0 + SPEED * MEET, SPEED * (t - MEET), math.pi / 2),
+            aircraft("FAR1", -400_000.0 - SPEED * t, 200_000.0, math.pi)]
+
+
+def cell(center_y: float) -> WeatherCell:
+    semi_axes = (20_000.0, 8_000.0)
+    return WeatherCell(id=1, center=Point(x=-300_000.0, y=center_y, z=11_000.0),
+                       shape_matrix=[1 / semi_axes[0] ** 2, 0.0, 0.0, 1 / semi_axes[1] ** 2],
+                       center_drift=Vector3(x=0.0, y=7.7, z=0.0), center_diffusion=[1.0, 0.0, 0.0, 1.0],
+                       rotation_bound=0.5, protected_radius=8_000.0)
+
+
+def schedule_message() -> RunwaySchedule:
+    """The schedule of the static Stage 2 at its best switch time (what the runway manager would publish)."""
+    from atm_runway import ArrivalControlSettings, Stage2Settings, WindLimits, plan_from_wind_model, sweep_switch_times
+    from atm_sim.scenario import load_scenario
+
+    scenario = load_scenario(SWITCH_SCENARIO, seed=SWITCH_SEED)
+    arrivals = scenario.arrivals
+    plan = plan_from_wind_model(scenario.wind, arrivals.airport, ("27L", "27R"), (("36L", "36R"),), START,
+                                START + 3600.0, WindLimits(forecast_interval=300.0))
+    sweep = sweep_switch_times(arrivals.graph, arrivals.aircraft, plan.initial, plan.next, plan.switch_times,
+                               Stage2Settings(control=ArrivalControlSettings(holding_time=arrivals.holding_time)))
+    best = sweep.best
+    return RunwaySchedule(
+        header=header(START), schedule_id=3, status=RunwaySchedule.OK, current_configuration=list(plan.initial),
+        next_configuration=list(plan.next), switch_time=stamp(best.switch_time),
+        switch_window_start=stamp(plan.switch_window[0]), switch_window_end=stamp(plan.switch_window[1]),
+        arrivals=[ScheduledArrival(callsign=p.callsign, wake_category=int(p.wake_category), runway=p.runway,
+                                   route=list(p.route), holds=[int(h) for h in p.holds],
+                                   edge_speeds=[float(v) for v in p.edge_speeds], landing_time=stamp(p.landing_time),
+                                   nominal_landing_time=stamp(p.nominal_landing_time), delay=float(p.delay))
+                  for p in best.plans],
+        total_delay=float(np.sum(best.delays)), total_holds=int(best.total_holds), cost=float(best.cost))
+
+
+def messages(topics) -> list[tuple[str, float, object]]:
+    """(topic, bag time [s], message) of the test recording, for the topics asked for."""
+    out = []
+    for k in range(61):
+        t = 5.0 * k
+        out.append(("/clock", START + t, Clock(clock=stamp(START + t))))
+        out.append(("/aircraft_states", START + t, AircraftStateArray(header=header(START + t), aircraft=crossing(t))))
+        if k % 6 == 0:
+            advisory = ConflictAdvisory(ownship="OWN1", intruder="INT1", status=ConflictAdvisory.OK,
+                                        collision_probability=0.7 if k < 30 else 0.2)
+            out.append(("/conflict_advisories", START + t,
+                        ConflictAdvisoryArray(header=header(START + t), advisories=[advisory])))
+    snapshots = [WeatherSnapshot(valid_time=stamp(START + 300.0 * k), cells=[cell(7.7 * 300.0 * k)]) for k in range(3)]
+    out.append(("/weather/forecast", START, WeatherForecast(header=header(START), forecast_id=1, step=300.0,
+                                                            snapshots=snapshots)))
+    for k in range(4):
+        truth = WeatherSnapshot(valid_time=stamp(START + 100.0 * k), cells=[cell(770.0 * k)])
+        out.append(("/weather/truth", START + 100.0 * k,
+                    WeatherForecast(header=header(START + 100.0 * k), forecast_id=1, snapshots=[truth])))
+    angle = np.linspace(0.0, math.pi, 40)
+    route = [Point(x=-300_000.0 - 100_000.0 * math.cos(a), y=35_000.0 * math.sin(a), z=11_000.0) for a in angle]
+    out.append(("/trajectory/plan", START + 1.0, TrajectoryPlan(
+        header=header(START), callsign="OWN1", plan_id=1, forecast_id=1, mode_sequence=[2, 1, 2],
+        final_time=2400.0, sample_times=list(np.linspace(0.0, 2400.0, 40)), positions=route, cost=203.8)))
+    out.append(("/runway/schedule", START + 2.0, schedule_message()))
+    return sorted([m for m in out if m[0] in topics], key=lambda m: m[1])
+
+
+def to_rosbags(message, msgtype: str, typestore):
+    """An rclpy message as the rosbags message of the same type.
+
+    rclpy's ``serialize_message`` sizes its buffer by an estimate (up to 8 bytes past
+    the data for some types), which rosbags rightly refuses; what arrives over DDS is
+    exact, and so is rosbags' own serializer.
+    """
+    def convert(value, kind, detail):
+        if kind == Nodetype.BASE:
+            return value
+        if kind == Nodetype.NAME:
+            return to_rosbags(value, detail, typestore)
+        inner_kind, inner_detail = detail[0]
+        if inner_kind == Nodetype.NAME:
+            return [to_rosbags(v, inner_detail, typestore) for v in value]
+        if inner_detail[0] == "string":
+            return list(value)
+        return np.array(list(value), dtype=np.bool_ if inner_detail[0] == "bool" else inner_detail[0])
+
+    fields = typestore.fielddefs[msgtype][1]
+    return typestore.types[msgtype](**{name: convert(getattr(message, name), *node) for name, node in fields})
+
+
+def write_bag(path: Path, topics=ALL_TOPICS) -> Path:
+    """A rosbag2 MCAP bag of the chosen topics, definitions from the installed interfaces."""
+    types = MessageTypes()
+    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        connections = {}
+        for topic, seconds, message in messages(topics):
+            name = type(message).__module__.split(".")[0] + "/msg/" + type(message).__name__
+            if topic not in connections:
+                msgdef, digest = types.definition(name)
+                connections[topic] = writer.add_connection(topic, name, msgdef=msgdef, rihs01=digest)
+            data = types.typestore.serialize_cdr(to_rosbags(message, name, types.typestore), name)
+            writer.write(connections[topic], int(round(seconds * 1e9)), data)
+    return path
+
+
+@pytest.fixture(scope="module")
+def bag(tmp_path_factory) -> Path:
+    return write_bag(tmp_path_factory.mktemp("pictures") / "bag")
+
+
+@pytest.fixture(scope="module")
+def table(tmp_path_factory) -> Path:
+    """A small conflict table (the thesis's model on a coarse grid: builds in about a second)."""
+    from atm_reach import build_table, save_table
+
+    path = tmp_path_factory.mktemp("table") / "conflict.atmr"
+    save_table(build_table("conflict-small", {"shape": [34, 24, 24], "horizon_steps": 6}), path)
+    return path
+
+
+def check_png(path: Path) -> None:
+    from matplotlib.image import imread
+
+    image = imread(path)
+    height, width = image.shape[:2]
+    assert 500 <= width <= 2000 and 400 <= height <= 1600, f"{path.name}: {width} x {height}"
+    assert float(np.std(image[..., :3])) > 0.05, f"{path.name} looks blank"
+
+
+def test_render_writes_the_three_pictures(bag, table, tmp_path, caplog):
+    caplog.set_level(logging.INFO, logger="atm_bringup.pictures")
+    written = render(bag, tmp_path / "out", conflict_table=table, scenario=SWITCH_SCENARIO, seed=SWITCH_SEED)
+    assert "wrote " + str(tmp_path / "out" / "trajectory.png") + " (1 plans, 1 flown paths)" in caplog.text
+    assert [p.name for p in written] == ["conflicts.png", "trajectory.png", "runway.png"]
+    assert "not decode" not in caplog.text
+    for path in written:
+        assert path.parent == tmp_path / "out"
+        check_png(path)
+
+
+def test_conflict_pair_follows_the_crossing_geometry(bag):
+    """INT1 seen from OWN1: x1 = 12.5 km - v t, x2 = v t - 12.5 km, heading pi/2; closest (0, 0) at MEET."""
+    recording = Recording(bag)
+    try:
+        pairs = conflict_pairs(recording, Tracks.from_recording(recording))
+    finally:
+        recording.close()
+    assert [(p.own, p.intruder) for p in pairs] == [("OWN1", "INT1")]
+    pair = pairs[0]
+    t = 5.0 * np.arange(61)
+    np.testing.assert_allclose(pair.relative[:, 0], SPEED * MEET - SPEED * t, atol=1e-6)
+    np.testing.assert_allclose(pair.relative[:, 1], SPEED * t - SPEED * MEET, atol=1e-6)
+    np.testing.assert_allclose(pair.relative[:, 2], math.pi / 2, atol=1e-12)
+    assert pair.closest == 30 and pair.miss_distance == pytest.approx(0.0, abs=1e-6)
+    assert pair.probability == pytest.approx(0.7)
+
+
+def test_pairs_come_from_the_distances_without_advisories(tmp_path):
+    """No /conflict_advisories: the pair is found from the states, and FAR1 (200 km away) is not in one."""
+    recording = Recording(write_bag(tmp_path / "bag", ("/aircraft_states",)))
+    try:
+        pairs = conflict_pairs(recording, Tracks.from_recording(recording))
+    finally:
+        recording.close()
+    assert [(p.own, p.intruder) for p in pairs] == [("INT1", "OWN1")]
+    assert pairs[0].miss_distance == pytest.approx(0.0, abs=1e-6) and math.isnan(pairs[0].probability)
+    np.testing.assert_allclose(pairs[0].relative[:, 2], 3 * math.pi / 2, atol=1e-12)
+
+
+def test_switch_costs_pick_the_scenario_switch_time(bag):
+    """J(t_s) on the 1-minute grid of 10:17-10:27 is cheapest at 10:19 (the scenario file's figure)."""
+    recording = Recording(bag)
+    try:
+        schedule = recording.messages("/runway/schedule")[-1][1]
+    finally:
+        recording.close()
+    result = switch_costs(schedule, SWITCH_SCENARIO, SWITCH_SEED)
+    assert not isinstance(result, str), result
+    times, costs = result
+    np.testing.assert_allclose(times, START + 60.0 * np.arange(17, 28))
+    assert np.all(np.isfinite(costs)) and times[np.argmin(costs)] == BEST_SWITCH
+    assert np.min(costs) == pytest.approx(schedule.cost)
+    wrong = switch_costs(schedule, Path(__file__).parent / "data" / "small_scenario.yaml", 0)
+    assert isinstance(wrong, str) and "does not hold the schedule's arrivals" in wrong
+
+
+def test_ellipse_outline_and_protected_ring():
+    """Outline points satisfy (x - c)^T M (x - c) = 1; the ring lies at the protected radius from the ellipse."""
+    center = np.array([1000.0, -2000.0])
+    rotation = np.array([[math.cos(0.4), -math.sin(0.4)], [math.sin(0.4), math.cos(0.4)]])
+    shape = rotation @ np.diag([1 / 9000.0 ** 2, 1 / 3000.0 ** 2]) @ rotation.T
+    outline = ellipse_outline(center, shape)
+    offset = outline - center
+    np.testing.assert_allclose(np.einsum("ni,ij,nj->n", offset, shape, offset), 1.0, rtol=1e-9)
+    ring = ellipse_outline(center, shape, margin=2000.0)
+    dense = ellipse_outline(center, shape, samples=20_000)
+    distance = np.min(np.linalg.norm(ring[:, None, :] - dense[None, :, :], axis=2), axis=1)
+    np.testing.assert_allclose(distance, 2000.0, atol=2.0)
+
+
+def test_missing_topics_render_what_they_can(tmp_path, table, caplog):
+    """Each picture is skipped, with a log line, when its topics are missing; nothing raises."""
+    caplog.set_level(logging.INFO, logger="atm_bringup.pictures")
+    states_only = write_bag(tmp_path / "states", ("/clock", "/aircraft_states"))
+    written = render(states_only, tmp_path / "states_out", conflict_table=table)
+    assert [p.name for p in written] == ["conflicts.png"]
+    check_png(written[0])
+    assert "trajectory.png skipped" in caplog.text and "runway.png skipped" in caplog.text
+    caplog.clear()
+    schedule_only = write_bag(tmp_path / "schedule", ("/runway/schedule",))
+    written = render(schedule_only, tmp_path / "schedule_out", conflict_table=table, scenario=SWITCH_SCENARIO,
+                     seed=SWITCH_SEED)
+    assert [p.name for p in written] == ["runway.png"] and "conflicts.png skipped" in caplog.text
+    weather_only = write_bag(tmp_path / "weather", ("/weather/forecast", "/weather/truth"))
+    assert [p.name for p in render(weather_only, tmp_path / "weather_out")] == ["trajectory.png"]
+    clock_only = write_bag(tmp_path / "clock", ("/clock",))
+    assert render(clock_only, tmp_path / "clock_out") == []
+    caplog.clear()
+    written = render(states_only, tmp_path / "no_table", conflict_table=tmp_path / "missing.atmr")
+    assert [p.name for p in written] == ["conflicts.png"] and "relative trajectories only" in caplog.text
+    check_png(written[0])
+
+
+def test_command_line(table, tmp_path):
+    """``pictures BAG --out DIR`` writes the PNGs and exits 0; a bag that is not there is exit code 2."""
+    bag = write_bag(tmp_path / "bag", ("/clock", "/aircraft_states", "/weather/forecast"))
+    result = subprocess.run([str(executable("atm_bringup", "pictures")), str(bag), "--out", str(tmp_path / "cli"),
+                             "--conflict-table", str(table), "--heading", "90"], capture_output=True, text=True,
+                            timeout=120)
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert sorted(p.name for p in (tmp_path / "cli").glob("*.png")) == ["conflicts.png", "trajectory.png"]
+    assert "slice at 90 deg" in result.stdout
+    missing = subprocess.run([str(executable("atm_bringup", "pictures")), str(tmp_path / "no_bag")],
+                             capture_output=True, text=True, timeout=60)
+    assert missing.returncode == 2 and "cannot read bag" in missing.stdout
