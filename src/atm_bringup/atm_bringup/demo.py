@@ -78,7 +78,8 @@ def graph_nodes(arguments: argparse.Namespace, output: Path) -> list[NodeSpec]:
     unknown = sorted(set(chosen) - set(NODES))
     if unknown:
         raise SystemExit(f"unknown node(s) {', '.join(unknown)}; choose from {', '.join(NODES)}")
-    specs = [NodeSpec("atm_bringup", "recorder", {"output": str(output / "recording")})] if arguments.record else []
+    specs = [NodeSpec("atm_bringup", "recorder", {"use_sim_time": True, "output": str(output / "recording")})] \
+        if arguments.record else []
     packages = {"reach_avoid": "atm_reach", "trajectory_planner": "atm_trajectory", "runway_manager": "atm_runway"}
     for name in NODES:
         if name in chosen:
@@ -210,7 +211,8 @@ def run(arguments: argparse.Namespace) -> int:
         try:
             from .pictures import render
 
-            for picture in render(bag, output):
+            scenario = Path(arguments.scenario).resolve() if arguments.scenario else None
+            for picture in render(bag, output, scenario=scenario, seed=arguments.seed):
                 print(f"[demo] picture {picture}", flush=True)
         except Exception as error:  # noqa: BLE001 - the recording stays usable without pictures
             print(f"[demo] pictures failed: {type(error).__name__}: {error}", flush=True)
