@@ -15,8 +15,11 @@ wall time, CPU time and peak RSS are its own):
   separate virtual environment: it is never a project dependency); null with a reason
   when it is not installed.
 * ``query_p99_ms`` and ``pair_tick_100_ms``: the reach-avoid node serving the conflict table
-  (reach_node_figures.py): service round trips from this process, and the node's own
-  tick time with 100 aircraft and every ordered pair evaluated. Goals: <= 2 ms, <= 10 ms.
+  (reach_node_figures.py): service round trips from this process while the node ticks
+  100 aircraft (every ordered pair, every 0.2 s), and the node's own tick time. Goals:
+  <= 2 ms, <= 10 ms. ``echo_p99_ms`` is the floor of a round trip on this machine at the
+  same moment: a service that does no work, queried alternately with the node (same
+  executor); ``node_details`` adds the idle node and the node during a weather-table build.
 
 Reference states (values next to the thesis's, see ``reference``): collision
 probability at (6.79 km, 2.55 km, 3 pi/4) with both readings of sigma / sigma_a and both
@@ -301,6 +304,9 @@ def main(argv: list[str] | None = None) -> int:
         node = measure(workdir / "conflict.atmr", log=workdir / "reach_avoid.log") \
             if (workdir / "conflict.atmr").exists() else {"available": False, "reason": "no conflict table"}
         results["query_p99_ms"] = node.get("query_p99_ms")
+        results["query_p50_ms"] = node.get("query_p50_ms")
+        results["echo_p99_ms"] = node.get("echo_p99_ms")
+        results["echo_p50_ms"] = node.get("echo_p50_ms")
         results["pair_tick_100_ms"] = node.get("pair_tick_ms_median")
         results["node_details"] = node
         conflict_values = conflict_reference(workdir / "conflict.atmr", args.mc_samples, args.seed)
@@ -311,12 +317,27 @@ def main(argv: list[str] | None = None) -> int:
     write_json(args.out, results)
     conflict_ref = results["reference"]["conflict"]
     weather_ref = results["reference"]["weather"]
+    node_rows = []
+    details = results["node_details"] if results["node_details"].get("available") else {}
+    if details:
+        node_rows.append(("  others' CPU share", f"{details['loaded']['cpu']['other_share']:.0%}",
+                          "of both CPUs, taken by other processes during those queries"))
+    for phase, how in (("idle", "no aircraft"), ("rebuilding", "ticking and building a weather table")):
+        figures = details.get(phase)
+        if figures:
+            node_rows.append((f"  {phase} p50/p99 ms", f"{figures['node']['p50_ms']}/{figures['node']['p99_ms']}",
+                              f"{how}; echo {figures['echo']['p50_ms']}/{figures['echo']['p99_ms']}, "
+                              f"others {figures['cpu']['other_share']:.0%}"))
     rows = [
         ("conflict_build_s", str(results["conflict_build_s"]), "goal <= 5 s (kernel + 25 DP steps, full grid)"),
         ("conflict_peak_rss_mb", str(results["conflict_peak_rss_mb"]), "goal <= 1536 MiB (fresh worker)"),
         ("weather_rebuild_s", str(results["weather_rebuild_s"]), "goal <= 10 s (covering + DP, 201x101x40)"),
         ("hj_reachability_s", str(results["hj_reachability_s"]), "deterministic air3d, optional"),
-        ("query_p99_ms", str(results["query_p99_ms"]), "goal <= 2 ms (service round trip through ROS)"),
+        ("query_p99_ms", str(results["query_p99_ms"]), "goal <= 2 ms (service round trip through ROS, node ticking)"),
+        ("  query_p50_ms", str(results["query_p50_ms"]), "same queries"),
+        ("  echo_p99_ms", str(results["echo_p99_ms"]), "baseline: no-work service, alternated with the node"),
+        ("  echo_p50_ms", str(results["echo_p50_ms"]), "same"),
+        *node_rows,
         ("pair_tick_100_ms", str(results["pair_tick_100_ms"]), "goal <= 10 ms (9900 ordered pairs, in the node)"),
         ("conflict P(collision)", f"{conflict_ref['default_reading']:.4f}", f"thesis {THESIS['conflict']}"),
         ("  other sigma readings", f"{conflict_ref['other_reading']:.4f}", "Brownian wind, per-step heading std"),

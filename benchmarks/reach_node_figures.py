@@ -1,71 +1,226 @@
+#!/usr/bin/env python3
 """Figures of the reach-avoid node: query round trip through ROS and the pair tick inside the node.
 
-Used by bench_reach.py; runs inside the workspace environment (rclpy, atm_msgs).
+Used by bench_reach.py; runs inside the workspace environment (rclpy, atm_msgs). Run alone,
+it measures the node on a table file and prints the figures as JSON:
+
+    scripts/with_env.sh python benchmarks/reach_node_figures.py /path/to/conflict.atmr
+
+Every round trip is a service call from this process to another one (the node, or the
+echo server below) through DDS: ``call_async`` to the completed future, which this process
+waits for in ``spin_until_future_complete`` of the node's own kind of executor, timed with
+``perf_counter``. Node and echo queries alternate one by one, so that both see the same
+load from the rest of the machine; each phase's ``cpu`` says how much of the two CPUs the
+node, the echo server, this process and all other processes (``other_share``) took meanwhile.
 """
 
 from __future__ import annotations
 
 import math
+import os
 import pathlib
 import subprocess
+import sys
 import time
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
-from _common import REPO_ROOT, stop_process_group
+_HERE = pathlib.Path(__file__).resolve().parent
+if str(_HERE) not in sys.path:
+    sys.path.insert(0, str(_HERE))
+
+from _common import REPO_ROOT, busy_cpu_seconds, load_average, own_cpu_seconds, stop_process_group  # noqa: E402
+
+ECHO_SERVICE = "/bench/echo_policy"
+TICK_PERIOD_S = 0.2           # the node's tick period during the measurement (5x its default rate)
 
 
 def _percentile(values: list[float], q: float) -> float:
     return float(np.percentile(np.asarray(values), q))
 
 
-def measure(table: pathlib.Path, queries: int = 2000, aircraft: int = 100, seed: int = 1,
-            log: pathlib.Path | None = None) -> dict[str, Any]:
-    """Start the node on ``table``, time ``queries`` service round trips and the tick with ``aircraft`` aircraft.
+def _make_executor():
+    """The executor the node itself runs on (EventsExecutor where rclpy has it)."""
+    from atm_reach.reach_node import make_executor
 
-    The aircraft fly at the table's 5 km/min at random positions in a 60 km x 60 km box at one
-    altitude, with ``pair_range`` large enough that every one of the n (n - 1) ordered pairs is
-    evaluated each tick; the tick time is the node's own measurement (diagnostics ``tick_ms``).
+    return make_executor()
+
+
+def echo_server() -> None:
+    """A QueryPolicy service answering every request with a fixed OK: the floor of a round trip.
+
+    Same executor, spin loop and GIL switch interval as the reach-avoid node, no work.
     """
     import rclpy
-    from atm_msgs.msg import AircraftState, AircraftStateArray
+    from atm_msgs.srv import QueryPolicy
+    from rclpy.executors import ExternalShutdownException
+    from rclpy.node import Node
+
+    from atm_reach.reach_node import GIL_SWITCH_INTERVAL_S
+
+    def answer(request: QueryPolicy.Request, response: QueryPolicy.Response) -> QueryPolicy.Response:
+        response.status = QueryPolicy.Response.OK
+        response.in_domain = True
+        response.probability = 0.0
+        return response
+
+    sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
+    rclpy.init()
+    node = Node("bench_echo_policy")
+    node.create_service(QueryPolicy, ECHO_SERVICE, answer)
+    executor = _make_executor()
+    executor.add_node(node)
+    try:
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.5)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        executor.shutdown()
+        rclpy.try_shutdown()
+
+
+def _process_cpu_seconds(pid: int) -> float:
+    """User + system CPU time of a running process, all its threads [s] (/proc/<pid>/stat)."""
+    try:
+        fields = pathlib.Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except (OSError, IndexError):
+        return math.nan
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+class _LoadMeter:
+    """CPU taken by the node, the echo server, this process and everything else during a phase."""
+
+    def __init__(self, pids: dict[str, int]) -> None:
+        self.pids = pids
+        self._start = self._sample()
+
+    def _sample(self) -> dict[str, float]:
+        sample = {name: _process_cpu_seconds(pid) for name, pid in self.pids.items()}
+        sample.update(wall=time.perf_counter(), busy=busy_cpu_seconds() or math.nan, client=own_cpu_seconds())
+        return sample
+
+    def report(self) -> dict[str, Any]:
+        end = self._sample()
+        used = {name: end[name] - self._start[name] for name in end}
+        wall = used.pop("wall")
+        busy = used.pop("busy")
+        ours = sum(used.values())
+        report = {f"{name}_cpu_s": round(value, 3) for name, value in used.items()}
+        report.update(wall_s=round(wall, 3), other_cpu_s=round(max(busy - ours, 0.0), 3),
+                      other_share=round(max(busy - ours, 0.0) / (wall * (os.cpu_count() or 1)), 3),
+                      load_average=load_average())
+        return report
+
+
+def _summary(round_trips: list[float]) -> dict[str, float]:
+    return {"p50_ms": round(_percentile(round_trips, 50), 3), "p90_ms": round(_percentile(round_trips, 90), 3),
+            "p99_ms": round(_percentile(round_trips, 99), 3), "max_ms": round(max(round_trips), 3)}
+
+
+def _forecast(forecast_id: int):
+    """A one-cell forecast inside the node's default weather box (7 snapshots, 5 min apart)."""
+    from atm_sim.conversions import weather_forecast
+    from atm_sim.weather import StormCell, ellipse_shape_matrix
+
+    cell = StormCell(cell_id=1, center=np.array([-560e3, -200e3]), altitude=11000.0,
+                     shape_matrix=ellipse_shape_matrix((20e3, 7e3), 0.0), drift=np.array([0.0, 5.0]),
+                     diffusion=np.eye(2) * 1e6 / 60.0, rotation_bound=math.pi / 6, protected_radius=8e3)
+    times = 72000.0 + 300.0 * np.arange(7)
+    snapshots = [[StormCell(**{**cell.__dict__, "center": cell.center + cell.drift * (t - times[0])})] for t in times]
+    return weather_forecast(times, snapshots, times[0], forecast_id, 300.0, "map")
+
+
+def measure(table: pathlib.Path, queries: int = 2000, aircraft: int = 100, seed: int = 1,
+            log: pathlib.Path | None = None, rebuild: bool = True) -> dict[str, Any]:
+    """Start the node on ``table`` and an echo server; time ``queries`` round trips to each, idle and under load.
+
+    Phases, in this order: ``idle`` (no aircraft: the node only answers), then ``loaded``:
+    ``aircraft`` aircraft at the table's 5 km/min at random positions in a 60 km x 60 km
+    box at one altitude, re-published every tick period between two queries, with
+    ``pair_range`` large enough that each tick (every 0.2 s) evaluates every one of the
+    n (n - 1) ordered pairs -- the node decodes the states, ticks and publishes while it
+    answers. With ``rebuild``, a third phase ``rebuilding``: the same load while the node
+    builds a weather table (201 x 101 x 40) from a forecast published at its start. The
+    headline ``query_p50_ms``/``query_p99_ms`` are the loaded phase's; the tick time is the
+    node's own measurement (diagnostics ``tick_ms``).
+    """
+    import rclpy
+    from atm_msgs.msg import AircraftState, AircraftStateArray, WeatherForecast
     from atm_msgs.srv import QueryPolicy
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import Point
     from rclpy.node import Node
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
     executable = REPO_ROOT / "install" / "lib" / "atm_reach" / "reach_avoid"
     if not executable.exists():
         return {"available": False, "reason": f"{executable} not built"}
     output = open(log or "/dev/null", "w")
     process = subprocess.Popen(
-        [str(executable), "--ros-args", "-p", f"conflict_table:={table}", "-p", "weather_rebuild:=false",
-         "-p", "tick_period:=0.2", "-p", "pair_range:=500000.0"],
+        [str(executable), "--ros-args", "-p", f"conflict_table:={table}",
+         "-p", f"weather_rebuild:={str(rebuild).lower()}", "-p", f"tick_period:={TICK_PERIOD_S}",
+         "-p", "pair_range:=500000.0"],
         stdout=output, stderr=subprocess.STDOUT, start_new_session=True)
+    echo = subprocess.Popen([sys.executable, str(pathlib.Path(__file__).resolve()), "--echo-server"],
+                            stdout=output, stderr=subprocess.STDOUT, start_new_session=True)
     rclpy.init()
     node = Node("bench_reach_node")
-    ticks: list[dict[str, str]] = []
-    node.create_subscription(DiagnosticArray, "/diagnostics", lambda m: ticks.extend(
-        {kv.key: kv.value for kv in s.values} for s in m.status if s.name == "atm_reach: reach_avoid"), 10)
+    executor = _make_executor()
+    executor.add_node(node)
+    diagnostics: list[dict[str, Any]] = []       # the node's reports, with their stamps [s] as "stamp_s"
+    node.create_subscription(DiagnosticArray, "/diagnostics", lambda array: diagnostics.extend(
+        dict({kv.key: kv.value for kv in status.values},
+             stamp_s=array.header.stamp.sec + 1e-9 * array.header.stamp.nanosec)
+        for status in array.status if status.name == "atm_reach: reach_avoid"), 10)
     client = node.create_client(QueryPolicy, "/reach/query_policy")
+    echo_client = node.create_client(QueryPolicy, ECHO_SERVICE)
     publisher = node.create_publisher(AircraftStateArray, "/aircraft_states", 10)
-    try:
-        if not client.wait_for_service(timeout_sec=60.0):
-            return {"available": False, "reason": "query service did not appear"}
-        rng = np.random.default_rng(seed)
-        round_trips = []
-        for _ in range(queries):
+    forecasts = node.create_publisher(WeatherForecast, "/weather/forecast", QoSProfile(
+        depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    rng = np.random.default_rng(seed)
+
+    def round_trip(service, request) -> float | None:
+        started = time.perf_counter()
+        future = service.call_async(request)
+        executor.spin_until_future_complete(future, timeout_sec=5.0)
+        elapsed = (time.perf_counter() - started) * 1e3
+        if not future.done() or future.result().status not in (QueryPolicy.Response.OK,
+                                                                QueryPolicy.Response.OUT_OF_DOMAIN):
+            return None
+        return elapsed
+
+    def phase(count: int, between: Callable[[], None] | None = None) -> tuple[list[float], list[float]] | None:
+        """``count`` node queries at random relative states, each followed by one echo query."""
+        node_trips, echo_trips = [], []
+        for _ in range(count):
+            if between is not None:
+                between()
             request = QueryPolicy.Request(relative_x=float(rng.uniform(-7e3, 20e3)),
                                           relative_y=float(rng.uniform(-10e3, 10e3)),
                                           relative_heading=float(rng.uniform(0, 2 * math.pi)))
-            started = time.perf_counter()
-            future = client.call_async(request)
-            while not future.done() and time.perf_counter() - started < 5.0:
-                rclpy.spin_once(node, timeout_sec=0.0005)
-            round_trips.append((time.perf_counter() - started) * 1e3)
-            if not future.done() or future.result().status not in (0, 1):
-                return {"available": False, "reason": "a query failed"}
+            node_trip, echo_trip = round_trip(client, request), round_trip(echo_client, request)
+            if node_trip is None or echo_trip is None:
+                return None
+            node_trips.append(node_trip)
+            echo_trips.append(echo_trip)
+        return node_trips, echo_trips
+
+    try:
+        if not client.wait_for_service(timeout_sec=60.0) or not echo_client.wait_for_service(timeout_sec=60.0):
+            return {"available": False, "reason": "query or echo service did not appear"}
+        if phase(50) is None:           # first requests after discovery: not measured
+            return {"available": False, "reason": "a warm-up query failed"}
+        pids = {"node": process.pid, "echo": echo.pid}
+        meter = _LoadMeter(pids)
+        idle = phase(queries)
+        idle_load = meter.report()
+        if idle is None:
+            return {"available": False, "reason": "a query failed"}
+
         scene = AircraftStateArray()
         scene.header.frame_id = "map"
         for index in range(aircraft):
@@ -74,31 +229,112 @@ def measure(table: pathlib.Path, queries: int = 2000, aircraft: int = 100, seed:
                 callsign=f"B{index:03d}", position=Point(x=float(east), y=float(north), z=10_000.0),
                 heading=float(rng.uniform(-math.pi, math.pi)), true_airspeed=5000.0 / 60.0,
                 flight_mode=AircraftState.CONTROL_HEADING))
+        pairs = aircraft * (aircraft - 1)
+
+        def every_pair_ticked() -> bool:
+            return any(int(d.get("pairs", 0)) == pairs for d in diagnostics)
+
         deadline = time.monotonic() + 30.0
-        samples: list[dict[str, str]] = []
-        while time.monotonic() < deadline and len(samples) < 15:
+        while time.monotonic() < deadline and not every_pair_ticked():
             publisher.publish(scene)
-            rclpy.spin_once(node, timeout_sec=0.2)
-            samples = [t for t in ticks if int(t.get("pairs", 0)) == aircraft * (aircraft - 1)]
-        if not samples:
+            executor.spin_once(timeout_sec=TICK_PERIOD_S)
+        if not every_pair_ticked():
             return {"available": False, "reason": "no tick with every pair was reported"}
-        tick = [float(t["tick_ms"]) for t in samples]
-        evaluation = [float(t["evaluation_ms"]) for t in samples]
+        published = [time.perf_counter()]
+
+        def republish() -> None:
+            if time.perf_counter() - published[0] >= TICK_PERIOD_S:
+                publisher.publish(scene)
+                published[0] = time.perf_counter()
+
+        diagnostics_before = len(diagnostics)
+        meter = _LoadMeter(pids)
+        loaded = phase(queries, republish)
+        loaded_load = meter.report()
+        diagnostics_after = len(diagnostics)
+        if loaded is None:
+            return {"available": False, "reason": "a query failed under load"}
+        # Diagnostics come once a second: keep ticking until 15 reports with every pair.
+        deadline = time.monotonic() + 30.0
+        while time.monotonic() < deadline and \
+                sum(int(d.get("pairs", 0)) == pairs for d in diagnostics[diagnostics_before:]) < 15:
+            republish()
+            executor.spin_once(timeout_sec=0.05)
+        samples = [d for d in diagnostics[diagnostics_before:] if int(d.get("pairs", 0)) == pairs]
+        if not samples:
+            return {"available": False, "reason": "no tick with every pair was reported under load"}
+        # Ticks per second around the loaded phase: the last report before it to the first after it.
+        first, last = diagnostics[diagnostics_before - 1], diagnostics[min(diagnostics_after, len(diagnostics) - 1)]
+        tick_rate = (int(last["ticks"]) - int(first["ticks"])) / max(last["stamp_s"] - first["stamp_s"], 1e-9)
+        tick = [float(d["tick_ms"]) for d in samples]
+        evaluation = [float(d["evaluation_ms"]) for d in samples]
+        node_loaded, echo_loaded = _summary(loaded[0]), _summary(loaded[1])
+        node_idle, echo_idle = _summary(idle[0]), _summary(idle[1])
+        rebuilding: dict[str, Any] | None = None
+        if rebuild:
+            forecasts.publish(_forecast(forecast_id=1))
+            meter = _LoadMeter(pids)
+            trips = phase(queries, republish)
+            rebuild_load = meter.report()
+            if trips is None:
+                return {"available": False, "reason": "a query failed during a weather table build"}
+            deadline = time.monotonic() + 60.0
+            while time.monotonic() < deadline and int(diagnostics[-1].get("weather_forecast_id", -1)) != 1:
+                executor.spin_once(timeout_sec=0.2)
+            built_s = float(diagnostics[-1].get("weather_rebuild_s", "nan"))
+            rebuilding = {"node": _summary(trips[0]), "echo": _summary(trips[1]), "cpu": rebuild_load,
+                          "weather_rebuild_s": round(built_s, 3),
+                          # the build must outlast the phase, or part of the phase ran without it
+                          "build_outlasted_queries": bool(built_s > rebuild_load["wall_s"])}
         return {
             "available": True,
-            "query_p50_ms": round(_percentile(round_trips, 50), 3),
-            "query_p99_ms": round(_percentile(round_trips, 99), 3),
+            "query_p50_ms": node_loaded["p50_ms"],
+            "query_p99_ms": node_loaded["p99_ms"],
             "queries": queries,
+            "loaded": {"node": node_loaded, "echo": echo_loaded, "cpu": loaded_load,
+                       "node_ticks_per_s": round(tick_rate, 2)},
+            "idle": {"node": node_idle, "echo": echo_idle, "cpu": idle_load},
+            "rebuilding": rebuilding,
+            "echo_p50_ms": echo_loaded["p50_ms"],
+            "echo_p99_ms": echo_loaded["p99_ms"],
+            "executor": type(executor).__name__,
             "pair_tick_ms_median": round(_percentile(tick, 50), 3),
             "pair_tick_ms_max": round(max(tick), 3),
             "pair_evaluation_ms_median": round(_percentile(evaluation, 50), 3),
-            "pairs_per_tick": aircraft * (aircraft - 1),
+            "pairs_per_tick": pairs,
             "advised_per_tick": int(samples[-1].get("advised", 0)),
             "ticks_sampled": len(samples),
+            "skipped_ticks": int(samples[-1].get("skipped_ticks", 0)),
         }
     finally:
         node.destroy_node()
+        executor.shutdown()
         rclpy.try_shutdown()
-        stop_process_group(process.pid, lambda: process.poll() is None)
-        process.wait()
+        for child in (process, echo):
+            stop_process_group(child.pid, lambda child=child: child.poll() is None)
+            child.wait()
         output.close()
+
+
+def main(argv: list[str] | None = None) -> int:
+    import argparse
+    import json
+
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("table", nargs="?", type=pathlib.Path, help="conflict table file")
+    parser.add_argument("--queries", type=int, default=2000)
+    parser.add_argument("--log", type=pathlib.Path, default=None, help="file for the node's and echo server's output")
+    parser.add_argument("--echo-server", action="store_true", help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    if args.echo_server:
+        echo_server()
+        return 0
+    if args.table is None:
+        parser.error("a table file is required")
+    result = measure(args.table, queries=args.queries, log=args.log)
+    print(json.dumps(result, indent=2))
+    return 0 if result.get("available") else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

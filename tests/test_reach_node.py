@@ -10,6 +10,8 @@ from atm_msgs.msg import AircraftState, AircraftStateArray, ConflictAdvisory, Co
 from atm_msgs.srv import QueryPolicy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Point
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from atm_reach.problems import PROBLEMS
@@ -83,6 +85,11 @@ def test_query_service_statuses(reach_node):
     assert outside.status == QueryPolicy.Response.OUT_OF_DOMAIN and not outside.in_domain
     broken = call(client, relative_x=math.nan, relative_y=0.0, relative_heading=0.0)
     assert broken.status == QueryPolicy.Response.INVALID_INPUT
+    for heading in (math.inf, -math.inf, math.nan):
+        spinning = call(client, relative_x=8000.0, relative_y=0.0, relative_heading=heading)
+        assert spinning.status == QueryPolicy.Response.INVALID_INPUT and math.isnan(spinning.probability)
+    wrapped = call(client, relative_x=8000.0, relative_y=0.0, relative_heading=-math.pi)
+    assert wrapped.status == QueryPolicy.Response.OK and wrapped.probability == inside.probability
     late = call(client, relative_x=8000.0, relative_y=0.0, relative_heading=math.pi, steps_to_go=999)
     assert late.status == QueryPolicy.Response.INVALID_INPUT
     missing = call(client, table="nosuch", relative_x=0.0, relative_y=0.0, relative_heading=0.0)
@@ -146,3 +153,42 @@ def test_bad_input_leaves_the_node_serving(reach_node):
     assert call(client, relative_x=8000.0, relative_y=0.0, relative_heading=math.pi).status == QueryPolicy.Response.OK
     assert process.running()
     assert "non-finite state for NAN1" in process.output() and "frame 'earth'" in process.output()
+
+
+def test_tick_period_can_be_changed_while_running(reach_node):
+    """Setting tick_period changes how often the node ticks (diagnostics ``ticks`` against their stamps)."""
+    listener, _, client, _ = reach_node
+    setter = listener.node.create_client(SetParameters, "/reach_avoid/set_parameters")
+    assert setter.wait_for_service(timeout_sec=10.0)
+
+    def set_tick_period(seconds: float) -> None:
+        value = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=seconds)
+        result = call_service(setter, SetParameters.Request(parameters=[Parameter(name="tick_period", value=value)]))
+        assert result.results[0].successful, result.results[0].reason
+
+    def reports():
+        for array in listener.received("/diagnostics"):
+            for status in array.status:
+                if status.name == "atm_reach: reach_avoid":
+                    values = {kv.key: kv.value for kv in status.values}
+                    yield array.header.stamp.sec + 1e-9 * array.header.stamp.nanosec, int(values["ticks"])
+
+    def ticks_per_second() -> float:
+        """Over the diagnostics reports of the next 2.5 s."""
+        start = len(list(reports()))
+        listener.wait_for(lambda: len(list(reports())) >= start + 3, 10, "three diagnostics reports")
+        window = list(reports())[start:]
+        (t0, ticks0), (t1, ticks1) = window[0], window[-1]
+        return (ticks1 - ticks0) / (t1 - t0)
+
+    try:
+        set_tick_period(0.05)
+        time.sleep(0.5)
+        fast = ticks_per_second()
+        set_tick_period(0.5)
+        time.sleep(1.0)
+        slow = ticks_per_second()
+    finally:
+        set_tick_period(0.2)
+    assert fast > 10.0 and slow < 3.0, f"{fast:.1f} ticks/s at 0.05 s, {slow:.1f} ticks/s at 0.5 s"
+    assert call(client, relative_x=8000.0, relative_y=0.0, relative_heading=math.pi).status == QueryPolicy.Response.OK

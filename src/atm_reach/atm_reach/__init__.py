@@ -51,7 +51,7 @@ from .kernels import (  # noqa: E402
     product_csr,
 )
 from .problems import PROBLEMS, Problem, build_table, parameters_with  # noqa: E402
-from .query import PolicyAnswer, PolicyLookup  # noqa: E402
+from .query import PolicyAnswer, PolicyLookup, StateAnswer  # noqa: E402
 from .tables import (  # noqa: E402
     ReachTable,
     TableCorruptedError,
@@ -71,6 +71,6 @@ __all__ = [
     "complementary_reach", "cooperative_reach_avoid", "game_step", "infinite_horizon", "maxmin_reach_avoid",
     "minmax_reach_avoid", "safety_direct", "solve", "stochastic_set_reach_avoid",
     "PROBLEMS", "Problem", "build_table", "parameters_with",
-    "PolicyAnswer", "PolicyLookup",
+    "PolicyAnswer", "PolicyLookup", "StateAnswer",
     "ReachTable", "TableCorruptedError", "TableError", "TableMismatchError", "content_hash", "load_table", "save_table",
 ]

@@ -12,13 +12,23 @@
 * On every ``/weather/forecast`` it rebuilds the weather table (Theorem 4.1, case study 2
   around the forecast cells) in the worker and swaps it in when done; queries with
   ``table: weather`` take the aircraft's own ENU position and heading.
+
+Threads: the executor thread answers queries (one state, the scalar lookup path) and hands
+everything else on. Decoding ``/aircraft_states`` (milliseconds of Python message objects
+for 100 aircraft), the pair tick and the diagnostics run in order on the ``reach_ticks``
+worker; table builds on the ``reach_tables`` worker. The rclpy EventsExecutor (rclpy >=
+7.1.4) runs the node where it exists, a SingleThreadedExecutor elsewhere; ``main`` shortens
+the interpreter's GIL switch interval so that a query waiting for the GIL is not held up to
+5 ms by a tick or a table build.
 """
 
 from __future__ import annotations
 
 import math
+import sys
 import threading
 import time
+from collections import deque
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import replace
 from pathlib import Path
@@ -37,9 +47,9 @@ from atm_msgs.srv import QueryPolicy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, Vector3
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 from std_msgs.msg import ColorRGBA, Header
 from threadpoolctl import threadpool_limits
 from visualization_msgs.msg import Marker, MarkerArray
@@ -53,9 +63,8 @@ from atm_sim.ros_common import COMMANDS, LATCHED, STREAM, parameter_descriptor
 
 EN_ROUTE_MODES = {AircraftState.CONTROL_SPEED, AircraftState.CONTROL_HEADING, AircraftState.CONTROL_ALTITUDE}
 KM = 1000.0
-
-
-
+#: GIL switch interval of the node's process [s] (CPython's default is 0.005).
+GIL_SWITCH_INTERVAL_S = 0.0005
 
 
 class ServedTable:
@@ -107,29 +116,29 @@ class ReachAvoidNode(Node):
         self.tables: dict[str, ServedTable] = {}          # replaced whole, never mutated: atomic swaps
         self._lock = threading.Lock()
         self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="reach_tables")
+        self._ticks = ThreadPoolExecutor(max_workers=1, thread_name_prefix="reach_ticks")
         self._weather_job: Future | None = None
+        self._tick_job: Future | None = None
         self._pending_forecast: WeatherForecast | None = None
+        # Serialized /aircraft_states not decoded yet, oldest first (as bounded as the topic's queue).
+        self._raw_states: deque[bytes] = deque(maxlen=STREAM.depth)
+        self._decoding = False
         self._latest_states: AircraftStateArray | None = None
         self._commanded: dict[str, float] = {}
         self._advisory_pool: dict[tuple[str, str], ConflictAdvisory] = {}
         self._stats = {"ticks": 0, "pairs": 0, "advised": 0, "tick_ms": 0.0, "evaluation_ms": 0.0, "invalid_states": 0, "rejected_messages": 0,
-                       "max_probability": 0.0, "weather_rebuild_s": math.nan, "weather_forecast_id": -1,
-                       "last_error": ""}
+                       "skipped_ticks": 0, "max_probability": 0.0, "weather_rebuild_s": math.nan,
+                       "weather_forecast_id": -1, "last_error": ""}
 
-        queries = MutuallyExclusiveCallbackGroup()
-        ticks = self._ticks_group = MutuallyExclusiveCallbackGroup()
-        self.create_service(QueryPolicy, "/reach/query_policy", self._on_query, callback_group=queries)
-        self.create_subscription(AircraftStateArray, "/aircraft_states", self._on_states, STREAM,
-                                 callback_group=ticks)
-        self.create_subscription(WeatherForecast, "/weather/forecast", self._on_forecast, LATCHED,
-                                 callback_group=ticks)
+        self.create_service(QueryPolicy, "/reach/query_policy", self._on_query)
+        self.create_subscription(AircraftStateArray, "/aircraft_states", self._on_states, STREAM, raw=True)
+        self.create_subscription(WeatherForecast, "/weather/forecast", self._on_forecast, LATCHED)
         self.advisories_pub = self.create_publisher(ConflictAdvisoryArray, "/conflict_advisories", LATCHED)
         self.markers_pub = self.create_publisher(MarkerArray, "/reach/markers", LATCHED)
         self.commands_pub = self.create_publisher(AircraftCommand, "/aircraft_commands", COMMANDS)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", STREAM)
-        self._tick_timer = self.create_timer(float(self.get_parameter("tick_period").value), self._tick,
-                                             callback_group=ticks)
-        self.create_timer(1.0, self._publish_diagnostics, callback_group=ticks)
+        self._tick_timer = self.create_timer(float(self.get_parameter("tick_period").value), self._on_tick_timer)
+        self.create_timer(1.0, self._on_diagnostics_timer)
         self._load_conflict_table()
 
     # ------------------------------------------------------------------ parameters
@@ -142,10 +151,31 @@ class ReachAvoidNode(Node):
                     return SetParametersResult(successful=False, reason=f"{parameter.name} must be finite, >= 0")
         for parameter in parameters:
             if parameter.name == "tick_period":
-                self._tick_timer.cancel()
-                self._tick_timer = self.create_timer(float(parameter.value), self._tick,
-                                                     callback_group=self._ticks_group)
+                self._tick_timer.timer_period_ns = int(float(parameter.value) * 1e9)
+                self._tick_timer.reset()
         return SetParametersResult(successful=True)
+
+    # ------------------------------------------------------------------ work off the executor thread
+    def _submit_tick_work(self, job, *args) -> Future:
+        """Run ``job`` on the ``reach_ticks`` worker (in submission order); its exceptions are logged."""
+        future = self._ticks.submit(job, *args)
+        future.add_done_callback(self._report_failure)
+        return future
+
+    def _report_failure(self, future: Future) -> None:
+        error = None if future.cancelled() else future.exception()
+        if error is not None and self.context.ok():       # not a tick cut short by the shutdown
+            self._stats["last_error"] = f"{type(error).__name__}: {error}"
+            self.get_logger().error(f"pair tick worker: {self._stats['last_error']}", throttle_duration_sec=10.0)
+
+    def _on_tick_timer(self) -> None:
+        if self._tick_job is not None and not self._tick_job.done():
+            self._stats["skipped_ticks"] += 1           # never queue a tick behind a late one
+            return
+        self._tick_job = self._submit_tick_work(self._tick)
+
+    def _on_diagnostics_timer(self) -> None:
+        self._submit_tick_work(self._publish_diagnostics)
 
     # ------------------------------------------------------------------ tables
     def _install(self, table: ServedTable) -> None:
@@ -254,26 +284,26 @@ class ReachAvoidNode(Node):
             return response
         lookup = served.lookup
         steps = int(request.steps_to_go) or lookup.n_steps
-        state = np.array([[request.relative_x, request.relative_y, request.relative_heading]])
-        if name == "weather":
-            state[0, 2] = math.remainder(state[0, 2], 2 * math.pi)
-        elif math.isfinite(state[0, 2]):
-            state[0, 2] = math.fmod(state[0, 2], 2 * math.pi) % (2 * math.pi)
-        answer = lookup.query(state, steps)
+        heading = request.relative_heading
+        if math.isfinite(heading):
+            # The weather table's heading axis starts at -pi, the conflict table's at 0.
+            heading = math.remainder(heading, 2 * math.pi) if name == "weather" else \
+                math.fmod(heading, 2 * math.pi) % (2 * math.pi)
+        answer = lookup.query_state((request.relative_x, request.relative_y, heading), steps)
         response.table_id = served.table_id
         response.table_kind = served.kind
-        response.in_domain = bool(answer.in_domain[0])
-        response.probability = float(answer.probability[0])
-        if not answer.valid[0]:
+        response.in_domain = answer.in_domain
+        response.probability = answer.probability
+        if not answer.valid:
             response.status = QueryPolicy.Response.INVALID_INPUT
             response.status_message = (f"non-finite state or steps_to_go {request.steps_to_go} outside "
                                        f"1..{lookup.n_steps}")
-        elif not answer.in_domain[0]:
+        elif not answer.in_domain:
             response.status = QueryPolicy.Response.OUT_OF_DOMAIN
             response.status_message = "state outside the table's grid"
         else:
             response.status = QueryPolicy.Response.OK
-            response.maneuver, response.turn_rate = self._maneuver(float(answer.action[0, 0]))
+            response.maneuver, response.turn_rate = self._maneuver(answer.action[0])
         return response
 
     @staticmethod
@@ -288,13 +318,30 @@ class ReachAvoidNode(Node):
         return ConflictAdvisory.STRAIGHT, 0.0
 
     # ------------------------------------------------------------------ pairs
-    def _on_states(self, message: AircraftStateArray) -> None:
-        if message.header.frame_id != self.frame_id:
-            self._stats["rejected_messages"] += 1
-            self.get_logger().warning(f"aircraft states in frame '{message.header.frame_id}', expected "
-                                      f"'{self.frame_id}': ignored", throttle_duration_sec=10.0)
-            return
-        self._latest_states = message
+    def _on_states(self, raw: bytes) -> None:
+        """Queue a serialized states message for the ticks worker (decoding it costs milliseconds)."""
+        with self._lock:
+            self._raw_states.append(raw)
+            if self._decoding:
+                return
+            self._decoding = True
+        self._submit_tick_work(self._decode_states)
+
+    def _decode_states(self) -> None:
+        """Decode the queued states messages in arrival order; the last one in the node's frame is kept."""
+        while True:
+            with self._lock:
+                if not self._raw_states:
+                    self._decoding = False
+                    return
+                raw = self._raw_states.popleft()
+            message = deserialize_message(raw, AircraftStateArray)
+            if message.header.frame_id != self.frame_id:
+                self._stats["rejected_messages"] += 1
+                self.get_logger().warning(f"aircraft states in frame '{message.header.frame_id}', expected "
+                                          f"'{self.frame_id}': ignored", throttle_duration_sec=10.0)
+                continue
+            self._latest_states = message
 
     def _tick(self) -> None:
         message = self._latest_states
@@ -447,20 +494,38 @@ class ReachAvoidNode(Node):
             header=Header(stamp=self.get_clock().now().to_msg()), status=[status]))
 
     def destroy_node(self) -> None:
+        self._ticks.shutdown(wait=True, cancel_futures=True)
         self._worker.shutdown(wait=False, cancel_futures=True)
         super().destroy_node()
+
+
+def make_executor() -> Executor:
+    """The rclpy EventsExecutor where this rclpy has it (7.1.4 and later), else a SingleThreadedExecutor.
+
+    The EventsExecutor dispatches from its own event queue instead of rebuilding a wait set
+    of every entity per callback: a fraction of the per-request overhead.
+    """
+    try:
+        from rclpy.experimental import EventsExecutor
+    except ImportError:
+        return SingleThreadedExecutor()
+    return EventsExecutor()
 
 
 def main(args: list[str] | None = None) -> None:
     """Entry point of ``ros2 run atm_reach reach_avoid``."""
     threadpool_limits(limits=1, user_api="blas")
+    sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
     rclpy.init(args=args)
     node = None
-    executor = MultiThreadedExecutor(num_threads=2)
+    executor = make_executor()
     try:
         node = ReachAvoidNode()
         executor.add_node(node)
-        executor.spin()
+        # spin_once with a timeout rather than spin(): the EventsExecutor of rclpy 7.1.6 spins
+        # a core at 100 % inside spin() and never returns from it on SIGINT.
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.5)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
