@@ -139,6 +139,9 @@ def test_planned_flights_stay_out_of_the_true_cells_as_often_as_the_table_promis
     promise = runs[0]["promise"]
     assert promise is not None and 0.0 < promise <= 1.0
     clear = sum(run["inside"] == 0 for run in runs)
+    print(f"\nweather table promise {promise:.4f}; track points inside the true cell per run "
+          f"{[run['inside'] for run in runs]}; flying straight on {[run['straight_inside'] for run in runs]}; "
+          f"plans per run {[len(run['plans']) for run in runs]}")
     # Smallest k with P(X < k) <= 1 % for X ~ Binomial(N, promise).
     needed = max(k for k in range(len(runs) + 1) if binom.cdf(k - 1, len(runs), promise) <= 0.01)
     assert clear >= needed, (f"{clear} of {len(runs)} runs stayed out of the true cells; the table promises "
