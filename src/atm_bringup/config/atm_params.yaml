@@ -10,6 +10,35 @@ simulator:
     stop_at_end: true
     progress_period: 600.0       # sim seconds between progress lines
 
+# reach_avoid's alert_threshold: the turns steer each pair to the edge of the alert
+# region, so the threshold is roughly the risk every resolved encounter ends with. In
+# closed loop on the default scenario's geometries (tests/test_e2e_conflicts.py flies
+# this configuration), 0.05, the node's default, lost Rc = 5 km in 9 of 180 encounters
+# (head-on ones, down to 1.2 km); 0.01 lost none of 216.
+reach_avoid:
+  ros__parameters:
+    use_sim_time: true           # the simulator owns /clock
+    conflict_table: "~/.cache/atm_reach/conflict.atmr"   # built there in the background if missing
+    conflict_problem: conflict   # the problem built when the table file is missing
+    tick_period: 1.0             # [s of sim time] between pair evaluations
+    pair_range: 40000.0          # [m] pairs closer than this horizontally are evaluated
+    vertical_separation: 300.0   # [m] ... and closer than this vertically
+    alert_threshold: 0.01        # collision probability above which an own ship is told to turn (see below)
+    report_threshold: 0.001      # pairs advised on /conflict_advisories from this probability on
+    auto_resolve: true           # send the recommended turns to the simulator
+    frame_id: map                # ENU frame of the aircraft states (the scenario's frame_id)
+    weather_rebuild: true        # rebuild the weather table on every forecast
+    weather_box: [-660000.0, -460000.0, -250000.0, -150000.0]      # [m] east_min, east_max, north_min, north_max
+    weather_target: [-493000.0, -467000.0, -213000.0, -187000.0]   # [m] the weather table's target box
+    weather_speed: 118.333333    # [m/s] (7.1 km/min) aircraft speed of the weather table
+    weather_shape: [201, 101, 40]   # weather table grid nodes (east, north, heading)
+
+trajectory_planner:
+  ros__parameters:
+    use_sim_time: true           # the simulator owns /clock
+    callsign: AFR001             # the aircraft whose route is planned around the storm cells
+    auto_command: true           # send the planned turns to the simulator
+
 runway_manager:
   ros__parameters:
     use_sim_time: true           # the simulator owns /clock

@@ -1,7 +1,8 @@
 """Launch the runway manager: ros2 launch atm_bringup runway_manager.launch.py [scenario:=FILE] [seed:=N].
 
-Runs on the simulator's clock (use_sim_time true); start the simulator with the same
-scenario and seed (simulator.launch.py) so that both know the same flight plans.
+Runs on the simulator's clock (use_sim_time true); give it the simulator's scenario and
+seed (simulator.launch.py takes the same two arguments) so that both know the same
+flight plans. Other parameters from the ``runway_manager`` section of the parameters file.
 """
 
 import os

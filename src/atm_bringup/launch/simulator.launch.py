@@ -1,4 +1,8 @@
-"""Launch the simulator alone: ros2 launch atm_bringup simulator.launch.py [scenario:=FILE]."""
+"""Launch the simulator: ros2 launch atm_bringup simulator.launch.py [scenario:=FILE] [seed:=N].
+
+The simulator owns /clock: it runs on the wall clock (use_sim_time false whatever the
+parameters file says) and publishes sim time for every other node of the graph.
+"""
 
 import os
 
@@ -7,16 +11,19 @@ from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
+from launch_ros.parameter_descriptions import ParameterValue
 
 
 def generate_launch_description() -> LaunchDescription:
     bringup = get_package_share_directory("atm_bringup")
     scenario = LaunchConfiguration("scenario")
+    seed = LaunchConfiguration("seed")
     params_file = LaunchConfiguration("params_file")
     log_level = LaunchConfiguration("log_level")
     return LaunchDescription([
         DeclareLaunchArgument("scenario", default_value="",
                               description="Scenario YAML file; empty = the embedded default"),
+        DeclareLaunchArgument("seed", default_value="0", description="Random seed of the scenario and the simulation"),
         DeclareLaunchArgument("params_file", default_value=os.path.join(bringup, "config", "atm_params.yaml"),
                               description="Parameters of every node, keyed by node name"),
         DeclareLaunchArgument("log_level", default_value="info", description="Logging level"),
@@ -25,8 +32,8 @@ def generate_launch_description() -> LaunchDescription:
             executable="simulator",
             name="simulator",
             output="screen",
-            # The simulator owns /clock and paces itself on the wall clock.
-            parameters=[params_file, {"scenario": scenario, "use_sim_time": False}],
+            parameters=[params_file, {"scenario": scenario, "seed": ParameterValue(seed, value_type=int),
+                                      "use_sim_time": False}],
             arguments=["--ros-args", "--log-level", log_level],
         ),
     ])
