@@ -320,11 +320,6 @@ def test_every_arrival_keeps_a_valid_instruction(run):
                 f"{runway}: {trailer} {gap:.0f} s behind {leader}"
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "reach_avoid forgets the turns it commanded: ReachAvoidNode._commanded (reach_node.py, _resolve) lives "
-    "only in the process, and a TURN_RATE command stays in force in the simulator until countermanded, so an "
-    "aircraft told to turn by a node that is killed keeps turning (SWA505: 1000+ s, three full circles) once the "
-    "restarted node no longer alerts on its pair; a node stopped with SIGINT leaves its turns in force too"))
 def test_no_en_route_aircraft_keeps_turning_without_advice(run):
     """Outside reach_avoid's outage no aircraft turns for longer than GRACE without a matching recommendation."""
     alert = float(reach_parameters(Path())["alert_threshold"])

@@ -125,6 +125,11 @@ class PolicyLookup:
         self._action_rows = tuple(tuple(float(v) for v in row) for row in self._actions)
         self._no_action = (math.nan,) * self._actions.shape[1]
 
+    @property
+    def actions(self) -> np.ndarray:
+        """The control actions' values, shape (n_actions, control_dim) [SI, e.g. rad/s]."""
+        return self._actions
+
     def _axis_plan(self) -> tuple[_AxisPlan, ...]:
         strides = np.cumprod((self.grid.shape[1:] + (1,))[::-1])[::-1]
         plan = []

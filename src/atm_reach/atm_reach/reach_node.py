@@ -125,6 +125,7 @@ class ReachAvoidNode(Node):
         self._decoding = False
         self._latest_states: AircraftStateArray | None = None
         self._commanded: dict[str, float] = {}
+        self._turns_taken_over = False
         self._advisory_pool: dict[tuple[str, str], ConflictAdvisory] = {}
         self._stats = {"ticks": 0, "pairs": 0, "advised": 0, "tick_ms": 0.0, "evaluation_ms": 0.0, "invalid_states": 0, "rejected_messages": 0,
                        "skipped_ticks": 0, "max_probability": 0.0, "weather_rebuild_s": math.nan,
@@ -439,6 +440,18 @@ class ReachAvoidNode(Node):
                 if best is None or advisory.collision_probability > best.collision_probability:
                     worst[advisory.ownship] = advisory
         wanted = {callsign: advisory.turn_rate for callsign, advisory in worst.items()}
+        served = self.tables.get("conflict")
+        if not self._turns_taken_over and served is not None:
+            # At the first resolution after a (re)start, an aircraft in an open-ended turn at one of
+            # the table's rates was turned by an earlier instance of this node: it is ours to
+            # straighten once clear (the simulator keeps a turn until it is countermanded).
+            self._turns_taken_over = True
+            rates = [float(v) for v in served.lookup.actions.reshape(-1) if v != 0.0]
+            for state in aircraft:
+                if state.callsign not in self._commanded and any(abs(state.turn_rate - r) < 1e-9 for r in rates):
+                    self._commanded[state.callsign] = float(state.turn_rate)
+                    self.get_logger().info(f"{state.callsign}: turning at {state.turn_rate:+.4f} rad/s, the table's "
+                                           "rate, when this node started: taken over")
         for callsign in list(self._commanded):
             if callsign not in wanted:
                 wanted[callsign] = 0.0            # the conflict is over: fly straight again
