@@ -133,7 +133,8 @@ class SimulatorNode(Node):
             target = self._anchor_sim + (started - self._anchor_wall) * self.real_time_factor
         else:
             target = math.inf
-        while self.sim.time + self.sim.dt <= target + 1e-9 and self.sim.time < self.end_time - 1e-9:
+        while self.sim.time + self.sim.dt <= target + 1e-9 and self.sim.time < self.end_time - 1e-9 \
+                and self.context.ok():
             self.sim.step()
             self.clock_pub.publish(ClockMessage(clock=conversions.to_time(self.sim.time)))
             self._publish_due()
@@ -256,6 +257,10 @@ def main(args: list[str] | None = None) -> None:
         raise SystemExit(2) from None
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:
+        if rclpy.ok():
+            raise
+        # SIGINT shut the context down while a tick was publishing (ros2 launch): a clean stop.
     finally:
         if node is not None:
             node.destroy_node()
