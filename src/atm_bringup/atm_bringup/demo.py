@@ -160,6 +160,17 @@ class Graph:
         return {name: process.returncode for name, process in self.processes.items()}
 
 
+def reach_alert_threshold(params_file: Path, default: float = 0.05) -> float:
+    """reach_avoid's alert_threshold in the params file (a conflict counts as detected from it on)."""
+    import yaml
+
+    try:
+        document = yaml.safe_load(params_file.read_text()) or {}
+        return float(document["reach_avoid"]["ros__parameters"]["alert_threshold"])
+    except (OSError, KeyError, TypeError, ValueError, yaml.YAMLError):
+        return default
+
+
 def run(arguments: argparse.Namespace) -> int:
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     output = Path(arguments.output or Path("output") / datetime.datetime.now().strftime("demo-%Y%m%d-%H%M%S"))
@@ -169,7 +180,7 @@ def run(arguments: argparse.Namespace) -> int:
     from .monitor import GraphSummary, Monitor, summary_text
 
     graph = Graph(output, params_file)
-    summary = GraphSummary()
+    summary = GraphSummary(alert_threshold=reach_alert_threshold(params_file))
     monitor = Monitor(summary)
     interrupted = False
 

@@ -5,7 +5,8 @@ simulator:
     seed: 0
     physics_step: 1.0            # [s]
     publish_rate: 1.0            # aircraft states per sim second [Hz]
-    real_time_factor: 60.0       # sim seconds per wall second; 0 = as fast as possible
+    real_time_factor: 30.0       # sim seconds per wall second; 0 = as fast as possible (a cold trajectory
+                                 # plan of 2-3 s wall must finish before AFR001 reaches the storm)
     duration: 0.0                # [s]; 0 = the scenario's duration
     stop_at_end: true
     progress_period: 600.0       # sim seconds between progress lines
@@ -37,7 +38,14 @@ trajectory_planner:
   ros__parameters:
     use_sim_time: true           # the simulator owns /clock
     callsign: AFR001             # the aircraft whose route is planned around the storm cells
-    auto_command: true           # send the planned turns to the simulator
+    goal: [-250000.0, -200000.0] # [m] ENU: 400 km east of AFR001's start (thesis section 2.5 geometry)
+    auto_command: true           # fly the plan: heading and speed commands to the simulator
+    replan_on_forecast: true     # re-check the plan on every forecast
+    uncertainty_margin: 1.0      # standard deviations of a cell centre's forecast wander added when planning
+    suboptimality_threshold: 1.0 # re-plan when theta under a new forecast is below minus this
+    lead_time: 30.0              # [s] shortest lead of a plan's start over the ownship's last state
+    off_plan_distance: 10000.0   # [m] re-plan when the ownship is farther from its plan
+    command_period: 5.0          # [s of sim time] between guidance updates
 
 runway_manager:
   ros__parameters:
