@@ -80,3 +80,6 @@ def test_arrival_delay_holds_plans_and_runway():
     assert figures["plans"] == 2 and figures["plan_modes"] == ["212", "2"] and figures["plan_failures_or_stale"] == 1
     assert figures["runway_next"] == "31L/31R" and figures["runway_switch"] == "21:00:00"
     assert "31L/31R" in summary.progress_line()
+    summary.on_schedule(RunwaySchedule(header=header(75700.0, "map"), current_configuration=["31L", "31R"]))
+    figures = summary.summary()
+    assert figures["runway_switches"] == ["21:01:40 31L/31R"] and figures["runway_next"] == ""

@@ -74,6 +74,7 @@ class GraphSummary:
     next_configuration: str = ""
     switch_time: float | None = None
     switch_window: tuple[float, float] | None = None
+    switches: list[tuple[float, str]] = field(default_factory=list)      # (sim time, configuration now in use)
     nominal_landing: dict[str, float] = field(default_factory=dict)
     landed: dict[str, tuple[float, str]] = field(default_factory=dict)    # callsign -> (time, runway)
     holds: dict[str, int] = field(default_factory=dict)
@@ -144,7 +145,10 @@ class GraphSummary:
 
     def on_schedule(self, message) -> None:
         with self.lock:
-            self.configuration = "/".join(message.current_configuration)
+            configuration = "/".join(message.current_configuration)
+            if self.configuration and configuration and configuration != self.configuration:
+                self.switches.append((seconds(message.header.stamp), configuration))
+            self.configuration = configuration
             self.next_configuration = "/".join(message.next_configuration)
             self.switch_time = seconds(message.switch_time) if message.next_configuration else None
             self.switch_window = (seconds(message.switch_window_start), seconds(message.switch_window_end)) \
@@ -190,6 +194,7 @@ class GraphSummary:
                 "plan_modes": [self.plans[k][1] for k in sorted(self.plans)],
                 "runway_configuration": self.configuration, "runway_next": self.next_configuration,
                 "runway_switch": clock(self.switch_time) if self.switch_time else None,
+                "runway_switches": [f"{clock(t)} {c}" for t, c in self.switches],
                 "landed": len(self.landed),
                 "total_arrival_delay_s": round(sum(delays.values()), 1),
                 "mean_arrival_delay_s": round(sum(delays.values()) / len(delays), 1) if delays else None,
@@ -214,7 +219,8 @@ def summary_text(figures: dict) -> list[str]:
                  + (f"{min(times):.2f}-{max(times):.2f} s" if times else "-")
                  + f"; failed or stale {figures['plan_failures_or_stale']}")
     lines.append(f"runway {figures['runway_configuration'] or '-'}"
-                 + (f" -> {figures['runway_next']} at {figures['runway_switch']}" if figures["runway_next"] else ""))
+                 + (f" -> {figures['runway_next']} at {figures['runway_switch']}" if figures["runway_next"] else "")
+                 + (f"; switched: {', '.join(figures['runway_switches'])}" if figures["runway_switches"] else ""))
     mean = figures["mean_arrival_delay_s"]
     lines.append(f"landed {figures['landed']}, total arrival delay {figures['total_arrival_delay_s']:.0f} s"
                  + (f" (mean {mean:.0f} s per aircraft)" if mean is not None else "")
