@@ -21,6 +21,7 @@ import threading
 from dataclasses import dataclass, field
 
 import numpy as np
+from atm_sim.units import format_clock
 
 EN_ROUTE_MODES = (1, 2, 3)      # AircraftState CONTROL_SPEED, CONTROL_HEADING, CONTROL_ALTITUDE
 HOLDING, LANDED = 4, 6
@@ -31,10 +32,10 @@ def seconds(stamp) -> float:
 
 
 def clock(value: float | None) -> str:
+    """Sim time [s since midnight] -> "HH:MM:SS" ("--:--:--" when unknown)."""
     if value is None or not math.isfinite(value):
         return "--:--:--"
-    value = int(round(value)) % 86400
-    return f"{value // 3600:02d}:{value % 3600 // 60:02d}:{value % 60:02d}"
+    return format_clock(round(value) % 86400)
 
 
 @dataclass

@@ -145,13 +145,13 @@ class PlanFollower:
         settings = self.settings
         track = self.locate(position)
         target_time = track.plan_time + settings.lookahead
-        _, heading, airspeed = self.state_at(target_time)
+        target, heading, airspeed = self.state_at(target_time)
         correction = 0.0 if track.finished else -math.atan2(track.cross_track, settings.capture_distance)
         correction = float(np.clip(correction, -settings.max_correction, settings.max_correction))
         wanted = [(HEADING, wrap(heading + correction), settings.heading_deadband),
                   (SPEED, airspeed, settings.speed_deadband)]
         if vertical:
-            wanted.append((ALTITUDE, float(self.state_at(target_time)[0][2]), settings.altitude_deadband))
+            wanted.append((ALTITUDE, float(target[2]), settings.altitude_deadband))
         due = []
         for kind, value, deadband in wanted:
             last = self._last.get(kind)

@@ -46,6 +46,7 @@ from atm_msgs.msg import AircraftCommand, AircraftStateArray, TrajectoryPlan, We
 from atm_sim.conversions import forecast_from_message, from_time, header, to_time, wind_from_message
 from atm_sim.markers import yaw_quaternion
 from atm_sim.ros_common import COMMANDS, LATCHED, STREAM, parameter_descriptor
+from atm_sim.units import format_clock
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, Pose, PoseStamped, Vector3
 from nav_msgs.msg import Path
@@ -455,7 +456,7 @@ class TrajectoryPlannerNode(Node):
         check = clearance(tracks, times, positions)
         if not check.clear:
             return (f"forecast {forecast_id} puts cell {check.closest_cell} on it at "
-                    f"{_clock(check.first_violation)}")
+                    f"{format_clock(check.first_violation)}")
         margin = float(self.get_parameter("uncertainty_margin").value)
         with_margin = clearance(tracks, times, positions, margin)
         if with_margin.smallest_form > SLACK_FORM and self._was_shaped_by_obstacle(plan):
@@ -611,13 +612,13 @@ class TrajectoryPlannerNode(Node):
         self._status = (PlanStatus.OK, "")
         self._publish(message, plan, stale=False)
         modes = "".join(str(q) for q in plan.mode_sequence)
-        switches = ", ".join(_clock(start_time + s) for s in plan.switch_times) or "none"
+        switches = ", ".join(format_clock(start_time + s) for s in plan.switch_times) or "none"
         self.get_logger().info(
             f"plan {self._plan_id} for {request.callsign} ({'re-plan' if replan else 'plan'}, {self._last_trigger}): "
-            f"modes ({modes}), switches {switches}, cost {plan.cost:.2f}, arrives {_clock(start_time + plan.final_time)}, "
+            f"modes ({modes}), switches {switches}, cost {plan.cost:.2f}, arrives {format_clock(start_time + plan.final_time)}, "
             f"{len(plan.obstacles)} cell(s) of forecast {forecast_id}; solved in {solve_time:.2f} s "
             f"(starts {lead:.0f} s ahead)")
-        late = self.get_clock().now().nanoseconds * 1e-9 - start_time
+        late = self._now() - start_time
         if late > 0:
             self._warn("late", f"plan {self._plan_id} finished {late:.0f} s of sim time after its start: "
                                "re-planning from the ownship's state now")
@@ -647,7 +648,7 @@ class TrajectoryPlannerNode(Node):
             for name in message.get_fields_and_field_types():
                 setattr(message, name, getattr(last, name))
         else:
-            now = self.get_clock().now().nanoseconds * 1e-9
+            now = self._now()
             message = TrajectoryPlan(header=header(now, self.frame_id),
                                      callsign=request.callsign if request else "", forecast_id=self._forecast_id)
         message.status, message.status_message, message.stale = int(status), reason, last is not None
@@ -677,6 +678,10 @@ class TrajectoryPlannerNode(Node):
         self.path_pub.publish(path)
         self.markers_pub.publish(plan_markers(message, plan, self.frame_id))
 
+    def _now(self) -> float:
+        """The node's clock (sim time under use_sim_time) [s]."""
+        return self.get_clock().now().nanoseconds * 1e-9
+
     def _warn(self, key: str, text: str) -> None:
         last_text, last_time = self._warned.get(key, ("", -math.inf))
         now = time.monotonic()
@@ -688,7 +693,7 @@ class TrajectoryPlannerNode(Node):
     def _guide(self) -> None:
         if not bool(self.get_parameter("auto_command").value):
             return
-        now = self.get_clock().now().nanoseconds * 1e-9
+        now = self._now()
         with self._lock:
             if self._next_follower is not None and now >= self._next_follower.start_time:
                 self._follower, self._next_follower = self._next_follower, None
@@ -723,7 +728,7 @@ class TrajectoryPlannerNode(Node):
                   **{k: str(v) for k, v in self._counts.items()},
                   "auto_command": str(bool(self.get_parameter("auto_command").value)).lower()}
         level = DiagnosticStatus.OK if status == PlanStatus.OK else DiagnosticStatus.WARN
-        now = self.get_clock().now().nanoseconds * 1e-9
+        now = self._now()
         self.diagnostics_pub.publish(DiagnosticArray(header=header(now, ""), status=[DiagnosticStatus(
             level=level, name="atm_trajectory: trajectory_planner", hardware_id="atm_trajectory",
             message=reason or status.name, values=[KeyValue(key=k, value=v) for k, v in values.items()])]))
@@ -739,13 +744,6 @@ class TrajectoryPlannerNode(Node):
             self._worker.join(timeout=30.0)
         self._action.destroy()
         super().destroy_node()
-
-
-def _clock(seconds: float | None) -> str:
-    if seconds is None:
-        return "--:--:--"
-    seconds = int(round(seconds)) % 86400
-    return f"{seconds // 3600:02d}:{seconds % 3600 // 60:02d}:{seconds % 60:02d}"
 
 
 _PLAN = ColorRGBA(r=0.2, g=0.8, b=1.0, a=0.9)
