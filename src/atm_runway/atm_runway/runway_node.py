@@ -76,7 +76,7 @@ from .receding_horizon import (
 )
 from .schedule import Stage2Settings
 from .wind_feasibility import WindLimits
-from atm_sim.ros_common import COMMANDS, LATCHED, STREAM, parameter_descriptor
+from atm_sim.ros_common import COMMANDS, LATCHED, STREAM, ThrottledWarnings, parameter_descriptor
 
 COMMAND_BATCH = 50              # commands published back to back before a pause
 COMMAND_PAUSE = 0.02            # wall seconds between batches, so the receiver's queue of 200 never overflows
@@ -177,7 +177,7 @@ class RunwayManagerNode(Node):
         self._commands_sent = 0
         self._last_trigger = ""
         self._last_plan: RunwayPlan | None = None
-        self._warned: dict[str, tuple[str, float]] = {}
+        self._warn = ThrottledWarnings(self.get_logger(), WARNING_PERIOD)
 
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._replan_timer = self.create_timer(float(self.get_parameter("replan_period").value),
@@ -444,14 +444,6 @@ class RunwayManagerNode(Node):
             kept = f"keeping schedule {message.schedule_id}" if message.schedule_id else "no schedule yet"
             self._warn("failure", f"{ScheduleStatus(status).name}: {reason}; {kept} (stale)")
         self._publish_diagnostics(self.get_clock().now().nanoseconds * 1e-9)
-
-    def _warn(self, key: str, text: str) -> None:
-        """A warning line, repeated at most every WARNING_PERIOD wall seconds unless its text changes."""
-        last_text, last_time = self._warned.get(key, ("", -math.inf))
-        now = time.monotonic()
-        if text != last_text or now - last_time >= WARNING_PERIOD:
-            self.get_logger().warning(text)
-            self._warned[key] = (text, now)
 
     def _publish_markers(self, plan: RunwayPlan) -> None:
         self.markers_pub.publish(runway_markers(self.graph, plan, self.frame_id))

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import math
+import time
+
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
@@ -22,3 +25,20 @@ def parameter_descriptor(description: str, read_only: bool = False, low: float |
     elif low is not None:
         descriptor.floating_point_range = [FloatingPointRange(from_value=low, to_value=high, step=0.0)]
     return descriptor
+
+
+class ThrottledWarnings:
+    """Warning lines keyed by what they are about: a line is repeated at most every ``period``
+    wall seconds unless its text changes (rclpy's throttle would also hide a changed text)."""
+
+    def __init__(self, logger, period: float = 10.0) -> None:
+        self._logger = logger
+        self._period = period
+        self._last: dict[str, tuple[str, float]] = {}
+
+    def __call__(self, key: str, text: str) -> None:
+        last_text, last_time = self._last.get(key, ("", -math.inf))
+        now = time.monotonic()
+        if text != last_text or now - last_time >= self._period:
+            self._logger.warning(text)
+            self._last[key] = (text, now)

@@ -45,7 +45,7 @@ from atm_msgs.action import PlanTrajectory
 from atm_msgs.msg import AircraftCommand, AircraftStateArray, TrajectoryPlan, WeatherForecast, WindField
 from atm_sim.conversions import forecast_from_message, from_time, header, to_time, wind_from_message
 from atm_sim.markers import yaw_quaternion
-from atm_sim.ros_common import COMMANDS, LATCHED, STREAM, parameter_descriptor
+from atm_sim.ros_common import COMMANDS, LATCHED, STREAM, ThrottledWarnings, parameter_descriptor
 from atm_sim.units import format_clock
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, Pose, PoseStamped, Vector3
@@ -212,7 +212,7 @@ class TrajectoryPlannerNode(Node):
                         "bad_inputs": 0}
         self._last_trigger = ""
         self._off_plan_since: float | None = None
-        self._warned: dict[str, tuple[str, float]] = {}
+        self._warn = ThrottledWarnings(self.get_logger(), WARNING_PERIOD)
 
         standing = self._standing_request()
         if standing is not None:
@@ -681,13 +681,6 @@ class TrajectoryPlannerNode(Node):
     def _now(self) -> float:
         """The node's clock (sim time under use_sim_time) [s]."""
         return self.get_clock().now().nanoseconds * 1e-9
-
-    def _warn(self, key: str, text: str) -> None:
-        last_text, last_time = self._warned.get(key, ("", -math.inf))
-        now = time.monotonic()
-        if text != last_text or now - last_time >= WARNING_PERIOD:
-            self.get_logger().warning(text)
-            self._warned[key] = (text, now)
 
     # ------------------------------------------------------------------ guidance
     def _guide(self) -> None:
