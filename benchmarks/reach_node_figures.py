@@ -11,7 +11,8 @@ echo server below) through DDS: ``call_async`` to the completed future, which th
 waits for in ``spin_until_future_complete`` of the node's own kind of executor, timed with
 ``perf_counter``. Node and echo queries alternate one by one, so that both see the same
 load from the rest of the machine; each phase's ``cpu`` says how much of the two CPUs the
-node, the echo server, this process and all other processes (``other_share``) took meanwhile.
+node (with its table-build child), the echo server, this process and all other processes
+(``other_share``) took meanwhile.
 """
 
 from __future__ import annotations
@@ -82,13 +83,31 @@ def echo_server() -> None:
         rclpy.try_shutdown()
 
 
-def _process_cpu_seconds(pid: int) -> float:
-    """User + system CPU time of a running process, all its threads [s] (/proc/<pid>/stat)."""
+def _stat_fields(pid: int) -> list[str] | None:
+    """The fields of /proc/<pid>/stat after the command name (field 3 onwards), or None."""
     try:
-        fields = pathlib.Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        return pathlib.Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
     except (OSError, IndexError):
+        return None
+
+
+def _process_cpu_seconds(pid: int) -> float:
+    """User + system CPU time of a process and its children, all their threads [s] (/proc/<pid>/stat).
+
+    The children are those still running (the node's table build) plus those ended and
+    reaped (counted in the parent's cutime and cstime), so a build that starts or ends
+    within a phase is counted once, as the node's.
+    """
+    fields = _stat_fields(pid)
+    if fields is None:
         return math.nan
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    ticks = sum(int(value) for value in fields[11:15])
+    for entry in pathlib.Path("/proc").iterdir():
+        if entry.name.isdigit() and entry.name != str(pid):
+            child = _stat_fields(int(entry.name))
+            if child is not None and child[1] == str(pid):
+                ticks += sum(int(value) for value in child[11:15])
+    return ticks / os.sysconf("SC_CLK_TCK")
 
 
 class _LoadMeter:
@@ -143,8 +162,9 @@ def measure(table: pathlib.Path, queries: int = 2000, aircraft: int = 100, seed:
     box at one altitude, re-published every tick period between two queries, with
     ``pair_range`` large enough that each tick (every 0.2 s) evaluates every one of the
     n (n - 1) ordered pairs -- the node decodes the states, ticks and publishes while it
-    answers. With ``rebuild``, a third phase ``rebuilding``: the same load while the node
-    builds a weather table (201 x 101 x 40) from a forecast published at its start. The
+    answers. With ``rebuild``, a third phase ``rebuilding``: the same load from the moment a
+    forecast is published until the node reports the weather table (201 x 101 x 40) built
+    from it served, so that every query of the phase meets the build. The
     headline ``query_p50_ms``/``query_p99_ms`` are the loaded phase's; the tick time is the
     node's own measurement (diagnostics ``tick_ms``).
     """
@@ -193,10 +213,15 @@ def measure(table: pathlib.Path, queries: int = 2000, aircraft: int = 100, seed:
             return None
         return elapsed
 
-    def phase(count: int, between: Callable[[], None] | None = None) -> tuple[list[float], list[float]] | None:
-        """``count`` node queries at random relative states, each followed by one echo query."""
+    def phase(count: int, between: Callable[[], None] | None = None,
+              until: Callable[[], bool] | None = None) -> tuple[list[float], list[float]] | None:
+        """``count`` node queries at random relative states, each followed by one echo query.
+
+        With ``until``, the queries go on beyond ``count`` until it holds (at most 120 s).
+        """
         node_trips, echo_trips = [], []
-        for _ in range(count):
+        deadline = time.monotonic() + 120.0
+        while len(node_trips) < count or (until is not None and not until() and time.monotonic() < deadline):
             if between is not None:
                 between()
             request = QueryPolicy.Request(relative_x=float(rng.uniform(-7e3, 20e3)),
@@ -273,19 +298,22 @@ def measure(table: pathlib.Path, queries: int = 2000, aircraft: int = 100, seed:
         rebuilding: dict[str, Any] | None = None
         if rebuild:
             forecasts.publish(_forecast(forecast_id=1))
+
+            def weather_table_served() -> bool:
+                return bool(diagnostics) and int(diagnostics[-1].get("weather_forecast_id", -1)) == 1
+
             meter = _LoadMeter(pids)
-            trips = phase(queries, republish)
+            trips = phase(queries, republish, until=weather_table_served)
             rebuild_load = meter.report()
             if trips is None:
                 return {"available": False, "reason": "a query failed during a weather table build"}
-            deadline = time.monotonic() + 60.0
-            while time.monotonic() < deadline and int(diagnostics[-1].get("weather_forecast_id", -1)) != 1:
-                executor.spin_once(timeout_sec=0.2)
+            if not weather_table_served():
+                return {"available": False, "reason": "the weather table was not built within 120 s"}
             built_s = float(diagnostics[-1].get("weather_rebuild_s", "nan"))
+            # The phase runs from the forecast until a report says the table is served: the
+            # whole build, child start-up and loading included, plus up to a report period.
             rebuilding = {"node": _summary(trips[0]), "echo": _summary(trips[1]), "cpu": rebuild_load,
-                          "weather_rebuild_s": round(built_s, 3),
-                          # the build must outlast the phase, or part of the phase ran without it
-                          "build_outlasted_queries": bool(built_s > rebuild_load["wall_s"])}
+                          "queries": len(trips[0]), "weather_rebuild_s": round(built_s, 3)}
         return {
             "available": True,
             "query_p50_ms": node_loaded["p50_ms"],

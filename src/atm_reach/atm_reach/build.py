@@ -12,16 +12,23 @@ Examples::
     python -m atm_reach.build --problem conflict --out /tmp/c.atmr --set integration='"cell"' --set exit_value=1
     python -m atm_reach.build --problem weather-cs2 --out /tmp/cs2.atmr --set n_rotation_samples=64
 
-``--set KEY=VALUE`` overrides a parameter; VALUE is JSON (``1``, ``0.5``, ``"cell"``,
-``[90, 67, 65]``), bare words are taken as strings; dotted keys reach nested groups
-(``aircraft.speed=100``). Exit status 0 on success, 2 on bad arguments, 1 on a failed build.
+``--parameters FILE`` starts from a complete parameter set in the JSON form a table file
+stores (``ReachTable.parameters``, the ``to_dict`` of the problem's parameters) instead of
+the defaults; ``--set KEY=VALUE`` then overrides a parameter; VALUE is JSON (``1``, ``0.5``,
+``"cell"``, ``[90, 67, 65]``), bare words are taken as strings; dotted keys reach nested
+groups (``aircraft.speed=100``). ``--exit-with-parent`` makes the build stop as soon as its
+standard input closes: the reach-avoid node runs its builds so (``atm_reach.builder``), and a
+build never outlives the node. Exit status 0 on success, 2 on bad arguments, 1 on a failed
+build, 3 when stopped by ``--exit-with-parent``.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
+import threading
 import time
 from pathlib import Path
 from typing import Any, Sequence
@@ -40,6 +47,19 @@ def _parse_overrides(items: Sequence[str]) -> dict[str, Any]:
     return overrides
 
 
+def _exit_when_stdin_closes() -> None:
+    """Exit the process (status 3) once standard input reaches end of file: the parent is gone."""
+    def watch() -> None:
+        try:
+            while os.read(0, 4096):         # the raw descriptor: no lock held at interpreter shutdown
+                pass
+        except OSError:
+            pass
+        os._exit(3)
+
+    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``build_tables`` / ``python -m atm_reach.build``."""
     from .problems import PROBLEMS
@@ -50,7 +70,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, help="table file to write (.atmr)")
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                         help="override a parameter (repeatable)")
+    parser.add_argument("--parameters", type=Path, metavar="FILE",
+                        help="start from this complete parameter set (JSON, as stored in a table file)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--exit-with-parent", action="store_true",
+                        help="stop the build when standard input closes")
     parser.add_argument("--list", action="store_true", help="list the problems and their default parameters")
     args = parser.parse_args(argv)
     if args.list:
@@ -63,11 +87,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         overrides = _parse_overrides(args.overrides)
     except argparse.ArgumentTypeError as error:
         parser.error(str(error))
+    if args.exit_with_parent:
+        _exit_when_stdin_closes()
     problem = PROBLEMS[args.problem]
+    base = problem.defaults
+    if args.parameters is not None:
+        try:
+            base = problem.from_dict(json.loads(args.parameters.read_text()))
+        except (OSError, json.JSONDecodeError, KeyError, TypeError, ValueError) as error:
+            parser.error(f"bad --parameters {args.parameters}: {type(error).__name__}: {error}")
     try:
         from .problems import parameters_with
 
-        parameters = parameters_with(problem, overrides) if overrides else problem.defaults
+        parameters = parameters_with(problem, overrides, base) if overrides else base
     except (KeyError, TypeError, ValueError) as error:
         parser.error(f"bad --set: {error}")
     bar = None

@@ -183,9 +183,9 @@ PROBLEMS: dict[str, Problem] = {
 }
 
 
-def parameters_with(problem: Problem, overrides: dict[str, Any]) -> Any:
-    """The problem's defaults with ``overrides`` applied (dotted keys reach nested fields)."""
-    data = problem.defaults.to_dict()
+def parameters_with(problem: Problem, overrides: dict[str, Any], base: Any = None) -> Any:
+    """``base`` (default: the problem's defaults) with ``overrides`` applied (dotted keys reach nested fields)."""
+    data = (problem.defaults if base is None else base).to_dict()
     for key, value in overrides.items():
         target = data
         parts = key.split(".")

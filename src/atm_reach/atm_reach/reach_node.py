@@ -1,7 +1,7 @@
 """ROS 2 node `reach_avoid`: serves reach-avoid policy tables and watches every aircraft pair.
 
 * Loads the conflict table (Model 1, thesis section 3.4) at start; a missing file is built
-  in a background worker (a few seconds) and written for the next start; a corrupted or
+  in a background process (a few seconds) and written for the next start; a corrupted or
   mismatched file is refused with an error line and queries answer NO_TABLE.
 * Serves ``/reach/query_policy`` (atm_msgs/srv/QueryPolicy): relative state and steps to
   go -> maneuver, probability, in-domain flag.
@@ -16,16 +16,19 @@
 Threads: the executor thread answers queries (one state, the scalar lookup path) and hands
 everything else on. Decoding ``/aircraft_states`` (milliseconds of Python message objects
 for 100 aircraft), the pair tick and the diagnostics run in order on the ``reach_ticks``
-worker; table builds on the ``reach_tables`` worker. The rclpy EventsExecutor (rclpy >=
-7.1.4) runs the node where it exists, a SingleThreadedExecutor elsewhere; ``main`` shortens
-the interpreter's GIL switch interval so that a query waiting for the GIL is not held up to
-5 ms by a tick or a table build.
+worker. Table builds run in a child process (``atm_reach.builder``: ``python -m
+atm_reach.build``), started and awaited by the ``reach_tables`` worker, which then loads
+the file it wrote: a build never holds this interpreter's GIL. The rclpy EventsExecutor
+(rclpy >= 7.1.4) runs the node where it exists, a SingleThreadedExecutor elsewhere; ``main``
+shortens the interpreter's GIL switch interval so that a query waiting for the GIL is not
+held up to 5 ms by a tick.
 """
 
 from __future__ import annotations
 
 import math
 import sys
+import tempfile
 import threading
 import time
 from collections import deque
@@ -54,11 +57,12 @@ from std_msgs.msg import ColorRGBA, Header
 from threadpoolctl import threadpool_limits
 from visualization_msgs.msg import Marker, MarkerArray
 
+from .builder import BuildCancelled, BuildError, TableBuilder
 from .models import weather as weather_model
 from .pairs import candidate_pairs, relative_states
 from .problems import PROBLEMS
 from .query import PolicyLookup
-from .tables import TableError, load_table, save_table
+from .tables import TableError, load_table
 from atm_sim.ros_common import COMMANDS, LATCHED, STREAM, parameter_descriptor
 
 EN_ROUTE_MODES = {AircraftState.CONTROL_SPEED, AircraftState.CONTROL_HEADING, AircraftState.CONTROL_ALTITUDE}
@@ -116,6 +120,7 @@ class ReachAvoidNode(Node):
         self.tables: dict[str, ServedTable] = {}          # replaced whole, never mutated: atomic swaps
         self._lock = threading.Lock()
         self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="reach_tables")
+        self._builder = TableBuilder()
         self._ticks = ThreadPoolExecutor(max_workers=1, thread_name_prefix="reach_ticks")
         self._weather_job: Future | None = None
         self._tick_job: Future | None = None
@@ -209,15 +214,15 @@ class ReachAvoidNode(Node):
     def _build_conflict_table(self, problem: str, path: Path) -> None:
         started = time.perf_counter()
         try:
-            with threadpool_limits(limits=1, user_api="blas"):
-                table = PROBLEMS[problem].build(PROBLEMS[problem].defaults, None)
             path.parent.mkdir(parents=True, exist_ok=True)
-            digest = save_table(table, path)
-        except (OSError, ValueError, MemoryError) as error:
+            table = self._builder.build(problem, PROBLEMS[problem].defaults, path)
+        except BuildCancelled:
+            return
+        except (OSError, BuildError, TableError) as error:
             self._stats["last_error"] = f"conflict table build failed: {error}"
             self.get_logger().error(self._stats["last_error"])
             return
-        self._install(ServedTable("conflict", PolicyLookup(table), digest[:16]))
+        self._install(ServedTable("conflict", PolicyLookup(table), table.content_hash[:16]))
         self.get_logger().info(f"conflict table built in {time.perf_counter() - started:.1f} s and written to {path}")
 
     def _on_forecast(self, message: WeatherForecast) -> None:
@@ -259,9 +264,11 @@ class ReachAvoidNode(Node):
             started = time.perf_counter()
             try:
                 parameters = self._weather_parameters(message)
-                with threadpool_limits(limits=1, user_api="blas"):
-                    table = PROBLEMS["weather-cs2"].build(parameters, None)
-            except (ValueError, MemoryError) as error:
+                with tempfile.TemporaryDirectory(prefix="atm_reach_weather_") as scratch:
+                    table = self._builder.build("weather-cs2", parameters, Path(scratch) / "weather.atmr")
+            except BuildCancelled:
+                return
+            except (ValueError, OSError, BuildError, TableError) as error:
                 self._stats["last_error"] = f"weather table for forecast {message.forecast_id} failed: {error}"
                 self.get_logger().error(self._stats["last_error"] + "; the previous weather table stays")
                 continue
@@ -507,8 +514,9 @@ class ReachAvoidNode(Node):
             header=Header(stamp=self.get_clock().now().to_msg()), status=[status]))
 
     def destroy_node(self) -> None:
+        self._builder.stop()
         self._ticks.shutdown(wait=True, cancel_futures=True)
-        self._worker.shutdown(wait=False, cancel_futures=True)
+        self._worker.shutdown(wait=True, cancel_futures=True)
         super().destroy_node()
 
 
