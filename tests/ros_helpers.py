@@ -63,7 +63,9 @@ class NodeProcess:
         return self.process.returncode
 
     def output(self) -> str:
-        self._log.flush()
+        """Everything the node has written so far (also after :meth:`stop`)."""
+        if not self._log.closed:
+            self._log.flush()
         return self.log_path.read_text()
 
 

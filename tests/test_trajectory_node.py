@@ -214,16 +214,18 @@ def test_bad_input_keeps_the_last_plan(graph):
     listener.wait_for(lambda: latest_ok(listener) is not None, 60.0, "a plan")
     kept = latest_ok(listener)
     # NaN ownship states and a corrupted forecast: refused with a warning, the node keeps running.
+    # The node may be busy with a solve for seconds while states queue up: poison until it has taken one.
     feed.poison.set()
-    time.sleep(1.5)
-    feed.poison.clear()
+    try:
+        listener.wait_for(lambda: "non-finite state ignored" in node.output(), 30.0, "the NaN state's warning")
+    finally:
+        feed.poison.clear()
     corrupted = forecast(feed.sim_time, 5, [storm(START + np.array([100.0 * KM, 0.0]))])
     corrupted.snapshots[0].cells[0].shape_matrix = [math.nan, 0.0, 0.0, math.nan]
     feed.forecast_pub.publish(corrupted)
-    time.sleep(2.0)
+    # The refusal comes when the node takes the forecast, which may wait for a solve under way.
+    listener.wait_for(lambda: "forecast 5 refused" in node.output(), 30.0, "the corrupted forecast's refusal")
     assert node.running()
-    log = node.output()
-    assert "non-finite state ignored" in log and "forecast 5 refused" in log
     # A forecast that puts the ownship inside a cell: the problem is infeasible, the last plan stays, stale.
     here = np.array([feed.ownship().position.x, feed.ownship().position.y])
     feed.forecast_pub.publish(forecast(feed.sim_time, 6, [storm(here + np.array([30.0 * KM, 0.0]))]))
