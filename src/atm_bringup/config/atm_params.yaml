@@ -14,8 +14,8 @@ simulator:
 # reach_avoid's alert_threshold: the turns steer each pair to the edge of the alert
 # region, so the threshold is roughly the risk every resolved encounter ends with. In
 # closed loop on the default scenario's geometries (tests/test_e2e_conflicts.py flies
-# this configuration), 0.05, the node's default, lost Rc = 5 km in 9 of 180 encounters
-# (head-on ones, down to 1.2 km); 0.01 lost none of 216.
+# this configuration), 0.05 lost Rc = 5 km in 9 of 180 encounters (head-on ones, down
+# to 1.2 km); 0.01, also the node's default, lost none of 216.
 reach_avoid:
   ros__parameters:
     use_sim_time: true           # the simulator owns /clock

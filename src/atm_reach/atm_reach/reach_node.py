@@ -97,7 +97,7 @@ class ReachAvoidNode(Node):
             "Evaluate pairs closer than this horizontally [m]", low=1000.0, high=500_000.0))
         self.declare_parameter("vertical_separation", 300.0, parameter_descriptor(
             "Evaluate pairs closer than this vertically [m]", low=0.0, high=10_000.0))
-        self.declare_parameter("alert_threshold", 0.05, parameter_descriptor(
+        self.declare_parameter("alert_threshold", 0.01, parameter_descriptor(
             "Collision probability above which an own ship is told to turn", low=0.0, high=1.0))
         self.declare_parameter("report_threshold", 1e-3, parameter_descriptor(
             "Advise only pairs whose collision probability reaches this (0 = every evaluated pair)", low=0.0, high=1.0))
