@@ -36,6 +36,17 @@ def ros_args(parameters: dict[str, Any]) -> list[str]:
     return arguments
 
 
+def wait_for(predicate: Callable[[], bool], timeout: float, what: str) -> None:
+    """Poll ``predicate`` every 50 ms until it holds; AssertionError naming ``what`` after ``timeout`` s."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return
+        time.sleep(0.05)
+    if not predicate():
+        raise AssertionError(f"timed out after {timeout:.0f} s waiting for {what}")
+
+
 class NodeProcess:
     """A node in its own process group, its output in a log file; stopped with SIGINT."""
 
@@ -67,6 +78,16 @@ class NodeProcess:
         if not self._log.closed:
             self._log.flush()
         return self.log_path.read_text()
+
+    def wait_for_output(self, text: str, timeout: float) -> None:
+        """Wait until ``text`` is in the node's output; AssertionError with the output's tail if the
+        node exits first or ``timeout`` s pass."""
+        deadline = time.monotonic() + timeout
+        while text not in self.output():
+            assert self.running(), f"{self.log_path.name} exited early:\n{self.output()[-3000:]}"
+            assert time.monotonic() < deadline, (f"timed out after {timeout:.0f} s waiting for {text!r} in "
+                                                 f"{self.log_path.name}:\n{self.output()[-3000:]}")
+            time.sleep(0.1)
 
 
 class Listener:
@@ -102,12 +123,7 @@ class Listener:
             return list(self.messages[topic])
 
     def wait_for(self, predicate: Callable[[], bool], timeout: float, what: str) -> None:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if predicate():
-                return
-            time.sleep(0.05)
-        raise AssertionError(f"timed out after {timeout:.0f} s waiting for {what}")
+        wait_for(predicate, timeout, what)
 
     def close(self) -> None:
         self._executor.shutdown(timeout_sec=1.0)

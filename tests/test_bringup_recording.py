@@ -38,17 +38,6 @@ def seconds(stamp) -> float:
     return stamp.sec + stamp.nanosec * 1e-9
 
 
-def wait_for_text(process: NodeProcess, text: str, timeout: float) -> None:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if text in process.output():
-            return
-        assert process.running(), f"{process.log_path.name} exited early:\n{process.output()[-3000:]}"
-        time.sleep(0.1)
-    raise AssertionError(f"timed out after {timeout:.0f} s waiting for {text!r} in {process.log_path.name}:\n"
-                         f"{process.output()[-3000:]}")
-
-
 @pytest.fixture(scope="module")
 def recording(tmp_path_factory):
     """The bag of a few seconds of the small scenario, the recorder's exit code and log."""
@@ -68,7 +57,7 @@ def recording(tmp_path_factory):
         recorder = NodeProcess("atm_bringup", "recorder", {"use_sim_time": True, "output": str(bag)},
                                folder / "recorder.log")
         for topic in ("/clock", "/aircraft_states", "/weather/forecast", "/wind"):
-            wait_for_text(recorder, f"recording {topic} (", 30)
+            recorder.wait_for_output(f"recording {topic} (", 30)
         time.sleep(4.0)
         code = recorder.stop()
         log = recorder.log_path.read_text()
@@ -177,7 +166,7 @@ def test_messages_before_the_first_clock_get_its_time(tmp_path):
                            tmp_path / "recorder.log")
     simulator = None
     try:
-        wait_for_text(recorder, "recording /rosout (", 30)
+        recorder.wait_for_output("recording /rosout (", 30)
         simulator = NodeProcess("atm_sim", "simulator", {
             "scenario": str(SCENARIO), "seed": 3, "physics_step": PHYSICS_STEP, "real_time_factor": REAL_TIME_FACTOR,
             "duration": 60.0, "progress_period": 600.0}, tmp_path / "simulator.log")

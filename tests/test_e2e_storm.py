@@ -44,16 +44,6 @@ def seconds(stamp) -> float:
     return stamp.sec + stamp.nanosec * 1e-9
 
 
-def wait_for_line(process: NodeProcess, text: str, timeout: float) -> None:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if text in process.output():
-            return
-        assert process.running(), process.output()[-3000:]
-        time.sleep(0.2)
-    raise AssertionError(f"no '{text}' within {timeout:.0f} s:\n{process.output()[-3000:]}")
-
-
 def true_cells(listener: Listener) -> list[tuple[float, np.ndarray, np.ndarray]]:
     """(time, centre (2,), M (2, 2)) of every true cell snapshot received."""
     cells = []
@@ -89,14 +79,14 @@ def run_once(seed: int, logs: Path, with_reach: bool) -> dict:
     simulator = None
     promise = None
     try:
-        wait_for_line(planner, "ready", 120.0)
+        planner.wait_for_output("ready", 120.0)
         if reach is not None:
-            wait_for_line(reach, "conflict table", 180.0)
+            reach.wait_for_output("conflict table", 180.0)
         simulator = NodeProcess("atm_sim", "simulator", {
             "scenario": str(SCENARIO), "seed": seed, "real_time_factor": REAL_TIME_FACTOR, "stop_at_end": True,
         }, logs / f"simulator_{seed}.log")
         if reach is not None:
-            wait_for_line(reach, "weather table for forecast 1 built", 180.0)
+            reach.wait_for_output("weather table for forecast 1 built", 180.0)
             client = listener.node.create_client(QueryPolicy, "/reach/query_policy")
             assert client.wait_for_service(timeout_sec=10.0)
             answer = call_service(client, QueryPolicy.Request(table="weather", relative_x=START[0],

@@ -24,6 +24,7 @@ import pytest
 from atm_reach.builder import BuildCancelled, BuildError, TableBuilder
 from atm_reach.problems import PROBLEMS
 from atm_reach.tables import load_table
+from ros_helpers import wait_for
 
 
 def processes_mentioning(text: str) -> list[int]:
@@ -40,15 +41,6 @@ def processes_mentioning(text: str) -> list[int]:
         if text in command and state != "Z":
             found.append(int(entry.name))
     return found
-
-
-def wait_until(predicate, timeout_s: float) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.05)
-    return predicate()
 
 
 @pytest.mark.parametrize("name, parameters", [
@@ -91,7 +83,7 @@ def test_stop_ends_a_running_build_and_refuses_new_ones(tmp_path):
 
     worker = threading.Thread(target=run)
     worker.start()
-    assert wait_until(lambda: processes_mentioning(str(out)), 10.0), "the child never started"
+    wait_for(lambda: processes_mentioning(str(out)), 10.0, "the child to start")
     started = time.monotonic()
     builder.stop()
     worker.join(timeout=10.0)
@@ -114,10 +106,10 @@ def test_build_dies_with_its_parent(tmp_path):
         TableBuilder().build("weather-cs2", PROBLEMS["weather-cs2"].defaults, Path({str(out)!r}))
         """)])
     try:
-        assert wait_until(lambda: len(processes_mentioning(str(out))) == 2, 15.0), "the build never started"
+        wait_for(lambda: len(processes_mentioning(str(out))) == 2, 15.0, "the build to start")
         os.kill(parent.pid, signal.SIGKILL)
         parent.wait()
-        assert wait_until(lambda: not processes_mentioning(str(out)), 3.0), "the build outlived its parent"
+        wait_for(lambda: not processes_mentioning(str(out)), 3.0, "the build to end with its parent")
         assert not out.exists()
     finally:
         for pid in processes_mentioning(str(out)):

@@ -217,14 +217,14 @@ def test_bad_input_keeps_the_last_plan(graph):
     # The node may be busy with a solve for seconds while states queue up: poison until it has taken one.
     feed.poison.set()
     try:
-        listener.wait_for(lambda: "non-finite state ignored" in node.output(), 30.0, "the NaN state's warning")
+        node.wait_for_output("non-finite state ignored", 30.0)
     finally:
         feed.poison.clear()
     corrupted = forecast(feed.sim_time, 5, [storm(START + np.array([100.0 * KM, 0.0]))])
     corrupted.snapshots[0].cells[0].shape_matrix = [math.nan, 0.0, 0.0, math.nan]
     feed.forecast_pub.publish(corrupted)
     # The refusal comes when the node takes the forecast, which may wait for a solve under way.
-    listener.wait_for(lambda: "forecast 5 refused" in node.output(), 30.0, "the corrupted forecast's refusal")
+    node.wait_for_output("forecast 5 refused", 30.0)
     assert node.running()
     # A forecast that puts the ownship inside a cell: the problem is infeasible, the last plan stays, stale.
     here = np.array([feed.ownship().position.x, feed.ownship().position.y])

@@ -49,17 +49,19 @@ class TableBuilder:
     other thread and ends the running build and every later one.
     """
 
-    def __init__(self, python: str | None = None) -> None:
-        self.python = python or sys.executable
+    def __init__(self) -> None:
         self._lock = threading.Lock()
         self._process: subprocess.Popen | None = None
         self._stopped = False
 
-    def build(self, problem: str, parameters: Any, out: Path) -> ReachTable:
+    def build(self, problem: str, parameters: Any, out: Path | None = None) -> ReachTable:
         """Build ``problem`` with ``parameters`` (its parameter dataclass) into ``out`` and load it.
 
+        Args:
+            out: the table file to write; None: a temporary file, removed once loaded.
+
         Returns:
-            The table read back from ``out``, verified to be of ``problem`` with ``parameters``.
+            The table read back from the file, verified to be of ``problem`` with ``parameters``.
 
         Raises:
             BuildCancelled: :meth:`stop` came first.
@@ -70,7 +72,8 @@ class TableBuilder:
         with tempfile.TemporaryDirectory(prefix="atm_reach_build_") as scratch:
             parameter_file = Path(scratch) / "parameters.json"
             parameter_file.write_text(json.dumps(document))
-            command = [self.python, "-m", "atm_reach.build", "--problem", problem, "--out", str(out),
+            out = Path(scratch) / "table.atmr" if out is None else out
+            command = [sys.executable, "-m", "atm_reach.build", "--problem", problem, "--out", str(out),
                        "--parameters", str(parameter_file), "--no-progress", "--exit-with-parent"]
             with self._lock:
                 if self._stopped:
@@ -86,12 +89,12 @@ class TableBuilder:
                     self._process = None
                 process.stdin.close()
                 process.stdout.close()
-        if self._stopped:
-            raise BuildCancelled(f"{problem} build cancelled")
-        if status != 0:
-            quoted = " | ".join(output.strip().splitlines()[-QUOTED_LINES:]) or "no output"
-            raise BuildError(f"{problem} build exited with status {status}: {quoted}")
-        return load_table(out, expected_problem=problem, expected_parameters=document)
+            if self._stopped:
+                raise BuildCancelled(f"{problem} build cancelled")
+            if status != 0:
+                quoted = " | ".join(output.strip().splitlines()[-QUOTED_LINES:]) or "no output"
+                raise BuildError(f"{problem} build exited with status {status}: {quoted}")
+            return load_table(out, expected_problem=problem, expected_parameters=document)
 
     def stop(self, timeout_s: float = 2.0) -> None:
         """End the running build (standard input closed, then killed after ``timeout_s``) and refuse new ones."""

@@ -28,7 +28,6 @@ from __future__ import annotations
 
 import math
 import sys
-import tempfile
 import threading
 import time
 from collections import deque
@@ -264,8 +263,7 @@ class ReachAvoidNode(Node):
             started = time.perf_counter()
             try:
                 parameters = self._weather_parameters(message)
-                with tempfile.TemporaryDirectory(prefix="atm_reach_weather_") as scratch:
-                    table = self._builder.build("weather-cs2", parameters, Path(scratch) / "weather.atmr")
+                table = self._builder.build("weather-cs2", parameters)
             except BuildCancelled:
                 return
             except (ValueError, OSError, BuildError, TableError) as error:
