@@ -3,6 +3,7 @@
 # a command for an unknown callsign, with a non-finite value, or outside the
 # flight envelope.
 
+# TURN_RATE and HEADING are vectors: an en-route aircraft leaves its route until RESUME_NAV.
 uint8 TURN_RATE = 1    # fly at turn_rate (e.g. 0, +a, -a of thesis Eq. 3.29) until the next command
 uint8 HEADING = 2      # turn at the standard rate onto heading, then hold it
 uint8 SPEED = 3        # true airspeed; at node (arrivals) or at once when node is empty
@@ -10,6 +11,7 @@ uint8 ALTITUDE = 4     # climb or descend to altitude at the envelope's vertical
 uint8 HOLD = 5         # fly holds holding patterns at node (arrivals)
 uint8 ROUTE = 6        # follow route (node names, runway node last) from the next node on
 uint8 RUNWAY = 7       # land on runway (designator of the runway node's configuration)
+uint8 RESUME_NAV = 8   # en route: end the vector, fly direct to the next waypoint of the flight plan
 
 std_msgs/Header header
 string callsign

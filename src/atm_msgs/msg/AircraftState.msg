@@ -16,6 +16,7 @@ uint8 CONTROL_ALTITUDE = 3   # climbing or descending to a commanded altitude
 uint8 HOLDING = 4            # flying holding patterns at a graph node
 uint8 APPROACH = 5           # following an edge of the arrival graph
 uint8 LANDED = 6             # reached its runway node; published once, then removed
+uint8 LATERAL_NAVIGATION = 7 # en route, steering along its flight plan's route (track held)
 
 string callsign
 uint8 wake_category          # one of HEAVY, B757, LARGE, SMALL
@@ -34,7 +35,8 @@ uint8 flight_mode                     # one of the flight-mode constants above
 string edge_from                      # node at the start of the current edge
 string edge_to                        # node at the end of the current edge
 float64 edge_progress                 # distance flown along the current edge [m]
-string[] route                        # remaining nodes, edge_to first, runway node last
+string[] route                        # remaining route: arrivals' graph nodes (edge_to first, runway node
+                                      # last); en-route aircraft's flight-plan waypoints (the next one first)
 uint8 holds_remaining                 # holding patterns still to fly at the current node
 string runway                         # assigned runway designator, e.g. "22L" ("" = not assigned)
 float64 entry_time                    # sim time the aircraft entered the airspace [s]
