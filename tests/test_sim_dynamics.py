@@ -279,7 +279,8 @@ def test_speed_command():
 
 @pytest.mark.parametrize("target_ft", [34_000.0, 31_500.0])
 def test_altitude_command_climbs_at_vertical_rate(target_ft):
-    """ALTITUDE changes altitude at 2000 ft/min and levels off exactly at the target."""
+    """ALTITUDE changes altitude at 2000 ft/min and levels off exactly at the target, back in the
+    lateral mode it was in (lateral navigation along its flight plan)."""
     sim = quiet_sim([aircraft("A", 0, 0, 90.0, 300.0, altitude_ft=33_000)], physics_step=1.0)
     sim.apply_command(Command("A", CommandType.ALTITUDE, altitude=target_ft * FT))
     assert sim.mode[0] == FlightMode.CONTROL_ALTITUDE
@@ -293,7 +294,7 @@ def test_altitude_command_climbs_at_vertical_rate(target_ft):
     for _ in range(3):      # reaches the target on the last climbing step, then stays level
         sim.step()
         assert sim.position[0, 2] == pytest.approx(target_ft * FT, abs=1e-9)
-        assert sim.mode[0] == FlightMode.CONTROL_SPEED
+        assert sim.mode[0] == FlightMode.LATERAL_NAVIGATION
 
 
 def _state(sim):

@@ -5,30 +5,70 @@ En-route aircraft are unicycles (thesis Eq. 3.29 and 4.16): per physics step ``d
     p += dt (s (cos h, sin h) + w_det(p, t) + w_sto)
     h += dt (r + nu)
 
-where ``r`` is the commanded turn rate (e.g. one of {0, +a, -a}), ``w_sto`` the
-correlated stochastic wind and ``nu`` actuator noise on the turn rate, both drawn every
-wind sample period and held in between. Arrivals follow the terminal-area graph at a
-commanded speed per edge and fly holding patterns at nodes (section 5.2); they land when
-they reach their runway node.
+where ``r`` is the turn rate, ``w_sto`` the correlated stochastic wind and ``nu`` actuator
+noise on the turn rate, both drawn every wind sample period and held in between (or
+supplied by an injected ``Disturbance``). The turn rate comes from one of three lateral modes:
+
+* lateral navigation (LNAV, flight mode LATERAL_NAVIGATION): the aircraft flies its flight
+  plan's route leg by leg, holding the leg's track. Leg = the great... straight line from the
+  previous waypoint (first: the start position, or the position where navigation resumed) to
+  the next. Commanded track = leg track - atan(xte / L), the intercept bounded to
+  MAX_INTERCEPT, with xte the cross-track error (left of the leg positive) and
+  L = ground speed x CROSS_TRACK_TIME_CONSTANT, so that small errors decay as
+  exp(-t / CROSS_TRACK_TIME_CONSTANT); commanded heading = commanded track + the wind
+  correction angle for the deterministic wind (the flight management system's wind
+  estimate; the stochastic wind is a gust it does not know and corrects through xte).
+  A waypoint is sequenced (fly-by) when the distance to go along the leg falls below the
+  turn anticipation R tan(dchi / 2), R = ground speed / standard turn rate, dchi the course
+  change there; the last one when it is passed. After the last waypoint the aircraft holds
+  the last leg's track until it leaves the domain.
+* heading hold (a HEADING vector, flight mode CONTROL_HEADING while turning, CONTROL_SPEED
+  once the heading is captured): the same heading loop with a fixed target.
+* open turn (a TURN_RATE vector, flight mode CONTROL_HEADING): ``r`` is the commanded rate;
+  the turn-rate noise is not corrected (the thesis's model, Eq. 3.29).
+
+The heading loop of the first two is deadbeat, limited to the standard turn rate:
+r = clip(wrap(h_c - h) / dt, +-standard rate), so the turn-rate noise leaves a heading
+error of dt nu after each step instead of a random walk. HEADING and TURN_RATE leave LNAV;
+RESUME_NAV flies direct from the present position to the next waypoint (a new leg) and
+engages LNAV again; ROUTE replaces the waypoints still to fly (direct to the first). While
+climbing or descending the flight mode is CONTROL_ALTITUDE.
+
+Arrivals follow the terminal-area graph at a commanded speed per edge and fly holding
+patterns at nodes (section 5.2); they land when they reach their runway node.
+
+Flight plans (``flight_plans()``) cover every aircraft not yet gone: en-route ones active and
+pending, arrivals active and pending; ``flight_plan_version`` changes whenever one changes
+(a reroute, a runway change, an aircraft leaving or landing), not when one spawns.
 """
 
 from __future__ import annotations
 
 import enum
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from typing import Protocol
 
 import numpy as np
 
 from .airspace import LANDING_SPEED, REPRESENTATIVE_TYPE, ArrivalSpec, WakeCategory
+from .flight_plan import FlightPlan, arrival_flight_plan, en_route_flight_plan
 from .performance import FuelModel
-from .scenario import EnRouteSpec, Scenario
+from .scenario import EnRouteSpec, Scenario, exit_waypoint
 from .units import wrap_angle
 from .weather import StormCell, StormTruth
 from .wind import sample_correlated_wind
 
 GLIDE_SLOPE = math.radians(3.0)
 FUEL_PERIOD = 60.0      # [s] fuel is burnt in steps of this length (mass changes slowly)
+#: [s] time constant of the cross-track loop: small cross-track errors decay as exp(-t / this).
+CROSS_TRACK_TIME_CONSTANT = 60.0
+#: [rad] largest intercept angle towards the leg.
+MAX_INTERCEPT = math.radians(45.0)
+#: [rad] largest course change that turn anticipation allows for (beyond: anticipate this much).
+MAX_ANTICIPATED_TURN = math.radians(120.0)
+#: [m] legs shorter than this are sequenced at once.
+MIN_LEG_LENGTH = 1.0
 
 
 class FlightMode(enum.IntEnum):
@@ -40,6 +80,7 @@ class FlightMode(enum.IntEnum):
     HOLDING = 4
     APPROACH = 5
     LANDED = 6
+    LATERAL_NAVIGATION = 7
 
 
 class CommandType(enum.IntEnum):
@@ -52,6 +93,7 @@ class CommandType(enum.IntEnum):
     HOLD = 5
     ROUTE = 6
     RUNWAY = 7
+    RESUME_NAV = 8
 
 
 @dataclass(frozen=True)
@@ -72,6 +114,28 @@ class Command:
 
 class CommandRejected(ValueError):
     """A command the simulator does not obey, with the reason."""
+
+
+class Disturbance(Protocol):
+    """Supplies the stochastic wind and turn-rate noise instead of the simulation's own draws.
+
+    ``sample`` is called at every wind-sample-period boundary and whenever aircraft join the
+    fleet; its values are held until the next call. A benchmark passes the same object (or
+    equal ones) to every arm so that each flies through exactly the same disturbance.
+    """
+
+    def sample(self, time: float, callsigns: list[str], positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Disturbance now for the en-route fleet.
+
+        Args:
+            time: sim time [s].
+            callsigns: the en-route aircraft, in the order of ``positions``.
+            positions: ENU (east, north), shape (n, 2) [m].
+
+        Returns:
+            (stochastic wind velocity (n, 2) [m/s], turn-rate noise (n,) [rad/s]).
+        """
+        ...
 
 
 @dataclass
@@ -135,13 +199,17 @@ class Simulation:
         scenario: what to simulate.
         seed: seeds every random draw (same seed and commands, same run).
         physics_step: integration step [s].
+        disturbance: if given, supplies the stochastic wind and turn-rate noise (see
+            Disturbance) in place of the internal draws; None = drawn from ``seed``.
     """
 
-    def __init__(self, scenario: Scenario, seed: int = 0, physics_step: float = 1.0) -> None:
+    def __init__(self, scenario: Scenario, seed: int = 0, physics_step: float = 1.0,
+                 disturbance: Disturbance | None = None) -> None:
         if not physics_step > 0:
             raise ValueError("physics_step must be positive")
         self.scenario = scenario
         self.dt = float(physics_step)
+        self._disturbance = disturbance
         self.time = scenario.start_time
         self.steps = 0
         self._rng = np.random.default_rng([seed, 0x51A])
@@ -161,22 +229,38 @@ class Simulation:
         self.turn_rate = np.zeros(0)
         self.vertical_speed = np.zeros(0)
         self.mass = np.zeros(0)
-        self.target_heading = np.zeros(0)
+        self.target_heading = np.zeros(0)       # [rad] heading of a HEADING vector, NaN = none
         self.target_altitude = np.zeros(0)
         self.mode = np.zeros(0, dtype=int)
         self.stochastic_wind = np.zeros((0, 2))
         self.turn_noise = np.zeros(0)
+        # Lateral navigation: per aircraft whether it is engaged, the leg it flies (ENU (n, 2)
+        # [m]), the index in its plan's route of the waypoint it flies to (len(route) = all
+        # passed), the course change at that waypoint [rad], and whether a HEADING vector's
+        # heading has been captured.
+        self.on_route = np.zeros(0, dtype=bool)
+        self.leg_start = np.zeros((0, 2))
+        self.leg_end = np.zeros((0, 2))
+        self.next_waypoint = np.zeros(0, dtype=int)
+        self.course_change = np.zeros(0)
+        self.heading_captured = np.zeros(0, dtype=bool)
+        self._capturing = np.zeros(0, dtype=bool)       # the next step's turn reaches the commanded heading
+        # Flight plans of the en-route aircraft, active and pending, by callsign.
+        self._plans: dict[str, FlightPlan] = {spec.callsign: self._en_route_plan(spec) for spec in scenario.en_route}
+        self.flight_plan_version = 0
         self._wind_sample_index = -1
         self._fuel_index = -1
         # Arrivals.
         self._pending_arrivals = list(scenario.arrivals.aircraft) if scenario.arrivals else []
         # Arrivals not yet in the airspace that already received commands (known flight plans).
         self._announced: dict[str, Arrival] = {}
+        self._default_routes: dict[str, list[str]] = {}     # entry node -> shortest route to the default runway
         self.arrivals: list[Arrival] = []
         # Weather.
         self.storms = StormTruth(list(scenario.weather.cells), self._rng)
         self._rotation_index = -1
         self._spawn()
+        self._steer()
         self._resample_rotation_if_due()
 
     # ------------------------------------------------------------------ stepping
@@ -197,6 +281,7 @@ class Simulation:
         self._resample_rotation_if_due()
         self._remove_departed()
         self._spawn()
+        self._steer()
 
     def _resample_wind_if_due(self, force: bool = False) -> None:
         """Draw the stochastic wind and turn-rate noise at each sample-period boundary.
@@ -209,8 +294,23 @@ class Simulation:
         if not (boundary or force):
             return
         self._wind_sample_index = index
+        if self._disturbance is not None:
+            self.stochastic_wind, self.turn_noise = self._injected_disturbance()
+            return
         self.stochastic_wind = sample_correlated_wind(self.position[:, :2], wind.sigma, wind.beta, self._rng)
         self.turn_noise = self.scenario.turn_rate_noise_std * self._rng.standard_normal(len(self.callsigns))
+
+    def _injected_disturbance(self) -> tuple[np.ndarray, np.ndarray]:
+        """The injected disturbance now, checked: ((n, 2) [m/s], (n,) [rad/s]), finite."""
+        n = len(self.callsigns)
+        wind, noise = self._disturbance.sample(self.time, list(self.callsigns), self.position[:, :2].copy())
+        wind = np.array(wind, dtype=float).reshape(-1, 2) if np.size(wind) else np.zeros((0, 2))
+        noise = np.array(noise, dtype=float).reshape(-1)
+        if wind.shape != (n, 2) or noise.shape != (n,):
+            raise ValueError(f"disturbance returned wind {wind.shape} and turn noise {noise.shape} for {n} aircraft")
+        if not (np.all(np.isfinite(wind)) and np.all(np.isfinite(noise))):
+            raise ValueError("disturbance returned a non-finite value")
+        return wind, noise
 
     def _burn_fuel_if_due(self) -> None:
         """Burn fuel for the fuel period ahead at each fuel-period boundary (OpenAP fuel flow)."""
@@ -242,24 +342,17 @@ class Simulation:
         return self.scenario.wind.deterministic(positions, self.time)
 
     def _ground_velocity(self) -> np.ndarray:
+        """Ground velocities (n, 2) [m/s]: air velocity plus deterministic and stochastic wind."""
         air = self.airspeed[:, None] * np.stack([np.cos(self.heading), np.sin(self.heading)], axis=1)
         if len(self.callsigns) == 0:
             return air
         return air + self.deterministic_wind(self.position[:, :2]) + self.stochastic_wind
 
     def _fly_en_route(self, dt: float) -> None:
+        """Fly one step at the turn rates set by ``_steer`` (or a TURN_RATE command), then sequence waypoints."""
         if not self.callsigns:
             return
         envelope = self.scenario.envelope
-        steering = ~np.isnan(self.target_heading)
-        if np.any(steering):
-            error = wrap_angle(self.target_heading[steering] - self.heading[steering])
-            rate = envelope.standard_turn_rate
-            arriving = np.abs(error) <= rate * dt
-            self.turn_rate[steering] = np.where(arriving, error / dt, np.sign(error) * rate)
-            done = np.flatnonzero(steering)[arriving]
-            self.target_heading[done] = np.nan
-            self.mode[done] = FlightMode.CONTROL_SPEED
         climbing = ~np.isnan(self.target_altitude)
         self.vertical_speed[:] = 0.0
         if np.any(climbing):
@@ -269,11 +362,116 @@ class Simulation:
         self.position[:, 2] += dt * self.vertical_speed
         reached = np.flatnonzero(climbing)[np.abs(self.target_altitude[climbing] - self.position[climbing, 2]) < 1e-6]
         self.target_altitude[reached] = np.nan
-        self.mode[reached] = np.where(np.isnan(self.target_heading[reached]), FlightMode.CONTROL_SPEED,
-                                      FlightMode.CONTROL_HEADING)
         self.heading = wrap_angle(self.heading + dt * (self.turn_rate + self.turn_noise))
-        # A turn ordered for one step (a HEADING capture) ends with it.
-        self.turn_rate[np.flatnonzero(steering)[np.isnan(self.target_heading[steering])]] = 0.0
+        self.heading_captured |= self._capturing & ~np.isnan(self.target_heading)
+        lnav = np.flatnonzero(self.on_route)
+        if lnav.size:
+            wind = self.deterministic_wind(self.position[lnav, :2])
+            self._sequence_waypoints(lnav, _ground_speed_along(self._leg_directions(lnav), self.airspeed[lnav], wind))
+
+    def _steer(self, index: np.ndarray | None = None) -> None:
+        """Set the turn rates of the next step for the aircraft ``index`` (default: all) that steer a heading.
+
+        LNAV aircraft steer the heading of ``_lnav_heading``, HEADING vectors their target heading,
+        both through the deadbeat heading loop (``_heading_loop``); open turns keep their rate.
+        """
+        index = np.arange(len(self.callsigns)) if index is None else np.asarray(index, dtype=int)
+        if index.size == 0:
+            self._refresh_modes()
+            return
+        commanded = self.target_heading[index].copy()
+        lnav = self.on_route[index]
+        if np.any(lnav):
+            wind = self.deterministic_wind(self.position[index[lnav], :2])
+            commanded[lnav] = self._lnav_heading(index[lnav], wind)
+        steering = ~np.isnan(commanded)
+        rate, arriving = _heading_loop(commanded[steering], self.heading[index[steering]],
+                                       self.scenario.envelope.standard_turn_rate, self.dt)
+        self.turn_rate[index[steering]] = rate
+        self._capturing[index] = False
+        self._capturing[index[steering]] = arriving
+        self._refresh_modes()
+
+    def _leg_directions(self, index: np.ndarray) -> np.ndarray:
+        """Unit vectors (k, 2) along the legs of the aircraft ``index`` (k,)."""
+        leg = self.leg_end[index] - self.leg_start[index]
+        return leg / np.maximum(np.linalg.norm(leg, axis=1), 1e-9)[:, None]
+
+    def _lnav_heading(self, index: np.ndarray, wind: np.ndarray) -> np.ndarray:
+        """Commanded headings [rad] (k,) of the LNAV aircraft ``index`` (k,) in deterministic wind (k, 2) [m/s].
+
+        Commanded track = leg track - atan(xte / L), bounded to MAX_INTERCEPT, with
+        L = ground speed along the leg x CROSS_TRACK_TIME_CONSTANT; commanded heading = that
+        track plus the wind correction angle that makes the air plus wind velocity point along it.
+        """
+        unit = self._leg_directions(index)
+        offset = self.position[index, :2] - self.leg_start[index]
+        cross_track = unit[:, 0] * offset[:, 1] - unit[:, 1] * offset[:, 0]         # [m], left of the leg positive
+        airspeed = self.airspeed[index]
+        along_speed = np.maximum(_ground_speed_along(unit, airspeed, wind), 1.0)
+        intercept = np.clip(np.arctan(cross_track / (along_speed * CROSS_TRACK_TIME_CONSTANT)),
+                            -MAX_INTERCEPT, MAX_INTERCEPT)
+        track = np.arctan2(unit[:, 1], unit[:, 0]) - intercept
+        across_wind = -wind[:, 0] * np.sin(track) + wind[:, 1] * np.cos(track)
+        return wrap_angle(track - np.arcsin(np.clip(across_wind / airspeed, -1.0, 1.0)))
+
+    def _sequence_waypoints(self, index: np.ndarray, ground_speed: np.ndarray) -> None:
+        """Sequence the waypoints that the LNAV aircraft ``index`` (k,) have reached (fly-by, see module docstring).
+
+        Args:
+            index: the aircraft (k,).
+            ground_speed: their ground speeds along the leg (k,) [m/s], for the turn radius.
+        """
+        leg = self.leg_end[index] - self.leg_start[index]
+        length = np.linalg.norm(leg, axis=1)
+        along = np.einsum("ij,ij->i", self.position[index, :2] - self.leg_start[index], leg) / np.maximum(length, 1e-9)
+        turn = np.minimum(np.abs(self.course_change[index]), MAX_ANTICIPATED_TURN)
+        anticipation = ground_speed / self.scenario.envelope.standard_turn_rate * np.tan(turn / 2)
+        remaining = np.array([len(self._plans[self.callsigns[i]].route) for i in index])
+        due = (length - along <= anticipation) & (self.next_waypoint[index] < remaining)
+        for i in index[due]:
+            self._advance_leg(int(i))
+
+    def _advance_leg(self, i: int) -> None:
+        """Aircraft ``i`` passed the waypoint it flew to: fly the next leg, or hold the last one's track."""
+        route = self._plans[self.callsigns[i]].route
+        passed = int(self.next_waypoint[i])
+        if passed + 1 < len(route):
+            self._set_leg(i, route[passed][1][:2], passed + 1)
+        else:
+            self.next_waypoint[i] = len(route)
+            self.course_change[i] = 0.0
+
+    def _set_leg(self, i: int, start: np.ndarray, to: int) -> None:
+        """Aircraft ``i`` flies from ``start`` (2,) [m] to waypoint ``to`` of its route.
+
+        A leg shorter than MIN_LEG_LENGTH is sequenced at once; a last waypoint that close
+        leaves a leg through it along the present heading, whose track is then held.
+        """
+        route = self._plans[self.callsigns[i]].route
+        start = np.array(start[:2], dtype=float)
+        while to < len(route) and np.linalg.norm(route[to][1][:2] - start) < MIN_LEG_LENGTH:
+            start = route[to][1][:2].copy()
+            to += 1
+        if to >= len(route):
+            direction = np.array([math.cos(self.heading[i]), math.sin(self.heading[i])])
+            self.leg_start[i], self.leg_end[i] = start - 1000.0 * direction, start
+            self.next_waypoint[i], self.course_change[i] = len(route), 0.0
+            return
+        end = route[to][1][:2]
+        self.leg_start[i], self.leg_end[i], self.next_waypoint[i] = start, end, to
+        self.course_change[i] = 0.0
+        if to + 1 < len(route):
+            after = route[to + 1][1][:2] - end
+            self.course_change[i] = wrap_angle(math.atan2(after[1], after[0])
+                                               - math.atan2(end[1] - start[1], end[0] - start[0]))
+
+    def _refresh_modes(self) -> None:
+        """Flight modes from the autopilot state (see the module docstring)."""
+        lateral = np.where(self.on_route, FlightMode.LATERAL_NAVIGATION,
+                           np.where(~np.isnan(self.target_heading) & self.heading_captured,
+                                    FlightMode.CONTROL_SPEED, FlightMode.CONTROL_HEADING))
+        self.mode = np.where(~np.isnan(self.target_altitude), FlightMode.CONTROL_ALTITUDE, lateral).astype(int)
 
     def _fly_arrivals(self, dt: float) -> None:
         graph = self.scenario.arrivals.graph if self.scenario.arrivals else None
@@ -301,6 +499,7 @@ class Simulation:
                     self.landings.append(LandingRecord(arrival.spec.callsign, int(arrival.spec.wake_category),
                                                        arrival.runway, crossing, arrival.spec.entry_time))
                     self.events.append(f"{arrival.spec.callsign} landed on {arrival.runway}")
+                    self.flight_plan_version += 1
                     break
                 self._enter_node(arrival, arrival.leg + 1, holding_time)
 
@@ -361,8 +560,23 @@ class Simulation:
         self.mass = np.append(self.mass, mass)
         self.target_heading = np.append(self.target_heading, np.nan)
         self.target_altitude = np.append(self.target_altitude, np.nan)
-        self.mode = np.append(self.mode, int(FlightMode.CONTROL_SPEED))
+        self.mode = np.append(self.mode, int(FlightMode.LATERAL_NAVIGATION))
+        self.on_route = np.append(self.on_route, True)
+        self.leg_start = np.vstack([self.leg_start, np.zeros((1, 2))])
+        self.leg_end = np.vstack([self.leg_end, np.zeros((1, 2))])
+        self.next_waypoint = np.append(self.next_waypoint, 0)
+        self.course_change = np.append(self.course_change, 0.0)
+        self.heading_captured = np.append(self.heading_captured, False)
+        self._capturing = np.append(self._capturing, False)
+        self._set_leg(len(self.callsigns) - 1, spec.position[:2], 0)
         self.events.append(f"{spec.callsign} ({spec.icao_type}) appeared")
+
+    def _en_route_plan(self, spec: EnRouteSpec) -> FlightPlan:
+        """The flight plan of an en-route aircraft: its route, or the exit waypoint along its heading."""
+        route = spec.route or (exit_waypoint(spec.callsign, spec.position, spec.heading, self.scenario.domain),)
+        altitude = spec.requested_altitude if spec.requested_altitude is not None else float(spec.position[2])
+        speed = spec.requested_speed if spec.requested_speed is not None else spec.airspeed
+        return en_route_flight_plan(spec.callsign, spec.icao_type, spec.wake_category, route, altitude, speed)
 
     def _remove_departed(self) -> None:
         east_min, east_max, north_min, north_max = self.scenario.domain
@@ -372,13 +586,16 @@ class Simulation:
             if np.any(outside):
                 for index in np.flatnonzero(outside):
                     self.events.append(f"{self.callsigns[index]} left the domain")
+                    del self._plans[self.callsigns[index]]
                 self._keep_en_route(~outside)
+                self.flight_plan_version += 1
 
     def _keep_en_route(self, keep: np.ndarray) -> None:
         self.callsigns = [c for c, k in zip(self.callsigns, keep) if k]
         self.icao_types = [t for t, k in zip(self.icao_types, keep) if k]
         for name in ("wake", "position", "heading", "airspeed", "turn_rate", "vertical_speed", "mass",
-                     "target_heading", "target_altitude", "mode", "stochastic_wind", "turn_noise"):
+                     "target_heading", "target_altitude", "mode", "stochastic_wind", "turn_noise", "on_route",
+                     "leg_start", "leg_end", "next_waypoint", "course_change", "heading_captured", "_capturing"):
             setattr(self, name, getattr(self, name)[keep])
 
     def remove_landed(self) -> list[Arrival]:
@@ -421,21 +638,63 @@ class Simulation:
                 raise CommandRejected(f"turn rate {value:.4f} rad/s exceeds the envelope's {envelope.max_turn_rate:.4f}")
             self.turn_rate[index] = value
             self.target_heading[index] = np.nan
-            self.mode[index] = FlightMode.CONTROL_HEADING
+            self.on_route[index] = False
         elif kind == CommandType.HEADING:
             self.target_heading[index] = wrap_angle(_finite(command.heading, "heading"))
-            self.mode[index] = FlightMode.CONTROL_HEADING
+            self.heading_captured[index] = False
+            self.on_route[index] = False
         elif kind == CommandType.SPEED:
             self.airspeed[index] = _within(command.airspeed, envelope.min_speed, envelope.max_speed, "airspeed", "m/s")
-            self.mode[index] = FlightMode.CONTROL_SPEED
         elif kind == CommandType.ALTITUDE:
             self.target_altitude[index] = _within(command.altitude, envelope.min_altitude, envelope.max_altitude,
                                                   "altitude", "m")
-            self.mode[index] = FlightMode.CONTROL_ALTITUDE
+        elif kind == CommandType.RESUME_NAV:
+            self._resume_navigation(index)
+        elif kind == CommandType.ROUTE:
+            self._reroute_en_route(index, command.route)
         else:
             raise CommandRejected(f"command type {kind} does not apply to en-route aircraft {self.callsigns[index]}")
+        self._steer(np.array([index]))
+
+    def _resume_navigation(self, index: int) -> None:
+        """RESUME_NAV: direct from the present position to the next waypoint, LNAV engaged."""
+        callsign = self.callsigns[index]
+        route = self._plans[callsign].route
+        if self.next_waypoint[index] >= len(route):
+            raise CommandRejected(f"{callsign} has no waypoint of its flight plan left to resume navigation to")
+        self._direct_to(index, int(self.next_waypoint[index]))
+
+    def _direct_to(self, index: int, to: int) -> None:
+        self.on_route[index] = True
+        self.target_heading[index] = np.nan
+        self.heading_captured[index] = False
+        self._set_leg(index, self.position[index, :2], to)
+
+    def _reroute_en_route(self, index: int, names: tuple[str, ...]) -> None:
+        """ROUTE for an en-route aircraft: the waypoints still to fly become ``names`` (scenario
+        waypoints), flown direct to the first; the plan changes."""
+        callsign = self.callsigns[index]
+        waypoints = self.scenario.waypoints
+        names = tuple(str(n) for n in names)
+        unknown = [n for n in names if n not in waypoints]
+        if not names or unknown:
+            raise CommandRejected(f"route {list(names)} for {callsign} must name scenario waypoints"
+                                  + (f" (unknown: {', '.join(unknown)})" if unknown else ""))
+        plan = self._plans[callsign]
+        passed = int(self.next_waypoint[index])
+        route = plan.route[:passed] + tuple((n, np.array([*waypoints[n], plan.requested_altitude])) for n in names)
+        if [n for n, _ in route] != list(plan.route_names):
+            self._plans[callsign] = replace(plan, route=route)
+            self.flight_plan_version += 1
+        self._direct_to(index, passed)
 
     def _command_arrival(self, arrival: Arrival, command: Command) -> None:
+        before = (list(arrival.route), arrival.runway)
+        self._obey_arrival(arrival, command)
+        if (arrival.route, arrival.runway) != before:
+            self.flight_plan_version += 1
+
+    def _obey_arrival(self, arrival: Arrival, command: Command) -> None:
         specs = self.scenario.arrivals
         graph = specs.graph
         envelope = self.scenario.envelope
@@ -508,12 +767,14 @@ class Simulation:
             self.callsigns, self.wake.tolist(), self.icao_types, self.position.tolist(), self.airspeed.tolist(),
             velocity.tolist(), self.vertical_speed.tolist(), self.heading.tolist(), self.turn_rate.tolist(),
             np.arctan2(self.vertical_speed, self.airspeed).tolist(), self.mass.tolist(), self.mode.tolist(),
+            self.next_waypoint.tolist(),
         )
         snapshots = [
             AircraftSnapshot(callsign, wake, icao_type, tuple(position), airspeed,
-                             (ground[0], ground[1], climb), heading, turn_rate, path_angle, mass, mode)
+                             (ground[0], ground[1], climb), heading, turn_rate, path_angle, mass, mode,
+                             route=self._plans[callsign].route_names[passed:])
             for (callsign, wake, icao_type, position, airspeed, ground, climb, heading, turn_rate, path_angle,
-                 mass, mode) in columns
+                 mass, mode, passed) in columns
         ]
         snapshots.extend(self._arrival_snapshot(a) for a in self.arrivals)
         return snapshots
@@ -558,6 +819,35 @@ class Simulation:
             runway=arrival.runway, entry_time=arrival.spec.entry_time,
         )
 
+    def flight_plans(self) -> list[FlightPlan]:
+        """The flight plans of every aircraft not yet gone: en-route aircraft flying, then those
+        still to appear (by spawn time), arrivals in the airspace, then those still to enter (by
+        entry time). ``flight_plan_version`` changes whenever this list's content does."""
+        plans = [self._plans[c] for c in self.callsigns]
+        plans.extend(self._plans[spec.callsign] for spec in self._pending_en_route)
+        plans.extend(self._arrival_plan(a) for a in self.arrivals if a.landed_time is None)
+        for spec in self._pending_arrivals:
+            announced = self._announced.get(spec.callsign)
+            if announced is not None:
+                plans.append(self._arrival_plan(announced))
+            else:
+                plans.append(self._default_arrival_plan(spec))
+        return plans
+
+    def _arrival_plan(self, arrival: Arrival) -> FlightPlan:
+        specs = self.scenario.arrivals
+        return arrival_flight_plan(arrival.spec, arrival.route, arrival.runway, specs.graph, specs.entry_altitude,
+                                   GLIDE_SLOPE)
+
+    def _default_arrival_plan(self, spec: ArrivalSpec) -> FlightPlan:
+        """The plan of an arrival that has had no command yet: shortest route to the default runway."""
+        specs = self.scenario.arrivals
+        if spec.entry_node not in self._default_routes:
+            self._default_routes[spec.entry_node] = specs.graph.shortest_route(
+                spec.entry_node, specs.graph.runway_node_of(specs.default_runway))
+        return arrival_flight_plan(spec, self._default_routes[spec.entry_node], specs.default_runway, specs.graph,
+                                   specs.entry_altitude, GLIDE_SLOPE)
+
     def true_cells(self) -> list[StormCell]:
         return self.storms.cells()
 
@@ -570,6 +860,35 @@ class Simulation:
     def pop_events(self) -> list[str]:
         events, self.events = self.events, []
         return events
+
+
+def _heading_loop(commanded: np.ndarray, heading: np.ndarray, max_rate: float,
+                  dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Deadbeat heading loop limited to ``max_rate``.
+
+    Args:
+        commanded, heading: (k,) [rad].
+        max_rate: [rad/s].
+        dt: step [s].
+
+    Returns:
+        (turn rate (k,) [rad/s] that reaches the commanded heading in one step where the rate
+        limit allows, whether it does (k,) bool).
+    """
+    error = wrap_angle(commanded - heading)
+    error = np.where(np.abs(error) < 1e-12, 0.0, error)
+    arriving = np.abs(error) <= max_rate * dt
+    return np.where(arriving, error / dt, np.sign(error) * max_rate), arriving
+
+
+def _ground_speed_along(unit: np.ndarray, airspeed: np.ndarray, wind: np.ndarray) -> np.ndarray:
+    """Ground speed [m/s] (k,) when tracking the directions ``unit`` (k, 2) at ``airspeed`` (k,) in ``wind`` (k, 2).
+
+    Wind triangle: sqrt(s^2 - w_across^2) + w_along (0 where the crosswind exceeds the airspeed).
+    """
+    along = np.einsum("ij,ij->i", wind, unit)
+    across = unit[:, 0] * wind[:, 1] - unit[:, 1] * wind[:, 0]
+    return np.sqrt(np.maximum(airspeed**2 - across**2, 0.0)) + along
 
 
 def _finite(value: float, name: str) -> float:

@@ -1,7 +1,12 @@
 """Scenario files: YAML in the units people use, converted to SI and ENU at load.
 
-The format is documented in the README ("Scenario files"). ``load_scenario(path)``
-reads a file; ``default_scenario()`` reads the one shipped with the package.
+The format is documented in the README ("Scenario files"). ``load_scenario(source)``
+reads a file, or an embedded scenario by name (``embedded_scenario_names()``: ``default``,
+``thesis_conflicts``); ``default_scenario()`` reads the default one shipped with the package.
+
+En-route aircraft fly flight plans: a route over the scenario's named ``waypoints``, or,
+for an aircraft without a route, one generated exit waypoint ``<CALLSIGN>X`` where its
+initial heading meets the domain boundary.
 """
 
 from __future__ import annotations
@@ -22,7 +27,7 @@ from .airspace import (
     WakeCategory,
     generate_arrivals,
 )
-from .units import FOOT, KILOMETRE, KNOT, MINUTE, compass_to_yaw, parse_clock
+from .units import FOOT, KILOMETRE, KNOT, MINUTE, compass_to_yaw, parse_clock, wrap_angle
 from .weather import StormCell, ellipse_shape_matrix
 from .wind import PolynomialWind, WindModel, n_coefficients
 
@@ -58,7 +63,7 @@ class FlightEnvelope:
 
 @dataclass(frozen=True)
 class EnRouteSpec:
-    """An en-route aircraft flown by unicycle kinematics (Eq. 3.29, 4.16).
+    """An en-route aircraft flown by unicycle kinematics (Eq. 3.29, 4.16) along its flight plan.
 
     Attributes:
         callsign, icao_type, wake_category: identification.
@@ -67,6 +72,10 @@ class EnRouteSpec:
         airspeed: true airspeed [m/s].
         spawn_time: sim time it appears [s].
         mass: [kg], or None for the type's default.
+        route: flight-plan waypoints in flying order, (name, ENU (east, north) (2,) [m]);
+            empty = one exit waypoint generated where the heading meets the domain boundary.
+        requested_altitude: flight-plan level [m], None = the initial altitude.
+        requested_speed: flight-plan true airspeed [m/s], None = the initial airspeed.
     """
 
     callsign: str
@@ -77,6 +86,9 @@ class EnRouteSpec:
     airspeed: float
     spawn_time: float
     mass: float | None = None
+    route: tuple[tuple[str, np.ndarray], ...] = ()
+    requested_altitude: float | None = None
+    requested_speed: float | None = None
 
 
 @dataclass(frozen=True)
@@ -137,6 +149,8 @@ class Scenario:
         en_route: en-route aircraft.
         weather: weather cells.
         arrivals: arrival traffic, or None.
+        waypoints: named en-route waypoints, name -> ENU (east, north) (2,) [m] (the names a
+            ROUTE command for an en-route aircraft may use).
     """
 
     name: str
@@ -150,6 +164,7 @@ class Scenario:
     en_route: tuple[EnRouteSpec, ...]
     weather: WeatherSpec
     arrivals: ArrivalSpecs | None
+    waypoints: dict[str, np.ndarray] = field(default_factory=dict, compare=False)
     source: str = field(default="", compare=False)
 
     @property
@@ -383,22 +398,100 @@ def _parse_arrivals(section: dict, rng: np.random.Generator) -> ArrivalSpecs:
     )
 
 
-def _parse_en_route(entries: list, start_time: float) -> tuple[EnRouteSpec, ...]:
+def _parse_waypoints(section: Any) -> dict[str, np.ndarray]:
+    """The top-level ``waypoints`` mapping {NAME: [east_km, north_km]} -> name -> ENU (2,) [m]."""
+    if section is None:
+        return {}
+    if not isinstance(section, dict):
+        raise ScenarioError("waypoints: must be a mapping NAME: [east_km, north_km]")
+    waypoints = {}
+    for raw_name, value in section.items():
+        name = "" if raw_name is None else str(raw_name).strip()
+        if not name:
+            raise ScenarioError(f"waypoints: empty waypoint name (key {raw_name!r})")
+        waypoints[name] = _vector(section, raw_name, 2, where=f"waypoints.{name}") * KILOMETRE
+    return waypoints
+
+
+def _parse_route(raw: dict, waypoints: dict[str, np.ndarray], *, where: str) -> tuple[tuple[str, np.ndarray], ...]:
+    """An aircraft's ``route: [NAME, ...]`` -> ((name, ENU (2,) [m]), ...), names checked against ``waypoints``."""
+    names = raw.get("route")
+    if names is None:
+        return ()
+    if isinstance(names, str) or not isinstance(names, list) or not names:
+        raise ScenarioError(f"{where}: 'route' must be a non-empty list of waypoint names, got {names!r}")
+    route = []
+    for index, value in enumerate(names):
+        name = "" if value is None else str(value).strip()
+        if not name:
+            raise ScenarioError(f"{where}.route[{index}]: empty waypoint name")
+        if name not in waypoints:
+            raise ScenarioError(f"{where}.route[{index}]: unknown waypoint {name!r} (not in 'waypoints')")
+        if route and route[-1][0] == name:
+            raise ScenarioError(f"{where}.route[{index}]: waypoint {name!r} repeats the one before it")
+        route.append((name, waypoints[name].copy()))
+    return tuple(route)
+
+
+def exit_waypoint(callsign: str, position: np.ndarray, heading: float,
+                  domain: tuple[float, float, float, float]) -> tuple[str, np.ndarray]:
+    """The generated exit waypoint of an aircraft without a route.
+
+    Args:
+        callsign: names the waypoint ``<callsign>X``.
+        position: ENU start (east, north[, altitude]) [m].
+        heading: ENU yaw [rad] of the ray from the start.
+        domain: (east_min, east_max, north_min, north_max) [m].
+
+    Returns:
+        (name, ENU (east, north) (2,) [m]) where the ray meets the domain boundary (the
+        start itself when it lies on or beyond the boundary in that direction).
+    """
+    start = np.asarray(position[:2], dtype=float)
+    direction = np.array([np.cos(heading), np.sin(heading)])
+    bounds = ((domain[0], domain[1]), (domain[2], domain[3]))
+    reach = np.inf
+    for axis, (low, high) in enumerate(bounds):
+        if abs(direction[axis]) > 1e-12:
+            far = high if direction[axis] > 0 else low
+            reach = min(reach, (far - start[axis]) / direction[axis])
+    return f"{callsign}X", start + max(float(reach), 0.0) * direction
+
+
+def _parse_en_route(entries: list, start_time: float, waypoints: dict[str, np.ndarray],
+                    domain: tuple[float, float, float, float]) -> tuple[EnRouteSpec, ...]:
     aircraft = []
     for index, raw in enumerate(entries or []):
         where = f"en_route[{index}]"
         if "callsign" not in raw:
             raise ScenarioError(f"{where}: 'callsign' is required")
+        callsign = str(raw["callsign"]).strip()
+        if not callsign:
+            raise ScenarioError(f"{where}: empty callsign")
         position = _vector(raw, "position_km", 2, where=where) * KILOMETRE
+        route = _parse_route(raw, waypoints, where=where)
+        if raw.get("heading_deg") is None and route:
+            # Without a heading, it starts on course to its first waypoint.
+            offset = route[0][1] - position
+            heading = float(np.arctan2(offset[1], offset[0])) if np.hypot(*offset) > 0 else 0.0
+        else:
+            heading = float(compass_to_yaw(_number(raw, "heading_deg", where=where)))
+        altitude = _number(raw, "altitude_ft", where=where) * FOOT
+        airspeed = _number(raw, "speed_kt", where=where) * KNOT
+        if not route:
+            route = (exit_waypoint(callsign, position, heading, domain),)
         aircraft.append(EnRouteSpec(
-            callsign=str(raw["callsign"]),
+            callsign=callsign,
             icao_type=str(raw.get("type", "A320")),
             wake_category=_wake(raw.get("wake", "LARGE"), where=where),
-            position=np.array([position[0], position[1], _number(raw, "altitude_ft", where=where) * FOOT]),
-            heading=float(compass_to_yaw(_number(raw, "heading_deg", where=where))),
-            airspeed=_number(raw, "speed_kt", where=where) * KNOT,
+            position=np.array([position[0], position[1], altitude]),
+            heading=float(wrap_angle(heading)),
+            airspeed=airspeed,
             spawn_time=_clock(raw.get("spawn", start_time), where=where),
             mass=_number(raw, "mass_kg", where=where) if raw.get("mass_kg") is not None else None,
+            route=route,
+            requested_altitude=_number(raw, "requested_altitude_ft", altitude / FOOT, where=where) * FOOT,
+            requested_speed=_number(raw, "requested_speed_kt", airspeed / KNOT, where=where) * KNOT,
         ))
     if len({a.callsign for a in aircraft}) != len(aircraft):
         raise ScenarioError("en_route: callsigns must be unique")
@@ -425,6 +518,7 @@ def parse_scenario(document: dict, seed: int = 0, source: str = "") -> Scenario:
         raise ScenarioError("domain_km must be [east_min, east_max, north_min, north_max] with min < max")
     rng = np.random.default_rng([seed, 0x5CE7A])
     arrivals_section = document.get("arrivals")
+    waypoints = _parse_waypoints(document.get("waypoints"))
     scenario = Scenario(
         name=str(document.get("name", pathlib.Path(source).stem or "scenario")),
         start_time=start_time,
@@ -435,9 +529,10 @@ def parse_scenario(document: dict, seed: int = 0, source: str = "") -> Scenario:
         wind=_parse_wind(document.get("wind") or {}, start_time, domain),  # type: ignore[arg-type]
         turn_rate_noise_std=_number(document.get("actuator_noise") or {}, "turn_rate_std_rad_per_min", 0.0,
                                     where="actuator_noise") / MINUTE,
-        en_route=_parse_en_route(document.get("en_route") or [], start_time),
+        en_route=_parse_en_route(document.get("en_route") or [], start_time, waypoints, domain),  # type: ignore[arg-type]
         weather=_parse_weather(document.get("weather") or {}),
         arrivals=_parse_arrivals(arrivals_section, rng) if arrivals_section else None,
+        waypoints=waypoints,
         source=source,
     )
     if scenario.duration <= 0:
@@ -445,9 +540,43 @@ def parse_scenario(document: dict, seed: int = 0, source: str = "") -> Scenario:
     return scenario
 
 
-def load_scenario(path: str | pathlib.Path, seed: int = 0) -> Scenario:
-    """Read and convert a scenario file; raises ScenarioError with the reason."""
-    path = pathlib.Path(path)
+def embedded_scenario_names() -> list[str]:
+    """Names of the scenarios shipped with the package (``default``, ``thesis_conflicts``, ...)."""
+    folder = importlib.resources.files("atm_sim") / "scenarios"
+    return sorted(entry.name[: -len(".yaml")] for entry in folder.iterdir() if entry.name.endswith(".yaml"))
+
+
+def embedded_scenario_path(name: str) -> pathlib.Path:
+    """Path of the embedded scenario ``name``; raises ScenarioError for an unknown name."""
+    if name not in embedded_scenario_names():
+        raise ScenarioError(f"no embedded scenario {name!r}; embedded: {', '.join(embedded_scenario_names())}")
+    return pathlib.Path(str(importlib.resources.files("atm_sim") / "scenarios" / f"{name}.yaml"))
+
+
+def resolve_scenario(source: str | pathlib.Path) -> pathlib.Path:
+    """A scenario file path, or the path of an embedded scenario given by name.
+
+    An existing file wins; otherwise a bare name (no directory, no ``.yaml``) is looked up among
+    the embedded scenarios; an empty string is the default scenario.
+    """
+    text = str(source)
+    if text == "":
+        return default_scenario_path()
+    path = pathlib.Path(text)
+    if not path.exists() and path.name == text and not text.endswith((".yaml", ".yml")) \
+            and text in embedded_scenario_names():
+        return embedded_scenario_path(text)
+    return path
+
+
+def load_scenario(source: str | pathlib.Path, seed: int = 0) -> Scenario:
+    """Read and convert a scenario file, or an embedded scenario by name; raises ScenarioError with the reason.
+
+    Args:
+        source: a YAML file path, or the name of an embedded scenario (``embedded_scenario_names()``).
+        seed: seeds the random parts of the file (generated arrival traffic).
+    """
+    path = resolve_scenario(source)
     try:
         document = yaml.safe_load(path.read_text())
     except OSError as error:
@@ -459,9 +588,9 @@ def load_scenario(path: str | pathlib.Path, seed: int = 0) -> Scenario:
 
 def default_scenario_path() -> pathlib.Path:
     """Path of the embedded default scenario."""
-    return pathlib.Path(str(importlib.resources.files("atm_sim") / "scenarios" / "default.yaml"))
+    return embedded_scenario_path("default")
 
 
 def default_scenario(seed: int = 0) -> Scenario:
-    """The embedded default scenario: en-route conflicts, a drifting storm, JFK arrivals."""
+    """The embedded default scenario: en-route jets on routes with conflicts, a drifting storm, JFK arrivals."""
     return load_scenario(default_scenario_path(), seed=seed)
