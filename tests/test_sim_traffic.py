@@ -127,38 +127,178 @@ def quiet_default_tracks():
     return doc, tracks
 
 
-def closest_approach(p1, v1, p2, v2):
-    """Closed-form minimum distance over t >= 0 of two straight constant-velocity tracks."""
-    dp, dv = p2 - p1, v2 - v1
-    t = max(0.0, -float(dp @ dv) / float(dv @ dv)) if dv @ dv > 0 else 0.0
-    return float(np.linalg.norm(dp + t * dv))
+SEPARATION = 9260.0                     # [m] 5 nmi, the en-route standard
+SAME_LEVEL = 300.0                      # [m] closer vertically: the same flight level
+DESIGNED_PAIRS = {("AAL101", "UAL202"): "KARLO", ("DAL303", "JBU404"): "RIDGE", ("AAL606", "SWA505"): "VIPER"}
+CLEAR = ("FDX707", "UPS808")
+STANDARD_TURN = math.radians(1.5)       # [rad/s]
 
 
-def test_default_scenario_has_en_route_conflicts(quiet_default_tracks):
-    """At least two same-altitude en-route pairs come within 5 km if nobody turns: in the noise-free
-    simulation, and in the closed form (a spatially uniform wind cannot change relative motion)."""
+def test_default_scenario_flies_jets_on_routes():
+    """Every en-route aircraft of the default flies 420-490 kt true airspeed at FL290-FL390 along a route
+    of at least three named waypoints of the file's waypoint mapping."""
+    doc = default_document()
+    assert len(doc["en_route"]) == 9
+    for aircraft in doc["en_route"]:
+        assert 420 <= aircraft["speed_kt"] <= 490, aircraft["callsign"]
+        assert 29000 <= aircraft["altitude_ft"] <= 39000, aircraft["callsign"]
+        assert len(aircraft["route"]) >= 3 and set(aircraft["route"]) <= set(doc["waypoints"]), aircraft["callsign"]
+
+
+def wind_triangle_ground_speed(airspeed, course_deg, wind_kt):
+    """Ground speed [kt] holding compass course ``course_deg`` at ``airspeed`` [kt] in wind (east, north) [kt]."""
+    u = np.array([math.sin(math.radians(course_deg)), math.cos(math.radians(course_deg))])
+    along, across = float(wind_kt @ u), float(wind_kt[0] * u[1] - wind_kt[1] * u[0])
+    return math.sqrt(airspeed**2 - across**2) + along
+
+
+def time_to_fix(doc, aircraft, fix):
+    """Sim time [s] the aircraft reaches waypoint ``fix`` flying its route's legs at the wind-triangle ground
+    speed of the YAML wind (hand interpolation, 1 s steps), legs straight (no course change before ``fix``)."""
+    points = [np.array(aircraft["position_km"], dtype=float)]
+    for name in aircraft["route"]:
+        points.append(np.array(doc["waypoints"][name], dtype=float))
+        if name == fix:
+            break
+    start = units.parse_clock(aircraft.get("spawn", doc["start_time"]))
+    t, to_go = start, sum(float(np.linalg.norm(b - a)) for a, b in zip(points, points[1:])) * 1000.0
+    offset = points[-1] - points[0]
+    course = math.degrees(math.atan2(offset[0], offset[1]))
+    while to_go > 0:
+        to_go -= wind_triangle_ground_speed(aircraft["speed_kt"], course, wind_at(doc, t)) * KT
+        t += 1.0
+    return t
+
+
+def test_default_scenario_conflicts_meet_at_their_fix(quiet_default_tracks):
+    """The three designed same-level pairs fly to a common fix on straight legs and reach it at the same time
+    10-20 min after they appear (wind-triangle prediction from the YAML, independent of the engine); in the
+    noise-free simulation they come closer than 5 km (less than the 5 nmi separation) at that time."""
     doc, tracks = quiet_default_tracks
     specs = {a["callsign"]: a for a in doc["en_route"]}
-    conflicts = []
+    for (a, b), fix in DESIGNED_PAIRS.items():
+        assert specs[a]["altitude_ft"] == specs[b]["altitude_ft"]
+        assert fix in specs[a]["route"] and fix in specs[b]["route"]
+        t_a, t_b = time_to_fix(doc, specs[a], fix), time_to_fix(doc, specs[b], fix)
+        spawn = max(units.parse_clock(specs[c].get("spawn", doc["start_time"])) for c in (a, b))
+        assert abs(t_a - t_b) < 10.0, (a, b, t_a, t_b)
+        assert 600.0 <= t_a - spawn <= 1200.0, (a, b, t_a - spawn)
+        common = sorted(set(tracks[a]) & set(tracks[b]))
+        distance, when = min((float(np.hypot(*(tracks[a][t][:2] - tracks[b][t][:2]))), t) for t in common)
+        assert distance < 5000.0, (a, b, distance)
+        assert abs(when - t_a) < 30.0, (a, b, when, t_a)
+
+
+def test_default_scenario_other_traffic_stays_separated(quiet_default_tracks):
+    """Apart from the designed pairs, no two en-route aircraft at the same level come within 5 nmi in the
+    noise-free run; FDX707 shares a conflicting pair's level (FL310) and stays clear of it."""
+    doc, tracks = quiet_default_tracks
     names = sorted(tracks)
+    levels = {c: tracks[c][min(tracks[c])][2] for c in names}
+    assert any(levels["FDX707"] == levels[c] for c in names if c != "FDX707")
     for i, a in enumerate(names):
         for b in names[i + 1:]:
-            if specs[a]["altitude_ft"] != specs[b]["altitude_ft"]:
+            if (a, b) in DESIGNED_PAIRS:
                 continue
-            common = sorted(set(tracks[a]) & set(tracks[b]))
-            if not common:
-                continue
-            simulated = min(np.hypot(*(tracks[a][t][:2] - tracks[b][t][:2])) for t in common)
-            t0 = common[0]
-            velocity = {c: specs[c]["speed_kt"] * KT * np.array([math.sin(math.radians(specs[c]["heading_deg"])),
-                                                               math.cos(math.radians(specs[c]["heading_deg"]))])
-                        for c in (a, b)}
-            closed = closest_approach(tracks[a][t0][:2], velocity[a], tracks[b][t0][:2], velocity[b])
-            assert simulated >= closed - 1e-3          # sampling can only miss the true minimum
-            if simulated < 5000.0:
-                conflicts.append((a, b))
-                assert closed < 5000.0
-    assert len(conflicts) >= 2, conflicts
+            common = [t for t in set(tracks[a]) & set(tracks[b]) if abs(tracks[a][t][2] - tracks[b][t][2]) < SAME_LEVEL]
+            if common:
+                closest = min(float(np.hypot(*(tracks[a][t][:2] - tracks[b][t][:2]))) for t in common)
+                assert closest > SEPARATION, (a, b, closest)
+
+
+def test_thesis_conflicts_scenario_keeps_the_162_kt_encounters():
+    """The embedded scenario ``thesis_conflicts`` holds the thesis's encounters: eight aircraft at 5 km/min
+    (162 kt) or the two clear ones, AFR001 as in the default, no arrivals; its three same-level pairs come
+    closer than the thesis's 5 km in the noise-free run (each aircraft holding its initial track)."""
+    s = scenario.load_scenario("thesis_conflicts")
+    assert s.name == "thesis_conflicts" and s.arrivals is None
+    speeds = {a.callsign: a.airspeed / KT for a in s.en_route}
+    assert [c for c, v in speeds.items() if v == pytest.approx(162.0)] == \
+        ["AAL101", "UAL202", "DAL303", "JBU404", "SWA505", "AAL606"]
+    doc = yaml.safe_load(scenario.embedded_scenario_path("thesis_conflicts").read_text())
+    doc["wind"]["sigma_km_per_min"] = 0.0
+    doc["actuator_noise"]["turn_rate_std_rad_per_min"] = 0.0
+    sim = Simulation(scenario.parse_scenario(doc), seed=0, physics_step=6.0)
+    closest: dict[tuple[str, str], float] = {}
+    while not sim.finished:
+        for i, a in enumerate(sim.callsigns):
+            for j in range(i + 1, len(sim.callsigns)):
+                if abs(sim.position[i, 2] - sim.position[j, 2]) < SAME_LEVEL:
+                    key = tuple(sorted((a, sim.callsigns[j])))
+                    distance = float(np.hypot(*(sim.position[i, :2] - sim.position[j, :2])))
+                    closest[key] = min(closest.get(key, math.inf), distance)
+        sim.step()
+    for pair in (("AAL101", "UAL202"), ("DAL303", "JBU404"), ("AAL606", "SWA505")):
+        assert closest[pair] < 5000.0, (pair, closest[pair])
+
+
+def test_embedded_scenarios_by_name(tmp_path, monkeypatch):
+    """load_scenario takes an embedded scenario's name or a path; an existing file of that name wins;
+    an unknown name is a ScenarioError listing the embedded ones."""
+    assert {"default", "thesis_conflicts"} <= set(scenario.embedded_scenario_names())
+    by_name, default = scenario.load_scenario("default"), scenario.default_scenario()
+    assert [a.callsign for a in by_name.en_route] == [a.callsign for a in default.en_route]
+    assert np.array_equal([a.position for a in by_name.en_route], [a.position for a in default.en_route])
+    assert by_name.source == default.source == str(scenario.default_scenario_path())
+    assert scenario.load_scenario("").name == "default"
+    with pytest.raises(scenario.ScenarioError) as info:
+        scenario.load_scenario("no_such_scenario")
+    assert "no_such_scenario" in str(info.value)
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "thesis_conflicts").write_text("name: local\nduration_min: 1\n")
+    assert scenario.load_scenario("thesis_conflicts").name == "local"
+
+
+def small_document(en_route, waypoints=None):
+    doc = {"name": "plans", "start_time": "10:00", "duration_min": 10, "domain_km": [-100, 100, -50, 50],
+           "en_route": en_route}
+    if waypoints is not None:
+        doc["waypoints"] = waypoints
+    return doc
+
+
+@pytest.mark.parametrize("start_km, heading_deg, exit_km", [
+    ([0, 0], 45.0, [50, 50]), ([10, 20], 270.0, [-100, 20]), ([10, 20], 180.0, [10, -50]),
+    ([-90, 0], 80.0, [100, 0 + 190 / math.tan(math.radians(80.0))]), ([0, 0], 0.0, [0, 50]),
+])
+def test_aircraft_without_route_gets_an_exit_waypoint(start_km, heading_deg, exit_km):
+    """Without a route, the flight plan is one waypoint <CALLSIGN>X where the initial heading meets the
+    domain boundary (straight-line geometry by hand); requested level and speed default to the initial ones."""
+    s = scenario.parse_scenario(small_document([{"callsign": "ABC1", "position_km": start_km, "altitude_ft": 35000,
+                                                 "heading_deg": heading_deg, "speed_kt": 450}]))
+    (name, position), = s.en_route[0].route
+    assert name == "ABC1X"
+    assert position == pytest.approx(1000.0 * np.array(exit_km), abs=1e-6)
+    assert s.en_route[0].requested_altitude == pytest.approx(35000 * FT)
+    assert s.en_route[0].requested_speed == pytest.approx(450 * KT)
+
+
+def test_route_over_named_waypoints():
+    """A route's names resolve to the mapping's positions in flying order; without heading_deg the aircraft
+    starts on course to its first waypoint; requested level and speed are converted from ft and kt."""
+    waypoints = {"ALPHA": [30, 40], "BRAVO": [60, 0], 123: [-20, -20]}
+    s = scenario.parse_scenario(small_document([
+        {"callsign": "R1", "position_km": [0, 0], "altitude_ft": 33000, "speed_kt": 440,
+         "route": ["ALPHA", "BRAVO", 123], "requested_altitude_ft": 37000, "requested_speed_kt": 460},
+    ], waypoints))
+    spec = s.en_route[0]
+    assert [name for name, _ in spec.route] == ["ALPHA", "BRAVO", "123"]
+    assert np.array([p for _, p in spec.route]) == pytest.approx(1000.0 * np.array([[30, 40], [60, 0], [-20, -20]]))
+    assert spec.heading == pytest.approx(math.atan2(40, 30))
+    assert spec.requested_altitude == pytest.approx(37000 * FT) and spec.requested_speed == pytest.approx(460 * KT)
+    assert set(s.waypoints) == {"ALPHA", "BRAVO", "123"}
+
+
+def test_every_shipped_scenario_still_loads():
+    """Every scenario file of the package and of tests/data loads, and every en-route aircraft has a route."""
+    import pathlib
+
+    files = [scenario.embedded_scenario_path(n) for n in scenario.embedded_scenario_names()]
+    files += sorted((pathlib.Path(__file__).parent / "data").glob("*.yaml"))
+    assert len(files) >= 3
+    for path in files:
+        s = scenario.load_scenario(path)
+        assert all(len(a.route) >= 1 for a in s.en_route), path
 
 
 def test_storm_cell_blocks_afr001(quiet_default_tracks):
@@ -262,6 +402,20 @@ def _edit(path_and_value):
     ((("en_route", 8, "mass_kg"), float("nan")), ["en_route[8]", "mass_kg"]),
     ((("wind", "keyframes"), [{"time": "20:00", "east_kt": ["fast"]}]), ["wind.keyframes[0]", "east_kt"]),
     ((("weather", "cells", 0, "center_noise_km2_per_min"), "big"), ["weather.cells[0]", "center_noise_km2_per_min"]),
+    # Flight plans: waypoints and routes.
+    ((("waypoints", "KARLO"), [-350.0, float("nan")]), ["waypoints.KARLO"]),
+    ((("waypoints", ""), [0.0, 0.0]), ["waypoints", "empty"]),
+    ((("waypoints",), [[0.0, 0.0]]), ["waypoints", "mapping"]),
+    ((("en_route", 0, "route"), ["LUMAS", "NOWHERE"]), ["en_route[0].route[1]", "NOWHERE"]),
+    ((("en_route", 1, "route"), ["OSKAR", ""]), ["en_route[1].route[1]", "empty"]),
+    ((("en_route", 1, "route"), ["OSKAR", None]), ["en_route[1].route[1]", "empty"]),
+    ((("en_route", 2, "route"), []), ["en_route[2]", "route"]),
+    ((("en_route", 2, "route"), "SABLE"), ["en_route[2]", "route"]),
+    ((("en_route", 3, "route"), ["VEGAS", "VEGAS"]), ["en_route[3].route[1]", "repeats"]),
+    ((("en_route", 4, "requested_speed_kt"), float("nan")), ["en_route[4]", "requested_speed_kt"]),
+    ((("en_route", 5, "requested_altitude_ft"), "high"), ["en_route[5]", "requested_altitude_ft"]),
+    ((("en_route", 6, "heading_deg"), float("nan")), ["en_route[6]", "heading_deg"]),
+    ((("en_route", 7, "callsign"), " "), ["en_route[7]", "callsign"]),
 ])
 def test_bad_documents_raise_scenario_error_naming_the_place(edit, fragments):
     """Broken scenario documents raise ScenarioError whose message names the offending key or section."""

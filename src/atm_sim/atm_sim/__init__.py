@@ -17,10 +17,12 @@ from .engine import (
     Command,
     CommandRejected,
     CommandType,
+    Disturbance,
     FlightMode,
     LandingRecord,
     Simulation,
 )
+from .flight_plan import FlightKind, FlightPlan, arrival_flight_plan, en_route_flight_plan
 from .scenario import (
     EnRouteSpec,
     FlightEnvelope,
@@ -29,8 +31,12 @@ from .scenario import (
     WeatherSpec,
     default_scenario,
     default_scenario_path,
+    embedded_scenario_names,
+    embedded_scenario_path,
+    exit_waypoint,
     load_scenario,
     parse_scenario,
+    resolve_scenario,
 )
 from .weather import StormCell, StormTruth, ellipse_shape_matrix, rotation
 from .wind import (
@@ -46,9 +52,11 @@ __version__ = "0.1.0"
 
 __all__ = [
     "JFK_TYPE_PROBABILITIES", "LANDING_SPEED", "AirspaceGraph", "ArrivalSpec", "Edge", "WakeCategory",
-    "generate_arrivals", "AircraftSnapshot", "Command", "CommandRejected", "CommandType", "FlightMode",
-    "LandingRecord", "Simulation", "EnRouteSpec", "FlightEnvelope", "Scenario", "ScenarioError", "WeatherSpec",
-    "default_scenario", "default_scenario_path", "load_scenario", "parse_scenario", "StormCell", "StormTruth",
+    "generate_arrivals", "AircraftSnapshot", "Command", "CommandRejected", "CommandType", "Disturbance",
+    "FlightMode", "LandingRecord", "Simulation", "FlightKind", "FlightPlan", "arrival_flight_plan",
+    "en_route_flight_plan", "EnRouteSpec", "FlightEnvelope", "Scenario", "ScenarioError", "WeatherSpec",
+    "default_scenario", "default_scenario_path", "embedded_scenario_names", "embedded_scenario_path",
+    "exit_waypoint", "load_scenario", "parse_scenario", "resolve_scenario", "StormCell", "StormTruth",
     "ellipse_shape_matrix", "rotation", "PolynomialWind", "WindModel", "monomial_exponents",
     "relative_displacement_covariance", "sample_correlated_wind", "spatial_correlation", "__version__",
 ]

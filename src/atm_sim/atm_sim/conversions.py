@@ -9,17 +9,22 @@ from atm_msgs.msg import (
     AircraftCommand,
     AircraftState,
     AircraftStateArray,
+    FlightPlanArray,
     WeatherCell,
     WeatherForecast,
     WeatherSnapshot,
     WindField,
     WindPolynomial,
 )
+from atm_msgs.msg import FlightPlan as FlightPlanMessage
+from atm_msgs.msg import Waypoint as WaypointMessage
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point, Vector3
 from std_msgs.msg import Header
 
+from .airspace import WakeCategory
 from .engine import AircraftSnapshot, Command
+from .flight_plan import FlightKind, FlightPlan
 from .weather import StormCell
 from .wind import PolynomialWind, WindModel
 
@@ -179,3 +184,69 @@ def forecast_from_message(message: WeatherForecast) -> tuple[np.ndarray, list[li
     if np.any(np.diff(times) < 0):
         raise ValueError("weather snapshots must be ordered by valid time")
     return times, [[cell_from_message(cell) for cell in snapshot.cells] for snapshot in message.snapshots]
+
+
+def flight_plan_message(plan: FlightPlan) -> FlightPlanMessage:
+    """Core FlightPlan -> atm_msgs/FlightPlan."""
+    return FlightPlanMessage(
+        callsign=plan.callsign, icao_type=plan.icao_type, wake_category=int(plan.wake_category), kind=int(plan.kind),
+        route=[WaypointMessage(name=name, position=Point(x=float(p[0]), y=float(p[1]), z=float(p[2])))
+               for name, p in plan.route],
+        requested_altitude=float(plan.requested_altitude), requested_speed=float(plan.requested_speed),
+        entry_fix=plan.entry_fix, expected_entry_time=float(plan.expected_entry_time),
+        destination_node=plan.destination_node, runway=plan.runway,
+    )
+
+
+def flight_plan_array(plans: list[FlightPlan], seconds: float, frame_id: str) -> FlightPlanArray:
+    """Flight plans issued at sim time ``seconds`` [s] -> FlightPlanArray (positions in ENU frame ``frame_id``)."""
+    return FlightPlanArray(header=header(seconds, frame_id), plans=[flight_plan_message(p) for p in plans])
+
+
+def flight_plan_from_message(message: FlightPlanMessage) -> FlightPlan:
+    """atm_msgs/FlightPlan -> core FlightPlan.
+
+    Raises:
+        ValueError: empty callsign or waypoint name, unknown kind or wake category, a
+            non-finite position, level, speed or entry time.
+    """
+    where = f"flight plan {message.callsign!r}"
+    if not message.callsign:
+        raise ValueError("flight plan without a callsign")
+    if message.kind not in {int(k) for k in FlightKind}:
+        raise ValueError(f"{where}: unknown kind {message.kind}")
+    if message.wake_category not in {int(c) for c in WakeCategory}:
+        raise ValueError(f"{where}: unknown wake category {message.wake_category}")
+    route = []
+    for index, waypoint in enumerate(message.route):
+        position = np.array([waypoint.position.x, waypoint.position.y, waypoint.position.z], dtype=float)
+        if not waypoint.name:
+            raise ValueError(f"{where}: waypoint {index} has no name")
+        if not np.all(np.isfinite(position)):
+            raise ValueError(f"{where}: waypoint {waypoint.name!r} has a non-finite position")
+        route.append((waypoint.name, position))
+    scalars = (message.requested_altitude, message.requested_speed, message.expected_entry_time)
+    if not all(math.isfinite(v) for v in scalars):
+        raise ValueError(f"{where}: non-finite requested altitude, speed or entry time")
+    return FlightPlan(
+        callsign=message.callsign, icao_type=message.icao_type, wake_category=int(message.wake_category),
+        kind=FlightKind(message.kind), route=tuple(route), requested_altitude=float(message.requested_altitude),
+        requested_speed=float(message.requested_speed), entry_fix=message.entry_fix,
+        expected_entry_time=float(message.expected_entry_time), destination_node=message.destination_node,
+        runway=message.runway,
+    )
+
+
+def flight_plans_from_message(message: FlightPlanArray) -> list[FlightPlan]:
+    """FlightPlanArray -> core FlightPlans, in message order.
+
+    Raises:
+        ValueError: a plan is invalid (see flight_plan_from_message) or a callsign repeats.
+    """
+    plans = [flight_plan_from_message(plan) for plan in message.plans]
+    seen: set[str] = set()
+    for plan in plans:
+        if plan.callsign in seen:
+            raise ValueError(f"duplicate flight plan for {plan.callsign!r}")
+        seen.add(plan.callsign)
+    return plans

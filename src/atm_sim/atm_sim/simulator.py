@@ -2,7 +2,9 @@
 
 Publishes ``/clock`` every physics step, ``/aircraft_states`` at ``publish_rate`` (Hz of
 sim time), ``/wind``, ``/weather/forecast`` and ``/weather/truth`` (latched),
-``/sim/markers`` for RViz and ``/diagnostics``; subscribes to ``/aircraft_commands``.
+``/flight_plans`` (latched: the plans of every aircraft still to fly, at start and again
+whenever one changes), ``/sim/markers`` for RViz and ``/diagnostics``; subscribes to
+``/aircraft_commands``.
 The node paces itself on the wall clock (steady time), never on ``/clock``.
 """
 
@@ -12,7 +14,7 @@ import math
 import time
 
 import rclpy
-from atm_msgs.msg import AircraftCommand, AircraftStateArray, WeatherForecast, WindField
+from atm_msgs.msg import AircraftCommand, AircraftStateArray, FlightPlanArray, WeatherForecast, WindField
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
@@ -25,7 +27,7 @@ from visualization_msgs.msg import MarkerArray
 from . import conversions
 from .engine import CommandRejected, CommandType, Simulation
 from .markers import scene_markers
-from .scenario import ScenarioError, default_scenario_path, load_scenario
+from .scenario import ScenarioError, embedded_scenario_names, load_scenario, resolve_scenario
 from .units import format_clock
 from .ros_common import COMMANDS, LATCHED, STREAM, parameter_descriptor
 
@@ -43,7 +45,8 @@ class SimulatorNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__("simulator", **kwargs)
         self.declare_parameter("scenario", "", parameter_descriptor(
-            "Scenario YAML file; empty = the embedded default scenario", read_only=True))
+            "Scenario YAML file, or the name of an embedded scenario "
+            f"({', '.join(embedded_scenario_names())}); empty = the embedded default scenario", read_only=True))
         self.declare_parameter("seed", 0, parameter_descriptor("Random seed: same seed and commands, same run", read_only=True))
         self.declare_parameter("physics_step", 1.0, parameter_descriptor(
             "Integration step [s of sim time]", read_only=True, low=0.01, high=60.0))
@@ -58,7 +61,7 @@ class SimulatorNode(Node):
         self.declare_parameter("progress_period", 600.0, parameter_descriptor(
             "Sim seconds between progress log lines", low=1.0, high=1.0e6))
 
-        scenario_path = self.get_parameter("scenario").value or str(default_scenario_path())
+        scenario_path = str(resolve_scenario(self.get_parameter("scenario").value))
         seed = int(self.get_parameter("seed").value)
         self.scenario = load_scenario(scenario_path, seed=seed)   # ScenarioError handled in main()
         self.sim = Simulation(self.scenario, seed=seed, physics_step=float(self.get_parameter("physics_step").value))
@@ -77,12 +80,14 @@ class SimulatorNode(Node):
         self.wind_pub = self.create_publisher(WindField, "/wind", LATCHED)
         self.forecast_pub = self.create_publisher(WeatherForecast, "/weather/forecast", LATCHED)
         self.truth_pub = self.create_publisher(WeatherForecast, "/weather/truth", LATCHED)
+        self.flight_plans_pub = self.create_publisher(FlightPlanArray, "/flight_plans", LATCHED)
         self.markers_pub = self.create_publisher(MarkerArray, "/sim/markers", LATCHED)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", STREAM)
         self.create_subscription(AircraftCommand, "/aircraft_commands", self._on_command, COMMANDS)
 
         self.states = conversions.StateArrayBuilder(frame)
         self.forecast_id = 0
+        self._flight_plan_version = -1          # the version last published on /flight_plans
         self.done = False
         self._next = {"states": self.sim.time, "wind": self.sim.time, "forecast": self.sim.time,
                       "truth": self.sim.time, "progress": self.sim.time}
@@ -152,6 +157,7 @@ class SimulatorNode(Node):
         now = self.sim.time
         for event in self.sim.pop_events():
             self.get_logger().info(f"{format_clock(now)} {event}")
+        self._publish_flight_plans_if_changed()
         if now >= self._next["states"] - 1e-9:
             self.states_pub.publish(self.states.build(self.sim.snapshot(), now))
             self.sim.remove_landed()
@@ -175,6 +181,14 @@ class SimulatorNode(Node):
         if now >= self._next["progress"] - 1e-9:
             self._log_progress()
             self._next["progress"] = now + self.progress_period
+
+    def _publish_flight_plans_if_changed(self) -> None:
+        """Publish /flight_plans when the simulation's plans changed since the last publication."""
+        if self.sim.flight_plan_version == self._flight_plan_version:
+            return
+        self._flight_plan_version = self.sim.flight_plan_version
+        self.flight_plans_pub.publish(conversions.flight_plan_array(self.sim.flight_plans(), self.sim.time,
+                                                                    self.frame_id))
 
     def _log_progress(self) -> None:
         self._last_progress = self.sim.time
@@ -211,6 +225,7 @@ class SimulatorNode(Node):
             return
         self.get_logger().info(
             f"{format_clock(self.sim.time)} {message.callsign}: {CommandType(message.command_type).name} obeyed")
+        self._publish_flight_plans_if_changed()
 
     def _publish_markers(self) -> None:
         if self.markers_pub.get_subscription_count() == 0:

@@ -1,11 +1,18 @@
 # Default scenario of the ATM decision-support stack.
 #
-# One local ENU frame centred on JFK. West of the terminal area, an en-route sector
-# with three conflicting pairs flown at the speeds of the thesis's pairwise conflict
-# model (5 km/min), an A320 at FL360 whose route a drifting storm cell crosses
-# (thesis section 2.5, case 1 geometry), and two hours of JFK arrivals from three entry
-# fixes (thesis section 5.4) while the surface wind veers from south-west to north, so
-# that runways 22L/R exceed an 8 kt tailwind about an hour in.
+# One local ENU frame centred on JFK. West of the terminal area, an en-route sector where
+# jets fly flight plans over named waypoints at 430-480 kt true airspeed between FL290 and
+# FL380 (lateral navigation holds each route's track against the wind and the noise).
+# Three pairs lose the 5 nmi (9.26 km) en-route separation unless someone acts, all
+# meeting at a fix, each closing to less than 1 km: a right-angle crossing at KARLO at
+# 20:15, a near head-on (tracks 10 deg from opposite) at RIDGE at 20:13, and a pair
+# converging at 60 degrees at VIPER at 20:34 that appears at 20:20; two aircraft that stay
+# clear (one of them at a conflicting pair's level, more than 5 nmi from everyone); and an
+# A320 at FL360 whose route a drifting storm cell crosses (thesis section 2.5, case 1
+# geometry). Then two hours of JFK arrivals from three entry fixes (thesis section 5.4)
+# while the surface wind veers from south-west to north, so that runways 22L/R exceed an
+# 8 kt tailwind about an hour in. The thesis's 162 kt encounters are the embedded
+# scenario `thesis_conflicts`.
 #
 # Units: km, kt, ft, minutes, clock times, compass degrees (0 = north, clockwise);
 # the simulator converts everything to SI and ENU at load.
@@ -46,21 +53,69 @@ wind:
 actuator_noise:
   turn_rate_std_rad_per_min: 0.26   # thesis sigma_a, read as a turn-rate standard deviation
 
-en_route:
-  # Pair 1: crossing at right angles at (-350, 0) km about 20:10.
-  - {callsign: AAL101, type: A321, wake: LARGE, position_km: [-400, 0], altitude_ft: 33000, heading_deg: 90, speed_kt: 162}
-  - {callsign: UAL202, type: B738, wake: LARGE, position_km: [-350, -50], altitude_ft: 33000, heading_deg: 0, speed_kt: 162}
-  # Pair 2: nearly head-on, 1 km lateral offset, meeting about 20:12.
-  - {callsign: DAL303, type: A320, wake: LARGE, position_km: [-300, 65], altitude_ft: 31000, heading_deg: 270, speed_kt: 162}
-  - {callsign: JBU404, type: A320, wake: LARGE, position_km: [-420, 66], altitude_ft: 31000, heading_deg: 90, speed_kt: 162}
-  # Pair 3: converging at 90 degrees, appearing at 20:20 and meeting about 20:30.
-  - {callsign: SWA505, type: B737, wake: LARGE, position_km: [-450, -60], altitude_ft: 29000, heading_deg: 45, speed_kt: 162, spawn: "20:20"}
-  - {callsign: AAL606, type: A319, wake: LARGE, position_km: [-380, -60], altitude_ft: 29000, heading_deg: 315, speed_kt: 162, spawn: "20:20"}
-  # Traffic that stays separated.
-  - {callsign: FDX707, type: B763, wake: HEAVY, position_km: [-650, 150], altitude_ft: 35000, heading_deg: 90, speed_kt: 250}
-  - {callsign: UPS808, type: B752, wake: B757, position_km: [150, -150], altitude_ft: 37000, heading_deg: 270, speed_kt: 300}
-  # The A320 whose route the storm cell drifts across (goal 400 km east of its start).
-  - {callsign: AFR001, type: A320, wake: LARGE, position_km: [-650, -200], altitude_ft: 36000, heading_deg: 90, speed_kt: 450, mass_kg: 64000}
+waypoints:                      # en-route fixes [east_km, north_km]
+  # AAL101 / UAL202 crossing at KARLO
+  LUMAS: [-458.3, 0]
+  KARLO: [-350, 0]
+  NOLAN: [-180, 0]
+  OMEGA: [20, 30]
+  PERRY: [190, 40]
+  OSKAR: [-350, -102.2]
+  QUINN: [-350, 120]
+  RUBIN: [-300, 240]
+  # DAL303 / JBU404 nearly head-on at RIDGE
+  SABLE: [-307.3, 80]
+  RIDGE: [-400, 80]
+  TULIP: [-560, 80]
+  UNDER: [-690, 60]
+  VEGAS: [-488.5, 64.4]
+  WHALE: [-230, 110]
+  XYLON: [-120, 150]
+  # SWA505 / AAL606 converging at VIPER
+  YOKUM: [-346.6, -160.7]
+  VIPER: [-300, -80]
+  ZEBRA: [-210, 75]
+  ARGON: [-150, 240]
+  BORAX: [-252.1, -163]
+  CEDAR: [-390, 75]
+  DUNES: [-460, 240]
+  # clear traffic
+  ELBOW: [-480, 175]
+  FROST: [-240, 185]
+  GLINT: [-20, 215]
+  HOPPS: [-60, -130]
+  IRONS: [-380, -110]
+  JETTY: [-690, -60]
+  # AFR001 across the storm (TIGER: the trajectory planner's goal, 400 km east of its start)
+  CELTA: [-450, -200]
+  TIGER: [-250, -200]
+  EMBLA: [-50, -200]
+  FALCO: [190, -200]
+
+en_route:                       # heading_deg omitted: on course to the first waypoint
+  # Pair 1: crossing at right angles at KARLO about 20:15, FL330.
+  - {callsign: AAL101, type: A321, wake: LARGE, position_km: [-566.5, 0], altitude_ft: 33000, speed_kt: 460,
+     route: [LUMAS, KARLO, NOLAN, OMEGA, PERRY]}
+  - {callsign: UAL202, type: B738, wake: LARGE, position_km: [-350, -204.4], altitude_ft: 33000, speed_kt: 440,
+     route: [OSKAR, KARLO, QUINN, RUBIN]}
+  # Pair 2: nearly head-on (tracks 270 and 080) at RIDGE about 20:13, FL310.
+  - {callsign: DAL303, type: A320, wake: LARGE, position_km: [-214.5, 80], altitude_ft: 31000, speed_kt: 470,
+     route: [SABLE, RIDGE, TULIP, UNDER]}
+  - {callsign: JBU404, type: A320, wake: LARGE, position_km: [-577, 48.8], altitude_ft: 31000, speed_kt: 440,
+     route: [VEGAS, RIDGE, WHALE, XYLON]}
+  # Pair 3: converging (tracks 030 and 330), appearing at 20:20 and meeting at VIPER about 20:34, FL290.
+  - {callsign: SWA505, type: B737, wake: LARGE, position_km: [-393.2, -241.5], altitude_ft: 29000, speed_kt: 430,
+     route: [YOKUM, VIPER, ZEBRA, ARGON], spawn: "20:20"}
+  - {callsign: AAL606, type: A319, wake: LARGE, position_km: [-204.2, -246], altitude_ft: 29000, speed_kt: 450,
+     route: [BORAX, VIPER, CEDAR, DUNES], spawn: "20:20"}
+  # Traffic that stays clear: FDX707 at FL310 passes north of pair 2, UPS808 alone at FL380.
+  - {callsign: FDX707, type: B763, wake: HEAVY, position_km: [-690, 165], altitude_ft: 31000, speed_kt: 470,
+     route: [ELBOW, FROST, GLINT]}
+  - {callsign: UPS808, type: B752, wake: B757, position_km: [190, -120], altitude_ft: 38000, speed_kt: 480,
+     route: [HOPPS, IRONS, JETTY]}
+  # The A320 whose route the storm cell drifts across (start, heading and level of thesis section 2.5).
+  - {callsign: AFR001, type: A320, wake: LARGE, position_km: [-650, -200], altitude_ft: 36000, heading_deg: 90,
+     speed_kt: 450, mass_kg: 64000, route: [CELTA, TIGER, EMBLA, FALCO]}
 
 weather:
   forecast_period_min: 5
