@@ -24,7 +24,7 @@ import numpy as np
 
 from . import __version__
 from .dp import DPResult
-from .models import conflict, example32, quadrotor, weather
+from .models import conflict, example32, probe, quadrotor, weather
 from .tables import ReachTable
 
 Progress = Callable[[int], None]
@@ -145,6 +145,41 @@ def _quadrotor(parameters: quadrotor.QuadrotorParameters, progress: Progress | N
                            kernel=operator.diagnostics(), build_s=round(time.perf_counter() - started, 4)))
 
 
+def _probe(name: str) -> Callable[[probe.ProbeParameters, Progress | None], ReachTable]:
+    def build(parameters: probe.ProbeParameters, progress: Progress | None = None) -> ReachTable:
+        started = time.perf_counter()
+        solution = probe.solve_probe(parameters, progress)
+        unsafe = np.hypot(solution.grid.points(0)[:, None], solution.grid.points(1)[None, :]) < parameters.protected_radius
+        terminal = np.broadcast_to(unsafe[:, :, None], solution.grid.shape).astype(np.float32)
+        slices = solution.slices
+        return ReachTable(
+            problem=name, grid=solution.grid, values=np.stack([terminal, solution.values]),
+            control_policy=np.zeros(0, dtype=np.int8), adversary_policy=np.zeros(0, dtype=np.int8),
+            control_actions=np.asarray(parameters.heading_changes)[:, None], adversary_actions=np.zeros((1, 1)),
+            parameters=parameters.to_dict(),
+            metadata={
+                "event": "collision probability (|p| < Rc within the horizon, both keeping their velocities)",
+                "state": "u: distance to go to the closest approach [m], w: signed miss distance [m], "
+                         "c: closing speed [m/s]",
+                "actions": "heading changes of the own ship [rad], evaluated at query time (Q(x, a) = V(T_a x))",
+                "indexing": "values[0]: the unsafe set; values[1]: the probability over the horizon",
+                "axis_integration": ["linear", "cell", "linear"], "exit_value": 0.0, "stationary": False,
+                "time_step_s": min(s["time_step"] for s in slices),
+                "horizon_s": [min(s["steps"] * s["time_step"] for s in slices),
+                              max(s["steps"] * s["time_step"] for s in slices)],
+                "dp_steps": int(sum(s["steps"] for s in slices)),
+                "max_tail_mass_per_step": max(s["max_tail_mass_per_step"] for s in slices),
+                "kernel_s": round(sum(s["kernel_s"] for s in slices), 3),
+                "solve_s": round(solution.solve_seconds, 3),
+                "library_version": __version__, "created_unix_s": round(time.time(), 3),
+                "build_s": round(time.perf_counter() - started, 4)})
+    return build
+
+
+def _probe_slices(parameters: probe.ProbeParameters) -> int:
+    return probe.probe_grid(parameters).shape[2]
+
+
 def _conflict_from_dict(data: dict) -> conflict.ConflictParameters:
     return conflict.ConflictParameters.from_dict(data)
 
@@ -169,6 +204,11 @@ PROBLEMS: dict[str, Problem] = {
     "conflict-small": Problem("conflict-small", "pairwise conflict, Model 1, reduced grid and horizon (tests)",
                               _BASE.small(), lambda p: p.horizon_steps, _conflict_table("conflict-small"),
                               _conflict_from_dict),
+    "probe": Problem("probe", "en-route conflict probe: jets 250-520 kt, 5 nmi, 5 min, both keeping their velocities",
+                     probe.ProbeParameters(), _probe_slices, _probe("probe"), _plain_from_dict(probe.ProbeParameters)),
+    "probe-thesis": Problem("probe-thesis", "the conflict probe at the thesis's 5 km radius, speeds 100-520 kt",
+                            probe.ProbeParameters.thesis_radius(), _probe_slices, _probe("probe-thesis"),
+                            _plain_from_dict(probe.ProbeParameters)),
     "weather-cs1": Problem("weather-cs1", "weather avoidance, case study 1 (augmented relative state)",
                            weather.CaseStudy1Parameters(), lambda p: p.horizon_steps, _weather1,
                            weather.CaseStudy1Parameters.from_dict),

@@ -309,8 +309,8 @@ def _check_consistency(table: ReachTable, name: str) -> None:
                                         ("adversary", table.adversary_policy, n_adversary, n_control)):
         if policy.dtype != np.int8:
             raise TableCorruptedError(f"{name}: {label} policy is {policy.dtype}, expected int8")
-        if label == "adversary" and n_adversary == 1 and policy.shape == (0,):
-            continue
+        if policy.shape == (0,) and (label == "control" or n_adversary == 1):
+            continue    # nothing stored: a single-player adversary, or actions evaluated at query time
         if policy.shape not in ((n_steps,) + shape, (n_steps, other) + shape):
             raise TableCorruptedError(f"{name}: {label} policy has shape {policy.shape}, expected "
                                       f"{(n_steps,) + shape} or {(n_steps, other) + shape}")
