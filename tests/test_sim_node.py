@@ -148,6 +148,8 @@ def test_malformed_commands_are_rejected_and_counted(simulator):
     listener.wait_for(lambda: listener.received("/clock")[-1].clock.sec > clock_before + 5, 10, "the clock to go on")
     assert process.running()
     state = find(listener.received("/aircraft_states")[-1], "ENR2")
-    assert state.turn_rate == 0.0, "a rejected command must not change the aircraft"
+    # ENR2 keeps flying its flight plan: at most the autopilot's small wind-correction rates, not 1 rad/s.
+    assert state.flight_mode == AircraftState.LATERAL_NAVIGATION, "a rejected command must not change the aircraft"
+    assert abs(state.turn_rate) < 1e-3
     log = process.output()
     assert "unknown callsign 'NOSUCH'" in log and "not finite" in log and "unknown command type 99" in log

@@ -304,8 +304,10 @@ class Simulation:
         """The injected disturbance now, checked: ((n, 2) [m/s], (n,) [rad/s]), finite."""
         n = len(self.callsigns)
         wind, noise = self._disturbance.sample(self.time, list(self.callsigns), self.position[:, :2].copy())
-        wind = np.array(wind, dtype=float).reshape(-1, 2) if np.size(wind) else np.zeros((0, 2))
-        noise = np.array(noise, dtype=float).reshape(-1)
+        wind = np.array(wind, dtype=float)
+        noise = np.array(noise, dtype=float)
+        if n == 0 and wind.size == 0:
+            wind = wind.reshape(0, 2)
         if wind.shape != (n, 2) or noise.shape != (n,):
             raise ValueError(f"disturbance returned wind {wind.shape} and turn noise {noise.shape} for {n} aircraft")
         if not (np.all(np.isfinite(wind)) and np.all(np.isfinite(noise))):
