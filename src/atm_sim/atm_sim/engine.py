@@ -242,6 +242,7 @@ class Simulation:
         self.leg_start = np.zeros((0, 2))
         self.leg_end = np.zeros((0, 2))
         self.next_waypoint = np.zeros(0, dtype=int)
+        self.route_size = np.zeros(0, dtype=int)        # waypoints in each plan's route
         self.course_change = np.zeros(0)
         self.heading_captured = np.zeros(0, dtype=bool)
         self._capturing = np.zeros(0, dtype=bool)       # the next step's turn reaches the commanded heading
@@ -343,12 +344,15 @@ class Simulation:
         """Deterministic wind now at ENU positions (n, 2) [m] -> (n, 2) [m/s]."""
         return self.scenario.wind.deterministic(positions, self.time)
 
-    def _ground_velocity(self) -> np.ndarray:
-        """Ground velocities (n, 2) [m/s]: air velocity plus deterministic and stochastic wind."""
+    def _ground_velocity(self, deterministic: np.ndarray | None = None) -> np.ndarray:
+        """Ground velocities (n, 2) [m/s]: air velocity plus deterministic wind (``deterministic`` (n, 2)
+        [m/s] if already evaluated at the present positions) and stochastic wind."""
         air = self.airspeed[:, None] * np.stack([np.cos(self.heading), np.sin(self.heading)], axis=1)
         if len(self.callsigns) == 0:
             return air
-        return air + self.deterministic_wind(self.position[:, :2]) + self.stochastic_wind
+        if deterministic is None:
+            deterministic = self.deterministic_wind(self.position[:, :2])
+        return air + deterministic + self.stochastic_wind
 
     def _fly_en_route(self, dt: float) -> None:
         """Fly one step at the turn rates set by ``_steer`` (or a TURN_RATE command), then sequence waypoints."""
@@ -360,7 +364,8 @@ class Simulation:
         if np.any(climbing):
             gap = self.target_altitude[climbing] - self.position[climbing, 2]
             self.vertical_speed[climbing] = np.clip(gap / dt, -envelope.vertical_rate, envelope.vertical_rate)
-        self.position[:, :2] += dt * self._ground_velocity()
+        wind = self.deterministic_wind(self.position[:, :2])
+        self.position[:, :2] += dt * self._ground_velocity(wind)
         self.position[:, 2] += dt * self.vertical_speed
         reached = np.flatnonzero(climbing)[np.abs(self.target_altitude[climbing] - self.position[climbing, 2]) < 1e-6]
         self.target_altitude[reached] = np.nan
@@ -368,8 +373,9 @@ class Simulation:
         self.heading_captured |= self._capturing & ~np.isnan(self.target_heading)
         lnav = np.flatnonzero(self.on_route)
         if lnav.size:
-            wind = self.deterministic_wind(self.position[lnav, :2])
-            self._sequence_waypoints(lnav, _ground_speed_along(self._leg_directions(lnav), self.airspeed[lnav], wind))
+            # The turn radius needs the ground speed only roughly: the wind at the start of the step will do.
+            along = _ground_speed_along(self._leg_directions(lnav), self.airspeed[lnav], wind[lnav])
+            self._sequence_waypoints(lnav, along)
 
     def _steer(self, index: np.ndarray | None = None) -> None:
         """Set the turn rates of the next step for the aircraft ``index`` (default: all) that steer a heading.
@@ -429,8 +435,7 @@ class Simulation:
         along = np.einsum("ij,ij->i", self.position[index, :2] - self.leg_start[index], leg) / np.maximum(length, 1e-9)
         turn = np.minimum(np.abs(self.course_change[index]), MAX_ANTICIPATED_TURN)
         anticipation = ground_speed / self.scenario.envelope.standard_turn_rate * np.tan(turn / 2)
-        remaining = np.array([len(self._plans[self.callsigns[i]].route) for i in index])
-        due = (length - along <= anticipation) & (self.next_waypoint[index] < remaining)
+        due = (length - along <= anticipation) & (self.next_waypoint[index] < self.route_size[index])
         for i in index[due]:
             self._advance_leg(int(i))
 
@@ -567,6 +572,7 @@ class Simulation:
         self.leg_start = np.vstack([self.leg_start, np.zeros((1, 2))])
         self.leg_end = np.vstack([self.leg_end, np.zeros((1, 2))])
         self.next_waypoint = np.append(self.next_waypoint, 0)
+        self.route_size = np.append(self.route_size, len(self._plans[spec.callsign].route))
         self.course_change = np.append(self.course_change, 0.0)
         self.heading_captured = np.append(self.heading_captured, False)
         self._capturing = np.append(self._capturing, False)
@@ -597,7 +603,7 @@ class Simulation:
         self.icao_types = [t for t, k in zip(self.icao_types, keep) if k]
         for name in ("wake", "position", "heading", "airspeed", "turn_rate", "vertical_speed", "mass",
                      "target_heading", "target_altitude", "mode", "stochastic_wind", "turn_noise", "on_route",
-                     "leg_start", "leg_end", "next_waypoint", "course_change", "heading_captured", "_capturing"):
+                     "leg_start", "leg_end", "next_waypoint", "route_size", "course_change", "heading_captured", "_capturing"):
             setattr(self, name, getattr(self, name)[keep])
 
     def remove_landed(self) -> list[Arrival]:
@@ -687,6 +693,7 @@ class Simulation:
         route = plan.route[:passed] + tuple((n, np.array([*waypoints[n], plan.requested_altitude])) for n in names)
         if [n for n, _ in route] != list(plan.route_names):
             self._plans[callsign] = replace(plan, route=route)
+            self.route_size[index] = len(route)
             self.flight_plan_version += 1
         self._direct_to(index, passed)
 
