@@ -149,7 +149,7 @@ def test_noise_free_aircraft_passes_every_waypoint(wind_kt):
     waypoints, names, points = zigzag(turns)
     doc = document([{"callsign": "A", "position_km": [0, 0], "altitude_ft": 35000, "speed_kt": SPEED_KT,
                      "route": names}], waypoints, wind_kt=wind_kt, duration_min=240,
-                   domain_km=(-1000, 1500, -1000, 1500))
+                   domain_km=(-200, 900, -200, 700))
     sim = simulation(doc)
     radius = (SPEED_KT + wind_kt) * KT / STANDARD_TURN
     closest = np.full(len(names), np.inf)
