@@ -15,3 +15,15 @@ if "ATM_TEST_DOMAIN_ID" in os.environ:
 else:
     # Domain ids 1-100 are valid on Linux with the default port mapping.
     os.environ["ROS_DOMAIN_ID"] = str(1 + os.getpid() % 100)
+
+import pytest  # noqa: E402
+
+
+@pytest.fixture(scope="session")
+def small_probe():
+    """The reduced conflict-probe table (``ProbeParameters().small()``), solved once per session."""
+    from atm_reach.models.probe import ProbeLookup, ProbeParameters, solve_probe
+
+    parameters = ProbeParameters().small()
+    solution = solve_probe(parameters, workers=2)
+    return ProbeLookup(solution.grid, solution.values, parameters)

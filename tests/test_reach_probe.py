@@ -25,10 +25,9 @@ from atm_reach.tables import TableCorruptedError
 PARAMETERS = ProbeParameters().small()
 
 
-@pytest.fixture(scope="module")
-def lookup() -> ProbeLookup:
-    solution = solve_probe(PARAMETERS, workers=2)
-    return ProbeLookup(solution.grid, solution.values, PARAMETERS)
+@pytest.fixture()
+def lookup(small_probe) -> ProbeLookup:
+    return small_probe
 
 
 def monte_carlo(parameters: ProbeParameters, relative: np.ndarray, closing: np.ndarray, runs: int,

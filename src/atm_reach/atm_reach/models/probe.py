@@ -23,7 +23,9 @@ each closing-speed node as an independent two-dimensional problem.
 Per-action values Q(x, a) (least-restrictive resolution): an action is a heading change
 ``delta`` of the own ship, flown as a turn at ``turn_rate`` and then held. Its value is the
 table's probability at the relative state after the turn, i.e. ``Q(x, delta) = V(T_delta x)``
-(:func:`action_values`). ``delta = 0`` is the nominal action.
+(:meth:`ProbeLookup.action_values`). ``delta = 0`` is the nominal action. A manoeuvre is
+judged on the whole pass (``whole_pass``): a heading that only slows the closure so that the
+closest approach moves beyond the look-ahead would otherwise look safe.
 
 Discretisation (documented, measured in ``tests/test_reach_probe.py``):
 
@@ -411,13 +413,22 @@ class ProbeLookup:
         self._shape = np.array(grid.shape)
         self._strides = np.array([grid.shape[1] * grid.shape[2], grid.shape[2], 1])
 
-    def probability(self, states: np.ndarray) -> np.ndarray:
+    def probability(self, states: np.ndarray, whole_pass: bool = False) -> np.ndarray:
         """Collision probability at (u, w, c) states (..., 3), trilinear; 0 outside the (u, w) window.
 
         NaN where c exceeds the table's closing speeds or the state is not finite.
+
+        Args:
+            whole_pass: judge the whole pass, not only the part inside the look-ahead: a pair
+                whose closest approach is more than half the horizon away is read at the state
+                it reaches half a horizon before it (``u = c T / 2``), so that a course that
+                only postpones a conflict beyond the look-ahead is not taken for a safe one.
         """
         states = np.asarray(states, dtype=float)
         flat = states.reshape(-1, 3)
+        if whole_pass:
+            flat = flat.copy()
+            flat[:, 0] = np.minimum(flat[:, 0], 0.5 * self.parameters.horizon * flat[:, 2])
         result = np.zeros(len(flat))
         finite = np.all(np.isfinite(flat), axis=1)
         inside = finite & np.all((flat[:, :2] >= self._lo[:2]) & (flat[:, :2] <= self._hi[:2]), axis=1)
@@ -447,7 +458,7 @@ class ProbeLookup:
 
     def action_values(self, own_position: np.ndarray, own_heading: np.ndarray, own_speed: np.ndarray,
                       intruder_position: np.ndarray, intruder_velocity: np.ndarray,
-                      heading_changes: np.ndarray | None = None) -> np.ndarray:
+                      heading_changes: np.ndarray | None = None, whole_pass: bool = True) -> np.ndarray:
         """Q(x, delta) of every heading change for m pairs, shape (m, k).
 
         The own ship (position (m, 2), heading (m,), speed (m,)) turns through each change at
@@ -457,6 +468,7 @@ class ProbeLookup:
 
         Args:
             heading_changes: (k,) [rad]; default the table's actions.
+            whole_pass: see :meth:`probability` (a manoeuvre must clear the whole pass).
         """
         changes = self.heading_changes if heading_changes is None else np.asarray(heading_changes, float)
         own_position = np.asarray(own_position, float)[:, None, :]
@@ -468,7 +480,7 @@ class ProbeLookup:
                                         self.parameters.turn_rate)
         intruder_then = intruder_position + intruder_velocity * duration[..., None]
         return self.probability(probe_coordinates(intruder_then - end,
-                                                  intruder_velocity - velocity(heading, own_speed)))
+                                                  intruder_velocity - velocity(heading, own_speed)), whole_pass)
 
     @classmethod
     def from_table(cls, table) -> "ProbeLookup":

@@ -1,0 +1,216 @@
+"""Least-restrictive resolution on the conflict probe, flown closed loop in a small kinematic world."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import pytest
+
+from atm_reach.models.probe import KNOT, probe_coordinates, velocity
+from atm_reach.resolution import AlertLevel, PairStatus, Resolver, ResolutionSettings, Traffic, bearing, wrap
+
+SPEED = 450 * KNOT
+TURN_RATE = math.radians(1.5)
+
+
+@dataclass
+class Flight:
+    """One aircraft of the test world: direct to each waypoint in turn, or a vector."""
+
+    callsign: str
+    position: np.ndarray
+    route: list[np.ndarray]
+    speed: float = SPEED
+    heading: float = 0.0
+    vector: float | None = None
+    commands: list = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        self.position = np.asarray(self.position, float)
+        self.heading = float(bearing(self.position, self.route[0]))
+
+    def step(self, dt: float) -> None:
+        while len(self.route) > 1 and np.linalg.norm(self.route[0] - self.position) < 2000.0:
+            self.route.pop(0)
+        target = self.vector if self.vector is not None else float(bearing(self.position, self.route[0]))
+        error = float(wrap(target - self.heading))
+        self.heading += max(-TURN_RATE * dt, min(TURN_RATE * dt, error))
+        self.position = self.position + dt * self.speed * np.array([math.cos(self.heading), math.sin(self.heading)])
+
+
+def straight(callsign: str, start, end, speed: float = SPEED) -> Flight:
+    start, end = np.asarray(start, float), np.asarray(end, float)
+    return Flight(callsign, start, [end, end + 500e3 * (end - start) / np.linalg.norm(end - start)], speed)
+
+
+def run(resolver: Resolver, flights: list[Flight], duration: float = 900.0, dt: float = 1.0,
+        jitter: float = 0.0, seed: int = 0):
+    """Fly the world under the resolver; returns min separation per pair and every tick's result."""
+    rng = np.random.default_rng(seed)
+    separation: dict[tuple[str, str], float] = {}
+    results = []
+    for k in range(int(duration / dt)):
+        noise = jitter * rng.standard_normal((len(flights), 2))
+        traffic = Traffic(tuple(f.callsign for f in flights), np.array([f.position for f in flights]) + noise,
+                          np.full(len(flights), 10_000.0), np.array([f.heading for f in flights]),
+                          np.array([f.speed for f in flights]), np.array([f.route[0] for f in flights]))
+        result = resolver.tick(k * dt, traffic)
+        results.append((k * dt, traffic, result))
+        for command in result.commands:
+            flight = next(f for f in flights if f.callsign == command.callsign)
+            flight.commands.append(command)
+            flight.vector = None if command.resume else command.heading
+        for flight in flights:
+            flight.step(dt)
+        for a in range(len(flights)):
+            for b in range(a + 1, len(flights)):
+                key = (flights[a].callsign, flights[b].callsign)
+                gap = float(np.linalg.norm(flights[a].position - flights[b].position))
+                separation[key] = min(separation.get(key, math.inf), gap)
+    return separation, results
+
+
+@pytest.fixture()
+def resolver(small_probe) -> Resolver:
+    return Resolver(small_probe, ResolutionSettings())
+
+
+def test_head_on_pair_one_vector_then_resume(resolver, small_probe):
+    radius = small_probe.parameters.protected_radius
+    a = straight("AAA1", (0.0, 0.0), (300e3, 0.0))
+    b = straight("BBB2", (150e3, 1000.0), (-150e3, 1000.0))
+    separation, results = run(resolver, [a, b])
+    assert separation[("AAA1", "BBB2")] >= radius
+    commands = a.commands + b.commands
+    assert 1 <= len(commands) <= 2 and max(len(a.commands), len(b.commands)) == 2
+    vectored = a if a.commands else b
+    first, last = vectored.commands
+    assert not first.resume and last.resume
+    # The warning comes at the look-ahead: the pair is 150 km apart at 463 m/s (324 s to go).
+    first_time = next(t for t, _, r in results if r.commands)
+    assert 324.0 - first_time >= 240.0
+    # Least restrictive: every smaller change in the chosen sense was above the target then.
+    t, traffic, result = next((t, tr, r) for t, tr, r in results if r.commands)
+    i = traffic.callsigns.index(first.callsign)
+    j = 1 - i
+    change = float(wrap(first.heading - traffic.heading[i]))
+    assert 0 < abs(change) <= math.radians(15)
+    values = small_probe.action_values(traffic.position[[i]], traffic.heading[[i]], traffic.speed[[i]],
+                                       traffic.position[[j]],
+                                       velocity(traffic.heading[[j]], traffic.speed[[j]]))[0]
+    changes = small_probe.heading_changes
+    smaller = (np.abs(changes) < abs(change) - 1e-9) & (changes != 0)
+    assert np.all(values[smaller] > resolver.settings.target)
+    assert values[np.isclose(changes, change)][0] <= resolver.settings.target
+    # Back on the route: heading to the next waypoint at the end.
+    assert abs(float(wrap(vectored.heading - bearing(vectored.position, vectored.route[0])))) < math.radians(1)
+
+
+def test_no_chatter_near_the_threshold(resolver, small_probe):
+    """A pair whose straight-line miss sits at the alert edge, seen through positions with 50 m of noise (ADS-B position accuracy)."""
+    radius = small_probe.parameters.protected_radius
+    a = straight("AAA1", (0.0, 0.0), (300e3, 0.0))
+    b = straight("BBB2", (150e3, radius + 600.0), (-150e3, radius + 600.0))
+    separation, results = run(resolver, [a, b], jitter=50.0, seed=3)
+    assert len(a.commands) <= 2 and len(b.commands) <= 2
+    for flight in (a, b):
+        kinds = [c.resume for c in flight.commands]
+        assert kinds in ([], [False, True])
+        if len(flight.commands) == 2:
+            times = [t for t, _, r in results for c in r.commands if c.callsign == flight.callsign]
+            assert times[1] - times[0] >= resolver.settings.min_hold
+    assert separation[("AAA1", "BBB2")] >= radius
+
+
+def test_three_aircraft_the_vector_is_safe_against_both(resolver, small_probe):
+    radius = small_probe.parameters.protected_radius
+    own = straight("OWN1", (0.0, 0.0), (300e3, 0.0))
+    from_ahead = straight("HEAD", (140e3, 1500.0), (-160e3, 1500.0))
+    from_right = straight("CROS", (70e3, -75e3), (70e3, 225e3))
+    separation, results = run(resolver, [own, from_ahead, from_right])
+    assert min(separation.values()) >= radius
+    for t, traffic, result in results:
+        for command in result.commands:
+            if command.resume:
+                continue
+            i = traffic.callsigns.index(command.callsign)
+            others = [j for j in range(3) if j != i]
+            intents = np.array([resolver.vectors[c].heading if c in resolver.vectors and k != i else traffic.heading[k]
+                                for k, c in enumerate(traffic.callsigns)])
+            values = small_probe.action_values(
+                np.repeat(traffic.position[[i]], 2, axis=0), np.repeat(traffic.heading[[i]], 2),
+                np.repeat(traffic.speed[[i]], 2), traffic.position[others],
+                velocity(intents[others], traffic.speed[others]))
+            change = float(wrap(command.heading - traffic.heading[i]))
+            column = np.argmin(np.abs(wrap(small_probe.heading_changes - change)))
+            assert values[:, column].max() <= resolver.settings.target + 1e-9
+    assert max(len(f.commands) for f in (own, from_ahead, from_right)) <= 2
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_random_encounters_coherent_and_separated(small_probe, seed):
+    """Crossing to head-on: the pair's signed miss never passes through zero once resolved."""
+    rng = np.random.default_rng(100 + seed)
+    radius = small_probe.parameters.protected_radius
+    resolver = Resolver(small_probe, ResolutionSettings())
+    angle = rng.uniform(math.radians(45), math.radians(180))
+    miss = rng.uniform(0.0, 0.6 * radius) * rng.choice([-1, 1])
+    time_to = rng.uniform(420.0, 540.0)
+    meet = np.array([200e3, 0.0])
+    a = straight("AAA1", meet - SPEED * time_to * np.array([1.0, 0.0]), meet + np.array([200e3, 0.0]))
+    direction = np.array([math.cos(angle), math.sin(angle)])        # 180 deg: head-on
+    offset = miss * np.array([-direction[1], direction[0]])
+    start = meet + offset - direction * SPEED * time_to
+    b = straight("BBB2", start, meet + offset + direction * 200e3)
+    separation, results = run(resolver, [a, b], duration=1100.0)
+    assert separation[("AAA1", "BBB2")] >= radius
+    assert len(a.commands) <= 2 and len(b.commands) <= 2
+    sense = None
+    for t, traffic, result in results:
+        relative = traffic.position[1] - traffic.position[0]
+        intents = [resolver.vectors[c].heading if c in resolver.vectors else traffic.heading[k]
+                   for k, c in enumerate(traffic.callsigns)]
+        closing = velocity(intents[1], traffic.speed[1]) - velocity(intents[0], traffic.speed[0])
+        u, w, _ = probe_coordinates(relative, closing)
+        if resolver.vectors and u > 0:
+            if sense is None:
+                sense = np.sign(w)
+            assert np.sign(w) == sense or abs(w) > 2 * radius
+
+
+def test_speed_outside_the_table_gets_clear_status_and_no_advice(resolver):
+    slow = straight("SLOW", (150e3, 500.0), (-150e3, 500.0), speed=150 * KNOT)
+    jet = straight("JET1", (0.0, 0.0), (300e3, 0.0))
+    _, results = run(resolver, [jet, slow], duration=200.0)
+    assert not slow.commands and not jet.commands
+    statuses = {(a.own, a.intruder): a for _, _, r in results for a in r.advice}
+    advice = statuses[("JET1", "SLOW")]
+    assert advice.status == PairStatus.OUT_OF_TABLE_SPEEDS and advice.alert_level == AlertLevel.CLEAR
+    assert math.isnan(advice.probability) and advice.action_values.size == 0
+
+
+def test_advice_of_a_resolution_advisory(resolver, small_probe):
+    a = straight("AAA1", (0.0, 0.0), (300e3, 0.0))
+    b = straight("BBB2", (150e3, 0.0), (-150e3, 0.0))
+    _, results = run(resolver, [a, b], duration=60.0)
+    levels = {adv.alert_level for _, _, r in results for adv in r.advice}
+    assert AlertLevel.RESOLUTION_ADVISORY in levels
+    advisory = next(adv for _, _, r in results for adv in r.advice if adv.alert_level == AlertLevel.RESOLUTION_ADVISORY)
+    assert advisory.heading_change != 0.0
+    assert advisory.action_values.shape == small_probe.heading_changes.shape
+    assert advisory.distance_at_closest_approach < small_probe.parameters.protected_radius
+    assert 240.0 < advisory.time_to_closest_approach < 330.0
+    # Exact head-on: the first aircraft vectored turns right (the rules of the air).
+    first = next(c for _, _, r in results for c in r.commands)
+    assert wrap(first.heading - 0.0 if first.callsign == "AAA1" else first.heading - math.pi) < 0
+
+
+def test_settings_are_validated():
+    with pytest.raises(ValueError):
+        ResolutionSettings(alert_on=0.01, alert_off=0.05)
+    with pytest.raises(ValueError):
+        ResolutionSettings(target=0.5, alert_on=0.1)
+    with pytest.raises(ValueError):
+        ResolutionSettings(min_hold=-1.0)
