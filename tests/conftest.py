@@ -27,3 +27,15 @@ def small_probe():
     parameters = ProbeParameters().small()
     solution = solve_probe(parameters, workers=2)
     return ProbeLookup(solution.grid, solution.values, parameters)
+
+
+@pytest.fixture(scope="session")
+def small_probe_table(tmp_path_factory):
+    """A file of the reduced conflict-probe table (problem ``probe``), written once per session."""
+    from atm_reach.models.probe import ProbeParameters
+    from atm_reach.problems import build_table
+    from atm_reach.tables import save_table
+
+    path = tmp_path_factory.mktemp("probe") / "probe-small.atmr"
+    save_table(build_table("probe", ProbeParameters().small().to_dict()), path)
+    return path

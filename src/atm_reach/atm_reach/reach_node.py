@@ -1,27 +1,42 @@
-"""ROS 2 node `reach_avoid`: serves reach-avoid policy tables and watches every aircraft pair.
+"""ROS 2 node `reach_avoid`: conflict advisories and resolutions for every aircraft pair, and table queries.
 
-* Loads the conflict table (Model 1, thesis section 3.4) at start; a missing file is built
-  in a background process (a few seconds) and written for the next start; a corrupted or
-  mismatched file is refused with an error line and queries answer NO_TABLE.
-* Serves ``/reach/query_policy`` (atm_msgs/srv/QueryPolicy): relative state and steps to
-  go -> maneuver, probability, in-domain flag.
-* Every ``tick_period`` of (sim) time it evaluates every en-route pair within range in one
-  vectorised lookup, each aircraft as own ship in its own frame (Eq. 3.29), and publishes
-  ``/conflict_advisories`` (latched) and ``/reach/markers``; with ``auto_resolve`` it sends
-  each own ship the recommended turn of its most dangerous pair.
+* Loads the conflict-probe table (``conflict_table``, :mod:`atm_reach.models.probe`) at
+  start; a missing file is built in a background process and written for the next start;
+  a corrupted file, or a valid table of another kind, is refused with an error line and
+  the pairs get NO_TABLE. Optionally it also serves a thesis game table (``game_table``,
+  Model 1 of section 3.4) to queries.
+* Every ``tick_period`` of (sim) time it evaluates every en-route pair within range
+  (:class:`atm_reach.resolution.Resolver`): the probability that the pair loses
+  separation within the look-ahead if both keep their navigation, the time to and the
+  distance at the closest approach, an alert level, and the value of every heading change
+  of the own ship. It publishes ``conflict_advisories`` (latched) and ``reach/markers``;
+  with ``auto_resolve`` it vectors the aircraft that must turn (HEADING, the smallest safe
+  heading change, held with hysteresis) and sends RESUME_NAV once the direct course to the
+  next waypoint is clear. Routes come from ``/flight_plans`` (latched) and each aircraft's
+  remaining route in its state.
+* Serves ``reach/query_policy`` (atm_msgs/srv/QueryPolicy): ``conflict`` (the probe:
+  relative state and both speeds -> probability, every action's value and the smallest
+  safe heading change), ``game`` and ``weather`` (relative state and steps to go ->
+  maneuver, probability, in-domain flag).
 * On every ``/weather/forecast`` it rebuilds the weather table (Theorem 4.1, case study 2
-  around the forecast cells) in the worker and swaps it in when done; queries with
-  ``table: weather`` take the aircraft's own ENU position and heading.
+  around the forecast cells) in a child process and swaps it in when done; queries with
+  ``table: weather`` take the aircraft's own ENU position and heading, and the answer's
+  ``table_id`` names the forecast.
 
 Threads: the executor thread answers queries (one state, the scalar lookup path) and hands
-everything else on. Decoding ``/aircraft_states`` (milliseconds of Python message objects
-for 100 aircraft), the pair tick and the diagnostics run in order on the ``reach_ticks``
-worker. Table builds run in a child process (``atm_reach.builder``: ``python -m
-atm_reach.build``), started and awaited by the ``reach_tables`` worker, which then loads
-the file it wrote: a build never holds this interpreter's GIL. The rclpy EventsExecutor
-(rclpy >= 7.1.4) runs the node where it exists, a SingleThreadedExecutor elsewhere; ``main``
-shortens the interpreter's GIL switch interval so that a query waiting for the GIL is not
-held up to 5 ms by a tick.
+everything else on. Decoding ``/aircraft_states``, the pair tick and the diagnostics run in
+order on the ``reach_ticks`` worker. Table builds run in a child process
+(``atm_reach.builder``: ``python -m atm_reach.build``), started and awaited by the
+``reach_tables`` worker, which then loads the file it wrote: a build never holds this
+interpreter's GIL. The rclpy EventsExecutor (rclpy >= 7.1.4) runs the node where it
+exists, a SingleThreadedExecutor elsewhere; ``main`` shortens the interpreter's GIL switch
+interval so that a query waiting for the GIL is not held up to 5 ms by a tick.
+
+Bad input: states in another frame are ignored, non-finite states are left out of the pair
+check, a callsign given twice in one message keeps its first state, and an aircraft whose
+speed no table covers gets OUT_OF_TABLE_SPEEDS (no advice); each is counted on
+``/diagnostics`` and logged (throttled). An invalid flight-plan message is refused whole
+and the previous plans stay.
 """
 
 from __future__ import annotations
@@ -43,6 +58,7 @@ from atm_msgs.msg import (
     AircraftStateArray,
     ConflictAdvisory,
     ConflictAdvisoryArray,
+    FlightPlanArray,
     WeatherForecast,
 )
 from atm_msgs.srv import QueryPolicy
@@ -58,27 +74,34 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from .builder import BuildCancelled, BuildError, TableBuilder
 from .models import weather as weather_model
-from .pairs import candidate_pairs, relative_states
+from .models.probe import ProbeLookup, velocity
+from .pairs import candidate_pairs
 from .problems import PROBLEMS
 from .query import PolicyLookup
+from .resolution import PairAdvice, PairStatus, ResolutionSettings, Resolver, Traffic
 from .tables import TableError, load_table
 from atm_sim.ros_common import COMMANDS, LATCHED, STREAM, parameter_descriptor
 
-EN_ROUTE_MODES = {AircraftState.CONTROL_SPEED, AircraftState.CONTROL_HEADING, AircraftState.CONTROL_ALTITUDE}
+EN_ROUTE_MODES = {AircraftState.CONTROL_SPEED, AircraftState.CONTROL_HEADING, AircraftState.CONTROL_ALTITUDE,
+                  AircraftState.LATERAL_NAVIGATION}
+#: Problems whose tables the node serves as its conflict probe.
+PROBE_PROBLEMS = ("probe", "probe-thesis")
 KM = 1000.0
 #: GIL switch interval of the node's process [s] (CPython's default is 0.005).
 GIL_SWITCH_INTERVAL_S = 0.0005
 
 
 class ServedTable:
-    """A loaded table with what the node says about it."""
+    """A loaded table with what the node says about it (a policy table, or the conflict probe)."""
 
-    def __init__(self, name: str, lookup: PolicyLookup, table_id: str) -> None:
+    def __init__(self, name: str, table, table_id: str) -> None:
         self.name = name
-        self.lookup = lookup
+        self.table = table
         self.table_id = table_id
-        self.kind = str(lookup.table.metadata.get("event", lookup.table.problem))
-        self.time_step = float(lookup.table.metadata.get("time_step_s", lookup.table.parameters.get("time_step", 0.0)))
+        self.probe = ProbeLookup.from_table(table) if table.problem in PROBE_PROBLEMS else None
+        self.lookup = PolicyLookup(table) if self.probe is None else None
+        self.kind = str(table.metadata.get("event", table.problem))
+        self.time_step = float(table.metadata.get("time_step_s", table.parameters.get("time_step", 0.0)))
 
 
 class ReachAvoidNode(Node):
@@ -86,21 +109,34 @@ class ReachAvoidNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__("reach_avoid", **kwargs)
-        default_table = str(Path.home() / ".cache" / "atm_reach" / "conflict.atmr")
+        default_table = str(Path.home() / ".cache" / "atm_reach" / "probe.atmr")
         self.declare_parameter("conflict_table", default_table, parameter_descriptor(
-            "Conflict table file (built there if missing)", read_only=True))
-        self.declare_parameter("conflict_problem", "conflict", parameter_descriptor(
-            "Problem to build when the conflict table file is missing", read_only=True))
+            "Conflict-probe table file (built there if missing)", read_only=True))
+        self.declare_parameter("conflict_problem", "probe", parameter_descriptor(
+            "Probe problem to build when the conflict table file is missing (probe, probe-thesis)", read_only=True))
+        self.declare_parameter("game_table", "", parameter_descriptor(
+            "Thesis game table served to queries as table 'game' (empty = none)", read_only=True))
         self.declare_parameter("tick_period", 1.0, parameter_descriptor("Seconds between pair evaluations", low=0.05, high=60.0))
-        self.declare_parameter("pair_range", 40_000.0, parameter_descriptor(
-            "Evaluate pairs closer than this horizontally [m]", low=1000.0, high=500_000.0))
+        self.declare_parameter("pair_range", 200_000.0, parameter_descriptor(
+            "Evaluate pairs closer than this horizontally [m]", low=1000.0, high=1_000_000.0))
         self.declare_parameter("vertical_separation", 300.0, parameter_descriptor(
             "Evaluate pairs closer than this vertically [m]", low=0.0, high=10_000.0))
-        self.declare_parameter("alert_threshold", 0.01, parameter_descriptor(
-            "Collision probability above which an own ship is told to turn", low=0.0, high=1.0))
-        self.declare_parameter("report_threshold", 1e-3, parameter_descriptor(
+        defaults = ResolutionSettings()
+        self.declare_parameter("alert_threshold", defaults.alert_on, parameter_descriptor(
+            "Probability of the own navigation above which an aircraft is vectored", low=0.0, high=1.0))
+        self.declare_parameter("resume_threshold", defaults.alert_off, parameter_descriptor(
+            "Probability of the direct course to the next waypoint at or below which a vector ends "
+            "(below alert_threshold)", low=0.0, high=1.0))
+        self.declare_parameter("resolution_target", defaults.target, parameter_descriptor(
+            "Largest probability a chosen heading change may have against any intruder", low=0.0, high=1.0))
+        self.declare_parameter("traffic_threshold", defaults.traffic, parameter_descriptor(
+            "Probability from which a pair is a traffic advisory", low=0.0, high=1.0))
+        self.declare_parameter("min_hold", defaults.min_hold, parameter_descriptor(
+            "Shortest time a vector is held before resuming [s]", low=0.0, high=3600.0))
+        self.declare_parameter("report_threshold", defaults.report, parameter_descriptor(
             "Advise only pairs whose collision probability reaches this (0 = every evaluated pair)", low=0.0, high=1.0))
-        self.declare_parameter("auto_resolve", False, parameter_descriptor("Send the recommended turns to the simulator"))
+        self.declare_parameter("auto_resolve", False, parameter_descriptor(
+            "Send the vectors and resumes to the aircraft (else advisories only)"))
         self.declare_parameter("frame_id", "map", parameter_descriptor("ENU frame the aircraft states must be in",
                                                               read_only=True))
         self.declare_parameter("weather_rebuild", True, parameter_descriptor(
@@ -128,15 +164,21 @@ class ReachAvoidNode(Node):
         self._raw_states: deque[bytes] = deque(maxlen=STREAM.depth)
         self._decoding = False
         self._latest_states: AircraftStateArray | None = None
-        self._commanded: dict[str, float] = {}
-        self._turns_taken_over = False
+        self._waypoints: dict[str, dict[str, tuple[float, float]]] = {}   # callsign -> waypoint -> ENU [m]
+        self._resolver: Resolver | None = None
+        self._resolver_table = ""
+        self._vectors_taken_over = False
         self._advisory_pool: dict[tuple[str, str], ConflictAdvisory] = {}
-        self._stats = {"ticks": 0, "pairs": 0, "advised": 0, "tick_ms": 0.0, "evaluation_ms": 0.0, "invalid_states": 0, "rejected_messages": 0,
+        self._stats = {"ticks": 0, "pairs": 0, "advised": 0, "tick_ms": 0.0, "evaluation_ms": 0.0,
+                       "decision_us_per_pair": 0.0, "invalid_states": 0, "duplicate_callsigns": 0,
+                       "out_of_table_speeds": 0, "rejected_messages": 0, "rejected_flight_plans": 0,
+                       "flight_plans": 0, "vectors": 0, "vectors_sent": 0, "resumes_sent": 0,
                        "skipped_ticks": 0, "max_probability": 0.0, "weather_rebuild_s": math.nan,
                        "weather_forecast_id": -1, "last_error": ""}
 
         self.create_service(QueryPolicy, "/reach/query_policy", self._on_query)
         self.create_subscription(AircraftStateArray, "/aircraft_states", self._on_states, STREAM, raw=True)
+        self.create_subscription(FlightPlanArray, "/flight_plans", self._on_flight_plans, LATCHED)
         self.create_subscription(WeatherForecast, "/weather/forecast", self._on_forecast, LATCHED)
         self.advisories_pub = self.create_publisher(ConflictAdvisoryArray, "/conflict_advisories", LATCHED)
         self.markers_pub = self.create_publisher(MarkerArray, "/reach/markers", LATCHED)
@@ -145,20 +187,39 @@ class ReachAvoidNode(Node):
         self._tick_timer = self.create_timer(float(self.get_parameter("tick_period").value), self._on_tick_timer)
         self.create_timer(1.0, self._on_diagnostics_timer)
         self._load_conflict_table()
+        self._load_game_table()
 
     # ------------------------------------------------------------------ parameters
     def _on_set_parameters(self, parameters) -> SetParametersResult:
+        names = ("tick_period", "pair_range", "alert_threshold", "vertical_separation", "report_threshold",
+                 "resume_threshold", "resolution_target", "traffic_threshold", "min_hold")
         for parameter in parameters:
-            if parameter.name in ("tick_period", "pair_range", "alert_threshold", "vertical_separation",
-                                  "report_threshold"):
+            if parameter.name in names:
                 value = float(parameter.value)
                 if not math.isfinite(value) or value < 0:
                     return SetParametersResult(successful=False, reason=f"{parameter.name} must be finite, >= 0")
+        proposed = {p.name: p.value for p in parameters}
+        try:
+            self._settings(proposed)
+        except ValueError as error:
+            return SetParametersResult(successful=False, reason=str(error))
         for parameter in parameters:
             if parameter.name == "tick_period":
                 self._tick_timer.timer_period_ns = int(float(parameter.value) * 1e9)
                 self._tick_timer.reset()
         return SetParametersResult(successful=True)
+
+    def _settings(self, overrides: dict | None = None) -> ResolutionSettings:
+        """The resolution settings from the parameters (``overrides`` taking precedence); raises ValueError."""
+        overrides = overrides or {}
+
+        def value(name: str) -> float:
+            return float(overrides[name]) if name in overrides else float(self.get_parameter(name).value)
+
+        return ResolutionSettings(alert_on=value("alert_threshold"), alert_off=value("resume_threshold"),
+                                  target=value("resolution_target"), traffic=value("traffic_threshold"),
+                                  report=value("report_threshold"), min_hold=value("min_hold"),
+                                  pair_range=value("pair_range"), vertical_separation=value("vertical_separation"))
 
     # ------------------------------------------------------------------ work off the executor thread
     def _submit_tick_work(self, job, *args) -> Future:
@@ -195,17 +256,24 @@ class ReachAvoidNode(Node):
         if path.exists():
             try:
                 table = load_table(path)
-            except TableError as error:
+                if table.problem not in PROBE_PROBLEMS:
+                    raise TableError(f"{path}: a '{table.problem}' table, not a conflict probe "
+                                     f"({', '.join(PROBE_PROBLEMS)})")
+                served = ServedTable("conflict", table, table.content_hash[:16])
+            except (TableError, ValueError) as error:
                 self._stats["last_error"] = str(error)
                 self.get_logger().error(f"conflict table refused, serving NO_TABLE: {error}")
                 return
-            self._install(ServedTable("conflict", PolicyLookup(table), table.content_hash[:16]))
-            self.get_logger().info(f"conflict table {path} loaded ({table.problem}, "
-                                   f"{'x'.join(map(str, table.grid.shape))}, {table.n_steps} steps, "
-                                   f"id {table.content_hash[:16]})")
+            self._install(served)
+            parameters = served.probe.parameters
+            self.get_logger().info(
+                f"conflict table {path} loaded ({table.problem}, {'x'.join(map(str, table.grid.shape))}, "
+                f"Rc {parameters.protected_radius:.0f} m, look-ahead {parameters.horizon:.0f} s, speeds "
+                f"{parameters.speed_range[0]:.0f}-{parameters.speed_range[1]:.0f} m/s, id {served.table_id})")
             return
-        if problem not in PROBLEMS:
-            self.get_logger().error(f"no table at {path} and unknown problem {problem!r} to build")
+        if problem not in PROBE_PROBLEMS:
+            self.get_logger().error(f"no table at {path} and {problem!r} is not a probe problem to build "
+                                    f"({', '.join(PROBE_PROBLEMS)})")
             return
         self.get_logger().info(f"no conflict table at {path}: building '{problem}' in the background")
         self._worker.submit(self._build_conflict_table, problem, path)
@@ -221,8 +289,24 @@ class ReachAvoidNode(Node):
             self._stats["last_error"] = f"conflict table build failed: {error}"
             self.get_logger().error(self._stats["last_error"])
             return
-        self._install(ServedTable("conflict", PolicyLookup(table), table.content_hash[:16]))
+        self._install(ServedTable("conflict", table, table.content_hash[:16]))
         self.get_logger().info(f"conflict table built in {time.perf_counter() - started:.1f} s and written to {path}")
+
+    def _load_game_table(self) -> None:
+        name = str(self.get_parameter("game_table").value)
+        if not name:
+            return
+        try:
+            table = load_table(Path(name).expanduser())
+            served = ServedTable("game", table, table.content_hash[:16])
+            if served.lookup is None:
+                raise TableError(f"{name}: a conflict probe is not a game table")
+        except (TableError, ValueError) as error:
+            self._stats["last_error"] = str(error)
+            self.get_logger().error(f"game table refused: {error}")
+            return
+        self._install(served)
+        self.get_logger().info(f"game table {name} loaded ({table.problem}, id {served.table_id})")
 
     def _on_forecast(self, message: WeatherForecast) -> None:
         if not bool(self.get_parameter("weather_rebuild").value):
@@ -272,7 +356,7 @@ class ReachAvoidNode(Node):
                 continue
             seconds = time.perf_counter() - started
             table_id = f"forecast-{message.forecast_id}:{table.content_hash[:16]}"
-            self._install(ServedTable("weather", PolicyLookup(table), table_id))
+            self._install(ServedTable("weather", table, table_id))
             self._stats["weather_rebuild_s"] = seconds
             self._stats["weather_forecast_id"] = int(message.forecast_id)
             self.get_logger().info(f"weather table for forecast {message.forecast_id} built in {seconds:.1f} s "
@@ -284,10 +368,14 @@ class ReachAvoidNode(Node):
         served = self.tables.get(name)
         if served is None:
             response.status = QueryPolicy.Response.NO_TABLE
-            response.status_message = f"no '{name}' table loaded" + (
-                "" if name in ("conflict", "weather") else " (tables: conflict, weather)")
+            response.status_message = f"no '{name[:64]}' table loaded" + (
+                "" if name in ("conflict", "game", "weather") else " (tables: conflict, game, weather)")
             response.probability = math.nan
             return response
+        response.table_id = served.table_id
+        response.table_kind = served.kind
+        if served.probe is not None:
+            return self._query_probe(served.probe, request, response)
         lookup = served.lookup
         steps = int(request.steps_to_go) or lookup.n_steps
         heading = request.relative_heading
@@ -296,20 +384,59 @@ class ReachAvoidNode(Node):
             heading = math.remainder(heading, 2 * math.pi) if name == "weather" else \
                 math.fmod(heading, 2 * math.pi) % (2 * math.pi)
         answer = lookup.query_state((request.relative_x, request.relative_y, heading), steps)
-        response.table_id = served.table_id
-        response.table_kind = served.kind
         response.in_domain = answer.in_domain
         response.probability = answer.probability
+        finite = all(math.isfinite(v) for v in (request.relative_x, request.relative_y, request.relative_heading))
         if not answer.valid:
             response.status = QueryPolicy.Response.INVALID_INPUT
-            response.status_message = (f"non-finite state or steps_to_go {request.steps_to_go} outside "
-                                       f"1..{lookup.n_steps}")
+            response.status_message = ("non-finite relative state" if not finite else
+                                       f"steps_to_go {request.steps_to_go} outside 1..{lookup.n_steps} (0 = all)")
         elif not answer.in_domain:
             response.status = QueryPolicy.Response.OUT_OF_DOMAIN
             response.status_message = "state outside the table's grid"
         else:
             response.status = QueryPolicy.Response.OK
             response.maneuver, response.turn_rate = self._maneuver(answer.action[0])
+        return response
+
+    def _query_probe(self, probe: ProbeLookup, request: QueryPolicy.Request,
+                     response: QueryPolicy.Response) -> QueryPolicy.Response:
+        """One pair for the probe: own ship at the origin heading along x, the intruder at the relative state."""
+        low, high = probe.parameters.speed_range
+        nominal = 0.5 * (low + high)
+        own_speed = request.own_speed or nominal
+        intruder_speed = request.intruder_speed or nominal
+        state = (request.relative_x, request.relative_y, request.relative_heading, own_speed, intruder_speed)
+        response.probability = math.nan
+        if not all(math.isfinite(v) for v in state):
+            response.status = QueryPolicy.Response.INVALID_INPUT
+            response.status_message = "non-finite relative state or speed"
+            return response
+        if not bool(np.all(probe.speeds_covered(np.array([own_speed, intruder_speed])))):
+            response.status = QueryPolicy.Response.OUT_OF_DOMAIN
+            response.status_message = (f"speeds {own_speed:.1f}/{intruder_speed:.1f} m/s outside the table's "
+                                       f"{low:.1f}-{high:.1f} m/s")
+            return response
+        own_position = np.zeros((1, 2))
+        intruder_position = np.array([[request.relative_x, request.relative_y]])
+        intruder_velocity = velocity(np.array([request.relative_heading]), np.array([intruder_speed]))
+        response.probability = float(probe.pair_probability(own_position[0], velocity(0.0, own_speed),
+                                                            intruder_position[0], intruder_velocity[0]))
+        values = probe.action_values(own_position, np.zeros(1), np.array([own_speed]), intruder_position,
+                                     intruder_velocity)[0]
+        response.in_domain = True
+        response.action_heading_changes = probe.heading_changes.tolist()
+        response.action_values = values.tolist()
+        settings = self._settings()
+        change = 0.0
+        if response.probability > settings.alert_on:
+            order = np.lexsort((probe.heading_changes > 0, np.abs(probe.heading_changes)))
+            safe = [k for k in order if k != 0 and values[k] <= settings.target]
+            change = float(probe.heading_changes[safe[0] if safe else int(np.argmin(values))])
+        response.heading_change = change
+        response.maneuver = ConflictAdvisory.LEFT if change > 0 else ConflictAdvisory.RIGHT if change < 0 \
+            else ConflictAdvisory.STRAIGHT
+        response.status = QueryPolicy.Response.OK
         return response
 
     @staticmethod
@@ -322,6 +449,27 @@ class ReachAvoidNode(Node):
         if turn_rate < 0:
             return ConflictAdvisory.RIGHT, turn_rate
         return ConflictAdvisory.STRAIGHT, 0.0
+
+    # ------------------------------------------------------------------ flight plans
+    def _on_flight_plans(self, message: FlightPlanArray) -> None:
+        """Keep every plan's waypoint positions; an invalid message is refused whole."""
+        from atm_sim.conversions import flight_plans_from_message
+
+        if message.header.frame_id != self.frame_id:
+            self._stats["rejected_flight_plans"] += 1
+            self.get_logger().warning(f"flight plans in frame '{message.header.frame_id[:64]}', expected "
+                                      f"'{self.frame_id}': ignored", throttle_duration_sec=10.0)
+            return
+        try:
+            plans = flight_plans_from_message(message)
+        except ValueError as error:
+            self._stats["rejected_flight_plans"] += 1
+            self.get_logger().warning(f"flight plans refused, the previous ones stay: {str(error)[:200]}",
+                                      throttle_duration_sec=10.0)
+            return
+        self._waypoints = {plan.callsign: {name: (float(p[0]), float(p[1])) for name, p in plan.route}
+                           for plan in plans}
+        self._stats["flight_plans"] = len(plans)
 
     # ------------------------------------------------------------------ pairs
     def _on_states(self, raw: bytes) -> None:
@@ -344,10 +492,57 @@ class ReachAvoidNode(Node):
             message = deserialize_message(raw, AircraftStateArray)
             if message.header.frame_id != self.frame_id:
                 self._stats["rejected_messages"] += 1
-                self.get_logger().warning(f"aircraft states in frame '{message.header.frame_id}', expected "
+                self.get_logger().warning(f"aircraft states in frame '{message.header.frame_id[:64]}', expected "
                                           f"'{self.frame_id}': ignored", throttle_duration_sec=10.0)
                 continue
             self._latest_states = message
+
+    def _traffic(self, message: AircraftStateArray) -> tuple[list[AircraftState], Traffic]:
+        """The usable en-route aircraft of a states message, and their arrays (bad ones counted and logged)."""
+        seen: set[str] = set()
+        en_route, duplicates = [], []
+        for state in message.aircraft:
+            if state.flight_mode not in EN_ROUTE_MODES:
+                continue
+            if state.callsign in seen:
+                duplicates.append(state.callsign)
+                continue
+            seen.add(state.callsign)
+            en_route.append(state)
+        if duplicates:
+            self._stats["duplicate_callsigns"] += len(duplicates)
+            self.get_logger().warning(f"callsigns given twice in one states message, first state kept: "
+                                      f"{', '.join(c[:16] for c in duplicates[:5])}", throttle_duration_sec=10.0)
+        values = np.array([[a.position.x, a.position.y, a.position.z, a.heading, a.true_airspeed]
+                           for a in en_route]).reshape(-1, 5)
+        finite = np.all(np.isfinite(values), axis=1)
+        if not np.all(finite):
+            bad = [en_route[i].callsign[:16] for i in np.flatnonzero(~finite)]
+            self._stats["invalid_states"] += len(bad)
+            self.get_logger().warning(f"non-finite state for {', '.join(bad[:5])}: left out of the pair check",
+                                      throttle_duration_sec=10.0)
+        aircraft = [a for a, ok in zip(en_route, finite) if ok]
+        values = values[finite]
+        waypoints = np.full((len(aircraft), 2), np.nan)
+        for index, state in enumerate(aircraft):
+            if state.route:
+                position = self._waypoints.get(state.callsign, {}).get(state.route[0])
+                if position is not None:
+                    waypoints[index] = position
+        traffic = Traffic(tuple(a.callsign for a in aircraft), values[:, :2], values[:, 2], values[:, 3], values[:, 4],
+                          waypoints)
+        return aircraft, traffic
+
+    def _current_resolver(self, served: ServedTable) -> Resolver:
+        """The resolver of the served probe with the present settings (its vectors kept across setting changes)."""
+        settings = self._settings()
+        if self._resolver is None or self._resolver_table != served.table_id:
+            self._resolver = Resolver(served.probe, settings)
+            self._resolver_table = served.table_id
+        elif self._resolver.settings != settings:
+            self._resolver.settings = settings
+        self._resolver.vectors_flown = bool(self.get_parameter("auto_resolve").value)
+        return self._resolver
 
     def _tick(self) -> None:
         message = self._latest_states
@@ -356,140 +551,127 @@ class ReachAvoidNode(Node):
             return
         started = time.perf_counter()
         header = Header(stamp=message.header.stamp, frame_id=self.frame_id)
-        en_route = [a for a in message.aircraft if a.flight_mode in EN_ROUTE_MODES]
-        values = np.array([[a.position.x, a.position.y, a.position.z, a.heading, a.true_airspeed]
-                           for a in en_route]).reshape(-1, 5)
-        finite = np.all(np.isfinite(values), axis=1)
-        if not np.all(finite):
-            bad = [en_route[i].callsign for i in np.flatnonzero(~finite)]
-            self._stats["invalid_states"] += len(bad)
-            self.get_logger().warning(f"non-finite state for {', '.join(bad)}: left out of the pair check",
-                                      throttle_duration_sec=10.0)
-        aircraft = [a for a, ok in zip(en_route, finite) if ok]
-        values = values[finite]
+        aircraft, traffic = self._traffic(message)
         advisories = ConflictAdvisoryArray(header=header)
-        own = intruder = np.zeros(0, dtype=int)
-        probability = np.zeros(0)
-        if len(aircraft) >= 2:
-            own, intruder = candidate_pairs(values[:, :2], values[:, 2],
-                                            float(self.get_parameter("pair_range").value),
-                                            float(self.get_parameter("vertical_separation").value))
-        if len(own) and served is None:
-            advisories.advisories = [
-                ConflictAdvisory(ownship=aircraft[i].callsign, intruder=aircraft[j].callsign,
-                                 status=ConflictAdvisory.NO_TABLE, status_message="no conflict table loaded yet",
-                                 collision_probability=math.nan)
-                for i, j in zip(own, intruder)]
-        elif len(own):
-            states = relative_states(values[:, :2], values[:, 3], own, intruder)
-            answer = served.lookup.query(states, served.lookup.n_steps)
-            probability = answer.probability
-            self._stats["evaluation_ms"] = (time.perf_counter() - started) * 1e3
-            # Pairs outside the table's grid or below the threshold need no advice (the table
-            # assumes no collision once the relative state leaves its grid).
-            threshold = float(self.get_parameter("report_threshold").value)
-            advised = np.flatnonzero(answer.in_domain & (np.nan_to_num(probability, nan=-1.0) >= threshold))
-            advisories.advisories = self._advisories(aircraft, values, own[advised], intruder[advised],
-                                                     states[advised], answer, advised, served)
+        auto_resolve = bool(self.get_parameter("auto_resolve").value)
+        max_probability = 0.0
+        if served is None:
+            if len(aircraft) >= 2:
+                own, intruder = candidate_pairs(traffic.position, traffic.altitude,
+                                                float(self.get_parameter("pair_range").value),
+                                                float(self.get_parameter("vertical_separation").value))
+                advisories.advisories = [
+                    ConflictAdvisory(ownship=aircraft[i].callsign, intruder=aircraft[j].callsign,
+                                     status=ConflictAdvisory.NO_TABLE, status_message="no conflict table loaded yet",
+                                     collision_probability=math.nan)
+                    for i, j in zip(own, intruder)]
+            self._stats["pairs"] = len(advisories.advisories)
+        else:
+            resolver = self._current_resolver(served)
+            now = message.header.stamp.sec + message.header.stamp.nanosec * 1e-9
+            if auto_resolve and not self._vectors_taken_over:
+                self._take_over_vectors(resolver, aircraft, now)
+            result = resolver.tick(now, traffic)
+            evaluation = time.perf_counter() - started
+            self._stats["evaluation_ms"] = evaluation * 1e3
+            self._stats["decision_us_per_pair"] = evaluation * 1e6 / max(1, result.pairs)
+            self._stats["pairs"] = result.pairs
+            self._stats["vectors"] = len(resolver.vectors)
+            self._stats["out_of_table_speeds"] = int(np.count_nonzero(~served.probe.speeds_covered(traffic.speed)))
+            advisories.advisories = self._advisories(result.advice, served)
+            probabilities = [a.probability for a in result.advice if math.isfinite(a.probability)]
+            max_probability = max(probabilities, default=0.0)
+            if auto_resolve:
+                self._send(result.commands)
         self._stats["advised"] = len(advisories.advisories)
         self.advisories_pub.publish(advisories)
         if self.markers_pub.get_subscription_count():
-            self.markers_pub.publish(self._markers(header, aircraft, values, advisories.advisories))
-        if bool(self.get_parameter("auto_resolve").value):
-            self._resolve(aircraft, advisories.advisories)
+            positions = {a.callsign: (a.position.x, a.position.y, a.position.z) for a in aircraft}
+            self.markers_pub.publish(self._markers(header, positions, advisories.advisories))
         self._stats["ticks"] += 1
-        self._stats["pairs"] = len(own)
         self._stats["tick_ms"] = (time.perf_counter() - started) * 1e3
-        finite_probability = probability[np.isfinite(probability)]
-        self._stats["max_probability"] = float(finite_probability.max()) if finite_probability.size else 0.0
+        self._stats["max_probability"] = float(max_probability)
 
-    def _advisories(self, aircraft, values, own, intruder, states, answer, rows, served) -> list[ConflictAdvisory]:
-        """Advisories (status OK) of the given in-domain pairs; ``rows`` index their answers in ``answer``.
+    def _take_over_vectors(self, resolver: Resolver, aircraft: list[AircraftState], now: float) -> None:
+        """At the first tick after a (re)start, adopt the vectors an earlier instance of this node gave.
+
+        A vectored aircraft (CONTROL_HEADING) keeps its heading until told otherwise: it is
+        ours to resume once its route is clear.
+        """
+        self._vectors_taken_over = True
+        for state in aircraft:
+            if state.flight_mode == AircraftState.CONTROL_HEADING and state.callsign not in resolver.vectors:
+                resolver.adopt(state.callsign, float(state.heading), now)
+                self.get_logger().info(f"{state.callsign}: on a vector (heading {math.degrees(state.heading):.0f} "
+                                       "deg ENU) when this node started: taken over")
+
+    def _send(self, commands) -> None:
+        stamp = self.get_clock().now().to_msg()
+        for command in commands:
+            if command.resume:
+                message = AircraftCommand(header=Header(stamp=stamp, frame_id=self.frame_id), callsign=command.callsign,
+                                          command_type=AircraftCommand.RESUME_NAV)
+                self._stats["resumes_sent"] += 1
+                self.get_logger().info(f"{command.callsign}: resume navigation (p = {command.probability:.4f})")
+            else:
+                message = AircraftCommand(header=Header(stamp=stamp, frame_id=self.frame_id), callsign=command.callsign,
+                                          command_type=AircraftCommand.HEADING, heading=command.heading)
+                self._stats["vectors_sent"] += 1
+                self.get_logger().info(f"{command.callsign}: heading {math.degrees(command.heading):.0f} deg ENU "
+                                       f"(p = {command.probability:.3f} against {command.intruder})")
+            self.commands_pub.publish(message)
+
+    def _advisories(self, advice: list[PairAdvice], served: ServedTable) -> list[ConflictAdvisory]:
+        """ConflictAdvisory messages of the resolver's pairs.
 
         One message object per pair is kept and updated from tick to tick: creating
         hundreds of message objects costs more than the whole table lookup.
         """
-        parameters = served.lookup.table.parameters
-        speeds = np.array([parameters.get("own_speed", np.nan), parameters.get("intruder_speed", np.nan)], float)
-        horizon = served.lookup.n_steps * served.time_step
-        turn = answer.action[rows, 0]
-        turn = np.where(np.isfinite(turn), turn, 0.0)
-        maneuver = np.where(turn > 0, ConflictAdvisory.LEFT, np.where(turn < 0, ConflictAdvisory.RIGHT,
-                                                                      ConflictAdvisory.STRAIGHT))
-        off_speed = (np.abs(values[own, 4] - speeds[0]) > 0.1 * speeds[0]) | \
-            (np.abs(values[intruder, 4] - speeds[1]) > 0.1 * speeds[1])
+        horizon = served.probe.parameters.horizon
+        changes = served.probe.heading_changes.tolist()
         pool, self._advisory_pool = self._advisory_pool, {}
         advisories = []
-        for i, j, x, y, h, p, m, r, slow in zip(own.tolist(), intruder.tolist(), states[:, 0].tolist(),
-                                                 states[:, 1].tolist(), states[:, 2].tolist(),
-                                                 answer.probability[rows].tolist(), maneuver.tolist(), turn.tolist(),
-                                                 off_speed.tolist()):
-            key = (aircraft[i].callsign, aircraft[j].callsign)
-            advisory = pool.get(key) or ConflictAdvisory(ownship=key[0], intruder=key[1], status=ConflictAdvisory.OK)
-            advisory.relative_x, advisory.relative_y, advisory.relative_heading = x, y, h
-            advisory.collision_probability, advisory.maneuver, advisory.turn_rate = p, m, r
+        for pair in advice:
+            key = (pair.own, pair.intruder)
+            advisory = pool.get(key) or ConflictAdvisory(ownship=pair.own, intruder=pair.intruder)
+            advisory.relative_x, advisory.relative_y, advisory.relative_heading = (float(v) for v in pair.relative_state)
+            advisory.collision_probability = pair.probability
+            advisory.heading_change = pair.heading_change
+            advisory.maneuver = ConflictAdvisory.LEFT if pair.heading_change > 0 else \
+                ConflictAdvisory.RIGHT if pair.heading_change < 0 else ConflictAdvisory.STRAIGHT
+            advisory.turn_rate = 0.0
+            advisory.alert_level = int(pair.alert_level)
+            advisory.time_to_closest_approach = pair.time_to_closest_approach
+            advisory.distance_at_closest_approach = pair.distance_at_closest_approach
             advisory.horizon, advisory.table_id = horizon, served.table_id
-            advisory.status_message = (f"speeds {values[i, 4]:.0f}/{values[j, 4]:.0f} m/s differ from the table's "
-                                       f"{speeds[0]:.0f}/{speeds[1]:.0f} m/s") if slow else ""
+            if pair.status == PairStatus.OK:
+                advisory.status, advisory.status_message = ConflictAdvisory.OK, ""
+                advisory.action_heading_changes = changes
+                advisory.action_values = pair.action_values.tolist()
+            else:
+                advisory.status = ConflictAdvisory.OUT_OF_TABLE_SPEEDS
+                low, high = served.probe.parameters.speed_range
+                advisory.status_message = f"a speed outside the table's {low:.0f}-{high:.0f} m/s: no advice"
+                advisory.action_heading_changes, advisory.action_values = [], []
             self._advisory_pool[key] = advisory
             advisories.append(advisory)
         return advisories
 
-    def _resolve(self, aircraft, advisories: list[ConflictAdvisory]) -> None:
-        """Command each own ship with the turn of its most dangerous alerting pair (or straight again)."""
-        threshold = float(self.get_parameter("alert_threshold").value)
-        worst: dict[str, ConflictAdvisory] = {}
-        for advisory in advisories:
-            if advisory.status == ConflictAdvisory.OK and advisory.collision_probability > threshold:
-                best = worst.get(advisory.ownship)
-                if best is None or advisory.collision_probability > best.collision_probability:
-                    worst[advisory.ownship] = advisory
-        wanted = {callsign: advisory.turn_rate for callsign, advisory in worst.items()}
-        served = self.tables.get("conflict")
-        if not self._turns_taken_over and served is not None:
-            # At the first resolution after a (re)start, an aircraft in an open-ended turn at one of
-            # the table's rates was turned by an earlier instance of this node: it is ours to
-            # straighten once clear (the simulator keeps a turn until it is countermanded).
-            self._turns_taken_over = True
-            rates = [float(v) for v in served.lookup.actions.reshape(-1) if v != 0.0]
-            for state in aircraft:
-                if state.callsign not in self._commanded and any(abs(state.turn_rate - r) < 1e-9 for r in rates):
-                    self._commanded[state.callsign] = float(state.turn_rate)
-                    self.get_logger().info(f"{state.callsign}: turning at {state.turn_rate:+.4f} rad/s, the table's "
-                                           "rate, when this node started: taken over")
-        for callsign in list(self._commanded):
-            if callsign not in wanted:
-                wanted[callsign] = 0.0            # the conflict is over: fly straight again
-        for callsign, turn_rate in wanted.items():
-            if self._commanded.get(callsign) == turn_rate:
-                continue
-            self.commands_pub.publish(AircraftCommand(
-                header=Header(stamp=self.get_clock().now().to_msg(), frame_id=self.frame_id),
-                callsign=callsign, command_type=AircraftCommand.TURN_RATE, turn_rate=turn_rate))
-            if turn_rate == 0.0 and callsign not in worst:
-                del self._commanded[callsign]
-            else:
-                self._commanded[callsign] = turn_rate
-            reason = worst.get(callsign)
-            self.get_logger().info(
-                f"{callsign}: turn rate {turn_rate:+.4f} rad/s"
-                + (f" (p = {reason.collision_probability:.3f} against {reason.intruder})" if reason else " (clear)"))
-
-    def _markers(self, header: Header, aircraft, values: np.ndarray,
+    def _markers(self, header: Header, positions: dict[str, tuple[float, float, float]],
                  advisories: list[ConflictAdvisory]) -> MarkerArray:
         """A line per advised pair, green (safe) to red (collision probability 1)."""
         line = Marker(header=header, ns="conflict_pairs", id=0, type=Marker.LINE_LIST, action=Marker.ADD,
                       scale=Vector3(x=500.0, y=0.0, z=0.0))
         line.pose.orientation.w = 1.0
-        index = {a.callsign: k for k, a in enumerate(aircraft)}
         for advisory in advisories:
             if advisory.ownship > advisory.intruder or advisory.status != ConflictAdvisory.OK:
                 continue            # one line per unordered pair
-            i, j = index[advisory.ownship], index[advisory.intruder]
             p = float(advisory.collision_probability)
             colour = ColorRGBA(r=min(1.0, 2 * p), g=max(0.0, 1.0 - 2 * p), b=0.0, a=1.0)
-            line.points += [Point(x=values[i, 0], y=values[i, 1], z=values[i, 2]),
-                            Point(x=values[j, 0], y=values[j, 1], z=values[j, 2])]
+            line.points += [Point(x=positions[advisory.ownship][0], y=positions[advisory.ownship][1],
+                                  z=positions[advisory.ownship][2]),
+                            Point(x=positions[advisory.intruder][0], y=positions[advisory.intruder][1],
+                                  z=positions[advisory.intruder][2])]
             line.colors += [colour, colour]
         markers = [Marker(header=header, action=Marker.DELETEALL)]
         if line.points:

@@ -210,11 +210,16 @@ class Resolver:
     Args:
         lookup: the probe table.
         settings: thresholds and timing.
+        vectors_flown: the aircraft fly the vectors given (commands are sent); if False
+            (advisories only) other aircraft are predicted on their own intents, not on the
+            vectors advised to them.
     """
 
-    def __init__(self, lookup: ProbeLookup, settings: ResolutionSettings | None = None) -> None:
+    def __init__(self, lookup: ProbeLookup, settings: ResolutionSettings | None = None,
+                 vectors_flown: bool = True) -> None:
         self.lookup = lookup
         self.settings = settings or ResolutionSettings()
+        self.vectors_flown = vectors_flown
         self.vectors: dict[str, Vector] = {}
         self.senses: dict[frozenset[str], float] = {}
         self.changes = lookup.heading_changes
@@ -238,9 +243,13 @@ class Resolver:
                           traffic.heading)
         for index, callsign in enumerate(traffic.callsigns):
             vector = self.vectors.get(callsign)
-            if vector is not None:
+            if vector is not None and self.vectors_flown:
                 intent[index] = vector.heading
         return intent
+
+    def adopt(self, callsign: str, heading: float, time: float) -> None:
+        """Take over a vector given before (e.g. by an earlier instance of the node): held, then resumed."""
+        self.vectors[callsign] = Vector(float(heading), float(time))
 
     # ------------------------------------------------------------------ the tick
     def tick(self, time: float, traffic: Traffic) -> TickResult:
@@ -281,8 +290,8 @@ class Resolver:
             command = self._decide(time, traffic, intent, i, intruder[np.array(by_own[i], dtype=int)])
             if command is not None:
                 commands.append(command)
-                vector = self.vectors.get(command.callsign)
-                intent[i] = vector.heading if vector is not None else command.heading
+                if self.vectors_flown:
+                    intent[i] = command.heading
         commands.extend(self._drop_vectors_of(traffic, ~covered))
         advice = self._advice(traffic, intent, own, intruder, ok)
         self._forget_senses(traffic, advice)
@@ -329,7 +338,7 @@ class Resolver:
         settings = self.settings
         callsign = traffic.callsigns[i]
         vector = self.vectors.get(callsign)
-        base = float(intent[i])
+        base = vector.heading if vector is not None else float(intent[i])
         held = self._probability(traffic, np.full(len(intruders), i), intruders, np.full(len(intruders), base), intent)
         worst = int(np.nanargmax(held)) if len(held) else 0
         if vector is None:
