@@ -7,7 +7,6 @@ p > 1e-3 at fixed seeds.
 
 from __future__ import annotations
 
-import copy
 import math
 
 import numpy as np
@@ -130,8 +129,6 @@ def quiet_default_tracks():
 SEPARATION = 9260.0                     # [m] 5 nmi, the en-route standard
 SAME_LEVEL = 300.0                      # [m] closer vertically: the same flight level
 DESIGNED_PAIRS = {("AAL101", "UAL202"): "KARLO", ("DAL303", "JBU404"): "RIDGE", ("AAL606", "SWA505"): "VIPER"}
-CLEAR = ("FDX707", "UPS808")
-STANDARD_TURN = math.radians(1.5)       # [rad/s]
 
 
 def test_default_scenario_flies_jets_on_routes():
