@@ -59,7 +59,7 @@ CONFLICT_RANGE = 20_000.0       # [m] en-route pairs closer than this are confli
 VERTICAL_SEPARATION = 300.0     # [m] the reach node's default: pairs further apart vertically are not pairs
 MAX_PAIRS = 6                   # relative trajectories drawn
 WEATHER_NEIGHBOURHOOD = 60_000.0  # [m] aircraft flying closer than this to a cell centre are drawn (no plan)
-EN_ROUTE_MODES = (1, 2, 3)      # AircraftState CONTROL_SPEED, CONTROL_HEADING, CONTROL_ALTITUDE
+EN_ROUTE_MODES = (1, 2, 3, 7)   # AircraftState CONTROL_SPEED, CONTROL_HEADING, CONTROL_ALTITUDE, LATERAL_NAVIGATION
 DPI = 110
 
 

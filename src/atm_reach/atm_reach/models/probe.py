@@ -272,6 +272,7 @@ def solve_slice(args: tuple[Grid, float, ProbeParameters]) -> tuple[np.ndarray, 
         expectation = matrix @ value
         np.multiply(expectation, safe, out=value[:-1])
         value[:-1] += unsafe
+        np.minimum(value, 1.0, out=value)        # float32 sums of weights may exceed 1 by an ulp
     half = value[:-1].reshape(grid.shape[0], n_w - middle)
     plane = np.concatenate([half[:, :0:-1], half], axis=1) if n_w % 2 else np.concatenate([half[:, ::-1], half], axis=1)
     facts = {"closing_speed": closing_speed, "time_step": schedule.time_step, "steps": schedule.steps,
