@@ -11,22 +11,27 @@ simulator:
     stop_at_end: true
     progress_period: 600.0       # sim seconds between progress lines
 
-# reach_avoid's alert_threshold: the turns steer each pair to the edge of the alert
-# region, so the threshold is roughly the risk every resolved encounter ends with. In
-# closed loop on the default scenario's geometries (tests/test_e2e_conflicts.py flies
-# this configuration), 0.05 lost Rc = 5 km in 9 of 180 encounters (head-on ones, down
-# to 1.2 km); 0.01, also the node's default, lost none of 216.
+# reach_avoid: the conflict probe (5 nmi, 5 min look-ahead, jets 250-520 kt) with vectors
+# and resumes; the thresholds are the node's defaults. tests/test_e2e_conflicts.py flies
+# these thresholds closed loop with the simulator (on a probe at the thesis's 5 km radius).
 reach_avoid:
   ros__parameters:
     use_sim_time: true           # the simulator owns /clock
-    conflict_table: "~/.cache/atm_reach/conflict.atmr"   # built there in the background if missing
-    conflict_problem: conflict   # the problem built when the table file is missing
+    conflict_table: "~/.cache/atm_reach/probe.atmr"   # conflict-probe table, built there in the background if missing
+    conflict_problem: probe      # the probe problem built when the table file is missing (probe, probe-thesis)
+    game_table: ""               # thesis game table served to queries as table 'game' (empty = none)
     tick_period: 1.0             # [s of sim time] between pair evaluations
-    pair_range: 40000.0          # [m] pairs closer than this horizontally are evaluated
+    pair_range: 200000.0         # [m] pairs closer than this horizontally are evaluated (two jets close
+                                 # 160 km in the 5 min look-ahead)
     vertical_separation: 300.0   # [m] ... and closer than this vertically
-    alert_threshold: 0.01        # collision probability above which an own ship is told to turn (see below)
+    alert_threshold: 0.05        # probability of the own navigation above which an aircraft is vectored
+    resume_threshold: 0.002      # probability of the direct course to the next waypoint at or below
+                                 # which a vector ends (RESUME_NAV); below alert_threshold: hysteresis
+    resolution_target: 0.002     # largest probability a chosen heading change may have against any intruder
+    traffic_threshold: 0.001     # probability from which a pair is a traffic advisory
+    min_hold: 60.0               # [s] shortest time a vector is held before resuming
     report_threshold: 0.001      # pairs advised on /conflict_advisories from this probability on
-    auto_resolve: true           # send the recommended turns to the simulator
+    auto_resolve: true           # send the vectors (HEADING) and resumes (RESUME_NAV) to the simulator
     frame_id: map                # ENU frame of the aircraft states (the scenario's frame_id)
     weather_rebuild: true        # rebuild the weather table on every forecast
     weather_box: [-660000.0, -460000.0, -250000.0, -150000.0]      # [m] east_min, east_max, north_min, north_max

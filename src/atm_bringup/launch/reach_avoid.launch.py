@@ -1,8 +1,9 @@
 """Launch the reach-avoid node: ros2 launch atm_bringup reach_avoid.launch.py [use_sim_time:=false].
 
-Serves the conflict and weather tables and watches every en-route pair on the
-simulator's /clock (use_sim_time true); parameters from the ``reach_avoid`` section
-of the parameters file (table file, thresholds, ``auto_resolve``).
+Serves the conflict-probe and weather tables (and a thesis game table if given), watches
+every en-route pair on the simulator's /clock (use_sim_time true) and, with
+``auto_resolve``, vectors aircraft (HEADING) and resumes them (RESUME_NAV); parameters
+from the ``reach_avoid`` section of the parameters file (tables, thresholds, ``auto_resolve``).
 """
 
 import os
