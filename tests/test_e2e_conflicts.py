@@ -1,22 +1,26 @@
-"""Closed loop of the simulator and reach_avoid: do the advisories keep the pairs separated?
+"""Closed loop of the simulator and reach_avoid: do the vectors keep the pairs separated?
 
-``data/e2e_conflicts.yaml`` flies the default scenario's three conflict geometries
+``data/e2e_conflicts.yaml`` flies the thesis's three conflict geometries at its 162 kt
 (right-angle crossing, near head-on, 90-degree convergence), each pair 4 minutes from
-meeting, in three independent copies: nine encounters per seeded run. Both nodes run as
-real processes on the simulator's clock, reach_avoid with the thresholds of
-atm_bringup's ``atm_params.yaml``; the test records ``/aircraft_states`` and computes
-every same-level pair's horizontal distance itself, against the conflict table's
-protected radius Rc = 5 km.
+meeting, in three independent copies: nine encounters per seeded run. The aircraft fly
+their flight plans (one exit waypoint straight ahead) with the simulator's lateral
+navigation. Both nodes run as real processes on the simulator's clock, reach_avoid with
+the thresholds of atm_bringup's ``atm_params.yaml`` and a conflict-probe table at the
+thesis's 5 km radius for 100-200 kt (problem ``probe-thesis``, built once for the
+module in a few seconds); the test records ``/aircraft_states`` and computes every
+same-level pair's horizontal distance itself, against the table's protected radius Rc.
 
-* With ``auto_resolve`` no pair comes closer than Rc in any of the seeded runs.
-* With it off, in the same seeds, at least one pair does (the encounters are real
-  conflicts), and the node had advised that pair above ``alert_threshold`` before.
+* With ``auto_resolve`` no pair comes closer than Rc in any of the seeded runs; every
+  encounter had one of its aircraft vectored; the commands are HEADING and RESUME_NAV
+  only, at most two per aircraft (its one encounter: a vector and the resume), and at
+  the end every aircraft is back on its route (LATERAL_NAVIGATION, route not empty).
+* With it off, in the same seeds, pairs do lose Rc (the encounters are real conflicts),
+  no command is sent, and the node had given the pair a RESOLUTION_ADVISORY before the
+  first moment it was closer than Rc.
 
 Two seeds, eighteen encounters per mode: a seeded run costs about 25 s here (start-up,
-discovery, 8 sim minutes at 30x real time), so each mode stays under a minute. The
-simulator runs at 30x, not 60x, so that reach_avoid's 1 s evaluations keep pace on two
-shared cores (the test checks they did); at 60x they fell behind by up to half a minute
-of sim time under load.
+discovery, 9 sim minutes at 30x real time). The simulator runs at 30x, not 60x, so that
+reach_avoid's 1 s evaluations keep pace on two shared cores (the test checks they did).
 """
 
 from __future__ import annotations
@@ -24,68 +28,90 @@ from __future__ import annotations
 import itertools
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 import pytest
 import yaml
 from ament_index_python.packages import get_package_share_directory
-from atm_msgs.msg import AircraftCommand, AircraftStateArray, ConflictAdvisoryArray
+from atm_msgs.msg import AircraftCommand, AircraftState, AircraftStateArray, ConflictAdvisory, ConflictAdvisoryArray
 from atm_msgs.srv import QueryPolicy
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-from atm_reach.problems import PROBLEMS
+from atm_reach.models.probe import KNOT, ProbeParameters
+from atm_reach.problems import build_table
 from atm_reach.tables import save_table
 from ros_helpers import Listener, NodeProcess, call_service
 
 SCENARIO = Path(__file__).parent / "data" / "e2e_conflicts.yaml"
 SEEDS = (1, 2)
-PROTECTED_RADIUS = 5000.0          # [m] Rc of the conflict table (thesis section 3.4)
+#: The probe at the thesis's radius (5 km), for the scenario's 162 kt: 100-200 kt keeps the build short.
+PROBE = replace(ProbeParameters.thesis_radius(), speed_range=(100.0 * KNOT, 200.0 * KNOT))
+PROTECTED_RADIUS = PROBE.protected_radius   # [m] Rc
 SAME_LEVEL = 300.0                 # [m] pairs closer than this vertically share a flight level
 REAL_TIME_FACTOR = 30.0            # reach_avoid keeps its 1 s tick at this pace on two shared cores
 START = 20 * 3600.0                # 20:00, the scenario's start [s]
+END = START + 9 * 60.0             # the scenario's end
 RECORD = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
 #: The designed pairs (callsigns sorted); every other same-level pair is checked too.
 ENCOUNTERS = [pair for copy in "ABC" for pair in
               ((f"AAL1{copy}", f"UAL2{copy}"), (f"DAL3{copy}", f"JBU4{copy}"), (f"AAL6{copy}", f"SWA5{copy}"))]
+#: A 162 kt pair closes at up to 167 m/s: 500 m in 3 s, a tenth of Rc.
+LONGEST_TICK_GAP = 3.0
+
+
+@dataclass
+class PairRecord:
+    """One same-level pair: closest approach [m] and when [s], and the first time it was closer than Rc."""
+
+    closest: float = math.inf
+    closest_time: float = math.nan
+    lost_at: float | None = None
 
 
 @dataclass
 class Run:
-    """What one seeded closed-loop run left: closest approach per pair, advisories, commands."""
+    """What one seeded closed-loop run left: the pairs, advisories, commands, the last states."""
 
     seed: int
     auto_resolve: bool
-    closest: dict[tuple[str, str], tuple[float, float]] = field(default_factory=dict)   # pair -> (m, stamp)
+    pairs: dict[tuple[str, str], PairRecord] = field(default_factory=dict)
     advisories: list[ConflictAdvisoryArray] = field(default_factory=list)
     commands: list[AircraftCommand] = field(default_factory=list)
+    last_states: AircraftStateArray | None = None
     simulator_exit: int | None = None
     reach_exit: int | None = None
     simulator_log: str = ""
     reach_log: str = ""
+
+    def describe(self) -> str:
+        return ", ".join(f"{a}-{b} {self.pairs[(a, b)].closest / 1000:.2f} km" for a, b in ENCOUNTERS)
 
 
 def seconds(stamp) -> float:
     return stamp.sec + stamp.nanosec * 1e-9
 
 
-def closest_approaches(states: list[AircraftStateArray]) -> dict[tuple[str, str], tuple[float, float]]:
-    """Smallest horizontal distance [m] and when [s] of every pair that ever shared a flight level."""
-    closest: dict[tuple[str, str], tuple[float, float]] = {}
+def same_level_pairs(states: list[AircraftStateArray]) -> dict[tuple[str, str], PairRecord]:
+    """Every pair that ever shared a flight level: closest horizontal distance, and when it first lost Rc."""
+    pairs: dict[tuple[str, str], PairRecord] = {}
     for message in states:
+        now = seconds(message.header.stamp)
         aircraft = sorted(message.aircraft, key=lambda a: a.callsign)
         positions = np.array([[a.position.x, a.position.y, a.position.z] for a in aircraft]).reshape(-1, 3)
         for i, j in itertools.combinations(range(len(aircraft)), 2):
             if abs(positions[i, 2] - positions[j, 2]) >= SAME_LEVEL:
                 continue
             distance = float(np.hypot(*(positions[i, :2] - positions[j, :2])))
-            key = (aircraft[i].callsign, aircraft[j].callsign)
-            if distance < closest.get(key, (math.inf, 0.0))[0]:
-                closest[key] = (distance, seconds(message.header.stamp))
-    return closest
+            record = pairs.setdefault((aircraft[i].callsign, aircraft[j].callsign), PairRecord())
+            if distance < record.closest:
+                record.closest, record.closest_time = distance, now
+            if distance < PROTECTED_RADIUS and record.lost_at is None:
+                record.lost_at = now
+    return pairs
 
 
 def shipped_parameters() -> dict:
@@ -93,19 +119,18 @@ def shipped_parameters() -> dict:
     path = Path(get_package_share_directory("atm_bringup")) / "config" / "atm_params.yaml"
     section = yaml.safe_load(path.read_text())["reach_avoid"]["ros__parameters"]
     return {key: section[key] for key in ("tick_period", "pair_range", "vertical_separation", "alert_threshold",
+                                          "resume_threshold", "resolution_target", "traffic_threshold", "min_hold",
                                           "report_threshold")}
 
 
 PARAMETERS = shipped_parameters()
-ALERT_THRESHOLD = float(PARAMETERS["alert_threshold"])
 
 
 @pytest.fixture(scope="module")
-def conflict_table(tmp_path_factory) -> Path:
-    """The node's default table (thesis Model 1, 90 x 67 x 65, 2.5 min), built once for the module."""
-    problem = PROBLEMS["conflict"]
-    path = tmp_path_factory.mktemp("e2e_tables") / "conflict.atmr"
-    save_table(problem.build(problem.defaults, None), path)
+def probe_table(tmp_path_factory) -> Path:
+    """The conflict probe for the scenario's speeds and the thesis's radius, built once for the module."""
+    path = tmp_path_factory.mktemp("e2e_tables") / "probe-thesis.atmr"
+    save_table(build_table("probe-thesis", PROBE.to_dict()), path)
     return path
 
 
@@ -164,45 +189,57 @@ def fly(seed: int, auto_resolve: bool, table: Path, logs: Path) -> Run:
         listener.close()
     stamps = [seconds(m.header.stamp) for m in states]
     assert stamps and all(b - a <= 1.0 + 1e-6 for a, b in zip(stamps, stamps[1:])), "aircraft states were lost"
-    assert stamps[0] < START + 60.0 and stamps[-1] > START + 7.5 * 60.0, "the run was not recorded whole"
-    ticks = {seconds(m.header.stamp) for m in run.advisories}
-    assert len(ticks) >= (stamps[-1] - stamps[0]) / 3.0, (
-        f"reach_avoid evaluated the pairs at only {len(ticks)} of {stamps[-1] - stamps[0]:.0f} sim seconds: "
-        "slower than one evaluation per half table step (3 s), the loop was not closed at the table's pace")
-    run.closest = closest_approaches(states)
-    assert set(ENCOUNTERS) <= set(run.closest), "an encounter's aircraft were not on the same level"
+    assert stamps[0] < START + 60.0 and stamps[-1] > END - 30.0, "the run was not recorded whole"
+    ticks = sorted({seconds(m.header.stamp) for m in run.advisories if seconds(m.header.stamp) >= stamps[0] + 5.0})
+    gaps = np.diff(ticks)
+    assert ticks and len(ticks) >= (stamps[-1] - ticks[0]) / LONGEST_TICK_GAP and gaps.max() <= 2 * LONGEST_TICK_GAP, (
+        f"reach_avoid evaluated the pairs at only {len(ticks)} of {stamps[-1] - stamps[0]:.0f} sim seconds "
+        f"(largest gap {gaps.max():.0f} s): the loop was not closed at the pace of the encounters")
+    run.pairs = same_level_pairs(states)
+    run.last_states = states[-1]
+    assert set(ENCOUNTERS) <= set(run.pairs), "an encounter's aircraft were not on the same level"
     return run
 
 
-def describe(run: Run) -> str:
-    return ", ".join(f"{a}-{b} {run.closest[(a, b)][0] / 1000:.2f} km" for a, b in ENCOUNTERS)
-
-
-def test_auto_resolve_keeps_every_pair_separated(conflict_table, tmp_path):
-    """With auto_resolve every encounter of every seed stays at least Rc apart, and the turns were obeyed."""
+def test_auto_resolve_keeps_every_pair_separated(probe_table, tmp_path):
+    """With auto_resolve every encounter of every seed stays at least Rc apart, by one vector and one resume
+    per aircraft at most, and every aircraft ends on its route."""
     for seed in SEEDS:
-        run = fly(seed, True, conflict_table, tmp_path)
+        run = fly(seed, True, probe_table, tmp_path)
         assert run.simulator_exit == 0 and run.reach_exit == 0, run.reach_log[-2000:] + run.simulator_log[-2000:]
-        lost = {pair: d for pair, (d, _) in run.closest.items() if d < PROTECTED_RADIUS}
-        assert not lost, f"seed {seed}: separation lost with auto_resolve ({describe(run)})"
-        turned = {c.callsign for c in run.commands
-                  if c.command_type == AircraftCommand.TURN_RATE and c.turn_rate != 0.0}
-        assert len(turned) >= 9, f"seed {seed}: only {sorted(turned)} were told to turn"
+        lost = {pair: r.closest for pair, r in run.pairs.items() if r.closest < PROTECTED_RADIUS}
+        assert not lost, f"seed {seed}: separation lost with auto_resolve ({run.describe()})"
+        kinds = {c.command_type for c in run.commands}
+        assert kinds <= {AircraftCommand.HEADING, AircraftCommand.RESUME_NAV}, f"seed {seed}: command types {kinds}"
+        by_aircraft: dict[str, list[int]] = {}
+        for command in run.commands:
+            by_aircraft.setdefault(command.callsign, []).append(command.command_type)
+        assert all(len(c) <= 2 for c in by_aircraft.values()), f"seed {seed}: chatter {by_aircraft}"
+        # Back on the route: each vector ended by a resume, and LNAV flown at the end.
+        assert all(c == [AircraftCommand.HEADING, AircraftCommand.RESUME_NAV] for c in by_aircraft.values()), \
+            f"seed {seed}: {by_aircraft}"
+        unvectored = [pair for pair in ENCOUNTERS if not set(pair) & set(by_aircraft)]
+        assert not unvectored, f"seed {seed}: no aircraft of {unvectored} was vectored"
+        off_route = {a.callsign: a.flight_mode for a in run.last_states.aircraft
+                     if a.flight_mode != AircraftState.LATERAL_NAVIGATION or not a.route}
+        assert not off_route, f"seed {seed}: not on their route at the end: {off_route}"
         assert "command rejected" not in run.simulator_log, run.simulator_log[-2000:]
 
 
-def test_without_resolution_pairs_lose_separation(conflict_table, tmp_path):
-    """With auto_resolve off, the same seeds have pairs closer than Rc; the node advised them beforehand."""
+def test_without_resolution_pairs_lose_separation(probe_table, tmp_path):
+    """With auto_resolve off, the same seeds have pairs closer than Rc; the node gave them a resolution
+    advisory before they were."""
     lost = []
     for seed in SEEDS:
-        run = fly(seed, False, conflict_table, tmp_path)
+        run = fly(seed, False, probe_table, tmp_path)
         assert run.simulator_exit == 0 and run.reach_exit == 0, run.reach_log[-2000:] + run.simulator_log[-2000:]
         assert not run.commands, "reach_avoid commanded with auto_resolve off"
-        for (a, b), (distance, when) in run.closest.items():
-            if distance >= PROTECTED_RADIUS:
+        for (a, b), record in run.pairs.items():
+            if record.lost_at is None:
                 continue
-            lost.append((seed, a, b, distance))
-            warned = [seconds(m.header.stamp) for m in run.advisories for x in m.advisories
-                      if {x.ownship, x.intruder} == {a, b} and x.collision_probability > ALERT_THRESHOLD]
-            assert warned and min(warned) < when, f"seed {seed}: {a}-{b} lost separation without an alert"
+            lost.append((seed, a, b, record.closest))
+            advised = [seconds(m.header.stamp) for m in run.advisories for x in m.advisories
+                       if {x.ownship, x.intruder} == {a, b} and x.alert_level == ConflictAdvisory.RESOLUTION_ADVISORY]
+            assert advised and min(advised) < record.lost_at, \
+                f"seed {seed}: {a}-{b} lost separation at {record.lost_at - START:.0f} s without a resolution advisory"
     assert lost, "no pair lost separation without resolution: the scenario tests nothing"

@@ -1,21 +1,21 @@
-# The default scenario's three en-route conflict geometries, short: each pair starts
-# 4 minutes (20 km per aircraft at the thesis's 5 km/min) before it would meet, instead
-# of 10-12 minutes, so that the simulator's heading noise (0.26 rad/min turn-rate noise,
-# a heading random walk of 0.16 rad standard deviation after 4 minutes, 0.28 rad after
-# 12) leaves them on collision courses, and a run takes 8 minutes of sim time. Three
-# copies of the three pairs, 120 km apart (the stochastic wind's correlation
-# exp(-beta d) is e^-12 between copies): one seeded run flies nine independent
-# encounters.
+# The thesis's three en-route conflict geometries at its 162 kt (5 km/min), short: each
+# pair starts 4 minutes (20 km per aircraft) before it would meet, so that a run takes 9
+# minutes of sim time with time after the encounters for the vectored aircraft to resume
+# their routes. No routes are given: each aircraft flies its generated flight plan (one
+# exit waypoint straight ahead), its track held by the simulator's lateral navigation
+# against the stochastic wind and the turn-rate noise. Three copies of the three pairs,
+# 120 km apart (the stochastic wind's correlation exp(-beta d) is e^-12 between copies):
+# one seeded run flies nine independent encounters.
 #
 #   AAL1x / UAL2x  FL330  crossing at right angles at (-350, y) km, about 20:04
 #   DAL3x / JBU4x  FL310  nearly head-on, 1 km lateral offset, at (-360, y + 65) km, 20:04
 #   SWA5x / AAL6x  FL290  converging at 90 degrees at (-415, y - 25) km, about 20:04
 #
-# with y = 0, 120 and 240 km for the copies A, B, C. Wind, noise and speeds are the
-# default scenario's; no weather, no arrivals.
+# with y = 0, 120 and 240 km for the copies A, B, C. Wind and noise are the thesis's; no
+# weather, no arrivals.
 name: e2e-conflicts
 start_time: "20:00"
-duration_min: 8
+duration_min: 9
 frame_id: map
 domain_km: [-700, 200, -350, 450]
 
