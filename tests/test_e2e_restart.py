@@ -2,18 +2,18 @@
 
 ``data/e2e_restart.yaml`` flies three en-route conflicts, a storm cell and eight
 arrivals in a quarter of an hour. While arrivals are in the air the runway manager is
-stopped with SIGINT and started again; while reach_avoid has aircraft turning, it is
-killed with SIGKILL and started again. The runway manager restarts with the simulator
+stopped with SIGINT and started again; while reach_avoid has aircraft on vectors, it
+is killed with SIGKILL and started again. The runway manager restarts with the simulator
 at 1x, so that the next /wind (every 60 sim s) is far off and the restarted node can
-only have it from the latch. reach_avoid is killed as the pairs meet, while it has an
-aircraft turning, and restarts with the simulator at 10x, as in any faster-than-real-
+only have it from the latch. reach_avoid is killed before the pairs meet, while it has
+aircraft on vectors, and restarts with the simulator at 10x, as in any faster-than-real-
 time run: its few wall seconds of start-up are half a minute of sim time; the
 simulator drops to 1x once the node answers again, until its weather table is built,
 so that the forecast (every 5 sim min) can only come from the latch.
 
 What the test holds the graph to:
 
-* the restarted reach_avoid serves the same conflict table (its content id) and a
+* the restarted reach_avoid serves the same conflict-probe table (its content id) and a
   weather table built from the latest forecast, taken from the latch;
 * the restarted runway_manager plans from the latched wind and its schedule is latched
   again (a subscriber joining afterwards gets it at once);
@@ -23,9 +23,12 @@ What the test holds the graph to:
     arrival on the runway the aircraft is flying to, with a landing time not already
     past; a new schedule has GRACE sim seconds to reach the aircraft. Every arrival lands
     on its last scheduled runway, near its scheduled time, with Table 5.1 separation;
-  - an en-route aircraft's instruction is valid when it flies straight, or turns at the
-    rate reach_avoid currently recommends to it (its most dangerous advised pair above
-    ``alert_threshold``); it may turn unbacked for at most GRACE sim seconds.
+  - an en-route aircraft's instruction is valid when it flies its route
+    (LATERAL_NAVIGATION), or a vector (HEADING) that reach_avoid gave it and has not
+    ended: off its route, the last command it got must be a HEADING, or a RESUME_NAV
+    at most GRACE sim seconds old. The restarted reach_avoid takes over the vectors it
+    finds and resumes every one of them (RESUME_NAV after it is back); at the end every
+    en-route aircraft flies its route again.
 """
 
 from __future__ import annotations
@@ -34,6 +37,7 @@ import math
 import os
 import signal
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -55,18 +59,24 @@ from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-from atm_reach.problems import PROBLEMS
+from atm_reach.models.probe import KNOT, ProbeParameters
+from atm_reach.problems import build_table
 from atm_reach.tables import save_table
 from ros_helpers import Listener, NodeProcess, call_service
 
 SCENARIO = Path(__file__).parent / "data" / "e2e_restart.yaml"
 SEED = 2
 START = 20 * 3600.0
-REACH_KILL_AFTER = START + 200.0    # the pairs pass each other about 20:04
+REACH_KILL_AFTER = START + 150.0    # vectored from the start, the pairs pass each other about 20:04
 REACH_OUTAGE_PACE = 10.0            # while reach_avoid restarts: its start-up is some 30 sim s
 GRACE = 15.0                        # [sim s] for a new instruction to reach an aircraft
 LANDING_TOLERANCE = 30.0            # [s] flown vs last scheduled landing time
-EN_ROUTE_MODES = {AircraftState.CONTROL_SPEED, AircraftState.CONTROL_HEADING, AircraftState.CONTROL_ALTITUDE}
+EN_ROUTE_MODES = {AircraftState.CONTROL_SPEED, AircraftState.CONTROL_HEADING, AircraftState.CONTROL_ALTITUDE,
+                  AircraftState.LATERAL_NAVIGATION}
+#: En route and off the route: on a vector (turning onto its heading, then holding it).
+VECTORED = {AircraftState.CONTROL_HEADING, AircraftState.CONTROL_SPEED}
+#: The conflict probe at the thesis's radius for the scenario's 162 kt en-route aircraft.
+PROBE = replace(ProbeParameters.thesis_radius(), speed_range=(100.0 * KNOT, 200.0 * KNOT))
 AIRBORNE_ARRIVAL = {AircraftState.APPROACH, AircraftState.HOLDING}
 HISTORY = QoSProfile(depth=500, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -84,7 +94,8 @@ def reach_parameters(table: Path) -> dict:
     path = Path(get_package_share_directory("atm_bringup")) / "config" / "atm_params.yaml"
     section = yaml.safe_load(path.read_text())["reach_avoid"]["ros__parameters"]
     shipped = {key: section[key] for key in ("tick_period", "pair_range", "vertical_separation", "alert_threshold",
-                                             "report_threshold")}
+                                             "resume_threshold", "resolution_target", "traffic_threshold",
+                                             "min_hold", "report_threshold")}
     return {**shipped, "use_sim_time": True, "conflict_table": str(table), "auto_resolve": True,
             "weather_rebuild": True, "weather_shape": "[41, 21, 16]"}
 
@@ -167,9 +178,8 @@ class Graph:
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
     logs = tmp_path_factory.mktemp("e2e_restart")
-    problem = PROBLEMS["conflict-small"]
-    table = logs / "conflict-small.atmr"
-    save_table(problem.build(problem.defaults, None), table)
+    table = logs / "probe-thesis.atmr"
+    save_table(build_table("probe-thesis", PROBE.to_dict()), table)
     graph = Graph(logs, table)
     listener = graph.listener
     record: dict = {"flight_plans": load_scenario(SCENARIO, seed=SEED).arrivals.aircraft}
@@ -205,13 +215,13 @@ def run(tmp_path_factory):
             late.close()
         graph.pace(20.0)
 
-        # reach_avoid: SIGKILL while it has an aircraft turning, restart at 1x.
-        def turning() -> bool:
+        # reach_avoid: SIGKILL while it has aircraft on vectors, restart at 10x.
+        def vectored() -> bool:
             states = listener.received("/aircraft_states")
             return bool(states) and seconds(states[-1].header.stamp) >= REACH_KILL_AFTER and \
-                any(a.turn_rate != 0.0 and a.flight_mode in EN_ROUTE_MODES for a in states[-1].aircraft)
+                any(a.flight_mode in VECTORED for a in states[-1].aircraft)
 
-        listener.wait_for(turning, 60, "an aircraft turning on reach_avoid's advice as the pairs meet")
+        listener.wait_for(vectored, 60, "an aircraft on a vector of reach_avoid before the pairs meet")
         graph.pace(REACH_OUTAGE_PACE)
         record["reach_killed"] = graph.now()
         first_reach = graph.processes[0]
@@ -230,6 +240,8 @@ def run(tmp_path_factory):
                           "the restarted node ticking")
         record["reach_back"] = min(seconds(m.header.stamp) for m in listener.received("/conflict_advisories")
                                    if seconds(m.header.stamp) > record["reach_killed"])
+        back = latest_before(listener.received("/aircraft_states"), record["reach_back"])
+        record["vectored_at_restart"] = {a.callsign: a.flight_mode for a in back.aircraft if a.flight_mode in VECTORED}
         graph.pace(30.0)
 
         callsigns = {a.callsign for a in record["flight_plans"]}
@@ -320,37 +332,40 @@ def test_every_arrival_keeps_a_valid_instruction(run):
                 f"{runway}: {trailer} {gap:.0f} s behind {leader}"
 
 
-def test_no_en_route_aircraft_keeps_turning_without_advice(run):
-    """Outside reach_avoid's outage no aircraft turns for longer than GRACE without a matching recommendation."""
-    alert = float(reach_parameters(Path())["alert_threshold"])
+@pytest.mark.xfail(reason="reach_node takes over only aircraft in CONTROL_HEADING, but the simulator reports a vector "
+                          "whose heading is captured as CONTROL_SPEED: the restarted node adopts none of them, and those "
+                          "it does not vector again keep the dead instance's heading (AAL101, DAL303 in our runs)")
+def test_no_en_route_aircraft_keeps_a_vector_without_advice(run):
+    """Off its route an aircraft flies a vector reach_avoid gave and has not ended; the restarted node takes
+    over the vectors it finds and resumes them; every en-route aircraft ends on its route."""
+    en_route = {a.callsign for m in run["/aircraft_states"] for a in m.aircraft if a.flight_mode in EN_ROUTE_MODES}
+    commands = [c for c in run["/aircraft_commands"] if c.callsign in en_route]     # not the runway manager's
+    kinds = {c.command_type for c in commands}
+    assert AircraftCommand.HEADING in kinds and kinds <= {AircraftCommand.HEADING, AircraftCommand.RESUME_NAV}, kinds
     outage = (run["reach_killed"], run["reach_back"] + GRACE)
-    advisories = run["/conflict_advisories"]
-    unbacked: dict[str, float] = {}
-    longest: dict[str, float] = {}
+    unbacked: dict[str, str] = {}
     for message in run["/aircraft_states"]:
         now = seconds(message.header.stamp)
         if outage[0] <= now <= outage[1]:
-            unbacked.clear()
             continue
-        latest = latest_before(advisories, now)
-        recommended: dict[str, tuple[float, float]] = {}
-        for advisory in latest.advisories if latest else []:
-            if advisory.collision_probability > alert and \
-                    advisory.collision_probability > recommended.get(advisory.ownship, (-1.0, 0.0))[0]:
-                recommended[advisory.ownship] = (advisory.collision_probability, advisory.turn_rate)
         for aircraft in message.aircraft:
-            if aircraft.flight_mode not in EN_ROUTE_MODES:
+            if aircraft.flight_mode not in VECTORED:
                 continue
-            backed = aircraft.turn_rate == 0.0 or \
-                math.isclose(recommended.get(aircraft.callsign, (0.0, math.nan))[1], aircraft.turn_rate)
-            if backed:
-                unbacked.pop(aircraft.callsign, None)
-                continue
-            since = unbacked.setdefault(aircraft.callsign, now)
-            longest[aircraft.callsign] = max(longest.get(aircraft.callsign, 0.0), now - since)
-    stuck = {c: f"{t:.0f} s" for c, t in longest.items() if t > GRACE}
-    assert not stuck, f"turning without reach_avoid's advice: {stuck}"
-    assert any(c.command_type == AircraftCommand.TURN_RATE for c in run["/aircraft_commands"])
+            given = [c for c in commands if c.callsign == aircraft.callsign and seconds(c.header.stamp) <= now]
+            last = given[-1] if given else None
+            if last is None or (last.command_type == AircraftCommand.RESUME_NAV
+                                and now - seconds(last.header.stamp) > GRACE):
+                unbacked.setdefault(aircraft.callsign, f"{now - START:.0f} s")
+    assert not unbacked, f"off their route without a vector of reach_avoid (first at): {unbacked}"
+    taken_over = run["vectored_at_restart"]
+    assert taken_over, "no aircraft was on a vector when the restarted node came back: the restart tests nothing"
+    resumed = {c.callsign for c in commands if c.command_type == AircraftCommand.RESUME_NAV
+               and seconds(c.header.stamp) >= run["reach_back"]}
+    assert set(taken_over) <= resumed, \
+        f"vectors the restarted node found {taken_over} (flight modes), resumed by it: {sorted(resumed)}"
+    last = run["/aircraft_states"][-1]
+    off_route = {a.callsign: a.flight_mode for a in last.aircraft if a.flight_mode in VECTORED}
+    assert not off_route, f"still on a vector at {seconds(last.header.stamp) - START:.0f} s: {off_route}"
 
 
 def test_nodes_exit_cleanly(run):

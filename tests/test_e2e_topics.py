@@ -6,11 +6,14 @@ default route at nominal speed), one ``/wind`` forecast and one ``/weather/forec
 built with ``atm_sim.conversions``; reach_avoid and runway_manager run as real
 processes on that clock. What comes back is checked against the script's own truths:
 
-* reach_avoid advises the head-on pair with the relative state the script placed it in
-  and a collision probability near 1 (8 km apart at a closing 10 km/min, 5 km is 18 s
-  away: a 1 rad/min turn moves the own ship about 50 m in that time), nothing for the
-  pair 60 km apart, stamps its advisories with the script's clock, and builds its
-  weather table from the script's forecast (the answer names its id);
+* reach_avoid (on a conflict probe at the thesis's 5 km radius for 100-200 kt, advisories
+  only: the script does not fly commands) advises the head-on pair with the relative
+  state the script placed it in and a collision probability near 1 (8 km apart at a
+  closing 10 km/min, the 5 km disc is 18 s away: the wind's relative displacement in
+  that time has a standard deviation of about 130 m), nothing for the pair 60 km apart
+  (the disc is 330 s away at that closing speed, beyond the 5 min look-ahead), stamps
+  its advisories with the script's clock, and builds its weather table from the script's
+  forecast (the answer names its id);
 * runway_manager schedules every arrival in the air, none earlier than its remaining
   path flown at the fastest speed allowed, with Table 5.1 separation on each runway
   (short only between two frozen landings, and then named in the schedule's message:
@@ -23,6 +26,7 @@ from __future__ import annotations
 
 import math
 import threading
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -47,7 +51,8 @@ from atm_sim.wind import PolynomialWind, WindModel
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
-from atm_reach.problems import PROBLEMS
+from atm_reach.models.probe import ProbeParameters
+from atm_reach.problems import build_table
 from atm_reach.tables import save_table
 from ros_helpers import Listener, NodeProcess, call_service
 
@@ -57,7 +62,9 @@ START = 20 * 3600.0
 SIM_STEP = 0.5                      # [s of sim time] per clock tick
 TICK = 0.05                         # [wall s] between clock ticks: 10x real time
 FORECAST_ID = 42
-SPEED = 5000.0 / 60.0               # the conflict table's 5 km/min [m/s]
+SPEED = 5000.0 / 60.0               # the thesis's 5 km/min (162 kt) [m/s]
+#: The conflict probe at the thesis's 5 km radius for 100-200 kt (the script's aircraft fly 162 kt).
+PROBE = replace(ProbeParameters.thesis_radius(), speed_range=(100.0 * KNOT, 200.0 * KNOT))
 SPEED_TOLERANCE = 0.12              # runway_manager's default: speeds within nominal (1 -/+ this)
 HALF_WIDTH = 300.0
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -168,15 +175,14 @@ class Script:
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
     logs = tmp_path_factory.mktemp("e2e_topics")
-    problem = PROBLEMS["conflict-small"]
-    table = logs / "conflict-small.atmr"
-    save_table(problem.build(problem.defaults, None), table)
+    table = logs / "probe-thesis.atmr"
+    save_table(build_table("probe-thesis", PROBE.to_dict()), table)
     listener = Listener("e2e_topics_script")
     listener.subscribe(ConflictAdvisoryArray, "/conflict_advisories", RECORD)
     listener.subscribe(RunwaySchedule, "/runway/schedule", RECORD)
     query = listener.node.create_client(QueryPolicy, "/reach/query_policy")
     reach = NodeProcess("atm_reach", "reach_avoid", {
-        "use_sim_time": True, "conflict_table": str(table), "auto_resolve": True, "weather_rebuild": True,
+        "use_sim_time": True, "conflict_table": str(table), "auto_resolve": False, "weather_rebuild": True,
         "weather_shape": "[41, 21, 16]",
     }, logs / "reach_avoid.log")
     manager = NodeProcess("atm_runway", "runway_manager", {
