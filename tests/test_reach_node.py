@@ -177,26 +177,28 @@ def test_query_service_statuses(reach_node):
 
 
 def test_head_on_pair_one_turn_then_one_resume(reach_node):
+    """Both aircraft are the node's: they share the resolution, one vector and one resume each."""
     listener, publisher, plans, _, _ = reach_node
     a = straight("AAA1", (0.0, 0.0), (300e3, 0.0))
     b = straight("BBB2", (160e3, 1000.0), (-140e3, 1000.0))
     world = World(listener, publisher, plans, [a, b], start=1000.0)
     world.fly(800.0)
     assert world.separation[("AAA1", "BBB2")] >= RADIUS
-    vectored = [c for c, commands in world.commands.items() if commands]
-    assert len(vectored) == 1, world.commands
-    kinds = [c.command_type for c in world.commands[vectored[0]]]
-    assert kinds == [AircraftCommand.HEADING, AircraftCommand.RESUME_NAV], "one turn, one resume, no chatter"
-    flight = a if vectored[0] == "AAA1" else b
-    to_waypoint = math.atan2(*(flight.route[0] - flight.position)[::-1])
-    assert flight.vector is None and abs(math.remainder(flight.heading - to_waypoint, 2 * math.pi)) < math.radians(1), \
-        "direct to the next waypoint again"
+    for flight in (a, b):
+        kinds = [c.command_type for c in world.commands[flight.callsign]]
+        assert kinds == [AircraftCommand.HEADING, AircraftCommand.RESUME_NAV], "one turn, one resume, no chatter"
+        to_waypoint = math.atan2(*(flight.route[0] - flight.position)[::-1])
+        assert flight.vector is None and abs(math.remainder(flight.heading - to_waypoint, 2 * math.pi)) < \
+            math.radians(1), "direct to the next waypoint again"
+        turn = math.remainder(world.commands[flight.callsign][0].heading - (0.0 if flight is a else math.pi),
+                              2 * math.pi)
+        assert -math.radians(10) <= turn < 0, "a small turn to the right, away from the other"
     # The advisories said so: a resolution advisory, its change, the closest approach and every action.
     resolution = [x for snapshot in world.advisories for x in snapshot
                   if x.alert_level == ConflictAdvisory.RESOLUTION_ADVISORY]
-    assert resolution and all(x.ownship == vectored[0] for x in resolution)
+    assert {x.ownship for x in resolution} == {"AAA1", "BBB2"}
     first = resolution[0]
-    assert first.heading_change != 0.0 and abs(first.heading_change) <= math.radians(15)
+    assert first.heading_change < 0.0 and abs(first.heading_change) <= math.radians(10)
     assert first.distance_at_closest_approach < RADIUS and first.time_to_closest_approach >= 240.0
     assert len(first.action_values) == len(first.action_heading_changes) > 10
 

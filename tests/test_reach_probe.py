@@ -174,8 +174,10 @@ def test_action_values_start_with_the_nominal_and_a_turn_away_helps(lookup):
     own, intruder = np.array([[0.0, 0.0]]), np.array([[90e3, 2000.0]])
     intruder_velocity = velocity(np.array([math.pi]), np.array([speed]))
     values = lookup.action_values(own, np.array([0.0]), np.array([speed]), intruder, intruder_velocity)[0]
-    nominal = float(lookup.pair_probability(own[0], velocity(0.0, speed), intruder[0], intruder_velocity[0]))
+    state = probe_coordinates(intruder[0] - own[0], intruder_velocity[0] - velocity(0.0, speed))
+    nominal = float(lookup.probability(state, whole_pass=True))     # the actions are judged on the whole pass
     assert values[0] == pytest.approx(nominal, abs=1e-12)
+    assert nominal >= float(lookup.probability(state))
     assert nominal > 0.9
     changes = lookup.heading_changes
     def value(degrees: float) -> float:
@@ -184,7 +186,7 @@ def test_action_values_start_with_the_nominal_and_a_turn_away_helps(lookup):
     # The intruder passes 2 km on the left: a small turn right (away) helps, the same turn left
     # (across its path) does not; larger turns away never hurt.
     assert value(-10) < 0.5 < value(10)
-    assert value(-5) >= value(-10) >= value(-15) >= value(-20) and value(-20) < 0.01
+    assert value(-4) >= value(-10) >= value(-15) >= value(-20) and value(-20) < 0.01
 
 
 def test_speed_coverage_and_out_of_table_closing_speed(lookup):
@@ -211,3 +213,15 @@ def test_table_file_round_trip_and_role_check(tmp_path):
     path.write_bytes(bytes(raw))
     with pytest.raises(TableCorruptedError):
         load_table(path)
+
+
+def test_whole_pass_sees_a_conflict_beyond_the_look_ahead(lookup):
+    """A collision course 10 min out: nothing within the 5 min look-ahead, certain over the whole pass."""
+    speed = 450 * KNOT
+    closing = 2 * speed
+    state = np.array([closing * 600.0, 0.0, closing])
+    assert float(lookup.probability(state)) < 1e-6
+    assert float(lookup.probability(state, whole_pass=True)) > 0.99
+    # Within the look-ahead both readings agree.
+    near = np.array([closing * 100.0, 3000.0, closing])
+    assert float(lookup.probability(near, whole_pass=True)) == pytest.approx(float(lookup.probability(near)))

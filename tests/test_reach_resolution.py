@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from atm_reach.models.probe import KNOT, probe_coordinates, velocity
+from atm_reach.models.probe import KNOT, probe_coordinates, turned, velocity
 from atm_reach.resolution import AlertLevel, PairStatus, Resolver, ResolutionSettings, Traffic, bearing, wrap
 from kinematics import SPEED, Flight, straight
 
@@ -43,22 +43,58 @@ def resolver(small_probe) -> Resolver:
     return Resolver(small_probe, ResolutionSettings())
 
 
-def test_head_on_pair_one_vector_then_resume(resolver, small_probe):
+def joint_probability(lookup, traffic, i: int, j: int, change_i: float, change_j: float) -> float:
+    """Whole-pass probability of the pair when both turn (at the table's rate) and then hold: brute force."""
+    rate = lookup.parameters.turn_rate
+    end_i, heading_i, time_i = turned(traffic.position[i], traffic.heading[i], traffic.speed[i], change_i, rate)
+    end_j, heading_j, time_j = turned(traffic.position[j], traffic.heading[j], traffic.speed[j], change_j, rate)
+    both = max(float(time_i), float(time_j))
+    velocity_i, velocity_j = velocity(heading_i, traffic.speed[i]), velocity(heading_j, traffic.speed[j])
+    p_i = end_i + velocity_i * (both - float(time_i))
+    p_j = end_j + velocity_j * (both - float(time_j))
+    return float(lookup.probability(probe_coordinates(p_j - p_i, velocity_j - velocity_i), whole_pass=True))
+
+
+def test_head_on_pair_shares_one_turn_each_then_resumes(resolver, small_probe):
     radius = small_probe.parameters.protected_radius
     a = straight("AAA1", (0.0, 0.0), (300e3, 0.0))
     b = straight("BBB2", (150e3, 1000.0), (-150e3, 1000.0))
     separation, results = run(resolver, [a, b])
     assert separation[("AAA1", "BBB2")] >= radius
-    commands = a.commands + b.commands
-    assert 1 <= len(commands) <= 2 and max(len(a.commands), len(b.commands)) == 2
-    vectored = a if a.commands else b
-    first, last = vectored.commands
-    assert not first.resume and last.resume
+    for flight in (a, b):
+        assert [c.resume for c in flight.commands] == [False, True], "one vector and one resume each"
+        # Back on the route: heading to the next waypoint at the end.
+        assert abs(float(wrap(flight.heading - bearing(flight.position, flight.route[0])))) < math.radians(1)
     # The warning comes at the look-ahead: the pair is 150 km apart at 463 m/s (324 s to go).
-    first_time = next(t for t, _, r in results if r.commands)
-    assert 324.0 - first_time >= 240.0
-    # Least restrictive: every smaller change in the chosen sense was above the target then.
     t, traffic, result = next((t, tr, r) for t, tr, r in results if r.commands)
+    assert 324.0 - t >= 240.0
+    assert len(result.commands) == 2, "both turn in the same tick"
+    first, second = result.commands
+    i, j = traffic.callsigns.index(first.callsign), traffic.callsigns.index(second.callsign)
+    change_i = float(wrap(first.heading - traffic.heading[i]))
+    change_j = float(wrap(second.heading - traffic.heading[j]))
+    assert abs(change_j) <= abs(change_i) + 1e-9 <= math.radians(10)
+    assert change_i < 0 and change_j < 0, "both turn right, away from each other"
+    target = resolver.settings.target
+    assert joint_probability(small_probe, traffic, i, j, change_i, change_j) <= target
+    # Least restrictive: no smaller change of the first with any change of the partner up to that size.
+    changes = small_probe.heading_changes
+    for smaller in changes[(np.abs(changes) < abs(change_i) - 1e-9) & (changes != 0)]:
+        for partner in changes[np.abs(changes) <= abs(smaller) + 1e-9]:
+            assert joint_probability(small_probe, traffic, i, j, smaller, partner) > target
+
+
+def test_alone_the_smallest_safe_turn_of_one_aircraft(small_probe):
+    """Without sharing, one aircraft takes the whole resolution, and nothing smaller would do."""
+    resolver = Resolver(small_probe, ResolutionSettings(share=False))
+    a = straight("AAA1", (0.0, 0.0), (300e3, 0.0))
+    b = straight("BBB2", (150e3, 1000.0), (-150e3, 1000.0))
+    separation, results = run(resolver, [a, b])
+    assert separation[("AAA1", "BBB2")] >= small_probe.parameters.protected_radius
+    vectored = [f for f in (a, b) if f.commands]
+    assert len(vectored) == 1 and [c.resume for c in vectored[0].commands] == [False, True]
+    t, traffic, result = next((t, tr, r) for t, tr, r in results if r.commands)
+    first = result.commands[0]
     i = traffic.callsigns.index(first.callsign)
     j = 1 - i
     change = float(wrap(first.heading - traffic.heading[i]))
@@ -70,8 +106,6 @@ def test_head_on_pair_one_vector_then_resume(resolver, small_probe):
     smaller = (np.abs(changes) < abs(change) - 1e-9) & (changes != 0)
     assert np.all(values[smaller] > resolver.settings.target)
     assert values[np.isclose(changes, change)][0] <= resolver.settings.target
-    # Back on the route: heading to the next waypoint at the end.
-    assert abs(float(wrap(vectored.heading - bearing(vectored.position, vectored.route[0])))) < math.radians(1)
 
 
 def test_no_chatter_near_the_threshold(resolver, small_probe):
@@ -90,29 +124,42 @@ def test_no_chatter_near_the_threshold(resolver, small_probe):
     assert separation[("AAA1", "BBB2")] >= radius
 
 
-def test_three_aircraft_the_vector_is_safe_against_both(resolver, small_probe):
+@pytest.mark.parametrize("share", [False, True])
+def test_three_aircraft_the_vectors_are_safe_against_all(small_probe, share):
+    """Without sharing each vector clears every intruder alone (the worst value over intruders);
+    with sharing, right after each tick no pair with a new vector is alerting any more."""
     radius = small_probe.parameters.protected_radius
+    resolver = Resolver(small_probe, ResolutionSettings(share=share))
     own = straight("OWN1", (0.0, 0.0), (300e3, 0.0))
     from_ahead = straight("HEAD", (140e3, 1500.0), (-160e3, 1500.0))
     from_right = straight("CROS", (70e3, -75e3), (70e3, 225e3))
     separation, results = run(resolver, [own, from_ahead, from_right])
     assert min(separation.values()) >= radius
-    for t, traffic, result in results:
-        for command in result.commands:
-            if command.resume:
-                continue
-            i = traffic.callsigns.index(command.callsign)
-            others = [j for j in range(3) if j != i]
-            intents = np.array([resolver.vectors[c].heading if c in resolver.vectors and k != i else traffic.heading[k]
-                                for k, c in enumerate(traffic.callsigns)])
-            values = small_probe.action_values(
-                np.repeat(traffic.position[[i]], 2, axis=0), np.repeat(traffic.heading[[i]], 2),
-                np.repeat(traffic.speed[[i]], 2), traffic.position[others],
-                velocity(intents[others], traffic.speed[others]))
-            change = float(wrap(command.heading - traffic.heading[i]))
-            column = np.argmin(np.abs(wrap(small_probe.heading_changes - change)))
-            assert values[:, column].max() <= resolver.settings.target + 1e-9
     assert max(len(f.commands) for f in (own, from_ahead, from_right)) <= 2
+    for t, traffic, result in results:
+        vectored = {c.callsign: c.heading for c in result.commands if not c.resume}
+        if not vectored:
+            continue
+        intents = np.array([vectored.get(c, resolver.vectors[c].heading if c in resolver.vectors
+                                         else float(bearing(traffic.position[k], traffic.next_waypoint[k])))
+                            for k, c in enumerate(traffic.callsigns)])
+        for callsign, heading in vectored.items():
+            i = traffic.callsigns.index(callsign)
+            others = [j for j in range(3) if j != i]
+            if not share:
+                values = small_probe.action_values(
+                    np.repeat(traffic.position[[i]], 2, axis=0), np.repeat(traffic.heading[[i]], 2),
+                    np.repeat(traffic.speed[[i]], 2), traffic.position[others],
+                    velocity(np.array([resolver.vectors[traffic.callsigns[j]].heading
+                                       if traffic.callsigns[j] in resolver.vectors and traffic.callsigns[j] != callsign
+                                       and j < i else intents[j] for j in others]), traffic.speed[others]))
+                change = float(wrap(heading - traffic.heading[i]))
+                column = np.argmin(np.abs(wrap(small_probe.heading_changes - change)))
+                assert values[:, column].max() <= resolver.settings.target + 1e-9
+            for j in others:
+                closing = velocity(intents[j], traffic.speed[j]) - velocity(intents[i], traffic.speed[i])
+                state = probe_coordinates(traffic.position[j] - traffic.position[i], closing)
+                assert float(small_probe.probability(state)) <= resolver.settings.alert_on
 
 
 @pytest.mark.parametrize("seed", range(12))

@@ -20,8 +20,10 @@ Coordination, so that two aircraft never turn into each other:
 
 * Aircraft are decided one at a time, the most endangered first, and every later decision
   of the tick sees the vectors already given: an intruder under a vector is predicted on
-  its vector heading, one resuming on its direct course. Usually one aircraft of a pair is
-  vectored and the other keeps its route, as a controller would do it.
+  its vector heading, one resuming on its direct course. When both aircraft of a pair are
+  under this logic the first takes the smallest change that is safe if the other also
+  turns by at most as much, and the second then finds its own change: the resolution is
+  shared, and each heading change is about half of what one aircraft alone would need.
 * The signed miss distance ``w`` of a pair (:func:`~atm_reach.models.probe.probe_coordinates`)
   is the same number seen from either aircraft. When a pair is first resolved its *sense*
   (the sign of ``w`` after the manoeuvre) is recorded, and every later manoeuvre of either
@@ -71,6 +73,8 @@ class ResolutionSettings:
         traffic: probability from which a pair is a traffic advisory [-].
         report: probability from which a pair's advice is reported (0 = every pair in range) [-].
         min_hold: shortest time a vector is held before resuming [s].
+        share: split a resolution between the two aircraft of a pair when both are under this
+            logic (see :meth:`Resolver._shared_choice`).
         pair_range: pairs farther apart horizontally are not evaluated [m].
         vertical_separation: pairs farther apart vertically are not evaluated [m].
     """
@@ -81,6 +85,7 @@ class ResolutionSettings:
     traffic: float = 0.001
     report: float = 0.001
     min_hold: float = 60.0
+    share: bool = True
     pair_range: float = 200_000.0
     vertical_separation: float = 300.0
 
@@ -220,6 +225,7 @@ class Resolver:
         self.lookup = lookup
         self.settings = settings or ResolutionSettings()
         self.vectors_flown = vectors_flown
+        self._sharing: set[str] = set()       # partners asked, this tick, to share a resolution
         self.vectors: dict[str, Vector] = {}
         self.senses: dict[frozenset[str], float] = {}
         self.changes = lookup.heading_changes
@@ -273,6 +279,7 @@ class Resolver:
         own, intruder = usable[own], usable[intruder]
         intent = self._intent(traffic)
         commands: list[ResolutionCommand] = []
+        self._sharing = set()
         # Decide one own ship at a time, the most endangered first (module docstring).
         ok = covered[own] & covered[intruder]
         nominal = np.full(len(own), np.nan)
@@ -342,7 +349,15 @@ class Resolver:
         held = self._probability(traffic, np.full(len(intruders), i), intruders, np.full(len(intruders), base), intent)
         worst = int(np.nanargmax(held)) if len(held) else 0
         if vector is None:
-            if not held.size or not np.nanmax(held) > settings.alert_on:
+            if callsign in self._sharing:
+                # The first aircraft of the pair counted on this one to share the resolution: it
+                # turns unless its course already clears the whole pass to the target.
+                held = self._probability(traffic, np.full(len(intruders), i), intruders,
+                                         np.full(len(intruders), base), intent, whole_pass=True)
+                trigger = settings.target
+            else:
+                trigger = settings.alert_on
+            if not held.size or not np.nanmax(held) > trigger:
                 return None
             return self._vector(time, traffic, intent, i, intruders, base, float(np.nanmax(held)), intruders[worst])
         if held.size and np.nanmax(held) > settings.alert_on:
@@ -371,7 +386,10 @@ class Resolver:
                 # Keep the pair's sense wherever the manoeuvre still matters for this pair.
                 coherent &= (np.sign(miss[row]) == sense) | (np.abs(miss[row]) > 2.0 * radius) | (values[row] <= 0.0)
         worst_value = np.nan_to_num(values, nan=1.0).max(axis=0)
-        choice = self._smallest_safe(worst_value, coherent)
+        shared = self._shared_choice(traffic, intent, i, intruders, base, values, coherent)
+        choice = shared if shared is not None else self._smallest_safe(worst_value, coherent)
+        if shared is not None:
+            self._sharing.add(traffic.callsigns[int(intruders[int(np.nanargmax(np.nan_to_num(values[:, 0], nan=-1.0)))])])
         heading = float(wrap(base + self.changes[choice]))
         vector = self.vectors.get(callsign)
         if vector is None:
@@ -386,6 +404,48 @@ class Resolver:
                     after = miss[row, choice]
                     self.senses[key] = float(np.sign(after)) if after != 0.0 else 1.0
         return ResolutionCommand(callsign, False, heading, probability, traffic.callsigns[worst])
+
+    def _shared_choice(self, traffic: Traffic, intent: np.ndarray, i: int, intruders: np.ndarray, base: float,
+                       values: np.ndarray, coherent: np.ndarray) -> int | None:
+        """The smallest own change that is safe if the partner also turns, by at most as much.
+
+        The partner is the most dangerous intruder when it too is under this logic and has no
+        vector yet (``settings.share`` and ``vectors_flown``): it is decided after the own ship
+        in the same tick and then finds a change of its own, seeing the own ship's vector. Two
+        turns of half the size cost about half the extra path of one (it grows as the square of
+        the heading change). The joint manoeuvre must keep the pair's sense; every other
+        intruder must be cleared by the own ship's change alone. None: no partner, or no such change.
+        """
+        if not (self.settings.share and self.vectors_flown) or not len(intruders):
+            return None
+        row = int(np.nanargmax(np.nan_to_num(values[:, 0], nan=-1.0)))
+        j = int(intruders[row])
+        if traffic.callsigns[j] in self.vectors:
+            return None
+        speed_i, speed_j = traffic.speed[i], traffic.speed[j]
+        rate = self.lookup.parameters.turn_rate
+        end_i, heading_i, duration_i = turned(traffic.position[i], traffic.heading[i], speed_i,
+                                              wrap(base + self.changes - traffic.heading[i]), rate)
+        end_j, heading_j, duration_j = turned(traffic.position[j], traffic.heading[j], speed_j,
+                                              wrap(intent[j] + self.changes - traffic.heading[j]), rate)
+        both = np.maximum(duration_i[:, None], duration_j[None, :])           # (own action, partner action)
+        velocity_i, velocity_j = velocity(heading_i, speed_i), velocity(heading_j, speed_j)
+        position_i = end_i[:, None, :] + velocity_i[:, None, :] * (both - duration_i[:, None])[..., None]
+        position_j = end_j[None, :, :] + velocity_j[None, :, :] * (both - duration_j[None, :])[..., None]
+        state = probe_coordinates(position_j - position_i, velocity_j[None, :, :] - velocity_i[:, None, :])
+        joint = np.nan_to_num(self.lookup.probability(state, whole_pass=True), nan=1.0)
+        sense = self.senses.get(frozenset((traffic.callsigns[i], traffic.callsigns[j])))
+        if sense is not None:
+            joint = np.where(np.sign(state[..., 1]) == sense, joint, 1.0)
+        others = np.delete(np.nan_to_num(values, nan=1.0), row, axis=0).max(axis=0, initial=0.0)
+        sizes = np.abs(self.changes)
+        for a in self._by_size:
+            if a == 0 or not coherent[a] or others[a] > self.settings.target:
+                continue
+            partner = sizes <= sizes[a] + 1e-9
+            if np.any(joint[a, partner] <= self.settings.target):
+                return int(a)
+        return None
 
     def _smallest_safe(self, worst_value: np.ndarray, coherent: np.ndarray) -> int:
         """Index of the smallest change with a value <= target (coherent first), else the least dangerous."""

@@ -103,8 +103,8 @@ class ProbeParameters:
     wind_sigma: float = 0.73 * 1000.0 / 60.0
     wind_sample_period: float = 6.0
     correlation_decay: float = 0.1 / 1000.0
-    heading_changes: tuple[float, ...] = tuple(math.radians(d) for d in (
-        0, 5, -5, 10, -10, 15, -15, 20, -20, 25, -25, 30, -30, 40, -40, 50, -50, 60, -60, 75, -75, 90, -90))
+    heading_changes: tuple[float, ...] = tuple(math.radians(sign * d) for d in (
+        0, 2, 4, 6, 8, 10, 12, 15, 20, 25, 30, 40, 50, 60, 75, 90) for sign in ((1,) if d == 0 else (1, -1)))
     turn_rate: float = math.radians(1.5)
 
     def __post_init__(self) -> None:
