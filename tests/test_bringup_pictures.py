@@ -1,7 +1,8 @@
 """Pictures from a bag: written here with rosbags from messages of known geometry, rendered, checked.
 
-The bag holds a right-angle crossing that meets head on at t = 150 s (so the relative
-trajectory is known in closed form), a storm cell, a plan around it, and the runway
+The bag holds a right-angle crossing whose aircraft meet at t = 150 s (so the pair's
+conflict-probe coordinates are known in closed form: closing speed c = v sqrt 2, miss
+distance w = 0, distance to go u = c (150 s - t)), a storm cell, a plan around it, and the runway
 schedule of the static Stage 2 on ``data/runway_switch_scenario.yaml`` (seed 4), whose
 file states the answer: the switch at 10:19 is the cheapest of its +-5 min window.
 """
@@ -172,8 +173,14 @@ def bag(tmp_path_factory) -> Path:
 
 
 @pytest.fixture(scope="module")
-def table(tmp_path_factory) -> Path:
-    """A small conflict table (the thesis's model on a coarse grid: builds in about a second)."""
+def table(small_probe_table) -> Path:
+    """The reduced conflict-probe table of the session (5 nmi, 5 min)."""
+    return small_probe_table
+
+
+@pytest.fixture(scope="module")
+def game_table(tmp_path_factory) -> Path:
+    """A thesis game table (Model 1 on a coarse grid: builds in about a second), not a conflict probe."""
     from atm_reach import build_table, save_table
 
     path = tmp_path_factory.mktemp("table") / "conflict.atmr"
@@ -194,6 +201,8 @@ def test_render_writes_the_three_pictures(bag, table, tmp_path, caplog):
     caplog.set_level(logging.INFO, logger="atm_bringup.pictures")
     written = render(bag, tmp_path / "out", conflict_table=table, scenario=SWITCH_SCENARIO, seed=SWITCH_SEED)
     assert "wrote " + str(tmp_path / "out" / "trajectory.png") + " (1 plans, 1 flown paths)" in caplog.text
+    # The slice is at the crossing's closing speed, 5 km/min x sqrt 2 = 117.9 m/s = 229 kt.
+    assert "(1 pairs, slice at c = 229 kt)" in caplog.text
     assert [p.name for p in written] == ["conflicts.png", "trajectory.png", "runway.png"]
     assert "not decode" not in caplog.text
     for path in written:
@@ -202,7 +211,8 @@ def test_render_writes_the_three_pictures(bag, table, tmp_path, caplog):
 
 
 def test_conflict_pair_follows_the_crossing_geometry(bag):
-    """INT1 seen from OWN1: x1 = 12.5 km - v t, x2 = v t - 12.5 km, heading pi/2; closest (0, 0) at MEET."""
+    """INT1 from OWN1: c = v sqrt 2, w = 0, u = c (MEET - t); closest (distance 0) at MEET; the most
+    endangered moment is the first advisory of the highest probability (t = 0)."""
     recording = Recording(bag)
     try:
         pairs = conflict_pairs(recording, Tracks.from_recording(recording))
@@ -211,10 +221,14 @@ def test_conflict_pair_follows_the_crossing_geometry(bag):
     assert [(p.own, p.intruder) for p in pairs] == [("OWN1", "INT1")]
     pair = pairs[0]
     t = 5.0 * np.arange(61)
-    np.testing.assert_allclose(pair.relative[:, 0], SPEED * MEET - SPEED * t, atol=1e-6)
-    np.testing.assert_allclose(pair.relative[:, 1], SPEED * t - SPEED * MEET, atol=1e-6)
-    np.testing.assert_allclose(pair.relative[:, 2], math.pi / 2, atol=1e-12)
+    closing = SPEED * math.sqrt(2.0)
+    np.testing.assert_allclose(pair.times, START + t)
+    np.testing.assert_allclose(pair.probe[:, 2], closing, rtol=1e-12)
+    np.testing.assert_allclose(pair.probe[:, 1], 0.0, atol=1e-6)
+    np.testing.assert_allclose(pair.probe[:, 0], closing * (MEET - t), atol=1e-6)
+    np.testing.assert_allclose(pair.distance, closing * np.abs(MEET - t), atol=1e-6)
     assert pair.closest == 30 and pair.miss_distance == pytest.approx(0.0, abs=1e-6)
+    assert pair.reference == 0 and pair.closing_speed == pytest.approx(closing)
     assert pair.probability == pytest.approx(0.7)
 
 
@@ -227,7 +241,9 @@ def test_pairs_come_from_the_distances_without_advisories(tmp_path):
         recording.close()
     assert [(p.own, p.intruder) for p in pairs] == [("INT1", "OWN1")]
     assert pairs[0].miss_distance == pytest.approx(0.0, abs=1e-6) and math.isnan(pairs[0].probability)
-    np.testing.assert_allclose(pairs[0].relative[:, 2], 3 * math.pi / 2, atol=1e-12)
+    # Seen from the other aircraft: the same u and c, the miss distance's sign flipped (here 0).
+    np.testing.assert_allclose(pairs[0].probe[:, 0], SPEED * math.sqrt(2.0) * (MEET - 5.0 * np.arange(61)), atol=1e-6)
+    np.testing.assert_allclose(pairs[0].probe[:, 1], 0.0, atol=1e-6)
 
 
 def test_switch_costs_pick_the_scenario_switch_time(bag):
@@ -261,7 +277,7 @@ def test_ellipse_outline_and_protected_ring():
     np.testing.assert_allclose(distance, 2000.0, atol=2.0)
 
 
-def test_missing_topics_render_what_they_can(tmp_path, table, caplog):
+def test_missing_topics_render_what_they_can(tmp_path, table, game_table, caplog):
     """Each picture is skipped, with a log line, when its topics are missing; nothing raises."""
     caplog.set_level(logging.INFO, logger="atm_bringup.pictures")
     states_only = write_bag(tmp_path / "states", ("/clock", "/aircraft_states"))
@@ -280,19 +296,23 @@ def test_missing_topics_render_what_they_can(tmp_path, table, caplog):
     assert render(clock_only, tmp_path / "clock_out") == []
     caplog.clear()
     written = render(states_only, tmp_path / "no_table", conflict_table=tmp_path / "missing.atmr")
-    assert [p.name for p in written] == ["conflicts.png"] and "relative trajectories only" in caplog.text
+    assert [p.name for p in written] == ["conflicts.png"] and "tracks only" in caplog.text
     check_png(written[0])
+    caplog.clear()
+    written = render(states_only, tmp_path / "game_table", conflict_table=game_table)
+    assert [p.name for p in written] == ["conflicts.png"] and "not a conflict probe; tracks only" in caplog.text
+    assert "no table)" in caplog.text
 
 
 def test_command_line(table, tmp_path):
     """``pictures BAG --out DIR`` writes the PNGs and exits 0; a bag that is not there is exit code 2."""
     bag = write_bag(tmp_path / "bag", ("/clock", "/aircraft_states", "/weather/forecast"))
     result = subprocess.run([str(executable("atm_bringup", "pictures")), str(bag), "--out", str(tmp_path / "cli"),
-                             "--conflict-table", str(table), "--heading", "90"], capture_output=True, text=True,
+                             "--conflict-table", str(table), "--closing-speed", "300"], capture_output=True, text=True,
                             timeout=120)
     assert result.returncode == 0, result.stdout + result.stderr
     assert sorted(p.name for p in (tmp_path / "cli").glob("*.png")) == ["conflicts.png", "trajectory.png"]
-    assert "slice at 90 deg" in result.stdout
+    assert "slice at c = 300 kt" in result.stdout
     missing = subprocess.run([str(executable("atm_bringup", "pictures")), str(tmp_path / "no_bag")],
                              capture_output=True, text=True, timeout=60)
     assert missing.returncode == 2 and "cannot read bag" in missing.stdout

@@ -2,14 +2,20 @@
 
 ``render(bag, out_dir)`` writes up to three PNGs and returns the paths written:
 
-* ``conflicts.png``: a slice of the conflict table (collision probability over the
-  intruder's relative position, thesis section 3.4) at one relative heading, with the
-  relative trajectories of the conflict pairs from ``/aircraft_states`` drawn on it in the
-  table's coordinates (Eq. 3.29: intruder ahead x1, left x2, in the own ship's frame). The
-  pairs are the ones ``/conflict_advisories`` advised (highest collision probability
-  first) or, without advisories, the en-route pairs that came within ``CONFLICT_RANGE``
-  of each other; the heading is the relative heading of the first pair at its closest
-  approach, on the table's nearest heading node.
+* ``conflicts.png``: a slice of the conflict-probe table (``atm_reach.models.probe``: the
+  probability that a pair loses separation within the look-ahead if both keep their
+  velocities) over its coordinates u (distance to go to the closest approach) and w
+  (signed miss distance) at one closing speed c, with the tracks of the conflict pairs
+  from ``/aircraft_states`` drawn in the same coordinates (each pair's (u, w) from its
+  relative position and the velocity of each aircraft's heading and true airspeed, as
+  reach_avoid computes them). The pairs are the ones ``/conflict_advisories`` advised
+  (highest collision probability first) or, without advisories, the en-route pairs that
+  came within ``CONFLICT_RANGE`` of each other; the slice is at the closing speed of the
+  first pair when it was most endangered (its highest advised probability, else its first
+  common state), on that exact c (the table is interpolated in c). A pair's own closing
+  speed is in its label: where it differs from the slice's, its track is read against a
+  slightly different slice. A vector changes c and (u, w) at once, so a resolved pair's
+  track jumps away from the disc.
 * ``trajectory.png``: the planned trajectories of ``/trajectory/plan`` (the latest
   bold), the own ship's flown path from ``/aircraft_states`` and the storm cells in km
   ENU: the forecast the latest plan was made against (``/weather/forecast``: each
@@ -30,11 +36,12 @@
   are not the schedule's.
 
 A picture whose topics are missing from the bag is skipped with a log line; a missing
-or unreadable conflict table leaves the slice out and draws the trajectories alone.
+or unreadable conflict-probe table (or a table of another kind) leaves the slice out and
+draws the tracks alone.
 Figures are drawn on matplotlib's Agg canvas without pyplot (no display, no global state).
 
 Command line: ``pictures BAG [--out DIR] [--conflict-table FILE] [--scenario FILE]
-[--seed N] [--heading DEG]`` (``ros2 run atm_bringup pictures ...`` on a ROS 2 install).
+[--seed N] [--closing-speed KT]`` (``ros2 run atm_bringup pictures ...`` on a ROS 2 install).
 """
 
 from __future__ import annotations
@@ -54,7 +61,8 @@ LOG = logging.getLogger("atm_bringup.pictures")
 
 KM = 1000.0
 MINUTE = 60.0
-DEFAULT_TABLE = Path.home() / ".cache" / "atm_reach" / "conflict.atmr"
+DEFAULT_TABLE = Path.home() / ".cache" / "atm_reach" / "probe.atmr"
+KNOT = 1852.0 / 3600.0
 CONFLICT_RANGE = 20_000.0       # [m] en-route pairs closer than this are conflict pairs (without advisories)
 VERTICAL_SEPARATION = 300.0     # [m] the reach node's default: pairs further apart vertically are not pairs
 MAX_PAIRS = 6                   # relative trajectories drawn
@@ -157,7 +165,8 @@ class Tracks:
 
     Attributes:
         times: callsign -> (T,) sim times of its states [s] (header stamps).
-        states: callsign -> (T, 5): east [m], north [m], altitude [m], heading [rad], flight mode.
+        states: callsign -> (T, 6): east [m], north [m], altitude [m], heading [rad], flight mode,
+            true airspeed [m/s].
     """
 
     times: dict[str, np.ndarray]
@@ -170,7 +179,8 @@ class Tracks:
             stamp = _seconds(message.header.stamp)
             for aircraft in message.aircraft:
                 p = aircraft.position
-                rows[aircraft.callsign].append((stamp, p.x, p.y, p.z, aircraft.heading, aircraft.flight_mode))
+                rows[aircraft.callsign].append((stamp, p.x, p.y, p.z, aircraft.heading, aircraft.flight_mode,
+                                                aircraft.true_airspeed))
         times, states = {}, {}
         for callsign, values in rows.items():
             array = np.array(values, dtype=float)
@@ -179,7 +189,7 @@ class Tracks:
         return cls(times, states)
 
     def en_route(self, callsign: str) -> tuple[np.ndarray, np.ndarray]:
-        """(times (T,), states (T, 5)) of an aircraft while en route."""
+        """(times (T,), states (T, 6)) of an aircraft while en route."""
         mask = np.isin(self.states[callsign][:, 4], EN_ROUTE_MODES)
         return self.times[callsign][mask], self.states[callsign][mask]
 
@@ -191,25 +201,38 @@ class ConflictPair:
 
     Attributes:
         own, intruder: callsigns.
-        relative: (T, 3) relative states over time: x1 ahead [m], x2 left [m], x3 in [0, 2 pi) [rad].
-        closest: index of the closest approach in ``relative``.
+        times: (T,) their common en-route sim times [s].
+        probe: (T, 3) the pair's probe coordinates over time: u [m] (distance to go to the
+            closest approach), w [m] (signed miss distance), c [m/s] (closing speed).
+        distance: (T,) horizontal distance [m].
+        closest: index of the closest approach (smallest ``distance``).
+        reference: index of the moment the pair was most endangered (its highest advised
+            probability; the first common state without advisories).
         probability: highest advised collision probability (NaN without advisories).
     """
 
     own: str
     intruder: str
-    relative: np.ndarray
+    times: np.ndarray
+    probe: np.ndarray
+    distance: np.ndarray
     closest: int
+    reference: int
     probability: float
 
     @property
     def miss_distance(self) -> float:
-        return float(np.hypot(*self.relative[self.closest, :2]))
+        return float(self.distance[self.closest])
+
+    @property
+    def closing_speed(self) -> float:
+        """c [m/s] at the reference moment."""
+        return float(self.probe[self.reference, 2])
 
 
-def _relative(tracks: Tracks, own: str, intruder: str) -> np.ndarray | None:
-    """Relative states (T, 3) of ``intruder`` seen from ``own`` at their common en-route times."""
-    from atm_reach.pairs import relative_states
+def _pair_track(tracks: Tracks, own: str, intruder: str) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """(times (T,), probe coordinates (T, 3), distance (T,)) of a pair at its common en-route times."""
+    from atm_reach.models.probe import probe_coordinates, velocity
 
     if own not in tracks.times or intruder not in tracks.times:
         return None
@@ -218,28 +241,30 @@ def _relative(tracks: Tracks, own: str, intruder: str) -> np.ndarray | None:
     common, i_own, i_int = np.intersect1d(t_own, t_int, return_indices=True)
     if common.size == 0:
         return None
-    n = common.size
-    positions = np.concatenate([s_own[i_own, :2], s_int[i_int, :2]])
-    headings = np.concatenate([s_own[i_own, 3], s_int[i_int, 3]])
-    return relative_states(positions, headings, np.arange(n), np.arange(n, 2 * n))
+    relative = s_int[i_int, :2] - s_own[i_own, :2]
+    closing = velocity(s_int[i_int, 3], s_int[i_int, 5]) - velocity(s_own[i_own, 3], s_own[i_own, 5])
+    return common, probe_coordinates(relative, closing), np.hypot(relative[:, 0], relative[:, 1])
 
 
 def conflict_pairs(recording: Recording, tracks: Tracks) -> list[ConflictPair]:
     """The pairs to draw, most dangerous first (module docstring)."""
-    candidates: dict[frozenset, tuple[str, str, float]] = {}
+    candidates: dict[frozenset, tuple[str, str, float, float]] = {}
     for _, message in recording.messages("/conflict_advisories"):
+        stamp = _seconds(message.header.stamp)
         for advisory in message.advisories:
             if advisory.status != 0 or not math.isfinite(advisory.collision_probability):
                 continue
             key = frozenset((advisory.ownship, advisory.intruder))
             if key not in candidates or advisory.collision_probability > candidates[key][2]:
-                candidates[key] = (advisory.ownship, advisory.intruder, float(advisory.collision_probability))
+                candidates[key] = (advisory.ownship, advisory.intruder, float(advisory.collision_probability), stamp)
     pairs = []
     if candidates:
-        for own, intruder, probability in sorted(candidates.values(), key=lambda c: -c[2]):
-            relative = _relative(tracks, own, intruder)
-            if relative is not None:
-                pairs.append(ConflictPair(own, intruder, relative, int(np.argmin(np.hypot(*relative[:, :2].T))),
+        for own, intruder, probability, stamp in sorted(candidates.values(), key=lambda c: -c[2]):
+            track = _pair_track(tracks, own, intruder)
+            if track is not None:
+                times, probe, distance = track
+                reference = int(np.argmin(np.abs(times - stamp)))
+                pairs.append(ConflictPair(own, intruder, times, probe, distance, int(np.argmin(distance)), reference,
                                           probability))
             if len(pairs) == MAX_PAIRS:
                 break
@@ -255,96 +280,108 @@ def conflict_pairs(recording: Recording, tracks: Tracks) -> list[ConflictPair]:
             distance = np.hypot(*(s_int[i_int, :2] - s_own[i_own, :2]).T)
             close = (distance < CONFLICT_RANGE) & (np.abs(s_int[i_int, 2] - s_own[i_own, 2]) < VERTICAL_SEPARATION)
             if close.any():
-                relative = _relative(tracks, own, intruder)
-                pairs.append(ConflictPair(own, intruder, relative, int(np.argmin(distance)), math.nan))
+                times, probe, distance = _pair_track(tracks, own, intruder)
+                pairs.append(ConflictPair(own, intruder, times, probe, distance, int(np.argmin(distance)), 0,
+                                          math.nan))
     pairs.sort(key=lambda p: p.miss_distance)
     return pairs[:MAX_PAIRS]
 
 
-def _load_table(path: Path | None):
-    """The conflict table at ``path`` (default ~/.cache/atm_reach/conflict.atmr), or None with a log line."""
+def _load_probe(path: Path | None):
+    """The conflict-probe lookup of the table at ``path`` (default ~/.cache/atm_reach/probe.atmr), or None."""
+    from atm_reach.models.probe import ProbeLookup
     from atm_reach.tables import TableError, load_table
 
     path = Path(path).expanduser() if path is not None else DEFAULT_TABLE
     if not path.exists():
-        LOG.info("conflicts.png: no conflict table at %s; relative trajectories only", path)
+        LOG.info("conflicts.png: no conflict-probe table at %s; tracks only", path)
         return None
     try:
         table = load_table(path)
     except TableError as error:
-        LOG.info("conflicts.png: conflict table refused (%s); relative trajectories only", error)
+        LOG.info("conflicts.png: conflict-probe table refused (%s); tracks only", error)
         return None
-    axes = table.grid.axes
-    if len(axes) != 3 or not axes[2].periodic:
-        LOG.info("conflicts.png: %s is a %s table, not a conflict table; relative trajectories only", path,
-                 table.problem)
+    if [axis.name for axis in table.grid.axes] != ["u", "w", "c"]:
+        LOG.info("conflicts.png: %s is a %s table, not a conflict probe; tracks only", path, table.problem)
         return None
-    return table
+    return ProbeLookup.from_table(table)
 
 
 def render_conflicts(recording: Recording, tracks: Tracks, path: Path, table_path: Path | None = None,
-                     heading: float | None = None) -> Path | None:
+                     closing_speed: float | None = None) -> Path | None:
     """Write ``conflicts.png`` (module docstring); None when there is nothing to draw.
 
     Args:
-        heading: relative heading of the slice [rad]; None = the first pair's at closest approach.
+        closing_speed: c of the slice [m/s]; None = the first pair's when it was most endangered.
     """
     if not tracks.times:
         LOG.info("conflicts.png skipped: no /aircraft_states in the recording")
         return None
     pairs = conflict_pairs(recording, tracks)
-    table = _load_table(table_path)
-    if not pairs and table is None:
-        LOG.info("conflicts.png skipped: no conflict pairs and no conflict table")
+    probe = _load_probe(table_path)
+    if not pairs and probe is None:
+        LOG.info("conflicts.png skipped: no conflict pairs and no conflict-probe table")
         return None
-    if heading is None:
-        heading = float(pairs[0].relative[pairs[0].closest, 2]) if pairs else math.pi / 2
-    heading = heading % (2 * math.pi)
-    fig = _figure(9.0, 7.0)
+    if closing_speed is None:
+        closing_speed = pairs[0].closing_speed if pairs else \
+            float(np.mean(probe.parameters.speed_range)) * math.sqrt(2.0)       # a right-angle crossing
+    radius = probe.parameters.protected_radius if probe is not None else 5.0 * KM
+    fig = _figure(10.0, 6.5)
     ax = fig.subplots()
-    radius = 5.0 * KM
-    if table is not None:
-        x1, x2, x3 = (axis.points for axis in table.grid.axes)
-        node = int(np.argmin(np.abs(np.angle(np.exp(1j * (x3 - heading))))))
-        heading = float(x3[node])
-        values = table.values[table.n_steps][:, :, node]
-        mesh = ax.pcolormesh(x1 / KM, x2 / KM, values.T, shading="nearest", cmap="magma_r", vmin=0.0, vmax=1.0)
-        horizon = table.n_steps * float(table.metadata.get("time_step_s", table.parameters.get("time_step", 0.0)))
-        fig.colorbar(mesh, ax=ax, label=f"collision probability within {horizon / MINUTE:.1f} min")
-        radius = float(table.parameters.get("protected_radius", radius))
-        limits = (x1[0] / KM, x1[-1] / KM, x2[0] / KM, x2[-1] / KM)
+    if probe is not None:
+        closing_speed = float(np.clip(closing_speed, 0.0, probe.grid.axes[2].hi))
+        u_nodes, w_nodes = probe.grid.axes[0].points, probe.grid.axes[1].points
+        # Up to a little beyond the farthest pass the look-ahead sees at this closing speed.
+        u_nodes = u_nodes[u_nodes <= closing_speed * probe.parameters.horizon + radius + 10 * KM]
+        uu, ww = np.meshgrid(u_nodes, w_nodes, indexing="ij")
+        values = probe.probability(np.stack([uu, ww, np.full_like(uu, closing_speed)], axis=-1))
+        mesh = ax.pcolormesh(u_nodes / KM, w_nodes / KM, values.T, shading="nearest", cmap="magma_r", vmin=0.0,
+                             vmax=1.0)
+        fig.colorbar(mesh, ax=ax, label=f"collision probability within {probe.parameters.horizon / MINUTE:.0f} min "
+                                        "(both keep their velocities)")
+        limits = (u_nodes[0] / KM, u_nodes[-1] / KM, w_nodes[0] / KM, w_nodes[-1] / KM)
     else:
-        reach = max(30.0, max(p.miss_distance for p in pairs) / KM + 10.0)
-        limits = (-reach, reach, -reach, reach)
+        finite = [p.probe[np.isfinite(p.probe[:, 0])] for p in pairs]
+        u_high = max(30.0, max(float(np.max(f[:, 0])) / KM for f in finite if f.size) + 5.0)
+        w_high = max(15.0, max(float(np.max(np.abs(f[:, 1]))) / KM for f in finite if f.size) + 5.0)
+        limits = (-15.0, u_high, -w_high, w_high)
     circle = np.linspace(0.0, 2 * math.pi, 181)
     ax.plot(radius / KM * np.cos(circle), radius / KM * np.sin(circle), color="tab:cyan", lw=1.5,
-            label=f"protected radius {radius / KM:g} km")
-    ax.plot([0.0], [0.0], marker=">", markersize=12, mfc="white", mec="black", linestyle="none",
-            label="own ship (heading +x1)")
+            label=f"protected radius Rc = {radius / KM:.2f} km (u^2 + w^2 < Rc^2)")
     colours = ["tab:blue", "tab:green", "tab:orange", "tab:purple", "tab:brown", "tab:olive"]
     for pair, colour in zip(pairs, colours):
-        x, y = pair.relative[:, 0] / KM, pair.relative[:, 1] / KM
-        inside = (x >= limits[0] - 5) & (x <= limits[1] + 5) & (y >= limits[2] - 5) & (y <= limits[3] + 5)
-        x, y = np.where(inside, x, np.nan), np.where(inside, y, np.nan)
-        pair_heading = math.degrees(pair.relative[pair.closest, 2])
-        label = (f"{pair.intruder} from {pair.own}: relative heading {pair_heading:.0f} deg, "
-                 f"miss {pair.miss_distance / KM:.1f} km"
+        u, w = pair.probe[:, 0] / KM, pair.probe[:, 1] / KM
+        inside = (u >= limits[0]) & (u <= limits[1]) & (w >= limits[2]) & (w <= limits[3])
+        u, w = np.where(inside, u, np.nan), np.where(inside, w, np.nan)
+        label = (f"{pair.intruder} from {pair.own}: c {pair.closing_speed / KNOT:.0f} kt, "
+                 f"closest {pair.miss_distance / KM:.1f} km"
                  + (f", p = {pair.probability:.2f}" if math.isfinite(pair.probability) else ""))
-        ax.plot(x, y, color=colour, lw=1.8, label=label)
-        first = np.flatnonzero(np.isfinite(x))
+        ax.plot(u, w, color=colour, lw=1.8, label=label)
+        first = np.flatnonzero(np.isfinite(u))
         if first.size:
-            ax.plot(x[first[0]], y[first[0]], marker="o", color=colour, markersize=5)
-        ax.plot(pair.relative[pair.closest, 0] / KM, pair.relative[pair.closest, 1] / KM, marker="x", color=colour,
+            ax.plot(u[first[0]], w[first[0]], marker="o", color=colour, markersize=5)
+        ax.plot(pair.probe[pair.reference, 0] / KM, pair.probe[pair.reference, 1] / KM, marker="s", mfc="white",
+                mec=colour, markersize=7, mew=1.5)
+        ax.plot(pair.probe[pair.closest, 0] / KM, pair.probe[pair.closest, 1] / KM, marker="x", color=colour,
                 markersize=9, mew=2)
-    ax.set(xlim=limits[:2], ylim=limits[2:], aspect="equal", xlabel="x1: intruder ahead of the own ship [km]",
-           ylabel="x2: intruder to the left [km]",
-           title=("Conflict table slice at relative heading " f"{math.degrees(heading):.0f} deg"
-                  if table is not None else "Relative trajectories of the conflict pairs (no conflict table)")
+    ax.plot([], [], "o", color="grey", label="track start")
+    ax.plot([], [], "s", mfc="white", mec="grey", label="most endangered (highest advised p)")
+    ax.plot([], [], "x", color="grey", mew=2, label="closest approach")
+    ax.set(xlim=limits[:2], ylim=limits[2:], xlabel="u: distance to go to the closest approach [km]",
+           ylabel="w: signed miss distance [km]",
+           title=(f"Conflict-probe slice at closing speed c = {closing_speed / KNOT:.0f} kt "
+                  f"({closing_speed:.0f} m/s), with the pairs' tracks in (u, w)" if probe is not None
+                  else "Conflict pairs' tracks in (u, w) (no conflict-probe table)")
            + ("" if pairs else "\n(no conflict pairs in the recording)"))
+    if closing_speed > 0:
+        seconds_per_metre = 1.0 / closing_speed
+        top = ax.secondary_xaxis("top", functions=(lambda u: u * KM * seconds_per_metre / MINUTE,
+                                                    lambda t: t * MINUTE / seconds_per_metre / KM))
+        top.set_xlabel(f"time to closest approach at c = {closing_speed / KNOT:.0f} kt [min]")
     ax.legend(loc="upper right", fontsize=7, framealpha=0.85)
     fig.savefig(path, dpi=DPI)
-    LOG.info("wrote %s (%d pairs, slice at %.0f deg%s)", path, len(pairs), math.degrees(heading),
-             "" if table is not None else ", no table")
+    LOG.info("wrote %s (%d pairs, slice at c = %.0f kt%s)", path, len(pairs), closing_speed / KNOT,
+             "" if probe is not None else ", no table")
     return path
 
 
@@ -635,15 +672,15 @@ def render_runway(recording: Recording, path: Path, scenario: Path | None = None
 
 # --------------------------------------------------------------------------- entry points
 def render(bag: Path, out_dir: Path, conflict_table: Path | None = None, scenario: Path | None = None,
-           seed: int = 0, heading: float | None = None) -> list[Path]:
+           seed: int = 0, closing_speed: float | None = None) -> list[Path]:
     """Write the pictures of a recording into ``out_dir``.
 
     Args:
         bag: rosbag2 folder or ``.mcap`` file.
         out_dir: folder for the PNGs (created if missing).
-        conflict_table: conflict table file; None = ~/.cache/atm_reach/conflict.atmr.
+        conflict_table: conflict-probe table file; None = ~/.cache/atm_reach/probe.atmr.
         scenario, seed: the run's scenario file (None = the embedded default) and seed, for J(t_s).
-        heading: relative heading of the conflict slice [rad]; None = chosen from the pairs.
+        closing_speed: closing speed of the conflict slice [m/s]; None = chosen from the pairs.
 
     Returns:
         The PNGs written, in the order conflicts, trajectory, runway (skipped ones left out).
@@ -659,7 +696,7 @@ def render(bag: Path, out_dir: Path, conflict_table: Path | None = None, scenari
         LOG.info("reading %s: %s", bag, ", ".join(sorted(recording.topics())) or "no messages")
         tracks = Tracks.from_recording(recording)
         for name, draw in (
-                ("conflicts.png", lambda p: render_conflicts(recording, tracks, p, conflict_table, heading)),
+                ("conflicts.png", lambda p: render_conflicts(recording, tracks, p, conflict_table, closing_speed)),
                 ("trajectory.png", lambda p: render_trajectory(recording, tracks, p)),
                 ("runway.png", lambda p: render_runway(recording, p, scenario, seed))):
             try:
@@ -679,17 +716,17 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(prog="pictures", description=__doc__.splitlines()[0])
     parser.add_argument("bag", type=Path, help="rosbag2 folder or .mcap file")
     parser.add_argument("--out", type=Path, help="folder for the PNGs (default: the folder holding the bag)")
-    parser.add_argument("--conflict-table", type=Path, help=f"conflict table file (default: {DEFAULT_TABLE})")
+    parser.add_argument("--conflict-table", type=Path, help=f"conflict-probe table file (default: {DEFAULT_TABLE})")
     parser.add_argument("--scenario", type=Path, help="the run's scenario YAML, for J(t_s) (default: the embedded one)")
     parser.add_argument("--seed", type=int, default=0, help="the run's seed, for J(t_s) (default 0)")
-    parser.add_argument("--heading", type=float, help="relative heading of the conflict slice [deg] (default: "
-                                                      "the most dangerous pair's at closest approach)")
+    parser.add_argument("--closing-speed", type=float, help="closing speed of the conflict slice [kt] (default: "
+                                                            "the most dangerous pair's when it was most endangered)")
     arguments = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="[pictures] %(message)s", stream=sys.stdout)
     out = arguments.out or arguments.bag.resolve().parent
     try:
         written = render(arguments.bag, out, arguments.conflict_table, arguments.scenario, arguments.seed,
-                         None if arguments.heading is None else math.radians(arguments.heading))
+                         None if arguments.closing_speed is None else arguments.closing_speed * KNOT)
     except ValueError as error:
         LOG.error("%s", error)
         sys.exit(2)
