@@ -28,8 +28,6 @@ from atm_sim.scenario import default_scenario_path
 from rcl_interfaces.msg import ParameterType
 from rcl_interfaces.srv import GetParameters, ListParameters
 
-from atm_reach.problems import PROBLEMS
-from atm_reach.tables import save_table
 from ros_helpers import Listener, call_service, executable
 
 SHARE = Path(get_package_share_directory("atm_bringup"))
@@ -114,14 +112,6 @@ def test_rviz_config_shows_the_graph_topics_in_the_nodes_frame():
     assert 200e3 < 1500 / float(view["Scale"]) < 2000e3
 
 
-@pytest.fixture(scope="module")
-def small_table(tmp_path_factory) -> Path:
-    problem = PROBLEMS["conflict-small"]
-    path = tmp_path_factory.mktemp("bringup") / "conflict-small.atmr"
-    save_table(problem.build(problem.defaults, None), path)
-    return path
-
-
 def parameter_value(value):
     """rcl_interfaces/ParameterValue -> Python value (None when not set)."""
     kinds = {ParameterType.PARAMETER_BOOL: "bool_value", ParameterType.PARAMETER_INTEGER: "integer_value",
@@ -132,10 +122,10 @@ def parameter_value(value):
         getattr(value, kinds[value.type]) if value.type in kinds else None
 
 
-def test_parameters_file_reaches_every_node(small_table, tmp_path):
+def test_parameters_file_reaches_every_node(small_probe_table, tmp_path):
     """Each node started with --params-file holds every key of its section, with the file's value."""
     sections = yaml.safe_load(PARAMS.read_text())
-    overrides = {"reach_avoid": {"conflict_table": str(small_table)}}    # not the user's table cache
+    overrides = {"reach_avoid": {"conflict_table": str(small_probe_table)}}    # not the user's table cache
     started = {}
     for name, package in (("simulator", "atm_sim"), ("reach_avoid", "atm_reach"), ("runway_manager", "atm_runway"),
                           ("trajectory_planner", "atm_trajectory")):

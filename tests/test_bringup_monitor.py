@@ -57,6 +57,25 @@ def test_closest_approach_detection_and_resolution():
     assert any("A/B" in line for line in summary_text(figures))
 
 
+def test_conflicts_counted_from_alert_levels():
+    """A resolution advisory is a detected conflict whatever its probability; a traffic advisory alone is not."""
+    summary = GraphSummary(separation=9260.0, vertical_separation=300.0, alert_threshold=0.05)
+    summary.on_states(states(0.0))
+    summary.on_advisories(ConflictAdvisoryArray(header=header(72000.0, "map"), advisories=[
+        # A vectored own ship: its route's probability is below the threshold, the node still holds the vector.
+        ConflictAdvisory(ownship="A", intruder="B", status=ConflictAdvisory.OK, collision_probability=0.02,
+                         alert_level=ConflictAdvisory.RESOLUTION_ADVISORY),
+        ConflictAdvisory(ownship="A", intruder="C", status=ConflictAdvisory.OK, collision_probability=0.004,
+                         alert_level=ConflictAdvisory.TRAFFIC_ADVISORY),
+        ConflictAdvisory(ownship="B", intruder="C", status=ConflictAdvisory.OUT_OF_TABLE_SPEEDS,
+                         collision_probability=math.nan, alert_level=ConflictAdvisory.CLEAR)]))
+    figures = summary.summary()
+    assert figures["conflicts_detected"] == 1 and list(figures["conflicts"]) == ["A/B"]
+    assert figures["traffic_advisories_only"] == 1 and figures["separation_km"] == pytest.approx(9.26)
+    assert "A/B 0.02" in summary.progress_line()
+    assert any("9.26 km" in line for line in summary_text(figures))
+
+
 def test_arrival_delay_holds_plans_and_runway():
     summary = GraphSummary()
     summary.on_schedule(RunwaySchedule(

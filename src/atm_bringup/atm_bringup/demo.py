@@ -60,8 +60,8 @@ NODES = ("reach_avoid", "trajectory_planner", "runway_manager")
 #: What each node logs when it is ready to serve (the simulator starts once all are).
 READY = {"recorder": re.compile(r"recording|bag"), "reach_avoid": re.compile(r"conflict table .*(loaded|built)"),
          "trajectory_planner": re.compile(r"\bready\b"), "runway_manager": re.compile(r"scenario '")}
-QUIET = re.compile(r": (HEADING|SPEED|TURN_RATE|ALTITUDE|HOLD|RUNWAY|ROUTE) obeyed$|commands sent$")
-READY_TIMEOUT = 180.0       # wall seconds a node may take to get ready (a first run builds the conflict table)
+QUIET = re.compile(r": (HEADING|SPEED|TURN_RATE|ALTITUDE|HOLD|RUNWAY|ROUTE|RESUME_NAV) obeyed$|commands sent$")
+READY_TIMEOUT = 180.0       # wall seconds a node may take to get ready (a first run builds the conflict probe)
 
 
 def graph_nodes(arguments: argparse.Namespace, output: Path) -> list[NodeSpec]:
@@ -160,15 +160,36 @@ class Graph:
         return {name: process.returncode for name, process in self.processes.items()}
 
 
-def reach_alert_threshold(params_file: Path, default: float = 0.05) -> float:
-    """reach_avoid's alert_threshold in the params file (a conflict counts as detected from it on)."""
+def reach_parameter(params_file: Path, name: str, default):
+    """reach_avoid's parameter ``name`` in the params file (``default`` when it is not there or unreadable)."""
     import yaml
 
     try:
         document = yaml.safe_load(params_file.read_text()) or {}
-        return float(document["reach_avoid"]["ros__parameters"]["alert_threshold"])
+        return type(default)(document["reach_avoid"]["ros__parameters"][name])
     except (OSError, KeyError, TypeError, ValueError, yaml.YAMLError):
         return default
+
+
+def reach_alert_threshold(params_file: Path, default: float = 0.05) -> float:
+    """reach_avoid's alert_threshold in the params file (a conflict counts as detected from it on)."""
+    return reach_parameter(params_file, "alert_threshold", default)
+
+
+def reach_conflict_table(params_file: Path) -> Path:
+    """The conflict-probe table file reach_avoid loads (or builds), from the params file."""
+    return Path(reach_parameter(params_file, "conflict_table", "~/.cache/atm_reach/probe.atmr")).expanduser()
+
+
+def protected_radius(table: Path) -> float | None:
+    """Rc [m] of a conflict-probe table file, None when it cannot be read (the summary keeps its default)."""
+    from atm_reach.tables import TableError, load_table
+
+    try:
+        radius = float(load_table(table).parameters["protected_radius"])
+    except (OSError, TableError, KeyError, TypeError, ValueError):
+        return None
+    return radius if radius > 0 else None
 
 
 def run(arguments: argparse.Namespace) -> int:
@@ -181,6 +202,7 @@ def run(arguments: argparse.Namespace) -> int:
 
     graph = Graph(output, params_file)
     summary = GraphSummary(alert_threshold=reach_alert_threshold(params_file))
+    conflict_table = reach_conflict_table(params_file)
     monitor = Monitor(summary)
     interrupted = False
 
@@ -195,6 +217,11 @@ def run(arguments: argparse.Namespace) -> int:
             graph.start(spec)
             if spec.executable != "simulator" and not graph.wait_ready(spec.executable, lambda: interrupted):
                 print(f"[demo] {spec.executable} is not ready; going on without waiting", flush=True)
+            elif spec.executable == "reach_avoid":
+                # Separation is judged against the table's protected radius (loaded or just built).
+                radius = protected_radius(conflict_table)
+                if radius is not None:
+                    summary.separation = radius
             if interrupted:
                 break
         simulator = graph.processes.get("simulator")
@@ -223,7 +250,7 @@ def run(arguments: argparse.Namespace) -> int:
             from .pictures import render
 
             scenario = Path(arguments.scenario).resolve() if arguments.scenario else None
-            for picture in render(bag, output, scenario=scenario, seed=arguments.seed):
+            for picture in render(bag, output, conflict_table=conflict_table, scenario=scenario, seed=arguments.seed):
                 print(f"[demo] picture {picture}", flush=True)
         except Exception as error:  # noqa: BLE001 - the recording stays usable without pictures
             print(f"[demo] pictures failed: {type(error).__name__}: {error}", flush=True)

@@ -7,9 +7,13 @@ resolved, the re-plans and their solve times, arrival delays and holds. :class:`
 the thin rclpy node that feeds it.
 
 Separation: two en-route aircraft within ``vertical_separation`` of each other in altitude
-are separated when their horizontal distance is at least ``separation`` (Rc = 5 km, thesis
-section 3.4). A conflict is *detected* when an advisory for the pair reaches
+are separated when their horizontal distance is at least ``separation`` (the conflict
+table's protected radius Rc: 5 nmi for the en-route probe, 5 km at the thesis's radius). A
+conflict is *detected* when reach_avoid gives the pair a resolution advisory (alert level
+RESOLUTION_ADVISORY: the own navigation's collision probability rose above the node's
+``alert_threshold`` and it was vectored) or an advisory's probability exceeds
 ``alert_threshold``; it is *resolved* when the pair keeps its separation from then on.
+Pairs that only reached a traffic advisory are counted apart.
 Arrival delay is the flown landing time minus the nominal one (the unconstrained time the
 runway schedule reports for that aircraft).
 """
@@ -25,6 +29,7 @@ from atm_sim.units import format_clock
 
 EN_ROUTE_MODES = (1, 2, 3, 7)   # AircraftState CONTROL_SPEED, CONTROL_HEADING, CONTROL_ALTITUDE, LATERAL_NAVIGATION
 HOLDING, LANDED = 4, 6
+TRAFFIC_ADVISORY, RESOLUTION_ADVISORY = 1, 2     # ConflictAdvisory alert levels
 
 
 def seconds(stamp) -> float:
@@ -45,6 +50,7 @@ class PairRecord:
     closest: float = math.inf
     closest_time: float = math.nan
     detected_at: float | None = None
+    traffic_at: float | None = None
     peak_probability: float = 0.0
     lost_after_detection: bool = False
 
@@ -56,10 +62,10 @@ class GraphSummary:
     Attributes:
         separation: Rc [m].
         vertical_separation: pairs closer than this in altitude are checked [m].
-        alert_threshold: collision probability that counts as a detected conflict.
+        alert_threshold: reach_avoid's alert_threshold: a probability above it counts as a detected conflict.
     """
 
-    separation: float = 5000.0
+    separation: float = 5.0 * 1852.0
     vertical_separation: float = 300.0
     alert_threshold: float = 0.05
     sim_time: float | None = None
@@ -125,12 +131,16 @@ class GraphSummary:
                     continue
                 key = tuple(sorted((advisory.ownship, advisory.intruder)))
                 probability = float(advisory.collision_probability)
-                if probability >= self.alert_threshold:
+                if advisory.alert_level == RESOLUTION_ADVISORY or probability > self.alert_threshold:
                     active[key] = max(active.get(key, 0.0), probability)
                     record = self.pairs.setdefault(key, PairRecord())
                     if record.detected_at is None:
                         record.detected_at = stamp
                     record.peak_probability = max(record.peak_probability, probability)
+                elif advisory.alert_level == TRAFFIC_ADVISORY:
+                    record = self.pairs.setdefault(key, PairRecord())
+                    if record.traffic_at is None:
+                        record.traffic_at = stamp
             self.active_conflicts = active
 
     def on_plan(self, message) -> None:
@@ -179,8 +189,11 @@ class GraphSummary:
             solve_times = [v[0] for v in self.plans.values()]
             return {
                 "sim_start": clock(self.first_time), "sim_end": clock(self.sim_time),
+                "separation_km": round(self.separation / 1000.0, 3),
                 "conflicts_detected": len(detected),
                 "conflicts_resolved": sum(1 for r in detected.values() if not r.lost_after_detection),
+                "traffic_advisories_only": sum(1 for r in self.pairs.values()
+                                               if r.traffic_at is not None and r.detected_at is None),
                 "conflicts": {f"{a}/{b}": {"detected": clock(r.detected_at), "peak_probability": round(r.peak_probability, 4),
                                            "closest_km": round(r.closest / 1000.0, 3),
                                            "lost_separation_after_detection": r.lost_after_detection}
@@ -207,13 +220,15 @@ class GraphSummary:
 def summary_text(figures: dict) -> list[str]:
     """The summary as lines for the terminal."""
     lines = [f"sim time {figures['sim_start']} - {figures['sim_end']}",
-             f"conflicts detected {figures['conflicts_detected']}, resolved {figures['conflicts_resolved']}"]
+             f"conflicts detected {figures['conflicts_detected']}, resolved {figures['conflicts_resolved']} "
+             f"(kept {figures['separation_km']:.2f} km from detection on); pairs with only a traffic advisory "
+             f"{figures['traffic_advisories_only']}"]
     for pair, record in figures["conflicts"].items():
         lines.append(f"  {pair}: detected {record['detected']}, peak probability {record['peak_probability']:.3f}, "
                      f"closest {record['closest_km']:.2f} km")
     if figures["min_separation_km"] is not None:
         lines.append(f"minimum separation {figures['min_separation_km']:.2f} km ({figures['min_separation_pair']} "
-                     f"at {figures['min_separation_time']}); pairs below 5 km: "
+                     f"at {figures['min_separation_time']}); pairs below {figures['separation_km']:.2f} km: "
                      f"{', '.join(figures['pairs_below_separation']) or 'none'}")
     times = figures["plan_solve_times_s"]
     lines.append(f"trajectory plans {figures['plans']} (modes {', '.join(figures['plan_modes']) or '-'}), solve times "
