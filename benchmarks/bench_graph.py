@@ -19,7 +19,7 @@ ready) on the embedded default scenario and measures:
 Usage (``make bench`` runs it with the defaults)::
 
     scripts/with_env.sh python benchmarks/bench_graph.py --out benchmarks/results/bench_graph.json \\
-        [--duration 1800] [--real-time-factor 30]
+        [--duration 2400] [--real-time-factor 30]
 """
 
 from __future__ import annotations
@@ -37,7 +37,9 @@ import psutil
 
 from _common import ContentionMeter, format_table, machine_info, write_json
 
-DEFAULT_DURATION = 1800.0    # sim seconds: the first half hour holds all three conflict pairs and the storm
+DEFAULT_DURATION = 2400.0    # sim seconds: the first 40 minutes hold the default scenario's three conflict pairs
+                             # (at KARLO 20:15, RIDGE 20:13, VIPER 20:34: reach_avoid vectors and resumes them)
+                             # and the storm
 
 
 class LatencyProbe:

@@ -14,12 +14,18 @@ wall time, CPU time and peak RSS are its own):
   (JAX) on the same grid and horizon, in this interpreter or in ``--hj-python`` (a
   separate virtual environment: it is never a project dependency); null with a reason
   when it is not installed.
-* ``query_p99_ms`` and ``pair_tick_100_ms``: the reach-avoid node serving the conflict table
-  (reach_node_figures.py): service round trips from this process while the node ticks
-  100 aircraft (every ordered pair, every 0.2 s), and the node's own tick time. Goals:
-  <= 2 ms, <= 10 ms. ``echo_p99_ms`` is the floor of a round trip on this machine at the
-  same moment: a service that does no work, queried alternately with the node (same
-  executor); ``node_details`` adds the idle node and the node during a weather-table build.
+* ``probe_build_s`` / ``probe_peak_rss_mb``: the node's conflict-probe table (problem
+  ``probe``: 5 nmi, 5 min, 250-520 kt) from scratch in a fresh worker, the table the node
+  below serves.
+* ``query_p99_ms`` and ``pair_tick_100_ms``: the reach-avoid node serving the probe as
+  its conflict table and the Model 1 table as its game table (reach_node_figures.py):
+  service round trips from this process while the node ticks 100 aircraft (every ordered
+  pair, every 0.2 s), and the node's own tick time. The queries go to the probe (table
+  ``conflict``: probability and every action's value) or, with ``--query-table game``,
+  to the game table (one policy lookup). Goals: <= 2 ms, <= 10 ms. ``echo_p99_ms`` is the
+  floor of a round trip on this machine at the same moment: a service that does no work,
+  queried alternately with the node (same executor); ``node_details`` adds the idle node
+  and the node during a weather-table build.
 
 Reference states (values next to the thesis's, see ``reference``): collision
 probability at (6.79 km, 2.55 km, 3 pi/4) with both readings of sigma / sigma_a and both
@@ -141,7 +147,29 @@ def worker_hj(out: pathlib.Path) -> dict[str, Any]:
             "unsafe_fraction": float((result <= 0).mean())}
 
 
-WORKERS = {"conflict": worker_conflict, "weather": worker_weather, "hj": worker_hj}
+def worker_probe(out: pathlib.Path) -> dict[str, Any]:
+    """Build the node's conflict-probe table (problem ``probe``) from scratch and write it."""
+    started = time.perf_counter()
+    cpu = time.process_time()
+    _core_path()
+    from atm_reach.problems import PROBLEMS
+    from atm_reach.tables import save_table
+
+    imported = time.perf_counter()
+    problem = PROBLEMS["probe"]
+    build_started = time.perf_counter()
+    table = problem.build(problem.defaults, None)
+    build_s = time.perf_counter() - build_started
+    save_started = time.perf_counter()
+    save_table(table, out)
+    # The slices are solved in a process pool: its CPU time is the children's, not this process's.
+    return {"build_s": build_s, "save_s": time.perf_counter() - save_started, "import_s": imported - started,
+            "cpu_s_parent": time.process_time() - cpu, "solve_s": table.metadata["solve_s"],
+            "kernel_s_sum": table.metadata["kernel_s"], "dp_steps": table.metadata["dp_steps"],
+            "shape": list(table.grid.shape), "file_mb": out.stat().st_size / 1e6}
+
+
+WORKERS = {"conflict": worker_conflict, "probe": worker_probe, "weather": worker_weather, "hj": worker_hj}
 
 
 def run_worker(name: str, python: str, timeout_s: float, workdir: pathlib.Path) -> tuple[dict | None, Any]:
@@ -259,6 +287,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--refinement", action="store_true", help="also run the grid-refinement study (slow)")
     parser.add_argument("--mc-samples", type=int, default=20000, help="Monte Carlo runs at the reference state")
     parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--query-table", choices=("conflict", "game"), default="conflict",
+                        help="table the query benchmark asks: the probe (conflict) or the Model 1 game table")
     parser.add_argument("--worker", choices=sorted(WORKERS), help=argparse.SUPPRESS)
     parser.add_argument("--worker-out", type=pathlib.Path, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
@@ -283,6 +313,15 @@ def main(argv: list[str] | None = None) -> int:
         results["conflict_worker_wall_s"] = round(run.wall_s, 3)
         results["conflict_worker_cpu_s"] = round(run.cpu_s, 3) if run.cpu_s is not None else None
         results["conflict_details"] = conflict
+        probe, run = run_worker("probe", sys.executable, 900, workdir)
+        if probe is None or run.returncode != 0:
+            failed = True
+            results["probe_error"] = run.tail()
+        results["probe_build_s"] = round(probe["build_s"], 3) if probe else None
+        results["probe_peak_rss_mb"] = round(run.peak_rss_mb, 1) if run.peak_rss_mb else None
+        results["probe_worker_wall_s"] = round(run.wall_s, 3)
+        results["probe_worker_cpu_s"] = round(run.cpu_s, 3) if run.cpu_s is not None else None   # with its pool
+        results["probe_details"] = probe
         weather, run = run_worker("weather", sys.executable, 600, workdir)
         if weather is None or run.returncode != 0:
             failed = True
@@ -301,8 +340,10 @@ def main(argv: list[str] | None = None) -> int:
         results["hj_details"] = hj
         from reach_node_figures import measure
 
-        node = measure(workdir / "conflict.atmr", log=workdir / "reach_avoid.log") \
-            if (workdir / "conflict.atmr").exists() else {"available": False, "reason": "no conflict table"}
+        game = workdir / "conflict.atmr"
+        node = measure(workdir / "probe.atmr", log=workdir / "reach_avoid.log",
+                       game_table=game if game.exists() else None, query_table=args.query_table) \
+            if (workdir / "probe.atmr").exists() else {"available": False, "reason": "no conflict-probe table"}
         results["query_p99_ms"] = node.get("query_p99_ms")
         results["query_p50_ms"] = node.get("query_p50_ms")
         results["echo_p99_ms"] = node.get("echo_p99_ms")
@@ -331,9 +372,12 @@ def main(argv: list[str] | None = None) -> int:
     rows = [
         ("conflict_build_s", str(results["conflict_build_s"]), "goal <= 5 s (kernel + 25 DP steps, full grid)"),
         ("conflict_peak_rss_mb", str(results["conflict_peak_rss_mb"]), "goal <= 1536 MiB (fresh worker)"),
+        ("probe_build_s", str(results["probe_build_s"]), "the node's conflict probe (probe, full grid)"),
+        ("probe_peak_rss_mb", str(results["probe_peak_rss_mb"]), "fresh worker: the largest of it and its pool's"),
         ("weather_rebuild_s", str(results["weather_rebuild_s"]), "goal <= 10 s (covering + DP, 201x101x40)"),
         ("hj_reachability_s", str(results["hj_reachability_s"]), "deterministic air3d, optional"),
-        ("query_p99_ms", str(results["query_p99_ms"]), "goal <= 2 ms (service round trip through ROS, node ticking)"),
+        ("query_p99_ms", str(results["query_p99_ms"]),
+         f"goal <= 2 ms (service round trip through ROS, node ticking; table {args.query_table})"),
         ("  query_p50_ms", str(results["query_p50_ms"]), "same queries"),
         ("  echo_p99_ms", str(results["echo_p99_ms"]), "baseline: no-work service, alternated with the node"),
         ("  echo_p50_ms", str(results["echo_p50_ms"]), "same"),

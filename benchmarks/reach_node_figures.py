@@ -2,9 +2,16 @@
 """Figures of the reach-avoid node: query round trip through ROS and the pair tick inside the node.
 
 Used by bench_reach.py; runs inside the workspace environment (rclpy, atm_msgs). Run alone,
-it measures the node on a table file and prints the figures as JSON:
+it measures the node on a conflict-probe table file (and optionally a game table) and
+prints the figures as JSON:
 
-    scripts/with_env.sh python benchmarks/reach_node_figures.py /path/to/conflict.atmr
+    scripts/with_env.sh python benchmarks/reach_node_figures.py /path/to/probe.atmr
+    scripts/with_env.sh python benchmarks/reach_node_figures.py probe.atmr --game-table conflict.atmr --query-table game
+    scripts/with_env.sh python benchmarks/reach_node_figures.py probe.atmr --queries 100 --aircraft 20 --no-rebuild  # smoke
+
+The queries go to table ``conflict`` (the probe: a pair's probability and the value of
+every heading change, at random relative states and speeds inside the table's) or to
+table ``game`` (the thesis's Model 1: one policy lookup at random relative states).
 
 Every round trip is a service call from this process to another one (the node, or the
 echo server below) through DDS: ``call_async`` to the completed future, which this process
@@ -154,12 +161,19 @@ def _forecast(forecast_id: int):
 
 
 def measure(table: pathlib.Path, queries: int = 2000, aircraft: int = 100, seed: int = 1,
-            log: pathlib.Path | None = None, rebuild: bool = True) -> dict[str, Any]:
+            log: pathlib.Path | None = None, rebuild: bool = True, game_table: pathlib.Path | None = None,
+            query_table: str = "conflict") -> dict[str, Any]:
     """Start the node on ``table`` and an echo server; time ``queries`` round trips to each, idle and under load.
 
+    Args:
+        table: the conflict-probe table file (the node's ``conflict_table``).
+        game_table: a thesis game table served as table ``game`` (the node's ``game_table``).
+        query_table: ``conflict`` (the probe) or ``game`` (needs ``game_table``).
+
     Phases, in this order: ``idle`` (no aircraft: the node only answers), then ``loaded``:
-    ``aircraft`` aircraft at the table's 5 km/min at random positions in a 60 km x 60 km
-    box at one altitude, re-published every tick period between two queries, with
+    ``aircraft`` aircraft at the middle of the probe's speeds (on their lateral navigation,
+    no flight plans: each keeps its heading) at random positions in a 60 km x 60 km box at
+    one altitude, re-published every tick period between two queries, with
     ``pair_range`` large enough that each tick (every 0.2 s) evaluates every one of the
     n (n - 1) ordered pairs -- the node decodes the states, ticks and publishes while it
     answers. With ``rebuild``, a third phase ``rebuilding``: the same load from the moment a
@@ -176,15 +190,26 @@ def measure(table: pathlib.Path, queries: int = 2000, aircraft: int = 100, seed:
     from rclpy.node import Node
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
+    from atm_reach.models.probe import ProbeParameters
+    from atm_reach.tables import TableError, load_table
+
     executable = REPO_ROOT / "install" / "lib" / "atm_reach" / "reach_avoid"
     if not executable.exists():
         return {"available": False, "reason": f"{executable} not built"}
+    if query_table not in ("conflict", "game") or (query_table == "game" and game_table is None):
+        return {"available": False, "reason": f"query table {query_table!r} needs a game table file"}
+    try:
+        probe = ProbeParameters.from_dict(dict(load_table(table).parameters))
+    except (TableError, TypeError, ValueError) as error:
+        return {"available": False, "reason": f"{table} is not a usable conflict-probe table: {error}"}
+    low_speed, high_speed = probe.speed_range
+    arguments = ["-p", f"conflict_table:={table}", "-p", f"weather_rebuild:={str(rebuild).lower()}",
+                 "-p", f"tick_period:={TICK_PERIOD_S}", "-p", "pair_range:=500000.0"]
+    if game_table is not None:
+        arguments += ["-p", f"game_table:={game_table}"]
     output = open(log or "/dev/null", "w")
-    process = subprocess.Popen(
-        [str(executable), "--ros-args", "-p", f"conflict_table:={table}",
-         "-p", f"weather_rebuild:={str(rebuild).lower()}", "-p", f"tick_period:={TICK_PERIOD_S}",
-         "-p", "pair_range:=500000.0"],
-        stdout=output, stderr=subprocess.STDOUT, start_new_session=True)
+    process = subprocess.Popen([str(executable), "--ros-args", *arguments],
+                               stdout=output, stderr=subprocess.STDOUT, start_new_session=True)
     echo = subprocess.Popen([sys.executable, str(pathlib.Path(__file__).resolve()), "--echo-server"],
                             stdout=output, stderr=subprocess.STDOUT, start_new_session=True)
     rclpy.init()
@@ -224,9 +249,16 @@ def measure(table: pathlib.Path, queries: int = 2000, aircraft: int = 100, seed:
         while len(node_trips) < count or (until is not None and not until() and time.monotonic() < deadline):
             if between is not None:
                 between()
-            request = QueryPolicy.Request(relative_x=float(rng.uniform(-7e3, 20e3)),
-                                          relative_y=float(rng.uniform(-10e3, 10e3)),
-                                          relative_heading=float(rng.uniform(0, 2 * math.pi)))
+            if query_table == "game":      # the thesis grid: 7 km behind to 20 km ahead, 10 km either side
+                request = QueryPolicy.Request(table="game", relative_x=float(rng.uniform(-7e3, 20e3)),
+                                              relative_y=float(rng.uniform(-10e3, 10e3)),
+                                              relative_heading=float(rng.uniform(0, 2 * math.pi)))
+            else:                          # pairs up to 100 km ahead, 30 km either side, speeds in the table's
+                request = QueryPolicy.Request(table="conflict", relative_x=float(rng.uniform(-20e3, 100e3)),
+                                              relative_y=float(rng.uniform(-30e3, 30e3)),
+                                              relative_heading=float(rng.uniform(0, 2 * math.pi)),
+                                              own_speed=float(rng.uniform(low_speed, high_speed)),
+                                              intruder_speed=float(rng.uniform(low_speed, high_speed)))
             node_trip, echo_trip = round_trip(client, request), round_trip(echo_client, request)
             if node_trip is None or echo_trip is None:
                 return None
@@ -252,8 +284,8 @@ def measure(table: pathlib.Path, queries: int = 2000, aircraft: int = 100, seed:
             east, north = rng.uniform(-30e3, 30e3, 2)
             scene.aircraft.append(AircraftState(
                 callsign=f"B{index:03d}", position=Point(x=float(east), y=float(north), z=10_000.0),
-                heading=float(rng.uniform(-math.pi, math.pi)), true_airspeed=5000.0 / 60.0,
-                flight_mode=AircraftState.CONTROL_HEADING))
+                heading=float(rng.uniform(-math.pi, math.pi)), true_airspeed=0.5 * (low_speed + high_speed),
+                flight_mode=AircraftState.LATERAL_NAVIGATION))
         pairs = aircraft * (aircraft - 1)
 
         def every_pair_ticked() -> bool:
@@ -316,6 +348,7 @@ def measure(table: pathlib.Path, queries: int = 2000, aircraft: int = 100, seed:
                           "queries": len(trips[0]), "weather_rebuild_s": round(built_s, 3)}
         return {
             "available": True,
+            "query_table": query_table,
             "query_p50_ms": node_loaded["p50_ms"],
             "query_p99_ms": node_loaded["p99_ms"],
             "queries": queries,
@@ -349,8 +382,14 @@ def main(argv: list[str] | None = None) -> int:
     import json
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("table", nargs="?", type=pathlib.Path, help="conflict table file")
+    parser.add_argument("table", nargs="?", type=pathlib.Path, help="conflict-probe table file")
+    parser.add_argument("--game-table", type=pathlib.Path, help="thesis game table, served as table 'game'")
+    parser.add_argument("--query-table", choices=("conflict", "game"), default="conflict",
+                        help="table the queries ask (default conflict: the probe)")
     parser.add_argument("--queries", type=int, default=2000)
+    parser.add_argument("--aircraft", type=int, default=100, help="aircraft of the loaded phases")
+    parser.add_argument("--no-rebuild", dest="rebuild", action="store_false",
+                        help="leave out the phase during a weather-table build")
     parser.add_argument("--log", type=pathlib.Path, default=None, help="file for the node's and echo server's output")
     parser.add_argument("--echo-server", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
@@ -359,7 +398,8 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if args.table is None:
         parser.error("a table file is required")
-    result = measure(args.table, queries=args.queries, log=args.log)
+    result = measure(args.table, queries=args.queries, aircraft=args.aircraft, log=args.log, rebuild=args.rebuild,
+                     game_table=args.game_table, query_table=args.query_table)
     print(json.dumps(result, indent=2))
     return 0 if result.get("available") else 1
 
