@@ -332,9 +332,6 @@ def test_every_arrival_keeps_a_valid_instruction(run):
                 f"{runway}: {trailer} {gap:.0f} s behind {leader}"
 
 
-@pytest.mark.xfail(reason="reach_node takes over only aircraft in CONTROL_HEADING, but the simulator reports a vector "
-                          "whose heading is captured as CONTROL_SPEED: the restarted node adopts none of them, and those "
-                          "it does not vector again keep the dead instance's heading (AAL101, DAL303 in our runs)")
 def test_no_en_route_aircraft_keeps_a_vector_without_advice(run):
     """Off its route an aircraft flies a vector reach_avoid gave and has not ended; the restarted node takes
     over the vectors it finds and resumes them; every en-route aircraft ends on its route."""

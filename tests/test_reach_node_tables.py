@@ -124,7 +124,7 @@ def test_a_table_is_accepted_only_for_the_role_it_is_loaded_into(small_probe_tab
             processes[-1].wait_for_output("game table refused", 15.0)
             output = processes[-1].output()
             assert "conflict table refused" in output and f"a '{kind}' table, not a conflict probe" in output
-            assert "a conflict probe is not a game table" in output
+            assert "a 'probe' table, not a pairwise conflict game" in output
             for table in ("conflict", "game"):
                 answer = call(client, table=table, **HEAD_ON)
                 assert answer.status == QueryPolicy.Response.NO_TABLE, (table, answer.status_message)
@@ -151,9 +151,6 @@ def test_a_table_is_accepted_only_for_the_role_it_is_loaded_into(small_probe_tab
     assert codes == [0, 0, 0]
 
 
-@pytest.mark.xfail(strict=True, reason="reach_node accepts any policy table as game_table (only a probe is "
-                   "refused): Example 3.2 is loaded as table 'game', and a 'game' query (3 coordinates for its "
-                   "2-D grid) raises ValueError in the service callback, which ends the node")
 def test_a_policy_table_of_another_problem_is_refused_as_the_game_table(small_probe_table, example_table, tmp_path):
     listener = Listener("reach_table_game_role_listener")
     process = start({"conflict_table": str(small_probe_table), "game_table": str(example_table)},

@@ -86,6 +86,10 @@ EN_ROUTE_MODES = {AircraftState.CONTROL_SPEED, AircraftState.CONTROL_HEADING, Ai
                   AircraftState.LATERAL_NAVIGATION}
 #: Problems whose tables the node serves as its conflict probe.
 PROBE_PROBLEMS = ("probe", "probe-thesis")
+#: Problems whose tables the node serves as table 'game' (relative state x1, x2, x3 of Eq. 3.29).
+GAME_PROBLEMS = ("conflict", "conflict-cooperative", "conflict-deterministic", "conflict-small")
+#: Flight modes of an en-route aircraft off its route on a vector (turning onto it, or holding it).
+VECTOR_MODES = (AircraftState.CONTROL_HEADING, AircraftState.CONTROL_SPEED)
 KM = 1000.0
 #: GIL switch interval of the node's process [s] (CPython's default is 0.005).
 GIL_SWITCH_INTERVAL_S = 0.0005
@@ -298,9 +302,10 @@ class ReachAvoidNode(Node):
             return
         try:
             table = load_table(Path(name).expanduser())
+            if table.problem not in GAME_PROBLEMS:
+                raise TableError(f"{name}: a '{table.problem}' table, not a pairwise conflict game "
+                                 f"({', '.join(GAME_PROBLEMS)})")
             served = ServedTable("game", table, table.content_hash[:16])
-            if served.lookup is None:
-                raise TableError(f"{name}: a conflict probe is not a game table")
         except (TableError, ValueError) as error:
             self._stats["last_error"] = str(error)
             self.get_logger().error(f"game table refused: {error}")
@@ -595,12 +600,13 @@ class ReachAvoidNode(Node):
     def _take_over_vectors(self, resolver: Resolver, aircraft: list[AircraftState], now: float) -> None:
         """At the first tick after a (re)start, adopt the vectors an earlier instance of this node gave.
 
-        A vectored aircraft (CONTROL_HEADING) keeps its heading until told otherwise: it is
-        ours to resume once its route is clear.
+        An aircraft off its route on a heading (CONTROL_HEADING while it turns onto it,
+        CONTROL_SPEED once it holds it) that still has route waypoints keeps that heading
+        until told otherwise: it is ours to resume once its route is clear.
         """
         self._vectors_taken_over = True
         for state in aircraft:
-            if state.flight_mode == AircraftState.CONTROL_HEADING and state.callsign not in resolver.vectors:
+            if state.flight_mode in VECTOR_MODES and state.route and state.callsign not in resolver.vectors:
                 resolver.adopt(state.callsign, float(state.heading), now)
                 self.get_logger().info(f"{state.callsign}: on a vector (heading {math.degrees(state.heading):.0f} "
                                        "deg ENU) when this node started: taken over")
