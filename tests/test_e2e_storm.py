@@ -66,7 +66,7 @@ def intrusions(track: list[tuple[float, np.ndarray]], cells) -> int:
     return inside
 
 
-def run_once(seed: int, logs: Path, with_reach: bool) -> dict:
+def run_once(seed: int, logs: Path, with_reach: bool, conflict_table: Path | None = None) -> dict:
     listener = Listener(f"storm_test_{seed}")
     listener.subscribe(AircraftStateArray, "/aircraft_states", STREAM)
     listener.subscribe(WeatherForecast, "/weather/truth", HISTORY)
@@ -74,14 +74,15 @@ def run_once(seed: int, logs: Path, with_reach: bool) -> dict:
     planner = NodeProcess("atm_trajectory", "trajectory_planner", {
         "use_sim_time": True, "callsign": "AFR001", "goal": GOAL, "auto_command": True,
     }, logs / f"trajectory_planner_{seed}.log")
-    reach = NodeProcess("atm_reach", "reach_avoid", {"use_sim_time": True}, logs / f"reach_avoid_{seed}.log") \
-        if with_reach else None
+    # A conflict-probe table of the session, so that the node builds none into the user's cache meanwhile.
+    reach = NodeProcess("atm_reach", "reach_avoid", {"use_sim_time": True, "conflict_table": str(conflict_table)},
+                        logs / f"reach_avoid_{seed}.log") if with_reach else None
     simulator = None
     promise = None
     try:
         planner.wait_for_output("ready", 120.0)
         if reach is not None:
-            reach.wait_for_output("conflict table", 180.0)
+            reach.wait_for_output("conflict table", 60.0)
         simulator = NodeProcess("atm_sim", "simulator", {
             "scenario": str(SCENARIO), "seed": seed, "real_time_factor": REAL_TIME_FACTOR, "stop_at_end": True,
         }, logs / f"simulator_{seed}.log")
@@ -118,9 +119,10 @@ def run_once(seed: int, logs: Path, with_reach: bool) -> dict:
 
 
 @pytest.fixture(scope="module")
-def runs(tmp_path_factory):
+def runs(tmp_path_factory, small_probe_table):
     logs = tmp_path_factory.mktemp("storm")
-    return [run_once(seed, logs, with_reach=index == 0) for index, seed in enumerate(SEEDS)]
+    return [run_once(seed, logs, with_reach=index == 0, conflict_table=small_probe_table)
+            for index, seed in enumerate(SEEDS)]
 
 
 def test_the_storm_is_on_the_route(runs):
