@@ -110,7 +110,9 @@ def messages(topics) -> list[tuple[str, float, object]]:
         out.append(("/aircraft_states", START + t, AircraftStateArray(header=header(START + t), aircraft=crossing(t))))
         if k % 6 == 0:
             advisory = ConflictAdvisory(ownship="OWN1", intruder="INT1", status=ConflictAdvisory.OK,
-                                        collision_probability=0.7 if k < 30 else 0.2)
+                                        collision_probability=0.7 if k < 30 else 0.2,
+                                        alert_level=ConflictAdvisory.RESOLUTION_ADVISORY if k >= 12
+                                        else ConflictAdvisory.TRAFFIC_ADVISORY)
             out.append(("/conflict_advisories", START + t,
                         ConflictAdvisoryArray(header=header(START + t), advisories=[advisory])))
     snapshots = [WeatherSnapshot(valid_time=stamp(START + 300.0 * k), cells=[cell(7.7 * 300.0 * k)]) for k in range(3)]
@@ -211,8 +213,8 @@ def test_render_writes_the_three_pictures(bag, table, tmp_path, caplog):
 
 
 def test_conflict_pair_follows_the_crossing_geometry(bag):
-    """INT1 from OWN1: c = v sqrt 2, w = 0, u = c (MEET - t); closest (distance 0) at MEET; the most
-    endangered moment is the first advisory of the highest probability (t = 0)."""
+    """INT1 from OWN1: c = v sqrt 2, w = 0, u = c (MEET - t); closest (distance 0) at MEET; the slice is
+    taken at the first resolution advisory (t = 60 s), the peak probability is the highest advised."""
     recording = Recording(bag)
     try:
         pairs = conflict_pairs(recording, Tracks.from_recording(recording))
@@ -228,7 +230,8 @@ def test_conflict_pair_follows_the_crossing_geometry(bag):
     np.testing.assert_allclose(pair.probe[:, 0], closing * (MEET - t), atol=1e-6)
     np.testing.assert_allclose(pair.distance, closing * np.abs(MEET - t), atol=1e-6)
     assert pair.closest == 30 and pair.miss_distance == pytest.approx(0.0, abs=1e-6)
-    assert pair.reference == 0 and pair.closing_speed == pytest.approx(closing)
+    assert pair.reference == 12 and pair.reference_time == START + 60.0
+    assert pair.closing_speed == pytest.approx(closing)
     assert pair.probability == pytest.approx(0.7)
 
 

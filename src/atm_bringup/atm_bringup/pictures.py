@@ -2,20 +2,20 @@
 
 ``render(bag, out_dir)`` writes up to three PNGs and returns the paths written:
 
-* ``conflicts.png``: a slice of the conflict-probe table (``atm_reach.models.probe``: the
+* ``conflicts.png``: slices of the conflict-probe table (``atm_reach.models.probe``: the
   probability that a pair loses separation within the look-ahead if both keep their
   velocities) over its coordinates u (distance to go to the closest approach) and w
-  (signed miss distance) at one closing speed c, with the tracks of the conflict pairs
-  from ``/aircraft_states`` drawn in the same coordinates (each pair's (u, w) from its
-  relative position and the velocity of each aircraft's heading and true airspeed, as
+  (signed miss distance), one panel per conflict pair at that pair's closing speed c, with
+  the pair's track from ``/aircraft_states`` drawn in the same coordinates (its (u, w) from
+  the relative position and the velocity of each aircraft's heading and true airspeed, as
   reach_avoid computes them). The pairs are the ones ``/conflict_advisories`` advised
-  (highest collision probability first) or, without advisories, the en-route pairs that
-  came within ``CONFLICT_RANGE`` of each other; the slice is at the closing speed of the
-  first pair when it was most endangered (its highest advised probability, else its first
-  common state), on that exact c (the table is interpolated in c). A pair's own closing
-  speed is in its label: where it differs from the slice's, its track is read against a
-  slightly different slice. A vector changes c and (u, w) at once, so a resolved pair's
-  track jumps away from the disc.
+  (highest collision probability first, at most ``MAX_PAIRS``) or, without advisories, the
+  en-route pairs that came within ``CONFLICT_RANGE`` of each other. A panel's c is the
+  pair's at its first resolution advisory (the state the node decided on; without one, at
+  its first advisory of its highest probability, and without advisories at its first common
+  state), on that exact c (the table is interpolated in c). A vector changes c and (u, w)
+  at once: the track jumps (dotted) away from the high-probability band, then is read
+  against a slightly different slice.
 * ``trajectory.png``: the planned trajectories of ``/trajectory/plan`` (the latest
   bold), the own ship's flown path from ``/aircraft_states`` and the storm cells in km
   ENU: the forecast the latest plan was made against (``/weather/forecast``: each
@@ -68,6 +68,8 @@ VERTICAL_SEPARATION = 300.0     # [m] the reach node's default: pairs further ap
 MAX_PAIRS = 6                   # relative trajectories drawn
 WEATHER_NEIGHBOURHOOD = 60_000.0  # [m] aircraft flying closer than this to a cell centre are drawn (no plan)
 EN_ROUTE_MODES = (1, 2, 3, 7)   # AircraftState CONTROL_SPEED, CONTROL_HEADING, CONTROL_ALTITUDE, LATERAL_NAVIGATION
+RESOLUTION_ADVISORY = 2         # ConflictAdvisory alert level
+JUMP = 2_000.0                  # [m] a track step longer than this in (u, w) is a jump (a vector, a waypoint)
 DPI = 110
 
 
@@ -206,8 +208,9 @@ class ConflictPair:
             closest approach), w [m] (signed miss distance), c [m/s] (closing speed).
         distance: (T,) horizontal distance [m].
         closest: index of the closest approach (smallest ``distance``).
-        reference: index of the moment the pair was most endangered (its highest advised
-            probability; the first common state without advisories).
+        reference: index of the moment the panel's slice is taken at: the pair's first
+            resolution advisory, else its first advisory of its highest probability, else its
+            first common state.
         probability: highest advised collision probability (NaN without advisories).
     """
 
@@ -229,6 +232,10 @@ class ConflictPair:
         """c [m/s] at the reference moment."""
         return float(self.probe[self.reference, 2])
 
+    @property
+    def reference_time(self) -> float:
+        return float(self.times[self.reference])
+
 
 def _pair_track(tracks: Tracks, own: str, intruder: str) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
     """(times (T,), probe coordinates (T, 3), distance (T,)) of a pair at its common en-route times."""
@@ -249,6 +256,7 @@ def _pair_track(tracks: Tracks, own: str, intruder: str) -> tuple[np.ndarray, np
 def conflict_pairs(recording: Recording, tracks: Tracks) -> list[ConflictPair]:
     """The pairs to draw, most dangerous first (module docstring)."""
     candidates: dict[frozenset, tuple[str, str, float, float]] = {}
+    resolution: dict[frozenset, float] = {}          # pair -> stamp of its first resolution advisory
     for _, message in recording.messages("/conflict_advisories"):
         stamp = _seconds(message.header.stamp)
         for advisory in message.advisories:
@@ -257,9 +265,12 @@ def conflict_pairs(recording: Recording, tracks: Tracks) -> list[ConflictPair]:
             key = frozenset((advisory.ownship, advisory.intruder))
             if key not in candidates or advisory.collision_probability > candidates[key][2]:
                 candidates[key] = (advisory.ownship, advisory.intruder, float(advisory.collision_probability), stamp)
+            if getattr(advisory, "alert_level", 0) == RESOLUTION_ADVISORY and key not in resolution:
+                resolution[key] = stamp
     pairs = []
     if candidates:
-        for own, intruder, probability, stamp in sorted(candidates.values(), key=lambda c: -c[2]):
+        for own, intruder, probability, peak_stamp in sorted(candidates.values(), key=lambda c: -c[2]):
+            stamp = resolution.get(frozenset((own, intruder)), peak_stamp)
             track = _pair_track(tracks, own, intruder)
             if track is not None:
                 times, probe, distance = track
@@ -307,12 +318,54 @@ def _load_probe(path: Path | None):
     return ProbeLookup.from_table(table)
 
 
+def _slice_panel(ax, probe, closing_speed: float, radius: float, pairs: list[ConflictPair], colours: list[str],
+                 limits: tuple[float, float, float, float] | None):
+    """One (u, w) panel: the probe's slice at ``closing_speed`` (if a table), Rc, and the tracks of ``pairs``.
+
+    Returns the colour mesh (None without a table)."""
+    mesh = None
+    if probe is not None:
+        u_nodes, w_nodes = probe.grid.axes[0].points, probe.grid.axes[1].points
+        # Up to a little beyond the farthest pass the look-ahead sees at this closing speed.
+        u_nodes = u_nodes[u_nodes <= closing_speed * probe.parameters.horizon + radius + 10 * KM]
+        uu, ww = np.meshgrid(u_nodes, w_nodes, indexing="ij")
+        values = probe.probability(np.stack([uu, ww, np.full_like(uu, closing_speed)], axis=-1))
+        mesh = ax.pcolormesh(u_nodes / KM, w_nodes / KM, values.T, shading="nearest", cmap="magma_r", vmin=0.0,
+                             vmax=1.0)
+        limits = (u_nodes[0] / KM, u_nodes[-1] / KM, w_nodes[0] / KM, w_nodes[-1] / KM)
+    circle = np.linspace(0.0, 2 * math.pi, 181)
+    ax.plot(radius / KM * np.cos(circle), radius / KM * np.sin(circle), color="tab:cyan", lw=1.5,
+            label=f"protected radius Rc = {radius / KM:.2f} km (u^2 + w^2 < Rc^2)")
+    for pair, colour in zip(pairs, colours):
+        u, w = pair.probe[:, 0] / KM, pair.probe[:, 1] / KM
+        inside = (u >= limits[0]) & (u <= limits[1]) & (w >= limits[2]) & (w <= limits[3])
+        u, w = np.where(inside, u, np.nan), np.where(inside, w, np.nan)
+        ax.plot(u, w, ":", color=colour, lw=0.8)                       # every step, jumps included
+        steady = np.concatenate([[True], np.hypot(np.diff(u), np.diff(w)) * KM <= JUMP])
+        ax.plot(np.where(steady, u, np.nan), np.where(steady, w, np.nan), color=colour, lw=1.8)
+        first = np.flatnonzero(np.isfinite(u))
+        if first.size:
+            ax.plot(u[first[0]], w[first[0]], marker="o", color=colour, markersize=5)
+        ax.plot(pair.probe[pair.reference, 0] / KM, pair.probe[pair.reference, 1] / KM, marker="s", mfc="white",
+                mec=colour, markersize=7, mew=1.5)
+        ax.plot(pair.probe[pair.closest, 0] / KM, pair.probe[pair.closest, 1] / KM, marker="x", color=colour,
+                markersize=9, mew=2)
+    ax.set(xlim=limits[:2], ylim=limits[2:], xlabel="u: distance to go to the closest approach [km]",
+           ylabel="w: signed miss distance [km]")
+    if closing_speed > 0:
+        seconds_per_metre = 1.0 / closing_speed
+        top = ax.secondary_xaxis("top", functions=(lambda u: u * KM * seconds_per_metre / MINUTE,
+                                                    lambda t: t * MINUTE / seconds_per_metre / KM))
+        top.set_xlabel("time to closest approach at c [min]", fontsize=8)
+    return mesh
+
+
 def render_conflicts(recording: Recording, tracks: Tracks, path: Path, table_path: Path | None = None,
                      closing_speed: float | None = None) -> Path | None:
     """Write ``conflicts.png`` (module docstring); None when there is nothing to draw.
 
     Args:
-        closing_speed: c of the slice [m/s]; None = the first pair's when it was most endangered.
+        closing_speed: c of every panel's slice [m/s]; None = each pair's at its reference moment.
     """
     if not tracks.times:
         LOG.info("conflicts.png skipped: no /aircraft_states in the recording")
@@ -322,65 +375,51 @@ def render_conflicts(recording: Recording, tracks: Tracks, path: Path, table_pat
     if not pairs and probe is None:
         LOG.info("conflicts.png skipped: no conflict pairs and no conflict-probe table")
         return None
-    if closing_speed is None:
-        closing_speed = pairs[0].closing_speed if pairs else \
-            float(np.mean(probe.parameters.speed_range)) * math.sqrt(2.0)       # a right-angle crossing
     radius = probe.parameters.protected_radius if probe is not None else 5.0 * KM
-    fig = _figure(10.0, 6.5)
-    ax = fig.subplots()
-    if probe is not None:
-        closing_speed = float(np.clip(closing_speed, 0.0, probe.grid.axes[2].hi))
-        u_nodes, w_nodes = probe.grid.axes[0].points, probe.grid.axes[1].points
-        # Up to a little beyond the farthest pass the look-ahead sees at this closing speed.
-        u_nodes = u_nodes[u_nodes <= closing_speed * probe.parameters.horizon + radius + 10 * KM]
-        uu, ww = np.meshgrid(u_nodes, w_nodes, indexing="ij")
-        values = probe.probability(np.stack([uu, ww, np.full_like(uu, closing_speed)], axis=-1))
-        mesh = ax.pcolormesh(u_nodes / KM, w_nodes / KM, values.T, shading="nearest", cmap="magma_r", vmin=0.0,
-                             vmax=1.0)
-        fig.colorbar(mesh, ax=ax, label=f"collision probability within {probe.parameters.horizon / MINUTE:.0f} min "
-                                        "(both keep their velocities)")
-        limits = (u_nodes[0] / KM, u_nodes[-1] / KM, w_nodes[0] / KM, w_nodes[-1] / KM)
-    else:
+    top_speed = probe.grid.axes[2].hi if probe is not None else math.inf
+    default_speed = float(np.mean(probe.parameters.speed_range)) * math.sqrt(2.0) if probe is not None \
+        else 0.0                                                     # a right-angle crossing of two mean speeds
+    panels = [[pair] for pair in pairs] or [[]]
+    speeds = [float(np.clip(closing_speed if closing_speed is not None else
+                            (panel[0].closing_speed if panel else default_speed), 0.0, top_speed)) for panel in panels]
+    columns = min(2, len(panels))
+    rows = math.ceil(len(panels) / columns)
+    fig = _figure(7.2 * columns + 1.0, 3.7 * rows + 0.9)
+    axes = np.atleast_1d(fig.subplots(rows, columns, squeeze=False).ravel())
+    colours = ["tab:blue", "tab:green", "tab:orange", "tab:purple", "tab:brown", "tab:olive"]
+    limits = None
+    if probe is None:
         finite = [p.probe[np.isfinite(p.probe[:, 0])] for p in pairs]
         u_high = max(30.0, max(float(np.max(f[:, 0])) / KM for f in finite if f.size) + 5.0)
         w_high = max(15.0, max(float(np.max(np.abs(f[:, 1]))) / KM for f in finite if f.size) + 5.0)
         limits = (-15.0, u_high, -w_high, w_high)
-    circle = np.linspace(0.0, 2 * math.pi, 181)
-    ax.plot(radius / KM * np.cos(circle), radius / KM * np.sin(circle), color="tab:cyan", lw=1.5,
-            label=f"protected radius Rc = {radius / KM:.2f} km (u^2 + w^2 < Rc^2)")
-    colours = ["tab:blue", "tab:green", "tab:orange", "tab:purple", "tab:brown", "tab:olive"]
-    for pair, colour in zip(pairs, colours):
-        u, w = pair.probe[:, 0] / KM, pair.probe[:, 1] / KM
-        inside = (u >= limits[0]) & (u <= limits[1]) & (w >= limits[2]) & (w <= limits[3])
-        u, w = np.where(inside, u, np.nan), np.where(inside, w, np.nan)
-        label = (f"{pair.intruder} from {pair.own}: c {pair.closing_speed / KNOT:.0f} kt, "
-                 f"closest {pair.miss_distance / KM:.1f} km"
-                 + (f", p = {pair.probability:.2f}" if math.isfinite(pair.probability) else ""))
-        ax.plot(u, w, color=colour, lw=1.8, label=label)
-        first = np.flatnonzero(np.isfinite(u))
-        if first.size:
-            ax.plot(u[first[0]], w[first[0]], marker="o", color=colour, markersize=5)
-        ax.plot(pair.probe[pair.reference, 0] / KM, pair.probe[pair.reference, 1] / KM, marker="s", mfc="white",
-                mec=colour, markersize=7, mew=1.5)
-        ax.plot(pair.probe[pair.closest, 0] / KM, pair.probe[pair.closest, 1] / KM, marker="x", color=colour,
-                markersize=9, mew=2)
-    ax.plot([], [], "o", color="grey", label="track start")
-    ax.plot([], [], "s", mfc="white", mec="grey", label="most endangered (highest advised p)")
-    ax.plot([], [], "x", color="grey", mew=2, label="closest approach")
-    ax.set(xlim=limits[:2], ylim=limits[2:], xlabel="u: distance to go to the closest approach [km]",
-           ylabel="w: signed miss distance [km]",
-           title=(f"Conflict-probe slice at closing speed c = {closing_speed / KNOT:.0f} kt "
-                  f"({closing_speed:.0f} m/s), with the pairs' tracks in (u, w)" if probe is not None
-                  else "Conflict pairs' tracks in (u, w) (no conflict-probe table)")
-           + ("" if pairs else "\n(no conflict pairs in the recording)"))
-    if closing_speed > 0:
-        seconds_per_metre = 1.0 / closing_speed
-        top = ax.secondary_xaxis("top", functions=(lambda u: u * KM * seconds_per_metre / MINUTE,
-                                                    lambda t: t * MINUTE / seconds_per_metre / KM))
-        top.set_xlabel(f"time to closest approach at c = {closing_speed / KNOT:.0f} kt [min]")
-    ax.legend(loc="upper right", fontsize=7, framealpha=0.85)
+    mesh = None
+    for index, (ax, panel, speed) in enumerate(zip(axes, panels, speeds)):
+        drawn = _slice_panel(ax, probe, speed, radius, panel, colours[index:index + 1], limits)
+        mesh = drawn if drawn is not None else mesh
+        if panel:
+            pair = panel[0]
+            ax.set_title(f"{pair.intruder} from {pair.own}: c = {speed / KNOT:.0f} kt at "
+                         f"{_clock(pair.reference_time)}, closest {pair.miss_distance / KM:.1f} km"
+                         + (f", peak p {pair.probability:.2f}" if math.isfinite(pair.probability) else ""),
+                         fontsize=9)
+        else:
+            ax.set_title(f"c = {speed / KNOT:.0f} kt (no conflict pairs in the recording)", fontsize=9)
+    for ax in axes[len(panels):]:
+        ax.axis("off")
+    axes[0].plot([], [], "o", color="grey", label="track start")
+    axes[0].plot([], [], "s", mfc="white", mec="grey", label="slice taken here (first resolution advisory)")
+    axes[0].plot([], [], "x", color="grey", mew=2, label="closest approach")
+    axes[0].plot([], [], ":", color="grey", label="jump (a vector or a waypoint changes c)")
+    axes[0].legend(loc="upper right", fontsize=6.5, framealpha=0.85)
+    if mesh is not None:
+        fig.colorbar(mesh, ax=list(axes[:len(panels)]), label=f"collision probability within "
+                     f"{probe.parameters.horizon / MINUTE:.0f} min (both keep their velocities)")
+    fig.suptitle("Conflict-probe slices over (u, w) at each pair's closing speed, with its track" if probe is not None
+                 else "Conflict pairs' tracks in (u, w) (no conflict-probe table)")
     fig.savefig(path, dpi=DPI)
-    LOG.info("wrote %s (%d pairs, slice at c = %.0f kt%s)", path, len(pairs), closing_speed / KNOT,
+    shown = ", ".join(f"{s / KNOT:.0f}" for s in speeds)
+    LOG.info("wrote %s (%d pairs, slice%s at c = %s kt%s)", path, len(pairs), "s" if len(speeds) > 1 else "", shown,
              "" if probe is not None else ", no table")
     return path
 
