@@ -75,6 +75,8 @@ class ResolutionSettings:
         min_hold: shortest time a vector is held before resuming [s].
         share: split a resolution between the two aircraft of a pair when both are under this
             logic (see :meth:`Resolver._shared_choice`).
+        pass_window: closest approaches up to this far ahead are judged on their whole pass
+            when a manoeuvre or a resume is chosen [s] (:meth:`ProbeLookup.probability`).
         pair_range: pairs farther apart horizontally are not evaluated [m].
         vertical_separation: pairs farther apart vertically are not evaluated [m].
     """
@@ -86,6 +88,7 @@ class ResolutionSettings:
     report: float = 0.001
     min_hold: float = 60.0
     share: bool = True
+    pass_window: float = 1200.0
     pair_range: float = 200_000.0
     vertical_separation: float = 300.0
 
@@ -98,7 +101,7 @@ class ResolutionSettings:
             raise ValueError(f"alert_off ({self.alert_off}) must be below alert_on ({self.alert_on})")
         if not self.target <= self.alert_on:
             raise ValueError("target must not exceed alert_on")
-        for name in ("min_hold", "pair_range", "vertical_separation"):
+        for name in ("min_hold", "pair_range", "vertical_separation", "pass_window"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
                 raise ValueError(f"{name} must be finite and >= 0, got {value}")
@@ -312,33 +315,55 @@ class Resolver:
                 nominal[index] = self._resume_course(traffic, index)
         return nominal
 
+    def _states(self, traffic: Traffic, own: np.ndarray, intruder: np.ndarray, own_heading: np.ndarray,
+                intruder_heading: np.ndarray) -> np.ndarray:
+        """Relative (u, w, c) of pairs once both have turned onto the given headings.
+
+        Each aircraft turns from its present heading at the table's rate and then holds the
+        new heading; the pair is evaluated when both turns have ended. The same prediction
+        from either aircraft of a pair, so that what one resumes on, the other does not alert on.
+
+        Args:
+            own, intruder: (m,) indices; own_heading: (m, ...) [rad]; intruder_heading: (m,) [rad].
+
+        Returns:
+            (m, ..., 3).
+        """
+        rate = self.lookup.parameters.turn_rate
+        extra = np.asarray(own_heading).ndim - 1
+        shape = (slice(None),) + (None,) * extra
+        change = wrap(own_heading - traffic.heading[own][shape])
+        end, heading, duration = turned(traffic.position[own][shape], traffic.heading[own][shape],
+                                        traffic.speed[own][shape], change, rate)
+        other_end, other_heading, other_duration = turned(
+            traffic.position[intruder], traffic.heading[intruder], traffic.speed[intruder],
+            wrap(intruder_heading - traffic.heading[intruder]), rate)
+        both = np.maximum(duration, other_duration[shape])
+        own_velocity = velocity(heading, traffic.speed[own][shape])
+        other_velocity = velocity(other_heading, traffic.speed[intruder])[shape]
+        own_then = end + own_velocity * (both - duration)[..., None]
+        other_then = other_end[shape] + other_velocity * (both - other_duration[shape])[..., None]
+        return probe_coordinates(other_then - own_then, other_velocity - own_velocity)
+
     def _probability(self, traffic: Traffic, own: np.ndarray, intruder: np.ndarray, own_heading: np.ndarray,
                      intent: np.ndarray, whole_pass: bool = False) -> np.ndarray:
         """Probability of pairs with the own ships flying ``own_heading`` and the intruders their intents.
 
-        Both are predicted from where they are now, without the turn onto the heading: the same
-        prediction from either side of a pair, so that what one aircraft resumes on, the other
-        does not alert on (the value of a pair is symmetric in (u, w, c)). ``whole_pass``: judged
-        on the whole pass (:meth:`ProbeLookup.probability`), as for resuming.
+        ``whole_pass``: judged on the whole pass (:meth:`ProbeLookup.probability`), as for resuming.
         """
         if len(own) == 0:
             return np.zeros(0)
-        closing = velocity(intent[intruder], traffic.speed[intruder]) - velocity(own_heading, traffic.speed[own])
-        return self.lookup.probability(probe_coordinates(traffic.position[intruder] - traffic.position[own], closing),
-                                       whole_pass)
+        state = self._states(traffic, own, intruder, np.asarray(own_heading, float), intent[intruder])
+        return self.lookup.probability(state, whole_pass, self.settings.pass_window)
 
     def _action_values(self, traffic: Traffic, intent: np.ndarray, i: int, intruders: np.ndarray,
                        base_heading: float) -> tuple[np.ndarray, np.ndarray]:
-        """Q and post-manoeuvre signed miss distance, shape (m intruders, k actions), for changes from ``base_heading``."""
+        """Q (whole pass) and post-manoeuvre signed miss distance, shape (m intruders, k actions), for
+        changes from ``base_heading`` (intruders on their intents, turns modelled as in :meth:`_states`)."""
         m = len(intruders)
-        change = wrap(base_heading + self.changes - traffic.heading[i])
-        end, heading, duration = turned(np.broadcast_to(traffic.position[i], (m, len(change), 2)),
-                                        traffic.heading[i], traffic.speed[i], change[None, :],
-                                        self.lookup.parameters.turn_rate)
-        intruder_velocity = velocity(intent[intruders], traffic.speed[intruders])[:, None, :]
-        intruder_then = traffic.position[intruders][:, None, :] + intruder_velocity * duration[..., None]
-        state = probe_coordinates(intruder_then - end, intruder_velocity - velocity(heading, traffic.speed[i]))
-        return self.lookup.probability(state, whole_pass=True), state[..., 1]
+        headings = np.broadcast_to(base_heading + self.changes, (m, len(self.changes)))
+        state = self._states(traffic, np.full(m, i), intruders, headings, intent[intruders])
+        return self.lookup.probability(state, True, self.settings.pass_window), state[..., 1]
 
     def _decide(self, time: float, traffic: Traffic, intent: np.ndarray, i: int,
                 intruders: np.ndarray) -> ResolutionCommand | None:
@@ -416,8 +441,9 @@ class Resolver:
         the heading change). The joint manoeuvre must keep the pair's sense; every other
         intruder must be cleared by the own ship's change alone. None: no partner, or no such change.
         """
-        if not (self.settings.share and self.vectors_flown) or not len(intruders):
-            return None
+        if not (self.settings.share and self.vectors_flown) or not len(intruders) or \
+                traffic.callsigns[i] in self.vectors:
+            return None             # shared only when a resolution starts, not when a vector is strengthened
         row = int(np.nanargmax(np.nan_to_num(values[:, 0], nan=-1.0)))
         j = int(intruders[row])
         if traffic.callsigns[j] in self.vectors:
@@ -433,7 +459,7 @@ class Resolver:
         position_i = end_i[:, None, :] + velocity_i[:, None, :] * (both - duration_i[:, None])[..., None]
         position_j = end_j[None, :, :] + velocity_j[None, :, :] * (both - duration_j[None, :])[..., None]
         state = probe_coordinates(position_j - position_i, velocity_j[None, :, :] - velocity_i[:, None, :])
-        joint = np.nan_to_num(self.lookup.probability(state, whole_pass=True), nan=1.0)
+        joint = np.nan_to_num(self.lookup.probability(state, True, self.settings.pass_window), nan=1.0)
         sense = self.senses.get(frozenset((traffic.callsigns[i], traffic.callsigns[j])))
         if sense is not None:
             joint = np.where(np.sign(state[..., 1]) == sense, joint, 1.0)

@@ -64,6 +64,8 @@ from ..kernels import Integration, axis_window, product_csr
 
 KNOT = 1852.0 / 3600.0
 NAUTICAL_MILE = 1852.0
+#: How far ahead a closest approach is judged on its whole pass by default [s] (see ProbeLookup.probability).
+PASS_WINDOW = 1200.0
 
 
 @dataclass(frozen=True)
@@ -414,22 +416,31 @@ class ProbeLookup:
         self._shape = np.array(grid.shape)
         self._strides = np.array([grid.shape[1] * grid.shape[2], grid.shape[2], 1])
 
-    def probability(self, states: np.ndarray, whole_pass: bool = False) -> np.ndarray:
+    def probability(self, states: np.ndarray, whole_pass: bool = False,
+                    pass_window: float = PASS_WINDOW) -> np.ndarray:
         """Collision probability at (u, w, c) states (..., 3), trilinear; 0 outside the (u, w) window.
 
         NaN where c exceeds the table's closing speeds or the state is not finite.
 
         Args:
-            whole_pass: judge the whole pass, not only the part inside the look-ahead: a pair
-                whose closest approach is more than half the horizon away is read at the state
-                it reaches half a horizon before it (``u = c T / 2``), so that a course that
-                only postpones a conflict beyond the look-ahead is not taken for a safe one.
+            whole_pass: judge the whole coming pass with a margin: a pair approaching its closest
+                approach, at most ``pass_window`` seconds away, is read as if that closest approach
+                were half a horizon ahead (``u = c T / 2``: the miss distance judged against half a
+                look-ahead of noise), and the larger of that and the look-ahead value is returned.
+                So a course that only postpones a conflict beyond the look-ahead is not taken for a
+                safe one, and neither is a pass that keeps only the little margin the last seconds'
+                noise allows. Passes farther away (slow closure, e.g. parallel traffic) and pairs
+                past their closest approach keep their look-ahead value.
+            pass_window: [s], see ``whole_pass``.
         """
         states = np.asarray(states, dtype=float)
         flat = states.reshape(-1, 3)
         if whole_pass:
-            flat = flat.copy()
-            flat[:, 0] = np.minimum(flat[:, 0], 0.5 * self.parameters.horizon * flat[:, 2])
+            within = self.probability(flat)
+            ahead = flat.copy()
+            coming = (ahead[:, 0] > 0.0) & (ahead[:, 0] <= pass_window * ahead[:, 2])
+            ahead[:, 0] = np.where(coming, 0.5 * self.parameters.horizon * ahead[:, 2], ahead[:, 0])
+            return np.fmax(within, self.probability(ahead)).reshape(states.shape[:-1])
         result = np.zeros(len(flat))
         finite = np.all(np.isfinite(flat), axis=1)
         inside = finite & np.all((flat[:, :2] >= self._lo[:2]) & (flat[:, :2] <= self._hi[:2]), axis=1)
