@@ -288,11 +288,12 @@ class Resolver:
         nominal = np.full(len(own), np.nan)
         nominal[ok] = self._probability(traffic, own[ok], intruder[ok], self._nominal_headings(traffic, intent)[own[ok]],
                                         intent)
-        # Only own ships with a vector or a pair above the traffic level can have something to decide.
+        # Only own ships with a vector or a pair above the target can have something to decide (an own
+        # ship is vectored above alert_on, a sharing partner above the target; a pair's value is symmetric).
         worst = np.full(n, -1.0)
         np.fmax.at(worst, own[ok], np.nan_to_num(nominal[ok], nan=-1.0))
         vectored = np.array([c in self.vectors for c in traffic.callsigns])
-        deciding = np.flatnonzero((worst >= settings.traffic) | (vectored & covered & finite))
+        deciding = np.flatnonzero((worst > min(settings.target, settings.alert_on)) | (vectored & covered & finite))
         by_own = {i: [] for i in deciding.tolist()}
         for row in np.flatnonzero(ok & np.isin(own, deciding)).tolist():
             by_own[int(own[row])].append(row)
@@ -303,7 +304,10 @@ class Resolver:
                 if self.vectors_flown:
                     intent[i] = command.heading
         commands.extend(self._drop_vectors_of(traffic, ~covered))
-        advice = self._advice(traffic, intent, own, intruder, ok)
+        if commands:        # the intents changed: the pairs' probabilities after this tick's decisions
+            nominal[ok] = self._probability(traffic, own[ok], intruder[ok],
+                                            self._nominal_headings(traffic, intent)[own[ok]], intent)
+        advice = self._advice(traffic, intent, own, intruder, ok, nominal)
         self._forget_senses(traffic, advice)
         return TickResult(advice, commands, int(len(own)))
 
@@ -495,7 +499,7 @@ class Resolver:
 
     # ------------------------------------------------------------------ advice
     def _advice(self, traffic: Traffic, intent: np.ndarray, own: np.ndarray, intruder: np.ndarray,
-                ok: np.ndarray) -> list[PairAdvice]:
+                ok: np.ndarray, nominal: np.ndarray) -> list[PairAdvice]:
         """The advice of the pairs worth reporting, after this tick's decisions.
 
         Reported: pairs whose probability (both on their intents) reaches ``report``, and
@@ -507,9 +511,6 @@ class Resolver:
         closing = velocity(traffic.heading[intruder], traffic.speed[intruder]) - \
             velocity(traffic.heading[own], traffic.speed[own])
         time_to, distance = closest_approach(relative, closing)
-        nominal = np.full(len(own), np.nan)
-        nominal[ok] = self._probability(traffic, own[ok], intruder[ok], self._nominal_headings(traffic, intent)[own[ok]],
-                                        intent)
         parameters = self.lookup.parameters
         relevant = (distance < 2.0 * parameters.protected_radius) & (time_to >= 0.0) & (time_to <= parameters.horizon)
         reported = np.flatnonzero((ok & (np.nan_to_num(nominal, nan=-1.0) >= settings.report)) | (~ok & relevant))

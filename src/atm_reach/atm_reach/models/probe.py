@@ -447,17 +447,19 @@ class ProbeLookup:
         speed_ok = finite & (flat[:, 2] >= 0) & (flat[:, 2] <= self._hi[2] + 1e-9)
         rows = np.flatnonzero(inside & speed_ok)
         if rows.size:
-            coordinate = (flat[rows] - self._lo) / self._spacing
-            coordinate = np.clip(coordinate, 0.0, self._shape - 1.0)
-            lower = np.minimum(np.floor(coordinate).astype(np.int64), self._shape - 2)
+            coordinate = np.clip((flat[rows] - self._lo) / self._spacing, 0.0, self._shape - 1.0)
+            lower = np.minimum(coordinate.astype(np.int64), self._shape - 2)
             fraction = coordinate - lower
-            total = np.zeros(len(rows))
-            for corner in range(8):
-                bits = np.array([(corner >> 2) & 1, (corner >> 1) & 1, corner & 1])
-                weight = np.prod(np.where(bits, fraction, 1.0 - fraction), axis=1)
-                index = ((lower + bits) * self._strides).sum(axis=1)
-                total += weight * self._flat[index]
-            result[rows] = total
+            base = lower @ self._strides
+            su, sw = self._strides[0], self._strides[1]
+            fu, fw, fc = fraction[:, 0], fraction[:, 1], fraction[:, 2]
+            values = self._flat
+            # Trilinear: interpolate along c on the four (u, w) corners, then along w, then along u.
+            corner = [values[base + offset] * (1.0 - fc) + values[base + offset + 1] * fc
+                      for offset in (0, sw, su, su + sw)]
+            low_u = corner[0] * (1.0 - fw) + corner[1] * fw
+            high_u = corner[2] * (1.0 - fw) + corner[3] * fw
+            result[rows] = low_u * (1.0 - fu) + high_u * fu
         result[~(finite & speed_ok)] = np.nan
         return result.reshape(states.shape[:-1])
 
