@@ -474,6 +474,8 @@ def main(argv: list[str] | None = None) -> int:
             else:
                 print("BlueSky arm skipped (see the line above)", flush=True)
         sets[label] = arms
+        results["sets"] = sets
+        write_json(args.out, results)          # what is measured so far, should a later arm fail or be stopped
         for arm, figures in arms.items():
             print(f"[{label}] {arm:8s} LoS {figures['los_count']}/{figures['encounters']}, min sep p5/median "
                   f"{figures['min_separation_m_p5']}/{figures['min_separation_m_median']} m, warning median "
