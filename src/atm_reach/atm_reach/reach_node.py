@@ -78,7 +78,7 @@ from .models.probe import ProbeLookup, velocity
 from .pairs import candidate_pairs
 from .problems import PROBLEMS
 from .query import PolicyLookup
-from .resolution import PairAdvice, PairStatus, ResolutionSettings, Resolver, Traffic
+from .resolution import PairAdvice, PairStatus, ResolutionSettings, Resolver, Traffic, smallest_safe_change
 from .tables import TableError, load_table
 from atm_sim.ros_common import COMMANDS, LATCHED, STREAM, parameter_descriptor
 
@@ -435,9 +435,7 @@ class ReachAvoidNode(Node):
         settings = self._settings()
         change = 0.0
         if response.probability > settings.alert_on:
-            order = np.lexsort((probe.heading_changes > 0, np.abs(probe.heading_changes)))
-            safe = [k for k in order if k != 0 and values[k] <= settings.target]
-            change = float(probe.heading_changes[safe[0] if safe else int(np.argmin(values))])
+            change = float(probe.heading_changes[smallest_safe_change(probe.heading_changes, values, settings.target)])
         response.heading_change = change
         response.maneuver = ConflictAdvisory.LEFT if change > 0 else ConflictAdvisory.RIGHT if change < 0 \
             else ConflictAdvisory.STRAIGHT

@@ -207,6 +207,27 @@ def bearing(origin: np.ndarray, target: np.ndarray) -> np.ndarray:
     return np.arctan2(delta[..., 1], delta[..., 0])
 
 
+def smallest_safe_change(changes: np.ndarray, worst_value: np.ndarray, target: float,
+                         allowed: np.ndarray | None = None) -> int:
+    """Index of the smallest heading change (right before left at equal size) whose value is <= ``target``.
+
+    Among ``allowed`` changes first (all when None); with none safe enough, the least dangerous
+    allowed one (the smaller on a tie); with none allowed, the least dangerous of all.
+
+    Args:
+        changes: (k,) heading changes [rad], 0 first; worst_value: (k,) their values [-].
+    """
+    changes = np.asarray(changes, dtype=float)
+    allowed = np.ones(len(changes), dtype=bool) if allowed is None else np.asarray(allowed, dtype=bool)
+    if not np.any(allowed):
+        return int(np.argmin(worst_value))
+    for index in np.lexsort((changes > 0, np.abs(changes))):
+        if allowed[index] and index != 0 and worst_value[index] <= target:
+            return int(index)
+    candidates = np.flatnonzero(allowed)
+    return int(candidates[np.argmin(worst_value[candidates] + 1e-9 * np.abs(changes[candidates]))])
+
+
 def wrap(angle: np.ndarray | float) -> np.ndarray:
     """Angles into (-pi, pi]."""
     return -np.remainder(-np.asarray(angle, dtype=float) + np.pi, 2.0 * np.pi) + np.pi
@@ -479,14 +500,7 @@ class Resolver:
 
     def _smallest_safe(self, worst_value: np.ndarray, coherent: np.ndarray) -> int:
         """Index of the smallest change with a value <= target (coherent first), else the least dangerous."""
-        for allowed in (coherent, np.ones_like(coherent)):
-            for index in self._by_size:
-                if allowed[index] and index != 0 and worst_value[index] <= self.settings.target:
-                    return int(index)
-            if np.any(allowed):
-                candidates = np.flatnonzero(allowed)
-                return int(candidates[np.argmin(worst_value[candidates] + 1e-9 * np.abs(self.changes[candidates]))])
-        return int(np.argmin(worst_value))
+        return smallest_safe_change(self.changes, worst_value, self.settings.target, coherent)
 
     def _drop_vectors_of(self, traffic: Traffic, uncovered: np.ndarray) -> list[ResolutionCommand]:
         """Resume aircraft of ours whose speed left the table: no advice for them any more."""
