@@ -141,3 +141,16 @@ def call_service(client, request, timeout: float = 10.0):
             raise AssertionError(f"service call timed out after {timeout:.0f} s")
         time.sleep(0.005)
     return future.result()
+
+
+def set_parameters(listener: Listener, node: str, **values: bool | int | float | str) -> None:
+    """Set parameters of the running node ``node`` through its parameter service; AssertionError if refused."""
+    from rclpy.parameter import Parameter
+    from rcl_interfaces.srv import SetParameters
+
+    client = listener.node.create_client(SetParameters, f"/{node}/set_parameters")
+    assert client.wait_for_service(timeout_sec=15.0), f"the parameter service of {node} did not appear"
+    request = SetParameters.Request(parameters=[Parameter(name, value=value).to_parameter_msg()
+                                                for name, value in values.items()])
+    for result in call_service(client, request).results:
+        assert result.successful, result.reason

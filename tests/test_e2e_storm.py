@@ -10,7 +10,9 @@ protected radius is the planner's margin, not the hazard).
 The promise is the reach-avoid weather table's success probability at the ownship's start
 (thesis Theorem 4.1, case study 2, built by the node from the first forecast). With N runs
 the number of runs that stay out must reach the binomial 1 % lower quantile of
-Binomial(N, promise): the stated tolerance. The scenario is not trivially safe: flying
+Binomial(N, promise): the stated tolerance. Each run starts held (the simulator's ``hold``)
+until the recorder has the traffic and the planner its first plan, so that how fast the
+processes find each other on a busy machine does not decide what is flown. The scenario is not trivially safe: flying
 straight on from the start at its ground velocity enters the true cell (in every one of
 the three seeds when this was written; the test asks for at least one).
 """
@@ -28,7 +30,7 @@ from atm_msgs.srv import QueryPolicy
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from scipy.stats import binom
 
-from ros_helpers import Listener, NodeProcess, call_service
+from ros_helpers import Listener, NodeProcess, call_service, set_parameters
 
 SCENARIO = Path(__file__).parent / "data" / "storm_avoidance.yaml"
 SEEDS = (0, 1, 2)
@@ -85,6 +87,7 @@ def run_once(seed: int, logs: Path, with_reach: bool, conflict_table: Path | Non
             reach.wait_for_output("conflict table", 60.0)
         simulator = NodeProcess("atm_sim", "simulator", {
             "scenario": str(SCENARIO), "seed": seed, "real_time_factor": REAL_TIME_FACTOR, "stop_at_end": True,
+            "hold": True,
         }, logs / f"simulator_{seed}.log")
         if reach is not None:
             reach.wait_for_output("weather table for forecast 1 built", 180.0)
@@ -94,6 +97,11 @@ def run_once(seed: int, logs: Path, with_reach: bool, conflict_table: Path | Non
                                                               relative_y=START[1], relative_heading=START[2]))
             assert answer.status == QueryPolicy.Response.OK and answer.in_domain, answer.status_message
             promise = float(answer.probability)
+        listener.wait_for(lambda: any(a.callsign == "AFR001" for m in listener.received("/aircraft_states")
+                                      for a in m.aircraft), 120.0, "the held traffic")
+        listener.wait_for(lambda: any(p.status == TrajectoryPlan.OK for p in listener.received("/trajectory/plan")),
+                          300.0, "the first plan")
+        set_parameters(listener, "simulator", hold=False)
         simulator.process.wait(timeout=960.0 / REAL_TIME_FACTOR + 120.0)
         assert simulator.process.returncode == 0, simulator.output()[-3000:]
         time.sleep(1.0)

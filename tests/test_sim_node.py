@@ -153,3 +153,4 @@ def test_malformed_commands_are_rejected_and_counted(simulator):
     assert abs(state.turn_rate) < 1e-3
     log = process.output()
     assert "unknown callsign 'NOSUCH'" in log and "not finite" in log and "unknown command type 99" in log
+

@@ -5,7 +5,10 @@ sim time), ``/wind``, ``/weather/forecast`` and ``/weather/truth`` (latched),
 ``/flight_plans`` (latched: the plans of every aircraft still to fly, at start and again
 whenever one changes), ``/sim/markers`` for RViz and ``/diagnostics``; subscribes to
 ``/aircraft_commands``.
-The node paces itself on the wall clock (steady time), never on ``/clock``.
+The node paces itself on the wall clock (steady time), never on ``/clock``. With the
+parameter ``hold`` true the simulation stands still at its current time and republishes
+``/clock`` and ``/aircraft_states`` once per wall second (so that nodes that join late see
+the traffic); setting it false at run time starts or resumes the run.
 """
 
 from __future__ import annotations
@@ -35,6 +38,7 @@ TICK_PERIOD = 0.01          # wall seconds between pacing ticks
 TICK_BUDGET = 0.05          # most wall seconds of stepping per tick
 WIND_PERIOD = 60.0          # sim seconds between /wind messages
 MARKER_PERIOD = 1.0         # wall seconds between RViz marker updates (for people, not for nodes)
+HOLD_PERIOD = 1.0           # wall seconds between republications while held
 
 
 
@@ -60,6 +64,9 @@ class SimulatorNode(Node):
             "Exit when the scenario ends (otherwise keep the last state published)", read_only=True))
         self.declare_parameter("progress_period", 600.0, parameter_descriptor(
             "Sim seconds between progress log lines", low=1.0, high=1.0e6))
+        self.declare_parameter("hold", False, parameter_descriptor(
+            "Stand still at the current sim time (clock and states republished each wall second); "
+            "set false to run"))
 
         scenario_path = str(resolve_scenario(self.get_parameter("scenario").value))
         seed = int(self.get_parameter("seed").value)
@@ -71,6 +78,8 @@ class SimulatorNode(Node):
         self.publish_rate = float(self.get_parameter("publish_rate").value)
         self.real_time_factor = float(self.get_parameter("real_time_factor").value)
         self.progress_period = float(self.get_parameter("progress_period").value)
+        self.hold = bool(self.get_parameter("hold").value)
+        self._last_hold_publication = -math.inf
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         frame = self.scenario.frame_id
@@ -104,7 +113,8 @@ class SimulatorNode(Node):
             f"{len(self.scenario.arrivals.aircraft) if self.scenario.arrivals else 0} arrivals, "
             f"{len(self.scenario.weather.cells)} storm cells; {format_clock(self.sim.time)} to "
             f"{format_clock(self.end_time)}, step {self.sim.dt:g} s, "
-            f"{'as fast as possible' if self.real_time_factor == 0 else f'{self.real_time_factor:g}x real time'}")
+            f"{'as fast as possible' if self.real_time_factor == 0 else f'{self.real_time_factor:g}x real time'}"
+            f"{'; held' if self.hold else ''}")
         self._publish_due()
 
     # ------------------------------------------------------------------ parameters
@@ -122,6 +132,10 @@ class SimulatorNode(Node):
                 self._anchor()
             elif parameter.name == "progress_period":
                 self.progress_period = float(parameter.value)
+            elif parameter.name == "hold" and bool(parameter.value) != self.hold:
+                self.hold = bool(parameter.value)
+                self._anchor()
+                self.get_logger().info(f"{format_clock(self.sim.time)} {'held' if self.hold else 'running'}")
         return SetParametersResult(successful=True)
 
     def _anchor(self) -> None:
@@ -134,6 +148,13 @@ class SimulatorNode(Node):
         if self.done:
             return
         started = time.monotonic()
+        if self.hold:
+            if started - self._last_hold_publication >= HOLD_PERIOD:
+                self._last_hold_publication = started
+                self.clock_pub.publish(ClockMessage(clock=conversions.to_time(self.sim.time)))
+                self.states_pub.publish(self.states.build(self.sim.snapshot(), self.sim.time))
+            self._anchor()
+            return
         if self.real_time_factor > 0:
             target = self._anchor_sim + (started - self._anchor_wall) * self.real_time_factor
         else:
@@ -246,11 +267,12 @@ class SimulatorNode(Node):
             "arrivals_holding": str(holding), "landings": str(len(self.sim.landings)),
             "commands_accepted": str(self.sim.commands_accepted), "commands_rejected": str(self.sim.commands_rejected),
             "last_rejection": self._last_rejection, "forecast_id": str(self.forecast_id),
-            "finished": str(self.done).lower(),
+            "finished": str(self.done).lower(), "held": str(self.hold).lower(),
         }
         status = DiagnosticStatus(
             level=level, name="atm_sim: simulator", hardware_id="atm_sim",
-            message="falling behind real time" if self._behind else ("finished" if self.done else "running"),
+            message="falling behind real time" if self._behind else (
+                "finished" if self.done else "held" if self.hold else "running"),
             values=[KeyValue(key=k, value=v) for k, v in values.items()],
         )
         self.diagnostics_pub.publish(DiagnosticArray(header=conversions.header(self.sim.time, ""), status=[status]))
