@@ -308,7 +308,7 @@ def _percentiles(values: list[float]) -> dict[str, Any]:
 def latency_worker(spec: dict[str, Any]) -> dict[str, Any]:
     """Measure the runway_manager's trigger-to-schedule latency, playing the simulator (see the module docstring)."""
     import rclpy
-    from atm_msgs.msg import AircraftCommand, AircraftStateArray, RunwaySchedule, WindField
+    from atm_msgs.msg import AircraftCommand, AircraftStateArray, FlightPlanArray, RunwaySchedule, WindField
     from atm_sim import conversions
     from atm_sim.engine import CommandRejected, Simulation
     from atm_sim.scenario import default_scenario
@@ -335,6 +335,7 @@ def latency_worker(spec: dict[str, Any]) -> dict[str, Any]:
     clock_pub = node.create_publisher(Clock, "/clock", stream)
     states_pub = node.create_publisher(AircraftStateArray, "/aircraft_states", stream)
     wind_pub = node.create_publisher(WindField, "/wind", latched)
+    plans_pub = node.create_publisher(FlightPlanArray, "/flight_plans", latched)
 
     def on_schedule(message) -> None:
         with lock:
@@ -392,7 +393,7 @@ def latency_worker(spec: dict[str, Any]) -> dict[str, Any]:
                 if len(received) == count:
                     return
 
-    parameters = {"use_sim_time": "true", "seed": str(seed), "auto_command": "true", "replan_period": "86400.0",
+    parameters = {"use_sim_time": "true", "auto_command": "true", "replan_period": "86400.0",
                   "freeze_horizon": "180.0"}
     command = [spec["executable"], "--ros-args"] + [a for k, v in parameters.items() for a in ("-p", f"{k}:={v}")]
     log = open(pathlib.Path(tempfile.gettempdir()) / f"bench_runway_node_{os.getpid()}.log", "w")
@@ -405,6 +406,7 @@ def latency_worker(spec: dict[str, Any]) -> dict[str, Any]:
     statuses: list[str] = []
     try:
         wind_message = conversions.wind_field(scenario.wind, simulation.time, scenario.frame_id)
+        plans_pub.publish(conversions.flight_plan_array(simulation.flight_plans(), simulation.time, scenario.frame_id))
         first_deadline = time.perf_counter() + spec["timeout"] / 2
         while time.perf_counter() < first_deadline:
             publish_now()

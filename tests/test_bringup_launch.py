@@ -39,7 +39,7 @@ NODES = {
     "simulator.launch.py": ("atm_sim", "simulator", "simulator", {"scenario", "seed"}),
     "reach_avoid.launch.py": ("atm_reach", "reach_avoid", "reach_avoid", {"use_sim_time"}),
     "trajectory_planner.launch.py": ("atm_trajectory", "trajectory_planner", "trajectory_planner", {"use_sim_time"}),
-    "runway_manager.launch.py": ("atm_runway", "runway_manager", "runway_manager", {"scenario", "seed", "use_sim_time"}),
+    "runway_manager.launch.py": ("atm_runway", "runway_manager", "runway_manager", {"scenario", "use_sim_time"}),
 }
 GRAPH_ARGUMENTS = {"scenario", "seed", "params_file", "use_sim_time", "log_level", "use_simulator", "use_reach_avoid",
                    "use_trajectory_planner", "use_runway_manager"}

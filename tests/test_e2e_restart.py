@@ -125,7 +125,7 @@ class Graph:
                                   self.logs / f"reach_avoid_{len(self.processes)}.log")
         elif name == "runway_manager":
             process = NodeProcess("atm_runway", "runway_manager", {
-                "use_sim_time": True, "scenario": str(SCENARIO), "seed": SEED, "auto_command": True,
+                "use_sim_time": True, "terminal_area": str(SCENARIO), "auto_command": True,
                 "replan_period": 60.0, "freeze_horizon": 120.0, "planning_horizon": 3600.0,
             }, self.logs / f"runway_manager_{len(self.processes)}.log")
         else:

@@ -98,7 +98,7 @@ def run(tmp_path_factory):
     listener.subscribe(AircraftStateArray, "/aircraft_states", RECORD)
     listener.subscribe(AircraftCommand, "/aircraft_commands", RECORD)
     manager = NodeProcess("atm_runway", "runway_manager", {
-        "use_sim_time": True, "scenario": str(SCENARIO), "seed": SEED, "auto_command": True,
+        "use_sim_time": True, "terminal_area": str(SCENARIO), "auto_command": True,
         "replan_period": 60.0, "freeze_horizon": 180.0, "planning_horizon": 3600.0,
         "switch_window_half_width": HALF_WIDTH,
     }, logs / "runway_manager.log")

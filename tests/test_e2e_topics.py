@@ -2,8 +2,8 @@
 
 The script publishes ``/clock`` (10x real time from 20:00), ``/aircraft_states``
 (scripted en-route aircraft and the arrivals of ``data/e2e_restart.yaml`` flying their
-default route at nominal speed), one ``/wind`` forecast and one ``/weather/forecast``, all
-built with ``atm_sim.conversions``; reach_avoid and runway_manager run as real
+default route at nominal speed), the arrivals' ``/flight_plans``, one ``/wind`` forecast
+and one ``/weather/forecast``, all built with ``atm_sim.conversions``; reach_avoid and runway_manager run as real
 processes on that clock. What comes back is checked against the script's own truths:
 
 * reach_avoid (on a conflict probe at the thesis's 5 km radius for 100-200 kt, advisories
@@ -35,6 +35,7 @@ from atm_msgs.msg import (
     AircraftState,
     AircraftStateArray,
     ConflictAdvisoryArray,
+    FlightPlanArray,
     RunwaySchedule,
     WeatherForecast,
     WindField,
@@ -42,8 +43,9 @@ from atm_msgs.msg import (
 from atm_msgs.srv import QueryPolicy
 from atm_runway.separation import RUNWAY_SEPARATION
 from atm_sim.airspace import LANDING_SPEED
-from atm_sim.conversions import StateArrayBuilder, to_time, weather_forecast, wind_field
+from atm_sim.conversions import StateArrayBuilder, flight_plan_array, to_time, weather_forecast, wind_field
 from atm_sim.engine import AircraftSnapshot
+from atm_sim.flight_plan import arrival_flight_plan
 from atm_sim.scenario import load_scenario
 from atm_sim.units import KNOT, compass_to_yaw
 from atm_sim.weather import StormCell, ellipse_shape_matrix
@@ -105,6 +107,12 @@ class Script:
         self.states_pub = node.create_publisher(AircraftStateArray, "/aircraft_states", 10)
         self.wind_pub = node.create_publisher(WindField, "/wind", LATCHED)
         self.forecast_pub = node.create_publisher(WeatherForecast, "/weather/forecast", LATCHED)
+        self.plans_pub = node.create_publisher(FlightPlanArray, "/flight_plans", LATCHED)
+        runway_node = self.graph.runway_node_of(self.default_runway)
+        self.plans_pub.publish(flight_plan_array([
+            arrival_flight_plan(spec, self.graph.shortest_route(spec.entry_node, runway_node), self.default_runway,
+                                self.graph, scenario.arrivals.entry_altitude, math.radians(3.0))
+            for spec in self.flight_plans], self.now, self.frame))
         self.wind = self._wind()
         self.wind_pub.publish(wind_field(self.wind, self.now, self.frame))
         self.forecast_pub.publish(self._forecast())
@@ -186,7 +194,7 @@ def run(tmp_path_factory):
         "weather_shape": "[41, 21, 16]",
     }, logs / "reach_avoid.log")
     manager = NodeProcess("atm_runway", "runway_manager", {
-        "use_sim_time": True, "scenario": str(SCENARIO), "seed": SEED, "auto_command": True,
+        "use_sim_time": True, "terminal_area": str(SCENARIO), "auto_command": True,
         "planning_horizon": 3600.0, "switch_window_half_width": HALF_WIDTH,
     }, logs / "runway_manager.log")
     script = Script(listener)

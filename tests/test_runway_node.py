@@ -73,7 +73,7 @@ def run(tmp_path_factory):
         listener.subscribe(message_type, topic, qos)
     bad_wind = listener.node.create_publisher(WindField, "/wind", LATCHED)
     manager = NodeProcess("atm_runway", "runway_manager", {
-        "use_sim_time": True, "scenario": str(SCENARIO), "seed": SEED, "auto_command": True,
+        "use_sim_time": True, "terminal_area": str(SCENARIO), "auto_command": True,
         "replan_period": 60.0, "freeze_horizon": 180.0, "planning_horizon": 3600.0,
         "switch_window_half_width": 300.0,
     }, logs / "runway_manager.log")

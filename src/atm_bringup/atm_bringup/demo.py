@@ -59,7 +59,7 @@ def tidy(line: str) -> str:
 NODES = ("reach_avoid", "trajectory_planner", "runway_manager")
 #: What each node logs when it is ready to serve (the simulator starts once all are).
 READY = {"recorder": re.compile(r"recording|bag"), "reach_avoid": re.compile(r"conflict table .*(loaded|built)"),
-         "trajectory_planner": re.compile(r"\bready\b"), "runway_manager": re.compile(r"scenario '")}
+         "trajectory_planner": re.compile(r"\bready\b"), "runway_manager": re.compile(r"terminal area of '")}
 QUIET = re.compile(r": (HEADING|SPEED|TURN_RATE|ALTITUDE|HOLD|RUNWAY|ROUTE|RESUME_NAV) obeyed$|commands sent$")
 READY_TIMEOUT = 180.0       # wall seconds a node may take to get ready (a first run builds the conflict probe)
 
@@ -67,9 +67,9 @@ READY_TIMEOUT = 180.0       # wall seconds a node may take to get ready (a first
 def graph_nodes(arguments: argparse.Namespace, output: Path) -> list[NodeSpec]:
     """The nodes the demo starts, in start order (the simulator last)."""
     simulator: dict[str, object] = {"seed": arguments.seed}
-    common: dict[str, object] = {}
+    runway: dict[str, object] = {}
     if arguments.scenario:
-        simulator["scenario"] = common["scenario"] = str(Path(arguments.scenario).resolve())
+        simulator["scenario"] = runway["terminal_area"] = str(Path(arguments.scenario).resolve())
     if arguments.real_time_factor is not None:
         simulator["real_time_factor"] = arguments.real_time_factor
     if arguments.duration is not None:
@@ -83,7 +83,7 @@ def graph_nodes(arguments: argparse.Namespace, output: Path) -> list[NodeSpec]:
     packages = {"reach_avoid": "atm_reach", "trajectory_planner": "atm_trajectory", "runway_manager": "atm_runway"}
     for name in NODES:
         if name in chosen:
-            parameters = {"seed": arguments.seed, **common} if name == "runway_manager" else {}
+            parameters = dict(runway) if name == "runway_manager" else {}
             specs.append(NodeSpec(packages[name], name, parameters))
     return specs + [NodeSpec("atm_sim", "simulator", simulator)]
 

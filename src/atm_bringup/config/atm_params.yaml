@@ -24,7 +24,7 @@ reach_avoid:
     pair_range: 200000.0         # [m] pairs closer than this horizontally are evaluated (two jets close
                                  # 160 km in the 5 min look-ahead)
     vertical_separation: 300.0   # [m] ... and closer than this vertically
-    alert_threshold: 0.05        # probability of the own navigation above which an aircraft is vectored
+    alert_threshold: 0.15        # probability of the own navigation above which an aircraft is vectored
     resume_threshold: 0.002      # probability of the direct course to the next waypoint at or below
                                  # which a vector ends (RESUME_NAV); below alert_threshold: hysteresis
     resolution_target: 0.002     # largest probability a chosen heading change may have against any intruder
@@ -55,8 +55,8 @@ trajectory_planner:
 runway_manager:
   ros__parameters:
     use_sim_time: true           # the simulator owns /clock
-    scenario: ""                 # the simulator's scenario (its flight plans); empty = the embedded default
-    seed: 0                      # the simulator's seed (same generated traffic)
+    terminal_area: ""            # scenario file whose arrivals section gives the graph and runways (its
+                                 # traffic is not read: arrivals come from /flight_plans); empty = the default
     initial_configuration: ""    # e.g. "22L,22R"; empty = the runway node of the default runway
     candidate_configurations: "" # e.g. "31L,31R;4L,4R"; empty = every other runway node
     replan_period: 60.0          # [s of sim time] between periodic re-solves

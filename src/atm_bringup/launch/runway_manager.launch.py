@@ -1,8 +1,9 @@
-"""Launch the runway manager: ros2 launch atm_bringup runway_manager.launch.py [scenario:=FILE] [seed:=N].
+"""Launch the runway manager: ros2 launch atm_bringup runway_manager.launch.py [scenario:=FILE].
 
-Runs on the simulator's clock (use_sim_time true); give it the simulator's scenario and
-seed (simulator.launch.py takes the same two arguments) so that both know the same
-flight plans. Other parameters from the ``runway_manager`` section of the parameters file.
+Runs on the simulator's clock (use_sim_time true). The terminal area (graph, runways,
+airport) is read from the scenario file's ``arrivals`` section; the arrivals themselves come
+from ``/flight_plans``. Other parameters from the ``runway_manager`` section of the
+parameters file.
 """
 
 import os
@@ -18,14 +19,13 @@ from launch_ros.parameter_descriptions import ParameterValue
 def generate_launch_description() -> LaunchDescription:
     bringup = get_package_share_directory("atm_bringup")
     scenario = LaunchConfiguration("scenario")
-    seed = LaunchConfiguration("seed")
     params_file = LaunchConfiguration("params_file")
     use_sim_time = LaunchConfiguration("use_sim_time")
     log_level = LaunchConfiguration("log_level")
     return LaunchDescription([
         DeclareLaunchArgument("scenario", default_value="",
-                              description="Scenario YAML file the simulator runs; empty = the embedded default"),
-        DeclareLaunchArgument("seed", default_value="0", description="The simulator's seed"),
+                              description="Scenario YAML file whose terminal area is managed; empty = the embedded "
+                                          "default"),
         DeclareLaunchArgument("params_file", default_value=os.path.join(bringup, "config", "atm_params.yaml"),
                               description="Parameters of every node, keyed by node name"),
         DeclareLaunchArgument("use_sim_time", default_value="true", description="Run on the simulator's /clock"),
@@ -35,7 +35,7 @@ def generate_launch_description() -> LaunchDescription:
             executable="runway_manager",
             name="runway_manager",
             output="screen",
-            parameters=[params_file, {"scenario": scenario, "seed": ParameterValue(seed, value_type=int),
+            parameters=[params_file, {"terminal_area": scenario,
                                       "use_sim_time": ParameterValue(use_sim_time, value_type=bool)}],
             arguments=["--ros-args", "--log-level", log_level],
         ),

@@ -81,7 +81,7 @@ class ResolutionSettings:
         vertical_separation: pairs farther apart vertically are not evaluated [m].
     """
 
-    alert_on: float = 0.05
+    alert_on: float = 0.15
     alert_off: float = 0.002
     target: float = 0.002
     traffic: float = 0.001

@@ -9,10 +9,10 @@ Who is planned.
 * **Live** arrivals (in the airspace): their current edge, the distance flown along it,
   their speed and, while holding, the time they will leave the holding stack
   (``ArrivalTracker``). Everything they have passed is history.
-* **Future** arrivals: the scenario's flight plans (callsign, type, entry fix, entry time)
-  of aircraft not yet seen, entering within ``planning_horizon``. A flight plan whose
-  entry time passed more than ``missing_grace`` ago without the aircraft showing up is
-  dropped and counted as missing (the simulator runs another scenario or seed).
+* **Future** arrivals: the known flight plans (callsign, type, entry fix, expected entry
+  time; in the node, from ``/flight_plans``) of aircraft not yet seen, entering within
+  ``planning_horizon``. A flight plan whose entry time passed more than ``missing_grace``
+  ago without the aircraft showing up is dropped and counted as missing.
 * Aircraft reported LANDED, or that left the state stream, are done.
 
 Decisions and fixed times. Along its path entry fix = p_0, ..., p_m = runway node, an
@@ -527,7 +527,7 @@ class RecedingHorizonPlanner:
 
     Args:
         graph: the airspace graph.
-        arrivals: the scenario's flight plans (the simulator's, same file and seed).
+        arrivals: the flight plans known at the start (``set_arrivals`` replaces them).
         initial_configuration: runways in use at the start.
         candidate_configurations: configurations that may follow.
         default_runway: the runway arrivals land on unless told otherwise.
@@ -557,6 +557,14 @@ class RecedingHorizonPlanner:
         self.origin: float | None = None
 
     # ------------------------------------------------------------------ public
+    def set_arrivals(self, arrivals: Sequence[ArrivalSpec]) -> bool:
+        """Replace the known flight plans (the whole set); whether anything the planner uses changed."""
+        arrivals = tuple(sorted(arrivals, key=lambda a: a.entry_time))
+        changed = arrivals != self.arrivals
+        self.arrivals = arrivals
+        self.flight_plans = {a.callsign: a for a in arrivals}
+        return changed
+
     def plan(self, now: float, wind: WindModel, tracker: ArrivalTracker) -> RunwayPlan:
         """One planning cycle at time ``now`` [s]; a feasible plan becomes the one later cycles freeze from.
 

@@ -3,11 +3,14 @@
 Thin rclpy layer around ``receding_horizon.RecedingHorizonPlanner`` (thesis chapter 5):
 
 * subscribes ``/aircraft_states`` (atm_msgs/AircraftStateArray, the arrivals in the
-  airspace) and ``/wind`` (atm_msgs/WindField, latched: the forecast);
-* learns the arrivals still to come from the scenario file (parameters ``scenario`` and
-  ``seed``: the same flight plans the simulator generates);
-* re-solves every ``replan_period`` of sim time and whenever an arrival enters, the wind
-  forecast changes or an input turns valid or invalid: Stage 1 on the forecast (switch
+  airspace), ``/wind`` (atm_msgs/WindField, latched: the forecast) and ``/flight_plans``
+  (atm_msgs/FlightPlanArray, latched: the arrivals still to come, checked against the
+  graph by :mod:`flight_plans`);
+* reads only the terminal area from configuration (parameter ``terminal_area``: the
+  graph, runways, airport and holding time of a scenario file's ``arrivals`` section; its
+  traffic is not read);
+* re-solves every ``replan_period`` of sim time and whenever an arrival enters, the flight
+  plans or the wind forecast change or an input turns valid or invalid: Stage 1 on the forecast (switch
   window), Stage 2 over the switch-time grid (exact algorithm, or HiGHS with
   ``solver:=milp``), in a worker thread so that the executor keeps taking messages; a
   trigger that arrives while a solve is pending or running joins it (coalesced);
@@ -42,13 +45,14 @@ from atm_msgs.msg import (
     AircraftCommand,
     AircraftState,
     AircraftStateArray,
+    FlightPlanArray,
     RunwaySchedule,
     ScheduledArrival,
     WindField,
 )
 from atm_sim.airspace import AirspaceGraph
-from atm_sim.conversions import from_time, header, to_time, wind_from_message
-from atm_sim.scenario import ScenarioError, default_scenario_path, load_scenario
+from atm_sim.conversions import flight_plan_from_message, from_time, header, to_time, wind_from_message
+from atm_sim.scenario import ScenarioError, default_scenario_path, load_terminal_area
 from atm_sim.units import KNOT, format_clock
 from atm_sim.wind import WindModel
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -61,6 +65,7 @@ from std_msgs.msg import ColorRGBA, Header
 from visualization_msgs.msg import Marker, MarkerArray
 
 from .arrival_times import ArrivalControlSettings
+from .flight_plans import FlightPlanIntake, arrivals_from_flight_plans
 from .milp import MilpSettings
 from .receding_horizon import (
     ArrivalCommand,
@@ -114,10 +119,10 @@ class RunwayManagerNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__("runway_manager", **kwargs)
-        self.declare_parameter("scenario", "", parameter_descriptor(
-            "Scenario YAML file the simulator runs (its flight plans); empty = the embedded default", read_only=True))
-        self.declare_parameter("seed", 0, parameter_descriptor("Seed of the scenario's generated traffic (the simulator's)",
-                                                      read_only=True))
+        self.declare_parameter("terminal_area", "", parameter_descriptor(
+            "YAML file (or embedded scenario name) whose 'arrivals' section gives the terminal-area graph, runways, "
+            "airport and holding time; its traffic is not read (arrivals come from /flight_plans); "
+            "empty = the embedded default scenario's", read_only=True))
         self.declare_parameter("initial_configuration", "", parameter_descriptor(
             "Runways in use at the start, e.g. '22L,22R'; empty = the runway node of the scenario's default runway",
             read_only=True))
@@ -132,18 +137,15 @@ class RunwayManagerNode(Node):
         self.declare_parameter("auto_command", False, parameter_descriptor(
             "Send the planned speeds, holds and runways to /aircraft_commands"))
 
-        scenario_path = self.get_parameter("scenario").value or str(default_scenario_path())
-        seed = int(self.get_parameter("seed").value)
-        self.scenario = load_scenario(scenario_path, seed=seed)     # ScenarioError handled in main()
-        arrivals = self.scenario.arrivals
-        if arrivals is None:
-            raise ScenarioError(f"scenario {scenario_path} has no arrivals to schedule")
-        self.frame_id = self.scenario.frame_id
+        area_path = self.get_parameter("terminal_area").value or str(default_scenario_path())
+        self.terminal_area = load_terminal_area(area_path)     # ScenarioError handled in main()
+        arrivals = self.terminal_area.arrivals
+        self.frame_id = self.terminal_area.frame_id
         self.graph = arrivals.graph
         initial, candidates = default_configurations(self.graph, arrivals.default_runway)
         initial = (parse_configurations(self.get_parameter("initial_configuration").value) or [initial])[0]
         candidates = parse_configurations(self.get_parameter("candidate_configurations").value) or candidates
-        self.planner = RecedingHorizonPlanner(self.graph, arrivals.aircraft, initial, candidates,
+        self.planner = RecedingHorizonPlanner(self.graph, (), initial, candidates,
                                               arrivals.default_runway, arrivals.airport, self._settings())
         self.tracker = ArrivalTracker(self.graph, arrivals.holding_time)
         self.auto_command = bool(self.get_parameter("auto_command").value)
@@ -154,6 +156,7 @@ class RunwayManagerNode(Node):
         self.commands_pub = self.create_publisher(AircraftCommand, "/aircraft_commands", COMMANDS)
         self.create_subscription(AircraftStateArray, "/aircraft_states", self._on_states, STREAM)
         self.create_subscription(WindField, "/wind", self._on_wind, LATCHED)
+        self.create_subscription(FlightPlanArray, "/flight_plans", self._on_flight_plans, LATCHED)
 
         # Inputs, shared between the executor's callbacks and the worker (under _lock).
         self._lock = threading.Lock()
@@ -168,6 +171,10 @@ class RunwayManagerNode(Node):
         self._stopping = False
         self._coalesced = 0
         self._pending_settings: RecedingHorizonSettings | None = None
+        self._pending_arrivals: tuple | None = None
+        self._intake = FlightPlanIntake(())
+        self._flight_plan_messages = 0
+        self._flight_plan_error = ""
         # Outputs (worker only).
         self._schedule_id = 0
         self._last_feasible: RunwaySchedule | None = None
@@ -185,8 +192,8 @@ class RunwayManagerNode(Node):
         self._worker = threading.Thread(target=self._work, name="runway_manager_solver", daemon=True)
         self._worker.start()
         self.get_logger().info(
-            f"scenario '{self.scenario.name}' ({scenario_path}), seed {seed}: {len(arrivals.aircraft)} flight plans; "
-            f"configuration {'/'.join(initial)}, candidates {', '.join('/'.join(c) for c in candidates) or 'none'}; "
+            f"terminal area of '{self.terminal_area.name}' ({area_path}): {len(self.graph.positions)} nodes, "
+            f"{len(self.graph.entry_nodes)} entry fixes; arrivals from /flight_plans; configuration {'/'.join(initial)}, candidates {', '.join('/'.join(c) for c in candidates) or 'none'}; "
             f"solver {self.get_parameter('solver').value}, re-solve every "
             f"{self.get_parameter('replan_period').value:g} s, freeze horizon "
             f"{self.get_parameter('freeze_horizon').value:g} s, auto_command "
@@ -198,7 +205,7 @@ class RunwayManagerNode(Node):
         """Planner settings from the parameters (``overrides``: values about to be set)."""
         values = {name: self.get_parameter(name).value for name in (*PLANNING_PARAMETERS, *CHOICES)}
         values.update(overrides or {})
-        holding_time = self.scenario.arrivals.holding_time
+        holding_time = self.terminal_area.arrivals.holding_time
         stage2 = Stage2Settings(
             control=ArrivalControlSettings(speed_tolerance=float(values["speed_tolerance"]), holding_time=holding_time,
                                            max_holds=int(values["max_holds"])),
@@ -276,6 +283,45 @@ class RunwayManagerNode(Node):
         elif landed:    # nothing to re-plan (a landing was planned), but the counts on /diagnostics change
             self._publish_diagnostics(stamp)
 
+    def _on_flight_plans(self, message: FlightPlanArray) -> None:
+        """Accept the arrival plans that agree with the graph; keep the previous plan of a refused callsign."""
+        if message.header.frame_id != self.frame_id:
+            with self._lock:
+                self._flight_plan_messages += 1
+                self._flight_plan_error = (f"flight plans in frame {message.header.frame_id!r}, not "
+                                           f"{self.frame_id!r}: ignored")
+            self._warn("flight_plans", self._flight_plan_error)
+            self._publish_diagnostics(self.get_clock().now().nanoseconds * 1e-9)
+            return
+        decoded = []
+        for plan in message.plans:
+            try:
+                decoded.append(flight_plan_from_message(plan))
+            except ValueError as error:
+                decoded.append((plan.callsign, str(error)))
+        with self._lock:
+            self._flight_plan_messages += 1
+            current = self._pending_arrivals if self._pending_arrivals is not None else self._intake.arrivals
+            intake = arrivals_from_flight_plans(decoded, self.graph, {a.callsign: a for a in current})
+            # A plan dropped because its aircraft entered, landed or left changes nothing to plan;
+            # a new or changed plan, or one withdrawn before its aircraft was seen, does.
+            new = set(intake.arrivals) - set(current)
+            withdrawn = {a.callsign for a in current} - {a.callsign for a in intake.arrivals}
+            changed = bool(new) or any(not self.tracker.seen(c) for c in withdrawn) \
+                or self._flight_plan_messages == 1
+            self._intake = intake
+            self._flight_plan_error = intake.summary if intake.rejected else ""
+            if intake.arrivals != current:
+                self._pending_arrivals = intake.arrivals
+        if intake.rejected:
+            self._warn("flight_plans", f"/flight_plans: {intake.summary}")
+            self._publish_diagnostics(self.get_clock().now().nanoseconds * 1e-9)
+        if changed:
+            self.get_logger().info(f"/flight_plans: {intake.summary}")
+            self._request("flight plans changed")
+        elif self._pending_arrivals is not None:      # taken up by the next solve, whatever triggers it
+            self.get_logger().debug(f"/flight_plans: {intake.summary}")
+
     def _on_wind(self, message: WindField) -> None:
         reason = ""
         try:
@@ -331,6 +377,9 @@ class RunwayManagerNode(Node):
                 self._solving = True
                 if self._pending_settings is not None:
                     self.planner.settings, self._pending_settings = self._pending_settings, None
+                if self._pending_arrivals is not None:
+                    self.planner.set_arrivals(self._pending_arrivals)
+                    self._pending_arrivals = None
                 wind, wind_error, states_error = self._wind, self._wind_error, self._states_error
                 tracker = self.tracker.copy()
             try:
@@ -470,6 +519,9 @@ class RunwayManagerNode(Node):
             "switch_committed": str(bool(plan and plan.ok and plan.switch_committed)).lower(),
             "commands_sent": str(self._commands_sent), "auto_command": str(self.auto_command).lower(),
             "state_messages": str(self.tracker.messages), "wind_messages": str(self._wind_messages),
+            "flight_plan_messages": str(self._flight_plan_messages),
+            "flight_plans_accepted": str(len(self._intake.arrivals)),
+            "flight_plans_rejected": str(len(self._intake.rejected)), "flight_plan_problem": self._flight_plan_error,
         }
         level = DiagnosticStatus.OK if status == ScheduleStatus.OK and not reason else DiagnosticStatus.WARN
         if self._last_feasible is None and status != ScheduleStatus.OK:

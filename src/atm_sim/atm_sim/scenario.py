@@ -586,6 +586,41 @@ def load_scenario(source: str | pathlib.Path, seed: int = 0) -> Scenario:
     return parse_scenario(document, seed=seed, source=str(path))
 
 
+@dataclass(frozen=True)
+class TerminalArea:
+    """The configuration a runway manager needs: a scenario file's ``arrivals`` section without its traffic.
+
+    Attributes:
+        name: the file's scenario name.
+        frame_id: ENU frame name of the positions.
+        arrivals: graph, default runway, entry altitude, holding time and airport; ``aircraft`` empty.
+    """
+
+    name: str
+    frame_id: str
+    arrivals: ArrivalSpecs
+
+
+def load_terminal_area(source: str | pathlib.Path) -> TerminalArea:
+    """The terminal area of a scenario file (or embedded scenario); its arrival traffic is not read.
+
+    Raises:
+        ScenarioError: unreadable file, no ``arrivals`` section, or an invalid graph.
+    """
+    path = resolve_scenario(source)
+    try:
+        document = yaml.safe_load(path.read_text())
+    except OSError as error:
+        raise ScenarioError(f"cannot read terminal area {path}: {error.strerror}") from None
+    except yaml.YAMLError as error:
+        raise ScenarioError(f"terminal area {path} is not valid YAML: {error}") from None
+    if not isinstance(document, dict) or not isinstance(document.get("arrivals"), dict):
+        raise ScenarioError(f"{path} has no 'arrivals' section (the terminal-area graph and runways)")
+    section = {key: value for key, value in document["arrivals"].items() if key not in ("traffic", "aircraft")}
+    arrivals = _parse_arrivals(section, np.random.default_rng(0))
+    return TerminalArea(str(document.get("name", path.stem)), str(document.get("frame_id", "map")), arrivals)
+
+
 def default_scenario_path() -> pathlib.Path:
     """Path of the embedded default scenario."""
     return embedded_scenario_path("default")
