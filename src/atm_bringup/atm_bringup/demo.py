@@ -171,7 +171,7 @@ def reach_parameter(params_file: Path, name: str, default):
         return default
 
 
-def reach_alert_threshold(params_file: Path, default: float = 0.05) -> float:
+def reach_alert_threshold(params_file: Path, default: float = 0.15) -> float:
     """reach_avoid's alert_threshold in the params file (a conflict counts as detected from it on)."""
     return reach_parameter(params_file, "alert_threshold", default)
 

@@ -67,7 +67,7 @@ class GraphSummary:
 
     separation: float = 5.0 * 1852.0
     vertical_separation: float = 300.0
-    alert_threshold: float = 0.05
+    alert_threshold: float = 0.15
     sim_time: float | None = None
     first_time: float | None = None
     aircraft_now: int = 0
