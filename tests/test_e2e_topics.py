@@ -3,8 +3,9 @@
 The script publishes ``/clock`` (10x real time from 20:00), ``/aircraft_states``
 (scripted en-route aircraft and the arrivals of ``data/e2e_restart.yaml`` flying their
 default route at nominal speed), the arrivals' ``/flight_plans``, one ``/wind`` forecast
-and one ``/weather/forecast``, all built with ``atm_sim.conversions``; reach_avoid and runway_manager run as real
-processes on that clock. What comes back is checked against the script's own truths:
+and one ``/weather/forecast``, all built with ``atm_sim.conversions``; reach_avoid, runway_manager and trajectory_planner run
+as real processes on that clock. What comes back is checked against the script's own
+truths:
 
 * reach_avoid (on a conflict probe at the thesis's 5 km radius for 100-200 kt, advisories
   only: the script does not fly commands) advises the head-on pair with the relative
@@ -19,7 +20,12 @@ processes on that clock. What comes back is checked against the script's own tru
   (short only between two frozen landings, and then named in the schedule's message:
   the scripted aircraft ignore the commands), and plans the switch to 31L/R that the
   script's wind (tailwind on 22L/R from about 20:05) calls for: the scenario file's own
-  wind is steady and calls for none.
+  wind is steady and calls for none;
+* trajectory_planner (standing request for WX1, an A320 the script flies east at FL360
+  towards the forecast cell) publishes a plan made from the script's forecast and clock,
+  to the goal, that keeps every sample outside the cell's ellipse grown by its protected
+  radius at the sample's time (the cell moved with its forecast drift), checked here
+  point by point.
 """
 
 from __future__ import annotations
@@ -37,6 +43,7 @@ from atm_msgs.msg import (
     ConflictAdvisoryArray,
     FlightPlanArray,
     RunwaySchedule,
+    TrajectoryPlan,
     WeatherForecast,
     WindField,
 )
@@ -85,6 +92,14 @@ def en_route(callsign: str, east: float, north: float, heading: float) -> Aircra
                             flight_mode=AircraftState.CONTROL_SPEED)
 
 
+#: WX1: flies east at FL360 from 100 km west of the forecast cell, to a goal beyond it.
+WX1_START = np.array([-650_000.0, -215_000.0])
+WX1_SPEED = 231.5                   # Mach 0.78 at FL360 [m/s]
+WX1_GOAL = (-250_000.0, -215_000.0)
+CELL_CENTER = np.array([-550e3, -215e3])
+CELL_DRIFT = np.array([0.0, 15 * KNOT])
+CELL_AXES = (21.1e3, 7.2e3)
+CELL_PROTECTED = 8e3
 #: Head-on 8 km apart (HEAD2 ahead of HEAD1, heading back at it), and a pair 60 km apart.
 EN_ROUTE = [en_route("HEAD1", -300_000.0, 0.0, 0.0), en_route("HEAD2", -292_000.0, 0.0, math.pi),
             en_route("FAR1", -300_000.0, 100_000.0, 0.0), en_route("FAR2", -240_000.0, 100_000.0, math.pi)]
@@ -132,9 +147,9 @@ class Script:
                          forecast_std=3 * KNOT, sigma=0.0, beta=1e-4, sample_period=6.0)
 
     def _forecast(self) -> WeatherForecast:
-        cell = StormCell(cell_id=1, center=np.array([-550e3, -215e3]), altitude=11_000.0,
-                         shape_matrix=ellipse_shape_matrix((21.1e3, 7.2e3), 0.0), drift=np.array([0.0, 15 * KNOT]),
-                         diffusion=np.eye(2) * 1e6 / 60.0, rotation_bound=math.pi / 6, protected_radius=8e3)
+        cell = StormCell(cell_id=1, center=CELL_CENTER.copy(), altitude=11_000.0,
+                         shape_matrix=ellipse_shape_matrix(CELL_AXES, 0.0), drift=CELL_DRIFT.copy(),
+                         diffusion=np.eye(2) * 1e6 / 60.0, rotation_bound=math.pi / 6, protected_radius=CELL_PROTECTED)
         times = self.now + 300.0 * np.arange(7)
         snapshots = [[StormCell(**{**cell.__dict__, "center": cell.center + cell.drift * (t - times[0])})]
                      for t in times]
@@ -177,7 +192,17 @@ class Script:
             now = self.now
         self.clock_pub.publish(Clock(clock=to_time(now)))
         if abs(now - round(now)) < 1e-9:          # states once per sim second
-            self.states_pub.publish(self.states.build(EN_ROUTE + self.arrivals(now), now))
+            self.states_pub.publish(self.states.build(EN_ROUTE + [self.weather_flight(now)] + self.arrivals(now),
+                                                      now))
+
+    @staticmethod
+    def weather_flight(now: float) -> AircraftSnapshot:
+        """WX1 flying straight east (it does not obey the planner: the script flies no commands)."""
+        position = WX1_START + np.array([WX1_SPEED, 0.0]) * (now - START)
+        return AircraftSnapshot(callsign="WX1", wake_category=2, icao_type="A320",
+                                position=(float(position[0]), float(position[1]), 10_972.8), true_airspeed=WX1_SPEED,
+                                ground_velocity=(WX1_SPEED, 0.0, 0.0), heading=0.0, turn_rate=0.0,
+                                flight_path_angle=0.0, mass=65_000.0, flight_mode=AircraftState.CONTROL_SPEED)
 
 
 @pytest.fixture(scope="module")
@@ -188,6 +213,7 @@ def run(tmp_path_factory):
     listener = Listener("e2e_topics_script")
     listener.subscribe(ConflictAdvisoryArray, "/conflict_advisories", RECORD)
     listener.subscribe(RunwaySchedule, "/runway/schedule", RECORD)
+    listener.subscribe(TrajectoryPlan, "/trajectory/plan", RECORD)
     query = listener.node.create_client(QueryPolicy, "/reach/query_policy")
     reach = NodeProcess("atm_reach", "reach_avoid", {
         "use_sim_time": True, "conflict_table": str(table), "auto_resolve": False, "weather_rebuild": True,
@@ -197,6 +223,10 @@ def run(tmp_path_factory):
         "use_sim_time": True, "terminal_area": str(SCENARIO), "auto_command": True,
         "planning_horizon": 3600.0, "switch_window_half_width": HALF_WIDTH,
     }, logs / "runway_manager.log")
+    planner = NodeProcess("atm_trajectory", "trajectory_planner", {
+        "use_sim_time": True, "callsign": "WX1", "goal": f"[{WX1_GOAL[0]}, {WX1_GOAL[1]}]", "auto_command": False,
+    }, logs / "trajectory_planner.log")
+    planner.wait_for_output("ready", 120.0)
     script = Script(listener)
     record = {"script": script}
     try:
@@ -216,13 +246,18 @@ def run(tmp_path_factory):
                                       and seconds(s.header.stamp) > third_entry
                                       for s in listener.received("/runway/schedule")), 90,
                           "a feasible schedule with three arrivals in the air and the switch")
+        listener.wait_for(lambda: any(p.status == TrajectoryPlan.OK and p.forecast_id == FORECAST_ID
+                                      for p in listener.received("/trajectory/plan")), 120,
+                          "a trajectory plan for WX1 from the script's forecast")
     finally:
         script.timer.cancel()
+        record["planner_exit"] = planner.stop()
+        record["/trajectory/plan"] = listener.received("/trajectory/plan")
         record["reach_exit"] = reach.stop()
         record["manager_exit"] = manager.stop()
         record["/conflict_advisories"] = listener.received("/conflict_advisories")
         record["/runway/schedule"] = listener.received("/runway/schedule")
-        record["logs"] = reach.log_path.read_text() + manager.log_path.read_text()
+        record["logs"] = reach.log_path.read_text() + manager.log_path.read_text() + planner.log_path.read_text()
         listener.close()
     return record
 
@@ -281,5 +316,28 @@ def test_runway_manager_schedules_from_the_scripted_topics(run):
     assert START < seconds(schedule.switch_time) <= START + 600.0 + HALF_WIDTH
 
 
+def test_trajectory_planner_plans_around_the_scripted_forecast(run):
+    """WX1's plan: the script's clock and forecast, to the goal, every sample outside the grown, drifting cell."""
+    plan = next(p for p in run["/trajectory/plan"] if p.status == TrajectoryPlan.OK and p.forecast_id == FORECAST_ID)
+    assert plan.callsign == "WX1"
+    start = seconds(plan.header.stamp)
+    assert START < start < START + 3600.0, "the plan must start on the script's clock"
+    positions = np.array([[q.x, q.y] for q in plan.positions])
+    assert np.hypot(*(positions[-1] - np.array(WX1_GOAL))) < 1000.0, "the plan ends at the goal"
+    assert positions[0][0] > WX1_START[0], "the plan starts where WX1 will be, not where it started"
+    inverse = np.diag([1.0 / CELL_AXES[0], 1.0 / CELL_AXES[1]])
+    angles = np.linspace(0.0, 2.0 * math.pi, 3600, endpoint=False)
+    boundary = np.stack([CELL_AXES[0] * np.cos(angles), CELL_AXES[1] * np.sin(angles)], axis=1)
+    for t, point in zip(plan.sample_times, positions):
+        offset = point - (CELL_CENTER + CELL_DRIFT * (start + t - START))
+        inside = np.sum((inverse @ offset) ** 2) < 1.0
+        clearance = float(np.min(np.hypot(*(boundary - offset).T)))     # to the ellipse boundary [m]
+        assert not inside and clearance >= CELL_PROTECTED - 100.0, \
+            f"sample at {t:.0f} s is {clearance:.0f} m from the cell ({'inside' if inside else 'outside'})"
+    straight = [WX1_START + np.array([WX1_SPEED * (start + t - START), 0.0]) for t in plan.sample_times]
+    assert any(np.sum((inverse @ (q - (CELL_CENTER + CELL_DRIFT * (start + t - START)))) ** 2) < 1.0
+               for t, q in zip(plan.sample_times, straight)), "flying straight on would enter the cell"
+
+
 def test_nodes_exit_cleanly(run):
-    assert run["reach_exit"] == 0 and run["manager_exit"] == 0, run["logs"][-3000:]
+    assert run["reach_exit"] == 0 and run["manager_exit"] == 0 and run["planner_exit"] == 0, run["logs"][-3000:]
