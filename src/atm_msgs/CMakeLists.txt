@@ -22,6 +22,8 @@ set(msg_files
   "msg/WeatherForecast.msg"
   "msg/ConflictAdvisory.msg"
   "msg/ConflictAdvisoryArray.msg"
+  "msg/WeatherAdvisory.msg"
+  "msg/WeatherAdvisoryArray.msg"
   "msg/TrajectoryPlan.msg"
   "msg/ScheduledArrival.msg"
   "msg/RunwaySchedule.msg"

@@ -38,6 +38,11 @@ reach_avoid:
     weather_target: [-493000.0, -467000.0, -213000.0, -187000.0]   # [m] the weather table's target box
     weather_speed: 118.333333    # [m/s] (7.1 km/min) aircraft speed of the weather table
     weather_shape: [201, 101, 40]   # weather table grid nodes (east, north, heading)
+    weather_advice: true         # advise every en-route aircraft whose route meets a forecast cell
+    weather_look_ahead: 1800.0   # [s] routes checked this far ahead
+    weather_advice_period: 30.0  # [s of sim time] between advice rounds (and one per forecast)
+    weather_grid_spacing: 2500.0 # [m] node spacing of the advice tables
+    weather_builders: 1          # advice tables built at the same time (child processes; 2 = both cores)
 
 trajectory_planner:
   ros__parameters:

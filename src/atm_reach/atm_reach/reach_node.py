@@ -22,6 +22,11 @@
   around the forecast cells) in a child process and swaps it in when done; queries with
   ``table: weather`` take the aircraft's own ENU position and heading, and the answer's
   ``table_id`` names the forecast.
+* Weather advice for every aircraft (``weather_advice``, :mod:`atm_reach.weather_service`):
+  each en-route aircraft whose route meets a forecast cell within ``weather_look_ahead``
+  gets a WeatherAdvisory on ``/weather_advisories`` (latched): the probability of reaching
+  the first waypoint past the weather clear of the cells, the policy's turn and the best
+  heading, from a table per target waypoint and speed class built in child processes.
 
 Threads: the executor thread answers queries (one state, the scalar lookup path) and hands
 everything else on. Decoding ``/aircraft_states``, the pair tick and the diagnostics run in
@@ -80,6 +85,8 @@ from .problems import PROBLEMS
 from .query import PolicyLookup
 from .resolution import PairAdvice, PairStatus, ResolutionSettings, Resolver, Traffic, smallest_safe_change
 from .tables import TableError, load_table
+from .weather_advice import AdviceSettings
+from .weather_service import WeatherAdviser
 from atm_sim.ros_common import COMMANDS, LATCHED, STREAM, parameter_descriptor
 
 EN_ROUTE_MODES = {AircraftState.CONTROL_SPEED, AircraftState.CONTROL_HEADING, AircraftState.CONTROL_ALTITUDE,
@@ -153,6 +160,18 @@ class ReachAvoidNode(Node):
             "Aircraft speed of the weather table [m/s]", read_only=True, low=10.0, high=400.0))
         self.declare_parameter("weather_shape", [201, 101, 40], parameter_descriptor(
             "Weather table grid nodes (east, north, heading)", read_only=True))
+        advice_defaults = AdviceSettings()
+        self.declare_parameter("weather_advice", True, parameter_descriptor(
+            "Advise every en-route aircraft whose route meets a forecast cell (/weather_advisories)", read_only=True))
+        self.declare_parameter("weather_look_ahead", advice_defaults.look_ahead, parameter_descriptor(
+            "Routes are checked against the forecast this far ahead [s]", read_only=True, low=60.0, high=7200.0))
+        self.declare_parameter("weather_advice_period", 30.0, parameter_descriptor(
+            "Seconds of sim time between weather advice rounds (and on every forecast)", read_only=True,
+            low=1.0, high=3600.0))
+        self.declare_parameter("weather_grid_spacing", advice_defaults.grid_spacing, parameter_descriptor(
+            "East and north node spacing of the advice tables [m]", read_only=True, low=500.0, high=20_000.0))
+        self.declare_parameter("weather_builders", 1, parameter_descriptor(
+            "Advice tables built at the same time (child processes)", read_only=True, low=1, high=8, integer=True))
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self.frame_id = str(self.get_parameter("frame_id").value)
@@ -190,6 +209,14 @@ class ReachAvoidNode(Node):
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", STREAM)
         self._tick_timer = self.create_timer(float(self.get_parameter("tick_period").value), self._on_tick_timer)
         self.create_timer(1.0, self._on_diagnostics_timer)
+        self._weather_adviser: WeatherAdviser | None = None
+        if bool(self.get_parameter("weather_advice").value):
+            settings = AdviceSettings(look_ahead=float(self.get_parameter("weather_look_ahead").value),
+                                      grid_spacing=float(self.get_parameter("weather_grid_spacing").value))
+            self._weather_adviser = WeatherAdviser(
+                self, settings, int(self.get_parameter("weather_builders").value), self.frame_id,
+                lambda: self._latest_states, lambda: self._waypoints, EN_ROUTE_MODES, LATCHED)
+            self.create_timer(float(self.get_parameter("weather_advice_period").value), self._weather_adviser.request)
         self._load_conflict_table()
         self._load_game_table()
 
@@ -314,6 +341,8 @@ class ReachAvoidNode(Node):
         self.get_logger().info(f"game table {name} loaded ({table.problem}, id {served.table_id})")
 
     def _on_forecast(self, message: WeatherForecast) -> None:
+        if self._weather_adviser is not None:
+            self._weather_adviser.on_forecast(message)
         if not bool(self.get_parameter("weather_rebuild").value):
             return
         if not message.snapshots or not message.snapshots[0].cells:
@@ -499,6 +528,8 @@ class ReachAvoidNode(Node):
                                           f"'{self.frame_id}': ignored", throttle_duration_sec=10.0)
                 continue
             self._latest_states = message
+            if self._weather_adviser is not None:
+                self._weather_adviser.on_states()
 
     def _traffic(self, message: AircraftStateArray) -> tuple[list[AircraftState], Traffic]:
         """The usable en-route aircraft of a states message, and their arrays (bad ones counted and logged)."""
@@ -686,6 +717,8 @@ class ReachAvoidNode(Node):
     def _publish_diagnostics(self) -> None:
         tables = self.tables
         values = {name: str(value) for name, value in self._stats.items()}
+        if self._weather_adviser is not None:
+            values.update({name: str(value) for name, value in self._weather_adviser.stats.items()})
         for name, served in tables.items():
             values[f"table_{name}"] = served.table_id
         conflict_loaded = "conflict" in tables
@@ -698,6 +731,8 @@ class ReachAvoidNode(Node):
             header=Header(stamp=self.get_clock().now().to_msg()), status=[status]))
 
     def destroy_node(self) -> None:
+        if self._weather_adviser is not None:
+            self._weather_adviser.stop()
         self._builder.stop()
         self._ticks.shutdown(wait=True, cancel_futures=True)
         self._worker.shutdown(wait=True, cancel_futures=True)

@@ -429,6 +429,8 @@ class CaseStudy2Parameters:
         shape: grid nodes (thesis 201 x 101 x 40); heading periodic on [-pi, pi).
         n_rotation_samples, seed: Monte Carlo of the covering functions.
         integration, window: kernel scheme and position window width.
+        raster_spacing: raster of the covering functions' rotation average and blur [m]
+            (a fraction of the grid spacing is enough).
     """
 
     aircraft: AircraftParameters = field(default_factory=AircraftParameters)
@@ -441,6 +443,7 @@ class CaseStudy2Parameters:
     seed: int = 0
     integration: str = "linear"
     window: int = 6
+    raster_spacing: float = 250.0
 
     def to_dict(self) -> dict:
         data = {k: v for k, v in asdict(self).items() if k != "cells"}
@@ -526,7 +529,8 @@ def solve_case_study_2(parameters: CaseStudy2Parameters,
     grid = _planar_grid((box[0], box[1]), (box[2], box[3]), parameters.shape)
     aircraft = parameters.aircraft
     covering = covering_functions(parameters.cells, grid.points(0), grid.points(1), aircraft.time_step,
-                                  parameters.horizon_steps, parameters.n_rotation_samples, parameters.seed)
+                                  parameters.horizon_steps, parameters.n_rotation_samples, parameters.seed,
+                                  parameters.raster_spacing)
     covering_s = time.perf_counter() - started
     operator = PlanarOperator(grid, aircraft, exit_value=0.0, integration=parameters.integration,
                               window=parameters.window)

@@ -1,0 +1,253 @@
+#!/usr/bin/env python3
+"""Benchmark of the weather advice for every aircraft: 100 en-route jets, 20 target waypoints, a new forecast.
+
+The script plays the surveillance and weather feeds (the clock held at 20:00, so that the
+figure is wall time on this machine, not a sim-time budget): 100 jets at 380-490 kt true
+airspeed on routes of waypoints 80-120 km apart, 20 distinct waypoints past the weather
+among their targets, and a forecast of five drifting, rotating, diffusing cells across
+the middle of the traffic. It starts the reach_avoid node (its conflict table a reduced
+probe built here, the single case-study table off, ``weather_builders`` 2: both cores of
+a 2-core machine, ``--builders``), waits for the advice of a first
+forecast, then publishes a second forecast that moves every cell and measures:
+
+* ``weather_all_advised_s``: wall time from publishing the second forecast until every
+  aircraft whose route meets it has an advisory with status OK from a table of that
+  forecast (goal: <= 60 s);
+* ``weather_rebuild_query_p99_ms``: the 99th percentile of QueryPolicy round trips
+  (conflict probe, one pair) sent back to back from another thread during that time
+  (goal: <= 5 ms); the p50 and the count beside it.
+
+Usage, from the workspace root (inside the workspace environment):
+
+    scripts/with_env.sh python benchmarks/bench_weather_advice.py --out benchmarks/results/bench_weather_advice.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import pathlib
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+
+import numpy as np
+
+_HERE = pathlib.Path(__file__).resolve().parent
+sys.path.insert(0, str(_HERE))
+
+from _common import machine_info, write_json  # noqa: E402
+
+KM = 1000.0
+KNOT = 1852.0 / 3600.0
+START = 20 * 3600.0
+EXECUTABLE = _HERE.parent / "install" / "lib" / "atm_reach" / "reach_avoid"
+
+
+def traffic(seed: int, aircraft: int, targets: int) -> tuple[list, list, list]:
+    """(snapshots, flight plans, cells): jets crossing a weather band, ``targets`` distinct waypoints past it."""
+    from atm_sim.engine import AircraftSnapshot
+    from atm_sim.flight_plan import en_route_flight_plan
+    from atm_sim.weather import StormCell, ellipse_shape_matrix
+    from atm_msgs.msg import AircraftState
+
+    rng = np.random.default_rng(seed)
+    # Targets: 20 waypoints on a ring of 90 km about the origin; each aircraft starts 120-220 km
+    # from its target on the far side of the weather and flies to it, then on.
+    angles = np.linspace(0.0, 2 * math.pi, targets, endpoint=False)
+    waypoints = [(f"WX{k:02d}", 90 * KM * np.array([math.cos(a), math.sin(a)])) for k, a in enumerate(angles)]
+    snapshots, plans = [], []
+    for index in range(aircraft):
+        name, target = waypoints[index % targets]
+        bearing = math.atan2(target[1], target[0]) + math.pi + rng.uniform(-0.25, 0.25)
+        start = target + rng.uniform(120 * KM, 220 * KM) * np.array([math.cos(bearing), math.sin(bearing)])
+        heading = math.atan2(target[1] - start[1], target[0] - start[0])
+        middle = 0.5 * (start + target)
+        beyond = target + 110 * KM * np.array([math.cos(heading), math.sin(heading)])
+        route = ((f"M{index:03d}", middle), (name, target), (f"X{index:03d}", beyond))
+        speed = rng.uniform(380.0, 490.0) * KNOT
+        callsign = f"JET{index:03d}"
+        snapshots.append(AircraftSnapshot(
+            callsign=callsign, wake_category=2, icao_type="A320", position=(start[0], start[1], 11_000.0),
+            true_airspeed=speed, ground_velocity=(speed * math.cos(heading), speed * math.sin(heading), 0.0),
+            heading=heading, turn_rate=0.0, flight_path_angle=0.0, mass=65_000.0,
+            flight_mode=AircraftState.LATERAL_NAVIGATION, route=tuple(n for n, _ in route)))
+        plans.append(en_route_flight_plan(callsign, "A320", 2, route, 11_000.0, speed))
+    cells = []
+    for k, (east, north) in enumerate([(0, 0), (-60, 40), (55, -45), (40, 60), (-50, -55)]):
+        cells.append(StormCell(cell_id=k + 1, center=np.array([east * KM, north * KM]), altitude=11_000.0,
+                               shape_matrix=ellipse_shape_matrix((rng.uniform(12, 25) * KM, rng.uniform(6, 12) * KM),
+                                                                 rng.uniform(0, math.pi)),
+                               drift=rng.uniform(-8.0, 8.0, 2), diffusion=np.eye(2) * 1e6 / 60.0,
+                               rotation_bound=math.pi / 8, protected_radius=8 * KM))
+    return snapshots, plans, cells
+
+
+def forecast_message(cells: list, shift: np.ndarray, forecast_id: int):
+    from atm_sim.conversions import weather_forecast
+    from atm_sim.weather import StormCell
+
+    times = START + 300.0 * np.arange(7)
+    snapshots = [[StormCell(**{**c.__dict__, "center": c.center + shift + c.drift * (t - START)}) for c in cells]
+                 for t in times]
+    return weather_forecast(times, snapshots, START, forecast_id, 300.0, "map")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--out", type=pathlib.Path, required=True)
+    parser.add_argument("--aircraft", type=int, default=100)
+    parser.add_argument("--targets", type=int, default=20)
+    parser.add_argument("--seed", type=int, default=5)
+    parser.add_argument("--builders", type=int, default=2, help="the node's weather_builders (child processes)")
+    parser.add_argument("--timeout", type=float, default=600.0, help="wall seconds to wait for each forecast's advice")
+    args = parser.parse_args(argv)
+
+    import rclpy
+    from atm_msgs.msg import AircraftStateArray, FlightPlanArray, WeatherAdvisory, WeatherAdvisoryArray, \
+        WeatherForecast
+    from atm_msgs.srv import QueryPolicy
+    from atm_reach.models.probe import ProbeParameters
+    from atm_reach.problems import build_table
+    from atm_reach.tables import save_table
+    from atm_sim.conversions import StateArrayBuilder, flight_plan_array, to_time
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from rosgraph_msgs.msg import Clock
+
+    scratch = pathlib.Path(tempfile.mkdtemp(prefix="bench_weather_advice_"))
+    table = scratch / "probe-small.atmr"
+    save_table(build_table("probe", ProbeParameters().small().to_dict()), table)
+    snapshots, plans, cells = traffic(args.seed, args.aircraft, args.targets)
+
+    domain = 1 + os.getpid() % 100
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    log_path = scratch / "reach_avoid.log"
+    log = open(log_path, "w")
+    process = subprocess.Popen([str(EXECUTABLE), "--ros-args", "-p", "use_sim_time:=true", "-p",
+                                f"conflict_table:={table}", "-p", "weather_rebuild:=false", "-p",
+                                f"weather_builders:={args.builders}"],
+                               stdout=log, stderr=subprocess.STDOUT, start_new_session=True, env=env)
+    os.environ["ROS_DOMAIN_ID"] = str(domain)
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain)
+    node = rclpy.create_node("bench_weather_advice", context=context)
+    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    clock_pub = node.create_publisher(Clock, "/clock", 10)
+    states_pub = node.create_publisher(AircraftStateArray, "/aircraft_states", 10)
+    plans_pub = node.create_publisher(FlightPlanArray, "/flight_plans", latched)
+    forecast_pub = node.create_publisher(WeatherForecast, "/weather/forecast", latched)
+    client = node.create_client(QueryPolicy, "/reach/query_policy")
+    lock = threading.Lock()
+    arrays: list[tuple[float, WeatherAdvisoryArray]] = []
+
+    def on_advice(message) -> None:
+        with lock:
+            arrays.append((time.perf_counter(), message))
+
+    node.create_subscription(WeatherAdvisoryArray, "/weather_advisories", on_advice, QoSProfile(
+        depth=100, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    running = threading.Event()
+    running.set()
+    threading.Thread(target=lambda: [executor.spin_once(timeout_sec=0.05) for _ in iter(running.is_set, False)],
+                     daemon=True).start()
+    builder = StateArrayBuilder("map")
+
+    def feed() -> None:
+        while running.is_set():
+            clock_pub.publish(Clock(clock=to_time(START)))
+            states_pub.publish(builder.build(snapshots, START))
+            time.sleep(0.2)
+
+    threading.Thread(target=feed, daemon=True).start()
+    latencies: list[tuple[float, float]] = []
+    measuring = threading.Event()
+
+    def query() -> None:
+        request = QueryPolicy.Request(table="conflict", relative_x=20_000.0, relative_y=1_000.0,
+                                      relative_heading=math.pi, own_speed=230.0, intruder_speed=230.0)
+        while running.is_set():
+            if not measuring.is_set():
+                time.sleep(0.01)
+                continue
+            sent = time.perf_counter()
+            future = client.call_async(request)
+            while not future.done() and running.is_set():
+                time.sleep(0.0002)
+            latencies.append((sent, time.perf_counter() - sent))
+
+    def complete(forecast_id: int, after: float) -> float | None:
+        with lock:
+            for received, message in arrays:
+                if received >= after and message.forecast_id == forecast_id and message.advisories and all(
+                        a.status == WeatherAdvisory.OK and a.table_id.startswith(f"forecast-{forecast_id}:")
+                        for a in message.advisories):
+                    return received
+        return None
+
+    result: dict = {"machine": machine_info(), "aircraft": args.aircraft, "targets": args.targets, "seed": args.seed,
+                    "builders": args.builders}
+    try:
+        if not client.wait_for_service(timeout_sec=120.0):
+            raise RuntimeError(f"reach_avoid did not come up: {log_path.read_text()[-2000:]}")
+        plans_pub.publish(flight_plan_array(plans, START, "map"))
+        time.sleep(1.0)
+        first = time.perf_counter()
+        forecast_pub.publish(forecast_message(cells, np.zeros(2), 1))
+        while complete(1, first) is None:
+            if time.perf_counter() - first > args.timeout:
+                raise RuntimeError("the first forecast's advice did not complete")
+            time.sleep(0.05)
+        result["first_forecast_all_advised_s"] = round(complete(1, first) - first, 2)
+        threading.Thread(target=query, daemon=True).start()
+        measuring.set()
+        time.sleep(2.0)                     # a baseline of queries before the rebuild
+        second = time.perf_counter()
+        forecast_pub.publish(forecast_message(cells, np.array([15 * KM, -10 * KM]), 2))
+        while complete(2, second) is None:
+            if time.perf_counter() - second > args.timeout:
+                raise RuntimeError("the second forecast's advice did not complete")
+            time.sleep(0.05)
+        done = complete(2, second)
+        measuring.clear()
+        with lock:
+            final = next(m for t, m in arrays if t == done)
+        during = np.array([latency for sent, latency in latencies if second <= sent <= done]) * 1e3
+        before = np.array([latency for sent, latency in latencies if sent < second]) * 1e3
+        result.update({
+            "weather_all_advised_s": round(done - second, 2),
+            "weather_rebuild_query_p99_ms": round(float(np.percentile(during, 99)), 3),
+            "weather_rebuild_query_p50_ms": round(float(np.percentile(during, 50)), 3),
+            "weather_rebuild_queries": int(during.size),
+            "baseline_query_p99_ms": round(float(np.percentile(before, 99)), 3) if before.size else None,
+            "affected_aircraft": len(final.advisories),
+            "tables": len({a.table_id for a in final.advisories}),
+            "targets_advised": len({a.target_waypoint for a in final.advisories}),
+            "probability_median": round(float(np.median([a.probability for a in final.advisories])), 4),
+            "goals": {"weather_all_advised_s": "<= 60", "weather_rebuild_query_p99_ms": "<= 5"},
+        })
+    finally:
+        running.clear()
+        os.killpg(process.pid, 2)
+        try:
+            process.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            os.killpg(process.pid, 9)
+        log.close()
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+        result["node_log_tail"] = log_path.read_text()[-1500:]
+    write_json(args.out, result)
+    for key in ("first_forecast_all_advised_s", "weather_all_advised_s", "weather_rebuild_query_p99_ms",
+                "weather_rebuild_query_p50_ms", "weather_rebuild_queries", "affected_aircraft", "tables"):
+        print(f"{key}: {result.get(key)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
