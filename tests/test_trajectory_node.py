@@ -226,9 +226,18 @@ def test_bad_input_keeps_the_last_plan(graph):
     # The refusal comes when the node takes the forecast, which may wait for a solve under way.
     node.wait_for_output("forecast 5 refused", 30.0)
     assert node.running()
+    # A forecast with no snapshots is refused too (it would make every later plan ignore the storm).
+    empty = forecast(feed.sim_time, 7, [storm(START + np.array([100.0 * KM, 0.0]))])
+    empty.snapshots = []
+    feed.forecast_pub.publish(empty)
+    node.wait_for_output("forecast 7 refused (no snapshots)", 30.0)
+    # States in another frame are ignored, not adopted: the plans stay in 'map'.
+    feed.states_pub.publish(AircraftStateArray(header=header(feed.sim_time, "earth"), aircraft=[feed.ownship()]))
+    node.wait_for_output("aircraft states in frame 'earth', expected 'map': ignored", 30.0)
+    assert all(p.header.frame_id == "map" for p in plans(listener))
     # A forecast that puts the ownship inside a cell: the problem is infeasible, the last plan stays, stale.
     here = np.array([feed.ownship().position.x, feed.ownship().position.y])
-    feed.forecast_pub.publish(forecast(feed.sim_time, 6, [storm(here + np.array([30.0 * KM, 0.0]))]))
+    feed.forecast_pub.publish(forecast(feed.sim_time, 8, [storm(here + np.array([30.0 * KM, 0.0]))]))
     listener.wait_for(lambda: plans(listener)[-1].stale, 120.0, "the last plan re-published as stale")
     stale = plans(listener)[-1]
     assert stale.status in (TrajectoryPlan.INFEASIBLE, TrajectoryPlan.SOLVER_FAILED), stale.status_message

@@ -48,6 +48,7 @@ trajectory_planner:
   ros__parameters:
     use_sim_time: true           # the simulator owns /clock
     callsign: AFR001             # the aircraft whose route is planned around the storm cells
+    frame_id: map                # ENU frame of the inputs and the plans (the scenario's frame_id)
     goal: [-250000.0, -200000.0] # [m] ENU: 400 km east of AFR001's start (thesis section 2.5 geometry)
     auto_command: true           # fly the plan: heading and speed commands to the simulator
     replan_on_forecast: true     # re-check the plan on every forecast

@@ -153,6 +153,8 @@ class TrajectoryPlannerNode(Node):
             "Re-plan when the ownship is farther than this from its plan [m]", low=100.0, high=1e6))
         self.declare_parameter("command_period", 5.0, parameter_descriptor(
             "Sim seconds between guidance updates when auto_command is on [s]", low=0.1, high=600.0))
+        self.declare_parameter("frame_id", "map", parameter_descriptor(
+            "ENU frame the states, wind and forecasts must be in (the plans are published in it)", read_only=True))
 
         scheme = str(self.get_parameter("scheme").value)
         if scheme not in ("euler", "hermite_simpson"):
@@ -164,7 +166,7 @@ class TrajectoryPlannerNode(Node):
             max_iterations=int(self.get_parameter("max_iterations").value),
             solver_iterations=int(self.get_parameter("solver_iterations").value))
         self.planner = TrajectoryPlanner(self.settings)
-        self.frame_id = "map"
+        self.frame_id = str(self.get_parameter("frame_id").value)
 
         self.plan_pub = self.create_publisher(TrajectoryPlan, "/trajectory/plan", LATCHED)
         self.path_pub = self.create_publisher(Path, "/trajectory/path", LATCHED)
@@ -262,10 +264,18 @@ class TrajectoryPlannerNode(Node):
         return SetParametersResult(successful=True)
 
     # ------------------------------------------------------------------ inputs
+    def _in_frame(self, what: str, frame_id: str) -> bool:
+        """Whether an input is in the node's frame; another frame is counted and warned about (throttled)."""
+        if frame_id == self.frame_id:
+            return True
+        self._counts["bad_inputs"] += 1
+        self._warn(f"frame {what}", f"{what} in frame '{frame_id[:64]}', expected '{self.frame_id}': ignored")
+        return False
+
     def _on_states(self, message: AircraftStateArray) -> None:
+        if not self._in_frame("aircraft states", message.header.frame_id):
+            return
         stamp = from_time(message.header.stamp)
-        if message.header.frame_id:
-            self.frame_id = message.header.frame_id
         ownships = {}
         for aircraft in message.aircraft:
             p, v = aircraft.position, aircraft.ground_velocity
@@ -293,6 +303,8 @@ class TrajectoryPlannerNode(Node):
             self._check_off_plan(ownships[request.callsign])
 
     def _on_wind(self, message: WindField) -> None:
+        if not self._in_frame("wind", message.header.frame_id):
+            return
         try:
             wind = wind_from_message(message)
             if wind.keyframes[0].degree > MAX_DEGREE:
@@ -305,7 +317,11 @@ class TrajectoryPlannerNode(Node):
             self._wind = wind
 
     def _on_forecast(self, message: WeatherForecast) -> None:
+        if not self._in_frame("forecast", message.header.frame_id):
+            return
         try:
+            if not message.snapshots:
+                raise ValueError("no snapshots")
             times, snapshots = forecast_from_message(message)
             tracks = cell_tracks(times, snapshots, issue_time=from_time(message.header.stamp))
         except ValueError as error:
