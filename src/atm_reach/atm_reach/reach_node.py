@@ -70,6 +70,7 @@ from atm_msgs.srv import QueryPolicy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, Vector3
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.exceptions import ParameterException
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
@@ -173,6 +174,7 @@ class ReachAvoidNode(Node):
         self.declare_parameter("weather_builders", 1, parameter_descriptor(
             "Advice tables built at the same time (child processes)", read_only=True, low=1, high=8, integer=True))
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        self._settings()        # inconsistent thresholds: ValueError before anything starts
 
         self.frame_id = str(self.get_parameter("frame_id").value)
         self.tables: dict[str, ServedTable] = {}          # replaced whole, never mutated: atomic swaps
@@ -760,7 +762,11 @@ def main(args: list[str] | None = None) -> None:
     node = None
     executor = make_executor()
     try:
-        node = ReachAvoidNode()
+        try:
+            node = ReachAvoidNode()
+        except (ValueError, ParameterException) as error:
+            rclpy.logging.get_logger("reach_avoid").fatal(f"cannot start: {error}")
+            raise SystemExit(2) from None
         executor.add_node(node)
         # spin_once with a timeout rather than spin(): the EventsExecutor of rclpy 7.1.6 spins
         # a core at 100 % inside spin() and never returns from it on SIGINT.

@@ -58,6 +58,7 @@ from atm_sim.wind import WindModel
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, Pose, Vector3
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -603,7 +604,7 @@ def main(args: list[str] | None = None) -> None:
     try:
         node = RunwayManagerNode()
         rclpy.spin(node)
-    except (ScenarioError, ValueError) as error:
+    except (ScenarioError, ValueError, ParameterException) as error:
         if node is not None:
             raise
         rclpy.logging.get_logger("runway_manager").fatal(f"cannot start: {error}")

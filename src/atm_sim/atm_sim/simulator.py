@@ -21,6 +21,7 @@ from atm_msgs.msg import AircraftCommand, AircraftStateArray, FlightPlanArray, W
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMessage
@@ -289,7 +290,9 @@ def main(args: list[str] | None = None) -> None:
         node = SimulatorNode()
         while rclpy.ok() and not (node.done and node.stop_at_end):
             rclpy.spin_once(node, timeout_sec=0.1)
-    except ScenarioError as error:
+    except (ScenarioError, ParameterException) as error:
+        if node is not None:
+            raise
         rclpy.logging.get_logger("simulator").fatal(f"cannot start: {error}")
         raise SystemExit(2) from None
     except (KeyboardInterrupt, ExternalShutdownException):
