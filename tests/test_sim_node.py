@@ -143,7 +143,8 @@ def test_malformed_commands_are_rejected_and_counted(simulator):
     send(commands, callsign="ENR2", command_type=AircraftCommand.TURN_RATE, turn_rate=1.0)
     send(commands, callsign="ENR2", command_type=99)
     send(commands, callsign="ENR2", command_type=AircraftCommand.ALTITUDE, altitude=-5000.0)
-    listener.wait_for(lambda: rejected() >= before + 5, 15, "five rejections on /diagnostics")
+    send(commands, callsign="X" * 200_000, command_type=AircraftCommand.SPEED, airspeed=200.0)
+    listener.wait_for(lambda: rejected() >= before + 6, 15, "six rejections on /diagnostics")
     clock_before = listener.received("/clock")[-1].clock.sec
     listener.wait_for(lambda: listener.received("/clock")[-1].clock.sec > clock_before + 5, 10, "the clock to go on")
     assert process.running()
@@ -153,4 +154,9 @@ def test_malformed_commands_are_rejected_and_counted(simulator):
     assert abs(state.turn_rate) < 1e-3
     log = process.output()
     assert "unknown callsign 'NOSUCH'" in log and "not finite" in log and "unknown command type 99" in log
+    # A 200 kB callsign is echoed cut short, in the log and on /diagnostics.
+    assert max(len(line) for line in log.splitlines()) < 1000
+    last = [{kv.key: kv.value for kv in status.values} for array in listener.received("/diagnostics")
+            for status in array.status if status.name == "atm_sim: simulator"][-1]
+    assert last["last_rejection"].startswith("XXX") and len(last["last_rejection"]) < 300
 

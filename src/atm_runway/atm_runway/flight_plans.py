@@ -56,11 +56,13 @@ class FlightPlanIntake:
         """One line for the log: counts and the first reasons of refusal."""
         text = f"{len(self.arrivals)} arrival plan(s), {self.en_route} en-route passed over"
         if self.rejected:
-            reasons = "; ".join(f"{callsign or '<no callsign>'}: {reason}" for callsign, reason in self.rejected[:3])
+            reasons = "; ".join(f"{callsign[:32] or '<no callsign>'}: {reason[:200]}"
+                                for callsign, reason in self.rejected[:3])
             more = f" (+{len(self.rejected) - 3} more)" if len(self.rejected) > 3 else ""
             text += f"; {len(self.rejected)} rejected: {reasons}{more}"
         if self.kept:
-            text += f"; previous plan kept for {', '.join(self.kept)}"
+            more = f" (+{len(self.kept) - 5} more)" if len(self.kept) > 5 else ""
+            text += f"; previous plan kept for {', '.join(c[:32] for c in self.kept[:5])}{more}"
         return text
 
 

@@ -40,6 +40,12 @@ TICK_BUDGET = 0.05          # most wall seconds of stepping per tick
 WIND_PERIOD = 60.0          # sim seconds between /wind messages
 MARKER_PERIOD = 1.0         # wall seconds between RViz marker updates (for people, not for nodes)
 HOLD_PERIOD = 1.0           # wall seconds between republications while held
+MAX_ECHO = 200              # characters of a rejected command's text kept for the log and /diagnostics
+
+
+def bounded(text: str, limit: int = MAX_ECHO) -> str:
+    """``text`` cut to ``limit`` characters (strings from the wire are echoed, never without bound)."""
+    return text if len(text) <= limit else f"{text[:limit]}... ({len(text)} characters)"
 
 
 
@@ -242,7 +248,7 @@ class SimulatorNode(Node):
             self.sim.apply_command(conversions.command_from_message(message))
         except (CommandRejected, ValueError) as error:
             self.sim.reject()
-            self._last_rejection = f"{message.callsign or '<no callsign>'}: {error}"
+            self._last_rejection = bounded(f"{bounded(message.callsign, 32) or '<no callsign>'}: {error}")
             self.get_logger().warning(f"{format_clock(self.sim.time)} command rejected, {self._last_rejection}")
             return
         self.get_logger().info(
