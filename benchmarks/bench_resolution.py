@@ -429,6 +429,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=7)
     parser.add_argument("--table", type=pathlib.Path, help="use this probe table instead of building one")
     parser.add_argument("--no-bluesky", action="store_true", help="skip the BlueSky arm")
+    parser.add_argument("--bluesky-from", type=pathlib.Path,
+                        help="take the BlueSky arm of an earlier results file of the same encounters (same seed, "
+                             "counts and radius: BlueSky's arm does not depend on our settings) instead of flying it")
     parser.add_argument("--mc-states", type=int, default=20)
     parser.add_argument("--mc-runs", type=int, default=2000)
     args = parser.parse_args(argv)
@@ -450,6 +453,14 @@ def main(argv: list[str] | None = None) -> int:
     for name, figures in results["monte_carlo_validation"].items():
         print(f"  MC {name}: mean error {figures['mean_error']:+.4f}, max |error| {figures['max_abs_error']:.4f}")
 
+    earlier = None
+    if args.bluesky_from is not None:
+        earlier = json.loads(args.bluesky_from.read_text())
+        same = (earlier.get("seed"), earlier.get("radius_m"), earlier["sets"]["noisy"]["ours"]["conflicts"],
+                earlier["sets"]["noisy"]["ours"]["clear_pairs"])
+        if same != (args.seed, RADIUS, args.conflicts, args.clear):
+            parser.error(f"{args.bluesky_from} is of other encounters: seed, radius, conflicts, clear {same}")
+        results["bluesky_from"] = {"file": str(args.bluesky_from), "commit": earlier["machine"].get("git_commit")}
     sets = {}
     for label, noisy in (("noise_free", False), ("noisy", True)):
         encounters = generate_encounters(args.conflicts, args.clear, args.seed, noisy)
@@ -462,7 +473,9 @@ def main(argv: list[str] | None = None) -> int:
         decisions = [r["decision_s_per_pair"] for r in ours if r["decision_s_per_pair"]]
         arms["ours"]["decision_ms_per_pair"] = round(1e3 * float(np.mean(decisions)), 4) if decisions else None
         arms["ours"]["wall_s"] = round(ours_s, 1)
-        if not args.no_bluesky:
+        if earlier is not None and "bluesky" in earlier["sets"][label]:
+            arms["bluesky"] = earlier["sets"][label]["bluesky"]
+        elif not args.no_bluesky:
             started = time.perf_counter()
             bluesky = fly_bluesky(encounters, True)
             bluesky_none = fly_bluesky(encounters, False) if bluesky is not None else None

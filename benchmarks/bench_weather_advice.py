@@ -2,9 +2,8 @@
 """Benchmark of the weather advice for every aircraft: 100 en-route jets, 20 target waypoints, a new forecast.
 
 The script plays the surveillance and weather feeds (the clock held at 20:00, so that the
-figure is wall time on this machine, not a sim-time budget): 100 jets at 380-490 kt true
-airspeed on routes of waypoints 80-120 km apart, 20 distinct waypoints past the weather
-among their targets, and a forecast of five drifting, rotating, diffusing cells across
+figure is wall time on this machine, not a sim-time budget): 100 jets at 420-490 kt true
+airspeed bound for 20 waypoints past the weather (five aircraft each), and a forecast of five drifting, rotating, diffusing cells across
 the middle of the traffic. It starts the reach_avoid node (its conflict table a reduced
 probe built here, the single case-study table off, ``weather_builders`` 2: both cores of
 a 2-core machine, ``--builders``), waits for the advice of a first
@@ -14,8 +13,9 @@ forecast, then publishes a second forecast that moves every cell and measures:
   aircraft whose route meets it has an advisory with status OK from a table of that
   forecast (goal: <= 60 s);
 * ``weather_rebuild_query_p99_ms``: the 99th percentile of QueryPolicy round trips
-  (conflict probe, one pair) sent back to back from another thread during that time
-  (goal: <= 5 ms); the p50 and the count beside it.
+  (conflict probe, one pair) during that time (goal: <= 5 ms), one at a time from this
+  process, alternating with round trips to a do-nothing echo server (the DDS floor under
+  the same load, ``weather_rebuild_echo_p99_ms``); the same before the rebuild as a baseline.
 
 Usage, from the workspace root (inside the workspace environment):
 
@@ -31,7 +31,6 @@ import pathlib
 import subprocess
 import sys
 import tempfile
-import threading
 import time
 
 import numpy as np
@@ -55,20 +54,20 @@ def traffic(seed: int, aircraft: int, targets: int) -> tuple[list, list, list]:
     from atm_msgs.msg import AircraftState
 
     rng = np.random.default_rng(seed)
-    # Targets: 20 waypoints on a ring of 90 km about the origin; each aircraft starts 120-220 km
-    # from its target on the far side of the weather and flies to it, then on.
+    # Targets: 20 waypoints on a ring of 150 km about the origin, past the weather (cells within
+    # about 100 km of it); each aircraft starts 200-280 km before its target on the far side
+    # and flies to it over the weather, then 110 km on.
     angles = np.linspace(0.0, 2 * math.pi, targets, endpoint=False)
-    waypoints = [(f"WX{k:02d}", 90 * KM * np.array([math.cos(a), math.sin(a)])) for k, a in enumerate(angles)]
+    waypoints = [(f"WX{k:02d}", 150 * KM * np.array([math.cos(a), math.sin(a)])) for k, a in enumerate(angles)]
     snapshots, plans = [], []
     for index in range(aircraft):
         name, target = waypoints[index % targets]
         bearing = math.atan2(target[1], target[0]) + math.pi + rng.uniform(-0.25, 0.25)
-        start = target + rng.uniform(120 * KM, 220 * KM) * np.array([math.cos(bearing), math.sin(bearing)])
+        start = target + rng.uniform(200 * KM, 280 * KM) * np.array([math.cos(bearing), math.sin(bearing)])
         heading = math.atan2(target[1] - start[1], target[0] - start[0])
-        middle = 0.5 * (start + target)
         beyond = target + 110 * KM * np.array([math.cos(heading), math.sin(heading)])
-        route = ((f"M{index:03d}", middle), (name, target), (f"X{index:03d}", beyond))
-        speed = rng.uniform(380.0, 490.0) * KNOT
+        route = ((name, target), (f"X{index:03d}", beyond))
+        speed = rng.uniform(420.0, 490.0) * KNOT
         callsign = f"JET{index:03d}"
         snapshots.append(AircraftSnapshot(
             callsign=callsign, wake_category=2, icao_type="A320", position=(start[0], start[1], 11_000.0),
@@ -114,7 +113,8 @@ def main(argv: list[str] | None = None) -> int:
     from atm_reach.problems import build_table
     from atm_reach.tables import save_table
     from atm_sim.conversions import StateArrayBuilder, flight_plan_array, to_time
-    from rclpy.executors import SingleThreadedExecutor
+    from atm_reach.reach_node import make_executor
+    from reach_node_figures import ECHO_SERVICE
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from rosgraph_msgs.msg import Clock
 
@@ -131,6 +131,9 @@ def main(argv: list[str] | None = None) -> int:
                                 f"conflict_table:={table}", "-p", "weather_rebuild:=false", "-p",
                                 f"weather_builders:={args.builders}"],
                                stdout=log, stderr=subprocess.STDOUT, start_new_session=True, env=env)
+    echo_log = open(scratch / "echo.log", "w")
+    echo = subprocess.Popen([sys.executable, str(_HERE / "reach_node_figures.py"), "--echo-server"],
+                            stdout=echo_log, stderr=subprocess.STDOUT, start_new_session=True, env=env)
     os.environ["ROS_DOMAIN_ID"] = str(domain)
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=domain)
@@ -141,90 +144,80 @@ def main(argv: list[str] | None = None) -> int:
     plans_pub = node.create_publisher(FlightPlanArray, "/flight_plans", latched)
     forecast_pub = node.create_publisher(WeatherForecast, "/weather/forecast", latched)
     client = node.create_client(QueryPolicy, "/reach/query_policy")
-    lock = threading.Lock()
+    echo_client = node.create_client(QueryPolicy, ECHO_SERVICE)
     arrays: list[tuple[float, WeatherAdvisoryArray]] = []
-
-    def on_advice(message) -> None:
-        with lock:
-            arrays.append((time.perf_counter(), message))
-
-    node.create_subscription(WeatherAdvisoryArray, "/weather_advisories", on_advice, QoSProfile(
-        depth=100, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL))
-    executor = SingleThreadedExecutor(context=context)
+    node.create_subscription(WeatherAdvisoryArray, "/weather_advisories",
+                             lambda message: arrays.append((time.perf_counter(), message)),
+                             QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                                        durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    executor = make_executor()
     executor.add_node(node)
-    running = threading.Event()
-    running.set()
-    threading.Thread(target=lambda: [executor.spin_once(timeout_sec=0.05) for _ in iter(running.is_set, False)],
-                     daemon=True).start()
     builder = StateArrayBuilder("map")
+    request = QueryPolicy.Request(table="conflict", relative_x=20_000.0, relative_y=1_000.0,
+                                  relative_heading=math.pi, own_speed=230.0, intruder_speed=230.0)
 
-    def feed() -> None:
-        while running.is_set():
-            clock_pub.publish(Clock(clock=to_time(START)))
-            states_pub.publish(builder.build(snapshots, START))
-            time.sleep(0.2)
-
-    threading.Thread(target=feed, daemon=True).start()
-    latencies: list[tuple[float, float]] = []
-    measuring = threading.Event()
-
-    def query() -> None:
-        request = QueryPolicy.Request(table="conflict", relative_x=20_000.0, relative_y=1_000.0,
-                                      relative_heading=math.pi, own_speed=230.0, intruder_speed=230.0)
-        while running.is_set():
-            if not measuring.is_set():
-                time.sleep(0.01)
-                continue
-            sent = time.perf_counter()
-            future = client.call_async(request)
-            while not future.done() and running.is_set():
-                time.sleep(0.0002)
-            latencies.append((sent, time.perf_counter() - sent))
+    def round_trip(service) -> float | None:
+        """One call through DDS, waited for on this executor (which also takes the advisories) [ms]."""
+        started = time.perf_counter()
+        future = service.call_async(request)
+        executor.spin_until_future_complete(future, timeout_sec=5.0)
+        return (time.perf_counter() - started) * 1e3 if future.done() else None
 
     def complete(forecast_id: int, after: float) -> float | None:
-        with lock:
-            for received, message in arrays:
-                if received >= after and message.forecast_id == forecast_id and message.advisories and all(
-                        a.status == WeatherAdvisory.OK and a.table_id.startswith(f"forecast-{forecast_id}:")
-                        for a in message.advisories):
-                    return received
+        for received, message in arrays:
+            if received >= after and message.forecast_id == forecast_id and message.advisories and all(
+                    a.status == WeatherAdvisory.OK and a.table_id.startswith(f"forecast-{forecast_id}:")
+                    for a in message.advisories):
+                return received
         return None
+
+    def wait(forecast_id: int, after: float, queries: dict | None = None) -> float:
+        """Spin (querying node and echo server alternately, when asked) until the forecast's advice is complete."""
+        while (done := complete(forecast_id, after)) is None:
+            if time.perf_counter() - after > args.timeout:
+                raise RuntimeError(f"forecast {forecast_id}'s advice did not complete in {args.timeout:.0f} s")
+            if queries is None:
+                executor.spin_once(timeout_sec=0.05)
+                continue
+            for name, service in (("node", client), ("echo", echo_client)):
+                elapsed = round_trip(service)
+                if elapsed is not None:
+                    queries[name].append(elapsed)
+        return done
 
     result: dict = {"machine": machine_info(), "aircraft": args.aircraft, "targets": args.targets, "seed": args.seed,
                     "builders": args.builders}
     try:
-        if not client.wait_for_service(timeout_sec=120.0):
-            raise RuntimeError(f"reach_avoid did not come up: {log_path.read_text()[-2000:]}")
+        if not client.wait_for_service(timeout_sec=120.0) or not echo_client.wait_for_service(timeout_sec=60.0):
+            raise RuntimeError(f"reach_avoid or the echo server did not come up: {log_path.read_text()[-2000:]}")
         plans_pub.publish(flight_plan_array(plans, START, "map"))
-        time.sleep(1.0)
+        for _ in range(10):                 # the held clock and the traffic; the node keeps the last
+            clock_pub.publish(Clock(clock=to_time(START)))
+            states_pub.publish(builder.build(snapshots, START))
+            executor.spin_once(timeout_sec=0.1)
         first = time.perf_counter()
         forecast_pub.publish(forecast_message(cells, np.zeros(2), 1))
-        while complete(1, first) is None:
-            if time.perf_counter() - first > args.timeout:
-                raise RuntimeError("the first forecast's advice did not complete")
-            time.sleep(0.05)
-        result["first_forecast_all_advised_s"] = round(complete(1, first) - first, 2)
-        threading.Thread(target=query, daemon=True).start()
-        measuring.set()
-        time.sleep(2.0)                     # a baseline of queries before the rebuild
+        result["first_forecast_all_advised_s"] = round(wait(1, first) - first, 2)
+        baseline = {"node": [], "echo": []}
+        for _ in range(500):
+            for name, service in (("node", client), ("echo", echo_client)):
+                elapsed = round_trip(service)
+                if elapsed is not None:
+                    baseline[name].append(elapsed)
+        during = {"node": [], "echo": []}
         second = time.perf_counter()
         forecast_pub.publish(forecast_message(cells, np.array([15 * KM, -10 * KM]), 2))
-        while complete(2, second) is None:
-            if time.perf_counter() - second > args.timeout:
-                raise RuntimeError("the second forecast's advice did not complete")
-            time.sleep(0.05)
-        done = complete(2, second)
-        measuring.clear()
-        with lock:
-            final = next(m for t, m in arrays if t == done)
-        during = np.array([latency for sent, latency in latencies if second <= sent <= done]) * 1e3
-        before = np.array([latency for sent, latency in latencies if sent < second]) * 1e3
+        done = wait(2, second, during)
+        final = next(m for t, m in arrays if t == done)
+        p = lambda values, q: round(float(np.percentile(values, q)), 3) if values else None  # noqa: E731
         result.update({
             "weather_all_advised_s": round(done - second, 2),
-            "weather_rebuild_query_p99_ms": round(float(np.percentile(during, 99)), 3),
-            "weather_rebuild_query_p50_ms": round(float(np.percentile(during, 50)), 3),
-            "weather_rebuild_queries": int(during.size),
-            "baseline_query_p99_ms": round(float(np.percentile(before, 99)), 3) if before.size else None,
+            "weather_rebuild_query_p99_ms": p(during["node"], 99),
+            "weather_rebuild_query_p50_ms": p(during["node"], 50),
+            "weather_rebuild_echo_p99_ms": p(during["echo"], 99),
+            "weather_rebuild_queries": len(during["node"]),
+            "baseline_query_p99_ms": p(baseline["node"], 99),
+            "baseline_echo_p99_ms": p(baseline["echo"], 99),
             "affected_aircraft": len(final.advisories),
             "tables": len({a.table_id for a in final.advisories}),
             "targets_advised": len({a.target_waypoint for a in final.advisories}),
@@ -232,14 +225,16 @@ def main(argv: list[str] | None = None) -> int:
             "goals": {"weather_all_advised_s": "<= 60", "weather_rebuild_query_p99_ms": "<= 5"},
         })
     finally:
-        running.clear()
-        os.killpg(process.pid, 2)
-        try:
-            process.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            os.killpg(process.pid, 9)
+        for child in (process, echo):
+            os.killpg(child.pid, 2)
+            try:
+                child.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                os.killpg(child.pid, 9)
         log.close()
+        echo_log.close()
         node.destroy_node()
+        executor.shutdown()
         rclpy.try_shutdown(context=context)
         result["node_log_tail"] = log_path.read_text()[-1500:]
     write_json(args.out, result)

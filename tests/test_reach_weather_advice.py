@@ -93,8 +93,8 @@ def test_a_straight_route_meets_a_standing_cell_where_geometry_says():
     # Entry at x = -18 km (semi-axis 10 km + R 8 km), 82 km from the start.
     assert encounter.time_to_weather == pytest.approx(82 * KM / SPEED, abs=100.0 / SPEED + 1e-9)
     assert encounter.target[0] == "A", "A (x = 50 km) is the first waypoint past the exit at x = +18 km"
-    assert encounter.speed_class == 1                   # 350-450 kt... 447 kt
-    assert AdviceSettings().speed_class(SPEED) == 1 and AdviceSettings().speed_class(600 * KNOT) == -1
+    assert encounter.speed_class == 2                   # 447 kt: the 420-520 kt class
+    assert AdviceSettings().speed_class(300 * KNOT) == 0 and AdviceSettings().speed_class(600 * KNOT) == -1
 
 
 def test_a_drifting_cell_is_met_no_later_than_a_brute_force_check_finds_it():
@@ -142,7 +142,7 @@ def test_one_table_per_target_and_speed_class_each_box_holding_its_aircraft():
             assert box[0] < x < box[1] and box[2] < y < box[3]
         assert [c.cell_id for c in request.parameters.cells] == [1], "the far cell is left out"
         assert all(v % settings.box_quantum == 0 for v in box)
-        assert request.parameters.aircraft.speed in (settings.class_speed(0), settings.class_speed(1))
+        assert request.parameters.aircraft.speed in (settings.class_speed(0), settings.class_speed(2))
     again = table_requests([e for e in encounters if e is not None], flights, forecast, settings)
     assert [r.key for r in again] == [r.key for r in requests], "the same content gives the same key"
 

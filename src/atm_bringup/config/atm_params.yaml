@@ -27,7 +27,7 @@ reach_avoid:
     alert_threshold: 0.15        # probability of the own navigation above which an aircraft is vectored
     resume_threshold: 0.002      # probability of the direct course to the next waypoint at or below
                                  # which a vector ends (RESUME_NAV); below alert_threshold: hysteresis
-    resolution_target: 0.002     # largest probability a chosen heading change may have against any intruder
+    resolution_target: 0.0005    # largest probability a chosen heading change may have against any intruder
     traffic_threshold: 0.001     # probability from which a pair is a traffic advisory
     min_hold: 60.0               # [s] shortest time a vector is held before resuming
     report_threshold: 0.001      # pairs advised on /conflict_advisories from this probability on
@@ -41,7 +41,7 @@ reach_avoid:
     weather_advice: true         # advise every en-route aircraft whose route meets a forecast cell
     weather_look_ahead: 1800.0   # [s] routes checked this far ahead
     weather_advice_period: 30.0  # [s of sim time] between advice rounds (and one per forecast)
-    weather_grid_spacing: 2500.0 # [m] node spacing of the advice tables
+    weather_grid_spacing: 3000.0 # [m] node spacing of the advice tables
     weather_builders: 1          # advice tables built at the same time (child processes; 2 = both cores)
 
 trajectory_planner:

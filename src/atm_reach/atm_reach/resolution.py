@@ -83,7 +83,7 @@ class ResolutionSettings:
 
     alert_on: float = 0.15
     alert_off: float = 0.002
-    target: float = 0.002
+    target: float = 0.0005
     traffic: float = 0.001
     report: float = 0.001
     min_hold: float = 60.0

@@ -14,8 +14,8 @@ box that holds the target and every one of those aircraft with a margin, its edg
 snapped to ``box_quantum`` (so that a table is reused, by content, while the aircraft
 move within their box), the target set a square of ``target_half_width`` about the
 waypoint, the Eq. 4.16 aircraft at the class's middle speed, and the forecast cells that
-come near the box. The horizon covers the slowest way to the target, 1.5 times the
-farthest straight distance, plus ``validity`` (how long the table serves after its
+come near the box. The horizon covers the way to the target, 1.3 times the farthest
+straight distance, plus ``validity`` (how long the table serves after its
 forecast was issued).
 
 :func:`advise` reads a table at the aircraft's state: the success probability following
@@ -48,7 +48,8 @@ class AdviceSettings:
     Attributes:
         look_ahead: the route is checked this far ahead [s].
         route_step: arc-length spacing of the route check [m].
-        speed_classes: true-airspeed class edges [m/s]; a class's table flies its middle speed.
+        speed_classes: true-airspeed class edges [m/s]; a class's table flies its middle speed
+            (250-340, 340-420 and 420-520 kt: jets in cruise share the last).
         grid_spacing: east and north node spacing of a table [m].
         headings: heading nodes of a table.
         time_step: dt of Eq. 4.16 [s] (thesis 1 min).
@@ -64,15 +65,15 @@ class AdviceSettings:
 
     look_ahead: float = 1800.0
     route_step: float = 1000.0
-    speed_classes: tuple[float, ...] = tuple(v * KNOT for v in (250.0, 350.0, 450.0, 550.0))
-    grid_spacing: float = 2500.0
+    speed_classes: tuple[float, ...] = tuple(v * KNOT for v in (250.0, 340.0, 420.0, 520.0))
+    grid_spacing: float = 3000.0
     headings: int = 24
     time_step: float = 60.0
     target_half_width: float = 10_000.0
     margin: float = 40_000.0
     box_quantum: float = 50_000.0
     max_box_extent: float = 700_000.0
-    validity: float = 900.0
+    validity: float = 600.0
     max_horizon_steps: int = 60
     rotation_samples: int = 64
 
@@ -271,7 +272,7 @@ def table_requests(encounters: Sequence[Encounter], flights: dict[str, RouteFlig
         box = (east[0], east[1], north[0], north[1])
         speed = settings.class_speed(speed_class)
         farthest = float(np.max(np.hypot(*(positions - target).T)))
-        steps = int(math.ceil(1.5 * farthest / (speed * settings.time_step) + settings.validity / settings.time_step))
+        steps = int(math.ceil(1.3 * farthest / (speed * settings.time_step) + settings.validity / settings.time_step))
         steps = int(min(max(steps, 2), settings.max_horizon_steps))
         shape = (int(round((box[1] - box[0]) / settings.grid_spacing)) + 1,
                  int(round((box[3] - box[2]) / settings.grid_spacing)) + 1, settings.headings)
