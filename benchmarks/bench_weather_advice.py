@@ -135,9 +135,8 @@ def main(argv: list[str] | None = None) -> int:
     echo = subprocess.Popen([sys.executable, str(_HERE / "reach_node_figures.py"), "--echo-server"],
                             stdout=echo_log, stderr=subprocess.STDOUT, start_new_session=True, env=env)
     os.environ["ROS_DOMAIN_ID"] = str(domain)
-    context = rclpy.Context()
-    rclpy.init(context=context, domain_id=domain)
-    node = rclpy.create_node("bench_weather_advice", context=context)
+    rclpy.init(domain_id=domain)          # the default context: the node's own kind of executor runs on it
+    node = rclpy.create_node("bench_weather_advice")
     latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
     clock_pub = node.create_publisher(Clock, "/clock", 10)
     states_pub = node.create_publisher(AircraftStateArray, "/aircraft_states", 10)
@@ -235,7 +234,7 @@ def main(argv: list[str] | None = None) -> int:
         echo_log.close()
         node.destroy_node()
         executor.shutdown()
-        rclpy.try_shutdown(context=context)
+        rclpy.try_shutdown()
         result["node_log_tail"] = log_path.read_text()[-1500:]
     write_json(args.out, result)
     for key in ("first_forecast_all_advised_s", "weather_all_advised_s", "weather_rebuild_query_p99_ms",
