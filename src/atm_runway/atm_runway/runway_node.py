@@ -165,6 +165,7 @@ class RunwayManagerNode(Node):
         self._wind: WindModel | None = None
         self._wind_used: WindModel | None = None
         self._wind_error = ""
+        self._bad_wind = ""             # an invalid forecast received since the last cycle (even if valid again since)
         self._states_error = ""
         self._wind_messages = 0
         self._pending: list[str] = []
@@ -331,7 +332,7 @@ class RunwayManagerNode(Node):
             with self._lock:
                 self._wind_messages += 1
                 new_error = f"wind: {error}" != self._wind_error
-                self._wind_error = f"wind: {error}"
+                self._wind_error = self._bad_wind = f"wind: {error}"
             if new_error:
                 self._request(f"invalid wind forecast ({error})")
             return
@@ -382,8 +383,12 @@ class RunwayManagerNode(Node):
                     self.planner.set_arrivals(self._pending_arrivals)
                     self._pending_arrivals = None
                 wind, wind_error, states_error = self._wind, self._wind_error, self._states_error
+                bad_wind, self._bad_wind = self._bad_wind, ""
                 tracker = self.tracker.copy()
             try:
+                if bad_wind and not wind_error:
+                    # Valid again before this cycle: the refusal is still reported, then planning goes on.
+                    self._publish_failure(ScheduleStatus.INVALID_INPUT, f"invalid {bad_wind} (valid again since)", 0.0)
                 self._cycle(reasons, wind, wind_error, states_error, tracker)
             except Exception as error:  # noqa: BLE001 - the node must survive any one cycle
                 if self._stopping or not rclpy.ok(context=self.context):
