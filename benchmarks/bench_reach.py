@@ -71,7 +71,7 @@ from _common import (  # noqa: E402
     write_json,
 )
 
-SOURCES = [REPO_ROOT / "src" / "atm_reach", REPO_ROOT / "src" / "atm_sim"]
+SOURCES = [REPO_ROOT / "src" / "atm_reach", REPO_ROOT / "src" / "atm_common", REPO_ROOT / "src" / "atm_sim"]
 KM = 1000.0
 THESIS = {"conflict": 0.013, "weather_cs1": 0.8308, "weather_cs2": 0.933}
 CONFLICT_REFERENCE = (6.79 * KM, 2.55 * KM, 3 * math.pi / 4)

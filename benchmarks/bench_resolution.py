@@ -58,8 +58,9 @@ from _common import WITH_ENV, machine_info, run_measured, write_json  # noqa: E4
 from atm_reach.models.probe import KNOT, ProbeLookup, ProbeParameters, velocity  # noqa: E402
 from atm_reach.resolution import Resolver, ResolutionSettings, Traffic, bearing, wrap  # noqa: E402
 from atm_reach.tables import load_table  # noqa: E402
-from atm_sim.engine import Command, CommandType, Simulation  # noqa: E402
-from atm_sim.scenario import parse_scenario  # noqa: E402
+from atm_common.aircraft import Command, CommandType  # noqa: E402
+from atm_sim.engine import Simulation  # noqa: E402
+from atm_common.scenario import parse_scenario  # noqa: E402
 
 RADIUS = 5.0 * 1852.0
 FL350 = 35000.0 * 0.3048

@@ -49,7 +49,7 @@ v4, 9 of 83 delayed by < 2.25 min; 81% of t_s* in 20:35-20:38 and at most 6 hold
 
 Usage, from the workspace root:
 
-    PYTHONPATH=src/atm_runway:src/atm_sim .venv/bin/python benchmarks/bench_runway.py \\
+    PYTHONPATH=src/atm_runway:src/atm_common:src/atm_sim .venv/bin/python benchmarks/bench_runway.py \\
         --out benchmarks/results/bench_runway.json
 """
 
@@ -91,8 +91,8 @@ from _common import (  # noqa: E402
 if sys.argv[1:2] == ["--latency-worker"] and (REPO_ROOT / "src" / "atm_sim").is_dir():
     # The latency worker's feeder simulation runs the workspace's source of the simulation
     # core (install/ may lag behind it); the node under test runs as installed.
-    sys.path.insert(0, str(REPO_ROOT / "src" / "atm_sim"))
-for _package in ("atm_sim", "atm_runway"):  # the source tree when the workspace is not built or sourced
+    sys.path[:0] = [str(REPO_ROOT / "src" / "atm_common"), str(REPO_ROOT / "src" / "atm_sim")]
+for _package in ("atm_common", "atm_sim", "atm_runway"):  # the source tree when the workspace is not built or sourced
     try:
         __import__(_package)
     except ImportError:
@@ -113,7 +113,7 @@ from atm_runway import (  # noqa: E402
     solve_milp,
     switch_problem,
 )
-from atm_sim.units import MINUTE, format_clock  # noqa: E402
+from atm_common.units import MINUTE, format_clock  # noqa: E402
 
 
 def _timed(function, repeats: int) -> tuple[Any, float, float]:
@@ -309,10 +309,10 @@ def latency_worker(spec: dict[str, Any]) -> dict[str, Any]:
     """Measure the runway_manager's trigger-to-schedule latency, playing the simulator (see the module docstring)."""
     import rclpy
     from atm_msgs.msg import AircraftCommand, AircraftStateArray, FlightPlanArray, RunwaySchedule, WindField
-    from atm_sim import conversions
+    from atm_common import conversions
     from atm_sim.engine import CommandRejected, Simulation
-    from atm_sim.scenario import default_scenario
-    from atm_sim.units import KNOT
+    from atm_common.scenario import default_scenario
+    from atm_common.units import KNOT
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from rclpy.signals import SignalHandlerOptions

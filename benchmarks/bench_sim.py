@@ -212,9 +212,10 @@ def write_scenario(document: dict, path: pathlib.Path) -> pathlib.Path:
 def _import_atm_sim():
     """The atm_sim package: installed (overlay or venv), else the source tree under src/."""
     try:
+        import atm_common  # noqa: F401
         import atm_sim
     except ImportError:
-        sys.path.insert(0, str(REPO_ROOT / "src" / "atm_sim"))
+        sys.path[:0] = [str(REPO_ROOT / "src" / "atm_common"), str(REPO_ROOT / "src" / "atm_sim")]
         import atm_sim
     return atm_sim
 
@@ -251,7 +252,7 @@ def _profile_core_run(atm_sim, scenario, seed: int, physics_step: float, top: in
     rows = sorted(stats.stats.items(), key=lambda item: item[1][2], reverse=True)[:top]  # type: ignore[attr-defined]
 
     def where(path: str, line: int, name: str) -> str:
-        for marker in ("site-packages/", "src/atm_sim/"):
+        for marker in ("site-packages/", "src/atm_sim/", "src/atm_common/"):
             if marker in path:
                 path = path.split(marker, 1)[1]
         return f"{path}:{line}({name})"
@@ -265,9 +266,10 @@ def core_worker(spec: dict[str, Any]) -> dict[str, Any]:
     """Time the core's step loop on a scenario file (runs in its own process)."""
     atm_sim = _import_atm_sim()
     import numpy
+    from atm_common.scenario import load_scenario
 
     loaded = time.perf_counter()
-    scenario = atm_sim.load_scenario(spec["scenario"], seed=spec["seed"])
+    scenario = load_scenario(spec["scenario"], seed=spec["seed"])
     load_s = time.perf_counter() - loaded
     runs = [_time_core_run(atm_sim, scenario, spec["seed"], spec["physics_step"]) for _ in range(spec["repeats"])]
     result: dict[str, Any] = {

@@ -48,9 +48,9 @@ EXECUTABLE = _HERE.parent / "install" / "lib" / "atm_reach" / "reach_avoid"
 
 def traffic(seed: int, aircraft: int, targets: int) -> tuple[list, list, list]:
     """(snapshots, flight plans, cells): jets crossing a weather band, ``targets`` distinct waypoints past it."""
-    from atm_sim.engine import AircraftSnapshot
-    from atm_sim.flight_plan import en_route_flight_plan
-    from atm_sim.weather import StormCell, ellipse_shape_matrix
+    from atm_common.aircraft import AircraftSnapshot
+    from atm_common.flight_plan import en_route_flight_plan
+    from atm_common.weather import StormCell, ellipse_shape_matrix
     from atm_msgs.msg import AircraftState
 
     rng = np.random.default_rng(seed)
@@ -86,8 +86,8 @@ def traffic(seed: int, aircraft: int, targets: int) -> tuple[list, list, list]:
 
 
 def forecast_message(cells: list, shift: np.ndarray, forecast_id: int):
-    from atm_sim.conversions import weather_forecast
-    from atm_sim.weather import StormCell
+    from atm_common.conversions import weather_forecast
+    from atm_common.weather import StormCell
 
     times = START + 300.0 * np.arange(7)
     snapshots = [[StormCell(**{**c.__dict__, "center": c.center + shift + c.drift * (t - START)}) for c in cells]
@@ -112,7 +112,7 @@ def main(argv: list[str] | None = None) -> int:
     from atm_reach.models.probe import ProbeParameters
     from atm_reach.problems import build_table
     from atm_reach.tables import save_table
-    from atm_sim.conversions import StateArrayBuilder, flight_plan_array, to_time
+    from atm_common.conversions import StateArrayBuilder, flight_plan_array, to_time
     from atm_reach.reach_node import make_executor
     from reach_node_figures import ECHO_SERVICE
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy

@@ -149,8 +149,8 @@ def _summary(round_trips: list[float]) -> dict[str, float]:
 
 def _forecast(forecast_id: int):
     """A one-cell forecast inside the node's default weather box (7 snapshots, 5 min apart)."""
-    from atm_sim.conversions import weather_forecast
-    from atm_sim.weather import StormCell, ellipse_shape_matrix
+    from atm_common.conversions import weather_forecast
+    from atm_common.weather import StormCell, ellipse_shape_matrix
 
     cell = StormCell(cell_id=1, center=np.array([-560e3, -200e3]), altitude=11000.0,
                      shape_matrix=ellipse_shape_matrix((20e3, 7e3), 0.0), drift=np.array([0.0, 5.0]),

@@ -24,7 +24,7 @@ from pathlib import Path
 import pytest
 import yaml
 from ament_index_python.packages import get_package_share_directory
-from atm_sim.scenario import default_scenario_path
+from atm_common.scenario import default_scenario_path
 from rcl_interfaces.msg import ParameterType
 from rcl_interfaces.srv import GetParameters, ListParameters
 

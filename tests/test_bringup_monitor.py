@@ -20,7 +20,7 @@ from atm_msgs.msg import (
     ScheduledArrival,
     TrajectoryPlan,
 )
-from atm_sim.conversions import header, to_time
+from atm_common.conversions import header, to_time
 from geometry_msgs.msg import Point
 
 SPEED = 83.3   # [m/s]

@@ -80,7 +80,7 @@ def cell(center_y: float) -> WeatherCell:
 def schedule_message() -> RunwaySchedule:
     """The schedule of the static Stage 2 at its best switch time (what the runway manager would publish)."""
     from atm_runway import ArrivalControlSettings, Stage2Settings, WindLimits, plan_from_wind_model, sweep_switch_times
-    from atm_sim.scenario import load_scenario
+    from atm_common.scenario import load_scenario
 
     scenario = load_scenario(SWITCH_SCENARIO, seed=SWITCH_SEED)
     arrivals = scenario.arrivals

@@ -23,7 +23,7 @@ import pytest
 import yaml
 from atm_msgs.msg import AircraftCommand, AircraftState, AircraftStateArray, RunwaySchedule
 from atm_runway.separation import RUNWAY_SEPARATION
-from atm_sim.scenario import load_scenario
+from atm_common.scenario import load_scenario
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy

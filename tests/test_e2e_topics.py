@@ -3,7 +3,7 @@
 The script publishes ``/clock`` (10x real time from 20:00), ``/aircraft_states``
 (scripted en-route aircraft and the arrivals of ``data/e2e_restart.yaml`` flying their
 default route at nominal speed), the arrivals' ``/flight_plans``, one ``/wind`` forecast
-and one ``/weather/forecast``, all built with ``atm_sim.conversions``; reach_avoid, runway_manager and trajectory_planner run
+and one ``/weather/forecast``, all built with ``atm_common.conversions``; reach_avoid, runway_manager and trajectory_planner run
 as real processes on that clock. What comes back is checked against the script's own
 truths:
 
@@ -49,14 +49,14 @@ from atm_msgs.msg import (
 )
 from atm_msgs.srv import QueryPolicy
 from atm_runway.separation import RUNWAY_SEPARATION
-from atm_sim.airspace import LANDING_SPEED
-from atm_sim.conversions import StateArrayBuilder, flight_plan_array, to_time, weather_forecast, wind_field
-from atm_sim.engine import AircraftSnapshot
-from atm_sim.flight_plan import arrival_flight_plan
-from atm_sim.scenario import load_scenario
-from atm_sim.units import KNOT, compass_to_yaw
-from atm_sim.weather import StormCell, ellipse_shape_matrix
-from atm_sim.wind import PolynomialWind, WindModel
+from atm_common.airspace import LANDING_SPEED
+from atm_common.conversions import StateArrayBuilder, flight_plan_array, to_time, weather_forecast, wind_field
+from atm_common.aircraft import AircraftSnapshot
+from atm_common.flight_plan import arrival_flight_plan
+from atm_common.scenario import load_scenario
+from atm_common.units import KNOT, compass_to_yaw
+from atm_common.weather import StormCell, ellipse_shape_matrix
+from atm_common.wind import PolynomialWind, WindModel
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 

@@ -29,7 +29,7 @@ from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 
 from atm_reach.models.probe import KNOT, ProbeParameters
-from atm_sim.ros_common import COMMANDS, LATCHED
+from atm_common.ros_common import COMMANDS, LATCHED
 from kinematics import SPEED, Flight, straight
 from ros_helpers import Listener, NodeProcess, call_service
 

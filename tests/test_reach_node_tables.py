@@ -175,8 +175,8 @@ def test_weather_table_rebuilt_for_each_forecast(tmp_path, small_probe_table):
     from atm_msgs.msg import WeatherForecast
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-    from atm_sim.conversions import weather_forecast
-    from atm_sim.weather import StormCell, ellipse_shape_matrix
+    from atm_common.conversions import weather_forecast
+    from atm_common.weather import StormCell, ellipse_shape_matrix
 
     cell = StormCell(cell_id=1, center=np.array([-560e3, -200e3]), altitude=11000.0,
                      shape_matrix=ellipse_shape_matrix((20e3, 7e3), 0.0), drift=np.array([0.0, 5.0]),

@@ -2,7 +2,7 @@
 
 Independent truths:
 
-* covering functions against direct sampling of ``atm_sim.weather.StormTruth`` (its own
+* covering functions against direct sampling of ``atm_common.weather.StormTruth`` (its own
   centre noise and rotation draws, membership in the dilated ellipse computed here from
   a dense boundary polygon), within 4 standard errors plus 0.02 for the rasters;
 * the planar operator (heading circulant x separable stencils) against the generic
@@ -33,7 +33,7 @@ from atm_reach.models.weather import (
 )
 from atm_reach.problems import PROBLEMS
 from atm_reach.query import PolicyLookup
-from atm_sim.weather import StormCell, StormTruth
+from atm_common.weather import StormCell, StormTruth
 from scipy.spatial import cKDTree
 
 KM, MINUTE = 1000.0, 60.0

@@ -23,10 +23,10 @@ from atm_msgs.msg import (
     WeatherAdvisoryArray,
     WeatherForecast,
 )
-from atm_sim.conversions import StateArrayBuilder, flight_plan_array, to_time, weather_forecast
-from atm_sim.engine import AircraftSnapshot
-from atm_sim.flight_plan import en_route_flight_plan
-from atm_sim.weather import StormCell, ellipse_shape_matrix
+from atm_common.conversions import StateArrayBuilder, flight_plan_array, to_time, weather_forecast
+from atm_common.aircraft import AircraftSnapshot
+from atm_common.flight_plan import en_route_flight_plan
+from atm_common.weather import StormCell, ellipse_shape_matrix
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock

@@ -1,6 +1,6 @@
 """Arrival flight plans checked against the terminal-area graph (atm_runway.flight_plans).
 
-Truth: the scenario's own generated arrivals (atm_sim.scenario), turned into flight plans
+Truth: the scenario's own generated arrivals (atm_common.scenario), turned into flight plans
 the way the simulator publishes them; every check of the module is then broken once by
 editing one field of one plan.
 """
@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 from atm_msgs.msg import FlightPlanArray
 from atm_runway.flight_plans import arrivals_from_flight_plans, check_arrival_plan
-from atm_sim.conversions import flight_plan_array, flight_plan_from_message
-from atm_sim.flight_plan import arrival_flight_plan, en_route_flight_plan
-from atm_sim.scenario import ScenarioError, load_scenario, load_terminal_area
+from atm_common.conversions import flight_plan_array, flight_plan_from_message
+from atm_common.flight_plan import arrival_flight_plan, en_route_flight_plan
+from atm_common.scenario import ScenarioError, load_scenario, load_terminal_area
 
 SCENARIO = Path(__file__).parent / "data" / "runway_switch_scenario.yaml"
 SEED = 4

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 from atm_msgs.msg import AircraftCommand, AircraftState, AircraftStateArray, RunwaySchedule, WindField
-from atm_sim.scenario import load_scenario
+from atm_common.scenario import load_scenario
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from visualization_msgs.msg import MarkerArray

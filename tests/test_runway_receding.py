@@ -25,8 +25,9 @@ from atm_runway.receding_horizon import (
     default_configurations,
     parse_configurations,
 )
-from atm_sim.engine import Command, CommandRejected, CommandType, FlightMode, Simulation
-from atm_sim.scenario import load_scenario
+from atm_common.aircraft import Command, CommandType, FlightMode
+from atm_sim.engine import CommandRejected, Simulation
+from atm_common.scenario import load_scenario
 
 DATA = Path(__file__).parent / "data"
 SWITCH_SCENARIO = DATA / "runway_switch_scenario.yaml"

@@ -16,7 +16,7 @@ from atm_runway import (
     separation_matrix,
     time_separation,
 )
-from atm_sim import WakeCategory
+from atm_common.airspace import WakeCategory
 
 # The thesis's Table 5.1, typed in again here (minutes, leading rows x trailing columns).
 PRINTED = [

@@ -22,7 +22,7 @@ from atm_runway import (
     sweep_switch_times,
     switch_problem,
 )
-from atm_sim import default_scenario_path
+from atm_common.scenario import default_scenario_path
 
 KT = 1852.0 / 3600.0
 TABLE_MINUTES = np.array([[1.60, 2.31, 2.31, 4.00], [1.60, 1.85, 1.85, 3.33],

@@ -19,8 +19,8 @@ from pathlib import Path
 import pytest
 import yaml
 from atm_msgs.msg import AircraftState, AircraftStateArray, FlightPlan, FlightPlanArray, RunwaySchedule, Waypoint
-from atm_sim.conversions import header, to_time, wind_field
-from atm_sim.scenario import load_scenario
+from atm_common.conversions import header, to_time, wind_field
+from atm_common.scenario import load_scenario
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Point
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy

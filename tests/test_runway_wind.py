@@ -16,7 +16,7 @@ from atm_runway import (
     runway_heading_deg,
     wind_components,
 )
-from atm_sim import default_scenario_path
+from atm_common.scenario import default_scenario_path
 
 KT = 1852.0 / 3600.0
 

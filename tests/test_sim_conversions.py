@@ -7,8 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from atm_sim import Simulation, default_scenario
-from atm_sim.conversions import (
+from atm_common.scenario import default_scenario
+from atm_sim import Simulation
+from atm_common.conversions import (
     StateArrayBuilder,
     cell_from_message,
     forecast_from_message,

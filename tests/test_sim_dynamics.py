@@ -22,8 +22,10 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from atm_sim import engine, scenario, wind
-from atm_sim.engine import Command, CommandRejected, CommandType, FlightMode, Simulation
+from atm_common import scenario, wind
+from atm_common.aircraft import Command, CommandType, FlightMode
+from atm_sim import engine
+from atm_sim.engine import CommandRejected, Simulation
 
 KT = 1852.0 / 3600.0                   # [m/s]
 FT = 0.3048                            # [m]
@@ -504,7 +506,8 @@ def test_runway_without_route_rejected():
 
 
 def _trajectory(seed: int, steps: int = 300) -> np.ndarray:
-    from atm_sim import Simulation, default_scenario
+    from atm_common.scenario import default_scenario
+    from atm_sim import Simulation
 
     sim = Simulation(default_scenario(seed=seed), seed=seed)
     for _ in range(steps):

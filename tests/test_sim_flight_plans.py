@@ -14,9 +14,11 @@ import math
 import numpy as np
 import pytest
 
-from atm_sim import FlightKind, FlightPlan, scenario
-from atm_sim.conversions import flight_plan_array, flight_plans_from_message, from_time
-from atm_sim.engine import Command, CommandRejected, CommandType, Simulation
+from atm_common import scenario
+from atm_common.flight_plan import FlightKind, FlightPlan
+from atm_common.conversions import flight_plan_array, flight_plans_from_message, from_time
+from atm_common.aircraft import Command, CommandType
+from atm_sim.engine import CommandRejected, Simulation
 
 KT = 1852.0 / 3600.0
 FT = 0.3048

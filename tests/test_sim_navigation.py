@@ -21,8 +21,10 @@ import math
 import numpy as np
 import pytest
 
-from atm_sim import engine, scenario
-from atm_sim.engine import CROSS_TRACK_TIME_CONSTANT, Command, CommandRejected, CommandType, FlightMode, Simulation
+from atm_common import scenario
+from atm_common.aircraft import Command, CommandType, FlightMode
+from atm_sim import engine
+from atm_sim.engine import CROSS_TRACK_TIME_CONSTANT, CommandRejected, Simulation
 
 KT = 1852.0 / 3600.0
 SIGMA = 0.73 * 1000.0 / 60.0           # [m/s] the thesis's stochastic wind, per component

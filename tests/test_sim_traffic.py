@@ -14,8 +14,8 @@ import pytest
 import yaml
 from scipy import stats
 
-from atm_sim import airspace, scenario, units
-from atm_sim.airspace import WakeCategory, generate_arrivals
+from atm_common import airspace, scenario, units
+from atm_common.airspace import WakeCategory, generate_arrivals
 from atm_sim.engine import Simulation
 
 KT = 1852.0 / 3600.0

@@ -19,9 +19,9 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from atm_sim import scenario
+from atm_common import scenario
 from atm_sim.engine import Simulation
-from atm_sim.weather import StormCell, StormTruth, ellipse_shape_matrix, rotation
+from atm_common.weather import StormCell, StormTruth, ellipse_shape_matrix, rotation
 
 KT = 1852.0 / 3600.0
 

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from atm_sim import wind
+from atm_common import wind
 
 
 # --------------------------------------------------------------------------- polynomial field

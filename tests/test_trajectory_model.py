@@ -71,7 +71,7 @@ def test_turn_and_climb_modes_follow_the_point_mass_equations(model3d: A320Model
 
 
 def test_wind_polynomial_follows_the_simulator_convention() -> None:
-    from atm_sim.wind import PolynomialWind, WindModel
+    from atm_common.wind import PolynomialWind, WindModel
 
     rng = np.random.default_rng(5)
     for degree in range(5):
@@ -114,7 +114,7 @@ def test_inflated_ellipse_contains_the_protected_zone() -> None:
 
 
 def test_storm_cell_of_the_simulator_becomes_an_inflated_obstacle() -> None:
-    from atm_sim.weather import StormCell, ellipse_shape_matrix
+    from atm_common.weather import StormCell, ellipse_shape_matrix
 
     cell = StormCell(7, np.array([5e3, 6e3]), 11000.0, ellipse_shape_matrix((20e3, 8e3), 0.4), np.zeros(2),
                      np.zeros((2, 2)), 0.0, 9260.0)

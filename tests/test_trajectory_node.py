@@ -21,8 +21,8 @@ import numpy as np
 import pytest
 from atm_msgs.action import PlanTrajectory
 from atm_msgs.msg import AircraftState, AircraftStateArray, TrajectoryPlan, WeatherForecast
-from atm_sim.conversions import header, weather_forecast
-from atm_sim.weather import StormCell, ellipse_shape_matrix
+from atm_common.conversions import header, weather_forecast
+from atm_common.weather import StormCell, ellipse_shape_matrix
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Point, Vector3
 from nav_msgs.msg import Path

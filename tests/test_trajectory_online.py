@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 import pytest
-from atm_sim.weather import StormCell, ellipse_shape_matrix
+from atm_common.weather import StormCell, ellipse_shape_matrix
 from atm_trajectory.forecast import CellTrack, cell_tracks, clearance, encounter_obstacles, quadratic_forms
 from atm_trajectory.guidance import ALTITUDE, HEADING, SPEED, GuidanceSettings, PlanFollower
 

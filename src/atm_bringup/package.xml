@@ -7,6 +7,7 @@
   <maintainer email="maintainers@atm-decision-support.org">ATM decision-support maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>atm_common</exec_depend>
   <exec_depend>atm_sim</exec_depend>
   <exec_depend>atm_trajectory</exec_depend>
   <exec_depend>launch</exec_depend>

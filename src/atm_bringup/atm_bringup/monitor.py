@@ -25,7 +25,7 @@ import threading
 from dataclasses import dataclass, field
 
 import numpy as np
-from atm_sim.units import format_clock
+from atm_common.units import format_clock
 
 EN_ROUTE_MODES = (1, 2, 3, 7)   # AircraftState CONTROL_SPEED, CONTROL_HEADING, CONTROL_ALTITUDE, LATERAL_NAVIGATION
 HOLDING, LANDED = 4, 6

@@ -590,7 +590,7 @@ def switch_costs(schedule: Any, scenario: Path | None, seed: int) -> tuple[np.nd
     window on a 1-minute grid, with the runway manager's default Stage-2 settings.
     """
     from atm_runway import ArrivalControlSettings, Stage2Settings, sweep_switch_times
-    from atm_sim.scenario import ScenarioError, default_scenario_path, load_scenario
+    from atm_common.scenario import ScenarioError, default_scenario_path, load_scenario
 
     if not schedule.next_configuration:
         return "no runway switch planned"

@@ -77,7 +77,7 @@ from rosbags.interfaces import (
 from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-from atm_sim.ros_common import parameter_descriptor
+from atm_common.ros_common import parameter_descriptor
 
 DISCOVERY_PERIOD = 0.5      # wall seconds between topic discoveries
 FLUSH_PERIOD = 2.0          # wall seconds between flushes of the pending MCAP chunk to disk

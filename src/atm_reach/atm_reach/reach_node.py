@@ -88,7 +88,7 @@ from .resolution import PairAdvice, PairStatus, ResolutionSettings, Resolver, Tr
 from .tables import TableError, load_table
 from .weather_advice import AdviceSettings
 from .weather_service import WeatherAdviser
-from atm_sim.ros_common import COMMANDS, LATCHED, STREAM, parameter_descriptor
+from atm_common.ros_common import COMMANDS, LATCHED, STREAM, parameter_descriptor
 
 EN_ROUTE_MODES = {AircraftState.CONTROL_SPEED, AircraftState.CONTROL_HEADING, AircraftState.CONTROL_ALTITUDE,
                   AircraftState.LATERAL_NAVIGATION}
@@ -358,7 +358,7 @@ class ReachAvoidNode(Node):
             self._weather_job = self._worker.submit(self._rebuild_weather)
 
     def _weather_parameters(self, message: WeatherForecast) -> weather_model.CaseStudy2Parameters:
-        from atm_sim.conversions import forecast_from_message
+        from atm_common.conversions import forecast_from_message
 
         times, snapshots = forecast_from_message(message)
         lead = times - times[0]
@@ -487,7 +487,7 @@ class ReachAvoidNode(Node):
     # ------------------------------------------------------------------ flight plans
     def _on_flight_plans(self, message: FlightPlanArray) -> None:
         """Keep every plan's waypoint positions; an invalid message is refused whole."""
-        from atm_sim.conversions import flight_plans_from_message
+        from atm_common.conversions import flight_plans_from_message
 
         if message.header.frame_id != self.frame_id:
             self._stats["rejected_flight_plans"] += 1

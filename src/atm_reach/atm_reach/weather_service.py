@@ -54,7 +54,7 @@ class AdviceTable:
 
 def forecast_from(message: WeatherForecast) -> Forecast:
     """WeatherForecast -> Forecast (lead times from the first snapshot's valid time); ValueError if invalid."""
-    from atm_sim.conversions import forecast_from_message
+    from atm_common.conversions import forecast_from_message
 
     times, snapshots = forecast_from_message(message)
     if not snapshots or not snapshots[0]:

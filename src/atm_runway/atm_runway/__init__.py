@@ -1,6 +1,6 @@
 """atm_runway: runway-configuration switching and arrival scheduling (thesis chapter 5).
 
-The core (everything here) imports numpy, scipy, highspy and atm_sim's core only; the
+The core (everything here) imports numpy, scipy, highspy and atm_common's core only; the
 ROS node that runs it in receding horizon is a thin layer on top.
 
 * ``separation``: Table 5.1 and the distance rule it comes from.

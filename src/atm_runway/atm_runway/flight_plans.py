@@ -2,8 +2,8 @@
 
 The runway manager learns the arrivals still to come from the flight plans a flight data
 processor publishes (atm_msgs/FlightPlanArray, decoded by
-:func:`atm_sim.conversions.flight_plan_from_message`), never from a scenario file. Each
-ARRIVAL plan becomes the :class:`~atm_sim.airspace.ArrivalSpec` the planner needs
+:func:`atm_common.conversions.flight_plan_from_message`), never from a scenario file. Each
+ARRIVAL plan becomes the :class:`~atm_common.airspace.ArrivalSpec` the planner needs
 (callsign, wake category, type, entry fix, expected entry time) once it agrees with the
 configured graph:
 
@@ -26,8 +26,8 @@ from dataclasses import dataclass, field
 from typing import Sequence
 
 import numpy as np
-from atm_sim.airspace import AirspaceGraph, ArrivalSpec, WakeCategory
-from atm_sim.flight_plan import FlightKind, FlightPlan
+from atm_common.airspace import AirspaceGraph, ArrivalSpec, WakeCategory
+from atm_common.flight_plan import FlightKind, FlightPlan
 
 #: Largest horizontal distance between a plan's route point and the graph node of that name [m].
 POSITION_TOLERANCE = 500.0

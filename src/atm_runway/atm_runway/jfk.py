@@ -1,6 +1,6 @@
-"""The JFK case study of thesis section 5.4 on the simulator's default scenario.
+"""The JFK case study of thesis section 5.4 on the default scenario.
 
-``atm_sim``'s default scenario holds the JFK graph of Figure 5.2(b) (entry fixes v1-v3,
+``atm_common``'s default scenario holds the JFK graph of Figure 5.2(b) (entry fixes v1-v3,
 merge fixes v4-v6, v7 = {22L, 22R}, v8 = {31L, 31R}), 85 arrivals between 20:00 and
 22:00 drawn with the thesis's type mix and per-15-minute counts (seeded), and a surface
 wind that veers from 250 deg / 8 kt to 010 deg / 16 kt with a 3 kt forecast error.
@@ -20,9 +20,9 @@ from dataclasses import dataclass, field
 from typing import Sequence
 
 import numpy as np
-from atm_sim.airspace import AirspaceGraph, ArrivalSpec
-from atm_sim.scenario import Scenario, default_scenario
-from atm_sim.units import MINUTE, parse_clock
+from atm_common.airspace import AirspaceGraph, ArrivalSpec
+from atm_common.scenario import Scenario, default_scenario
+from atm_common.units import MINUTE, parse_clock
 
 from .schedule import Stage2Settings, SwitchSweep, sweep_switch_times
 from .wind_feasibility import ConfigurationPlan, WindLimits, plan_from_wind_model

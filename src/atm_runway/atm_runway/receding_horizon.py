@@ -70,8 +70,8 @@ from dataclasses import dataclass, field
 from typing import Sequence
 
 import numpy as np
-from atm_sim.airspace import AirspaceGraph, ArrivalSpec, WakeCategory
-from atm_sim.wind import WindModel
+from atm_common.airspace import AirspaceGraph, ArrivalSpec, WakeCategory
+from atm_common.wind import WindModel
 
 from .arrival_times import ArrivalTimeSet, edge_speed
 from .exact import earliest_schedule, first_come_first_served_runways, solve_fixed_order

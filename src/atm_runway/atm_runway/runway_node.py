@@ -50,11 +50,11 @@ from atm_msgs.msg import (
     ScheduledArrival,
     WindField,
 )
-from atm_sim.airspace import AirspaceGraph
-from atm_sim.conversions import flight_plan_from_message, from_time, header, to_time, wind_from_message
-from atm_sim.scenario import ScenarioError, default_scenario_path, load_terminal_area
-from atm_sim.units import KNOT, format_clock
-from atm_sim.wind import WindModel
+from atm_common.airspace import AirspaceGraph
+from atm_common.conversions import flight_plan_from_message, from_time, header, to_time, wind_from_message
+from atm_common.scenario import ScenarioError, default_scenario_path, load_terminal_area
+from atm_common.units import KNOT, format_clock
+from atm_common.wind import WindModel
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, Pose, Vector3
 from rcl_interfaces.msg import SetParametersResult
@@ -82,7 +82,7 @@ from .receding_horizon import (
 )
 from .schedule import Stage2Settings
 from .wind_feasibility import WindLimits
-from atm_sim.ros_common import COMMANDS, LATCHED, STREAM, ThrottledWarnings, parameter_descriptor
+from atm_common.ros_common import COMMANDS, LATCHED, STREAM, ThrottledWarnings, parameter_descriptor
 
 COMMAND_BATCH = 50              # commands published back to back before a pause
 COMMAND_PAUSE = 0.02            # wall seconds between batches, so the receiver's queue of 200 never overflows

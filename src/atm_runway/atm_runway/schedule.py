@@ -58,7 +58,7 @@ from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
-from atm_sim.airspace import LANDING_SPEED, AirspaceGraph, ArrivalSpec
+from atm_common.airspace import LANDING_SPEED, AirspaceGraph, ArrivalSpec
 
 from .arrival_times import ArrivalControlSettings, ArrivalTimeSet, edge_speed
 from .exact import first_come_first_served_runways, solve_fixed_order

@@ -3,7 +3,7 @@
 Table 5.1 gives the time a trailing aircraft must stay behind a leading one at the
 runway threshold, in minutes, leading category in rows and trailing category in
 columns, for the categories HEAVY, B757, LARGE, SMALL (the order of
-``atm_sim.WakeCategory``). The thesis derives it from separation distances in nautical
+``atm_common.airspace.WakeCategory``). The thesis derives it from separation distances in nautical
 miles and the aircraft landing speeds (section 5.3: ``D_t(a^i, a^j) = D(a^i, a^j) / s^j``).
 
 Which speed reproduces the table. Dividing each entry by the *trailing* aircraft's
@@ -23,8 +23,8 @@ minute and nautical-mile tables are kept only as the published figures.
 from __future__ import annotations
 
 import numpy as np
-from atm_sim.airspace import LANDING_SPEED, WakeCategory
-from atm_sim.units import MINUTE, NAUTICAL_MILE
+from atm_common.airspace import LANDING_SPEED, WakeCategory
+from atm_common.units import MINUTE, NAUTICAL_MILE
 
 #: Wake categories in table order (rows = leading, columns = trailing).
 CATEGORIES: tuple[WakeCategory, ...] = (WakeCategory.HEAVY, WakeCategory.B757, WakeCategory.LARGE, WakeCategory.SMALL)

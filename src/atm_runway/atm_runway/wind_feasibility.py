@@ -5,7 +5,7 @@ deg). For a wind vector w (ENU, where the air goes) and the landing direction u,
 tailwind is w . u (positive from behind) and the crosswind w . n with n the unit vector
 90 deg to the right of u. The forecast wind is Gaussian around the forecast mean with
 standard deviation ``forecast_std`` per ENU component, independent (the
-``atm_sim.WindModel`` forecast error); because u and n are orthonormal, tailwind and
+``atm_common.wind.WindModel`` forecast error); because u and n are orthonormal, tailwind and
 crosswind are then independent Gaussians with that same standard deviation, and
 
     p_tw = P(tailwind <= 8 kt)  = Phi((8 kt - mean_tw) / std),
@@ -35,8 +35,8 @@ from dataclasses import dataclass, field
 from typing import Callable, Sequence
 
 import numpy as np
-from atm_sim.units import KNOT, compass_to_yaw
-from atm_sim.wind import WindModel
+from atm_common.units import KNOT, compass_to_yaw
+from atm_common.wind import WindModel
 from scipy.stats import norm
 
 
@@ -242,7 +242,7 @@ def plan_configurations(mean_wind: Callable[[float], np.ndarray], wind_std: floa
 def plan_from_wind_model(wind: WindModel, position: np.ndarray, initial: Sequence[str],
                          candidates: Sequence[Sequence[str]], start: float, end: float,
                          limits: WindLimits = WindLimits()) -> ConfigurationPlan:
-    """Stage 1 on an ``atm_sim.WindModel``'s deterministic forecast at ``position`` (ENU, shape (2,) [m]),
+    """Stage 1 on an ``atm_common.wind.WindModel``'s deterministic forecast at ``position`` (ENU, shape (2,) [m]),
     with its ``forecast_std`` as the uncertainty."""
     where = np.asarray(position, dtype=float).reshape(1, 2)
     return plan_configurations(lambda t: wind.deterministic(where, t)[0], wind.forecast_std, initial, candidates,

@@ -44,20 +44,21 @@ pending, arrivals active and pending; ``flight_plan_version`` changes whenever o
 
 from __future__ import annotations
 
-import enum
 import math
 from dataclasses import dataclass, field, replace
 from typing import Protocol
 
 import numpy as np
 
-from .airspace import LANDING_SPEED, REPRESENTATIVE_TYPE, ArrivalSpec, WakeCategory
-from .flight_plan import FlightPlan, arrival_flight_plan, en_route_flight_plan
+from atm_common.aircraft import AircraftSnapshot, Command, CommandType, FlightMode
+from atm_common.airspace import LANDING_SPEED, REPRESENTATIVE_TYPE, ArrivalSpec, WakeCategory
+from atm_common.flight_plan import FlightPlan, arrival_flight_plan, en_route_flight_plan
+from atm_common.scenario import EnRouteSpec, Scenario, exit_waypoint
+from atm_common.units import wrap_angle
+from atm_common.weather import StormCell, StormTruth
+from atm_common.wind import sample_correlated_wind
+
 from .performance import FuelModel
-from .scenario import EnRouteSpec, Scenario, exit_waypoint
-from .units import wrap_angle
-from .weather import StormCell, StormTruth
-from .wind import sample_correlated_wind
 
 GLIDE_SLOPE = math.radians(3.0)
 FUEL_PERIOD = 60.0      # [s] fuel is burnt in steps of this length (mass changes slowly)
@@ -69,47 +70,6 @@ MAX_INTERCEPT = math.radians(45.0)
 MAX_ANTICIPATED_TURN = math.radians(120.0)
 #: [m] legs shorter than this are sequenced at once.
 MIN_LEG_LENGTH = 1.0
-
-
-class FlightMode(enum.IntEnum):
-    """Flight modes; values equal atm_msgs/AircraftState's constants."""
-
-    CONTROL_SPEED = 1
-    CONTROL_HEADING = 2
-    CONTROL_ALTITUDE = 3
-    HOLDING = 4
-    APPROACH = 5
-    LANDED = 6
-    LATERAL_NAVIGATION = 7
-
-
-class CommandType(enum.IntEnum):
-    """Command types; values equal atm_msgs/AircraftCommand's constants."""
-
-    TURN_RATE = 1
-    HEADING = 2
-    SPEED = 3
-    ALTITUDE = 4
-    HOLD = 5
-    ROUTE = 6
-    RUNWAY = 7
-    RESUME_NAV = 8
-
-
-@dataclass(frozen=True)
-class Command:
-    """An instruction to one aircraft (SI, ENU); fields the type does not use are ignored."""
-
-    callsign: str
-    command_type: int
-    turn_rate: float = 0.0
-    heading: float = 0.0
-    airspeed: float = 0.0
-    altitude: float = 0.0
-    holds: int = 0
-    node: str = ""
-    route: tuple[str, ...] = ()
-    runway: str = ""
 
 
 class CommandRejected(ValueError):
@@ -136,30 +96,6 @@ class Disturbance(Protocol):
             (stochastic wind velocity (n, 2) [m/s], turn-rate noise (n,) [rad/s]).
         """
         ...
-
-
-@dataclass
-class AircraftSnapshot:
-    """What surveillance sees of one aircraft (SI, ENU); mirrors atm_msgs/AircraftState."""
-
-    callsign: str
-    wake_category: int
-    icao_type: str
-    position: tuple[float, float, float]
-    true_airspeed: float
-    ground_velocity: tuple[float, float, float]
-    heading: float
-    turn_rate: float
-    flight_path_angle: float
-    mass: float
-    flight_mode: int
-    edge_from: str = ""
-    edge_to: str = ""
-    edge_progress: float = 0.0
-    route: tuple[str, ...] = ()
-    holds_remaining: int = 0
-    runway: str = ""
-    entry_time: float = 0.0
 
 
 @dataclass

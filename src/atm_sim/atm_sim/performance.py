@@ -6,8 +6,8 @@ import logging
 
 import numpy as np
 
-from .airspace import WakeCategory
-from .units import FOOT, KNOT, MINUTE
+from atm_common.airspace import WakeCategory
+from atm_common.units import FOOT, KNOT, MINUTE
 
 #: Mass when OpenAP does not know the type [kg].
 FALLBACK_MASS = {

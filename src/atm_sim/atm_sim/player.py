@@ -48,8 +48,8 @@ from rosbags.interfaces import Connection, QosDurability, QosReliability
 from rosbags.rosbag2 import Reader, ReaderError
 from rosgraph_msgs.msg import Clock as ClockMessage
 
-from .ros_common import LATCHED, STREAM, parameter_descriptor
-from .units import format_clock
+from atm_common.ros_common import LATCHED, STREAM, parameter_descriptor
+from atm_common.units import format_clock
 
 CLOCK_TOPIC = "/clock"
 CLOCK_PERIOD = 0.02         # wall seconds between /clock messages while waiting for the next message

@@ -28,12 +28,14 @@ from rosgraph_msgs.msg import Clock as ClockMessage
 from threadpoolctl import threadpool_limits
 from visualization_msgs.msg import MarkerArray
 
-from . import conversions
-from .engine import CommandRejected, CommandType, Simulation
-from .markers import scene_markers
-from .scenario import ScenarioError, embedded_scenario_names, load_scenario, resolve_scenario
-from .units import format_clock
-from .ros_common import COMMANDS, LATCHED, STREAM, parameter_descriptor
+from atm_common import conversions
+from atm_common.aircraft import CommandType
+from atm_common.markers import scene_markers
+from atm_common.ros_common import COMMANDS, LATCHED, STREAM, parameter_descriptor
+from atm_common.scenario import ScenarioError, embedded_scenario_names, load_scenario, resolve_scenario
+from atm_common.units import format_clock
+
+from .engine import CommandRejected, Simulation
 
 TICK_PERIOD = 0.01          # wall seconds between pacing ticks
 TICK_BUDGET = 0.05          # most wall seconds of stepping per tick

@@ -135,7 +135,7 @@ def cell_tracks(times: Sequence[float], snapshots: Sequence[Iterable[Any]],
         times: valid time of each snapshot [s].
         snapshots: cells at each time; each cell has ``cell_id``, ``center`` (2,),
             ``altitude``, ``shape_matrix`` (2, 2), ``protected_radius``,
-            ``vertical_semi_axis`` and ``diffusion`` (2, 2) (an ``atm_sim.weather.StormCell``).
+            ``vertical_semi_axis`` and ``diffusion`` (2, 2) (an ``atm_common.weather.StormCell``).
         issue_time: the forecast's issue time [s] (default: its first valid time).
 
     Returns:

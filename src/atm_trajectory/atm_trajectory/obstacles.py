@@ -86,7 +86,7 @@ class EllipsoidObstacle:
     def from_storm_cell(cls, cell: Any, margin: float = 0.0) -> EllipsoidObstacle:
         """A weather cell inflated by its protected radius (plus ``margin``) [m].
 
-        Accepts an ``atm_sim.weather.StormCell`` (``center`` (2,), ``altitude``,
+        Accepts an ``atm_common.weather.StormCell`` (``center`` (2,), ``altitude``,
         ``shape_matrix`` (2, 2), ``cell_id``) or an ``atm_msgs/WeatherCell`` (``center`` a
         Point whose z is the altitude, ``shape_matrix`` float64[4] row-major, ``id``); both
         have ``protected_radius`` and ``vertical_semi_axis`` [m] (0 = all altitudes).

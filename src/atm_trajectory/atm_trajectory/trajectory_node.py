@@ -43,10 +43,10 @@ import rclpy
 from action_msgs.msg import GoalStatus
 from atm_msgs.action import PlanTrajectory
 from atm_msgs.msg import AircraftCommand, AircraftStateArray, TrajectoryPlan, WeatherForecast, WindField
-from atm_sim.conversions import forecast_from_message, from_time, header, to_time, wind_from_message
-from atm_sim.markers import yaw_quaternion
-from atm_sim.ros_common import COMMANDS, LATCHED, STREAM, ThrottledWarnings, parameter_descriptor
-from atm_sim.units import format_clock
+from atm_common.conversions import forecast_from_message, from_time, header, to_time, wind_from_message
+from atm_common.markers import yaw_quaternion
+from atm_common.ros_common import COMMANDS, LATCHED, STREAM, ThrottledWarnings, parameter_descriptor
+from atm_common.units import format_clock
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, Pose, PoseStamped, Vector3
 from nav_msgs.msg import Path
@@ -190,7 +190,7 @@ class TrajectoryPlannerNode(Node):
         self._lock = threading.Lock()
         self._wake = threading.Condition(self._lock)
         self._ownships: dict[str, Ownship] = {}
-        self._wind = None                       # atm_sim WindModel
+        self._wind = None                       # atm_common.wind.WindModel
         self._tracks: tuple[CellTrack, ...] = ()
         self._forecast_id = 0
         self._forecast_stamp = 0.0

@@ -1,6 +1,6 @@
 """Polynomial wind fields for the trajectory optimiser (section 2.5: a degree-4 fit).
 
-The convention is the simulator's (``atm_sim.wind``, ``atm_msgs/WindPolynomial``): with
+The convention is the simulator's (``atm_common.wind``, ``atm_msgs/WindPolynomial``): with
 ``u = (east - origin_east) / length_scale`` and ``v = (north - origin_north) / length_scale``
 each component is ``sum_k c_k u^i_k v^j_k`` over the monomials of total degree <= degree
 in graded order 1, u, v, u^2, u v, v^2, u^3, u^2 v, ... Lower-degree polynomials are a
@@ -71,7 +71,7 @@ class WindField:
 
     @classmethod
     def from_simulator(cls, wind_model: Any, time: float = 0.0) -> WindField:
-        """The deterministic part of an ``atm_sim.wind.WindModel`` at ``time`` [s] (duck-typed)."""
+        """The deterministic part of an ``atm_common.wind.WindModel`` at ``time`` [s] (duck-typed)."""
         polynomial = wind_model.polynomial_at(time)
         return cls(tuple(wind_model.origin), float(wind_model.length_scale), int(polynomial.degree),
                    np.asarray(polynomial.east_coefficients), np.asarray(polynomial.north_coefficients))

@@ -16,7 +16,7 @@ Eq. 3.30: ``(w1, w2) ~ N(0, 2 s_w^2 (1 - h(|x|)) I)`` with ``h(r) = exp(-beta r)
 Noise readings (the thesis is ambiguous about both; the defaults match ``atm_sim``):
 
 * ``sigma = 0.73`` is read as a per-axis wind-*velocity* standard deviation [km/min]
-  held over one step, so ``s_w = dt sigma`` = 73 m (``atm_sim.wind.relative_displacement_covariance``:
+  held over one step, so ``s_w = dt sigma`` = 73 m (``atm_common.wind.relative_displacement_covariance``:
   ``2 (dt sigma)^2 (1 - h) I``). The other reading, ``sigma dB`` as a Brownian motion with
   ``sigma`` in km/sqrt(min), gives ``s_w = sigma sqrt(dt)`` = 231 m per step, 3.2x wider.
 * ``sigma_a = 0.26`` is read as a turn-rate standard deviation [rad/min], so

@@ -6,7 +6,7 @@ The aircraft (Eq. 4.16, SI units): ``x1' = x1 + dt s cos x3 + w1``, ``x2' = x2 +
 rad/min, Sigma_w = diag(0.25 km^2, 0.25 km^2, 0.05 rad^2).
 
 A storm cell is a stochastic ellipse (Example 4.1, Eq. 4.2-4.3) with the semantics of
-:class:`atm_sim.weather.StormTruth`: the centre moves with the forecast drift ``b`` plus
+:class:`atm_common.weather.StormTruth`: the centre moves with the forecast drift ``b`` plus
 Gaussian noise of covariance rate ``Q`` (so ``c_k ~ N(m_k, Q t_k)`` at lead time ``t_k``,
 ``m_k`` the forecast centre, linear between forecasts), the shape is the forecast ``M``
 (linear between forecasts, Eq. 4.3) turned by ``theta ~ U[-a, a]`` drawn afresh for every
@@ -31,7 +31,7 @@ centre noise integrated exactly (a Rao-Blackwellised estimator of
 rasterised once (a distance transform on a fine raster), averaged over
 ``n_rotation_samples`` stratified angles, blurred by the centre's Gaussian with an FFT,
 and read off at the grid nodes. The test suite checks it against direct sampling of
-``atm_sim.weather.StormTruth``.
+``atm_common.weather.StormTruth``.
 
 Leaving the grid is leaving the safe box in both case studies: ``exit_value = 0`` is
 then exact, not a convention.
@@ -57,7 +57,7 @@ MINUTE = 60.0
 
 @dataclass(frozen=True)
 class CellForecast:
-    """One storm cell as forecast at several lead times (SI; cf. ``atm_sim.weather.StormCell``).
+    """One storm cell as forecast at several lead times (SI; cf. ``atm_common.weather.StormCell``).
 
     Attributes:
         lead_times: shape (L,), increasing, first 0 [s].
@@ -92,7 +92,7 @@ class CellForecast:
 
     @classmethod
     def from_storm_cells(cls, forecast: Sequence[Sequence], lead_times: Sequence[float], index: int) -> "CellForecast":
-        """From ``atm_sim.weather.StormTruth.forecast(lead_times)`` (a list per lead time of StormCell)."""
+        """From ``atm_common.weather.StormTruth.forecast(lead_times)`` (a list per lead time of StormCell)."""
         cells = [step[index] for step in forecast]
         first = cells[0]
         return cls(np.asarray(lead_times, dtype=float), np.array([c.center for c in cells]),

@@ -542,7 +542,7 @@ def parse_scenario(document: dict, seed: int = 0, source: str = "") -> Scenario:
 
 def embedded_scenario_names() -> list[str]:
     """Names of the scenarios shipped with the package (``default``, ``thesis_conflicts``, ...)."""
-    folder = importlib.resources.files("atm_sim") / "scenarios"
+    folder = importlib.resources.files("atm_common") / "scenarios"
     return sorted(entry.name[: -len(".yaml")] for entry in folder.iterdir() if entry.name.endswith(".yaml"))
 
 
@@ -550,7 +550,7 @@ def embedded_scenario_path(name: str) -> pathlib.Path:
     """Path of the embedded scenario ``name``; raises ScenarioError for an unknown name."""
     if name not in embedded_scenario_names():
         raise ScenarioError(f"no embedded scenario {name!r}; embedded: {', '.join(embedded_scenario_names())}")
-    return pathlib.Path(str(importlib.resources.files("atm_sim") / "scenarios" / f"{name}.yaml"))
+    return pathlib.Path(str(importlib.resources.files("atm_common") / "scenarios" / f"{name}.yaml"))
 
 
 def resolve_scenario(source: str | pathlib.Path) -> pathlib.Path:
@@ -577,13 +577,17 @@ def load_scenario(source: str | pathlib.Path, seed: int = 0) -> Scenario:
         seed: seeds the random parts of the file (generated arrival traffic).
     """
     path = resolve_scenario(source)
+    return parse_scenario(_read_yaml(path, "scenario"), seed=seed, source=str(path))
+
+
+def _read_yaml(path: pathlib.Path, what: str) -> Any:
+    """The YAML document of ``path``; ScenarioError naming ``what`` and the file if unreadable or invalid."""
     try:
-        document = yaml.safe_load(path.read_text())
+        return yaml.safe_load(path.read_text())
     except OSError as error:
-        raise ScenarioError(f"cannot read scenario {path}: {error.strerror}") from None
+        raise ScenarioError(f"cannot read {what} {path}: {error.strerror}") from None
     except yaml.YAMLError as error:
-        raise ScenarioError(f"scenario {path} is not valid YAML: {error}") from None
-    return parse_scenario(document, seed=seed, source=str(path))
+        raise ScenarioError(f"{what} {path} is not valid YAML: {error}") from None
 
 
 @dataclass(frozen=True)
@@ -608,12 +612,7 @@ def load_terminal_area(source: str | pathlib.Path) -> TerminalArea:
         ScenarioError: unreadable file, no ``arrivals`` section, or an invalid graph.
     """
     path = resolve_scenario(source)
-    try:
-        document = yaml.safe_load(path.read_text())
-    except OSError as error:
-        raise ScenarioError(f"cannot read terminal area {path}: {error.strerror}") from None
-    except yaml.YAMLError as error:
-        raise ScenarioError(f"terminal area {path} is not valid YAML: {error}") from None
+    document = _read_yaml(path, "terminal area")
     if not isinstance(document, dict) or not isinstance(document.get("arrivals"), dict):
         raise ScenarioError(f"{path} has no 'arrivals' section (the terminal-area graph and runways)")
     section = {key: value for key, value in document["arrivals"].items() if key not in ("traffic", "aircraft")}

@@ -10,7 +10,7 @@ from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
 from .conversions import header
-from .engine import AircraftSnapshot, FlightMode
+from .aircraft import AircraftSnapshot, FlightMode
 from .weather import StormCell
 
 AIRCRAFT_COLOURS = {

@@ -23,7 +23,7 @@ from geometry_msgs.msg import Point, Vector3
 from std_msgs.msg import Header
 
 from .airspace import WakeCategory
-from .engine import AircraftSnapshot, Command
+from .aircraft import AircraftSnapshot, Command
 from .flight_plan import FlightKind, FlightPlan
 from .weather import StormCell
 from .wind import PolynomialWind, WindModel
