@@ -156,16 +156,21 @@ def fly(seed: int, auto_resolve: bool, table: Path, logs: Path) -> Run:
         **PARAMETERS, "use_sim_time": True, "conflict_table": str(table), "auto_resolve": auto_resolve,
         "weather_rebuild": False,
     }, logs / f"reach_avoid_{mode}_{seed}.log")
-    # Real time while the processes start and discover each other: the encounters are 4 sim minutes away.
-    simulator = NodeProcess("atm_sim", "simulator", {
-        "scenario": str(SCENARIO), "seed": seed, "physics_step": 1.0, "publish_rate": 1.0,
-        "real_time_factor": 1.0, "stop_at_end": True, "progress_period": 60.0,
-    }, logs / f"simulator_{mode}_{seed}.log")
+    simulator = None
     try:
         assert query.wait_for_service(timeout_sec=30.0), "reach_avoid's query service did not appear"
         listener.wait_for(lambda: call_service(query, QueryPolicy.Request(
             relative_x=8000.0, relative_y=0.0, relative_heading=math.pi)).status == QueryPolicy.Response.OK,
             30, "the conflict table to be served")
+        # The encounters are inside the look-ahead from the first state on: reach_avoid vectors at its first
+        # tick, so its command publisher must know the recorder before the simulator starts.
+        listener.wait_for(lambda: listener.node.count_publishers("/aircraft_commands") >= 1, 30,
+                          "reach_avoid's command publisher to be discovered")
+        # Real time while the simulator starts and is discovered.
+        simulator = NodeProcess("atm_sim", "simulator", {
+            "scenario": str(SCENARIO), "seed": seed, "physics_step": 1.0, "publish_rate": 1.0,
+            "real_time_factor": 1.0, "stop_at_end": True, "progress_period": 60.0,
+        }, logs / f"simulator_{mode}_{seed}.log")
         # reach_avoid ticks on the simulator's clock with its states: both directions are connected.
         listener.wait_for(lambda: listener.received("/conflict_advisories")
                           and listener.received("/aircraft_states"), 30, "reach_avoid ticking on the simulator's states")
@@ -179,9 +184,9 @@ def fly(seed: int, auto_resolve: bool, table: Path, logs: Path) -> Run:
         assert not simulator.running(), "the simulator did not reach the scenario's end in time"
         time.sleep(0.5)
     finally:
-        run.simulator_exit = simulator.stop()
+        run.simulator_exit = simulator.stop() if simulator is not None else -1
         run.reach_exit = reach.stop()
-        run.simulator_log = simulator.log_path.read_text()
+        run.simulator_log = simulator.log_path.read_text() if simulator is not None else ""
         run.reach_log = reach.log_path.read_text()
         states = listener.received("/aircraft_states")
         run.advisories = listener.received("/conflict_advisories")

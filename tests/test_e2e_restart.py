@@ -54,7 +54,7 @@ from atm_msgs.msg import (
 )
 from atm_msgs.srv import QueryPolicy
 from atm_runway.separation import RUNWAY_SEPARATION
-from atm_sim.scenario import load_scenario
+from atm_common.scenario import load_scenario
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -186,8 +186,12 @@ def run(tmp_path_factory):
     try:
         graph.start("reach_avoid")
         first_manager = graph.start("runway_manager")
-        graph.start("simulator")
         listener.wait_for(lambda: graph.served(**CONFLICT_PROBE) is not None, 60, "the conflict table")
+        # The scenario's encounters are inside the look-ahead from the first state on: both command publishers
+        # must know the recorder before the simulator starts.
+        listener.wait_for(lambda: listener.node.count_publishers("/aircraft_commands") >= 2, 30,
+                          "the decision nodes' command publishers to be discovered")
+        graph.start("simulator")
         record["table_id"] = graph.served(**CONFLICT_PROBE).table_id
         listener.wait_for(lambda: listener.received("/conflict_advisories"), 30, "reach_avoid ticking")
         listener.wait_for(lambda: graph.schedules_after(0.0), 60, "a feasible schedule")
