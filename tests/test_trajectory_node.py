@@ -73,6 +73,8 @@ def distance_outside(point: np.ndarray, center: np.ndarray) -> float:
 class Feed:
     """The scripted surveillance feed: /clock and the ownship flying straight east, in a thread."""
 
+    sim_rate = SIM_RATE
+
     def __init__(self, listener: Listener) -> None:
         node = listener.node
         self.clock_pub = node.create_publisher(Clock, "/clock", 10)
@@ -93,12 +95,15 @@ class Feed:
             ground_velocity=Vector3(x=AIRSPEED, y=0.0, z=0.0), heading=0.0, mass=64000.0,
             flight_mode=AircraftState.CONTROL_SPEED)
 
+    def states(self) -> AircraftStateArray:
+        return AircraftStateArray(header=header(self.sim_time, "map"), aircraft=[self.ownship()])
+
     def _run(self) -> None:
         period = 0.1
         while not self._stop.is_set():
-            self.sim_time += SIM_RATE * period
+            self.sim_time += self.sim_rate * period
             self.clock_pub.publish(Clock(clock=header(self.sim_time, "").stamp))
-            self.states_pub.publish(AircraftStateArray(header=header(self.sim_time, "map"), aircraft=[self.ownship()]))
+            self.states_pub.publish(self.states())
             time.sleep(period)
 
     def stop(self) -> None:
@@ -171,7 +176,7 @@ def test_storm_moved_onto_the_path_gives_a_plan_that_clears_it(graph):
     end = second.positions[-1]
     assert math.hypot(end.x - GOAL[0], end.y - GOAL[1]) < 5 * KM
     log = node.output()
-    assert "re-planning" in log and "forecast 2" in log
+    assert "re-planned" in log and "forecast 2" in log
 
 
 def test_action_goal_feedback_and_preemption(graph):

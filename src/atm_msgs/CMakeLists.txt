@@ -25,6 +25,7 @@ set(msg_files
   "msg/WeatherAdvisory.msg"
   "msg/WeatherAdvisoryArray.msg"
   "msg/TrajectoryPlan.msg"
+  "msg/TrajectoryPlanArray.msg"
   "msg/ScheduledArrival.msg"
   "msg/RunwaySchedule.msg"
 )

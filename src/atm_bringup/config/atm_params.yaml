@@ -51,6 +51,8 @@ trajectory_planner:
     frame_id: map                # ENU frame of the inputs and the plans (the scenario's frame_id)
     goal: [-250000.0, -200000.0] # [m] ENU: 400 km east of AFR001's start (thesis section 2.5 geometry)
     auto_command: true           # fly the plan: heading and speed commands to the simulator
+    auto_plan: false             # true: also plan every en-route aircraft whose route meets a cell
+    workers: 2                   # planning processes (aircraft planned in parallel)
     replan_on_forecast: true     # re-check the plan on every forecast
     uncertainty_margin: 1.0      # standard deviations of a cell centre's forecast wander added when planning
     suboptimality_threshold: 1.0 # re-plan when theta under a new forecast is below minus this

@@ -1,7 +1,7 @@
 """atm_trajectory: optimal control of constrained switched systems (thesis chapter 2) on an A320.
 
-The core (every module of this package) imports numpy, CasADi and OpenAP only; the
-ROS node comes separately. Layers, bottom up:
+The core (every module but ``trajectory_node``) imports numpy, CasADi and OpenAP only;
+``trajectory_node`` is the ROS layer. Layers, bottom up:
 
 * :mod:`switched` - modes, switched systems, hybrid controls xi = (sigma, s, mu) (Eq. 2.1-2.4);
 * :mod:`simulate` - dense RK4 evaluation of J and zeta, discrete-adjoint costates;
@@ -10,7 +10,10 @@ ROS node comes separately. Layers, bottom up:
 * :mod:`stage2` - theta(xi) (Eq. 2.30) and the Armijo insertion (Eq. 2.39);
 * :mod:`algorithm` - Algorithm 2.1;
 * :mod:`a320`, :mod:`wind`, :mod:`obstacles` - the A320 model of section 2.5 (OpenAP data);
-* :mod:`planner` - the API the trajectory node calls (plan, warm re-plan, check);
+* :mod:`planner` - the planning API (plan, warm re-plan, check);
+* :mod:`forecast`, :mod:`guidance` - moving cells as obstacles, flying a plan;
+* :mod:`online`, :mod:`pool` - one planning job per aircraft, the re-planning policy, the
+  route goal of the automatic mode; planning processes for many aircraft;
 * :mod:`cases` - the case studies of section 2.5 (``python -m atm_trajectory.cases``).
 """
 

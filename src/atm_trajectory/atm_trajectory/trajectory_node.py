@@ -1,32 +1,43 @@
-"""ROS 2 node `trajectory_planner`: mode-insertion plans for one aircraft, re-planned as storms move.
+"""ROS 2 node `trajectory_planner`: mode-insertion plans for many aircraft, re-planned as storms move.
 
-Thin rclpy layer around :class:`planner.TrajectoryPlanner` (Algorithm 2.1 on the A320):
+Thin rclpy layer over :class:`pool.PlannerPool` (Algorithm 2.1 on the A320, in worker
+processes) and the per-aircraft policy of :mod:`online`:
 
-* inputs: ``/aircraft_states`` (the ownship, by callsign), ``/wind`` (latched; its
-  polynomial at the plan's start time is the planner's wind) and ``/weather/forecast``
-  (latched; every cell becomes an ellipse constraint inflated by its protected radius,
-  frozen at the time the flight path meets it, see :mod:`forecast`);
-* the action ``/trajectory/plan_trajectory`` (atm_msgs/action/PlanTrajectory) plans for a
-  callsign and a goal with feedback per Algorithm 2.1 pass (iteration, cost, theta,
-  sequence); a new goal preempts the running one, which ends aborted with status
-  PREEMPTED; a cancel request stops it between stages. The parameters ``callsign`` and
-  ``goal`` give a standing request that is planned as soon as the ownship is seen;
-* the request being flown is re-planned warm (the previous plan's primal and dual
-  solution) when a new forecast makes it infeasible (a forecast cell contains a point of
-  the plan at that point's time) or clearly suboptimal (theta below
-  ``-suboptimality_threshold``, or the cell that shaped it moved clear of the plan), and
-  when the ownship is farther than ``off_plan_distance`` from it;
-* every plan starts ``lead`` seconds ahead of the ownship's last state, from where the
-  ownship will be by then (on the plan it is flying, or straight ahead): long enough for
-  the solve to finish at the current sim rate;
-* outputs: ``/trajectory/plan`` (atm_msgs/TrajectoryPlan, latched), ``/trajectory/path``
-  (nav_msgs/Path, latched), ``/trajectory/markers`` (visualization_msgs/MarkerArray,
-  latched) and ``/diagnostics``; with ``auto_command`` the plan is flown by heading, speed
-  (and altitude) instructions on ``/aircraft_commands`` (:mod:`guidance`).
+* inputs: ``/aircraft_states`` (the aircraft, by callsign), ``/wind`` (latched; its
+  polynomial at a plan's start time is that plan's wind), ``/weather/forecast`` (latched;
+  every cell becomes an ellipse constraint inflated by its protected radius, frozen at the
+  time the flight path meets it, see :mod:`forecast`) and, with ``auto_plan``,
+  ``/flight_plans`` (latched; the routes);
+* requests, one per callsign: the action ``/trajectory/plan_trajectory``
+  (atm_msgs/action/PlanTrajectory) plans for a callsign and a goal with feedback per
+  Algorithm 2.1 pass (iteration, cost, theta, sequence); a new goal preempts only the same
+  callsign's running or queued one, which ends aborted with status PREEMPTED; a cancel
+  request stops it between stages. The parameters ``callsign`` and ``goal`` give a standing
+  request, planned as soon as the aircraft is seen. With ``auto_plan`` every en-route
+  aircraft whose remaining route meets a forecast cell is planned to the first route
+  waypoint beyond the last cell it meets (:func:`online.route_goal`), and told to resume
+  its route there (RESUME_NAV) when ``auto_command`` flies the plan;
+* jobs of different callsigns run in parallel in ``workers`` processes; a callsign stays
+  with the worker holding its plan, whose solver state warm-starts its re-plans;
+* each request flown is re-checked on every new forecast and re-planned warm when the
+  forecast makes it infeasible (a forecast cell contains a point of the plan at that
+  point's time) or clearly suboptimal (theta below ``-suboptimality_threshold``, or the cell
+  that shaped it moved clear of the plan), and when the aircraft is farther than
+  ``off_plan_distance`` from it;
+* every plan starts ``lead`` seconds ahead of the aircraft's last state, from where it will
+  be by then (on the plan it is flying, or straight ahead): long enough for the solve to
+  finish at the current sim rate, taken when a worker starts the job;
+* outputs: ``/trajectory/plan`` (atm_msgs/TrajectoryPlan, latched: each new plan or
+  failure, of any callsign), ``/trajectory/plans`` (atm_msgs/TrajectoryPlanArray, latched:
+  the current plan of every callsign), ``/trajectory/path`` (nav_msgs/Path, latched: the
+  latest plan's path), ``/trajectory/markers`` (visualization_msgs/MarkerArray, latched:
+  every current plan) and ``/diagnostics``; with ``auto_command`` the plans are flown by
+  heading, speed (and altitude) instructions on ``/aircraft_commands`` (:mod:`guidance`).
 
 An unusable input (NaN state, unknown callsign, an invalid wind or forecast), an
 infeasible problem or a solver failure gives the plan message a status and a reason and a
-warning line; the last valid plan stays published, marked ``stale``, and keeps being flown.
+warning line; the callsign's last valid plan stays published, marked ``stale``, and keeps
+being flown.
 """
 
 from __future__ import annotations
@@ -41,12 +52,22 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 import rclpy
 from action_msgs.msg import GoalStatus
-from atm_msgs.action import PlanTrajectory
-from atm_msgs.msg import AircraftCommand, AircraftStateArray, TrajectoryPlan, WeatherForecast, WindField
-from atm_common.conversions import forecast_from_message, from_time, header, to_time, wind_from_message
+from atm_common.conversions import flight_plans_from_message, forecast_from_message, from_time, header, \
+    wind_from_message
+from atm_common.flight_plan import FlightKind
 from atm_common.markers import yaw_quaternion
 from atm_common.ros_common import COMMANDS, LATCHED, STREAM, ThrottledWarnings, parameter_descriptor
 from atm_common.units import format_clock
+from atm_msgs.action import PlanTrajectory
+from atm_msgs.msg import (
+    AircraftCommand,
+    AircraftStateArray,
+    FlightPlanArray,
+    TrajectoryPlan,
+    TrajectoryPlanArray,
+    WeatherForecast,
+    WindField,
+)
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, Pose, PoseStamped, Vector3
 from nav_msgs.msg import Path
@@ -62,52 +83,86 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from .a320 import CONTROL_ALTITUDE, CONTROL_HEADING, CONTROL_SPEED
 from .algorithm import IterationRecord
-from .forecast import CellTrack, cell_tracks, clearance, encounter_obstacles
+from .forecast import CellTrack, cell_tracks
 from .guidance import ALTITUDE, HEADING, SPEED, GuidanceSettings, PlanFollower
-from .planner import AircraftState, Plan, PlannerSettings, PlanStatus, TrajectoryPlanner
+from .online import CHECK, PLAN, REPLAN, JobOutcome, PlanningJob, route_goal
+from .planner import AircraftState, Plan, PlannerSettings, PlanStatus
+from .pool import PlannerPool, Ticket
 from .wind import MAX_DEGREE, WindField as PlannerWind
 
 MODE_NAMES = {CONTROL_SPEED: "speed", CONTROL_HEADING: "heading", CONTROL_ALTITUDE: "altitude"}
 WARNING_PERIOD = 10.0           # wall seconds between repetitions of the same warning
 COLD_SOLVE_ESTIMATE = 6.0       # wall seconds a cold plan may take (before one was measured)
 WARM_SOLVE_ESTIMATE = 1.0       # wall seconds a warm re-plan may take (before one was measured)
-FORECAST_WAIT = 10.0            # [s of sim time] a first plan waits for a forecast after the ownship appears
+FORECAST_WAIT = 10.0            # [s of sim time] a first plan waits for a forecast after the aircraft appears
 RATE_WINDOW = 1.0               # wall seconds of state messages that measure the sim rate before a first plan
 MAX_LEAD = 900.0                # [s] of sim time: a plan never starts further ahead
-CHECK_ROUNDS = 2                # re-optimisations when the moving cells meet the plan elsewhere
-SLACK_FORM = 1.2                # the shaping cell counts as moved away when min q exceeds this (q = 1 on it)
+AUTO_PERIOD = 30.0              # [s of sim time] between route checks of the automatic mode
+MARKER_IDS = 1000               # marker ids per callsign
 
 
 @dataclass(frozen=True)
 class Request:
-    """What to plan: the ownship, the goal (east, north[, altitude]) [m], and solver options."""
+    """What to plan: the aircraft, the goal (east, north[, altitude]) [m], and solver options.
+
+    ``source`` is "standing" (parameters), "goal" (an action goal) or "auto" (a route that
+    meets the weather; ``waypoint`` names the route waypoint it ends at).
+    """
 
     callsign: str
     goal: tuple[float, ...]
     initial_modes: tuple[int, ...] = ()
     max_iterations: int = 0
+    source: str = "standing"
+    waypoint: str = ""
+
+    def same_target(self, other: Request | None) -> bool:
+        return other is not None and (other.callsign, other.goal) == (self.callsign, self.goal)
 
 
 @dataclass
 class Ownship:
-    """The ownship's last state: the planner's AircraftState at ``stamp`` [s] and its ground velocity [m/s]."""
+    """An aircraft's last state: the planner's AircraftState at ``stamp`` [s], its ground velocity
+    [m/s] and the names of the route waypoints still to fly."""
 
     state: AircraftState
     stamp: float
     ground_velocity: np.ndarray
+    route: tuple[str, ...] = ()
 
 
 @dataclass
-class Job:
-    """One planning job for the worker: an action goal (``goal_handle``) or a re-plan (``reason``)."""
+class Flight:
+    """One aircraft the node plans for: its request, the plan it flies and what that plan was made for."""
 
-    request: Request | None
-    reason: str
-    goal_handle: object | None = None
-    stop: threading.Event = field(default_factory=threading.Event)
-    done: threading.Event = field(default_factory=threading.Event)
+    callsign: str
+    request: Request | None = None
+    request_of_plan: Request | None = None
+    plan: Plan | None = None
+    plan_start_time: float = 0.0
+    plan_message: TrajectoryPlan | None = None
+    follower: PlanFollower | None = None
+    next_follower: PlanFollower | None = None
+    status: tuple[PlanStatus, str] = (PlanStatus.INVALID_INPUT, "waiting for the aircraft")
+    first_seen: float | None = None
+    off_plan_since: float | None = None
+    published: TrajectoryPlan | None = None     # the message last published for it (a plan, or a stale copy)
+    resumed: bool = False                       # RESUME_NAV sent at the end of an automatic plan
+
+
+@dataclass
+class JobContext:
+    """What the node took for one ticket at dispatch, for its outcome."""
+
+    request: Request | None = None
+    start_time: float = 0.0
+    lead: float = 0.0
+    warm: bool = False
     result: TrajectoryPlan | None = None
-    preempted: bool = False
+    goal_handle: object | None = None
+    trigger: str = ""
+    checked: bool = False
+    extra: dict = field(default_factory=dict)
 
 
 class TrajectoryPlannerNode(Node):
@@ -116,9 +171,18 @@ class TrajectoryPlannerNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__("trajectory_planner", **kwargs)
         self.declare_parameter("callsign", "", parameter_descriptor(
-            "Ownship planned for without an action goal; empty = plan only on action goals"))
+            "Aircraft planned for without an action goal; empty = no standing request"))
         self.declare_parameter("goal", [0.0], parameter_descriptor(
             "Goal of the standing request: [east, north] or [east, north, altitude] ENU [m]"))
+        self.declare_parameter("auto_plan", False, parameter_descriptor(
+            "Plan every en-route aircraft whose remaining route (from /flight_plans) meets a forecast cell, to the "
+            "first route waypoint beyond the weather"))
+        self.declare_parameter("max_flights", 200, parameter_descriptor(
+            "Most aircraft with a request at once; further automatic requests are refused with a warning",
+            low=1, high=100000, integer=True))
+        self.declare_parameter("workers", 2, parameter_descriptor(
+            "Planning processes (jobs of different aircraft run in parallel)", read_only=True, low=1, high=64,
+            integer=True))
         self.declare_parameter("vertical", False, parameter_descriptor(
             "Plan with the 3D model (modes speed, heading, altitude) instead of the 2D one", read_only=True))
         self.declare_parameter("scheme", "euler", parameter_descriptor(
@@ -131,14 +195,14 @@ class TrajectoryPlannerNode(Node):
             "Mode insertions per plan (Algorithm 2.1 passes) unless a goal says otherwise", read_only=True,
             low=0, high=20, integer=True))
         self.declare_parameter("auto_command", False, parameter_descriptor(
-            "Fly the plan: heading, speed and altitude instructions on /aircraft_commands"))
+            "Fly the plans: heading, speed and altitude instructions on /aircraft_commands"))
         self.declare_parameter("replan_on_forecast", True, parameter_descriptor(
-            "Re-check the plan on every new forecast and re-plan when it is infeasible or clearly suboptimal"))
+            "Re-check the plans on every new forecast and re-plan those that are infeasible or clearly suboptimal"))
         self.declare_parameter("suboptimality_threshold", 1.0, parameter_descriptor(
-            "Re-plan when theta of the current plan under a new forecast is below minus this [cost units]",
+            "Re-plan when theta of a plan under a new forecast is below minus this [cost units]",
             low=0.0, high=1e6))
         self.declare_parameter("lead_time", 30.0, parameter_descriptor(
-            "Shortest time between the ownship's last state and the start of a plan [s of sim time]",
+            "Shortest time between an aircraft's last state and the start of its plan [s of sim time]",
             low=0.0, high=MAX_LEAD))
         self.declare_parameter("uncertainty_margin", 1.0, parameter_descriptor(
             "Standard deviations of a cell centre's forecast wander added to its protected radius when planning "
@@ -146,16 +210,17 @@ class TrajectoryPlannerNode(Node):
         self.declare_parameter("solver_iterations", 300, parameter_descriptor(
             "IPOPT iteration limit per Stage-1 solve", read_only=True, low=10, high=10000, integer=True))
         self.declare_parameter("warm_up", True, parameter_descriptor(
-            "Solve thesis case 1 once at start so that the solvers are built before the first request",
-            read_only=True))
+            "Each planning process solves thesis case 1 once at start so that its solvers are built before the "
+            "first request", read_only=True))
         self.declare_parameter("route_corridor", 100000.0, parameter_descriptor(
             "Forecast cells farther than this from the route are not obstacles [m]", low=0.0, high=1e7))
         self.declare_parameter("off_plan_distance", 10000.0, parameter_descriptor(
-            "Re-plan when the ownship is farther than this from its plan [m]", low=100.0, high=1e6))
+            "Re-plan when an aircraft is farther than this from its plan [m]", low=100.0, high=1e6))
         self.declare_parameter("command_period", 5.0, parameter_descriptor(
             "Sim seconds between guidance updates when auto_command is on [s]", low=0.1, high=600.0))
         self.declare_parameter("frame_id", "map", parameter_descriptor(
-            "ENU frame the states, wind and forecasts must be in (the plans are published in it)", read_only=True))
+            "ENU frame the states, wind, forecasts and flight plans must be in (the plans are published in it)",
+            read_only=True))
 
         scheme = str(self.get_parameter("scheme").value)
         if scheme not in ("euler", "hermite_simpson"):
@@ -166,71 +231,73 @@ class TrajectoryPlannerNode(Node):
             max_modes=int(self.get_parameter("max_modes").value),
             max_iterations=int(self.get_parameter("max_iterations").value),
             solver_iterations=int(self.get_parameter("solver_iterations").value))
-        self.planner = TrajectoryPlanner(self.settings)
         self.frame_id = str(self.get_parameter("frame_id").value)
 
         self.plan_pub = self.create_publisher(TrajectoryPlan, "/trajectory/plan", LATCHED)
+        self.plans_pub = self.create_publisher(TrajectoryPlanArray, "/trajectory/plans", LATCHED)
         self.path_pub = self.create_publisher(Path, "/trajectory/path", LATCHED)
         self.markers_pub = self.create_publisher(MarkerArray, "/trajectory/markers", LATCHED)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", STREAM)
         self.commands_pub = self.create_publisher(AircraftCommand, "/aircraft_commands", COMMANDS)
+
+        # Inputs (callbacks), flights and counters, under _lock; the pool's threads call back in.
+        self._lock = threading.RLock()
+        self._flights: dict[str, Flight] = {}
+        self._jobs: dict[str, int] = {}
+        self._ownships: dict[str, Ownship] = {}
+        self._routes: dict[str, dict[str, np.ndarray]] = {}     # callsign -> waypoint name -> ENU position [m]
+        self._wind = None                                        # atm_common.wind.WindModel
+        self._tracks: tuple[CellTrack, ...] = ()
+        self._forecast_id = 0
+        self._sim_rate: deque[tuple[float, float]] = deque(maxlen=200)     # (wall, sim) [s] of state messages
+        self._plan_id = 0
+        self._latest = ""                                        # callsign of the latest plan or failure
+        self._solve_times: deque[float] = deque(maxlen=100)
+        self._solve_times_by_start = {True: deque(maxlen=20), False: deque(maxlen=20)}     # warm?: wall [s]
+        self._counts = {"plans": 0, "replans": 0, "failures": 0, "checks": 0, "commands": 0, "preempted": 0,
+                        "bad_inputs": 0, "auto_requests": 0}
+        self._last_trigger = ""
+        self._next_auto_check = -math.inf
+        self._warn = ThrottledWarnings(self.get_logger(), WARNING_PERIOD)
+
+        standing = self._standing_request()
+        if standing is not None:
+            self._flight(standing.callsign).request = standing
+        workers = int(self.get_parameter("workers").value)
+        self.pool = PlannerPool(self.settings, workers, bool(self.get_parameter("warm_up").value), log=self._log)
+
         inputs = self._inputs = MutuallyExclusiveCallbackGroup()
         self.create_subscription(AircraftStateArray, "/aircraft_states", self._on_states, STREAM,
                                  callback_group=inputs)
         self.create_subscription(WindField, "/wind", self._on_wind, LATCHED, callback_group=inputs)
         self.create_subscription(WeatherForecast, "/weather/forecast", self._on_forecast, LATCHED,
                                  callback_group=inputs)
+        self.create_subscription(FlightPlanArray, "/flight_plans", self._on_flight_plans, LATCHED,
+                                 callback_group=inputs)
         self._action = ActionServer(self, PlanTrajectory, "/trajectory/plan_trajectory",
                                     execute_callback=self._execute, goal_callback=lambda goal: GoalResponse.ACCEPT,
-                                    handle_accepted_callback=self._on_accepted,
                                     cancel_callback=lambda handle: CancelResponse.ACCEPT,
                                     callback_group=ReentrantCallbackGroup())
-
-        # Inputs (callbacks) and the worker's queue, under _lock.
-        self._lock = threading.Lock()
-        self._wake = threading.Condition(self._lock)
-        self._ownships: dict[str, Ownship] = {}
-        self._wind = None                       # atm_common.wind.WindModel
-        self._tracks: tuple[CellTrack, ...] = ()
-        self._forecast_id = 0
-        self._forecast_stamp = 0.0
-        self._queue: deque[Job] = deque()
-        self._running: Job | None = None
-        self._stopping = False
-        self._sim_rate: deque[tuple[float, float]] = deque(maxlen=200)     # (wall, sim) [s] of state messages
-        # The plan being flown and what it was made for (worker writes, timer reads).
-        self._request: Request | None = None
-        self._request_of_plan: Request | None = None
-        self._plan: Plan | None = None
-        self._plan_start_time = 0.0
-        self._plan_message: TrajectoryPlan | None = None
-        self._follower: PlanFollower | None = None
-        self._next_follower: PlanFollower | None = None
-        self._plan_id = 0
-        self._status = (PlanStatus.INVALID_INPUT, "waiting for the ownship")
-        self._solve_times: deque[float] = deque(maxlen=100)
-        self._solve_times_by_start = {True: deque(maxlen=20), False: deque(maxlen=20)}     # warm?: wall [s]
-        self._first_seen: float | None = None
-        self._counts = {"plans": 0, "replans": 0, "failures": 0, "checks": 0, "commands": 0, "preempted": 0,
-                        "bad_inputs": 0}
-        self._last_trigger = ""
-        self._off_plan_since: float | None = None
-        self._warn = ThrottledWarnings(self.get_logger(), WARNING_PERIOD)
-
-        standing = self._standing_request()
-        if standing is not None:
-            self._request = standing
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._command_timer = self.create_timer(float(self.get_parameter("command_period").value), self._guide,
                                                 callback_group=inputs)
         self.create_timer(1.0, self._publish_diagnostics, callback_group=inputs)
-        self._worker = threading.Thread(target=self._work, name="trajectory_planner_worker", daemon=True)
-        self._worker.start()
         self.get_logger().info(
-            f"{'3D' if self.settings.vertical else '2D'} A320 model, {scheme}, N_s {self.settings.samples_per_mode}; "
+            f"{'3D' if self.settings.vertical else '2D'} A320 model, {scheme}, N_s {self.settings.samples_per_mode}, "
+            f"{workers} planning process(es); "
             + (f"standing request {standing.callsign} -> ({', '.join(f'{v / 1000:.0f}' for v in standing.goal)}) km"
-               if standing else "no standing request (action goals only)")
+               if standing else "no standing request")
+            + f"; auto_plan {'on' if self.get_parameter('auto_plan').value else 'off'}"
             + f"; auto_command {'on' if self.get_parameter('auto_command').value else 'off'}")
+
+    def _log(self, level: str, text: str) -> None:
+        getattr(self.get_logger(), {"info": "info", "warning": "warning"}.get(level, "error"))(text)
+
+    def _flight(self, callsign: str) -> Flight:
+        with self._lock:
+            if callsign not in self._flights:
+                self._flights[callsign] = Flight(callsign)
+            return self._flights[callsign]
 
     # ------------------------------------------------------------------ parameters
     def _standing_request(self, callsign: str | None = None, goal: list[float] | None = None) -> Request | None:
@@ -261,7 +328,9 @@ class TrajectoryPlannerNode(Node):
             callsign = values.get("callsign", self.get_parameter("callsign").value)
             goal = values.get("goal", self.get_parameter("goal").value)
             if callsign and len(list(goal)) in (2, 3):
-                self._submit(Job(self._standing_request(callsign, list(goal)), "standing request changed"))
+                request = self._standing_request(callsign, list(goal))
+                if request is not None:
+                    self._submit(callsign, PLAN, "standing request changed", request)
         return SetParametersResult(successful=True)
 
     # ------------------------------------------------------------------ inputs
@@ -289,19 +358,23 @@ class TrajectoryPlannerNode(Node):
             ownships[aircraft.callsign] = Ownship(
                 AircraftState(np.array([p.x, p.y, p.z]), aircraft.true_airspeed, aircraft.heading, aircraft.mass,
                               aircraft.flight_path_angle if self.settings.vertical else 0.0),
-                stamp, np.array([v.x, v.y]))
+                stamp, np.array([v.x, v.y]), tuple(aircraft.route))
         with self._lock:
             self._ownships.update(ownships)
             self._sim_rate.append((time.monotonic(), stamp))
-            request, plan_waiting = self._request, self._plan is None and self._running is None and not self._queue
-        if request is not None and request.callsign in ownships:
-            if self._first_seen is None:
-                self._first_seen = stamp
-            ready = self._sim_rate[-1][0] - self._sim_rate[0][0] >= RATE_WINDOW and \
-                (self._forecast_id > 0 or stamp - self._first_seen >= FORECAST_WAIT)
-            if plan_waiting and ready and self._status[0] == PlanStatus.INVALID_INPUT:
-                self._submit(Job(request, f"{request.callsign} seen"))
-            self._check_off_plan(ownships[request.callsign])
+            rate_known = self._sim_rate[-1][0] - self._sim_rate[0][0] >= RATE_WINDOW
+            flights = [f for f in self._flights.values() if f.request is not None and f.callsign in ownships]
+        for flight in flights:
+            if flight.first_seen is None:
+                flight.first_seen = stamp
+            ready = rate_known and (self._forecast_id > 0 or stamp - flight.first_seen >= FORECAST_WAIT)
+            if flight.plan is None and not self._jobs.get(flight.callsign) and ready \
+                    and flight.status[0] == PlanStatus.INVALID_INPUT:
+                self._submit(flight.callsign, PLAN, f"{flight.callsign} seen", flight.request)
+            self._check_off_plan(flight, ownships[flight.callsign])
+        if bool(self.get_parameter("auto_plan").value) and stamp >= self._next_auto_check and rate_known:
+            self._next_auto_check = stamp + AUTO_PERIOD
+            self._auto_plan()
 
     def _on_wind(self, message: WindField) -> None:
         if not self._in_frame("wind", message.header.frame_id):
@@ -332,183 +405,177 @@ class TrajectoryPlannerNode(Node):
             return
         with self._lock:
             self._tracks, self._forecast_id = tracks, int(message.forecast_id)
-            self._forecast_stamp = from_time(message.header.stamp)
-            request = self._request
-        # Before the first plan the states callback starts planning (once the sim rate is known).
-        if request is not None and self._plan is not None and bool(self.get_parameter("replan_on_forecast").value):
-            self._submit(Job(None, f"forecast {message.forecast_id}"))
+            flown = [f.callsign for f in self._flights.values() if f.request is not None
+                     and (f.plan is not None or f.status[0] != PlanStatus.INVALID_INPUT)]
+            self._next_auto_check = -math.inf
+        # Flights with a plan are re-checked, failed ones planned again; a flight waiting for its first plan is
+        # started by the states callback (once the sim rate is known).
+        if bool(self.get_parameter("replan_on_forecast").value):
+            for callsign in sorted(flown):
+                self._submit(callsign, CHECK, f"forecast {message.forecast_id}")
 
-    def _check_off_plan(self, ownship: Ownship) -> None:
-        follower = self._follower
+    def _on_flight_plans(self, message: FlightPlanArray) -> None:
+        if not self._in_frame("flight plans", message.header.frame_id):
+            return
+        try:
+            plans = flight_plans_from_message(message)
+        except ValueError as error:
+            self._counts["bad_inputs"] += 1
+            self._warn("flight plans", f"flight plans refused ({str(error)[:200]}); keeping the last valid ones")
+            return
+        routes = {plan.callsign: {name: np.asarray(position, dtype=float) for name, position in plan.route}
+                  for plan in plans if plan.kind == FlightKind.EN_ROUTE}
+        with self._lock:
+            self._routes = routes
+            self._next_auto_check = -math.inf
+
+    def _auto_plan(self) -> None:
+        """Request a plan for every en-route aircraft whose remaining route meets a forecast cell."""
+        with self._lock:
+            tracks, routes, forecast_id = self._tracks, self._routes, self._forecast_id
+            ownships = dict(self._ownships)
+            flights = dict(self._flights)
+        if not tracks:
+            return
+        limit = int(self.get_parameter("max_flights").value)
+        for callsign in sorted(ownships):
+            ownship, waypoints = ownships[callsign], routes.get(callsign)
+            flight = flights.get(callsign)
+            if not waypoints or not ownship.route or (flight is not None and flight.request is not None
+                                                      and flight.request.source != "auto"):
+                continue
+            remaining = [(name, waypoints[name]) for name in ownship.route if name in waypoints]
+            found = route_goal(ownship.state.position, float(np.hypot(*ownship.ground_velocity)), ownship.stamp,
+                               remaining, tracks)
+            if found is None or (flight is not None and flight.request is not None
+                                 and flight.request.waypoint == found[0]):
+                continue
+            if flight is None and len(flights) >= limit:
+                self._warn("max flights", f"{callsign}: route meets forecast {forecast_id} but {limit} aircraft "
+                                          "already have requests (max_flights): not planned")
+                continue
+            name, position = found
+            goal = (float(position[0]), float(position[1])) + ((float(position[2]),) if self.settings.vertical else ())
+            request = Request(callsign, goal, source="auto", waypoint=name)
+            flights[callsign] = self._flight(callsign)
+            self._counts["auto_requests"] += 1
+            self._submit(callsign, PLAN, f"route of {callsign} meets forecast {forecast_id} before {name}", request)
+
+    def _check_off_plan(self, flight: Flight, ownship: Ownship) -> None:
+        follower = flight.follower
         if follower is None or not bool(self.get_parameter("auto_command").value) \
                 or not follower.start_time <= ownship.stamp <= follower.end_time:
             return
         track = follower.locate(ownship.state.position)
         if abs(track.cross_track) > float(self.get_parameter("off_plan_distance").value):
-            if self._off_plan_since is None:
-                self._off_plan_since = ownship.stamp
-                self._submit(Job(None, f"{abs(track.cross_track) / 1000:.1f} km off plan"))
+            if flight.off_plan_since is None:
+                flight.off_plan_since = ownship.stamp
+                self._submit(flight.callsign, REPLAN, f"{abs(track.cross_track) / 1000:.1f} km off plan")
         else:
-            self._off_plan_since = None
+            flight.off_plan_since = None
 
     # ------------------------------------------------------------------ action server
-    def _on_accepted(self, goal_handle) -> None:
-        with self._lock:
-            for job in [self._running, *self._queue]:
-                if job is not None and job.goal_handle is not None:
-                    job.preempted = True
-                    job.stop.set()
-        goal_handle.execute()
-
     def _execute(self, goal_handle) -> PlanTrajectory.Result:
         goal = goal_handle.request
         request = Request(goal.callsign, (goal.goal.x, goal.goal.y, goal.goal.z) if self.settings.vertical
                           else (goal.goal.x, goal.goal.y), tuple(int(q) for q in goal.initial_mode_sequence),
-                          int(goal.max_iterations))
-        job = Job(request, f"action goal for {goal.callsign}", goal_handle=goal_handle)
-        self._submit(job)
-        while not job.done.wait(0.05):
+                          int(goal.max_iterations), source="goal")
+        context = JobContext(goal_handle=goal_handle)
+        ticket = self._submit(goal.callsign, PLAN, f"action goal for {goal.callsign}", request, context,
+                              is_goal=True)
+        while not ticket.done.wait(0.05):
             if goal_handle.is_cancel_requested:
-                job.stop.set()
-        result = PlanTrajectory.Result(plan=job.result if job.result is not None else TrajectoryPlan())
-        if goal_handle.is_cancel_requested and job.result is not None and job.result.status == TrajectoryPlan.PREEMPTED:
+                ticket.stop.set()
+        result = context.result if context.result is not None else TrajectoryPlan(
+            callsign=goal.callsign, status=int(ticket.outcome.status) if ticket.outcome else TrajectoryPlan.PREEMPTED,
+            status_message=ticket.outcome.message if ticket.outcome else "")
+        if goal_handle.is_cancel_requested and result.status == TrajectoryPlan.PREEMPTED:
             goal_handle.canceled()
-        elif job.result is not None and job.result.status == TrajectoryPlan.OK and not job.result.stale:
+        elif result.status == TrajectoryPlan.OK and not result.stale:
             goal_handle.succeed()
         elif goal_handle.status in (GoalStatus.STATUS_EXECUTING, GoalStatus.STATUS_CANCELING):
             goal_handle.abort()
-        return result
+        return PlanTrajectory.Result(plan=result)
 
-    # ------------------------------------------------------------------ worker
-    def _submit(self, job: Job) -> None:
-        with self._wake:
-            if job.goal_handle is None and any(j.goal_handle is None for j in self._queue):
-                self._queue = deque(j for j in self._queue if j.goal_handle is not None)   # coalesce re-plans
-            self._queue.append(job)
-            self._wake.notify()
+    # ------------------------------------------------------------------ jobs
+    def _submit(self, callsign: str, kind: str, reason: str, request: Request | None = None,
+                context: JobContext | None = None, is_goal: bool = False) -> Ticket:
+        context = context if context is not None else JobContext()
+        context.trigger = reason
+        on_iteration = _feedback(context.goal_handle) if context.goal_handle is not None else None
+        with self._lock:
+            self._jobs[callsign] = self._jobs.get(callsign, 0) + 1
+        ticket = Ticket(callsign, prepare=lambda: self._prepare(callsign, kind, request, context),
+                        on_done=lambda outcome: self._done(callsign, context, outcome),
+                        on_iteration=on_iteration, is_goal=is_goal, reason=reason)
+        self.pool.submit(ticket)
+        return ticket
 
-    def _warm_up(self) -> None:
-        """Build the solvers the first plans need by planning thesis case 1 (section 2.5) once."""
-        from .cases import case_study
+    def _prepare(self, callsign: str, kind: str, request: Request | None,
+                 context: JobContext) -> PlanningJob | JobOutcome | None:
+        """The job for a ticket, from the latest inputs (called when a worker is free)."""
+        self._last_trigger = context.trigger
+        with self._lock:
+            if request is not None and request.source != "goal":
+                self._flight(callsign).request = request       # a standing or automatic request is flown
+            flight = self._flights.get(callsign)
+            if request is None:
+                if flight is None or flight.request is None:
+                    return None
+                request = flight.request
+            ownship = self._ownships.get(callsign)
+            wind_model, tracks, forecast_id = self._wind, self._tracks, self._forecast_id
+            has_plan = flight is not None and flight.plan is not None and flight.plan.ok \
+                and request.same_target(flight.request_of_plan)
+            follower = flight.follower if flight is not None else None
+            plan_start = flight.plan_start_time if flight is not None else 0.0
+        context.request, context.warm, context.extra["forecast_id"] = request, has_plan, forecast_id
+        if kind in (CHECK, REPLAN) and not has_plan:
+            kind = PLAN
+        goal = np.asarray(request.goal, dtype=float)
+        if ownship is None:
+            return JobOutcome(callsign, None, PlanStatus.INVALID_INPUT, f"no state of {callsign} received")
+        if goal.size not in (2, 3) or not np.all(np.isfinite(goal)):
+            return JobOutcome(callsign, None, PlanStatus.INVALID_INPUT,
+                              f"goal {tuple(request.goal)} is not 2 or 3 finite numbers")
+        if any(q not in MODE_NAMES or (q == CONTROL_ALTITUDE and not self.settings.vertical)
+               for q in request.initial_modes):
+            return JobOutcome(callsign, None, PlanStatus.INVALID_INPUT,
+                              f"initial mode sequence {request.initial_modes} has modes this model lacks")
+        # A re-plan never starts before the plan it replaces (that plan is not flown yet before its start).
+        lead = max(self._lead(warm=has_plan), plan_start - ownship.stamp if has_plan else 0.0)
+        start_time = ownship.stamp + lead
+        context.start_time, context.lead, context.checked = start_time, lead, kind == CHECK
+        if kind == CHECK:
+            self._counts["checks"] += 1
+        return PlanningJob(
+            callsign, tuple(float(v) for v in goal), self._start_state(ownship, lead, follower), start_time,
+            ground_speed=float(np.hypot(*ownship.ground_velocity)),
+            wind=PlannerWind.from_simulator(wind_model, start_time) if wind_model is not None else None,
+            tracks=tracks, forecast_id=forecast_id, corridor=float(self.get_parameter("route_corridor").value),
+            margin=float(self.get_parameter("uncertainty_margin").value), kind=kind, warm=has_plan,
+            elapsed=start_time - plan_start if has_plan else 0.0, plan_start_time=plan_start,
+            initial_modes=request.initial_modes, max_iterations=request.max_iterations,
+            suboptimality_threshold=float(self.get_parameter("suboptimality_threshold").value))
 
-        case = case_study(1)
-        started = time.perf_counter()
-        plan = self.planner.plan(case.initial, case.goal, case.wind, case.obstacles,
-                                 should_stop=lambda: self._stopping or bool(self._queue))
-        self._solve_times_by_start[False].append(time.perf_counter() - started)
-        self.get_logger().info(f"ready: solvers built on thesis case 1 in {time.perf_counter() - started:.1f} s "
-                               f"(modes {''.join(str(q) for q in plan.mode_sequence) or '-'}, cost {plan.cost:.2f})")
-
-    def _work(self) -> None:
-        if bool(self.get_parameter("warm_up").value):
-            try:
-                self._warm_up()
-            except Exception as error:  # noqa: BLE001 - a failed warm-up only costs time later
-                self.get_logger().warning(f"warm-up failed: {type(error).__name__}: {error}")
+    def _done(self, callsign: str, context: JobContext, outcome: JobOutcome | None) -> None:
+        with self._lock:
+            self._jobs[callsign] = max(self._jobs.get(callsign, 0) - 1, 0)
+            if not self._jobs[callsign]:
+                del self._jobs[callsign]
+        if outcome is None:
+            return
+        if outcome.plan is not None:
+            self._solve_times.append(outcome.solve_time)
+            self._solve_times_by_start[context.warm].append(outcome.solve_time)
+        if outcome.planned:
+            context.result = self._publish_plan(callsign, outcome, context)
+        elif outcome.status == PlanStatus.OK:
+            self._plan_stands(callsign, outcome, context)
         else:
-            self.get_logger().info("ready")
-        while True:
-            with self._wake:
-                self._wake.wait_for(lambda: self._queue or self._stopping)
-                if self._stopping:
-                    for job in self._queue:
-                        job.done.set()
-                    return
-                # An action goal behind others preempts them.
-                if any(j.goal_handle is not None for j in self._queue):
-                    while self._queue[0].goal_handle is None:
-                        self._queue.popleft()
-                job = self._queue.popleft()
-                self._running = job
-            try:
-                if job.preempted:
-                    job.result = self._failure(PlanStatus.PREEMPTED, "preempted by a newer goal", job.request)
-                else:
-                    self._run(job)
-            except Exception as error:  # noqa: BLE001 - the node must survive any one job
-                if self._stopping or not rclpy.ok(context=self.context):
-                    job.done.set()
-                    return
-                self.get_logger().error(f"planning failed: {type(error).__name__}: {error}")
-                job.result = self._failure(PlanStatus.SOLVER_FAILED, f"{type(error).__name__}: {error}", job.request)
-            finally:
-                with self._wake:
-                    self._running = None
-                job.done.set()
+            context.result = self._failure(callsign, outcome.status, outcome.message, context, outcome.solve_time)
 
-    def _run(self, job: Job) -> None:
-        self._last_trigger = job.reason
-        if job.request is not None:             # a new request (action goal or parameters)
-            if job.goal_handle is None:         # the standing request is what is flown; a goal once planned
-                with self._lock:
-                    self._request = job.request
-            previous = self._plan if self._plan is not None and self._plan.ok \
-                and self._same_target(job.request) else None
-            job.result = self._plan_and_publish(job, job.request, previous, replan=previous is not None)
-            return
-        request = self._request
-        if request is None:
-            return
-        if self._plan is None or not self._plan.ok or not self._same_target(request):
-            job.result = self._plan_and_publish(job, request, None, replan=False)
-            return
-        reason = self._replan_reason(job.reason)
-        if reason:
-            self.get_logger().info(f"plan {self._plan_id}: {reason}: re-planning warm")
-            job.result = self._plan_and_publish(job, request, self._plan, replan=True)
-
-    def _same_target(self, request: Request) -> bool:
-        made_for = self._request_of_plan
-        return made_for is not None and made_for.callsign == request.callsign and made_for.goal == request.goal
-
-    def _replan_reason(self, trigger: str) -> str:
-        """Why the current plan should be replaced after ``trigger`` ('' = it stands)."""
-        plan = self._plan
-        if trigger.endswith("off plan") or trigger.endswith("finished late"):
-            return trigger
-        with self._lock:
-            tracks, forecast_id = self._tracks, self._forecast_id
-        self._counts["checks"] += 1
-        times, positions = self._absolute_path(plan)
-        check = clearance(tracks, times, positions)
-        if not check.clear:
-            return (f"forecast {forecast_id} puts cell {check.closest_cell} on it at "
-                    f"{format_clock(check.first_violation)}")
-        margin = float(self.get_parameter("uncertainty_margin").value)
-        with_margin = clearance(tracks, times, positions, margin)
-        if with_margin.smallest_form > SLACK_FORM and self._was_shaped_by_obstacle(plan):
-            return (f"forecast {forecast_id} moved the cells that shaped it clear "
-                    f"(min form {with_margin.smallest_form:.2f})")
-        obstacles = encounter_obstacles(tracks, times, positions, float(self.get_parameter("route_corridor").value),
-                                        margin)
-        report = self.planner.check(plan, obstacles, compute_theta=True)
-        threshold = float(self.get_parameter("suboptimality_threshold").value)
-        if report.theta is not None and report.theta < -threshold:
-            return f"theta {report.theta:.2f} under forecast {forecast_id}: a cheaper insertion exists"
-        self.get_logger().info(f"plan {self._plan_id} still clear of forecast {forecast_id} "
-                               f"(min form {check.smallest_form:.2f}, theta "
-                               f"{report.theta if report.theta is not None else float('nan'):.3f})")
-        with self._lock:
-            message = self._plan_message
-            if message is not None:
-                message.forecast_id = forecast_id
-        if message is not None and not message.stale:
-            self.plan_pub.publish(message)
-        return ""
-
-    @staticmethod
-    def _was_shaped_by_obstacle(plan: Plan) -> bool:
-        """Whether an obstacle constraint was (nearly) active on the plan when it was made."""
-        if not plan.obstacles or plan.dense_positions.size == 0:
-            return False
-        smallest = min(float(np.min(o.value(plan.dense_positions))) for o in plan.obstacles)
-        return smallest < 1.05
-
-    def _absolute_path(self, plan: Plan) -> tuple[np.ndarray, np.ndarray]:
-        """The current plan's dense trajectory on the sim clock: times (J+1,) [s], positions (J+1, 3) [m]."""
-        return self._plan_start_time + plan.dense_times, plan.dense_positions
-
-    # ------------------------------------------------------------------ planning
+    # ------------------------------------------------------------------ planning inputs
     def _lead(self, warm: bool) -> float:
         """Sim seconds a plan starts ahead of the last state: the expected solve time at the current sim rate."""
         with self._lock:
@@ -521,10 +588,9 @@ class TrajectoryPlannerNode(Node):
         expected = statistics.median(measured) if measured else (WARM_SOLVE_ESTIMATE if warm else COLD_SOLVE_ESTIMATE)
         return float(min(max(float(self.get_parameter("lead_time").value), 1.5 * rate * expected), MAX_LEAD))
 
-    def _start_state(self, ownship: Ownship, lead: float) -> AircraftState:
-        """Where the ownship will be ``lead`` seconds after its last state: on the plan it flies, or straight on."""
+    def _start_state(self, ownship: Ownship, lead: float, follower: PlanFollower | None) -> AircraftState:
+        """Where the aircraft will be ``lead`` seconds after its last state: on the plan it flies, or straight on."""
         start = ownship.stamp + lead
-        follower = self._follower
         if follower is not None and follower.start_time <= start <= follower.end_time \
                 and bool(self.get_parameter("auto_command").value):
             position, heading, airspeed = follower.state_at(start)
@@ -533,119 +599,68 @@ class TrajectoryPlannerNode(Node):
         position[:2] += lead * ownship.ground_velocity
         return replace(ownship.state, position=position)
 
-    def _plan_and_publish(self, job: Job, request: Request, previous: Plan | None, replan: bool) -> TrajectoryPlan:
-        with self._lock:
-            ownship = self._ownships.get(request.callsign)
-            wind_model, tracks, forecast_id = self._wind, self._tracks, self._forecast_id
-        goal = np.asarray(request.goal, dtype=float)
-        if ownship is None:
-            return self._failure(PlanStatus.INVALID_INPUT, f"no state of {request.callsign} received", request)
-        if goal.size not in (2, 3) or not np.all(np.isfinite(goal)):
-            return self._failure(PlanStatus.INVALID_INPUT, f"goal {tuple(request.goal)} is not 2 or 3 finite numbers",
-                                 request)
-        if any(q not in MODE_NAMES or (q == CONTROL_ALTITUDE and not self.settings.vertical)
-               for q in request.initial_modes):
-            return self._failure(PlanStatus.INVALID_INPUT, f"initial mode sequence {request.initial_modes} has "
-                                                           f"modes this model lacks", request)
-        lead = self._lead(warm=previous is not None)
-        start_time = ownship.stamp + lead
-        initial = self._start_state(ownship, lead)
-        wind = PlannerWind.from_simulator(wind_model, start_time) if wind_model is not None else None
-        corridor = float(self.get_parameter("route_corridor").value)
-        margin = float(self.get_parameter("uncertainty_margin").value)
-        # The straight route flown at the current ground speed meets the cells first.
-        speed = max(float(np.hypot(*ownship.ground_velocity)), 50.0)
-        distance = float(np.hypot(*(goal[:2] - initial.position[:2])))
-        fraction = np.linspace(0.0, 1.0, 201)
-        route = initial.position + fraction[:, None] * (np.append(goal[:2], initial.position[2]) - initial.position)
-        route_times = start_time + fraction * distance / speed
-        obstacles = encounter_obstacles(tracks, route_times, route, corridor, margin)
-        settings = self.settings
-        if request.max_iterations:
-            settings = replace(settings, max_iterations=request.max_iterations)
-        self.planner.settings = settings
-
-        def on_iteration(record: IterationRecord) -> None:
-            if job.goal_handle is not None:
-                job.goal_handle.publish_feedback(PlanTrajectory.Feedback(
-                    iteration=int(record.iteration), cost=float(record.cost),
-                    theta=float(record.theta) if record.theta is not None else math.nan,
-                    mode_sequence=[int(q) for q in record.modes]))
-
-        elapsed = start_time - self._plan_start_time if previous is not None else 0.0
-        started = time.perf_counter()
-        plan = self.planner.plan(initial, goal, wind, obstacles, previous=previous,
-                                 initial_modes=request.initial_modes or None, on_iteration=on_iteration,
-                                 should_stop=job.stop.is_set, elapsed=max(elapsed, 0.0))
-        if previous is not None and not plan.ok and not job.stop.is_set():
-            self.get_logger().info(f"re-plan from plan {self._plan_id} failed ({plan.message}); planning cold")
-            plan = self.planner.plan(initial, goal, wind, obstacles, initial_modes=request.initial_modes or None,
-                                     on_iteration=on_iteration, should_stop=job.stop.is_set)
-        for _ in range(CHECK_ROUNDS):
-            if not plan.ok or job.stop.is_set():
-                break
-            times = start_time + plan.dense_times
-            if clearance(tracks, times, plan.dense_positions, margin).clear:
-                break
-            obstacles = encounter_obstacles(tracks, times, plan.dense_positions, corridor, margin)
-            plan = self.planner.plan(initial, goal, wind, obstacles, previous=plan, on_iteration=on_iteration,
-                                     should_stop=job.stop.is_set)
-        solve_time = time.perf_counter() - started
-        self._solve_times_by_start[previous is not None].append(solve_time)
-        self.planner.settings = self.settings
-        if job.stop.is_set() and not plan.ok:
-            plan = replace(plan, status=PlanStatus.PREEMPTED,
-                           message="preempted by a newer goal" if job.preempted else "canceled")
-        if plan.ok:
-            times = start_time + plan.dense_times
-            check = clearance(tracks, times, plan.dense_positions)
-            if not check.clear:
-                plan = replace(plan, status=PlanStatus.INFEASIBLE, message=(
-                    f"no plan found that clears cell {check.closest_cell} of forecast {forecast_id} at its time"))
-        if not plan.ok:
-            self._solve_times.append(solve_time)
-            return self._failure(plan.status, plan.message, request, solve_time)
-        return self._publish_plan(plan, request, start_time, solve_time, forecast_id, replan, lead)
-
     # ------------------------------------------------------------------ outputs
-    def _publish_plan(self, plan: Plan, request: Request, start_time: float, solve_time: float, forecast_id: int,
-                      replan: bool, lead: float) -> TrajectoryPlan:
-        self._plan_id += 1
-        self._solve_times.append(solve_time)
-        self._counts["replans" if replan else "plans"] += 1
-        message = self._plan_message_of(plan, request, start_time, solve_time, forecast_id)
-        follower = PlanFollower(start_time, plan.sample_times, plan.positions, plan.headings, plan.airspeeds,
-                                GuidanceSettings())
+    def _publish_plan(self, callsign: str, outcome: JobOutcome, context: JobContext) -> TrajectoryPlan:
+        plan, request, start_time = outcome.plan, context.request, context.start_time
+        forecast_id = int(context.extra.get("forecast_id", 0))
+        replan = outcome.replanned
         with self._lock:
-            previous_follower = self._follower
-            self._plan, self._request_of_plan, self._plan_message = plan, request, message
-            self._request = request
-            self._plan_start_time = start_time
+            self._plan_id += 1
+            plan_id = self._plan_id
+            self._counts["replans" if replan else "plans"] += 1
+            flight = self._flight(callsign)
+            if context.checked:
+                self.get_logger().info(f"plan {flight.plan_message.plan_id if flight.plan_message else '-'} of "
+                                       f"{callsign}: {outcome.message}: re-planned {'warm' if outcome.warm else 'cold'}")
+            message = self._plan_message_of(plan, request, start_time, outcome.solve_time, forecast_id, plan_id)
+            follower = PlanFollower(start_time, plan.sample_times, plan.positions, plan.headings, plan.airspeeds,
+                                    GuidanceSettings())
+            previous_follower = flight.follower
+            flight.plan, flight.request_of_plan, flight.plan_message = plan, request, message
+            flight.request, flight.plan_start_time = request, start_time
+            flight.status, flight.resumed, flight.off_plan_since = (PlanStatus.OK, ""), False, None
+            flight.published = message
             if previous_follower is not None and previous_follower.end_time > start_time:
                 follower.adopt(previous_follower)
-                self._next_follower = follower
+                flight.next_follower = follower
             else:
-                self._follower, self._next_follower = follower, None
-        self._status = (PlanStatus.OK, "")
-        self._publish(message, plan, stale=False)
+                flight.follower, flight.next_follower = follower, None
+            self._latest = callsign
+        self._publish(message, plan)
         modes = "".join(str(q) for q in plan.mode_sequence)
         switches = ", ".join(format_clock(start_time + s) for s in plan.switch_times) or "none"
         self.get_logger().info(
-            f"plan {self._plan_id} for {request.callsign} ({'re-plan' if replan else 'plan'}, {self._last_trigger}): "
+            f"plan {plan_id} for {callsign} ({'re-plan' if replan else 'plan'}, {context.trigger}): "
             f"modes ({modes}), switches {switches}, cost {plan.cost:.2f}, arrives {format_clock(start_time + plan.final_time)}, "
-            f"{len(plan.obstacles)} cell(s) of forecast {forecast_id}; solved in {solve_time:.2f} s "
-            f"(starts {lead:.0f} s ahead)")
+            f"{len(plan.obstacles)} cell(s) of forecast {forecast_id}; solved in {outcome.solve_time:.2f} s "
+            f"(starts {context.lead:.0f} s ahead)")
         late = self._now() - start_time
         if late > 0:
-            self._warn("late", f"plan {self._plan_id} finished {late:.0f} s of sim time after its start: "
-                               "re-planning from the ownship's state now")
-            self._submit(Job(None, f"plan {self._plan_id} finished late"))
+            self._warn(f"late {callsign}", f"plan {plan_id} for {callsign} finished {late:.0f} s of sim time after "
+                                           "its start: re-planning from the aircraft's state now")
+            self._submit(callsign, REPLAN, f"plan {plan_id} finished late")
         return message
 
+    def _plan_stands(self, callsign: str, outcome: JobOutcome, context: JobContext) -> None:
+        """A re-check found the plan good under the new forecast: say so and mark the plan with it."""
+        forecast_id = int(context.extra.get("forecast_id", 0))
+        with self._lock:
+            flight = self._flights.get(callsign)
+            message = flight.plan_message if flight is not None else None
+            if message is not None:
+                message.forecast_id = forecast_id
+        if message is None:
+            return
+        self.get_logger().info(f"plan {message.plan_id} of {callsign} still clear of forecast {forecast_id} "
+                               f"({outcome.message})")
+        if flight.published is message:
+            self.plan_pub.publish(message)
+            self._publish_collection()
+
     def _plan_message_of(self, plan: Plan, request: Request, start_time: float, solve_time: float,
-                         forecast_id: int) -> TrajectoryPlan:
+                         forecast_id: int, plan_id: int) -> TrajectoryPlan:
         return TrajectoryPlan(
-            header=header(start_time, self.frame_id), callsign=request.callsign, plan_id=self._plan_id,
+            header=header(start_time, self.frame_id), callsign=request.callsign, plan_id=plan_id,
             forecast_id=forecast_id, status=TrajectoryPlan.OK, status_message=plan.message, stale=False,
             mode_sequence=[int(q) for q in plan.mode_sequence], switch_times=[float(s) for s in plan.switch_times],
             final_time=float(plan.final_time), sample_times=[float(t) for t in plan.sample_times],
@@ -653,38 +668,42 @@ class TrajectoryPlannerNode(Node):
             headings=[float(v) for v in plan.headings], airspeeds=[float(v) for v in plan.airspeeds],
             masses=[float(v) for v in plan.masses], cost=float(plan.cost), solve_time=float(solve_time))
 
-    def _failure(self, status: PlanStatus, reason: str, request: Request | None,
+    def _failure(self, callsign: str, status: PlanStatus, reason: str, context: JobContext,
                  solve_time: float = 0.0) -> TrajectoryPlan:
-        """Publish the last valid plan again, stale, with the failure's status (an empty plan before any)."""
+        """Publish the callsign's last valid plan again, stale, with the failure's status (an empty plan before any)."""
         self._counts["failures"] += status != PlanStatus.PREEMPTED
         self._counts["preempted"] += status == PlanStatus.PREEMPTED
+        request = context.request
         with self._lock:
-            last = self._plan_message
+            flight = self._flights.get(callsign)
+            last = flight.plan_message if flight is not None else None
+            flown = flight.request_of_plan if flight is not None else None
         if last is not None:
             message = TrajectoryPlan()
             for name in message.get_fields_and_field_types():
                 setattr(message, name, getattr(last, name))
         else:
-            now = self._now()
-            message = TrajectoryPlan(header=header(now, self.frame_id),
-                                     callsign=request.callsign if request else "", forecast_id=self._forecast_id)
+            message = TrajectoryPlan(header=header(self._now(), self.frame_id), callsign=callsign,
+                                     forecast_id=self._forecast_id)
         message.status, message.status_message, message.stale = int(status), reason, last is not None
         message.solve_time = float(solve_time)
-        flown = self._request_of_plan
-        if status == PlanStatus.PREEMPTED or (flown is not None and request is not None
-                                              and (flown.callsign, flown.goal) != (request.callsign, request.goal)):
+        goal_without_plan = request is not None and request.source == "goal" and flown is None
+        if status == PlanStatus.PREEMPTED or goal_without_plan or (
+                flown is not None and request is not None and not request.same_target(flown)):
             # A goal that was replaced, or that failed for another target: the plan being flown is unaffected.
-            self.get_logger().info(f"goal for {request.callsign if request else '?'}: {status.name}: {reason}")
+            self.get_logger().info(f"goal for {callsign}: {status.name}: {reason}")
             return message
-        self._status = (status, reason)
+        with self._lock:
+            flight = self._flight(callsign)
+            flight.status, flight.published = (status, reason), message
+            self._latest = callsign
         self.plan_pub.publish(message)
-        if last is not None and self._plan is not None:
-            self.markers_pub.publish(plan_markers(message, self._plan, self.frame_id))
+        self._publish_collection()
         kept = f"plan {last.plan_id} kept (stale)" if last is not None else "no plan yet"
-        self._warn("failure", f"{status.name}: {reason}; {kept}")
+        self._warn(f"failure {callsign}", f"{callsign}: {status.name}: {reason}; {kept}")
         return message
 
-    def _publish(self, message: TrajectoryPlan, plan: Plan, stale: bool) -> None:
+    def _publish(self, message: TrajectoryPlan, plan: Plan) -> None:
         self.plan_pub.publish(message)
         start = from_time(message.header.stamp)
         path = Path(header=message.header)
@@ -693,7 +712,19 @@ class TrajectoryPlannerNode(Node):
                         orientation=yaw_quaternion(float(heading)))
             path.poses.append(PoseStamped(header=header(start + float(t), self.frame_id), pose=pose))
         self.path_pub.publish(path)
-        self.markers_pub.publish(plan_markers(message, plan, self.frame_id))
+        self._publish_collection()
+
+    def _publish_collection(self) -> None:
+        """Every callsign's current plan message on /trajectory/plans and its markers on /trajectory/markers."""
+        with self._lock:
+            entries = [(c, f.published, f.plan) for c, f in sorted(self._flights.items()) if f.published is not None]
+        stamp = header(self._now(), self.frame_id)
+        self.plans_pub.publish(TrajectoryPlanArray(header=stamp, plans=[m for _, m, _ in entries]))
+        markers = [Marker(header=stamp, action=Marker.DELETEALL)]
+        for k, (_, message, plan) in enumerate(entries):
+            if plan is not None and message.positions:
+                markers += plan_markers(message, plan, k * MARKER_IDS)
+        self.markers_pub.publish(MarkerArray(markers=markers))
 
     def _now(self) -> float:
         """The node's clock (sim time under use_sim_time) [s]."""
@@ -704,56 +735,79 @@ class TrajectoryPlannerNode(Node):
         if not bool(self.get_parameter("auto_command").value):
             return
         now = self._now()
-        with self._lock:
-            if self._next_follower is not None and now >= self._next_follower.start_time:
-                self._follower, self._next_follower = self._next_follower, None
-            follower, request = self._follower, self._request_of_plan
-            ownship = self._ownships.get(request.callsign) if request is not None else None
-        if follower is None or ownship is None or now > follower.end_time + follower.settings.refresh:
-            return
-        kinds = {HEADING: AircraftCommand.HEADING, SPEED: AircraftCommand.SPEED, ALTITUDE: AircraftCommand.ALTITUDE}
         stamp = header(now, self.frame_id)
-        for instruction in follower.instructions(now, ownship.state.position, self.settings.vertical):
-            command = AircraftCommand(header=stamp, callsign=request.callsign, command_type=kinds[instruction.kind])
-            if instruction.kind == HEADING:
-                command.heading = instruction.value
-            elif instruction.kind == SPEED:
-                command.airspeed = instruction.value
-            else:
-                command.altitude = instruction.value
-            self.commands_pub.publish(command)
-            self._counts["commands"] += 1
+        kinds = {HEADING: AircraftCommand.HEADING, SPEED: AircraftCommand.SPEED, ALTITUDE: AircraftCommand.ALTITUDE}
+        with self._lock:
+            flights = list(self._flights.values())
+        for flight in flights:
+            with self._lock:
+                if flight.next_follower is not None and now >= flight.next_follower.start_time:
+                    flight.follower, flight.next_follower = flight.next_follower, None
+                follower, request = flight.follower, flight.request_of_plan
+                ownship = self._ownships.get(flight.callsign)
+            if follower is None or ownship is None or request is None:
+                continue
+            if request.source == "auto" and not flight.resumed \
+                    and now >= follower.end_time - GuidanceSettings().refresh:
+                # Near the route waypoint the plan ends at: back to the flight plan's route.
+                self.commands_pub.publish(AircraftCommand(header=stamp, callsign=flight.callsign,
+                                                          command_type=AircraftCommand.RESUME_NAV))
+                flight.resumed = True
+                self._counts["commands"] += 1
+                continue
+            if flight.resumed or now > follower.end_time + follower.settings.refresh:
+                continue
+            for instruction in follower.instructions(now, ownship.state.position, self.settings.vertical):
+                command = AircraftCommand(header=stamp, callsign=flight.callsign, command_type=kinds[instruction.kind])
+                if instruction.kind == HEADING:
+                    command.heading = instruction.value
+                elif instruction.kind == SPEED:
+                    command.airspeed = instruction.value
+                else:
+                    command.altitude = instruction.value
+                self.commands_pub.publish(command)
+                self._counts["commands"] += 1
 
     def _publish_diagnostics(self) -> None:
-        status, reason = self._status
+        with self._lock:
+            flights = list(self._flights.values())
+            latest = self._flights.get(self._latest) or (flights[0] if flights else None)
+        status, reason = latest.status if latest is not None else (PlanStatus.INVALID_INPUT, "no request yet")
+        message = latest.plan_message if latest is not None else None
         times = list(self._solve_times)
-        message = self._plan_message
+        queued, running = self.pool.counts()
         values = {"status": status.name, "status_message": reason, "plan_id": str(self._plan_id),
-                  "callsign": self._request.callsign if self._request else "",
+                  "callsign": latest.callsign if latest is not None else "",
                   "forecast_id": str(self._forecast_id), "stale": str(status != PlanStatus.OK).lower(),
                   "mode_sequence": "".join(str(q) for q in message.mode_sequence) if message else "",
                   "cost": f"{message.cost:.3f}" if message else "", "last_trigger": self._last_trigger,
                   "solve_time_last": f"{times[-1]:.3f}" if times else "",
                   "solve_time_max": f"{max(times):.3f}" if times else "",
+                  "flights": str(len(flights)), "flights_planned": str(sum(f.plan is not None for f in flights)),
+                  "flights_failing": str(sum(f.status[0] != PlanStatus.OK for f in flights)),
+                  "jobs_queued": str(queued), "jobs_running": str(running), "workers": str(self.pool.size),
+                  "workers_ready": str(self.pool.ready).lower(),
                   **{k: str(v) for k, v in self._counts.items()},
                   "auto_command": str(bool(self.get_parameter("auto_command").value)).lower()}
         level = DiagnosticStatus.OK if status == PlanStatus.OK else DiagnosticStatus.WARN
-        now = self._now()
-        self.diagnostics_pub.publish(DiagnosticArray(header=header(now, ""), status=[DiagnosticStatus(
+        self.diagnostics_pub.publish(DiagnosticArray(header=header(self._now(), ""), status=[DiagnosticStatus(
             level=level, name="atm_trajectory: trajectory_planner", hardware_id="atm_trajectory",
             message=reason or status.name, values=[KeyValue(key=k, value=v) for k, v in values.items()])]))
 
     def destroy_node(self) -> None:
-        with self._wake:
-            self._stopping = True
-            for job in [self._running, *self._queue]:
-                if job is not None:
-                    job.stop.set()
-            self._wake.notify_all()
-        if self._worker.is_alive():
-            self._worker.join(timeout=30.0)
+        self.pool.close()
         self._action.destroy()
         super().destroy_node()
+
+
+def _feedback(goal_handle):
+    """Publishes each Algorithm 2.1 pass as the goal's feedback."""
+    def on_iteration(record: IterationRecord) -> None:
+        goal_handle.publish_feedback(PlanTrajectory.Feedback(
+            iteration=int(record.iteration), cost=float(record.cost),
+            theta=float(record.theta) if record.theta is not None else math.nan,
+            mode_sequence=[int(q) for q in record.modes]))
+    return on_iteration
 
 
 _PLAN = ColorRGBA(r=0.2, g=0.8, b=1.0, a=0.9)
@@ -762,12 +816,14 @@ _OBSTACLE = ColorRGBA(r=1.0, g=0.5, b=0.0, a=0.8)
 _SWITCH = ColorRGBA(r=1.0, g=1.0, b=1.0, a=1.0)
 
 
-def plan_markers(message: TrajectoryPlan, plan: Plan, frame_id: str) -> MarkerArray:
-    """The plan's path, its switch points with the mode entered, and the (inflated) cells it was planned around."""
+def plan_markers(message: TrajectoryPlan, plan: Plan, id_base: int = 0) -> list[Marker]:
+    """One plan's path, its switch points with the mode entered, and the (inflated) cells it was planned around.
+
+    Marker ids start at ``id_base`` in each namespace, so that several plans share one array.
+    """
     stamp = message.header
     colour = _STALE if message.stale else _PLAN
-    markers = [Marker(header=stamp, action=Marker.DELETEALL),
-               Marker(header=stamp, ns="plan", id=0, type=Marker.LINE_STRIP, action=Marker.ADD,
+    markers = [Marker(header=stamp, ns="plan", id=id_base, type=Marker.LINE_STRIP, action=Marker.ADD,
                       pose=Pose(orientation=yaw_quaternion(0.0)), scale=Vector3(x=800.0), color=colour,
                       points=list(message.positions))]
     for k, switch in enumerate([0.0, *plan.switch_times]):
@@ -775,11 +831,11 @@ def plan_markers(message: TrajectoryPlan, plan: Plan, frame_id: str) -> MarkerAr
         p = plan.positions[index]
         point = Point(x=float(p[0]), y=float(p[1]), z=float(p[2]))
         mode = MODE_NAMES.get(plan.mode_sequence[k], str(plan.mode_sequence[k]))
-        markers.append(Marker(header=stamp, ns="plan_switches", id=k, type=Marker.SPHERE, action=Marker.ADD,
-                              pose=Pose(position=point, orientation=yaw_quaternion(0.0)),
+        markers.append(Marker(header=stamp, ns="plan_switches", id=id_base + k, type=Marker.SPHERE,
+                              action=Marker.ADD, pose=Pose(position=point, orientation=yaw_quaternion(0.0)),
                               scale=Vector3(x=3000.0, y=3000.0, z=3000.0), color=_SWITCH))
-        markers.append(Marker(header=stamp, ns="plan_modes", id=k, type=Marker.TEXT_VIEW_FACING, action=Marker.ADD,
-                              pose=Pose(position=Point(x=point.x, y=point.y + 5000.0, z=point.z)),
+        markers.append(Marker(header=stamp, ns="plan_modes", id=id_base + k, type=Marker.TEXT_VIEW_FACING,
+                              action=Marker.ADD, pose=Pose(position=Point(x=point.x, y=point.y + 5000.0, z=point.z)),
                               scale=Vector3(z=3000.0), color=_SWITCH,
                               text=f"{message.callsign} {mode} from +{switch:.0f} s"))
     angles = np.linspace(0.0, 2.0 * np.pi, 73)
@@ -788,11 +844,11 @@ def plan_markers(message: TrajectoryPlan, plan: Plan, frame_id: str) -> MarkerAr
         values, vectors = np.linalg.eigh(shape)
         axes = vectors * (1.0 / np.sqrt(values))
         ring = obstacle.center[:2, None] + axes @ np.stack([np.cos(angles), np.sin(angles)])
-        markers.append(Marker(header=stamp, ns="plan_obstacles", id=k, type=Marker.LINE_STRIP, action=Marker.ADD,
-                              pose=Pose(orientation=yaw_quaternion(0.0)), scale=Vector3(x=500.0), color=_OBSTACLE,
-                              points=[Point(x=float(x), y=float(y), z=float(obstacle.center[2]))
-                                      for x, y in ring.T]))
-    return MarkerArray(markers=markers)
+        markers.append(Marker(header=stamp, ns="plan_obstacles", id=id_base + k, type=Marker.LINE_STRIP,
+                              action=Marker.ADD, pose=Pose(orientation=yaw_quaternion(0.0)), scale=Vector3(x=500.0),
+                              color=_OBSTACLE, points=[Point(x=float(x), y=float(y), z=float(obstacle.center[2]))
+                                                       for x, y in ring.T]))
+    return markers
 
 
 def main(args: list[str] | None = None) -> None:
