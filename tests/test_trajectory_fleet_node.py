@@ -21,6 +21,7 @@ from atm_common.conversions import StateArrayBuilder, flight_plan_array
 from atm_common.flight_plan import en_route_flight_plan
 from atm_common.weather import StormCell
 from atm_msgs.action import PlanTrajectory
+from diagnostic_msgs.msg import DiagnosticArray
 from atm_msgs.msg import AircraftState, AircraftStateArray, FlightPlanArray, TrajectoryPlan, TrajectoryPlanArray
 from geometry_msgs.msg import Point
 from rclpy.action import ActionClient
@@ -54,6 +55,7 @@ class Fleet(Feed):
         self.plans = [en_route_flight_plan(c, "A320", 2, route(c), ALTITUDE, AIRSPEED) for c in NORTH]
         self.plans_pub.publish(flight_plan_array(self.plans, START_TIME, "map"))
         self.builder = StateArrayBuilder("map")
+        self.crowd: list[AircraftSnapshot] = []
         super().__init__(listener)
 
     def east(self) -> float:
@@ -68,7 +70,7 @@ class Fleet(Feed):
                 for c, north in NORTH.items()]
 
     def states(self) -> AircraftStateArray:
-        return self.builder.build(self.snapshots(), self.sim_time)
+        return self.builder.build(self.snapshots() + self.crowd, self.sim_time)
 
 
 @pytest.fixture(scope="module")
@@ -77,6 +79,7 @@ def graph(tmp_path_factory):
     listener = Listener("trajectory_fleet_listener")
     listener.subscribe(TrajectoryPlan, "/trajectory/plan", HISTORY)
     listener.subscribe(TrajectoryPlanArray, "/trajectory/plans", HISTORY)
+    listener.subscribe(DiagnosticArray, "/diagnostics", 50)
     node = NodeProcess("atm_trajectory", "trajectory_planner", {
         "use_sim_time": True, "auto_plan": True, "workers": 2, "warm_up": False, "auto_command": False,
         "lead_time": 60.0, "uncertainty_margin": 0.0, "samples_per_mode": 30,
@@ -160,6 +163,26 @@ def test_a_moved_cell_replans_its_aircraft_alone(graph):
     assert second["AFR101"].plan_id == first["AFR101"].plan_id, "AFR101's plan stands"
     log = node.output()
     assert "of AFR100: forecast 2 puts cell 1 on it" in log and "AFR101 still clear of forecast 2" in log
+
+
+def test_aircraft_that_left_the_picture_are_forgotten(graph):
+    """One message of 500 other aircraft: their states are not kept once the next message lacks them."""
+    listener, fleet, node, cells = graph
+    crowd = [AircraftSnapshot(callsign=f"CROWD{k:03d}", wake_category=2, icao_type="A320",
+                              position=(k * 1000.0, -300 * KM, ALTITUDE), true_airspeed=AIRSPEED,
+                              ground_velocity=(AIRSPEED, 0.0, 0.0), heading=0.0, turn_rate=0.0, flight_path_angle=0.0,
+                              mass=64000.0, flight_mode=AircraftState.LATERAL_NAVIGATION) for k in range(500)]
+    fleet.crowd = crowd                         # in every states message until cleared
+
+    def known() -> list[int]:
+        return [int(kv.value) for message in listener.received("/diagnostics") for status in message.status
+                if status.name.startswith("atm_trajectory") for kv in status.values if kv.key == "aircraft_known"]
+
+    try:
+        listener.wait_for(lambda: any(k >= 503 for k in known()), 60.0, "the crowd in the node's picture")
+    finally:
+        fleet.crowd = []
+    listener.wait_for(lambda: known()[-1] == 3, 60.0, "the crowd forgotten")
 
 
 def test_duplicate_flight_plans_are_refused_and_the_routes_kept(graph):

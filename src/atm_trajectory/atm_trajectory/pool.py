@@ -34,7 +34,7 @@ from .online import JobOutcome, OnlinePlanner, PlanningJob
 from .planner import PlannerSettings, PlanStatus
 
 POLL_PERIOD = 0.05          # wall seconds between checks of a running job's stop flag
-EXIT_TIMEOUT = 10.0         # wall seconds a worker gets to exit before it is terminated
+EXIT_TIMEOUT = 2.0          # wall seconds the workers get to exit before they are terminated (they hold nothing)
 
 
 @dataclass(eq=False)
@@ -113,8 +113,9 @@ class _Worker:
     """The parent's end of one planning process."""
 
     def __init__(self, context, index: int, settings: PlannerSettings, warm_up: bool,
-                 log: Callable[[str, str], None]) -> None:
+                 log: Callable[[str, str], None], closing: Callable[[], bool]) -> None:
         self.context, self.index, self.settings, self.warm_up, self.log = context, index, settings, warm_up, log
+        self.closing = closing
         self.process = None
         self.connection = None
         self.ready = False
@@ -165,6 +166,8 @@ class _Worker:
                     self._note(message)
         except (EOFError, OSError, BrokenPipeError):
             code = self.process.exitcode
+            if self.closing():
+                return JobOutcome(job.callsign, None, PlanStatus.PREEMPTED, "the planner is shutting down")
             self.log("error", f"planning worker {self.index} died (exit code {code}) during the job for "
                               f"{job.callsign}; restarting it")
             self.close(timeout=1.0)
@@ -172,15 +175,22 @@ class _Worker:
             return JobOutcome(job.callsign, None, PlanStatus.SOLVER_FAILED,
                               f"the planning process died (exit code {code})")
 
-    def close(self, timeout: float = EXIT_TIMEOUT) -> None:
+    def request_exit(self) -> None:
         try:
             self.connection.send(("exit",))
         except (OSError, ValueError):
             pass
+
+    def close(self, timeout: float = EXIT_TIMEOUT) -> None:
+        """Ask the process to exit; terminate it if it has not within ``timeout`` (a solve is not waited for)."""
+        self.request_exit()
         self.process.join(timeout)
         if self.process.is_alive():
             self.process.terminate()
             self.process.join(timeout)
+        if self.process.is_alive():
+            self.process.kill()
+            self.process.join()
         self.connection.close()
 
 
@@ -206,7 +216,7 @@ class PlannerPool:
         self._pins: dict[str, int] = {}
         self._closing = False
         context = multiprocessing.get_context("spawn")
-        self._workers = [_Worker(context, k, settings, warm_up, log) for k in range(workers)]
+        self._workers = [_Worker(context, k, settings, warm_up, log, lambda: self._closing) for k in range(workers)]
         self._threads = [threading.Thread(target=self._serve, args=(k,), name=f"planner_pool_{k}", daemon=True)
                          for k in range(workers)]
         for thread in self._threads:
@@ -318,7 +328,12 @@ class PlannerPool:
         for ticket in queued:
             ticket.outcome = JobOutcome(ticket.callsign, None, PlanStatus.PREEMPTED, "the planner is shutting down")
             ticket.done.set()
+        for worker in self._workers:                # all at once: a worker in a solve is not waited for
+            worker.request_exit()
+        deadline = time.monotonic() + EXIT_TIMEOUT
+        for worker in self._workers:
+            worker.process.join(max(deadline - time.monotonic(), 0.0))
+        for worker in self._workers:
+            worker.close(timeout=1.0)
         for thread in self._threads:
             thread.join(EXIT_TIMEOUT)
-        for worker in self._workers:
-            worker.close()

@@ -360,7 +360,10 @@ class TrajectoryPlannerNode(Node):
                               aircraft.flight_path_angle if self.settings.vertical else 0.0),
                 stamp, np.array([v.x, v.y]), tuple(aircraft.route))
         with self._lock:
-            self._ownships.update(ownships)
+            # The aircraft of this message; an aircraft with a request that this message lacks keeps its last
+            # state (one partial message must not stop its planning), every other one is forgotten.
+            kept = {c: self._ownships[c] for c in self._flights if c in self._ownships and c not in ownships}
+            self._ownships = {**kept, **ownships}
             self._sim_rate.append((time.monotonic(), stamp))
             rate_known = self._sim_rate[-1][0] - self._sim_rate[0][0] >= RATE_WINDOW
             flights = [f for f in self._flights.values() if f.request is not None and f.callsign in ownships]
@@ -783,6 +786,7 @@ class TrajectoryPlannerNode(Node):
                   "cost": f"{message.cost:.3f}" if message else "", "last_trigger": self._last_trigger,
                   "solve_time_last": f"{times[-1]:.3f}" if times else "",
                   "solve_time_max": f"{max(times):.3f}" if times else "",
+                  "aircraft_known": str(len(self._ownships)),
                   "flights": str(len(flights)), "flights_planned": str(sum(f.plan is not None for f in flights)),
                   "flights_failing": str(sum(f.status[0] != PlanStatus.OK for f in flights)),
                   "jobs_queued": str(queued), "jobs_running": str(running), "workers": str(self.pool.size),
