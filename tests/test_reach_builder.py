@@ -1,8 +1,10 @@
-"""Table builds in a child process (atm_reach.builder, ``python -m atm_reach.build --parameters``).
+"""Table builds in a child process (atm_reach.builder, ``python -m atm_reach.build --serve``).
 
 The child's table must be bit-for-bit the one an in-process build gives (every array;
-the content hash differs only by the build timings in the metadata), parameters that do not survive the trip must fail loudly, and a build must end
-when it is stopped or when its parent dies -- no orphan keeps a core busy.
+the content hash differs only by the build timings in the metadata), parameters that do not
+survive the trip must fail loudly, one child must serve many builds (and a dead one be
+replaced), and a build must end when it is stopped or when its parent dies -- no orphan
+keeps a core busy.
 """
 
 from __future__ import annotations
@@ -27,20 +29,15 @@ from atm_reach.tables import load_table
 from ros_helpers import wait_for
 
 
-def processes_mentioning(text: str) -> list[int]:
-    """Pids of live processes whose command line contains ``text``."""
-    found = []
-    for entry in Path("/proc").iterdir():
-        if not entry.name.isdigit():
-            continue
-        try:
-            command = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode("utf-8", "replace")
-            state = (entry / "stat").read_text().rsplit(")", 1)[1].split()[0]
-        except OSError:
-            continue
-        if text in command and state != "Z":
-            found.append(int(entry.name))
-    return found
+def alive(pid: int | None) -> bool:
+    """Whether process ``pid`` runs (a zombie does not)."""
+    if pid is None:
+        return False
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
 
 
 @pytest.mark.parametrize("name, parameters", [
@@ -65,9 +62,35 @@ def test_parameters_that_do_not_load_fail_with_the_childs_reason(tmp_path):
         def to_dict(self):
             return {"shape": "three by four"}
 
+    builder = TableBuilder()
     with pytest.raises(BuildError, match=r"status 2: .*bad --parameters"):
-        TableBuilder().build("conflict-small", Garbled(), tmp_path / "never.atmr")
+        builder.build("conflict-small", Garbled(), tmp_path / "never.atmr")
     assert not (tmp_path / "never.atmr").exists()
+    # The same child goes on serving.
+    pid = builder.child_pid
+    assert alive(pid)
+    table = builder.build("conflict-small", PROBLEMS["conflict-small"].defaults, tmp_path / "after.atmr")
+    assert table.problem == "conflict-small" and builder.child_pid == pid
+    builder.stop()
+
+
+def test_one_child_serves_many_builds_and_a_dead_one_is_replaced(tmp_path):
+    builder = TableBuilder()
+    parameters = PROBLEMS["conflict-small"].defaults
+    first = builder.build("conflict-small", parameters, tmp_path / "1.atmr")
+    pid = builder.child_pid
+    second = builder.build("conflict-small", parameters, tmp_path / "2.atmr")
+    assert builder.child_pid == pid
+    for key, array in first.arrays().items():
+        assert np.array_equal(second.arrays()[key], array), key
+    os.kill(pid, signal.SIGKILL)
+    wait_for(lambda: not alive(pid), 30.0, "the child to die")
+    third = builder.build("conflict-small", parameters, tmp_path / "3.atmr")
+    assert builder.child_pid not in (None, pid)
+    for key, array in first.arrays().items():
+        assert np.array_equal(third.arrays()[key], array), key
+    builder.stop()
+    assert not alive(builder.child_pid)
 
 
 def test_stop_ends_a_running_build_and_refuses_new_ones(tmp_path):
@@ -83,7 +106,9 @@ def test_stop_ends_a_running_build_and_refuses_new_ones(tmp_path):
 
     worker = threading.Thread(target=run)
     worker.start()
-    wait_for(lambda: processes_mentioning(str(out)), 10.0, "the child to start")
+    wait_for(lambda: builder.child_pid is not None, 60.0, "the child to start")
+    pid = builder.child_pid
+    time.sleep(0.5)                             # into the build (the default table takes seconds)
     started = time.monotonic()
     builder.stop()
     worker.join(timeout=10.0)
@@ -91,7 +116,7 @@ def test_stop_ends_a_running_build_and_refuses_new_ones(tmp_path):
     assert time.monotonic() - started < 3.0
     assert len(outcome) == 1 and isinstance(outcome[0], BuildCancelled)
     assert not out.exists()
-    assert not processes_mentioning(str(out))
+    assert not alive(pid)
     with pytest.raises(BuildCancelled):
         builder.build("conflict-small", PROBLEMS["conflict-small"].defaults, tmp_path / "later.atmr")
 
@@ -100,17 +125,26 @@ def test_build_dies_with_its_parent(tmp_path):
     """SIGKILL of the process that started a build ends the build: its standard input closes."""
     out = tmp_path / "orphan.atmr"
     parent = subprocess.Popen([sys.executable, "-c", textwrap.dedent(f"""
+        import threading, time
         from pathlib import Path
         from atm_reach.builder import TableBuilder
         from atm_reach.problems import PROBLEMS
-        TableBuilder().build("weather-cs2", PROBLEMS["weather-cs2"].defaults, Path({str(out)!r}))
-        """)])
+        builder = TableBuilder()
+        threading.Thread(target=builder.build, daemon=True,
+                         args=("weather-cs2", PROBLEMS["weather-cs2"].defaults, Path({str(out)!r}))).start()
+        while builder.child_pid is None:
+            time.sleep(0.01)
+        print(builder.child_pid, flush=True)
+        time.sleep(600)
+        """)], stdout=subprocess.PIPE, text=True)
+    child = None
     try:
-        wait_for(lambda: len(processes_mentioning(str(out))) == 2, 15.0, "the build to start")
+        child = int(parent.stdout.readline())          # the child has started the build
+        assert alive(child)
         os.kill(parent.pid, signal.SIGKILL)
         parent.wait()
-        wait_for(lambda: not processes_mentioning(str(out)), 3.0, "the build to end with its parent")
+        wait_for(lambda: not alive(child), 30.0, "the build to end with its parent")
         assert not out.exists()
     finally:
-        for pid in processes_mentioning(str(out)):
-            os.kill(pid, signal.SIGKILL)
+        if alive(child):
+            os.kill(child, signal.SIGKILL)

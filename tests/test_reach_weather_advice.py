@@ -71,6 +71,7 @@ def test_the_route_test_is_the_minkowski_sum_of_ellipse_and_disc():
     exact = dilated_ellipse_contains(points, np.zeros(2), shape, radius)
     ours = inside_dilated(points, centers, shapes, radius)
     distance = distance_to_ellipses(points, centers, shapes)
+    assert np.array_equal(ours, distance <= radius), "the near-circle prefilter drops no point inside"
     differ = exact != ours
     assert np.all(np.abs(distance[differ] - radius) < 2.0), "they differ only within 2 m of the boundary"
     assert exact.sum() > 2000 and (~exact).sum() > 2000

@@ -17,9 +17,17 @@ stores (``ReachTable.parameters``, the ``to_dict`` of the problem's parameters) 
 the defaults; ``--set KEY=VALUE`` then overrides a parameter; VALUE is JSON (``1``, ``0.5``,
 ``"cell"``, ``[90, 67, 65]``), bare words are taken as strings; dotted keys reach nested
 groups (``aircraft.speed=100``). ``--exit-with-parent`` makes the build stop as soon as its
-standard input closes: the reach-avoid node runs its builds so (``atm_reach.builder``), and a
-build never outlives the node. Exit status 0 on success, 2 on bad arguments, 1 on a failed
-build, 3 when stopped by ``--exit-with-parent``.
+standard input closes, so that a build never outlives the process that started it. Exit
+status 0 on success, 2 on bad arguments, 1 on a failed build, 3 when stopped by
+``--exit-with-parent``.
+
+``--serve`` keeps one interpreter for many builds (the reach-avoid node's builders,
+``atm_reach.builder``): it reads one JSON request per line on standard input,
+``{"problem": NAME, "parameters": {...}, "out": FILE}``, writes the table and answers one
+JSON line on standard output, ``{"ok": true, "seconds": S}`` or ``{"ok": false, "status":
+2 (bad parameters) | 1 (failed build), "error": TEXT}``; anything else it prints goes to
+standard error. It runs at a lower CPU priority (``SERVE_NICENESS``) than the node it
+builds for, and exits (status 3) the moment standard input closes, mid-build or idle.
 """
 
 from __future__ import annotations
@@ -27,11 +35,15 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import queue
 import sys
 import threading
 import time
 from pathlib import Path
 from typing import Any, Sequence
+
+#: Niceness of a ``--serve`` process: its builds take the CPU the node's queries leave.
+SERVE_NICENESS = 10
 
 
 def _parse_overrides(items: Sequence[str]) -> dict[str, Any]:
@@ -60,6 +72,57 @@ def _exit_when_stdin_closes() -> None:
     threading.Thread(target=watch, name="parent-watch", daemon=True).start()
 
 
+def _requests_until_stdin_closes() -> queue.Queue:
+    """Lines of standard input, one request each, on a queue; the process exits (status 3) at end of file."""
+    lines: queue.Queue = queue.Queue()
+
+    def read() -> None:
+        pending = b""
+        try:
+            while chunk := os.read(0, 65536):   # the raw descriptor: no lock held at interpreter shutdown
+                pending += chunk
+                while b"\n" in pending:
+                    line, pending = pending.split(b"\n", 1)
+                    lines.put(line)
+        except OSError:
+            pass
+        os._exit(3)
+
+    threading.Thread(target=read, name="requests", daemon=True).start()
+    return lines
+
+
+def serve() -> int:
+    """Build tables on request until standard input closes (``--serve``, see the module docstring)."""
+    from .problems import PROBLEMS
+    from .tables import save_table
+
+    replies = os.fdopen(os.dup(1), "w", buffering=1)
+    os.dup2(2, 1)                               # prints of the builds go to standard error
+    sys.stdout = sys.stderr
+    try:
+        os.nice(SERVE_NICENESS)
+    except OSError:
+        pass
+    requests = _requests_until_stdin_closes()
+    while True:
+        started = time.perf_counter()
+        try:
+            request = json.loads(requests.get())
+            problem = PROBLEMS[request["problem"]]
+            out = Path(request["out"])
+            parameters = problem.from_dict(request["parameters"])
+        except (json.JSONDecodeError, KeyError, TypeError, ValueError, AttributeError) as error:
+            reply = {"ok": False, "status": 2, "error": f"bad --parameters: {type(error).__name__}: {error}"}
+        else:
+            try:
+                save_table(problem.build(parameters, None), out)
+                reply = {"ok": True, "seconds": round(time.perf_counter() - started, 3)}
+            except (MemoryError, OSError, ValueError) as error:
+                reply = {"ok": False, "status": 1, "error": f"{request['problem']} failed: {error}"}
+        replies.write(json.dumps(reply) + "\n")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``build_tables`` / ``python -m atm_reach.build``."""
     from .problems import PROBLEMS
@@ -76,7 +139,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--exit-with-parent", action="store_true",
                         help="stop the build when standard input closes")
     parser.add_argument("--list", action="store_true", help="list the problems and their default parameters")
+    parser.add_argument("--serve", action="store_true",
+                        help="build on requests read from standard input until it closes (JSON lines)")
     args = parser.parse_args(argv)
+    if args.serve:
+        return serve()
     if args.list:
         for name, problem in PROBLEMS.items():
             print(f"{name:24s} {problem.description}")

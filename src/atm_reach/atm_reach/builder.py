@@ -1,16 +1,19 @@
-"""Table builds in a child process: the reach-avoid node runs ``python -m atm_reach.build``.
+"""Table builds in a child process: the reach-avoid node keeps ``python -m atm_reach.build --serve``.
 
 A build is seconds of CPU-bound numpy/scipy work. Run on a thread of the node's own
 interpreter, it holds the GIL in stretches of up to tens of milliseconds between numpy
 calls, and every query served meanwhile waits for them. In a child process it shares
-nothing with the node but the CPUs: the node's worker thread waits on a pipe (GIL
-released), then reads the file the child wrote through :func:`atm_reach.tables.load_table`,
-which checks its checksum, problem and parameters like those of any other table file.
-A failed child (bad parameters, MemoryError, a crash, a kill) is an error reported to the
-caller; the node's process and its served tables are untouched.
+nothing with the node but the CPUs (and the child runs at a lower priority): the node's
+worker thread waits on a pipe (GIL released), then reads the file the child wrote through
+:func:`atm_reach.tables.load_table`, which checks its checksum, problem and parameters like
+those of any other table file. A failed build (bad parameters, MemoryError) is an error
+reported to the caller; a child that dies (a crash, a kill) too, and the next build starts
+a new one; the node's process and its served tables are untouched.
 
-The child reads its parameters from a JSON file (``--parameters``, the ``to_dict`` form)
-and runs with ``--exit-with-parent``: it exits when its standard input closes, so
+One child serves every build of a :class:`TableBuilder`, one at a time: the interpreter
+start and the imports (about 1 s of a 3 s weather table on these machines) are paid once.
+Requests and replies are JSON lines on the child's standard input and output (see
+``atm_reach.build``); the child exits as soon as its standard input closes, so
 :meth:`TableBuilder.stop` or the end of the node's process, however it ends, stops it.
 """
 
@@ -43,7 +46,7 @@ class BuildCancelled(BuildError):
 
 
 class TableBuilder:
-    """Runs one table build at a time in a child interpreter (``python -m atm_reach.build``).
+    """Runs table builds, one at a time, in a child interpreter it keeps (``python -m atm_reach.build --serve``).
 
     Thread-safe: :meth:`build` blocks its calling thread; :meth:`stop` may come from any
     other thread and ends the running build and every later one.
@@ -52,7 +55,33 @@ class TableBuilder:
     def __init__(self) -> None:
         self._lock = threading.Lock()
         self._process: subprocess.Popen | None = None
+        self._errors = None                     # the child's standard error (a temporary file)
         self._stopped = False
+
+    @property
+    def child_pid(self) -> int | None:
+        """Process id of the serving child (None before the first build or after it ended)."""
+        process = self._process
+        return process.pid if process is not None and process.poll() is None else None
+
+    def _child(self) -> subprocess.Popen:
+        """The serving child, started if there is none or it died (under the lock)."""
+        if self._process is None or self._process.poll() is not None:
+            if self._errors is not None:
+                self._errors.close()
+            self._errors = tempfile.TemporaryFile()
+            self._process = subprocess.Popen([sys.executable, "-m", "atm_reach.build", "--serve"],
+                                             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=self._errors,
+                                             env={**os.environ, **CHILD_ENVIRONMENT})
+        return self._process
+
+    def _quoted_errors(self) -> str:
+        try:
+            self._errors.seek(0)
+            text = self._errors.read().decode("utf-8", "replace")
+        except (OSError, ValueError, AttributeError):
+            return "no output"
+        return " | ".join(text.strip().splitlines()[-QUOTED_LINES:]) or "no output"
 
     def build(self, problem: str, parameters: Any, out: Path | None = None) -> ReachTable:
         """Build ``problem`` with ``parameters`` (its parameter dataclass) into ``out`` and load it.
@@ -65,39 +94,38 @@ class TableBuilder:
 
         Raises:
             BuildCancelled: :meth:`stop` came first.
-            BuildError: the child failed (exit status and output in the message).
+            BuildError: the build failed or the child died (status and reason in the message).
             TableError: the written file did not pass the checks of ``load_table``.
         """
         document = parameters.to_dict()
         with tempfile.TemporaryDirectory(prefix="atm_reach_build_") as scratch:
-            parameter_file = Path(scratch) / "parameters.json"
-            parameter_file.write_text(json.dumps(document))
             out = Path(scratch) / "table.atmr" if out is None else out
-            command = [sys.executable, "-m", "atm_reach.build", "--problem", problem, "--out", str(out),
-                       "--parameters", str(parameter_file), "--no-progress", "--exit-with-parent"]
-            with self._lock:
+            request = json.dumps({"problem": problem, "parameters": document, "out": str(out)}) + "\n"
+            for attempt in range(2):            # a child found dead is replaced once
+                with self._lock:
+                    if self._stopped:
+                        raise BuildCancelled(f"{problem} build cancelled")
+                    process = self._child()
+                try:
+                    process.stdin.write(request.encode("utf-8"))
+                    process.stdin.flush()
+                    line = process.stdout.readline()
+                except (OSError, ValueError):   # the child is gone, or stop() closed its pipe
+                    line = b""
                 if self._stopped:
                     raise BuildCancelled(f"{problem} build cancelled")
-                process = subprocess.Popen(command, stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                                           stderr=subprocess.STDOUT, env={**os.environ, **CHILD_ENVIRONMENT})
-                self._process = process
-            try:
-                output = process.stdout.read().decode("utf-8", "replace")
+                if line:
+                    break
                 status = process.wait()
-            finally:
-                with self._lock:
-                    self._process = None
-                process.stdin.close()
-                process.stdout.close()
-            if self._stopped:
-                raise BuildCancelled(f"{problem} build cancelled")
-            if status != 0:
-                quoted = " | ".join(output.strip().splitlines()[-QUOTED_LINES:]) or "no output"
-                raise BuildError(f"{problem} build exited with status {status}: {quoted}")
+                if attempt:
+                    raise BuildError(f"{problem} build process exited with status {status}: {self._quoted_errors()}")
+            reply = json.loads(line)
+            if not reply.get("ok"):
+                raise BuildError(f"{problem} build failed with status {reply.get('status')}: {reply.get('error')}")
             return load_table(out, expected_problem=problem, expected_parameters=document)
 
     def stop(self, timeout_s: float = 2.0) -> None:
-        """End the running build (standard input closed, then killed after ``timeout_s``) and refuse new ones."""
+        """End the child (standard input closed, then killed after ``timeout_s``) and refuse new builds."""
         with self._lock:
             self._stopped = True
             process = self._process

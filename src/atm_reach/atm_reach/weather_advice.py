@@ -196,8 +196,21 @@ def distance_to_ellipses(points: np.ndarray, centers: np.ndarray, shapes: np.nda
 
 
 def inside_dilated(points: np.ndarray, centers: np.ndarray, shapes: np.ndarray, radius: float) -> np.ndarray:
-    """Whether points (m, 2) lie in their ellipses grown by ``radius`` (the Minkowski sum with a disc), (m,) bool."""
-    return distance_to_ellipses(points, centers, shapes) <= radius
+    """Whether points (m, 2) lie in their ellipses grown by ``radius`` (the Minkowski sum with a disc), (m,) bool.
+
+    Only points within the circle of the largest semi-axis plus ``radius`` about the centre
+    can be inside; the exact distance is computed for those alone (most route points of a
+    traffic picture are far from every cell).
+    """
+    trace = shapes[:, 0, 0] + shapes[:, 1, 1]
+    determinant = shapes[:, 0, 0] * shapes[:, 1, 1] - shapes[:, 0, 1] * shapes[:, 1, 0]
+    smallest = 0.5 * (trace - np.sqrt(np.maximum(trace ** 2 - 4.0 * determinant, 0.0)))   # eigenvalue of the major axis
+    reach = 1.0 / np.sqrt(np.maximum(smallest, 1e-30)) + radius
+    near = np.hypot(*(points - centers).T) <= reach * (1.0 + 1e-9)
+    inside = np.zeros(len(points), dtype=bool)
+    if near.any():
+        inside[near] = distance_to_ellipses(points[near], centers[near], shapes[near]) <= radius
+    return inside
 
 
 def route_encounter(flight: RouteFlight, forecast: Forecast, now: float, settings: AdviceSettings) -> Encounter | None:
