@@ -5,8 +5,8 @@ The script plays the surveillance and weather feeds (the clock held at 20:00, so
 figure is wall time on this machine, not a sim-time budget): 100 jets at 420-490 kt true
 airspeed bound for 20 waypoints past the weather (five aircraft each), and a forecast of five drifting, rotating, diffusing cells across
 the middle of the traffic. It starts the reach_avoid node (its conflict table a reduced
-probe built here, the single case-study table off, ``weather_builders`` 2: both cores of
-a 2-core machine, ``--builders``), waits for the advice of a first
+probe built here, the single case-study table off, ``weather_builders`` 1, the node's
+default, ``--builders``), waits for the advice of a first
 forecast, then publishes a second forecast that moves every cell and measures:
 
 * ``weather_all_advised_s``: wall time from publishing the second forecast until every
@@ -101,7 +101,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--aircraft", type=int, default=100)
     parser.add_argument("--targets", type=int, default=20)
     parser.add_argument("--seed", type=int, default=5)
-    parser.add_argument("--builders", type=int, default=2, help="the node's weather_builders (child processes)")
+    parser.add_argument("--builders", type=int, default=1, help="the node's weather_builders (child processes)")
     parser.add_argument("--timeout", type=float, default=600.0, help="wall seconds to wait for each forecast's advice")
     args = parser.parse_args(argv)
 
