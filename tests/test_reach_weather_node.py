@@ -129,6 +129,9 @@ def run(tmp_path_factory, small_probe_table):
                 a.status == WeatherAdvisory.OK for a in received[-1].advisories)
 
         listener.wait_for(complete, 240.0, "every affected aircraft advised")
+        # A states message stamped an hour before the clock: flagged and counted as stale.
+        states.publish(builder.build([snapshot(c) for c in FLIGHTS], START - 3600.0))
+        reach.wait_for_output("aircraft states stamped 3600 s behind the clock: stale", 60.0)
         yield {"messages": listener.received("/weather_advisories"), "output": reach.output(),
                "running": reach.running()}
     finally:

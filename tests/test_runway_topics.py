@@ -118,6 +118,9 @@ def scripted(tmp_path_factory):
         now[0] = START + 90.0        # past the first periodic re-solve (replan_period 60 s)
         listener.wait_for(lambda: len(listener.received("/runway/schedule")) > count, 120.0,
                           "a schedule after the bad plans (periodic re-solve)")
+        # A states message stamped an hour before the clock: flagged and counted as stale.
+        states.publish(AircraftStateArray(header=header(now[0] - 3600.0, "map")))
+        manager.wait_for_output("aircraft states stamped 3600 s behind the clock: stale", 60.0)
         yield {"good": good, "after": listener.received("/runway/schedule")[count:],
                "diagnostics": diagnostics(listener), "output": manager.output(), "running": manager.running()}
     finally:

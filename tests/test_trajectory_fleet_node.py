@@ -185,6 +185,31 @@ def test_aircraft_that_left_the_picture_are_forgotten(graph):
     listener.wait_for(lambda: known()[-1] == 3, 60.0, "the crowd forgotten")
 
 
+def test_stale_and_implausible_inputs_are_flagged(graph):
+    listener, fleet, node, cells = graph
+    fleet.states_pub.publish(fleet.builder.build(fleet.snapshots(), fleet.sim_time - 3600.0))
+    node.wait_for_output("aircraft states stamped 3600 s behind the clock: stale", 60.0)
+    listener.wait_for(lambda: any(kv.key == "stale_inputs" and int(kv.value) >= 1
+                                  for m in listener.received("/diagnostics") for s in m.status
+                                  if s.name.startswith("atm_trajectory") for kv in s.values), 60.0,
+                      "the stale message counted on /diagnostics")
+    absurd = AircraftSnapshot(callsign="HUGE1", wake_category=2, icao_type="A320", position=(1e308, 0.0, ALTITUDE),
+                              true_airspeed=AIRSPEED, ground_velocity=(AIRSPEED, 0.0, 0.0), heading=0.0,
+                              turn_rate=0.0, flight_path_angle=0.0, mass=64000.0,
+                              flight_mode=AircraftState.LATERAL_NAVIGATION)
+    fleet.states_pub.publish(fleet.builder.build(fleet.snapshots() + [absurd], fleet.sim_time))
+    node.wait_for_output("HUGE1: implausible state ignored (position beyond +-20000 km)", 60.0)
+    client = ActionClient(listener.node, PlanTrajectory, "/trajectory/plan_trajectory")
+    assert client.wait_for_server(timeout_sec=30.0)
+    future = client.send_goal_async(PlanTrajectory.Goal(callsign="AFR102", goal=Point(x=1e308, y=0.0, z=0.0)))
+    listener.wait_for(future.done, 30.0, "the goal accepted")
+    result = future.result().get_result_async()
+    listener.wait_for(result.done, 120.0, "the absurd goal's result")
+    plan = result.result().result.plan
+    assert plan.status == TrajectoryPlan.INVALID_INPUT and "lies outside +-20000 km" in plan.status_message
+    assert node.running()
+
+
 def test_duplicate_flight_plans_are_refused_and_the_routes_kept(graph):
     listener, fleet, node, cells = graph
     duplicated = flight_plan_array(fleet.plans + fleet.plans[:1], fleet.sim_time, "map")

@@ -1,4 +1,4 @@
-"""What every node of the graph shares: QoS profiles and parameter descriptors."""
+"""What every node of the graph shares: QoS profiles, parameter descriptors, throttled warnings, input age."""
 
 from __future__ import annotations
 
@@ -14,6 +14,15 @@ LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability
 STREAM = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 #: Aircraft commands: bursts of a few hundred must not overwrite each other.
 COMMANDS = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE)
+
+
+#: [s] an input stamped further behind the node's clock than this is stale: it is used, flagged and counted.
+STALE_INPUT_AGE = 60.0
+
+
+def stamp_age(node, stamp) -> float:
+    """How far ``stamp`` (builtin_interfaces/Time) lies behind ``node``'s clock [s]; negative when ahead of it."""
+    return node.get_clock().now().nanoseconds * 1e-9 - (stamp.sec + stamp.nanosec * 1e-9)
 
 
 def parameter_descriptor(description: str, read_only: bool = False, low: float | None = None,

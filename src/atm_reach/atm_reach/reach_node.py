@@ -88,7 +88,7 @@ from .resolution import PairAdvice, PairStatus, ResolutionSettings, Resolver, Tr
 from .tables import TableError, load_table
 from .weather_advice import AdviceSettings
 from .weather_service import WeatherAdviser
-from atm_common.ros_common import COMMANDS, LATCHED, STREAM, parameter_descriptor
+from atm_common.ros_common import COMMANDS, LATCHED, STALE_INPUT_AGE, STREAM, parameter_descriptor, stamp_age
 
 EN_ROUTE_MODES = {AircraftState.CONTROL_SPEED, AircraftState.CONTROL_HEADING, AircraftState.CONTROL_ALTITUDE,
                   AircraftState.LATERAL_NAVIGATION}
@@ -196,7 +196,7 @@ class ReachAvoidNode(Node):
         self._advisory_pool: dict[tuple[str, str], ConflictAdvisory] = {}
         self._stats = {"ticks": 0, "pairs": 0, "advised": 0, "tick_ms": 0.0, "evaluation_ms": 0.0,
                        "decision_us_per_pair": 0.0, "invalid_states": 0, "duplicate_callsigns": 0,
-                       "out_of_table_speeds": 0, "rejected_messages": 0, "rejected_flight_plans": 0,
+                       "out_of_table_speeds": 0, "rejected_messages": 0, "stale_messages": 0, "rejected_flight_plans": 0,
                        "flight_plans": 0, "vectors": 0, "vectors_sent": 0, "resumes_sent": 0,
                        "skipped_ticks": 0, "max_probability": 0.0, "weather_rebuild_s": math.nan,
                        "weather_forecast_id": -1, "last_error": ""}
@@ -504,6 +504,8 @@ class ReachAvoidNode(Node):
         self._waypoints = {plan.callsign: {name: (float(p[0]), float(p[1])) for name, p in plan.route}
                            for plan in plans}
         self._stats["flight_plans"] = len(plans)
+        if self._weather_adviser is not None:
+            self._weather_adviser.request()     # the routes changed: which aircraft meet the weather may too
 
     # ------------------------------------------------------------------ pairs
     def _on_states(self, raw: bytes) -> None:
@@ -529,6 +531,11 @@ class ReachAvoidNode(Node):
                 self.get_logger().warning(f"aircraft states in frame '{message.header.frame_id[:64]}', expected "
                                           f"'{self.frame_id}': ignored", throttle_duration_sec=10.0)
                 continue
+            age = stamp_age(self, message.header.stamp)
+            if age > STALE_INPUT_AGE:
+                self._stats["stale_messages"] += 1
+                self.get_logger().warning(f"aircraft states stamped {age:.0f} s behind the clock: stale (used)",
+                                          throttle_duration_sec=10.0)
             self._latest_states = message
             if self._weather_adviser is not None:
                 self._weather_adviser.on_states()

@@ -82,7 +82,8 @@ from .receding_horizon import (
 )
 from .schedule import Stage2Settings
 from .wind_feasibility import WindLimits
-from atm_common.ros_common import COMMANDS, LATCHED, STREAM, ThrottledWarnings, parameter_descriptor
+from atm_common.ros_common import COMMANDS, LATCHED, STALE_INPUT_AGE, STREAM, ThrottledWarnings, \
+    parameter_descriptor, stamp_age
 
 COMMAND_BATCH = 50              # commands published back to back before a pause
 COMMAND_PAUSE = 0.02            # wall seconds between batches, so the receiver's queue of 200 never overflows
@@ -176,6 +177,7 @@ class RunwayManagerNode(Node):
         self._pending_arrivals: tuple | None = None
         self._intake = FlightPlanIntake(())
         self._flight_plan_messages = 0
+        self._stale_states = 0
         self._flight_plan_error = ""
         # Outputs (worker only).
         self._schedule_id = 0
@@ -261,6 +263,10 @@ class RunwayManagerNode(Node):
     # ------------------------------------------------------------------ inputs
     def _on_states(self, message: AircraftStateArray) -> None:
         stamp = from_time(message.header.stamp)
+        age = stamp_age(self, message.header.stamp)
+        if age > STALE_INPUT_AGE:
+            self._stale_states += 1
+            self._warn("stale states", f"aircraft states stamped {age:.0f} s behind the clock: stale (used)")
         observations = [_observation(a) for a in message.aircraft
                         if a.edge_from or a.edge_to or a.flight_mode in ARRIVAL_MODES]
         reason, landed = "", ()
@@ -524,7 +530,8 @@ class RunwayManagerNode(Node):
             "switch_time": format_clock(plan.switch_time) if plan and plan.ok and plan.next_configuration else "",
             "switch_committed": str(bool(plan and plan.ok and plan.switch_committed)).lower(),
             "commands_sent": str(self._commands_sent), "auto_command": str(self.auto_command).lower(),
-            "state_messages": str(self.tracker.messages), "wind_messages": str(self._wind_messages),
+            "state_messages": str(self.tracker.messages), "stale_state_messages": str(self._stale_states),
+            "wind_messages": str(self._wind_messages),
             "flight_plan_messages": str(self._flight_plan_messages),
             "flight_plans_accepted": str(len(self._intake.arrivals)),
             "flight_plans_rejected": str(len(self._intake.rejected)), "flight_plan_problem": self._flight_plan_error,

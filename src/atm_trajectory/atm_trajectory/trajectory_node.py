@@ -56,7 +56,8 @@ from atm_common.conversions import flight_plans_from_message, forecast_from_mess
     wind_from_message
 from atm_common.flight_plan import FlightKind
 from atm_common.markers import yaw_quaternion
-from atm_common.ros_common import COMMANDS, LATCHED, STREAM, ThrottledWarnings, parameter_descriptor
+from atm_common.ros_common import COMMANDS, LATCHED, STALE_INPUT_AGE, STREAM, ThrottledWarnings, \
+    parameter_descriptor, stamp_age
 from atm_common.units import format_clock
 from atm_msgs.action import PlanTrajectory
 from atm_msgs.msg import (
@@ -99,6 +100,24 @@ RATE_WINDOW = 1.0               # wall seconds of state messages that measure th
 MAX_LEAD = 900.0                # [s] of sim time: a plan never starts further ahead
 AUTO_PERIOD = 30.0              # [s of sim time] between route checks of the automatic mode
 MARKER_IDS = 1000               # marker ids per callsign
+MAX_HORIZONTAL = 2.0e7          # [m] largest |east|, |north| of a state or goal (half the Earth's circumference)
+MAX_ALTITUDE = 25000.0          # [m] highest altitude of a state or goal
+MAX_SPEED = 1000.0              # [m/s] largest airspeed or ground speed of a state
+MAX_MASS = 1.0e6                # [kg] largest mass of a state
+
+
+def implausible(east: float, north: float, altitude: float, airspeed: float, mass: float, ground_east: float,
+                ground_north: float) -> str:
+    """Why finite state values cannot be an aircraft's ('' when they can): bounds the planner's inputs."""
+    if abs(east) > MAX_HORIZONTAL or abs(north) > MAX_HORIZONTAL:
+        return f"position beyond +-{MAX_HORIZONTAL / 1e3:.0f} km"
+    if not -1000.0 <= altitude <= MAX_ALTITUDE:
+        return f"altitude {altitude:.6g} m outside -1000..{MAX_ALTITUDE:.0f} m"
+    if not 0.0 <= airspeed <= MAX_SPEED or math.hypot(ground_east, ground_north) > MAX_SPEED:
+        return f"speed beyond {MAX_SPEED:.0f} m/s"
+    if not 0.0 < mass <= MAX_MASS:
+        return f"mass {mass:.6g} kg outside 0..{MAX_MASS:.0f} kg"
+    return ""
 
 
 @dataclass(frozen=True)
@@ -255,7 +274,7 @@ class TrajectoryPlannerNode(Node):
         self._solve_times: deque[float] = deque(maxlen=100)
         self._solve_times_by_start = {True: deque(maxlen=20), False: deque(maxlen=20)}     # warm?: wall [s]
         self._counts = {"plans": 0, "replans": 0, "failures": 0, "checks": 0, "commands": 0, "preempted": 0,
-                        "bad_inputs": 0, "auto_requests": 0}
+                        "bad_inputs": 0, "stale_inputs": 0, "auto_requests": 0}
         self._last_trigger = ""
         self._next_auto_check = -math.inf
         self._warn = ThrottledWarnings(self.get_logger(), WARNING_PERIOD)
@@ -346,6 +365,10 @@ class TrajectoryPlannerNode(Node):
         if not self._in_frame("aircraft states", message.header.frame_id):
             return
         stamp = from_time(message.header.stamp)
+        age = stamp_age(self, message.header.stamp)
+        if age > STALE_INPUT_AGE:
+            self._counts["stale_inputs"] += 1
+            self._warn("stale states", f"aircraft states stamped {age:.0f} s behind the clock: stale (used)")
         ownships = {}
         for aircraft in message.aircraft:
             p, v = aircraft.position, aircraft.ground_velocity
@@ -353,7 +376,12 @@ class TrajectoryPlannerNode(Node):
                       aircraft.flight_path_angle, v.x, v.y]
             if not all(math.isfinite(x) for x in values):
                 self._counts["bad_inputs"] += 1
-                self._warn("state", f"{aircraft.callsign}: non-finite state ignored")
+                self._warn("state", f"{aircraft.callsign[:32]}: non-finite state ignored")
+                continue
+            problem = implausible(p.x, p.y, p.z, aircraft.true_airspeed, aircraft.mass, v.x, v.y)
+            if problem:
+                self._counts["bad_inputs"] += 1
+                self._warn("implausible state", f"{aircraft.callsign[:32]}: implausible state ignored ({problem})")
                 continue
             ownships[aircraft.callsign] = Ownship(
                 AircraftState(np.array([p.x, p.y, p.z]), aircraft.true_airspeed, aircraft.heading, aircraft.mass,
@@ -541,6 +569,10 @@ class TrajectoryPlannerNode(Node):
         if goal.size not in (2, 3) or not np.all(np.isfinite(goal)):
             return JobOutcome(callsign, None, PlanStatus.INVALID_INPUT,
                               f"goal {tuple(request.goal)} is not 2 or 3 finite numbers")
+        if np.any(np.abs(goal[:2]) > MAX_HORIZONTAL) or (goal.size == 3 and not 0.0 <= goal[2] <= MAX_ALTITUDE):
+            return JobOutcome(callsign, None, PlanStatus.INVALID_INPUT,
+                              f"goal {tuple(float(v) for v in goal)} lies outside +-{MAX_HORIZONTAL / 1e3:.0f} km "
+                              f"(altitude 0-{MAX_ALTITUDE:.0f} m)")
         if any(q not in MODE_NAMES or (q == CONTROL_ALTITUDE and not self.settings.vertical)
                for q in request.initial_modes):
             return JobOutcome(callsign, None, PlanStatus.INVALID_INPUT,
