@@ -56,6 +56,7 @@ class Fleet(Feed):
         self.plans_pub.publish(flight_plan_array(self.plans, START_TIME, "map"))
         self.builder = StateArrayBuilder("map")
         self.crowd: list[AircraftSnapshot] = []
+        self.absent: set[str] = set()
         super().__init__(listener)
 
     def east(self) -> float:
@@ -67,7 +68,7 @@ class Fleet(Feed):
                                  turn_rate=0.0, flight_path_angle=0.0, mass=64000.0,
                                  flight_mode=AircraftState.LATERAL_NAVIGATION,
                                  route=tuple(n for n, _ in route(c) if n.endswith("B") or self.east() < -100 * KM))
-                for c, north in NORTH.items()]
+                for c, north in NORTH.items() if c not in self.absent]
 
     def states(self) -> AircraftStateArray:
         return self.builder.build(self.snapshots() + self.crowd, self.sim_time)
@@ -82,7 +83,7 @@ def graph(tmp_path_factory):
     listener.subscribe(DiagnosticArray, "/diagnostics", 50)
     node = NodeProcess("atm_trajectory", "trajectory_planner", {
         "use_sim_time": True, "auto_plan": True, "workers": 2, "warm_up": False, "auto_command": False,
-        "lead_time": 60.0, "uncertainty_margin": 0.0, "samples_per_mode": 30,
+        "lead_time": 60.0, "uncertainty_margin": 0.0, "samples_per_mode": 30, "forget_after": 20.0,
     }, logs / "trajectory_planner.log")
     fleet = Fleet(listener)
     cells = [storm(np.array([-250 * KM, NORTH["AFR100"] + 3 * KM]), 1), storm(np.array([-250 * KM, NORTH["AFR101"] - 3 * KM]), 2)]
@@ -217,3 +218,16 @@ def test_duplicate_flight_plans_are_refused_and_the_routes_kept(graph):
     node.wait_for_output("flight plans refused (duplicate flight plan for 'AFR100')", 30.0)
     fleet.plans_pub.publish(flight_plan_array(fleet.plans, fleet.sim_time, "map"))
     assert node.running()
+
+
+def test_an_aircraft_that_left_is_forgotten_with_its_plan(graph):
+    """AFR102 (planned on an action goal) leaves the states: forgotten after forget_after, the others stay."""
+    listener, fleet, node, cells = graph
+    listener.wait_for(lambda: "AFR102" in current(listener), 300.0, "AFR102's plan")
+    fleet.absent = {"AFR102"}
+    try:
+        listener.wait_for(lambda: "AFR102" not in current(listener), 120.0, "AFR102 dropped from /trajectory/plans")
+    finally:
+        fleet.absent = set()
+    assert {"AFR100", "AFR101"} <= set(current(listener))
+    assert "AFR102 absent for more than 20 s: forgotten with the plan" in node.output()

@@ -164,8 +164,10 @@ def test_storm_moved_onto_the_path_gives_a_plan_that_clears_it(graph):
     center = np.array([first.positions[index].x, first.positions[index].y + 2.0 * KM])
     assert distance_outside(np.array([first.positions[index].x, first.positions[index].y]), center) < 0
     feed.forecast_pub.publish(forecast(feed.sim_time, 2, [storm(center)]))
-    listener.wait_for(lambda: (latest_ok(listener) or first).plan_id > first.plan_id, 120.0,
-                      "a new plan after the storm moved onto the path")
+    # (a re-plan prepared before forecast 2 arrived, say one for a plan that finished late, may come first)
+    listener.wait_for(lambda: (latest_ok(listener) or first).plan_id > first.plan_id
+                      and latest_ok(listener).forecast_id == 2, 120.0,
+                      "a new plan of forecast 2 after the storm moved onto the path")
     second = latest_ok(listener)
     assert second.forecast_id == 2
     start = seconds(second.header.stamp)

@@ -95,6 +95,9 @@ def _worker_main(connection, settings: PlannerSettings, warm_up: bool) -> None:
             message = backlog.pop(0) if backlog else connection.recv()
             if message[0] == "exit":
                 return
+            if message[0] == "forget":
+                online.forget(message[1])
+                continue
             if message[0] != "job":
                 continue
             stopped = False
@@ -116,6 +119,7 @@ class _Worker:
                  log: Callable[[str, str], None], closing: Callable[[], bool]) -> None:
         self.context, self.index, self.settings, self.warm_up, self.log = context, index, settings, warm_up, log
         self.closing = closing
+        self.sending = threading.Lock()         # the dispatch thread and forget() both write to the pipe
         self.process = None
         self.connection = None
         self.ready = False
@@ -147,11 +151,11 @@ class _Worker:
     def run(self, job: PlanningJob, ticket: Ticket) -> JobOutcome:
         """Send ``job``, relay its progress and stop request, return its outcome (restart if the process died)."""
         try:
-            self.connection.send(("job", job))
+            self.send(("job", job))
             stop_sent = False
             while True:
                 if ticket.stop.is_set() and not stop_sent:
-                    self.connection.send(("stop",))
+                    self.send(("stop",))
                     stop_sent = True
                 if not self.connection.poll(POLL_PERIOD):
                     if not self.process.is_alive():
@@ -175,9 +179,13 @@ class _Worker:
             return JobOutcome(job.callsign, None, PlanStatus.SOLVER_FAILED,
                               f"the planning process died (exit code {code})")
 
+    def send(self, message: tuple) -> None:
+        with self.sending:
+            self.connection.send(message)
+
     def request_exit(self) -> None:
         try:
-            self.connection.send(("exit",))
+            self.send(("exit",))
         except (OSError, ValueError):
             pass
 
@@ -261,6 +269,16 @@ class PlannerPool:
         for old in dropped:
             old.preempted = True
             self._finish(old, JobOutcome(old.callsign, None, PlanStatus.PREEMPTED, "replaced by a newer request"))
+
+    def forget(self, callsign: str) -> None:
+        """Drop the callsign's plan from its worker (the aircraft has left); its next job may go to any worker."""
+        with self._condition:
+            index = self._pins.pop(callsign, None)
+        if index is not None:
+            try:
+                self._workers[index].send(("forget", callsign))
+            except (OSError, ValueError):
+                pass                            # a dead worker has forgotten everything
 
     def _take(self, index: int) -> Ticket | None:
         busy = {t.callsign for t in self._running.values()}

@@ -164,6 +164,7 @@ class Flight:
     next_follower: PlanFollower | None = None
     status: tuple[PlanStatus, str] = (PlanStatus.INVALID_INPUT, "waiting for the aircraft")
     first_seen: float | None = None
+    last_seen: float | None = None
     off_plan_since: float | None = None
     published: TrajectoryPlan | None = None     # the message last published for it (a plan, or a stale copy)
     resumed: bool = False                       # RESUME_NAV sent at the end of an automatic plan
@@ -199,6 +200,9 @@ class TrajectoryPlannerNode(Node):
         self.declare_parameter("max_flights", 200, parameter_descriptor(
             "Most aircraft with a request at once; further automatic requests are refused with a warning",
             low=1, high=100000, integer=True))
+        self.declare_parameter("forget_after", 120.0, parameter_descriptor(
+            "An aircraft absent from the states this long is forgotten with its plan (not the standing request's) "
+            "[s of sim time]", low=1.0, high=86400.0))
         self.declare_parameter("workers", 2, parameter_descriptor(
             "Planning processes (jobs of different aircraft run in parallel)", read_only=True, low=1, high=64,
             integer=True))
@@ -387,14 +391,29 @@ class TrajectoryPlannerNode(Node):
                 AircraftState(np.array([p.x, p.y, p.z]), aircraft.true_airspeed, aircraft.heading, aircraft.mass,
                               aircraft.flight_path_angle if self.settings.vertical else 0.0),
                 stamp, np.array([v.x, v.y]), tuple(aircraft.route))
+        forget_after = float(self.get_parameter("forget_after").value)
         with self._lock:
             # The aircraft of this message; an aircraft with a request that this message lacks keeps its last
-            # state (one partial message must not stop its planning), every other one is forgotten.
+            # state (one partial message must not stop its planning) until it has been absent forget_after,
+            # every other one is forgotten at once.
+            for callsign, flight in self._flights.items():
+                if callsign in ownships:
+                    flight.last_seen = stamp
+            gone = [c for c, f in self._flights.items() if f.last_seen is not None and stamp - f.last_seen > forget_after
+                    and not self._jobs.get(c) and (f.request is None or f.request.source != "standing")]
+            for callsign in gone:
+                del self._flights[callsign]
             kept = {c: self._ownships[c] for c in self._flights if c in self._ownships and c not in ownships}
             self._ownships = {**kept, **ownships}
             self._sim_rate.append((time.monotonic(), stamp))
             rate_known = self._sim_rate[-1][0] - self._sim_rate[0][0] >= RATE_WINDOW
             flights = [f for f in self._flights.values() if f.request is not None and f.callsign in ownships]
+        if gone:
+            for callsign in gone:
+                self.pool.forget(callsign)
+            self.get_logger().info(f"{', '.join(c[:32] for c in gone[:10])} absent for more than {forget_after:.0f} s: "
+                                   "forgotten with the plan")
+            self._publish_collection()
         for flight in flights:
             if flight.first_seen is None:
                 flight.first_seen = stamp
