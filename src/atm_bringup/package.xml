@@ -12,6 +12,8 @@
   <exec_depend>atm_trajectory</exec_depend>
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
+  <exec_depend>rviz2</exec_depend>            <!-- use_rviz:=true -->
+  <exec_depend>tf2_ros</exec_depend>          <!-- use_rviz:=true: the frame RViz shows -->
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>rclpy</exec_depend>
