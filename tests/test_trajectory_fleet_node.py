@@ -208,6 +208,10 @@ def test_stale_and_implausible_inputs_are_flagged(graph):
     listener.wait_for(result.done, 120.0, "the absurd goal's result")
     plan = result.result().result.plan
     assert plan.status == TrajectoryPlan.INVALID_INPUT and "lies outside +-20000 km" in plan.status_message
+    # A forecast of 201 cells is above the bound: refused, the last one kept.
+    crowded = [storm(np.array([-2000 * KM + k * 10 * KM, -900 * KM]), 100 + k) for k in range(201)]
+    fleet.forecast_pub.publish(forecast(fleet.sim_time, 9, crowded))
+    node.wait_for_output("forecast 9 refused (201 cells in a snapshot, more than 200)", 60.0)
     assert node.running()
 
 

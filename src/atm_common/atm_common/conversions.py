@@ -178,8 +178,24 @@ def wind_from_message(message: WindField) -> WindModel:
     )
 
 
+#: Most snapshots in a forecast, and cells in a snapshot, that a node takes: the work a forecast
+#: makes (tables, obstacle checks) grows with both, and a real forecast has tens of cells.
+MAX_FORECAST_SNAPSHOTS = 100
+MAX_FORECAST_CELLS = 200
+
+
 def forecast_from_message(message: WeatherForecast) -> tuple[np.ndarray, list[list[StormCell]]]:
-    """WeatherForecast -> (valid times [s], cells at each time); raises ValueError on an invalid cell."""
+    """WeatherForecast -> (valid times [s], cells at each time).
+
+    Raises:
+        ValueError: an invalid cell, snapshots out of order, or more than MAX_FORECAST_SNAPSHOTS
+            snapshots or MAX_FORECAST_CELLS cells in one.
+    """
+    if len(message.snapshots) > MAX_FORECAST_SNAPSHOTS:
+        raise ValueError(f"{len(message.snapshots)} snapshots, more than {MAX_FORECAST_SNAPSHOTS}")
+    largest = max((len(snapshot.cells) for snapshot in message.snapshots), default=0)
+    if largest > MAX_FORECAST_CELLS:
+        raise ValueError(f"{largest} cells in a snapshot, more than {MAX_FORECAST_CELLS}")
     times = np.array([from_time(snapshot.valid_time) for snapshot in message.snapshots])
     if np.any(np.diff(times) < 0):
         raise ValueError("weather snapshots must be ordered by valid time")
