@@ -144,7 +144,8 @@ def test_a_goal_for_a_third_aircraft_preempts_no_other(graph):
     after = current(listener)
     for callsign in ("AFR100", "AFR101"):
         assert after[callsign].plan_id == before[callsign].plan_id and after[callsign].status == TrajectoryPlan.OK
-    assert not any(p.status == TrajectoryPlan.PREEMPTED for p in listener.received("/trajectory/plan"))
+    log = node.output()        # a preempted job of any callsign is logged "goal for <callsign>: PREEMPTED"
+    assert "goal for AFR100: PREEMPTED" not in log and "goal for AFR101: PREEMPTED" not in log
 
 
 def test_a_moved_cell_replans_its_aircraft_alone(graph):

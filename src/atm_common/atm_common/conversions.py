@@ -1,4 +1,4 @@
-"""Conversions between the simulator core's types and atm_msgs messages."""
+"""Conversions between the core records of atm_common and atm_msgs messages."""
 
 from __future__ import annotations
 

@@ -59,27 +59,17 @@ def _parse_overrides(items: Sequence[str]) -> dict[str, Any]:
     return overrides
 
 
-def _exit_when_stdin_closes() -> None:
-    """Exit the process (status 3) once standard input reaches end of file: the parent is gone."""
+def _watch_stdin(lines: queue.Queue | None = None) -> None:
+    """Exit the process (status 3) once standard input reaches end of file: the parent is gone or done.
+
+    With ``lines``, each line read (one ``--serve`` request) is put on it; without, input is discarded.
+    """
     def watch() -> None:
-        try:
-            while os.read(0, 4096):         # the raw descriptor: no lock held at interpreter shutdown
-                pass
-        except OSError:
-            pass
-        os._exit(3)
-
-    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
-
-
-def _requests_until_stdin_closes() -> queue.Queue:
-    """Lines of standard input, one request each, on a queue; the process exits (status 3) at end of file."""
-    lines: queue.Queue = queue.Queue()
-
-    def read() -> None:
         pending = b""
         try:
             while chunk := os.read(0, 65536):   # the raw descriptor: no lock held at interpreter shutdown
+                if lines is None:
+                    continue
                 pending += chunk
                 while b"\n" in pending:
                     line, pending = pending.split(b"\n", 1)
@@ -88,8 +78,7 @@ def _requests_until_stdin_closes() -> queue.Queue:
             pass
         os._exit(3)
 
-    threading.Thread(target=read, name="requests", daemon=True).start()
-    return lines
+    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
 
 
 def serve() -> int:
@@ -104,7 +93,8 @@ def serve() -> int:
         os.nice(SERVE_NICENESS)
     except OSError:
         pass
-    requests = _requests_until_stdin_closes()
+    requests: queue.Queue = queue.Queue()
+    _watch_stdin(requests)
     while True:
         started = time.perf_counter()
         try:
@@ -155,7 +145,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except argparse.ArgumentTypeError as error:
         parser.error(str(error))
     if args.exit_with_parent:
-        _exit_when_stdin_closes()
+        _watch_stdin()
     problem = PROBLEMS[args.problem]
     base = problem.defaults
     if args.parameters is not None:

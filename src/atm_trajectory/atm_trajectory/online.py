@@ -24,13 +24,14 @@ SI units and ENU throughout; times are absolute sim times [s] unless said otherw
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
 
 from .algorithm import IterationRecord
-from .forecast import CellTrack, clearance, encounter_obstacles
+from .forecast import CellTrack, clearance, encounter_obstacles, quadratic_forms
 from .planner import AircraftState, Plan, PlannerSettings, PlanStatus, TrajectoryPlanner
 from .wind import WindField
 
@@ -193,8 +194,6 @@ class OnlinePlanner:
     def run(self, job: PlanningJob, on_iteration: Callable[[IterationRecord], None] | None = None,
             should_stop: Callable[[], bool] = lambda: False) -> JobOutcome:
         """Do ``job``; a plan it makes becomes the callsign's last plan here."""
-        import time
-
         started = time.perf_counter()
         held = self.plans.get(job.callsign)
         previous = held[0] if held is not None and held[1] == tuple(job.goal) else None
@@ -284,8 +283,6 @@ def route_goal(position: np.ndarray, ground_speed: float, now: float, route: Seq
         legs.append(np.full(samples_per_leg, leg))
         elapsed += length / ground_speed
     points, times, legs = np.concatenate(points), np.concatenate(times), np.concatenate(legs)
-    from .forecast import quadratic_forms
-
     inside = np.zeros(times.size, dtype=bool)
     for track in tracks:
         inside |= quadratic_forms(track, times, points, margin) < 1.0

@@ -48,7 +48,6 @@ class Ticket:
         on_done: called with the outcome (None when ``prepare`` gave None).
         on_iteration: called with each Algorithm 2.1 pass of the job.
         is_goal: an action goal (it preempts the callsign's other jobs).
-        reason: what triggered the job (for logs).
     """
 
     callsign: str
@@ -56,7 +55,6 @@ class Ticket:
     on_done: Callable[[JobOutcome | None], None]
     on_iteration: Callable[[IterationRecord], None] | None = None
     is_goal: bool = False
-    reason: str = ""
     stop: threading.Event = field(default_factory=threading.Event)
     done: threading.Event = field(default_factory=threading.Event)
     outcome: JobOutcome | None = None

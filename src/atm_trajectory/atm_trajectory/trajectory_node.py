@@ -47,7 +47,7 @@ import statistics
 import threading
 import time
 from collections import deque
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 import rclpy
@@ -182,7 +182,7 @@ class JobContext:
     goal_handle: object | None = None
     trigger: str = ""
     checked: bool = False
-    extra: dict = field(default_factory=dict)
+    forecast_id: int = 0
 
 
 class TrajectoryPlannerNode(Node):
@@ -557,7 +557,7 @@ class TrajectoryPlannerNode(Node):
             self._jobs[callsign] = self._jobs.get(callsign, 0) + 1
         ticket = Ticket(callsign, prepare=lambda: self._prepare(callsign, kind, request, context),
                         on_done=lambda outcome: self._done(callsign, context, outcome),
-                        on_iteration=on_iteration, is_goal=is_goal, reason=reason)
+                        on_iteration=on_iteration, is_goal=is_goal)
         self.pool.submit(ticket)
         return ticket
 
@@ -579,7 +579,7 @@ class TrajectoryPlannerNode(Node):
                 and request.same_target(flight.request_of_plan)
             follower = flight.follower if flight is not None else None
             plan_start = flight.plan_start_time if flight is not None else 0.0
-        context.request, context.warm, context.extra["forecast_id"] = request, has_plan, forecast_id
+        context.request, context.warm, context.forecast_id = request, has_plan, forecast_id
         if kind in (CHECK, REPLAN) and not has_plan:
             kind = PLAN
         goal = np.asarray(request.goal, dtype=float)
@@ -656,7 +656,7 @@ class TrajectoryPlannerNode(Node):
     # ------------------------------------------------------------------ outputs
     def _publish_plan(self, callsign: str, outcome: JobOutcome, context: JobContext) -> TrajectoryPlan:
         plan, request, start_time = outcome.plan, context.request, context.start_time
-        forecast_id = int(context.extra.get("forecast_id", 0))
+        forecast_id = context.forecast_id
         replan = outcome.replanned
         with self._lock:
             self._plan_id += 1
@@ -697,7 +697,7 @@ class TrajectoryPlannerNode(Node):
 
     def _plan_stands(self, callsign: str, outcome: JobOutcome, context: JobContext) -> None:
         """A re-check found the plan good under the new forecast: say so and mark the plan with it."""
-        forecast_id = int(context.extra.get("forecast_id", 0))
+        forecast_id = context.forecast_id
         with self._lock:
             flight = self._flights.get(callsign)
             message = flight.plan_message if flight is not None else None
