@@ -248,3 +248,37 @@ def test_no_feasible_configuration_is_a_status_not_an_exception():
     assert plan.status == ScheduleStatus.NO_FEASIBLE_CONFIGURATION and "Stage 1" in plan.message
     assert planner.last_feasible is not None and planner.last_feasible.time == scenario.start_time
     assert planner.commands_for(plan) == []
+
+
+def test_an_arrival_missing_from_a_message_is_kept_until_the_absence_timeout():
+    """An empty or partial states message changes nothing; only an absence longer than the timeout ends a track,
+    and an arrival listed again after that enters anew and is planned again."""
+    scenario = load_scenario(SWITCH_SCENARIO, seed=SEED)
+    tracker = ArrivalTracker(scenario.arrivals.graph, scenario.arrivals.holding_time, absent_timeout=60.0)
+    planner = planner_for(scenario)
+    first = ArrivalObservation("TST001", 2, "A320", 36000.0, "e3", "m3", 1000.0, 100.0, 0.0, 0.0, False, 0,
+                               ("m3", "ra"), "27L")
+    second = dataclasses.replace(first, callsign="TST005", edge_progress=9000.0)   # both enter at e3
+    assert tracker.update(36010.0, [first, second]).entered == ("TST001", "TST005")
+    update = tracker.update(36011.0, [])                                 # an empty message
+    assert update.vanished == () and set(tracker.tracks) == {"TST001", "TST005"}
+    assert set(tracker.absent) == {"TST001", "TST005"}
+    update = tracker.update(36040.0, [dataclasses.replace(second, edge_progress=12000.0)])   # a partial one
+    assert update.vanished == () and "TST001" in tracker.tracks and tracker.absent == ("TST001",)
+    plan = planner.plan(36040.0, scenario.wind, tracker)
+    assert {"TST001", "TST005"} <= {f.callsign for f in plan.flights}
+    update = tracker.update(36070.5, [dataclasses.replace(second, edge_progress=15000.0)])   # 60.5 s absent
+    assert update.vanished == ("TST001",) and "TST001" not in tracker.tracks and tracker.gone["TST001"] == 36010.0
+    plan = planner.plan(36070.5, scenario.wind, tracker)
+    assert "TST001" not in {f.callsign for f in plan.flights}
+    update = tracker.update(36080.0, [dataclasses.replace(first, edge_progress=8000.0), second])
+    assert update.entered == ("TST001",) and "TST001" not in tracker.gone
+    plan = planner.plan(36080.0, scenario.wind, tracker)
+    assert plan.ok and "TST001" in {f.callsign for f in plan.flights}
+
+
+def test_tracker_absence_timeout_must_be_finite_and_not_negative():
+    graph = load_scenario(SWITCH_SCENARIO, seed=SEED).arrivals.graph
+    for bad in (-1.0, math.nan, math.inf):
+        with pytest.raises(ValueError, match="absent_timeout"):
+            ArrivalTracker(graph, 180.0, absent_timeout=bad)

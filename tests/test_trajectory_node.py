@@ -255,3 +255,24 @@ def test_bad_input_keeps_the_last_plan(graph):
         for message in listener.received("/diagnostics")[-5:] for status in message.status
         if status.name.startswith("atm_trajectory") for kv in status.values), 10.0, "the failure on /diagnostics")
     assert node.running()
+
+
+def test_a_clock_jumping_back_clears_the_old_run_and_plans_again(graph):
+    """The feed restarts (its clock jumps back an hour and more): the plans of the old run are dropped, the standing
+    request is planned again from the new states and forecast, and nothing stamped on the old clock follows."""
+    listener, feed, node = graph
+    jumped_from = feed.sim_time
+    count = len(plans(listener))
+    feed.sim_time = START_TIME - 3600.0
+    feed.forecast_pub.publish(forecast(feed.sim_time, 9, [storm(START + np.array([250.0 * KM, -150.0 * KM]))]))
+    node.wait_for_output("clock jumped back", 30.0)
+
+    def on_new_clock() -> list[TrajectoryPlan]:
+        return [p for p in plans(listener)[count:] if p.status == TrajectoryPlan.OK and not p.stale
+                and seconds(p.header.stamp) < jumped_from - 3000.0]
+    listener.wait_for(lambda: on_new_clock(), 120.0, "a plan on the new clock")
+    new = on_new_clock()[0]
+    assert new.forecast_id == 9 and new.callsign == "AFR001"
+    later = plans(listener)[plans(listener).index(new):]
+    assert all(seconds(p.header.stamp) < jumped_from - 3000.0 for p in later), "a plan of the old run after the jump"
+    assert node.running()

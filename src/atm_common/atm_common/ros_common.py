@@ -1,4 +1,5 @@
-"""What every node of the graph shares: QoS profiles, parameter descriptors, throttled warnings, input age."""
+"""What every node of the graph shares: QoS profiles, parameter descriptors, throttled warnings, input age,
+and the clock jumping back (a restarted simulator, a looping recording)."""
 
 from __future__ import annotations
 
@@ -6,6 +7,8 @@ import math
 import time
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.clock import JumpHandle, JumpThreshold, TimeJump
+from rclpy.duration import Duration
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 #: Data a late joiner must get (tables, the latest forecast, plan or schedule).
@@ -23,6 +26,26 @@ STALE_INPUT_AGE = 60.0
 def stamp_age(node, stamp) -> float:
     """How far ``stamp`` (builtin_interfaces/Time) lies behind ``node``'s clock [s]; negative when ahead of it."""
     return node.get_clock().now().nanoseconds * 1e-9 - (stamp.sec + stamp.nanosec * 1e-9)
+
+
+#: [s] a clock that jumps back by more than this has restarted: every node clears its traffic state.
+CLOCK_RESET_JUMP = 1.0
+
+
+def on_clock_reset(node, callback, threshold: float = CLOCK_RESET_JUMP) -> JumpHandle:
+    """Call ``callback(jump_seconds)`` whenever ``node``'s clock jumps back by more than ``threshold`` [s].
+
+    With sim time that is a /clock going back: a simulator restarted, or a recording played
+    again from its start. ``jump_seconds`` is negative. The callback runs on the thread that
+    takes /clock in (an executor's); keep the returned handle for as long as it should be called.
+    """
+
+    def after_jump(jump: TimeJump) -> None:
+        callback(jump.delta.nanoseconds * 1e-9)
+
+    limit = JumpThreshold(min_forward=None, min_backward=Duration(nanoseconds=-int(threshold * 1e9)),
+                          on_clock_change=False)
+    return node.get_clock().create_jump_callback(limit, post_callback=after_jump)
 
 
 def parameter_descriptor(description: str, read_only: bool = False, low: float | None = None,

@@ -13,7 +13,11 @@ Who is planned.
   time; in the node, from ``/flight_plans``) of aircraft not yet seen, entering within
   ``planning_horizon``. A flight plan whose entry time passed more than ``missing_grace``
   ago without the aircraft showing up is dropped and counted as missing.
-* Aircraft reported LANDED, or that left the state stream, are done.
+* Aircraft reported LANDED, or absent from the state stream for longer than
+  ``absent_timeout`` of the stream's time, are done. One empty or partial states message
+  therefore changes nothing: an arrival missing from it is planned from its last
+  observation until it is listed again or the timeout passes; one that is listed again
+  after the timeout enters anew.
 
 Decisions and fixed times. Along its path entry fix = p_0, ..., p_m = runway node, an
 aircraft has one decision per edge k = (p_k, p_k+1): the holds flown at p_k before the
@@ -161,11 +165,19 @@ class ArrivalTrack:
 
 @dataclass(frozen=True)
 class TrackerUpdate:
-    """What one state message changed: callsigns that entered, landed, or left the stream."""
+    """What one state message changed: callsigns that entered, landed, or left the stream.
+
+    ``vanished`` lists the arrivals absent for longer than the tracker's ``absent_timeout``
+    (not those merely missing from this one message).
+    """
 
     entered: tuple[str, ...]
     landed: tuple[str, ...]
     vanished: tuple[str, ...]
+
+
+#: Default time an arrival may be absent from the state stream before it is done [s].
+ABSENT_TIMEOUT = 60.0
 
 
 class ArrivalTracker:
@@ -180,19 +192,32 @@ class ArrivalTracker:
     the aircraft was already holding there) the phase of the circular pattern is read off
     the heading: a pattern starts along the outbound edge and turns at ``turn_rate``.
 
+    An arrival missing from a message keeps its track (its last observation) until it has
+    been absent for ``absent_timeout`` of the stream's time; then it is done (``gone``,
+    with the time it was last seen). Listed again later, it enters anew.
+
     Args:
         graph: the airspace graph.
         holding_time: duration of one holding pattern t_hp [s].
+        absent_timeout: how long an arrival may be absent from the stream [s], >= 0.
     """
 
-    def __init__(self, graph: AirspaceGraph, holding_time: float) -> None:
+    def __init__(self, graph: AirspaceGraph, holding_time: float, absent_timeout: float = ABSENT_TIMEOUT) -> None:
+        if not math.isfinite(absent_timeout) or absent_timeout < 0:
+            raise ValueError(f"absent_timeout must be finite and >= 0, got {absent_timeout}")
         self.graph = graph
         self.holding_time = float(holding_time)
+        self.absent_timeout = float(absent_timeout)
         self.tracks: dict[str, ArrivalTrack] = {}
         self.landed: dict[str, float] = {}
-        self.gone: set[str] = set()
+        self.gone: dict[str, float] = {}
         self.stamp: float | None = None
         self.messages = 0
+
+    @property
+    def absent(self) -> tuple[str, ...]:
+        """Tracked arrivals the latest message did not list (kept until the timeout)."""
+        return tuple(c for c, t in self.tracks.items() if self.stamp is not None and t.time < self.stamp)
 
     def validate(self, stamp: float, observations: Sequence[ArrivalObservation]) -> None:
         """Raise InvalidInput naming the first arrival that cannot be planned on."""
@@ -242,18 +267,19 @@ class ArrivalTracker:
                     landed.append(obs.callsign)
                 self.tracks.pop(obs.callsign, None)
                 continue
-            if obs.callsign in self.landed or obs.callsign in self.gone:
+            if obs.callsign in self.landed:
                 continue
+            self.gone.pop(obs.callsign, None)
             track = self.tracks.get(obs.callsign)
             if track is None:
                 track = self.tracks[obs.callsign] = ArrivalTrack(obs, stamp)
                 entered.append(obs.callsign)
             self._advance(track, obs, stamp)
-        vanished = [c for c in self.tracks if c not in listed]
-        for callsign in vanished:
-            del self.tracks[callsign]
-            self.gone.add(callsign)
         self.stamp = stamp if self.stamp is None else max(self.stamp, stamp)
+        vanished = [c for c, t in self.tracks.items()
+                    if c not in listed and self.stamp - t.time > self.absent_timeout]
+        for callsign in vanished:
+            self.gone[callsign] = self.tracks.pop(callsign).time
         self.messages += 1
         return TrackerUpdate(tuple(entered), tuple(landed), tuple(vanished))
 
@@ -292,10 +318,10 @@ class ArrivalTracker:
 
     def copy(self) -> "ArrivalTracker":
         """An independent copy (a planning cycle works on one while new states keep arriving)."""
-        other = ArrivalTracker(self.graph, self.holding_time)
+        other = ArrivalTracker(self.graph, self.holding_time, self.absent_timeout)
         other.tracks = {c: ArrivalTrack(t.observation, t.time, dict(t.node_times), dict(t.holds_flown),
                                         dict(t.edge_speeds), t.hold_end) for c, t in self.tracks.items()}
-        other.landed, other.gone = dict(self.landed), set(self.gone)
+        other.landed, other.gone = dict(self.landed), dict(self.gone)
         other.stamp, other.messages = self.stamp, self.messages
         return other
 

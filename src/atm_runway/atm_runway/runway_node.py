@@ -19,6 +19,12 @@ Thin rclpy layer around ``receding_horizon.RecedingHorizonPlanner`` (thesis chap
 * with ``auto_command`` sends the changed, non-frozen decisions to ``/aircraft_commands``
   (RUNWAY, HOLD at a node, SPEED from a node).
 
+An arrival missing from a states message is planned from its last observation until it
+has been absent for ``absent_timeout`` sim seconds. When the clock jumps back (a restarted
+simulator, a recording played again) the traffic picture, the committed switches and the
+command ledger are cleared and planning starts again from the next states; a cycle that
+was running across the jump publishes nothing.
+
 Bad input (no wind or states yet, non-finite fields, an edge off the graph, no feasible
 configuration, an aircraft that cannot meet its window) gives a status and a reason, a
 throttled warning, and the last feasible schedule published again with ``stale`` true;
@@ -71,6 +77,7 @@ from .milp import MilpSettings
 from .receding_horizon import (
     ArrivalCommand,
     ArrivalObservation,
+    ABSENT_TIMEOUT,
     ArrivalTracker,
     InvalidInput,
     RecedingHorizonPlanner,
@@ -83,7 +90,7 @@ from .receding_horizon import (
 from .schedule import Stage2Settings
 from .wind_feasibility import WindLimits
 from atm_common.ros_common import COMMANDS, LATCHED, STALE_INPUT_AGE, STREAM, ThrottledWarnings, \
-    parameter_descriptor, stamp_age
+    on_clock_reset, parameter_descriptor, stamp_age
 
 COMMAND_BATCH = 50              # commands published back to back before a pause
 COMMAND_PAUSE = 0.02            # wall seconds between batches, so the receiver's queue of 200 never overflows
@@ -111,6 +118,8 @@ PLANNING_PARAMETERS: dict[str, tuple[float | int, str, float, float]] = {
     "max_holds": (2, "H: most holding patterns per aircraft at one node", 0, 10),
     "merge_spacing": (120.0, "Spacing at the merge fixes, Problem 5.7 [s]", 0.0, 1800.0),
     "hold_penalty": (600.0, "w: cost of one holding pattern [s of delay]", 0.0, 36000.0),
+    "absent_timeout": (ABSENT_TIMEOUT, "An arrival absent from /aircraft_states this many sim seconds is done [s]",
+                       0.0, 3600.0),
     "milp_time_limit": (10.0, "HiGHS time limit per landing problem when solver is milp [s]", 0.01, 3600.0),
 }
 CHOICES = {"solver": ("exact", ("exact", "milp")), "runway_assignment": ("optimal", ("optimal", "earliest"))}
@@ -147,9 +156,9 @@ class RunwayManagerNode(Node):
         initial, candidates = default_configurations(self.graph, arrivals.default_runway)
         initial = (parse_configurations(self.get_parameter("initial_configuration").value) or [initial])[0]
         candidates = parse_configurations(self.get_parameter("candidate_configurations").value) or candidates
-        self.planner = RecedingHorizonPlanner(self.graph, (), initial, candidates,
-                                              arrivals.default_runway, arrivals.airport, self._settings())
-        self.tracker = ArrivalTracker(self.graph, arrivals.holding_time)
+        self._configurations = (initial, candidates)
+        self.planner = self._new_planner((), self._settings())
+        self.tracker = self._new_tracker()
         self.auto_command = bool(self.get_parameter("auto_command").value)
 
         self.schedule_pub = self.create_publisher(RunwaySchedule, "/runway/schedule", LATCHED)
@@ -179,6 +188,9 @@ class RunwayManagerNode(Node):
         self._flight_plan_messages = 0
         self._stale_states = 0
         self._flight_plan_error = ""
+        self._epoch = 0                 # clock resets so far; a cycle started in an earlier epoch publishes nothing
+        self._reset_pending = False
+        self._clock_resets = 0
         # Outputs (worker only).
         self._schedule_id = 0
         self._last_feasible: RunwaySchedule | None = None
@@ -195,6 +207,7 @@ class RunwayManagerNode(Node):
                                                lambda: self._request("periodic re-solve"))
         self._worker = threading.Thread(target=self._work, name="runway_manager_solver", daemon=True)
         self._worker.start()
+        self._clock_jump = on_clock_reset(self, self._on_clock_reset)
         self.get_logger().info(
             f"terminal area of '{self.terminal_area.name}' ({area_path}): {len(self.graph.positions)} nodes, "
             f"{len(self.graph.entry_nodes)} entry fixes; arrivals from /flight_plans; configuration {'/'.join(initial)}, candidates {', '.join('/'.join(c) for c in candidates) or 'none'}; "
@@ -203,6 +216,28 @@ class RunwayManagerNode(Node):
             f"{self.get_parameter('freeze_horizon').value:g} s, auto_command "
             f"{'on' if self.auto_command else 'off'}")
         self._publish_failure(ScheduleStatus.INVALID_INPUT, WAITING, 0.0)
+
+    def _new_planner(self, arrivals, settings: RecedingHorizonSettings) -> RecedingHorizonPlanner:
+        initial, candidates = self._configurations
+        area = self.terminal_area.arrivals
+        return RecedingHorizonPlanner(self.graph, arrivals, initial, candidates, area.default_runway, area.airport,
+                                      settings)
+
+    def _new_tracker(self) -> ArrivalTracker:
+        return ArrivalTracker(self.graph, self.terminal_area.arrivals.holding_time,
+                              float(self.get_parameter("absent_timeout").value))
+
+    def _on_clock_reset(self, jump: float) -> None:
+        """The clock went back: forget the traffic, the switches and the commands; plan again from the next states."""
+        with self._wake:
+            self.tracker = self._new_tracker()
+            self._states_error = ""
+            self._epoch += 1
+            self._reset_pending = True
+            self._clock_resets += 1
+        self.get_logger().warning(f"clock jumped back {-jump:.0f} s (a restarted simulator or a replayed recording): "
+                                  "traffic, committed switches and commands cleared")
+        self._request("clock jumped back")
 
     # ------------------------------------------------------------------ parameters
     def _settings(self, overrides: dict | None = None) -> RecedingHorizonSettings:
@@ -249,6 +284,9 @@ class RunwayManagerNode(Node):
         for parameter in parameters:
             if parameter.name == "auto_command":
                 self.auto_command = bool(parameter.value)
+            elif parameter.name == "absent_timeout":
+                with self._lock:
+                    self.tracker.absent_timeout = float(parameter.value)
             elif parameter.name == "replan_period":
                 self._replan_timer.cancel()
                 self.destroy_timer(self._replan_timer)
@@ -383,6 +421,9 @@ class RunwayManagerNode(Node):
                     return
                 reasons, self._pending = self._pending, []
                 self._solving = True
+                if self._reset_pending:
+                    self.planner = self._new_planner(self.planner.arrivals, self.planner.settings)
+                    self._last_plan, self._last_feasible, self._reset_pending = None, None, False
                 if self._pending_settings is not None:
                     self.planner.settings, self._pending_settings = self._pending_settings, None
                 if self._pending_arrivals is not None:
@@ -391,11 +432,12 @@ class RunwayManagerNode(Node):
                 wind, wind_error, states_error = self._wind, self._wind_error, self._states_error
                 bad_wind, self._bad_wind = self._bad_wind, ""
                 tracker = self.tracker.copy()
+                epoch = self._epoch
             try:
                 if bad_wind and not wind_error:
                     # Valid again before this cycle: the refusal is still reported, then planning goes on.
                     self._publish_failure(ScheduleStatus.INVALID_INPUT, f"invalid {bad_wind} (valid again since)", 0.0)
-                self._cycle(reasons, wind, wind_error, states_error, tracker)
+                self._cycle(reasons, wind, wind_error, states_error, tracker, epoch)
             except Exception as error:  # noqa: BLE001 - the node must survive any one cycle
                 if self._stopping or not rclpy.ok(context=self.context):
                     return
@@ -410,7 +452,7 @@ class RunwayManagerNode(Node):
         return max(clock, tracker.stamp or 0.0)
 
     def _cycle(self, reasons: list[str], wind: WindModel | None, wind_error: str, states_error: str,
-               tracker: ArrivalTracker) -> None:
+               tracker: ArrivalTracker, epoch: int) -> None:
         self._last_trigger = reasons[-1]
         now = self._now(tracker)
         problem = wind_error or states_error
@@ -423,6 +465,8 @@ class RunwayManagerNode(Node):
             return
         committed_before = len(self.planner.switches)
         plan = self.planner.plan(now, wind, tracker)
+        if epoch != self._epoch:
+            return                      # the clock jumped back while this cycle planned: its plan is of the old run
         self._solves += 1
         self._solve_times.append(plan.solve_time)
         self._last_plan = plan
@@ -525,6 +569,7 @@ class RunwayManagerNode(Node):
             "arrivals_frozen": str(plan.frozen_count) if plan and plan.ok else "0",
             "arrivals_missing": str(len(plan.missing)) if plan and plan.ok else "0",
             "arrivals_landed": str(len(self.tracker.landed)),
+            "arrivals_absent": str(len(self.tracker.absent)), "clock_resets": str(self._clock_resets),
             "configuration": "/".join(self.planner.configuration_in_use(now)),
             "next_configuration": "/".join(plan.next_configuration) if plan and plan.ok else "",
             "switch_time": format_clock(plan.switch_time) if plan and plan.ok and plan.next_configuration else "",

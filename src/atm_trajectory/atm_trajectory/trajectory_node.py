@@ -56,7 +56,7 @@ from atm_common.conversions import flight_plans_from_message, forecast_from_mess
     wind_from_message
 from atm_common.flight_plan import FlightKind
 from atm_common.markers import yaw_quaternion
-from atm_common.ros_common import COMMANDS, LATCHED, STALE_INPUT_AGE, STREAM, ThrottledWarnings, \
+from atm_common.ros_common import COMMANDS, LATCHED, STALE_INPUT_AGE, STREAM, ThrottledWarnings, on_clock_reset, \
     parameter_descriptor, stamp_age
 from atm_common.units import format_clock
 from atm_msgs.action import PlanTrajectory
@@ -183,6 +183,7 @@ class JobContext:
     trigger: str = ""
     checked: bool = False
     forecast_id: int = 0
+    epoch: int = 0
 
 
 class TrajectoryPlannerNode(Node):
@@ -278,9 +279,11 @@ class TrajectoryPlannerNode(Node):
         self._solve_times: deque[float] = deque(maxlen=100)
         self._solve_times_by_start = {True: deque(maxlen=20), False: deque(maxlen=20)}     # warm?: wall [s]
         self._counts = {"plans": 0, "replans": 0, "failures": 0, "checks": 0, "commands": 0, "preempted": 0,
-                        "bad_inputs": 0, "stale_inputs": 0, "auto_requests": 0}
+                        "bad_inputs": 0, "stale_inputs": 0, "auto_requests": 0, "clock_resets": 0,
+                        "dropped_after_reset": 0}
         self._last_trigger = ""
         self._next_auto_check = -math.inf
+        self._epoch = 0                 # clock resets so far; an outcome of an earlier epoch is dropped
         self._warn = ThrottledWarnings(self.get_logger(), WARNING_PERIOD)
 
         standing = self._standing_request()
@@ -305,6 +308,7 @@ class TrajectoryPlannerNode(Node):
         self._command_timer = self.create_timer(float(self.get_parameter("command_period").value), self._guide,
                                                 callback_group=inputs)
         self.create_timer(1.0, self._publish_diagnostics, callback_group=inputs)
+        self._clock_jump = on_clock_reset(self, self._on_clock_reset)
         self.get_logger().info(
             f"{'3D' if self.settings.vertical else '2D'} A320 model, {scheme}, N_s {self.settings.samples_per_mode}, "
             f"{workers} planning process(es); "
@@ -312,6 +316,24 @@ class TrajectoryPlannerNode(Node):
                if standing else "no standing request")
             + f"; auto_plan {'on' if self.get_parameter('auto_plan').value else 'off'}"
             + f"; auto_command {'on' if self.get_parameter('auto_command').value else 'off'}")
+
+    def _on_clock_reset(self, jump: float) -> None:
+        """The clock went back: every plan, state, goal and automatic request is of the old run; the standing
+        request (parameters) is planned again from the new states."""
+        with self._lock:
+            self._epoch += 1
+            self._counts["clock_resets"] += 1
+            forgotten = list(self._flights)
+            standing = self._standing_request()
+            self._flights = {standing.callsign: Flight(standing.callsign, request=standing)} if standing else {}
+            self._ownships = {}
+            self._sim_rate.clear()
+            self._next_auto_check = -math.inf
+        for callsign in forgotten:
+            self.pool.forget(callsign)
+        self.get_logger().warning(f"clock jumped back {-jump:.0f} s (a restarted simulator or a replayed recording): "
+                                  f"{len(forgotten)} flights' plans and states cleared")
+        self._publish_collection()
 
     def _log(self, level: str, text: str) -> None:
         getattr(self.get_logger(), {"info": "info", "warning": "warning"}.get(level, "error"))(text)
@@ -579,6 +601,7 @@ class TrajectoryPlannerNode(Node):
                 and request.same_target(flight.request_of_plan)
             follower = flight.follower if flight is not None else None
             plan_start = flight.plan_start_time if flight is not None else 0.0
+            context.epoch = self._epoch
         context.request, context.warm, context.forecast_id = request, has_plan, forecast_id
         if kind in (CHECK, REPLAN) and not has_plan:
             kind = PLAN
@@ -619,6 +642,9 @@ class TrajectoryPlannerNode(Node):
                 del self._jobs[callsign]
         if outcome is None:
             return
+        if context.epoch != self._epoch:
+            self._counts["dropped_after_reset"] += 1
+            return                      # planned from states of the run before the clock jumped back
         if outcome.plan is not None:
             self._solve_times.append(outcome.solve_time)
             self._solve_times_by_start[context.warm].append(outcome.solve_time)
