@@ -282,3 +282,14 @@ def test_tracker_absence_timeout_must_be_finite_and_not_negative():
     for bad in (-1.0, math.nan, math.inf):
         with pytest.raises(ValueError, match="absent_timeout"):
             ArrivalTracker(graph, 180.0, absent_timeout=bad)
+
+
+def test_a_refusal_does_not_echo_a_huge_callsign():
+    """A megabyte callsign listed twice is refused with a message that names it in a few dozen characters."""
+    scenario = load_scenario(SWITCH_SCENARIO, seed=SEED)
+    tracker = ArrivalTracker(scenario.arrivals.graph, scenario.arrivals.holding_time)
+    huge = ArrivalObservation("Q" * 1_000_000, 2, "A320", 36000.0, "e3", "m3", 1000.0, 100.0, 0.0, 0.0, False, 0,
+                              ("m3", "ra"), "27L")
+    with pytest.raises(InvalidInput, match="listed twice") as refusal:
+        tracker.update(36010.0, [huge, huge])
+    assert len(str(refusal.value)) < 200 and "1000000 characters" in str(refusal.value)

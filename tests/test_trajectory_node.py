@@ -214,6 +214,15 @@ def test_action_goal_feedback_and_preemption(graph):
     result_3 = handle_3.get_result_async()
     listener.wait_for(result_3.done, 30.0, "the unknown callsign's result")
     assert result_3.result().result.plan.status == TrajectoryPlan.INVALID_INPUT
+    # A callsign of a megabyte is refused with a bounded reason, and neither the reply nor the log carries it.
+    handle_4 = send(1, PlanTrajectory.Goal(callsign="X" * 1_000_000, goal=Point(x=0.0, y=0.0)))
+    result_4 = handle_4.get_result_async()
+    listener.wait_for(result_4.done, 30.0, "the long callsign's result")
+    refused = result_4.result().result.plan
+    assert refused.status == TrajectoryPlan.INVALID_INPUT and "longer than 64" in refused.status_message
+    assert len(refused.callsign) < 100 and len(refused.status_message) < 200
+    node.wait_for_output("goal refused", 30.0)
+    assert max(len(line) for line in node.output().splitlines()) < 2000
 
 
 def test_bad_input_keeps_the_last_plan(graph):

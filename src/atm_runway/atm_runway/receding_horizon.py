@@ -75,6 +75,7 @@ from typing import Sequence
 
 import numpy as np
 from atm_common.airspace import AirspaceGraph, ArrivalSpec, WakeCategory
+from atm_common.text import bounded
 from atm_common.wind import WindModel
 
 from .arrival_times import ArrivalTimeSet, edge_speed
@@ -85,6 +86,8 @@ from .schedule import Stage2Settings, nominal_speed, nominal_times, runway_nodes
 from .separation import separation_matrix
 from .wind_feasibility import WindLimits, plan_from_wind_model
 
+#: Characters of a callsign kept in a refusal's message.
+CALLSIGN_ECHO = 32
 #: Speed changes smaller than this are not commanded [m/s].
 SPEED_COMMAND_RESOLUTION = 1e-3
 
@@ -225,7 +228,7 @@ class ArrivalTracker:
             raise InvalidInput("aircraft states: the time stamp is not finite")
         seen: set[str] = set()
         for obs in observations:
-            name = obs.callsign or "<no callsign>"
+            name = bounded(obs.callsign, CALLSIGN_ECHO) or "<no callsign>"
             if not obs.callsign or obs.callsign in seen:
                 raise InvalidInput(f"aircraft states: {name} is missing or listed twice")
             seen.add(obs.callsign)

@@ -33,6 +33,7 @@ from atm_common.aircraft import CommandType
 from atm_common.markers import scene_markers
 from atm_common.ros_common import COMMANDS, LATCHED, STREAM, parameter_descriptor
 from atm_common.scenario import ScenarioError, embedded_scenario_names, load_scenario, resolve_scenario
+from atm_common.text import bounded
 from atm_common.units import format_clock
 
 from .engine import CommandRejected, Simulation
@@ -42,14 +43,6 @@ TICK_BUDGET = 0.05          # most wall seconds of stepping per tick
 WIND_PERIOD = 60.0          # sim seconds between /wind messages
 MARKER_PERIOD = 1.0         # wall seconds between RViz marker updates (for people, not for nodes)
 HOLD_PERIOD = 1.0           # wall seconds between republications while held
-MAX_ECHO = 200              # characters of a rejected command's text kept for the log and /diagnostics
-
-
-def bounded(text: str, limit: int = MAX_ECHO) -> str:
-    """``text`` cut to ``limit`` characters (strings from the wire are echoed, never without bound)."""
-    return text if len(text) <= limit else f"{text[:limit]}... ({len(text)} characters)"
-
-
 
 
 class SimulatorNode(Node):
@@ -60,7 +53,8 @@ class SimulatorNode(Node):
         self.declare_parameter("scenario", "", parameter_descriptor(
             "Scenario YAML file, or the name of an embedded scenario "
             f"({', '.join(embedded_scenario_names())}); empty = the embedded default scenario", read_only=True))
-        self.declare_parameter("seed", 0, parameter_descriptor("Random seed: same seed and commands, same run", read_only=True))
+        self.declare_parameter("seed", 0, parameter_descriptor("Random seed: same seed and commands, same run",
+                                                               read_only=True, low=0, high=2**31 - 1, integer=True))
         self.declare_parameter("physics_step", 1.0, parameter_descriptor(
             "Integration step [s of sim time]", read_only=True, low=0.01, high=60.0))
         self.declare_parameter("publish_rate", 1.0, parameter_descriptor(

@@ -58,6 +58,7 @@ from atm_common.flight_plan import FlightKind
 from atm_common.markers import yaw_quaternion
 from atm_common.ros_common import COMMANDS, LATCHED, STALE_INPUT_AGE, STREAM, ThrottledWarnings, on_clock_reset, \
     parameter_descriptor, stamp_age
+from atm_common.text import bounded
 from atm_common.units import format_clock
 from atm_msgs.action import PlanTrajectory
 from atm_msgs.msg import (
@@ -104,6 +105,7 @@ MAX_HORIZONTAL = 2.0e7          # [m] largest |east|, |north| of a state or goal
 MAX_ALTITUDE = 25000.0          # [m] highest altitude of a state or goal
 MAX_SPEED = 1000.0              # [m/s] largest airspeed or ground speed of a state
 MAX_MASS = 1.0e6                # [kg] largest mass of a state
+MAX_CALLSIGN = 64               # characters of the longest callsign an action goal may name
 
 
 def implausible(east: float, north: float, altitude: float, airspeed: float, mass: float, ground_east: float,
@@ -549,6 +551,13 @@ class TrajectoryPlannerNode(Node):
     # ------------------------------------------------------------------ action server
     def _execute(self, goal_handle) -> PlanTrajectory.Result:
         goal = goal_handle.request
+        if len(goal.callsign) > MAX_CALLSIGN:
+            reason = f"callsign {bounded(goal.callsign, 32)!r} is longer than {MAX_CALLSIGN} characters"
+            self._counts["bad_inputs"] += 1
+            self._warn("goal callsign", f"goal refused: {reason}")
+            goal_handle.abort()
+            return PlanTrajectory.Result(plan=TrajectoryPlan(callsign=bounded(goal.callsign, 32),
+                                                             status=TrajectoryPlan.INVALID_INPUT, status_message=reason))
         request = Request(goal.callsign, (goal.goal.x, goal.goal.y, goal.goal.z) if self.settings.vertical
                           else (goal.goal.x, goal.goal.y), tuple(int(q) for q in goal.initial_mode_sequence),
                           int(goal.max_iterations), source="goal")

@@ -39,6 +39,7 @@ then exact, not a convention.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import asdict, dataclass, field, replace
 from typing import Callable, Sequence
@@ -416,6 +417,10 @@ class CaseStudy1Parameters:
         return cls(**{k: _tuplify(v) if k != "aircraft" else v for k, v in data.items()})
 
 
+#: Largest weather grid (nodes in all): 5 million, six times the thesis's 201 x 101 x 40.
+MAX_GRID_NODES = 5_000_000
+
+
 @dataclass(frozen=True)
 class CaseStudy2Parameters:
     """Section 4.2 case study 2 (SI).
@@ -444,6 +449,31 @@ class CaseStudy2Parameters:
     integration: str = "linear"
     window: int = 6
     raster_spacing: float = 250.0
+
+    def check_grid(self) -> None:
+        """Raise ValueError naming what is wrong with ``box``, ``target`` or ``shape``.
+
+        The box must be ordered with positive extent, the target ordered and inside it, and
+        the grid at least 3 nodes per axis and at most ``MAX_GRID_NODES`` nodes in all (the
+        value function, its next step and the kernels hold several float64 arrays of that size).
+        """
+        def ordered(name: str, values: tuple) -> tuple[float, ...]:
+            values = tuple(float(v) for v in values)
+            if len(values) != 4 or not all(math.isfinite(v) for v in values):
+                raise ValueError(f"{name} must be 4 finite numbers [east_min, east_max, north_min, north_max] [m], "
+                                 f"got {list(values)}")
+            if not (values[0] < values[1] and values[2] < values[3]):
+                raise ValueError(f"{name} {list(values)} is not ordered (east_min < east_max, north_min < north_max)")
+            return values
+
+        box, target = ordered("weather_box", self.box), ordered("weather_target", self.target)
+        if not (box[0] <= target[0] and target[1] <= box[1] and box[2] <= target[2] and target[3] <= box[3]):
+            raise ValueError(f"weather_target {list(target)} is not inside weather_box {list(box)}")
+        if len(self.shape) != 3 or any(int(n) != n or n < 3 for n in self.shape):
+            raise ValueError(f"weather_shape must be 3 integers >= 3 (east, north, heading), got {list(self.shape)}")
+        nodes = math.prod(int(n) for n in self.shape)
+        if nodes > MAX_GRID_NODES:
+            raise ValueError(f"weather_shape {list(self.shape)} has {nodes:,} nodes, more than {MAX_GRID_NODES:,}")
 
     def to_dict(self) -> dict:
         data = {k: v for k, v in asdict(self).items() if k != "cells"}
