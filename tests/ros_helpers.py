@@ -154,3 +154,33 @@ def set_parameters(listener: Listener, node: str, **values: bool | int | float |
                                                 for name, value in values.items()])
     for result in call_service(client, request).results:
         assert result.successful, result.reason
+
+
+def wait_ready(listener: Listener, names: list[str], timeout: float) -> None:
+    """Wait until each named node's /diagnostics status says it is ready (``listener`` subscribes /diagnostics)."""
+    from atm_bringup.readiness import ReadinessWatch
+
+    def ready() -> bool:
+        watch = ReadinessWatch()
+        for message in listener.received("/diagnostics"):
+            watch.on_diagnostics(message)
+        return not watch.missing(names)
+
+    listener.wait_for(ready, timeout, f"{', '.join(names)} ready on /diagnostics")
+
+
+def latest_status(listener: Listener, name: str) -> dict[str, str]:
+    """The key-value pairs of the latest /diagnostics status named ``name`` ("atm_reach: reach_avoid"), {} if none."""
+    for array in reversed(listener.received("/diagnostics")):
+        for status in array.status:
+            if status.name == name:
+                return {pair.key: pair.value for pair in status.values}
+    return {}
+
+
+def advisories_at(listener: Listener, stamp: float) -> list | None:
+    """The advisories of the snapshot stamped ``stamp`` [s] once published on /conflict_advisories, else None."""
+    for message in reversed(listener.received("/conflict_advisories")):
+        if abs(message.header.stamp.sec + 1e-9 * message.header.stamp.nanosec - stamp) < 1e-6:
+            return message.advisories
+    return None

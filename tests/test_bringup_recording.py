@@ -14,10 +14,11 @@ import time
 from collections import defaultdict
 from pathlib import Path
 
+from atm_common.conversions import from_time as seconds
+from atm_common.ros_common import LATCHED
 import pytest
 import yaml
 from atm_msgs.msg import AircraftStateArray, WeatherForecast
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.rosbag2 import Reader
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosgraph_msgs.msg import Clock
@@ -30,12 +31,7 @@ REAL_TIME_FACTOR = 20.0
 PHYSICS_STEP = 0.5                       # [s]
 PUBLISH_RATE = 2.0                       # aircraft states per sim second
 KNOT = 1852.0 / 3600.0
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 NANOSECONDS = 1_000_000_000
-
-
-def seconds(stamp) -> float:
-    return stamp.sec + stamp.nanosec * 1e-9
 
 
 @pytest.fixture(scope="module")

@@ -31,6 +31,7 @@ import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
+from atm_common.conversions import from_time as seconds
 import numpy as np
 import pytest
 import yaml
@@ -89,10 +90,6 @@ class Run:
 
     def describe(self) -> str:
         return ", ".join(f"{a}-{b} {self.pairs[(a, b)].closest / 1000:.2f} km" for a, b in ENCOUNTERS)
-
-
-def seconds(stamp) -> float:
-    return stamp.sec + stamp.nanosec * 1e-9
 
 
 def same_level_pairs(states: list[AircraftStateArray]) -> dict[tuple[str, str], PairRecord]:

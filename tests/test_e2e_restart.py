@@ -36,7 +36,6 @@ from __future__ import annotations
 import math
 import os
 import signal
-import time
 from dataclasses import replace
 from pathlib import Path
 
@@ -55,6 +54,8 @@ from atm_msgs.msg import (
 from atm_msgs.srv import QueryPolicy
 from atm_runway.separation import RUNWAY_SEPARATION
 from atm_common.scenario import load_scenario
+from atm_common.ros_common import LATCHED
+from atm_common.conversions import from_time as seconds
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -79,14 +80,9 @@ VECTORED = {AircraftState.CONTROL_HEADING, AircraftState.CONTROL_SPEED}
 PROBE = replace(ProbeParameters.thesis_radius(), speed_range=(100.0 * KNOT, 200.0 * KNOT))
 AIRBORNE_ARRIVAL = {AircraftState.APPROACH, AircraftState.HOLDING}
 HISTORY = QoSProfile(depth=500, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 RECORD = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
 WEATHER_PROBE = dict(table="weather", relative_x=-560_000.0, relative_y=-200_000.0, relative_heading=0.0)
 CONFLICT_PROBE = dict(relative_x=8000.0, relative_y=0.0, relative_heading=math.pi)
-
-
-def seconds(stamp) -> float:
-    return stamp.sec + stamp.nanosec * 1e-9
 
 
 def reach_parameters(table: Path) -> dict:

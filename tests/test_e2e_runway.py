@@ -24,6 +24,7 @@ import yaml
 from atm_msgs.msg import AircraftCommand, AircraftState, AircraftStateArray, RunwaySchedule
 from atm_runway.separation import RUNWAY_SEPARATION
 from atm_common.scenario import load_scenario
+from atm_common.conversions import from_time as seconds
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -42,10 +43,6 @@ INITIAL = {"22L", "22R"}
 NEXT = {"31L", "31R"}
 HISTORY = QoSProfile(depth=500, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 RECORD = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
-
-
-def seconds(stamp) -> float:
-    return stamp.sec + stamp.nanosec * 1e-9
 
 
 def clock(text: str) -> float:

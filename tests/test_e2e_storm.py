@@ -19,18 +19,19 @@ the three seeds when this was written; the test asks for at least one).
 
 from __future__ import annotations
 
-import math
 import time
 from pathlib import Path
 
+from atm_common.conversions import from_time as seconds
 import numpy as np
 import pytest
 from atm_msgs.msg import AircraftStateArray, TrajectoryPlan, WeatherForecast
 from atm_msgs.srv import QueryPolicy
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from scipy.stats import binom
 
-from ros_helpers import Listener, NodeProcess, call_service, set_parameters
+from ros_helpers import Listener, NodeProcess, call_service, set_parameters, wait_ready
 
 SCENARIO = Path(__file__).parent / "data" / "storm_avoidance.yaml"
 SEEDS = (0, 1, 2)
@@ -40,10 +41,6 @@ START = (-650_000.0, -200_000.0, 0.0)          # AFR001 at 20:00, heading east
 START_TIME = 72000.0                            # 20:00 [s]
 STREAM = QoSProfile(depth=500, reliability=ReliabilityPolicy.RELIABLE)
 HISTORY = QoSProfile(depth=500, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-
-
-def seconds(stamp) -> float:
-    return stamp.sec + stamp.nanosec * 1e-9
 
 
 def true_cells(listener: Listener) -> list[tuple[float, np.ndarray, np.ndarray]]:
@@ -73,6 +70,7 @@ def run_once(seed: int, logs: Path, with_reach: bool, conflict_table: Path | Non
     listener.subscribe(AircraftStateArray, "/aircraft_states", STREAM)
     listener.subscribe(WeatherForecast, "/weather/truth", HISTORY)
     listener.subscribe(TrajectoryPlan, "/trajectory/plan", HISTORY)
+    listener.subscribe(DiagnosticArray, "/diagnostics", STREAM)
     planner = NodeProcess("atm_trajectory", "trajectory_planner", {
         "use_sim_time": True, "callsign": "AFR001", "goal": GOAL, "auto_command": True,
     }, logs / f"trajectory_planner_{seed}.log")
@@ -82,9 +80,8 @@ def run_once(seed: int, logs: Path, with_reach: bool, conflict_table: Path | Non
     simulator = None
     promise = None
     try:
-        planner.wait_for_output("ready", 120.0)
-        if reach is not None:
-            reach.wait_for_output("conflict table", 60.0)
+        wait_ready(listener, ["trajectory_planner", "reach_avoid"] if reach is not None else ["trajectory_planner"],
+                   180.0)
         simulator = NodeProcess("atm_sim", "simulator", {
             "scenario": str(SCENARIO), "seed": seed, "real_time_factor": REAL_TIME_FACTOR, "stop_at_end": True,
             "hold": True,

@@ -50,14 +50,16 @@ from atm_msgs.msg import (
 from atm_msgs.srv import QueryPolicy
 from atm_runway.separation import RUNWAY_SEPARATION
 from atm_common.airspace import LANDING_SPEED
+from atm_common.ros_common import LATCHED
 from atm_common.conversions import StateArrayBuilder, flight_plan_array, to_time, weather_forecast, wind_field
+from atm_common.conversions import from_time as seconds
 from atm_common.aircraft import AircraftSnapshot
 from atm_common.flight_plan import arrival_flight_plan
 from atm_common.scenario import load_scenario
 from atm_common.units import KNOT, compass_to_yaw
 from atm_common.weather import StormCell, ellipse_shape_matrix
 from atm_common.wind import PolynomialWind, WindModel
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
 from atm_reach.models.probe import ProbeParameters
@@ -76,12 +78,7 @@ SPEED = 5000.0 / 60.0               # the thesis's 5 km/min (162 kt) [m/s]
 PROBE = replace(ProbeParameters.thesis_radius(), speed_range=(100.0 * KNOT, 200.0 * KNOT))
 SPEED_TOLERANCE = 0.12              # runway_manager's default: speeds within nominal (1 -/+ this)
 HALF_WIDTH = 300.0
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 RECORD = QoSProfile(depth=2000, reliability=ReliabilityPolicy.RELIABLE)
-
-
-def seconds(stamp) -> float:
-    return stamp.sec + stamp.nanosec * 1e-9
 
 
 def en_route(callsign: str, east: float, north: float, heading: float) -> AircraftSnapshot:

@@ -31,7 +31,9 @@ from rcl_interfaces.srv import SetParameters
 from atm_reach.models.probe import KNOT, ProbeParameters
 from atm_common.ros_common import COMMANDS, LATCHED
 from kinematics import SPEED, Flight, straight
-from ros_helpers import Listener, NodeProcess, call_service
+from ros_helpers import Listener, NodeProcess, advisories_at, call_service, latest_status
+
+REACH_STATUS = "atm_reach: reach_avoid"
 
 RADIUS = ProbeParameters().small().protected_radius
 STEP = 5.0          # sim seconds between snapshots
@@ -77,23 +79,6 @@ def reach_node(small_probe_table, tmp_path_factory):
 
 def call(client, **fields) -> QueryPolicy.Response:
     return call_service(client, QueryPolicy.Request(**fields))
-
-
-def advisories_at(listener, stamp: float) -> list[ConflictAdvisory] | None:
-    """The advisories of the snapshot stamped ``stamp``, once the node has published them."""
-    for message in reversed(listener.received("/conflict_advisories")):
-        seconds = message.header.stamp.sec + 1e-9 * message.header.stamp.nanosec
-        if abs(seconds - stamp) < 1e-6:
-            return message.advisories
-    return None
-
-
-def diagnostics(listener) -> dict[str, str]:
-    for array in reversed(listener.received("/diagnostics")):
-        for status in array.status:
-            if status.name == "atm_reach: reach_avoid":
-                return {kv.key: kv.value for kv in status.values}
-    return {}
 
 
 class World:
@@ -244,9 +229,9 @@ def test_bad_input_leaves_the_node_serving(reach_node):
     publisher.publish(states(stamp=7002.0))
     listener.wait_for(lambda: advisories_at(listener, 7002.0) == [], 10, "an empty advisory array")
     assert advisories_at(listener, 7001.0) is None
-    listener.wait_for(lambda: int(diagnostics(listener).get("invalid_states", 0)) >= 1
-                      and int(diagnostics(listener).get("rejected_messages", 0)) >= 1
-                      and int(diagnostics(listener).get("duplicate_callsigns", 0)) >= 1, 10, "bad input counted")
+    listener.wait_for(lambda: int(latest_status(listener, REACH_STATUS).get("invalid_states", 0)) >= 1
+                      and int(latest_status(listener, REACH_STATUS).get("rejected_messages", 0)) >= 1
+                      and int(latest_status(listener, REACH_STATUS).get("duplicate_callsigns", 0)) >= 1, 10, "bad input counted")
     assert call(client, relative_x=8000.0, relative_y=0.0, relative_heading=math.pi).status == QueryPolicy.Response.OK
     assert process.running()
     output = process.output()

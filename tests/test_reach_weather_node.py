@@ -24,6 +24,7 @@ from atm_msgs.msg import (
     WeatherForecast,
 )
 from atm_common.conversions import StateArrayBuilder, flight_plan_array, to_time, weather_forecast
+from atm_common.ros_common import LATCHED
 from atm_common.aircraft import AircraftSnapshot
 from atm_common.flight_plan import en_route_flight_plan
 from atm_common.weather import StormCell, ellipse_shape_matrix
@@ -36,7 +37,6 @@ from ros_helpers import Listener, NodeProcess
 
 KM = 1000.0
 START = 20 * 3600.0
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 RECORD = QoSProfile(depth=500, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 KNOT = 1852.0 / 3600.0
 CELLS = [StormCell(cell_id=11, center=np.array([0.0, 0.0]), altitude=11_000.0,

@@ -15,6 +15,8 @@ from pathlib import Path
 import pytest
 from atm_msgs.msg import AircraftCommand, AircraftState, AircraftStateArray, RunwaySchedule, WindField
 from atm_common.scenario import load_scenario
+from atm_common.ros_common import LATCHED
+from atm_common.conversions import from_time as seconds
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from visualization_msgs.msg import MarkerArray
@@ -37,11 +39,6 @@ TABLE_5_1 = [
 ]
 HISTORY = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 STREAM = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE)
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-
-
-def seconds(stamp) -> float:
-    return stamp.sec + stamp.nanosec * 1e-9
 
 
 def required_separation(leader: int, trailer: int) -> float:

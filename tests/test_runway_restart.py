@@ -14,6 +14,7 @@ from pathlib import Path
 
 import pytest
 from atm_common.scenario import load_scenario
+from atm_common.conversions import from_time as seconds
 from atm_msgs.msg import AircraftCommand, AircraftState, AircraftStateArray, RunwaySchedule
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -25,10 +26,6 @@ SEED = 4
 HISTORY = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 STREAM = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE)
 LANDED_BEFORE_RESTART = 2
-
-
-def seconds(stamp) -> float:
-    return stamp.sec + stamp.nanosec * 1e-9
 
 
 def simulator(logs: Path, name: str) -> NodeProcess:
@@ -45,7 +42,8 @@ def landed(messages: list[AircraftStateArray]) -> set[str]:
 @pytest.fixture(scope="module")
 def run(tmp_path_factory):
     logs = tmp_path_factory.mktemp("runway_restart")
-    flight_plans = load_scenario(SCENARIO, seed=SEED).arrivals.aircraft
+    scenario = load_scenario(SCENARIO, seed=SEED)
+    flight_plans = scenario.arrivals.aircraft
     listener = Listener("runway_restart_listener")
     for message_type, topic, qos in [(RunwaySchedule, "/runway/schedule", HISTORY),
                                      (AircraftStateArray, "/aircraft_states", STREAM),
@@ -56,7 +54,7 @@ def run(tmp_path_factory):
         "use_sim_time": True, "terminal_area": str(SCENARIO), "auto_command": True, "replan_period": 60.0,
         "planning_horizon": 3600.0, "switch_window_half_width": 300.0}, logs / "runway_manager.log")
     first = second = None
-    record = {"flight_plans": {a.callsign for a in flight_plans}}
+    record = {"flight_plans": {a.callsign for a in flight_plans}, "restart_time": scenario.start_time}
     try:
         schedules = lambda: listener.received("/runway/schedule")  # noqa: E731
         listener.wait_for(lambda: schedules(), 60, "the runway manager's first (waiting) schedule")
@@ -80,11 +78,15 @@ def run(tmp_path_factory):
                                       for c in listener.received("/aircraft_commands")[record["commands_before"]:]),
                           120, "commands on the restarted clock")
         record["replanned"] = replanned()
-        record["diagnostics"] = [s for array in listener.received("/diagnostics") for s in array.status
-                                 if s.name == "atm_runway: runway_manager"]
+
+        def statuses() -> list:
+            return [s for array in listener.received("/diagnostics") for s in array.status
+                    if s.name == "atm_runway: runway_manager"]
+        # The cycle publishes its diagnostics after its commands: wait for the ones that follow them.
+        count = len(statuses())
+        listener.wait_for(lambda: len(statuses()) > count + 1, 30, "diagnostics after the commands")
+        record["diagnostics"] = statuses()
         record["commands_after"] = listener.received("/aircraft_commands")[record["commands_before"]:]
-        record["restart_time"] = min(seconds(m.header.stamp) for m in listener.received("/aircraft_states")
-                                     if seconds(m.header.stamp) < record["last_first_stamp"])
         assert manager.running(), f"runway_manager died:\n{manager.output()[-3000:]}"
     finally:
         record["second_exit"] = second.stop() if second is not None else None
@@ -112,7 +114,7 @@ def test_the_manager_counts_the_reset_and_commands_on_the_new_clock(run):
     restart, end_of_first = run["restart_time"], run["last_first_stamp"]
     stamps = [seconds(c.header.stamp) for c in run["commands_after"]]
     first_new = next(i for i, t in enumerate(stamps) if t < end_of_first)
-    assert all(restart - 1.0 <= t < end_of_first for t in stamps[first_new:]), \
+    assert all(restart <= t < end_of_first for t in stamps[first_new:]), \
         "a command stamped on the first run's clock after the manager had started on the new one"
     assert "clock jumped back" in run["manager_log"]
 

@@ -20,6 +20,7 @@ import pytest
 import yaml
 from atm_msgs.msg import AircraftState, AircraftStateArray, FlightPlan, FlightPlanArray, RunwaySchedule, Waypoint
 from atm_common.conversions import header, to_time, wind_field
+from atm_common.ros_common import LATCHED
 from atm_common.scenario import load_scenario
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Point
@@ -39,7 +40,6 @@ TRAFFIC = [("KLM601", AircraftState.HEAVY, "B77W", "e1", 6.0), ("DAL22", Aircraf
            ("N77QX", AircraftState.SMALL, "PC12", "e3", 24.0), ("AFR6", AircraftState.HEAVY, "A359", "e2", 28.0)]
 WAKE_NAMES = {AircraftState.HEAVY: "HEAVY", AircraftState.B757: "B757", AircraftState.LARGE: "LARGE",
               AircraftState.SMALL: "SMALL"}
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 HISTORY = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 MANAGER = {"use_sim_time": True, "terminal_area": str(SCENARIO), "replan_period": 60.0, "planning_horizon": 3600.0,
            "switch_window_half_width": 300.0}

@@ -12,13 +12,13 @@ import math
 
 import pytest
 import yaml
+from atm_common.ros_common import LATCHED
 from atm_msgs.msg import AircraftCommand, AircraftState, AircraftStateArray, FlightPlan, FlightPlanArray
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from ros_helpers import Listener, NodeProcess
 
 START = 10 * 3600.0
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 HISTORY = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 SCENARIO = {
     "name": "plans-node", "start_time": "10:00", "duration_min": 30, "domain_km": [-400, 400, -400, 400],

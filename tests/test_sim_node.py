@@ -7,9 +7,9 @@ import statistics
 from pathlib import Path
 
 import pytest
+from atm_common.ros_common import LATCHED
 from atm_msgs.msg import AircraftCommand, AircraftState, AircraftStateArray, WeatherForecast, WindField
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
 from ros_helpers import Listener, NodeProcess
@@ -19,7 +19,6 @@ START = 10 * 3600.0                      # 10:00 in the scenario
 LANDING_SPEED_LARGE = 130 * 1852 / 3600  # [m/s]
 HOLDING_TIME = 180.0                     # [s]
 PUBLISH_RATE = 2.0                       # [Hz of sim time]
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 def stamp(message) -> float:

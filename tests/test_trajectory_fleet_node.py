@@ -20,6 +20,7 @@ from atm_common.aircraft import AircraftSnapshot
 from atm_common.conversions import StateArrayBuilder, flight_plan_array
 from atm_common.flight_plan import en_route_flight_plan
 from atm_common.weather import StormCell
+from atm_common.ros_common import LATCHED
 from atm_msgs.action import PlanTrajectory
 from diagnostic_msgs.msg import DiagnosticArray
 from atm_msgs.msg import AircraftState, AircraftStateArray, FlightPlanArray, TrajectoryPlan, TrajectoryPlanArray
@@ -35,7 +36,6 @@ from test_trajectory_node import AIRSPEED, ALTITUDE, KM, PROTECTED, START_TIME, 
 SIM_RATE = 2.0
 NORTH = {"AFR100": 0.0, "AFR101": 60 * KM, "AFR102": 120 * KM}
 START_EAST = -400 * KM
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 HISTORY = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 

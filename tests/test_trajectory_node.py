@@ -21,8 +21,9 @@ import numpy as np
 import pytest
 from atm_msgs.action import PlanTrajectory
 from atm_msgs.msg import AircraftState, AircraftStateArray, TrajectoryPlan, WeatherForecast
-from atm_common.conversions import header, weather_forecast
+from atm_common.conversions import from_time as seconds, header, weather_forecast
 from atm_common.weather import StormCell, ellipse_shape_matrix
+from atm_common.ros_common import LATCHED
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Point, Vector3
 from nav_msgs.msg import Path
@@ -42,12 +43,7 @@ GOAL = [-250.0 * KM, -200.0 * KM]
 SEMI_AXES = (21.1 * KM, 7.2 * KM)        # thesis section 2.5 storm
 PROTECTED = 8.0 * KM
 SIM_RATE = 4.0                           # sim seconds per wall second of the scripted feed
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 HISTORY = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-
-
-def seconds(stamp) -> float:
-    return stamp.sec + stamp.nanosec * 1e-9
 
 
 def storm(center: np.ndarray, cell_id: int = 1, radius: float = PROTECTED) -> StormCell:

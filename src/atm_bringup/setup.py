@@ -26,6 +26,7 @@ setup(
             "demo = atm_bringup.demo:main",
             "recorder = atm_bringup.recorder:main",
             "pictures = atm_bringup.pictures:main",
+            "wait_for_nodes = atm_bringup.readiness:main",
         ],
     },
 )

@@ -57,9 +57,6 @@ def tidy(line: str) -> str:
 
 
 NODES = ("reach_avoid", "trajectory_planner", "runway_manager")
-#: What each node logs when it is ready to serve (the simulator starts once all are).
-READY = {"recorder": re.compile(r"recording|bag"), "reach_avoid": re.compile(r"conflict table .*(loaded|built)"),
-         "trajectory_planner": re.compile(r"\bready\b"), "runway_manager": re.compile(r"terminal area of '")}
 QUIET = re.compile(r": (HEADING|SPEED|TURN_RATE|ALTITUDE|HOLD|RUNWAY|ROUTE|RESUME_NAV) obeyed$|commands sent$")
 READY_TIMEOUT = 180.0       # wall seconds a node may take to get ready (a first run builds the conflict probe)
 
@@ -135,17 +132,17 @@ class Graph:
         if not QUIET.search(line):
             print(tidy(line), flush=True)
 
-    def wait_ready(self, name: str, interrupted) -> bool:
-        pattern = READY.get(name)
+    def wait_ready(self, name: str, is_ready, interrupted) -> bool:
+        """Pump the logs until ``is_ready(name)`` (its ready status on /diagnostics), it exits, or the time-out."""
         deadline = time.monotonic() + READY_TIMEOUT
-        while pattern is not None and time.monotonic() < deadline and not interrupted():
-            if any(pattern.search(line) for line in self.seen[name]):
+        while time.monotonic() < deadline and not interrupted():
+            if is_ready(name):
                 return True
             if self.processes[name].poll() is not None:
                 print(f"[demo] {name} exited with {self.processes[name].returncode} before it was ready", flush=True)
                 return False
             self.pump(0.2)
-        return pattern is None
+        return False
 
     def finish(self) -> dict[str, int]:
         """Stop the decision-support nodes, then the recorder (so it records to the end); drain the logs."""
@@ -215,7 +212,8 @@ def run(arguments: argparse.Namespace) -> int:
     try:
         for spec in graph_nodes(arguments, output):
             graph.start(spec)
-            if spec.executable != "simulator" and not graph.wait_ready(spec.executable, lambda: interrupted):
+            if spec.executable != "simulator" and not graph.wait_ready(
+                    spec.executable, lambda name: not monitor.readiness.missing([name]), lambda: interrupted):
                 print(f"[demo] {spec.executable} is not ready; going on without waiting", flush=True)
             elif spec.executable == "reach_avoid":
                 # Separation is judged against the table's protected radius (loaded or just built).

@@ -250,6 +250,9 @@ class Monitor:
     def __init__(self, summary: GraphSummary) -> None:
         import rclpy
         from atm_msgs.msg import AircraftStateArray, ConflictAdvisoryArray, RunwaySchedule, TrajectoryPlan
+        from diagnostic_msgs.msg import DiagnosticArray
+
+        from .readiness import ReadinessWatch
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.node import Node
@@ -266,6 +269,8 @@ class Monitor:
         self.node.create_subscription(ConflictAdvisoryArray, "/conflict_advisories", summary.on_advisories, latched)
         self.node.create_subscription(TrajectoryPlan, "/trajectory/plan", summary.on_plan, latched)
         self.node.create_subscription(RunwaySchedule, "/runway/schedule", summary.on_schedule, latched)
+        self.readiness = ReadinessWatch()
+        self.node.create_subscription(DiagnosticArray, "/diagnostics", self.readiness.on_diagnostics, stream)
         self._executor = SingleThreadedExecutor(context=self.context)
         self._executor.add_node(self.node)
         self._thread = threading.Thread(target=self._spin, name="demo_monitor", daemon=True)

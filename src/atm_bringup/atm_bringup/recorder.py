@@ -77,7 +77,9 @@ from rosbags.interfaces import (
 from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-from atm_common.ros_common import parameter_descriptor
+from atm_common.ros_common import READY_KEY, parameter_descriptor
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from std_msgs.msg import Header
 
 DISCOVERY_PERIOD = 0.5      # wall seconds between topic discoveries
 FLUSH_PERIOD = 2.0          # wall seconds between flushes of the pending MCAP chunk to disk
@@ -266,6 +268,8 @@ class RecorderNode(Node):
         self.create_timer(DISCOVERY_PERIOD, self._discover, clock=steady)
         self.create_timer(FLUSH_PERIOD, self._flush, clock=steady)
         self.create_timer(HOLD_LIMIT / 4, self._release_stale, clock=steady)
+        self._diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self.create_timer(1.0, self._publish_diagnostics, clock=steady)
         if self.sim_time:
             # Sim time from the first /clock on, whether or not /clock is recorded or discovered yet.
             self.create_subscription(message_class(CLOCK_TYPE), CLOCK_TOPIC, self._on_clock,
@@ -276,6 +280,15 @@ class RecorderNode(Node):
             f"{' except ' + ', '.join(self.exclude) if self.exclude else ''} into {self.path} (mcap), stamped on "
             f"{'sim time (/clock)' if self.sim_time else 'the system clock'}")
         self._discover()
+
+    def _publish_diagnostics(self) -> None:
+        """The recorder's status: ready (the bag is open), topics and messages recorded so far."""
+        values = {READY_KEY: str(not self._closed).lower(), "topics": str(len(self.recorded)),
+                  "messages": str(sum(t.count for t in self.recorded.values())), "path": str(self.path)}
+        status = DiagnosticStatus(level=DiagnosticStatus.OK, name="atm_bringup: recorder", hardware_id="atm_bringup",
+                                  message="recording", values=[KeyValue(key=k, value=v) for k, v in values.items()])
+        self._diagnostics.publish(DiagnosticArray(header=Header(stamp=self.get_clock().now().to_msg()),
+                                                  status=[status]))
 
     # ------------------------------------------------------------------ discovery
     def _wanted(self, name: str) -> bool:

@@ -24,6 +24,7 @@ reach_avoid:
     pair_range: 200000.0         # [m] pairs closer than this horizontally are evaluated (two jets close
                                  # 160 km in the 5 min look-ahead)
     vertical_separation: 300.0   # [m] ... and closer than this vertically
+    max_pairs: 4000              # most pairs evaluated per tick; above it the closest (pairs_dropped)
     alert_threshold: 0.15        # probability of the own navigation above which an aircraft is vectored
     resume_threshold: 0.002      # probability of the direct course to the next waypoint at or below
                                  # which a vector ends (RESUME_NAV); below alert_threshold: hysteresis
@@ -81,4 +82,5 @@ runway_manager:
     max_holds: 2                 # H
     merge_spacing: 120.0         # [s], Problem 5.7
     hold_penalty: 600.0          # w [s of delay per holding pattern]
+    absent_timeout: 60.0         # [s of sim time] an arrival missing from /aircraft_states this long is gone
     auto_command: true           # send speeds, holds and runways to the simulator

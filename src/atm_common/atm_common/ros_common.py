@@ -1,14 +1,21 @@
 """What every node of the graph shares: QoS profiles, parameter descriptors, throttled warnings, input age,
-and the clock jumping back (a restarted simulator, a looping recording)."""
+the clock jumping back (a restarted simulator, a looping recording), and the process around a node (``run_node``)."""
 
 from __future__ import annotations
 
 import math
+import signal
+import threading
 import time
+from typing import Callable
+
+import rclpy
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.clock import JumpHandle, JumpThreshold, TimeJump
 from rclpy.duration import Duration
+from rclpy.exceptions import ParameterException
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 #: Data a late joiner must get (tables, the latest forecast, plan or schedule).
@@ -18,6 +25,9 @@ STREAM = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 #: Aircraft commands: bursts of a few hundred must not overwrite each other.
 COMMANDS = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE)
 
+
+#: Key of a node's /diagnostics status that says whether it serves ("true") or is still starting ("false").
+READY_KEY = "ready"
 
 #: [s] an input stamped further behind the node's clock than this is stale: it is used, flagged and counted.
 STALE_INPUT_AGE = 60.0
@@ -74,3 +84,51 @@ class ThrottledWarnings:
         if text != last_text or now - last_time >= self._period:
             self._logger.warning(text)
             self._last[key] = (text, now)
+
+
+def run_node(name: str, make_node: Callable[[], object], args: list[str] | None = None, *,
+             make_executor: Callable[[], Executor] = SingleThreadedExecutor,
+             finished: Callable[[object], bool] | None = None,
+             startup_errors: tuple[type[BaseException], ...] = (ValueError, ParameterException)) -> None:
+    """The process of one node: start it, spin it until shutdown, stop it cleanly.
+
+    * ``make_node()`` raising one of ``startup_errors`` (a parameter out of range, a bad
+      scenario or table file) is one FATAL line naming the problem and exit code 2.
+    * Spins until SIGINT/SIGTERM, an external shutdown, or ``finished(node)`` holding.
+    * A SIGINT that arrives while the node is stopping is ignored: Ctrl-C under
+      ``ros2 launch`` reaches every node and launch itself, which then sends its own, and
+      the second one must not cut the clean-up short (exit code 0, no traceback).
+
+    Args:
+        name: the node's name, for the FATAL line's logger.
+        make_node: builds the node (after ``rclpy.init``).
+        args: command-line arguments for ``rclpy.init``.
+        make_executor: builds the executor that spins it.
+        finished: checked between spins; True ends the process (exit code 0).
+        startup_errors: exceptions of ``make_node`` that are start-up errors.
+    """
+    rclpy.init(args=args)
+    node = None
+    executor = make_executor()
+    try:
+        try:
+            node = make_node()
+        except startup_errors as error:
+            rclpy.logging.get_logger(name).fatal(f"cannot start: {error}")
+            raise SystemExit(2) from None
+        executor.add_node(node)
+        while rclpy.ok() and not (finished is not None and finished(node)):
+            executor.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except Exception:
+        if rclpy.ok():
+            raise
+        # SIGINT shut the context down while a callback was publishing: a clean stop.
+    finally:
+        if threading.current_thread() is threading.main_thread():
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+        if node is not None:
+            node.destroy_node()
+        executor.shutdown()
+        rclpy.try_shutdown()

@@ -28,6 +28,13 @@
   the first waypoint past the weather clear of the cells, the policy's turn and the best
   heading, from a table per target waypoint and speed class built in child processes.
 
+Bounds on the work an input can ask for: a ``/aircraft_states`` message of more than
+``MAX_AIRCRAFT`` (10,000) aircraft is refused whole before it is decoded, and the previous
+states stay (counted as ``rejected_messages``, logged); a tick evaluates at most
+``max_pairs`` ordered pairs (default 4,000): when more are in range the closest
+horizontally are evaluated, both orders of a pair together, and the others are counted as
+``pairs_dropped`` on ``/diagnostics`` and logged (throttled).
+
 Threads: the executor thread answers queries (one state, the scalar lookup path) and hands
 everything else on. Decoding ``/aircraft_states``, the pair tick and the diagnostics run in
 order on the ``reach_ticks`` worker. Table builds run in a child process
@@ -41,7 +48,9 @@ Bad input: states in another frame are ignored, non-finite states are left out o
 check, a callsign given twice in one message keeps its first state, and an aircraft whose
 speed no table covers gets OUT_OF_TABLE_SPEEDS (no advice); each is counted on
 ``/diagnostics`` and logged (throttled). An invalid flight-plan message is refused whole
-and the previous plans stay.
+and the previous plans stay. When the clock jumps back (a restarted simulator, a recording
+played again) the states, vectors and advisories of the old run are dropped; tables,
+flight plans and the forecast stay.
 """
 
 from __future__ import annotations
@@ -56,7 +65,6 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
-import rclpy
 from atm_msgs.msg import (
     AircraftCommand,
     AircraftState,
@@ -70,8 +78,8 @@ from atm_msgs.srv import QueryPolicy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, Vector3
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.exceptions import ParameterException
-from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import Executor, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 from std_msgs.msg import ColorRGBA, Header
@@ -81,14 +89,15 @@ from visualization_msgs.msg import Marker, MarkerArray
 from .builder import BuildCancelled, BuildError, TableBuilder
 from .models import weather as weather_model
 from .models.probe import ProbeLookup, velocity
-from .pairs import candidate_pairs
+from .pairs import closest_pairs
 from .problems import PROBLEMS
 from .query import PolicyLookup
 from .resolution import PairAdvice, PairStatus, ResolutionSettings, Resolver, Traffic, smallest_safe_change
 from .tables import TableError, load_table
 from .weather_advice import AdviceSettings
 from .weather_service import WeatherAdviser
-from atm_common.ros_common import COMMANDS, LATCHED, STALE_INPUT_AGE, STREAM, parameter_descriptor, stamp_age
+from atm_common.ros_common import COMMANDS, LATCHED, STALE_INPUT_AGE, STREAM, READY_KEY, \
+    on_clock_reset, parameter_descriptor, run_node, stamp_age
 
 EN_ROUTE_MODES = {AircraftState.CONTROL_SPEED, AircraftState.CONTROL_HEADING, AircraftState.CONTROL_ALTITUDE,
                   AircraftState.LATERAL_NAVIGATION}
@@ -99,6 +108,8 @@ GAME_PROBLEMS = ("conflict", "conflict-cooperative", "conflict-deterministic", "
 #: Flight modes of an en-route aircraft off its route on a vector (turning onto it, or holding it).
 VECTOR_MODES = (AircraftState.CONTROL_HEADING, AircraftState.CONTROL_SPEED)
 KM = 1000.0
+#: Aircraft per /aircraft_states message above which the message is refused whole.
+MAX_AIRCRAFT = 10_000
 #: GIL switch interval of the node's process [s] (CPython's default is 0.005).
 GIL_SWITCH_INTERVAL_S = 0.0005
 
@@ -133,6 +144,8 @@ class ReachAvoidNode(Node):
             "Evaluate pairs closer than this horizontally [m]", low=1000.0, high=1_000_000.0))
         self.declare_parameter("vertical_separation", 300.0, parameter_descriptor(
             "Evaluate pairs closer than this vertically [m]", low=0.0, high=10_000.0))
+        self.declare_parameter("max_pairs", ResolutionSettings.max_pairs, parameter_descriptor(
+            "Most ordered pairs evaluated per tick, the closest horizontally", low=2, high=1_000_000, integer=True))
         defaults = ResolutionSettings()
         self.declare_parameter("alert_threshold", defaults.alert_on, parameter_descriptor(
             "Probability of the own navigation above which an aircraft is vectored", low=0.0, high=1.0))
@@ -160,7 +173,8 @@ class ReachAvoidNode(Node):
         self.declare_parameter("weather_speed", 7.1 * KM / 60.0, parameter_descriptor(
             "Aircraft speed of the weather table [m/s]", read_only=True, low=10.0, high=400.0))
         self.declare_parameter("weather_shape", [201, 101, 40], parameter_descriptor(
-            "Weather table grid nodes (east, north, heading)", read_only=True))
+            "Weather table grid nodes (east, north, heading), each >= 3, at most "
+            f"{weather_model.MAX_GRID_NODES:,} in all", read_only=True))
         advice_defaults = AdviceSettings()
         self.declare_parameter("weather_advice", True, parameter_descriptor(
             "Advise every en-route aircraft whose route meets a forecast cell (/weather_advisories)", read_only=True))
@@ -175,6 +189,7 @@ class ReachAvoidNode(Node):
             "Advice tables built at the same time (child processes)", read_only=True, low=1, high=8, integer=True))
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._settings()        # inconsistent thresholds: ValueError before anything starts
+        self._weather_grid().check_grid()       # a box, target or grid that no forecast could use: the same
 
         self.frame_id = str(self.get_parameter("frame_id").value)
         self.tables: dict[str, ServedTable] = {}          # replaced whole, never mutated: atomic swaps
@@ -201,6 +216,7 @@ class ReachAvoidNode(Node):
                        "skipped_ticks": 0, "max_probability": 0.0, "weather_rebuild_s": math.nan,
                        "weather_forecast_id": -1, "last_error": ""}
 
+        self._stats["clock_resets"] = 0
         self.create_service(QueryPolicy, "/reach/query_policy", self._on_query)
         self.create_subscription(AircraftStateArray, "/aircraft_states", self._on_states, STREAM, raw=True)
         self.create_subscription(FlightPlanArray, "/flight_plans", self._on_flight_plans, LATCHED)
@@ -210,7 +226,8 @@ class ReachAvoidNode(Node):
         self.commands_pub = self.create_publisher(AircraftCommand, "/aircraft_commands", COMMANDS)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", STREAM)
         self._tick_timer = self.create_timer(float(self.get_parameter("tick_period").value), self._on_tick_timer)
-        self.create_timer(1.0, self._on_diagnostics_timer)
+        # Diagnostics on the wall clock: readiness must show before any /clock arrives.
+        self.create_timer(1.0, self._on_diagnostics_timer, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._weather_adviser: WeatherAdviser | None = None
         if bool(self.get_parameter("weather_advice").value):
             settings = AdviceSettings(look_ahead=float(self.get_parameter("weather_look_ahead").value),
@@ -219,6 +236,7 @@ class ReachAvoidNode(Node):
                 self, settings, int(self.get_parameter("weather_builders").value), self.frame_id,
                 lambda: self._latest_states, lambda: self._waypoints, EN_ROUTE_MODES, LATCHED)
             self.create_timer(float(self.get_parameter("weather_advice_period").value), self._weather_adviser.request)
+        self._clock_jump = on_clock_reset(self, self._on_clock_reset)
         self._load_conflict_table()
         self._load_game_table()
 
@@ -252,9 +270,27 @@ class ReachAvoidNode(Node):
         return ResolutionSettings(alert_on=value("alert_threshold"), alert_off=value("resume_threshold"),
                                   target=value("resolution_target"), traffic=value("traffic_threshold"),
                                   report=value("report_threshold"), min_hold=value("min_hold"),
-                                  pair_range=value("pair_range"), vertical_separation=value("vertical_separation"))
+                                  pair_range=value("pair_range"), vertical_separation=value("vertical_separation"),
+                                  max_pairs=int(value("max_pairs")))
 
     # ------------------------------------------------------------------ work off the executor thread
+    def _on_clock_reset(self, jump: float) -> None:
+        self._stats["clock_resets"] += 1
+        self.get_logger().warning(f"clock jumped back {-jump:.0f} s (a restarted simulator or a replayed recording): "
+                                  "states, vectors and advisories cleared")
+        self._submit_tick_work(self._reset_traffic)
+
+    def _reset_traffic(self) -> None:
+        """Forget the old run's traffic (on the ticks worker, so that no tick sees half of it)."""
+        with self._lock:
+            self._raw_states.clear()
+        self._latest_states = None
+        self._resolver = None
+        self._vectors_taken_over = False
+        self._advisory_pool = {}
+        self.advisories_pub.publish(ConflictAdvisoryArray(
+            header=Header(stamp=self.get_clock().now().to_msg(), frame_id=self.frame_id)))
+
     def _submit_tick_work(self, job, *args) -> Future:
         """Run ``job`` on the ``reach_ticks`` worker (in submission order); its exceptions are logged."""
         future = self._ticks.submit(job, *args)
@@ -364,10 +400,13 @@ class ReachAvoidNode(Node):
         lead = times - times[0]
         cells = [weather_model.CellForecast.from_storm_cells(snapshots, lead, index)
                  for index in range(len(snapshots[0]))]
+        return replace(self._weather_grid(), cells=tuple(cells))
+
+    def _weather_grid(self) -> weather_model.CaseStudy2Parameters:
+        """Case study 2 with the parameters' speed, box, target and grid (the default cells)."""
         defaults = weather_model.CaseStudy2Parameters()
         return replace(
-            defaults, cells=tuple(cells),
-            aircraft=replace(defaults.aircraft, speed=float(self.get_parameter("weather_speed").value)),
+            defaults, aircraft=replace(defaults.aircraft, speed=float(self.get_parameter("weather_speed").value)),
             box=tuple(float(v) for v in self.get_parameter("weather_box").value),
             target=tuple(float(v) for v in self.get_parameter("weather_target").value),
             shape=tuple(int(v) for v in self.get_parameter("weather_shape").value),
@@ -518,14 +557,35 @@ class ReachAvoidNode(Node):
         self._submit_tick_work(self._decode_states)
 
     def _decode_states(self) -> None:
-        """Decode the queued states messages in arrival order; the last one in the node's frame is kept."""
+        """Decode the queued states messages in arrival order; the last one in the node's frame is kept.
+
+        A message of more than MAX_AIRCRAFT aircraft is refused whole, before it is decoded.
+        """
         while True:
             with self._lock:
                 if not self._raw_states:
                     self._decoding = False
                     return
                 raw = self._raw_states.popleft()
-            message = deserialize_message(raw, AircraftStateArray)
+            # Plain CDR: encapsulation (4 bytes), stamp (8), frame_id (length, characters, padding to 4), then
+            # the aircraft count. Any other encoding is counted once decoded.
+            message, count = None, -1
+            if len(raw) >= 16 and raw[0] == 0 and raw[1] in (0, 1):
+                order = "little" if raw[1] == 1 else "big"
+                at = 4 + ((12 + int.from_bytes(raw[12:16], order) + 3) & ~3)
+                if at + 4 <= len(raw):
+                    count = int.from_bytes(raw[at:at + 4], order)
+            if count < 0:
+                message = deserialize_message(raw, AircraftStateArray)
+                count = len(message.aircraft)
+            if count > MAX_AIRCRAFT:
+                self._stats["rejected_messages"] += 1
+                self.get_logger().warning(f"aircraft states of {count} aircraft, more than MAX_AIRCRAFT "
+                                          f"({MAX_AIRCRAFT}) in one message: refused, the previous states stay",
+                                          throttle_duration_sec=10.0)
+                continue
+            if message is None:
+                message = deserialize_message(raw, AircraftStateArray)
             if message.header.frame_id != self.frame_id:
                 self._stats["rejected_messages"] += 1
                 self.get_logger().warning(f"aircraft states in frame '{message.header.frame_id[:64]}', expected "
@@ -597,17 +657,20 @@ class ReachAvoidNode(Node):
         aircraft, traffic = self._traffic(message)
         advisories = ConflictAdvisoryArray(header=header)
         auto_resolve = bool(self.get_parameter("auto_resolve").value)
+        max_pairs = int(self.get_parameter("max_pairs").value)
         max_probability = 0.0
+        dropped = 0
         if served is None:
             if len(aircraft) >= 2:
-                own, intruder = candidate_pairs(traffic.position, traffic.altitude,
-                                                float(self.get_parameter("pair_range").value),
-                                                float(self.get_parameter("vertical_separation").value))
+                selection = closest_pairs(traffic.position, traffic.altitude,
+                                          float(self.get_parameter("pair_range").value),
+                                          float(self.get_parameter("vertical_separation").value), max_pairs)
+                dropped = selection.dropped
                 advisories.advisories = [
                     ConflictAdvisory(ownship=aircraft[i].callsign, intruder=aircraft[j].callsign,
                                      status=ConflictAdvisory.NO_TABLE, status_message="no conflict table loaded yet",
                                      collision_probability=math.nan)
-                    for i, j in zip(own, intruder)]
+                    for i, j in zip(selection.own.tolist(), selection.intruder.tolist())]
             self._stats["pairs"] = len(advisories.advisories)
         else:
             resolver = self._current_resolver(served)
@@ -619,6 +682,7 @@ class ReachAvoidNode(Node):
             self._stats["evaluation_ms"] = evaluation * 1e3
             self._stats["decision_us_per_pair"] = evaluation * 1e6 / max(1, result.pairs)
             self._stats["pairs"] = result.pairs
+            dropped = result.pairs_dropped
             self._stats["vectors"] = len(resolver.vectors)
             self._stats["out_of_table_speeds"] = int(np.count_nonzero(~served.probe.speeds_covered(traffic.speed)))
             advisories.advisories = self._advisories(result.advice, served)
@@ -626,6 +690,11 @@ class ReachAvoidNode(Node):
             max_probability = max(probabilities, default=0.0)
             if auto_resolve:
                 self._send(result.commands)
+        self._stats["pairs_dropped"] = dropped
+        if dropped:
+            self.get_logger().warning(
+                f"{self._stats['pairs'] + dropped} ordered pairs in range, more than max_pairs ({max_pairs}): the "
+                f"{self._stats['pairs']} closest evaluated, {dropped} dropped", throttle_duration_sec=10.0)
         self._stats["advised"] = len(advisories.advisories)
         self.advisories_pub.publish(advisories)
         if self.markers_pub.get_subscription_count():
@@ -731,6 +800,7 @@ class ReachAvoidNode(Node):
         for name, served in tables.items():
             values[f"table_{name}"] = served.table_id
         conflict_loaded = "conflict" in tables
+        values[READY_KEY] = str(conflict_loaded).lower()
         status = DiagnosticStatus(
             level=DiagnosticStatus.OK if conflict_loaded else DiagnosticStatus.WARN,
             name="atm_reach: reach_avoid", hardware_id="atm_reach",
@@ -765,27 +835,9 @@ def main(args: list[str] | None = None) -> None:
     """Entry point of ``ros2 run atm_reach reach_avoid``."""
     threadpool_limits(limits=1, user_api="blas")
     sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
-    rclpy.init(args=args)
-    node = None
-    executor = make_executor()
-    try:
-        try:
-            node = ReachAvoidNode()
-        except (ValueError, ParameterException) as error:
-            rclpy.logging.get_logger("reach_avoid").fatal(f"cannot start: {error}")
-            raise SystemExit(2) from None
-        executor.add_node(node)
-        # spin_once with a timeout rather than spin(): the EventsExecutor of rclpy 7.1.6 spins
-        # a core at 100 % inside spin() and never returns from it on SIGINT.
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=0.5)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        executor.shutdown()
-        rclpy.try_shutdown()
+    # run_node spins with spin_once and a timeout, not spin(): the EventsExecutor of rclpy
+    # 7.1.6 spins a core at 100 % inside spin() and never returns from it on SIGINT.
+    run_node("reach_avoid", ReachAvoidNode, args, make_executor=make_executor)
 
 
 if __name__ == "__main__":

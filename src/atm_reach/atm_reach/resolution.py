@@ -43,7 +43,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .models.probe import ProbeLookup, closest_approach, probe_coordinates, turned, velocity
-from .pairs import candidate_pairs
+from .pairs import closest_pairs
 
 
 class AlertLevel(enum.IntEnum):
@@ -79,6 +79,8 @@ class ResolutionSettings:
             when a manoeuvre or a resume is chosen [s] (:meth:`ProbeLookup.probability`).
         pair_range: pairs farther apart horizontally are not evaluated [m].
         vertical_separation: pairs farther apart vertically are not evaluated [m].
+        max_pairs: most ordered pairs evaluated in a tick; beyond it the closest horizontally
+            are, both orders of a pair together (:func:`~atm_reach.pairs.closest_pairs`) [-].
     """
 
     alert_on: float = 0.15
@@ -91,6 +93,7 @@ class ResolutionSettings:
     pass_window: float = 1200.0
     pair_range: float = 200_000.0
     vertical_separation: float = 300.0
+    max_pairs: int = 4000
 
     def __post_init__(self) -> None:
         for name in ("alert_on", "alert_off", "target", "traffic", "report"):
@@ -105,6 +108,8 @@ class ResolutionSettings:
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
                 raise ValueError(f"{name} must be finite and >= 0, got {value}")
+        if not (math.isfinite(self.max_pairs) and self.max_pairs == int(self.max_pairs) and self.max_pairs >= 0):
+            raise ValueError(f"max_pairs must be an integer >= 0, got {self.max_pairs}")
 
 
 @dataclass(frozen=True)
@@ -194,11 +199,13 @@ class Vector:
 
 @dataclass(frozen=True)
 class TickResult:
-    """One tick: the advice of every evaluated pair, the commands to send, and the pair count."""
+    """One tick: the advice of every evaluated pair, the commands to send, the pairs evaluated and the
+    pairs in range left out (beyond ``max_pairs``), ordered pairs both."""
 
     advice: list[PairAdvice]
     commands: list[ResolutionCommand]
     pairs: int
+    pairs_dropped: int = 0
 
 
 def bearing(origin: np.ndarray, target: np.ndarray) -> np.ndarray:
@@ -283,7 +290,7 @@ class Resolver:
 
     # ------------------------------------------------------------------ the tick
     def tick(self, time: float, traffic: Traffic) -> TickResult:
-        """Evaluate every pair in range, decide vectors and resumes, and say what to send.
+        """Evaluate the pairs in range (the ``max_pairs`` closest), decide vectors and resumes, and say what to send.
 
         Aircraft no longer in ``traffic`` lose their vectors (and senses) silently.
         """
@@ -298,9 +305,9 @@ class Resolver:
         if n < 2:
             return TickResult([], self._drop_vectors_of(traffic, ~covered), 0)
         usable = np.flatnonzero(finite)
-        own, intruder = candidate_pairs(traffic.position[usable], traffic.altitude[usable],
-                                        settings.pair_range, settings.vertical_separation)
-        own, intruder = usable[own], usable[intruder]
+        selection = closest_pairs(traffic.position[usable], traffic.altitude[usable], settings.pair_range,
+                                  settings.vertical_separation, settings.max_pairs)
+        own, intruder = usable[selection.own], usable[selection.intruder]
         intent = self._intent(traffic)
         commands: list[ResolutionCommand] = []
         self._sharing = set()
@@ -330,7 +337,7 @@ class Resolver:
                                             self._nominal_headings(traffic, intent)[own[ok]], intent)
         advice = self._advice(traffic, intent, own, intruder, ok, nominal)
         self._forget_senses(traffic, advice)
-        return TickResult(advice, commands, int(len(own)))
+        return TickResult(advice, commands, int(len(own)), selection.dropped)
 
     def _nominal_headings(self, traffic: Traffic, intent: np.ndarray) -> np.ndarray:
         """What each own ship would fly if left alone: its route (the resume course) once vectored."""

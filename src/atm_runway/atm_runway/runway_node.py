@@ -64,8 +64,8 @@ from atm_common.wind import WindModel
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, Pose, Vector3
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_msgs.msg import ColorRGBA, Header
@@ -89,8 +89,8 @@ from .receding_horizon import (
 )
 from .schedule import Stage2Settings
 from .wind_feasibility import WindLimits
-from atm_common.ros_common import COMMANDS, LATCHED, STALE_INPUT_AGE, STREAM, ThrottledWarnings, \
-    on_clock_reset, parameter_descriptor, stamp_age
+from atm_common.ros_common import COMMANDS, LATCHED, READY_KEY, STALE_INPUT_AGE, STREAM, ThrottledWarnings, \
+    on_clock_reset, parameter_descriptor, run_node, stamp_age
 
 COMMAND_BATCH = 50              # commands published back to back before a pause
 COMMAND_PAUSE = 0.02            # wall seconds between batches, so the receiver's queue of 200 never overflows
@@ -208,6 +208,9 @@ class RunwayManagerNode(Node):
         self._worker = threading.Thread(target=self._work, name="runway_manager_solver", daemon=True)
         self._worker.start()
         self._clock_jump = on_clock_reset(self, self._on_clock_reset)
+        # Diagnostics every wall second too (readiness must show before any /clock arrives).
+        self.create_timer(1.0, lambda: self._publish_diagnostics(self.get_clock().now().nanoseconds * 1e-9),
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(
             f"terminal area of '{self.terminal_area.name}' ({area_path}): {len(self.graph.positions)} nodes, "
             f"{len(self.graph.entry_nodes)} entry fixes; arrivals from /flight_plans; configuration {'/'.join(initial)}, candidates {', '.join('/'.join(c) for c in candidates) or 'none'}; "
@@ -558,6 +561,7 @@ class RunwayManagerNode(Node):
         plan = self._last_plan
         times = list(self._solve_times)
         values = {
+            READY_KEY: "true",      # the terminal area is read: it plans as soon as states and wind come
             "status": ScheduleStatus(status).name, "status_message": reason,
             "schedule_id": str(self._schedule_id), "stale": str(status != ScheduleStatus.OK).lower(),
             "solves": str(self._solves), "coalesced_triggers": str(self._coalesced), "last_trigger": self._last_trigger,
@@ -656,22 +660,8 @@ def runway_markers(graph: AirspaceGraph, plan: RunwayPlan, frame_id: str) -> Mar
 
 def main(args: list[str] | None = None) -> None:
     """Entry point of ``ros2 run atm_runway runway_manager``."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = RunwayManagerNode()
-        rclpy.spin(node)
-    except (ScenarioError, ValueError, ParameterException) as error:
-        if node is not None:
-            raise
-        rclpy.logging.get_logger("runway_manager").fatal(f"cannot start: {error}")
-        raise SystemExit(2) from None
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    run_node("runway_manager", RunwayManagerNode, args, startup_errors=(ScenarioError, ValueError, ParameterException))
+
 
 
 if __name__ == "__main__":

@@ -16,13 +16,11 @@ from __future__ import annotations
 import math
 import time
 
-import rclpy
 from atm_msgs.msg import AircraftCommand, AircraftStateArray, FlightPlanArray, WeatherForecast, WindField
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMessage
 from threadpoolctl import threadpool_limits
@@ -31,7 +29,7 @@ from visualization_msgs.msg import MarkerArray
 from atm_common import conversions
 from atm_common.aircraft import CommandType
 from atm_common.markers import scene_markers
-from atm_common.ros_common import COMMANDS, LATCHED, STREAM, parameter_descriptor
+from atm_common.ros_common import COMMANDS, LATCHED, STREAM, parameter_descriptor, run_node
 from atm_common.scenario import ScenarioError, embedded_scenario_names, load_scenario, resolve_scenario
 from atm_common.text import bounded
 from atm_common.units import format_clock
@@ -286,27 +284,9 @@ def main(args: list[str] | None = None) -> None:
     # Multi-threaded BLAS slows the small per-sample Cholesky factorisations down by orders
     # of magnitude when the cores are shared with the other nodes of the graph.
     threadpool_limits(limits=1, user_api="blas")
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = SimulatorNode()
-        while rclpy.ok() and not (node.done and node.stop_at_end):
-            rclpy.spin_once(node, timeout_sec=0.1)
-    except (ScenarioError, ParameterException) as error:
-        if node is not None:
-            raise
-        rclpy.logging.get_logger("simulator").fatal(f"cannot start: {error}")
-        raise SystemExit(2) from None
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except Exception:
-        if rclpy.ok():
-            raise
-        # SIGINT shut the context down while a tick was publishing (ros2 launch): a clean stop.
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    run_node("simulator", SimulatorNode, args, finished=lambda node: node.done and node.stop_at_end,
+             startup_errors=(ScenarioError, ParameterException))
+
 
 
 if __name__ == "__main__":

@@ -50,14 +50,13 @@ from collections import deque
 from dataclasses import dataclass, replace
 
 import numpy as np
-import rclpy
 from action_msgs.msg import GoalStatus
 from atm_common.conversions import flight_plans_from_message, forecast_from_message, from_time, header, \
     wind_from_message
 from atm_common.flight_plan import FlightKind
 from atm_common.markers import yaw_quaternion
-from atm_common.ros_common import COMMANDS, LATCHED, STALE_INPUT_AGE, STREAM, ThrottledWarnings, on_clock_reset, \
-    parameter_descriptor, stamp_age
+from atm_common.ros_common import COMMANDS, LATCHED, READY_KEY, STALE_INPUT_AGE, STREAM, ThrottledWarnings, on_clock_reset, \
+    parameter_descriptor, run_node, stamp_age
 from atm_common.text import bounded
 from atm_common.units import format_clock
 from atm_msgs.action import PlanTrajectory
@@ -76,8 +75,8 @@ from nav_msgs.msg import Path
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup, ReentrantCallbackGroup
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import MultiThreadedExecutor
 from rclpy.node import Node
 from std_msgs.msg import ColorRGBA
 from threadpoolctl import threadpool_limits
@@ -309,7 +308,9 @@ class TrajectoryPlannerNode(Node):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._command_timer = self.create_timer(float(self.get_parameter("command_period").value), self._guide,
                                                 callback_group=inputs)
-        self.create_timer(1.0, self._publish_diagnostics, callback_group=inputs)
+        # Diagnostics on the wall clock: readiness must show before any /clock arrives.
+        self.create_timer(1.0, self._publish_diagnostics, callback_group=inputs,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._clock_jump = on_clock_reset(self, self._on_clock_reset)
         self.get_logger().info(
             f"{'3D' if self.settings.vertical else '2D'} A320 model, {scheme}, N_s {self.settings.samples_per_mode}, "
@@ -876,7 +877,7 @@ class TrajectoryPlannerNode(Node):
                   "flights": str(len(flights)), "flights_planned": str(sum(f.plan is not None for f in flights)),
                   "flights_failing": str(sum(f.status[0] != PlanStatus.OK for f in flights)),
                   "jobs_queued": str(queued), "jobs_running": str(running), "workers": str(self.pool.size),
-                  "workers_ready": str(self.pool.ready).lower(),
+                  "workers_ready": str(self.pool.ready).lower(), READY_KEY: str(self.pool.ready).lower(),
                   **{k: str(v) for k, v in self._counts.items()},
                   "auto_command": str(bool(self.get_parameter("auto_command").value)).lower()}
         level = DiagnosticStatus.OK if status == PlanStatus.OK else DiagnosticStatus.WARN
@@ -944,25 +945,9 @@ def plan_markers(message: TrajectoryPlan, plan: Plan, id_base: int = 0) -> list[
 def main(args: list[str] | None = None) -> None:
     """Entry point of ``ros2 run atm_trajectory trajectory_planner``."""
     threadpool_limits(limits=1, user_api="blas")
-    rclpy.init(args=args)
-    node = None
-    executor = MultiThreadedExecutor(num_threads=4)
-    try:
-        node = TrajectoryPlannerNode()
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (ValueError, ParameterException) as error:
-        if node is not None:
-            raise
-        rclpy.logging.get_logger("trajectory_planner").fatal(f"cannot start: {error}")
-        raise SystemExit(2) from None
-    finally:
-        if node is not None:
-            node.destroy_node()
-        executor.shutdown()
-        rclpy.try_shutdown()
+    run_node("trajectory_planner", TrajectoryPlannerNode, args,
+             make_executor=lambda: MultiThreadedExecutor(num_threads=4))
+
 
 
 if __name__ == "__main__":
