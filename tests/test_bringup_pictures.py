@@ -1,14 +1,20 @@
-"""Pictures from a bag: written here with rosbags from messages of known geometry, rendered, checked.
+"""Pictures from a bag: written here with rosbags from messages of known geometry, rendered, checked
+against what the drawing functions say they drew, the recording and the run summary.
 
 The bag holds a right-angle crossing whose aircraft meet at t = 150 s (so the pair's
 conflict-probe coordinates are known in closed form: closing speed c = v sqrt 2, miss
-distance w = 0, distance to go u = c (150 s - t)), a storm cell, a plan around it, and the runway
-schedule of the static Stage 2 on ``data/runway_switch_scenario.yaml`` (seed 4), whose
-file states the answer: the switch at 10:19 is the cheapest of its +-5 min window.
+distance w = 0, distance to go u = c (150 s - t)), a second conflict by probability alone
+and an advised pair below the alert threshold; two forecasts and two plans, the first found
+clear of the second forecast later, the second passing a round cell at a known distance; and
+the runway manager's re-solves on ``data/runway_switch_scenario.yaml`` (seed 4), each with
+the candidate switch times it weighed and their costs (the static Stage 2 of the same
+traffic), whose file states the answer: the switch at 10:19 is the cheapest of its +-5 min
+window.
 """
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 import subprocess
@@ -16,8 +22,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from atm_bringup.pictures import Recording, Tracks, conflict_pairs, ellipse_outline, render, switch_costs
+from atm_bringup.monitor import GraphSummary
+from atm_bringup.monitor import clock as summary_clock
+from atm_bringup.pictures import Recording, Tracks, conflict_pairs, draw, ellipse_outline, render
+from atm_bringup.pictures.conflicts import MAX_PAIRS, render_conflicts
 from atm_bringup.recorder import MessageTypes
+from atm_common.conversions import from_time as seconds
 from atm_msgs.msg import (
     AircraftState,
     AircraftStateArray,
@@ -47,14 +57,19 @@ SWITCH_SEED = 4
 BEST_SWITCH = 10 * 3600.0 + 19 * 60.0    # 10:19, as the scenario file states
 ALL_TOPICS = ("/clock", "/aircraft_states", "/conflict_advisories", "/weather/forecast", "/weather/truth",
               "/trajectory/plan", "/runway/schedule")
+CELL_RADIUS = 10_000.0                   # [m] the round cell of forecast 2
+PROTECTED_RADIUS = 8_000.0               # [m]
+PASS_DISTANCE = 30_000.0                 # [m] plan 2 passes the round cell's centre this far north
+PASS_TIME = START + 120.0                # when it does
+GOAL = (-220_000.0, 30_000.0)            # [m] plan 2's goal
 
 
-def stamp(seconds: float) -> Time:
-    return Time(sec=int(math.floor(seconds)), nanosec=int(round((seconds - math.floor(seconds)) * 1e9)))
+def stamp(time: float) -> Time:
+    return Time(sec=int(math.floor(time)), nanosec=int(round((time - math.floor(time)) * 1e9)))
 
 
-def header(seconds: float) -> Header:
-    return Header(stamp=stamp(seconds), frame_id="map")
+def header(time: float) -> Header:
+    return Header(stamp=stamp(time), frame_id="map")
 
 
 def aircraft(callsign: str, x: float, y: float, heading: float) -> AircraftState:
@@ -63,10 +78,12 @@ def aircraft(callsign: str, x: float, y: float, heading: float) -> AircraftState
 
 
 def crossing(t: float) -> list[AircraftState]:
-    """OWN1 flies east, INT1 north, both reach (-387.5 km, 0) at MEET; FAR1 stays 200 km away."""
+    """OWN1 flies east, INT1 north, both reach (-387.5 km, 0) at MEET; FAR1 and FAR2 fly west side by side
+    3 km apart, 200 km away."""
     return [aircraft("OWN1", -400_000.0 + SPEED * t, 0.0, 0.0),
             aircraft("INT1", -400_000.0 + SPEED * MEET, SPEED * (t - MEET), math.pi / 2),
-            aircraft("FAR1", -400_000.0 - SPEED * t, 200_000.0, math.pi)]
+            aircraft("FAR1", -400_000.0 - SPEED * t, 200_000.0, math.pi),
+            aircraft("FAR2", -400_000.0 - SPEED * t, 203_000.0, math.pi)]
 
 
 def cell(center_y: float) -> WeatherCell:
@@ -77,8 +94,8 @@ def cell(center_y: float) -> WeatherCell:
                        rotation_bound=0.5, protected_radius=8_000.0)
 
 
-def schedule_message() -> RunwaySchedule:
-    """The schedule of the static Stage 2 at its best switch time (what the runway manager would publish)."""
+def switch_sweep():
+    """The static Stage 2 on the scenario over its +-5 min window: the costs the runway manager weighs."""
     from atm_runway import ArrivalControlSettings, Stage2Settings, WindLimits, plan_from_wind_model, sweep_switch_times
     from atm_common.scenario import load_scenario
 
@@ -87,10 +104,17 @@ def schedule_message() -> RunwaySchedule:
     plan = plan_from_wind_model(scenario.wind, arrivals.airport, ("27L", "27R"), (("36L", "36R"),), START,
                                 START + 3600.0, WindLimits(forecast_interval=300.0))
     sweep = sweep_switch_times(arrivals.graph, arrivals.aircraft, plan.initial, plan.next, plan.switch_times,
-                               Stage2Settings(control=ArrivalControlSettings(holding_time=arrivals.holding_time)))
-    best = sweep.best
+                               Stage2Settings(control=ArrivalControlSettings(holding_time=arrivals.holding_time)),
+                               keep_results=True)
+    return plan, sweep
+
+
+def schedule_message(plan, sweep, now: float, schedule_id: int, candidates: list[int]) -> RunwaySchedule:
+    """A re-solve at ``now`` that weighed the sweep's switch times ``candidates`` (indices) and chose the cheapest."""
+    chosen = min(candidates, key=lambda k: sweep.costs[k])
+    best = sweep.results[chosen]
     return RunwaySchedule(
-        header=header(START), schedule_id=3, status=RunwaySchedule.OK, current_configuration=list(plan.initial),
+        header=header(now), schedule_id=schedule_id, status=RunwaySchedule.OK, current_configuration=list(plan.initial),
         next_configuration=list(plan.next), switch_time=stamp(best.switch_time),
         switch_window_start=stamp(plan.switch_window[0]), switch_window_end=stamp(plan.switch_window[1]),
         arrivals=[ScheduledArrival(callsign=p.callsign, wake_category=int(p.wake_category), runway=p.runway,
@@ -98,7 +122,30 @@ def schedule_message() -> RunwaySchedule:
                                    edge_speeds=[float(v) for v in p.edge_speeds], landing_time=stamp(p.landing_time),
                                    nominal_landing_time=stamp(p.nominal_landing_time), delay=float(p.delay))
                   for p in best.plans],
-        total_delay=float(np.sum(best.delays)), total_holds=int(best.total_holds), cost=float(best.cost))
+        total_delay=float(np.sum(best.delays)), total_holds=int(best.total_holds), cost=float(best.cost),
+        cost_bound=float(best.cost), candidate_switch_times=[stamp(sweep.switch_times[k]) for k in candidates],
+        candidate_costs=[float(sweep.costs[k]) for k in candidates])
+
+
+@functools.lru_cache(maxsize=1)
+def schedules() -> tuple[RunwaySchedule, ...]:
+    """Re-solves at 10:00 (the whole window), 10:20:30 (the grid times not past) and 10:20:45 (the switch
+    committed: one candidate), and a stale one after them."""
+    plan, sweep = switch_sweep()
+    times = list(sweep.switch_times)
+    late = [k for k, t in enumerate(times) if t >= START + 21 * 60.0]
+    committed = schedule_message(plan, sweep, START + 20 * 60.0 + 45.0, 5, late)
+    committed.candidate_switch_times, committed.candidate_costs = [committed.switch_time], [committed.cost]
+    stale = schedule_message(plan, sweep, START + 20 * 60.0 + 50.0, 5, late)
+    stale.stale, stale.status = True, RunwaySchedule.INVALID_INPUT
+    return (schedule_message(plan, sweep, START, 3, list(range(len(times)))),
+            schedule_message(plan, sweep, START + 20 * 60.0 + 30.0, 4, late), committed, stale)
+
+
+def round_cell(x: float, y: float) -> WeatherCell:
+    return WeatherCell(id=2, center=Point(x=x, y=y, z=11_000.0), shape_matrix=[1 / CELL_RADIUS ** 2, 0.0, 0.0,
+                                                                              1 / CELL_RADIUS ** 2],
+                       center_diffusion=[1.0, 0.0, 0.0, 1.0], protected_radius=PROTECTED_RADIUS)
 
 
 def messages(topics) -> list[tuple[str, float, object]]:
@@ -113,8 +160,13 @@ def messages(topics) -> list[tuple[str, float, object]]:
                                         collision_probability=0.7 if k < 30 else 0.2,
                                         alert_level=ConflictAdvisory.RESOLUTION_ADVISORY if k >= 12
                                         else ConflictAdvisory.TRAFFIC_ADVISORY)
-            out.append(("/conflict_advisories", START + t,
-                        ConflictAdvisoryArray(header=header(START + t), advisories=[advisory])))
+            # A conflict by probability alone (above the alert threshold, no vector) and a pair below it.
+            side_by_side = ConflictAdvisory(ownship="FAR2", intruder="FAR1", status=ConflictAdvisory.OK,
+                                            collision_probability=0.3, alert_level=ConflictAdvisory.TRAFFIC_ADVISORY)
+            faint = ConflictAdvisory(ownship="OWN1", intruder="FAR1", status=ConflictAdvisory.OK,
+                                     collision_probability=0.01, alert_level=ConflictAdvisory.TRAFFIC_ADVISORY)
+            out.append(("/conflict_advisories", START + t, ConflictAdvisoryArray(
+                header=header(START + t), advisories=[advisory, side_by_side, faint])))
     snapshots = [WeatherSnapshot(valid_time=stamp(START + 300.0 * k), cells=[cell(7.7 * 300.0 * k)]) for k in range(3)]
     out.append(("/weather/forecast", START, WeatherForecast(header=header(START), forecast_id=1, step=300.0,
                                                             snapshots=snapshots)))
@@ -122,12 +174,30 @@ def messages(topics) -> list[tuple[str, float, object]]:
         truth = WeatherSnapshot(valid_time=stamp(START + 100.0 * k), cells=[cell(770.0 * k)])
         out.append(("/weather/truth", START + 100.0 * k,
                     WeatherForecast(header=header(START + 100.0 * k), forecast_id=1, snapshots=[truth])))
+    # Forecast 2, issued at 10:01, holds the round cell still at (-300, 0) km over its lead times.
+    out.append(("/weather/forecast", START + 60.0, WeatherForecast(
+        header=header(START + 60.0), forecast_id=2, step=300.0,
+        snapshots=[WeatherSnapshot(valid_time=stamp(START + 60.0 + 300.0 * k), cells=[round_cell(-300_000.0, 0.0)])
+                   for k in range(3)])))
     angle = np.linspace(0.0, math.pi, 40)
     route = [Point(x=-300_000.0 - 100_000.0 * math.cos(a), y=35_000.0 * math.sin(a), z=11_000.0) for a in angle]
-    out.append(("/trajectory/plan", START + 1.0, TrajectoryPlan(
-        header=header(START), callsign="OWN1", plan_id=1, forecast_id=1, mode_sequence=[2, 1, 2],
-        final_time=2400.0, sample_times=list(np.linspace(0.0, 2400.0, 40)), positions=route, cost=203.8)))
-    out.append(("/runway/schedule", START + 2.0, schedule_message()))
+    first = TrajectoryPlan(header=header(START), callsign="OWN1", plan_id=1, forecast_id=1, mode_sequence=[2, 1, 2],
+                           final_time=100.0, sample_times=list(np.linspace(0.0, 100.0, 40)), positions=route,
+                           cost=203.8, goal=Point(x=-200_000.0, y=0.0, z=math.nan))
+    out.append(("/trajectory/plan", START + 1.0, first))
+    # Found clear of forecast 2: published again with its id.
+    out.append(("/trajectory/plan", START + 61.0, TrajectoryPlan(**{
+        name: getattr(first, name) for name in first.get_fields_and_field_types()} | {"forecast_id": 2})))
+    # Plan 2, made from forecast 2 at 10:01: a straight line 30 km north of the cell, over it at PASS_TIME.
+    sample_times = np.linspace(0.0, 120.0, 121)
+    line = [Point(x=-300_000.0 + SPEED * (START + 60.0 + t - PASS_TIME), y=PASS_DISTANCE, z=11_000.0)
+            for t in sample_times]
+    out.append(("/trajectory/plan", START + 62.0, TrajectoryPlan(
+        header=header(START + 60.0), callsign="OWN1", plan_id=2, forecast_id=2, mode_sequence=[1],
+        final_time=120.0, sample_times=list(sample_times), positions=line, cost=120.0,
+        goal=Point(x=GOAL[0], y=GOAL[1], z=math.nan))))
+    for schedule in schedules():
+        out.append(("/runway/schedule", seconds(schedule.header.stamp) + 1.0, schedule))
     return sorted([m for m in out if m[0] in topics], key=lambda m: m[1])
 
 
@@ -154,18 +224,19 @@ def to_rosbags(message, msgtype: str, typestore):
     return typestore.types[msgtype](**{name: convert(getattr(message, name), *node) for name, node in fields})
 
 
-def write_bag(path: Path, topics=ALL_TOPICS) -> Path:
-    """A rosbag2 MCAP bag of the chosen topics, definitions from the installed interfaces."""
+def write_bag(path: Path, topics=ALL_TOPICS, recorded: list[tuple[str, float, object]] | None = None) -> Path:
+    """A rosbag2 MCAP bag of the chosen topics (of ``recorded``, default the module's recording), definitions
+    from the installed interfaces."""
     types = MessageTypes()
     with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
         connections = {}
-        for topic, seconds, message in messages(topics):
+        for topic, time, message in (messages(topics) if recorded is None else recorded):
             name = type(message).__module__.split(".")[0] + "/msg/" + type(message).__name__
             if topic not in connections:
                 msgdef, digest = types.definition(name)
                 connections[topic] = writer.add_connection(topic, name, msgdef=msgdef, rihs01=digest)
             data = types.typestore.serialize_cdr(to_rosbags(message, name, types.typestore), name)
-            writer.write(connections[topic], int(round(seconds * 1e9)), data)
+            writer.write(connections[topic], int(round(time * 1e9)), data)
     return path
 
 
@@ -201,10 +272,10 @@ def check_png(path: Path) -> None:
 
 def test_render_writes_the_three_pictures(bag, table, tmp_path, caplog):
     caplog.set_level(logging.INFO, logger="atm_bringup.pictures")
-    written = render(bag, tmp_path / "out", conflict_table=table, scenario=SWITCH_SCENARIO, seed=SWITCH_SEED)
-    assert "wrote " + str(tmp_path / "out" / "trajectory.png") + " (1 plans, 1 flown paths)" in caplog.text
-    # The slice is at the crossing's closing speed, 5 km/min x sqrt 2 = 117.9 m/s = 229 kt.
-    assert "(1 pairs, slice at c = 229 kt)" in caplog.text
+    written = render(bag, tmp_path / "out", conflict_table=table)
+    assert "wrote " + str(tmp_path / "out" / "trajectory.png") + " (2 plans, 1 flown paths)" in caplog.text
+    # The crossing's slice is at its closing speed, 5 km/min x sqrt 2 = 117.9 m/s = 229 kt.
+    assert "(3 pairs, slices at c = 229, " in caplog.text
     assert [p.name for p in written] == ["conflicts.png", "trajectory.png", "runway.png"]
     assert "not decode" not in caplog.text
     for path in written:
@@ -220,7 +291,9 @@ def test_conflict_pair_follows_the_crossing_geometry(bag):
         pairs = conflict_pairs(recording, Tracks.from_recording(recording))
     finally:
         recording.close()
-    assert [(p.own, p.intruder) for p in pairs] == [("OWN1", "INT1")]
+    # The conflicts first (a resolution advisory; a probability above the alert threshold), then the rest.
+    assert [(p.own, p.intruder, p.conflict) for p in pairs] == [
+        ("OWN1", "INT1", True), ("FAR2", "FAR1", True), ("OWN1", "FAR1", False)]
     pair = pairs[0]
     t = 5.0 * np.arange(61)
     closing = SPEED * math.sqrt(2.0)
@@ -242,28 +315,111 @@ def test_pairs_come_from_the_distances_without_advisories(tmp_path):
         pairs = conflict_pairs(recording, Tracks.from_recording(recording))
     finally:
         recording.close()
-    assert [(p.own, p.intruder) for p in pairs] == [("INT1", "OWN1")]
+    assert [(p.own, p.intruder) for p in pairs] == [("INT1", "OWN1"), ("FAR1", "FAR2")]
     assert pairs[0].miss_distance == pytest.approx(0.0, abs=1e-6) and math.isnan(pairs[0].probability)
+    assert pairs[1].miss_distance == pytest.approx(3000.0, abs=1e-6)
     # Seen from the other aircraft: the same u and c, the miss distance's sign flipped (here 0).
     np.testing.assert_allclose(pairs[0].probe[:, 0], SPEED * math.sqrt(2.0) * (MEET - 5.0 * np.arange(61)), atol=1e-6)
     np.testing.assert_allclose(pairs[0].probe[:, 1], 0.0, atol=1e-6)
 
 
-def test_switch_costs_pick_the_scenario_switch_time(bag):
-    """J(t_s) on the 1-minute grid of 10:17-10:27 is cheapest at 10:19 (the scenario file's figure)."""
+def test_runway_picture_draws_the_costs_of_the_resolve_that_chose_the_switch(bag, tmp_path):
+    """J(t_s) is the schedule's own: the latest feasible re-solve that weighed more than one switch time; its
+    choice (starred) is the cheapest it weighed; the schedule drawn and its marked switch are the latest feasible."""
+    drawn = draw(bag, tmp_path / "runway", conflict_table=tmp_path / "none.atmr")["runway.png"]
+    published = schedules()
+    latest, sweep = published[2], published[1]          # the committed re-solve; the one at 10:20:30 before it
+    assert drawn.schedule_id == latest.schedule_id == 5 and not latest.stale
+    assert drawn.switch_time == seconds(latest.switch_time)
+    assert drawn.sweep_schedule_id == 4
+    np.testing.assert_array_equal(drawn.candidate_times, [seconds(t) for t in sweep.candidate_switch_times])
+    np.testing.assert_array_equal(drawn.candidate_costs, sweep.candidate_costs)
+    assert drawn.chosen_switch_time == seconds(sweep.switch_time)
+    assert drawn.chosen_switch_time == drawn.candidate_times[np.argmin(drawn.candidate_costs)]
+    assert drawn.candidate_times.min() >= START + 21 * 60.0, "a re-solve weighs no switch time in its past"
+    # One point per feasible re-solve with a switch (the stale one left out), in order.
+    np.testing.assert_array_equal(drawn.resolve_times, [seconds(s.header.stamp) for s in published[:3]])
+    np.testing.assert_array_equal(drawn.resolve_switch_times, [seconds(s.switch_time) for s in published[:3]])
+    # The first re-solve weighed the whole window: the scenario file's answer.
+    assert seconds(published[0].switch_time) == BEST_SWITCH
+    assert len(published[0].candidate_switch_times) == 11
+
+
+def test_trajectory_picture_names_each_plans_forecast_and_passes_the_cell(bag, tmp_path):
+    drawn = draw(bag, tmp_path / "trajectory", conflict_table=tmp_path / "none.atmr")["trajectory.png"]
+    # Plan 1 was made from forecast 1 and later found clear of forecast 2; plan 2 was made from forecast 2.
+    assert [(p.plan_id, p.forecast_id, p.checked_forecast_id) for p in drawn.plans] == [(1, 1, 2), (2, 2, 2)]
+    assert [p.forecast_issued for p in drawn.plans] == [START, START + 60.0]
+    assert drawn.forecast_id == 2, "the cells drawn are those of the forecast the latest plan was made from"
+    assert drawn.goal == GOAL
+    # Plan 2 flies a straight line PASS_DISTANCE north of the still round cell: closest over it at PASS_TIME,
+    # PASS_DISTANCE - cell radius - protected radius from the protected ring.
+    (ring,) = drawn.rings
+    assert ring.cell_id == 2 and ring.time == pytest.approx(PASS_TIME, abs=1.0)
+    np.testing.assert_allclose(ring.center, [-300_000.0, 0.0])
+    assert ring.clearance == pytest.approx(PASS_DISTANCE - CELL_RADIUS - PROTECTED_RADIUS, abs=50.0)
+    # The flown path is drawn over the time the plans cover, with FLOWN_MARGIN either side.
+    from atm_bringup.pictures.trajectory import FLOWN_MARGIN
+
+    assert drawn.flown == ("OWN1",)
+    assert drawn.flown_span == (START - FLOWN_MARGIN, START + 180.0 + FLOWN_MARGIN)
+    east_min, east_max, north_min, north_max = drawn.frame
+    assert east_min <= GOAL[0] / 1000.0 <= east_max and north_min <= GOAL[1] / 1000.0 <= north_max
+
+
+def test_pictures_agree_with_the_run_summary(bag, tmp_path):
+    """The run summary (what the demo writes to summary.json), built from the same messages: every conflict
+    in it is drawn, and runway.png marks its switch time."""
+    summary = GraphSummary(alert_threshold=0.15)
     recording = Recording(bag)
     try:
-        schedule = recording.messages("/runway/schedule")[-1][1]
+        events = sorted([(t, topic, m) for topic in ("/aircraft_states", "/conflict_advisories", "/trajectory/plan",
+                                                     "/runway/schedule") for t, m in recording.messages(topic)],
+                        key=lambda e: e[0])
     finally:
         recording.close()
-    result = switch_costs(schedule, SWITCH_SCENARIO, SWITCH_SEED)
-    assert not isinstance(result, str), result
-    times, costs = result
-    np.testing.assert_allclose(times, START + 60.0 * np.arange(17, 28))
-    assert np.all(np.isfinite(costs)) and times[np.argmin(costs)] == BEST_SWITCH
-    assert np.min(costs) == pytest.approx(schedule.cost)
-    wrong = switch_costs(schedule, Path(__file__).parent / "data" / "small_scenario.yaml", 0)
-    assert isinstance(wrong, str) and "does not hold the schedule's arrivals" in wrong
+    handlers = {"/aircraft_states": summary.on_states, "/conflict_advisories": summary.on_advisories,
+                "/trajectory/plan": summary.on_plan, "/runway/schedule": summary.on_schedule}
+    for _, topic, message in events:
+        handlers[topic](message)
+    figures = summary.summary()
+    assert set(figures["conflicts"]) == {"INT1/OWN1", "FAR1/FAR2"}
+    drawn = draw(bag, tmp_path / "summary", conflict_table=tmp_path / "none.atmr", alert_threshold=0.15)
+    conflicts = {pair.key for pair in drawn["conflicts.png"].pairs if pair.conflict}
+    assert conflicts == set(figures["conflicts"])
+    # The summary keeps the last schedule's switch (the stale one repeats the committed switch).
+    assert figures["runway_switch"] == summary_clock(drawn["runway.png"].switch_time)
+    assert figures["plans"] == len(drawn["trajectory.png"].plans)
+
+
+def test_every_conflict_is_drawn_beyond_the_panel_count(tmp_path, table):
+    """Eight conflicts (more than MAX_PAIRS): all eight get a panel; a pair below the alert threshold does not."""
+    pairs = 8
+    assert pairs > MAX_PAIRS
+    out = []
+    for k in range(31):
+        t = 10.0 * k
+        crowd = []
+        for lane in range(pairs):
+            y = 60_000.0 * lane
+            crowd += [aircraft(f"E{lane}", -400_000.0 + SPEED * t, y, 0.0),
+                      aircraft(f"N{lane}", -400_000.0 + SPEED * MEET, y + SPEED * (t - MEET), math.pi / 2)]
+        out.append(("/aircraft_states", START + t, AircraftStateArray(header=header(START + t), aircraft=crowd)))
+        advisories = [ConflictAdvisory(ownship=f"E{lane}", intruder=f"N{lane}", status=ConflictAdvisory.OK,
+                                       collision_probability=0.5 - 0.01 * lane) for lane in range(pairs)]
+        advisories.append(ConflictAdvisory(ownship="E0", intruder="N1", status=ConflictAdvisory.OK,
+                                           collision_probability=0.05))
+        out.append(("/conflict_advisories", START + t,
+                    ConflictAdvisoryArray(header=header(START + t), advisories=advisories)))
+    recording = Recording(write_bag(tmp_path / "crowd", ("/aircraft_states", "/conflict_advisories"), out))
+    try:
+        drawn = render_conflicts(recording, Tracks.from_recording(recording), tmp_path / "crowd.png", table,
+                                 alert_threshold=0.15)
+    finally:
+        recording.close()
+    assert [(p.own, p.intruder) for p in drawn.pairs] == [(f"E{lane}", f"N{lane}") for lane in range(pairs)]
+    assert all(p.conflict for p in drawn.pairs)
+    check_png(drawn.path)
 
 
 def test_ellipse_outline_and_protected_ring():
@@ -290,8 +446,7 @@ def test_missing_topics_render_what_they_can(tmp_path, table, game_table, caplog
     assert "trajectory.png skipped" in caplog.text and "runway.png skipped" in caplog.text
     caplog.clear()
     schedule_only = write_bag(tmp_path / "schedule", ("/runway/schedule",))
-    written = render(schedule_only, tmp_path / "schedule_out", conflict_table=table, scenario=SWITCH_SCENARIO,
-                     seed=SWITCH_SEED)
+    written = render(schedule_only, tmp_path / "schedule_out", conflict_table=table)
     assert [p.name for p in written] == ["runway.png"] and "conflicts.png skipped" in caplog.text
     weather_only = write_bag(tmp_path / "weather", ("/weather/forecast", "/weather/truth"))
     assert [p.name for p in render(weather_only, tmp_path / "weather_out")] == ["trajectory.png"]
@@ -315,7 +470,7 @@ def test_command_line(table, tmp_path):
                             timeout=120)
     assert result.returncode == 0, result.stdout + result.stderr
     assert sorted(p.name for p in (tmp_path / "cli").glob("*.png")) == ["conflicts.png", "trajectory.png"]
-    assert "slice at c = 300 kt" in result.stdout
+    assert "(2 pairs, slices at c = 300, 300 kt)" in result.stdout
     missing = subprocess.run([str(executable("atm_bringup", "pictures")), str(tmp_path / "no_bag")],
                              capture_output=True, text=True, timeout=60)
     assert missing.returncode == 2 and "cannot read bag" in missing.stdout

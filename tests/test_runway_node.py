@@ -12,6 +12,7 @@ import math
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 from atm_msgs.msg import AircraftCommand, AircraftState, AircraftStateArray, RunwaySchedule, WindField
 from atm_common.scenario import load_scenario
@@ -132,6 +133,14 @@ def test_schedule_names_a_switch_inside_its_window(run):
         switch = seconds(schedule.switch_time)
         assert start <= switch <= end, f"schedule {schedule.schedule_id}: switch {switch} outside [{start}, {end}]"
         assert end - start <= 600.0 + 1e-6 and switch % 60.0 == pytest.approx(0.0, abs=1e-6)
+        # The schedule carries what it weighed: its switch is the cheapest candidate, none in its past.
+        candidates = np.array([seconds(t) for t in schedule.candidate_switch_times])
+        costs = np.array(schedule.candidate_costs)
+        assert candidates.size == costs.size >= 1 and np.isfinite(costs).any()
+        assert candidates[np.argmin(costs)] == switch
+        assert candidates.min() >= seconds(schedule.header.stamp) - 1e-6 and candidates.max() <= end + 1e-6
+        assert schedule.cost_bound == schedule.cost and schedule.optimality_gap == 0.0
+    assert any(len(s.candidate_switch_times) > 1 for s in named), "no re-solve weighed more than one switch time"
     later = [s for s in feasible(run) if seconds(s.header.stamp) > seconds(switch_schedule(run).switch_time)]
     assert later and all(list(s.current_configuration) == NEXT for s in later), \
         "after the switch time the configuration in use must be the new one"

@@ -147,6 +147,7 @@ def test_storm_moved_onto_the_path_gives_a_plan_that_clears_it(graph):
     assert list(first.mode_sequence) and len(first.switch_times) == len(first.mode_sequence) - 1
     end = first.positions[-1]
     assert math.hypot(end.x - GOAL[0], end.y - GOAL[1]) < 5 * KM, "the plan ends at the goal"
+    assert (first.goal.x, first.goal.y) == tuple(GOAL) and math.isnan(first.goal.z), "the plan names its goal"
     # Path and markers of that plan.
     listener.wait_for(lambda: listener.received("/trajectory/path"), 10.0, "the plan's path")
     path = listener.received("/trajectory/path")[-1]

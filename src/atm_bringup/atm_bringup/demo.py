@@ -247,8 +247,7 @@ def run(arguments: argparse.Namespace) -> int:
         try:
             from .pictures import render
 
-            scenario = Path(arguments.scenario).resolve() if arguments.scenario else None
-            for picture in render(bag, output, conflict_table=conflict_table, scenario=scenario, seed=arguments.seed):
+            for picture in render(bag, output, conflict_table=conflict_table, alert_threshold=summary.alert_threshold):
                 print(f"[demo] picture {picture}", flush=True)
         except Exception as error:  # noqa: BLE001 - the recording stays usable without pictures
             print(f"[demo] pictures failed: {type(error).__name__}: {error}", flush=True)

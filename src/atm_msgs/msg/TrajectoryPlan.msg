@@ -11,7 +11,8 @@ uint8 PREEMPTED = 4           # a newer request replaced this one
 std_msgs/Header header        # stamp = start of the plan; frame_id = ENU frame
 string callsign
 uint32 plan_id
-uint32 forecast_id            # weather forecast the plan was made against
+uint32 forecast_id            # weather forecast the plan was made against (or, published again, found clear of)
+geometry_msgs/Point goal      # ENU [m] the position the plan flies to; z NaN when the altitude is free
 uint8 status
 string status_message
 bool stale                    # true when a newer input could not be planned for

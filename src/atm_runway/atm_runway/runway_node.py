@@ -515,6 +515,8 @@ class RunwayManagerNode(Node):
         self._schedule_id += 1
         switch = plan.switch_time if plan.switch_time is not None and plan.next_configuration else 0.0
         window = plan.switch_window if plan.next_configuration and plan.switch_window else (0.0, 0.0)
+        swept = [(float(t), float(c)) for t, c in zip(plan.switch_times, plan.switch_costs)
+                 if plan.next_configuration and math.isfinite(t)]
         return RunwaySchedule(
             header=header(plan.time, self.frame_id), schedule_id=self._schedule_id, status=RunwaySchedule.OK,
             status_message=plan.message, stale=False, current_configuration=list(plan.current_configuration),
@@ -526,6 +528,8 @@ class RunwayManagerNode(Node):
                 landing_time=to_time(f.landing_time), nominal_landing_time=to_time(f.nominal_landing_time),
                 delay=float(f.delay), frozen=bool(f.frozen)) for f in plan.flights],
             total_delay=float(plan.total_delay), total_holds=int(plan.total_holds), cost=float(plan.cost),
+            cost_bound=float(plan.cost), optimality_gap=0.0,
+            candidate_switch_times=[to_time(t) for t, _ in swept], candidate_costs=[c for _, c in swept],
             solve_time=float(plan.solve_time))
 
     def _publish_failure(self, status: ScheduleStatus, reason: str, solve_time: float) -> None:

@@ -121,6 +121,12 @@ def implausible(east: float, north: float, altitude: float, airspeed: float, mas
     return ""
 
 
+def goal_point(goal: tuple[float, ...]) -> Point:
+    """A goal (east, north[, altitude]) [m] as a Point; NaN where it has no value (altitude free, no goal)."""
+    values = [float(v) for v in goal] + [math.nan] * (3 - len(goal))
+    return Point(x=values[0], y=values[1], z=values[2])
+
+
 @dataclass(frozen=True)
 class Request:
     """What to plan: the aircraft, the goal (east, north[, altitude]) [m], and solver options.
@@ -557,7 +563,7 @@ class TrajectoryPlannerNode(Node):
             self._counts["bad_inputs"] += 1
             self._warn("goal callsign", f"goal refused: {reason}")
             goal_handle.abort()
-            return PlanTrajectory.Result(plan=TrajectoryPlan(callsign=bounded(goal.callsign, 32),
+            return PlanTrajectory.Result(plan=TrajectoryPlan(callsign=bounded(goal.callsign, 32), goal=goal_point(()),
                                                              status=TrajectoryPlan.INVALID_INPUT, status_message=reason))
         request = Request(goal.callsign, (goal.goal.x, goal.goal.y, goal.goal.z) if self.settings.vertical
                           else (goal.goal.x, goal.goal.y), tuple(int(q) for q in goal.initial_mode_sequence),
@@ -569,7 +575,7 @@ class TrajectoryPlannerNode(Node):
             if goal_handle.is_cancel_requested:
                 ticket.stop.set()
         result = context.result if context.result is not None else TrajectoryPlan(
-            callsign=goal.callsign, status=int(ticket.outcome.status) if ticket.outcome else TrajectoryPlan.PREEMPTED,
+            callsign=goal.callsign, goal=goal_point(request.goal), status=int(ticket.outcome.status) if ticket.outcome else TrajectoryPlan.PREEMPTED,
             status_message=ticket.outcome.message if ticket.outcome else "")
         if goal_handle.is_cancel_requested and result.status == TrajectoryPlan.PREEMPTED:
             goal_handle.canceled()
@@ -751,7 +757,7 @@ class TrajectoryPlannerNode(Node):
                          forecast_id: int, plan_id: int) -> TrajectoryPlan:
         return TrajectoryPlan(
             header=header(start_time, self.frame_id), callsign=request.callsign, plan_id=plan_id,
-            forecast_id=forecast_id, status=TrajectoryPlan.OK, status_message=plan.message, stale=False,
+            forecast_id=forecast_id, goal=goal_point(request.goal), status=TrajectoryPlan.OK, status_message=plan.message, stale=False,
             mode_sequence=[int(q) for q in plan.mode_sequence], switch_times=[float(s) for s in plan.switch_times],
             final_time=float(plan.final_time), sample_times=[float(t) for t in plan.sample_times],
             positions=[Point(x=float(p[0]), y=float(p[1]), z=float(p[2])) for p in plan.positions],
@@ -774,7 +780,8 @@ class TrajectoryPlannerNode(Node):
                 setattr(message, name, getattr(last, name))
         else:
             message = TrajectoryPlan(header=header(self._now(), self.frame_id), callsign=callsign,
-                                     forecast_id=self._forecast_id)
+                                     forecast_id=self._forecast_id,
+                                     goal=goal_point(request.goal if request is not None else ()))
         message.status, message.status_message, message.stale = int(status), reason, last is not None
         message.solve_time = float(solve_time)
         goal_without_plan = request is not None and request.source == "goal" and flown is None
