@@ -42,6 +42,18 @@ Problem 5.8 for every switch time. Figures:
 A PNG (``--plot``, default next to ``--out``) shows J(t_s), the sensitivity histogram
 and the landing schedule at t_s*.
 
+``--static`` runs the static landing-problem part instead (results in
+``benchmarks/results/bench_runway_static.json`` unless ``--out`` says otherwise): generated
+instances of the classical static problem (``_landing_instances``: windows, targets, linear
+earliness and lateness costs, asymmetric separation, 1-4 runways, 10-100 aircraft; the
+default set is short, ``--static-full`` the whole grid), each solved by ``solve_milp`` and by
+the plain textbook big-M MILP on the same HiGHS with one thread, one after the other in the
+same run, with the optimum by exhaustion for <= 9 aircraft; per instance the times and
+their ratio; then ``milp_runway_choice``: the 85-aircraft JFK Problem 5.8 at t_s* with the
+runway free within each node, by ``solve_milp``, against the exact algorithm's optimum.
+Goals: every instance optimal, our total time <= 1/5 of the baseline's, no instance over
+10 s, the JFK runway-choice MILP optimal in <= 10 s.
+
 Each figure is printed next to the thesis's (best switch 20:37, 5 aircraft hold once at
 v4, 9 of 83 delayed by < 2.25 min; 81% of t_s* in 20:35-20:38 and at most 6 holds;
 0.99 s per CPLEX MILP). Goals on the 2-core machine: exact sweep <= 1 s, MILP sweep
@@ -101,6 +113,7 @@ for _package in ("atm_common", "atm_sim", "atm_runway"):  # the source tree when
 import atm_runway  # noqa: E402
 from atm_runway import (  # noqa: E402
     THESIS_FIGURES,
+    LandingOrder,
     MilpSettings,
     Stage2Settings,
     WindLimits,
@@ -208,7 +221,7 @@ def run_benchmark(args: argparse.Namespace) -> dict[str, Any]:
     fixed_problem, _ = switch_problem(case.graph, routes, merge, best_time, plan.initial, plan.next, rule)
     for shift in (1, 2):
         started = time.perf_counter()
-        shifted = solve_milp(dataclasses.replace(fixed_problem, position_shift=shift),
+        shifted = solve_milp(dataclasses.replace(fixed_problem, order=LandingOrder.SHIFTED, position_shift=shift),
                              MilpSettings(time_limit=args.milp_time_limit))
         report[f"milp_position_shift_{shift}"] = {
             "switch_time": format_clock(best_time), "status": shifted.status.name,
@@ -276,6 +289,89 @@ def run_benchmark(args: argparse.Namespace) -> dict[str, Any]:
     report["contention"] = contention.report()
     report["load_average_at_end"] = load_average()
     return report
+
+
+# --------------------------------------------------------------------------- static instances
+STATIC_DEFAULT = [(8, 1), (9, 2), (9, 3), (10, 1), (10, 2), (20, 1), (20, 2), (20, 3), (30, 2), (30, 4), (50, 3),
+                  (50, 4)]
+STATIC_FULL = [(n, r) for n in (7, 8, 9) for r in (1, 2, 3, 4)] + \
+    [(n, r) for n in (10, 20, 30, 50, 75, 100) for r in (1, 2, 3, 4)]
+
+
+def run_static(args: argparse.Namespace) -> dict[str, Any]:
+    """The static part (module docstring): per-instance figures, totals, goals and the JFK runway-choice MILP."""
+    from _landing_instances import baseline_milp, brute_force_cost, generate_instance
+
+    contention = ContentionMeter()
+    report: dict[str, Any] = {"benchmark": "bench_runway --static", "machine": machine_info(), "load": args.load,
+                              "time_limit_s": args.static_time_limit, "seeds": args.static_seeds}
+    settings = MilpSettings(time_limit=args.static_time_limit)
+    rows = []
+    for n, runway_count in (STATIC_FULL if args.static_full else STATIC_DEFAULT):
+        for seed in range(args.static_seeds):
+            instance = generate_instance(n, runway_count, seed, load=args.load)
+            problem = instance.problem()
+            ours = solve_milp(problem, settings)
+            base = baseline_milp(instance, args.static_time_limit)
+            truth = brute_force_cost(instance) if n <= 9 else None
+            problems = atm_runway.separation_violations(problem, ours) if ours.ok else []
+            row = {"instance": instance.name, "aircraft": n, "runways": runway_count,
+                   "ours": {"status": ours.status.name, "cost": ours.cost, "bound": ours.bound,
+                            "wall_s": ours.solve_time},
+                   "baseline": {"status": base.status, "cost": base.cost, "bound": base.bound, "wall_s": base.wall_s},
+                   "brute_force_cost": truth, "ratio_baseline_over_ours": base.wall_s / max(ours.solve_time, 1e-9),
+                   "valid": not problems}
+            if truth is not None:
+                row["ours_matches_brute_force"] = bool(ours.optimal and abs(ours.cost - truth) <= 1e-4)
+            if ours.optimal and base.status == "OPTIMAL":
+                row["costs_agree"] = bool(abs(ours.cost - base.cost) <= 1e-4 * max(1.0, abs(base.cost)))
+            rows.append(row)
+            print(f"{instance.name:>12}: ours {ours.status.name:>8} {ours.cost:10.1f} in {ours.solve_time:6.2f} s, "
+                  f"baseline {base.status:>8} {base.cost:10.1f} in {base.wall_s:6.2f} s, ratio "
+                  f"{row['ratio_baseline_over_ours']:6.2f}" + ("" if truth is None else f", brute force {truth:.1f}"),
+                  flush=True)
+    ours_total = sum(r["ours"]["wall_s"] for r in rows)
+    base_total = sum(r["baseline"]["wall_s"] for r in rows)
+    report["instances"] = rows
+    report["totals"] = {
+        "instances": len(rows),
+        "ours_optimal": sum(r["ours"]["status"] == "OPTIMAL" for r in rows),
+        "baseline_optimal": sum(r["baseline"]["status"] == "OPTIMAL" for r in rows),
+        "ours_s": ours_total, "baseline_s": base_total, "ratio_baseline_over_ours": base_total / max(ours_total, 1e-9),
+        "ours_max_s": max(r["ours"]["wall_s"] for r in rows),
+        "all_valid": all(r["valid"] for r in rows),
+        "brute_force_agreement": [r["ours_matches_brute_force"] for r in rows if "ours_matches_brute_force" in r],
+        "note": "a time-out counts at the limit, so a ratio with a baseline time-out is a lower bound",
+    }
+    report["jfk_runway_choice"] = _jfk_runway_choice(args)
+    report["goals"] = {"every_instance_optimal": True, "total_time_ratio_at_least": 5.0, "max_instance_s": 10.0,
+                       "jfk_runway_choice_optimal_within_s": 10.0}
+    report["goals_met"] = {
+        "every_instance_optimal": report["totals"]["ours_optimal"] == len(rows),
+        "total_time_ratio_at_least": report["totals"]["ratio_baseline_over_ours"] >= 5.0,
+        "max_instance_s": report["totals"]["ours_max_s"] <= 10.0,
+        "jfk_runway_choice_optimal_within_s": report["jfk_runway_choice"]["status"] == "OPTIMAL"
+        and report["jfk_runway_choice"]["wall_s"] <= 10.0,
+    }
+    report["contention"] = contention.report()
+    report["load_average_at_end"] = load_average()
+    return report
+
+
+def _jfk_runway_choice(args: argparse.Namespace) -> dict[str, Any]:
+    """Problem 5.8 of the JFK case at the exact sweep's t_s*, runway free within each node, by solve_milp."""
+    case = jfk_case(dataclasses.replace(atm_runway.JfkCaseSettings(), seed=args.seed))
+    plan = case.plan
+    sweep = run_stage2(case, stage2=Stage2Settings(), reuse_equal_partitions=True)
+    routes = plan_routes(case.graph, case.arrivals, plan.initial, plan.next)
+    merge = solve_merge_nodes(case.graph, routes, Stage2Settings())
+    problem, _ = switch_problem(case.graph, routes, merge, sweep.best.switch_time, plan.initial, plan.next,
+                                Stage2Settings())
+    attempt = solve_milp(problem, MilpSettings(time_limit=args.milp_time_limit))
+    return {"aircraft": problem.size, "switch_time": format_clock(sweep.best.switch_time),
+            "status": attempt.status.name, "wall_s": attempt.solve_time, "time_limit_s": args.milp_time_limit,
+            "cost_min": attempt.cost / MINUTE if attempt.ok else None, "bound_min": attempt.bound / MINUTE,
+            "gap": attempt.gap, "exact_cost_min": sweep.best.cost / MINUTE}
 
 
 # --------------------------------------------------------------------------- node latency
@@ -566,7 +662,15 @@ def _latency_detail(latency: dict[str, Any]) -> str:
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
                                      formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    parser.add_argument("--out", type=pathlib.Path, required=True, help="results file (JSON)")
+    parser.add_argument("--out", type=pathlib.Path, default=None,
+                        help="results file (JSON); required except with --static")
+    parser.add_argument("--static", action="store_true", help="run the static landing-problem part only")
+    parser.add_argument("--static-full", action="store_true", help="with --static: the whole instance grid")
+    parser.add_argument("--static-seeds", type=int, default=1, help="with --static: instances per size")
+    parser.add_argument("--static-time-limit", type=float, default=10.0,
+                        help="with --static: time limit of each solve, ours and the baseline's [s]")
+    parser.add_argument("--load", type=float, default=0.7,
+                        help="with --static: traffic near the targets over what the runways can take")
     parser.add_argument("--seed", type=int, default=0, help="scenario seed of the arrivals")
     parser.add_argument("--runs", type=int, default=100, help="sensitivity-study runs (>= 100 for the report)")
     parser.add_argument("--repeats", type=int, default=3, help="timed repetitions of each exact sweep (best kept)")
@@ -582,6 +686,10 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--domain-id", type=int, default=int(os.environ.get("ROS_DOMAIN_ID") or 1 + os.getpid() % 100),
                         help="ROS_DOMAIN_ID of the node measurement (default: ROS_DOMAIN_ID, else one from the pid)")
     args = parser.parse_args(argv)
+    if args.out is None:
+        if not args.static:
+            parser.error("--out is required")
+        args.out = REPO_ROOT / "benchmarks" / "results" / "bench_runway_static.json"
     if args.runs < 1 or args.repeats < 1 or args.milp_time_limit <= 0:
         parser.error("--runs and --repeats must be >= 1 and --milp-time-limit > 0")
     return args
@@ -593,6 +701,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         emit_worker_result(latency_worker(json.loads(pathlib.Path(argv[1]).read_text())))
         return 0
     args = parse_args(argv)
+    if args.static:
+        report = run_static(args)
+        totals = report["totals"]
+        print(f"total: ours {totals['ours_s']:.2f} s ({totals['ours_optimal']}/{totals['instances']} optimal, "
+              f"max {totals['ours_max_s']:.2f} s), baseline {totals['baseline_s']:.2f} s "
+              f"({totals['baseline_optimal']} optimal), ratio {totals['ratio_baseline_over_ours']:.2f}")
+        print(f"JFK runway choice: {report['jfk_runway_choice']}")
+        print(f"goals met: {report['goals_met']}")
+        write_json(args.out, report)
+        print(f"results written to {args.out}")
+        return 0
     report = run_benchmark(args)
     plot = args.plot or args.out.with_suffix(".png")
     reason = _plot(report, plot)

@@ -13,6 +13,7 @@ import pytest
 from atm_runway import (
     ArrivalControlSettings,
     ArrivalTimeSet,
+    LandingOrder,
     LandingProblem,
     SolveStatus,
     separation_matrix,
@@ -22,6 +23,13 @@ from atm_runway import (
 
 TABLE = np.array([[1.60, 2.31, 2.31, 4.00], [1.60, 1.85, 1.85, 3.33],
                   [1.00, 1.15, 1.15, 2.67], [1.00, 1.15, 1.15, 1.67]]) * 60.0
+
+
+def order_fields(shift: int | None) -> dict:
+    """The LandingProblem fields of a test case's order: None = first come first served, k = shift by k."""
+    if shift is None:
+        return dict(order=LandingOrder.FIXED, position_shift=None)
+    return dict(order=LandingOrder.SHIFTED, position_shift=shift)
 
 
 def orders_within_shift(items: tuple[int, ...], shift: int | None):
@@ -144,8 +152,8 @@ def congested_problem(rng: np.random.Generator, n: int, runways: int, choice: bo
     windows = tuple(ArrivalTimeSet.after_edge(d, l, v, settings) for d, l, v in zip(departures, lengths, speeds))
     allowed = np.ones((n, runways), dtype=bool) if choice else np.eye(runways, dtype=bool)[rng.integers(0, runways, n)]
     return LandingProblem(windows, departures + lengths / speeds, separation_matrix(categories, TABLE),
-                          hold_cost=600.0, runways=tuple(f"R{k}" for k in range(runways)), allowed_runways=allowed,
-                          position_shift=shift)
+                          earliness_cost=-1.0, hold_cost=600.0, runways=tuple(f"R{k}" for k in range(runways)),
+                          allowed_runways=allowed, **order_fields(shift))
 
 
 def assert_same_optimum(problem: LandingProblem, truth: float) -> None:
@@ -155,7 +163,7 @@ def assert_same_optimum(problem: LandingProblem, truth: float) -> None:
         return
     assert milp.ok, milp.message
     assert milp.cost == pytest.approx(truth, abs=1e-3)
-    if problem.position_shift is None and problem.has_monotone_costs():
+    if problem.order == LandingOrder.FIXED and problem.has_monotone_costs():
         assert solve_fixed_order(problem).cost == pytest.approx(truth, abs=1e-6)
 
 
@@ -192,7 +200,7 @@ def test_position_shifts_only_ever_help() -> None:
     problem = congested_problem(rng, 7, 1, False, None, spread=350.0)
     costs = []
     for shift in (None, 1, 2, 6):
-        costs.append(brute_force(dataclasses.replace(problem, position_shift=shift)))
+        costs.append(brute_force(dataclasses.replace(problem, **order_fields(shift))))
     assert all(b <= a + 1e-9 for a, b in zip(costs, costs[1:]))
     assert costs[-1] < costs[0]  # reordering pays on this instance
 
@@ -242,7 +250,7 @@ def test_free_order_with_earliness_penalised_against_enumeration(seed: int) -> N
     shift = [None, 1, 2, 5][seed % 4]
     problem = LandingProblem(windows, lows + rng.integers(0, 8, size=n), separation_matrix(rng.integers(0, 4, n), table),
                              earliness_cost=rng.choice([0.5, 1.0, 2.0], size=n), lateness_cost=np.ones(n),
-                             hold_cost=5.0, position_shift=shift)
+                             hold_cost=5.0, **order_fields(shift))
     horizon = int(max(w.latest for w in windows)) + 1
     truth = min(grid_cost_of_order(problem, order, horizon)
                 for order in orders_within_shift(problem.reference_order, shift))

@@ -11,6 +11,7 @@ import pytest
 from atm_runway import (
     ArrivalControlSettings,
     ArrivalTimeSet,
+    LandingOrder,
     LandingProblem,
     SolveStatus,
     earliest_schedule,
@@ -40,17 +41,19 @@ def check_schedule(problem: LandingProblem, times: np.ndarray, runways: np.ndarr
         gap = times[i] - problem.target_times[i]
         total += (problem.lateness_cost[i] * gap if gap >= 0 else -problem.earliness_cost[i] * gap) \
             + problem.hold_cost * holds[i]
+    cross = problem.separation if problem.cross_runway_separation is None else problem.cross_runway_separation
     for i in range(n):
         for j in range(n):
             if i == j or not problem.runway_dependence[runways[i], runways[j]]:
                 continue
-            if problem.position_shift is None:
+            needed = (problem.separation if runways[i] == runways[j] else cross)[i, j]
+            if problem.order == LandingOrder.FIXED:
                 i_leads = place[i] < place[j]
             else:
                 i_leads = times[i] < times[j] or (times[i] == times[j] and i < j)
             if i_leads:
-                assert times[j] - times[i] >= problem.separation[i, j] - tolerance, f"{i}->{j} too close"
-    if problem.position_shift is not None:
+                assert times[j] - times[i] >= needed - tolerance, f"{i}->{j} too close"
+    if problem.order == LandingOrder.SHIFTED:
         for i in range(n):
             others = [j for j in range(n) if j != i and problem.runway_dependence[runways[i], runways[j]]]
             landed_before = sum(times[j] < times[i] for j in others)
@@ -74,7 +77,8 @@ def random_problem(rng: np.random.Generator, n: int, runways: int = 1, choice: b
     else:
         allowed = np.eye(runways, dtype=bool)[rng.integers(0, runways, size=n)]
     fields = dict(windows=windows, target_times=targets, separation=separation_matrix(categories, TABLE_MINUTES * 60),
-                  hold_cost=600.0, runways=tuple(f"R{k}" for k in range(runways)), allowed_runways=allowed)
+                  hold_cost=600.0, runways=tuple(f"R{k}" for k in range(runways)), allowed_runways=allowed,
+                  earliness_cost=-1.0, order=LandingOrder.FIXED)
     fields.update(overrides)
     return LandingProblem(**fields)
 
@@ -121,7 +125,7 @@ def test_exact_agrees_with_milp_on_fixed_order(seed: int, mode: str) -> None:
 
 def test_both_report_infeasibility() -> None:
     window = ArrivalTimeSet.interval(0.0, 10.0)
-    problem = LandingProblem((window, window), np.array([0.0, 0.0]), np.full((2, 2), 60.0))
+    problem = LandingProblem((window, window), np.array([0.0, 0.0]), np.full((2, 2), 60.0), order=LandingOrder.FIXED)
     assert solve_fixed_order(problem).status == SolveStatus.INFEASIBLE
     assert "aircraft 1" in solve_fixed_order(problem).message
     assert solve_milp(problem).status == SolveStatus.INFEASIBLE
@@ -146,7 +150,9 @@ def test_exact_refuses_what_it_cannot_solve() -> None:
     with pytest.raises(ValueError):
         solve_fixed_order(dataclasses.replace(problem, earliness_cost=np.ones(5)))
     with pytest.raises(ValueError):
-        solve_fixed_order(dataclasses.replace(problem, position_shift=1))
+        solve_fixed_order(dataclasses.replace(problem, order=LandingOrder.SHIFTED, position_shift=1))
+    with pytest.raises(ValueError):
+        solve_fixed_order(dataclasses.replace(problem, order=LandingOrder.FREE))
     with pytest.raises(ValueError):
         earliest_schedule(problem, np.ones(5, dtype=int))
 
@@ -199,7 +205,7 @@ def integer_problem(rng: np.random.Generator, n: int, runways: int) -> LandingPr
     return LandingProblem(windows, targets, separation_matrix(categories, table),
                           earliness_cost=rng.choice([-1.0, 0.0, 0.5, 1.0, 2.0], size=n),
                           lateness_cost=rng.choice([1.0, 2.0, 3.0], size=n), hold_cost=float(rng.integers(0, 15)),
-                          runways=tuple(f"R{k}" for k in range(runways)),
+                          runways=tuple(f"R{k}" for k in range(runways)), order=LandingOrder.FIXED,
                           allowed_runways=np.eye(runways, dtype=bool)[rng.integers(0, runways, size=n)])
 
 

@@ -8,7 +8,9 @@ ROS node that runs it in receding horizon is a thin layer on top.
 * ``arrival_times``: arrival-time sets as unions of intervals (speed range, holds).
 * ``landing_problem``: the static aircraft landing problem behind Problems 5.7 and 5.8.
 * ``exact``: exact first-come-first-served algorithms (greedy; label setting with runway choice).
-* ``milp``: the HiGHS MILP for the general problem (runway choice, position shifting, any costs).
+* ``greedy``: a fast feasible schedule for any landing problem (the MILP's start).
+* ``milp``: the HiGHS MILP for the general problem (runway choice, any order, any convex costs).
+* ``position_shifting``: exact dynamic programme for constrained position shifting (one landing sequence).
 * ``schedule``: Stage 2 - Problem 5.7 at the merge fixes, Problem 5.8 per switch time, the sweep.
 * ``jfk``: the JFK case study of section 5.4 and its sensitivity study.
 * ``receding_horizon``: Stage 1 and 2 re-solved from live traffic (fixed times of passed
@@ -28,8 +30,18 @@ from .jfk import (
     run_stage2,
     sensitivity_study,
 )
-from .landing_problem import LandingProblem, LandingSchedule, SolveStatus, schedule_cost, separation_violations
+from .greedy import greedy_schedule
+from .landing_problem import (
+    LandingOrder,
+    LandingProblem,
+    LandingSchedule,
+    SolveStatus,
+    relative_gap,
+    schedule_cost,
+    separation_violations,
+)
 from .milp import MilpSettings, build_model, solve_milp
+from .position_shifting import solve_position_shifting
 from .schedule import (
     ArrivalPlan,
     ArrivalRoute,
@@ -91,8 +103,10 @@ __all__ = [
     "earliest_schedule", "first_come_first_served_runways", "solve_fixed_order",
     "THESIS_FIGURES", "JfkCase", "JfkCaseSettings", "SensitivityStudy", "jfk_case", "perturbed_arrivals",
     "run_stage2", "sensitivity_study",
-    "LandingProblem", "LandingSchedule", "SolveStatus", "schedule_cost", "separation_violations",
-    "MilpSettings", "build_model", "solve_milp",
+    "greedy_schedule",
+    "LandingOrder", "LandingProblem", "LandingSchedule", "SolveStatus", "relative_gap", "schedule_cost",
+    "separation_violations",
+    "MilpSettings", "build_model", "solve_milp", "solve_position_shifting",
     "ArrivalPlan", "ArrivalRoute", "MergeSchedule", "Stage2Settings", "SwitchResult", "SwitchSweep",
     "configurations_at", "nominal_times", "plan_routes", "solve_merge_nodes", "solve_switch_time",
     "sweep_switch_times", "switch_problem",

@@ -1,6 +1,6 @@
 """Exact fast algorithms for first-come-first-served landing (Problems 5.7 and 5.8).
 
-Setting: a ``LandingProblem`` with ``position_shift is None`` (on dependent runways the
+Setting: a ``LandingProblem`` with ``order=LandingOrder.FIXED`` (on dependent runways the
 aircraft land in the reference order) whose costs are non-decreasing in time - which
 the thesis's cost is: the signed deviation t - T_i plus w per hold, because the fewest
 holds needed to reach a time t, min{k : t in I_k}, can only grow with t. (If t1 < t2
@@ -46,13 +46,14 @@ import time as _time
 
 import numpy as np
 
-from .landing_problem import LandingProblem, LandingSchedule, SolveStatus, schedule_cost
+from .landing_problem import LandingOrder, LandingProblem, LandingSchedule, SolveStatus, schedule_cost
 from .separation import row_classes
 
 
 def _check_applicable(problem: LandingProblem) -> None:
-    if problem.position_shift is not None:
-        raise ValueError("the exact algorithm solves the fixed-order case only (position_shift=None)")
+    if problem.order != LandingOrder.FIXED:
+        raise ValueError(f"the exact algorithm solves the fixed-order case only (order=FIXED, not "
+                         f"{problem.order.name}); milp.solve_milp solves the others")
     if not problem.has_monotone_costs():
         raise ValueError("the exact algorithm needs costs non-decreasing in time (earliness cost <= 0 <= lateness)")
 
@@ -62,8 +63,8 @@ def _greedy_pass(problem: LandingProblem, choose_runway: bool,
     """Earliest-feasible times in reference order (plain Python: this is the hot loop of a sweep).
 
     Each aircraft is separated from every earlier aircraft on a dependent runway. With
-    the triangle inequality only the last aircraft of each runway needs checking, which
-    makes the pass O(n R^2) instead of O(n^2).
+    the triangle inequality (and no distinct cross-runway matrix) only the last aircraft
+    of each runway needs checking, which makes the pass O(n R^2) instead of O(n^2).
 
     Args:
         problem: fixed-order problem.
@@ -76,6 +77,7 @@ def _greedy_pass(problem: LandingProblem, choose_runway: bool,
     """
     n = problem.size
     separation = problem.separation.tolist()
+    cross = problem.cross_separation.tolist()
     dependence = problem.runway_dependence.tolist()
     runway_count = len(problem.runways)
     dependents = [[q for q in range(runway_count) if dependence[r][q]] for r in range(runway_count)]
@@ -85,7 +87,7 @@ def _greedy_pass(problem: LandingProblem, choose_runway: bool,
     early = problem.earliness_cost.tolist()
     late = problem.lateness_cost.tolist()
     hold_cost = problem.hold_cost
-    by_last = problem.separation_is_metric
+    by_last = problem.separation_is_metric and not problem.has_distinct_cross_separation
     times = [float("nan")] * n
     runways = [-1] * n
     holds = [0] * n
@@ -99,13 +101,14 @@ def _greedy_pass(problem: LandingProblem, choose_runway: bool,
         for runway in allowed[aircraft]:
             bound = -np.inf
             for other in dependents[runway]:
+                matrix = separation if other == runway else cross
                 if by_last:
                     leader = last_on[other]
                     if leader >= 0:
-                        bound = max(bound, times[leader] + separation[leader][aircraft])
+                        bound = max(bound, times[leader] + matrix[leader][aircraft])
                 else:
                     for leader in placed_on[other]:
-                        bound = max(bound, times[leader] + separation[leader][aircraft])
+                        bound = max(bound, times[leader] + matrix[leader][aircraft])
             landing = None
             for low, high, count in zip(lower, upper, counts):
                 if high >= bound:
@@ -349,7 +352,7 @@ def _solve_group(problem: LandingProblem, group: np.ndarray, aircraft_order: lis
 def solve_fixed_order(problem: LandingProblem) -> LandingSchedule:
     """Optimal fixed-order schedule with free runway choice among the allowed runways.
 
-    Exact for ``position_shift is None`` and non-decreasing costs (see the module
+    Exact for ``order=FIXED`` and non-decreasing costs (see the module
     docstring); with one allowed runway per aircraft it is ``earliest_schedule``.
     With a choice of runways the separation must satisfy the triangle inequality.
 
@@ -367,6 +370,9 @@ def solve_fixed_order(problem: LandingProblem) -> LandingSchedule:
     class_rows = problem.separation[:, first_of_class]  # [i, c]: separation behind i for trailing class c
     if not problem.separation_is_metric:
         raise ValueError("runway choice in the exact algorithm needs a separation satisfying the triangle inequality")
+    if problem.has_distinct_cross_separation:
+        raise ValueError("runway choice in the exact algorithm needs cross_runway_separation None (or equal to "
+                         "separation); milp.solve_milp takes any")
     times = np.full(n, np.nan)
     runways = np.full(n, -1, dtype=int)
     holds = np.zeros(n, dtype=int)

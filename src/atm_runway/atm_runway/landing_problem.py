@@ -7,23 +7,28 @@ number of holds), on one of its allowed runways. Its cost is
     c_i(t) = earliness_cost_i * max(0, T_i - t) + lateness_cost_i * max(0, t - T_i)
              + hold_cost * holds_i(t),
 
-with target time T_i (the nominal crossing time). The thesis's cost, the signed
-deviation ``t - T_i`` of Problems 5.7 and 5.8 plus w per hold, is earliness_cost = -1,
-lateness_cost = +1, hold_cost = w; the absolute deviation it mentions is
-earliness_cost = lateness_cost = +1.
+with target time T_i (the nominal crossing time). Defaults: earliness_cost = 0 and
+lateness_cost = 1 (delay beyond the target is paid, landing early is neither rewarded
+nor penalised). The thesis's cost, the signed deviation ``t - T_i`` of Problems 5.7 and
+5.8 plus w per hold, must be asked for: earliness_cost = -1, lateness_cost = +1,
+hold_cost = w (``schedule`` and ``receding_horizon`` do); the absolute deviation of the
+classical static problem is earliness_cost = lateness_cost = +1.
 Costs must be convex in t away from holds (earliness_cost + lateness_cost >= 0).
 
-Separation: when i and j use the same runway, or two runways marked dependent, and i
-lands first, ``t_j >= t_i + separation[i, j]``. The order is either
+Separation: when i lands first and j after it on the same runway,
+``t_j >= t_i + separation[i, j]``; on two different runways marked dependent,
+``t_j >= t_i + cross_runway_separation[i, j]`` (by default the same matrix). The order is
+named by ``order`` (a ``LandingOrder``):
 
-* fixed (``position_shift is None``): on dependent runways aircraft land in
-  ``reference_order`` (first come, first served by target time unless given) - the case
-  of Problems 5.7 and 5.8, solved exactly by ``exact.solve_fixed_order``; or
-* free within constrained position shifting (``position_shift = k``): among the
-  aircraft it must be separated from (same or dependent runway), every aircraft lands at
-  most k places from its place in ``reference_order`` - on one runway the classical
-  CPS; when the dependence groups runways into independent lanes, k = 0 is the fixed
-  order again (k >= n - 1: any order). Solved by ``milp.solve_milp``.
+* ``FREE`` (the default): any order;
+* ``FIXED``: on dependent runways aircraft land in ``reference_order`` (first come, first
+  served by target time unless given) - the case of Problems 5.7 and 5.8, solved exactly
+  by ``exact.solve_fixed_order`` for non-decreasing costs;
+* ``SHIFTED``: constrained position shifting, ``position_shift = k``: among the aircraft it
+  must be separated from (same or dependent runway), every aircraft lands at most k places
+  from its place in ``reference_order`` - on one runway the classical CPS of Balakrishnan
+  and Chandran (``position_shifting.solve_position_shifting`` solves it exactly by dynamic
+  programming, ``milp.solve_milp`` solves every order).
 
 Units: times [s], costs in seconds of delay (a hold penalty of w = 10 thesis minutes is
 ``hold_cost = 600``).
@@ -42,11 +47,36 @@ from .separation import pairwise_triangle_inequality
 
 
 class SolveStatus(enum.IntEnum):
-    """Outcome of a solve."""
+    """Outcome of a solve.
+
+    OPTIMAL: a schedule proven optimal. FEASIBLE: a valid schedule, the best found before
+    a limit (time, iterations) stopped the solver, not proven optimal (its ``bound`` and
+    ``gap`` say how far from optimal it may be). INFEASIBLE: no schedule exists. FAILED:
+    the solver stopped without any schedule.
+    """
 
     OPTIMAL = 0
     INFEASIBLE = 1
     FAILED = 2
+    FEASIBLE = 3
+
+
+class LandingOrder(enum.Enum):
+    """Which landing orders a LandingProblem allows among aircraft on dependent runways."""
+
+    FREE = "free"
+    FIXED = "fixed"
+    SHIFTED = "shifted"
+
+
+def _per_aircraft(value: object, default: float, n: int, name: str) -> np.ndarray:
+    """A cost given as None (the default), a scalar or an (n,) array, as an (n,) array."""
+    array = np.full(n, default) if value is None else np.asarray(value, dtype=float)
+    if array.ndim == 0:
+        array = np.full(n, float(array))
+    if array.shape != (n,) or not np.all(np.isfinite(array)):
+        raise ValueError(f"{name} must be a finite scalar or shape ({n},)")
+    return array
 
 
 @dataclass(frozen=True)
@@ -57,29 +87,35 @@ class LandingProblem:
         windows: one ArrivalTimeSet per aircraft, n of them [s].
         target_times: T_i, shape (n,) [s].
         separation: shape (n, n) [s]; (i, j) = time j must land after i when i leads on
-            the same or a dependent runway.
-        earliness_cost: cost per second early, shape (n,) (thesis: -1).
-        lateness_cost: cost per second late, shape (n,) (thesis: +1).
+            the same runway.
+        earliness_cost: cost per second early, scalar or shape (n,); default 0 (no reward
+            for landing early; the thesis's signed deviation is -1).
+        lateness_cost: cost per second late, scalar or shape (n,); default +1.
         hold_cost: cost per holding pattern [s-equivalent] (thesis: w = 10 min = 600 s).
         runways: runway names, R of them.
         allowed_runways: shape (n, R) bool; at least one True per row.
         runway_dependence: shape (R, R) bool, symmetric, True on the diagonal.
+        cross_runway_separation: shape (n, n) [s]; (i, j) = time j must land after i when
+            i leads on another runway dependent on j's; None = ``separation``.
+        order: FREE (default), FIXED (reference order) or SHIFTED (``position_shift``).
         reference_order: aircraft indices in first-come-first-served order; empty = by
             target time (ties by index).
-        position_shift: None = fixed reference order on dependent runways; k >= 0 =
-            constrained position shifting by at most k places among dependent aircraft.
+        position_shift: with ``order=SHIFTED``, the most places k >= 0 an aircraft may move
+            from its reference place among dependent aircraft; None with the other orders.
         names: optional aircraft names for messages.
     """
 
     windows: tuple[ArrivalTimeSet, ...]
     target_times: np.ndarray
     separation: np.ndarray
-    earliness_cost: np.ndarray | None = None
-    lateness_cost: np.ndarray | None = None
+    earliness_cost: np.ndarray | float | None = None
+    lateness_cost: np.ndarray | float | None = None
     hold_cost: float = 0.0
     runways: tuple[str, ...] = ("runway",)
     allowed_runways: np.ndarray | None = None
     runway_dependence: np.ndarray | None = None
+    cross_runway_separation: np.ndarray | None = None
+    order: LandingOrder = LandingOrder.FREE
     reference_order: tuple[int, ...] = ()
     position_shift: int | None = None
     names: tuple[str, ...] = field(default=())
@@ -93,10 +129,15 @@ class LandingProblem:
             raise ValueError(f"{n} aircraft need target_times (n,) and separation (n, n)")
         if not np.all(np.isfinite(target)) or not np.all(np.isfinite(separation)) or np.any(separation < 0):
             raise ValueError("target times and separations must be finite, separations non-negative")
-        early = np.full(n, -1.0) if self.earliness_cost is None else np.asarray(self.earliness_cost, dtype=float)
-        late = np.full(n, 1.0) if self.lateness_cost is None else np.asarray(self.lateness_cost, dtype=float)
-        if early.shape != (n,) or late.shape != (n,) or np.any(early + late < -1e-12):
-            raise ValueError("earliness and lateness costs need shape (n,) and earliness + lateness >= 0")
+        cross = None
+        if self.cross_runway_separation is not None:
+            cross = np.asarray(self.cross_runway_separation, dtype=float)
+            if cross.shape != (n, n) or not np.all(np.isfinite(cross)) or np.any(cross < 0):
+                raise ValueError("cross_runway_separation must be (n, n), finite and non-negative")
+        early = _per_aircraft(self.earliness_cost, 0.0, n, "earliness_cost")
+        late = _per_aircraft(self.lateness_cost, 1.0, n, "lateness_cost")
+        if np.any(early + late < -1e-12):
+            raise ValueError("costs must be convex: earliness + lateness >= 0")
         runway_count = len(self.runways)
         allowed = (np.ones((n, runway_count), dtype=bool) if self.allowed_runways is None
                    else np.asarray(self.allowed_runways, dtype=bool))
@@ -110,24 +151,51 @@ class LandingProblem:
         order = tuple(int(i) for i in self.reference_order) or tuple(int(i) for i in np.argsort(target, kind="stable"))
         if sorted(order) != list(range(n)):
             raise ValueError("reference_order must be a permutation of the aircraft")
-        if self.position_shift is not None and self.position_shift < 0:
-            raise ValueError("position_shift must be None or >= 0")
+        landing_order = LandingOrder(self.order)
+        if landing_order == LandingOrder.SHIFTED:
+            if self.position_shift is None or int(self.position_shift) < 0:
+                raise ValueError("order=SHIFTED needs position_shift >= 0")
+        elif self.position_shift is not None:
+            raise ValueError(f"position_shift is only meaningful with order=SHIFTED (order is {landing_order.name})")
         if self.hold_cost < 0:
             raise ValueError("hold_cost must be non-negative")
         names = tuple(self.names) or tuple(f"aircraft {i}" for i in range(n))
         if len(names) != n:
             raise ValueError("names must have one entry per aircraft")
         for name, value in (("target_times", target), ("separation", separation), ("earliness_cost", early),
-                            ("lateness_cost", late), ("allowed_runways", allowed), ("runway_dependence", dependence)):
-            value.setflags(write=False)
+                            ("lateness_cost", late), ("allowed_runways", allowed), ("runway_dependence", dependence),
+                            ("cross_runway_separation", cross)):
+            if value is not None:
+                value.setflags(write=False)
             object.__setattr__(self, name, value)
         object.__setattr__(self, "windows", windows)
+        object.__setattr__(self, "order", landing_order)
         object.__setattr__(self, "reference_order", order)
         object.__setattr__(self, "names", names)
 
     @property
     def size(self) -> int:
         return len(self.windows)
+
+    @property
+    def cross_separation(self) -> np.ndarray:
+        """Separation between dependent different runways, shape (n, n) [s]."""
+        return self.separation if self.cross_runway_separation is None else self.cross_runway_separation
+
+    @functools.cached_property
+    def has_distinct_cross_separation(self) -> bool:
+        """Whether some pair of different dependent runways exists and the cross matrix differs there."""
+        if self.cross_runway_separation is None or not np.any(self.runway_dependence & ~np.eye(len(self.runways),
+                                                                                               dtype=bool)):
+            return False
+        return not np.array_equal(self.cross_runway_separation, self.separation)
+
+    def separation_between(self, leader: int, trailer: int, leader_runway: int, trailer_runway: int) -> float | None:
+        """Time ``trailer`` must land after ``leader`` on the given runways [s]; None when independent."""
+        if not self.runway_dependence[leader_runway, trailer_runway]:
+            return None
+        matrix = self.separation if leader_runway == trailer_runway else self.cross_separation
+        return float(matrix[leader, trailer])
 
     def aircraft_cost(self, index: int, time: float, holds: int) -> float:
         """c_i(t) for aircraft ``index`` landing at ``time`` [s] after ``holds`` patterns."""
@@ -146,18 +214,32 @@ class LandingProblem:
         return bool(np.all(self.earliness_cost <= 0) and np.all(self.lateness_cost >= 0))
 
 
+def relative_gap(cost: float, bound: float) -> float:
+    """(cost - bound) / |cost|, HiGHS's definition of the MIP gap: 0 when equal, inf when cost is 0 and bound not."""
+    if not np.isfinite(cost) or not np.isfinite(bound):
+        return float("inf")
+    difference = max(0.0, cost - bound)
+    if difference <= 1e-9 * max(1.0, abs(cost)):
+        return 0.0
+    return difference / abs(cost) if cost != 0 else float("inf")
+
+
 @dataclass(frozen=True)
 class LandingSchedule:
     """A solution of a LandingProblem.
 
     Attributes:
-        status: OPTIMAL, INFEASIBLE or FAILED.
+        status: OPTIMAL, FEASIBLE (best found within a limit), INFEASIBLE or FAILED.
         message: human-readable reason when not OPTIMAL.
-        landing_times: shape (n,) [s] (NaN when not OPTIMAL).
-        runway_indices: shape (n,), index into ``problem.runways`` (-1 when not OPTIMAL).
+        landing_times: shape (n,) [s] (NaN when no schedule).
+        runway_indices: shape (n,), index into ``problem.runways`` (-1 when no schedule).
         holds: shape (n,), holding patterns of each aircraft.
-        cost: objective value [s-equivalent] (inf when not OPTIMAL).
+        cost: objective value [s-equivalent] (inf when no schedule).
         solve_time: wall-clock time of the solve [s].
+        bound: a lower bound on the optimal cost [s-equivalent]: ``cost`` when OPTIMAL,
+            the solver's bound when FEASIBLE, NaN without a schedule (None: fill in).
+        gap: relative optimality gap (cost - bound) / |cost|: 0 when OPTIMAL, > 0 when
+            FEASIBLE (inf when cost is 0), inf without a schedule (None: fill in).
     """
 
     status: SolveStatus
@@ -167,9 +249,30 @@ class LandingSchedule:
     holds: np.ndarray
     cost: float
     solve_time: float = 0.0
+    bound: float | None = None
+    gap: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.status == SolveStatus.OPTIMAL:
+            bound = self.cost if self.bound is None else float(self.bound)
+            gap = 0.0 if self.gap is None else float(self.gap)
+        elif self.status == SolveStatus.FEASIBLE:
+            bound = -float("inf") if self.bound is None else float(self.bound)
+            gap = relative_gap(self.cost, bound) if self.gap is None else float(self.gap)
+        else:
+            bound = float("nan") if self.bound is None else float(self.bound)
+            gap = float("inf") if self.gap is None else float(self.gap)
+        object.__setattr__(self, "bound", bound)
+        object.__setattr__(self, "gap", gap)
 
     @property
     def ok(self) -> bool:
+        """A valid schedule to fly: OPTIMAL or FEASIBLE (check ``optimal`` for the proof)."""
+        return self.status in (SolveStatus.OPTIMAL, SolveStatus.FEASIBLE)
+
+    @property
+    def optimal(self) -> bool:
+        """The schedule is proven optimal."""
         return self.status == SolveStatus.OPTIMAL
 
     @classmethod
@@ -204,18 +307,20 @@ def separation_violations(problem: LandingProblem, schedule: LandingSchedule, to
         if not (0 <= runways[i] < len(problem.runways)) or not problem.allowed_runways[i, runways[i]]:
             problems.append(f"{problem.names[i]} is on a runway it may not use")
     position = {aircraft: place for place, aircraft in enumerate(problem.reference_order)}
+    fixed_order = problem.order == LandingOrder.FIXED
     for i in range(problem.size):
         for j in range(problem.size):
-            if i == j or not problem.runway_dependence[runways[i], runways[j]]:
+            needed = None if i == j else problem.separation_between(i, j, int(runways[i]), int(runways[j]))
+            if needed is None:
                 continue
-            if problem.position_shift is None:
+            if fixed_order:
                 leader_first = position[i] < position[j]
             else:
                 leader_first = times[i] < times[j] or (times[i] == times[j] and i < j)
-            if leader_first and times[j] < times[i] + problem.separation[i, j] - tolerance:
+            if leader_first and times[j] < times[i] + needed - tolerance:
                 problems.append(f"{problem.names[j]} lands {times[j] - times[i]:.3f} s after {problem.names[i]}, "
-                                f"needs {problem.separation[i, j]:.3f} s")
-    if problem.position_shift is not None:
+                                f"needs {needed:.3f} s")
+    if problem.order == LandingOrder.SHIFTED:
         for i in range(problem.size):
             dependent = [j for j in range(problem.size)
                          if j != i and problem.runway_dependence[runways[i], runways[j]]]

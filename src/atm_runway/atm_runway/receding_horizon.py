@@ -80,7 +80,7 @@ from atm_common.wind import WindModel
 
 from .arrival_times import ArrivalTimeSet, edge_speed
 from .exact import earliest_schedule, first_come_first_served_runways, solve_fixed_order
-from .landing_problem import LandingProblem, LandingSchedule, SolveStatus
+from .landing_problem import LandingOrder, LandingProblem, LandingSchedule, SolveStatus
 from .milp import solve_milp
 from .schedule import Stage2Settings, nominal_speed, nominal_times, runway_nodes_of
 from .separation import separation_matrix
@@ -919,6 +919,7 @@ class RecedingHorizonPlanner:
                 # between them is reported by the tracker's picture, not planned around.
                 spacing = np.where(fixed_pair, 0.0, np.full((count, count), stage2.merge_spacing))
                 problem = LandingProblem(tuple(windows), np.array(targets), spacing, hold_cost=stage2.hold_penalty,
+                                         earliness_cost=-1.0, order=LandingOrder.FIXED,
                                          names=tuple(f.spec.callsign for f in members))
                 schedule, note = self._solve_ordered(problem, np.array(fixed))
                 if note:
@@ -967,7 +968,7 @@ class RecedingHorizonPlanner:
             windows=tuple(windows), target_times=np.array(targets, dtype=float),
             separation=separation_matrix(categories, np.asarray(stage2.separation_table, dtype=float)),
             hold_cost=stage2.hold_penalty, runways=lanes, allowed_runways=allowed, runway_dependence=dependence,
-            names=tuple(f.spec.callsign for f in flights))
+            earliness_cost=-1.0, order=LandingOrder.FIXED, names=tuple(f.spec.callsign for f in flights))
         return problem, nodes, fixed
 
     def _plan(self, now: float, wind: WindModel, tracker: ArrivalTracker, started: float) -> RunwayPlan:
@@ -1066,7 +1067,8 @@ def _replace(problem: LandingProblem, **changes) -> LandingProblem:
     """A LandingProblem with some fields changed (re-validated)."""
     fields = {name: getattr(problem, name) for name in (
         "windows", "target_times", "separation", "earliness_cost", "lateness_cost", "hold_cost", "runways",
-        "allowed_runways", "runway_dependence", "reference_order", "position_shift", "names")}
+        "allowed_runways", "runway_dependence", "cross_runway_separation", "order", "reference_order",
+        "position_shift", "names")}
     fields.update(changes)
     return LandingProblem(**fields)
 

@@ -62,10 +62,12 @@ from atm_common.airspace import LANDING_SPEED, AirspaceGraph, ArrivalSpec
 
 from .arrival_times import ArrivalControlSettings, ArrivalTimeSet, edge_speed
 from .exact import first_come_first_served_runways, solve_fixed_order
-from .landing_problem import LandingProblem, LandingSchedule, SolveStatus
+from .landing_problem import LandingOrder, LandingProblem, LandingSchedule, SolveStatus
 from .milp import MilpSettings, solve_milp
 from .separation import RUNWAY_SEPARATION, separation_matrix
 
+#: Problems 5.7 and 5.8 minimise the signed deviation t - T_i: an early crossing earns (thesis section 5.3).
+THESIS_EARLINESS_COST = -1.0
 #: A landing later than nominal by more than this counts as delayed [s].
 DELAY_TOLERANCE = 1e-3
 
@@ -87,8 +89,9 @@ class Stage2Settings:
             lands first; then fixed) or "alternate" (dealt out in turn).
         dependent_runways: pairs of lanes (designators, or nodes) whose landings must be
             separated from each other too (e.g. intersecting runways).
-        position_shift: None = first come first served on each runway (the thesis);
-            k = constrained position shifting by k places (MILP only).
+        position_shift: None = first come first served on each runway, the thesis's
+            Problems 5.7 and 5.8 (``LandingOrder.FIXED``); k = constrained position
+            shifting by k places (``LandingOrder.SHIFTED``, MILP only).
         solver: "exact" (``exact.solve_fixed_order``) or "milp" (HiGHS).
         milp: HiGHS options.
     """
@@ -199,7 +202,8 @@ class MergeSchedule:
     """Problem 5.7 solved at every shared fix.
 
     Attributes:
-        status, message: OPTIMAL, or why not.
+        status, message: OPTIMAL; FEASIBLE when some fix's schedule is not proven optimal
+            (the message says where); or why there is none.
         node_times: per aircraft, crossing time of each node of ``shared`` [s].
         holds: per aircraft, holds at each node of ``shared`` (flown before leaving it),
             the last entry 0 (holds at the merge fix belong to Problem 5.8).
@@ -214,6 +218,11 @@ class MergeSchedule:
     cost: float
     solve_time: float
 
+    @property
+    def ok(self) -> bool:
+        """Every fix has a schedule (OPTIMAL, or FEASIBLE where a solver limit stopped a proof)."""
+        return self.status in (SolveStatus.OPTIMAL, SolveStatus.FEASIBLE)
+
 
 def solve_merge_nodes(graph: AirspaceGraph, routes: Sequence[ArrivalRoute], settings: Stage2Settings) -> MergeSchedule:
     """Problem 5.7 at each fix of the shared paths, in path order (section 5.3)."""
@@ -224,6 +233,7 @@ def solve_merge_nodes(graph: AirspaceGraph, routes: Sequence[ArrivalRoute], sett
         node_times[index][0] = route.spec.entry_time
     depth = max((len(r.shared) for r in routes), default=1)
     total_cost = 0.0
+    status, messages = SolveStatus.OPTIMAL, []
     for level in range(1, depth):
         at_node: dict[str, list[int]] = {}
         for index, route in enumerate(routes):
@@ -241,16 +251,19 @@ def solve_merge_nodes(graph: AirspaceGraph, routes: Sequence[ArrivalRoute], sett
                 names.append(route.spec.callsign)
             problem = LandingProblem(tuple(windows), np.array(targets),
                                      np.full((len(members), len(members)), settings.merge_spacing),
-                                     hold_cost=settings.hold_penalty, names=tuple(names))
+                                     earliness_cost=THESIS_EARLINESS_COST, hold_cost=settings.hold_penalty,
+                                     order=LandingOrder.FIXED, names=tuple(names))
             schedule = _solve(problem, settings)
             if not schedule.ok:
                 return MergeSchedule(schedule.status, f"Problem 5.7 at {node}: {schedule.message}", (), (),
                                      float("inf"), _time.perf_counter() - started)
+            if not schedule.optimal:
+                status, messages = SolveStatus.FEASIBLE, messages + [f"Problem 5.7 at {node}: {schedule.message}"]
             total_cost += schedule.cost
             for slot, index in enumerate(members):
                 node_times[index][level] = schedule.landing_times[slot]
                 holds[index][level - 1] = schedule.holds[slot]
-    return MergeSchedule(SolveStatus.OPTIMAL, "", tuple(node_times), tuple(holds), total_cost,
+    return MergeSchedule(status, "; ".join(messages), tuple(node_times), tuple(holds), total_cost,
                          _time.perf_counter() - started)
 
 
@@ -292,7 +305,8 @@ class SwitchResult:
 
     Attributes:
         switch_time: t_s [s].
-        status, message: OPTIMAL, or why not.
+        status, message: OPTIMAL, FEASIBLE (a solver limit stopped the proof; see
+            ``schedule.bound`` and ``schedule.gap``), or why there is no schedule.
         cost: J(t_s) [s-equivalent] (inf when not OPTIMAL).
         plans: one ArrivalPlan per aircraft, in input order (empty when not OPTIMAL).
         problem: the landing problem solved (for inspection and checking).
@@ -309,7 +323,8 @@ class SwitchResult:
 
     @property
     def ok(self) -> bool:
-        return self.status == SolveStatus.OPTIMAL
+        """A schedule exists: OPTIMAL or FEASIBLE (``schedule.gap`` says how far from proven)."""
+        return self.status in (SolveStatus.OPTIMAL, SolveStatus.FEASIBLE)
 
     def holds_by_node(self) -> dict[str, int]:
         """Total holding patterns flown at each node."""
@@ -407,16 +422,18 @@ def _switch_problem(routes: Sequence[ArrivalRoute], edges: _FinalEdges, configur
     problem = LandingProblem(
         windows=tuple(edges.windows[i][configuration[i]] for i in range(count)), target_times=targets,
         separation=edges.separation, hold_cost=settings.hold_penalty, runways=edges.lanes, allowed_runways=allowed,
-        runway_dependence=edges.dependence, reference_order=tuple(int(i) for i in order),
-        position_shift=None, names=tuple(r.spec.callsign for r in routes))
+        runway_dependence=edges.dependence, earliness_cost=THESIS_EARLINESS_COST, order=LandingOrder.FIXED,
+        reference_order=tuple(int(i) for i in order), names=tuple(r.spec.callsign for r in routes))
     if settings.runway_lanes == "designator" and settings.runway_assignment == "earliest":
         allowed = np.zeros_like(allowed)
         allowed[rows, first_come_first_served_runways(problem)] = True
     return LandingProblem(
         windows=tuple(edges.windows[i][configuration[i]] for i in range(count)), target_times=targets,
         separation=edges.separation, hold_cost=settings.hold_penalty, runways=edges.lanes, allowed_runways=allowed,
-        runway_dependence=edges.dependence, reference_order=tuple(int(i) for i in order),
-        position_shift=settings.position_shift, names=tuple(r.spec.callsign for r in routes))
+        runway_dependence=edges.dependence, earliness_cost=THESIS_EARLINESS_COST,
+        order=LandingOrder.FIXED if settings.position_shift is None else LandingOrder.SHIFTED,
+        reference_order=tuple(int(i) for i in order), position_shift=settings.position_shift,
+        names=tuple(r.spec.callsign for r in routes))
 
 
 def configurations_at(routes: Sequence[ArrivalRoute], switch_time: float) -> np.ndarray:
@@ -463,7 +480,7 @@ def solve_switch_time(graph: AirspaceGraph, routes: Sequence[ArrivalRoute], merg
                       initial: Sequence[str], next_configuration: Sequence[str],
                       settings: Stage2Settings = Stage2Settings()) -> SwitchResult:
     """Problem 5.8 for one switch time: J(t_s) and every aircraft's plan."""
-    if not merge.status == SolveStatus.OPTIMAL:
+    if not merge.ok:
         return SwitchResult(switch_time, merge.status, merge.message, float("inf"), (), None, None)
     edges = _final_edges(graph, routes, merge, initial, next_configuration, settings)
     return _solve_switch(graph, routes, merge, edges, switch_time, settings, with_plans=True)
@@ -478,7 +495,7 @@ def _solve_switch(graph: AirspaceGraph, routes: Sequence[ArrivalRoute], merge: M
         return SwitchResult(switch_time, schedule.status, f"Problem 5.8: {schedule.message}", float("inf"), (),
                             problem, schedule)
     plans = _plans(graph, routes, merge, configuration, problem, schedule, settings) if with_plans else ()
-    return SwitchResult(switch_time, SolveStatus.OPTIMAL, "", schedule.cost, plans, problem, schedule)
+    return SwitchResult(switch_time, schedule.status, schedule.message, schedule.cost, plans, problem, schedule)
 
 
 @dataclass(frozen=True)
@@ -533,7 +550,7 @@ def sweep_switch_times(graph: AirspaceGraph, arrivals: Sequence[ArrivalSpec], in
     switch_times = np.asarray(switch_times, dtype=float)
     costs = np.full(switch_times.size, np.inf)
     solve_times = np.zeros(switch_times.size)
-    if merge.status != SolveStatus.OPTIMAL:
+    if not merge.ok:
         failed = tuple(SwitchResult(float(t), merge.status, merge.message, float("inf"), (), None, None)
                        for t in switch_times) if keep_results else ()
         return SwitchSweep(switch_times, costs, solve_times, merge, None, failed, _time.perf_counter() - started)
