@@ -19,8 +19,10 @@ same-level pair's horizontal distance itself, against the table's protected radi
   first moment it was closer than Rc.
 
 Two seeds, eighteen encounters per mode: a seeded run costs about 25 s here (start-up,
-discovery, 9 sim minutes at 30x real time). The simulator runs at 30x, not 60x, so that
-reach_avoid's 1 s evaluations keep pace on two shared cores (the test checks they did).
+discovery, 9 sim minutes at up to 30x real time). The loop is closed at the pace of the
+encounters however busy the machine: the test moves the simulator's ``hold_at`` to LEAD
+sim seconds past reach_avoid's latest evaluation, so the simulation waits for a node that
+falls behind (the test checks that every few sim seconds were evaluated).
 """
 
 from __future__ import annotations
@@ -62,6 +64,10 @@ ENCOUNTERS = [pair for copy in "ABC" for pair in
               ((f"AAL1{copy}", f"UAL2{copy}"), (f"DAL3{copy}", f"JBU4{copy}"), (f"AAL6{copy}", f"SWA5{copy}"))]
 #: A 162 kt pair closes at up to 167 m/s: 500 m in 3 s, a tenth of Rc.
 LONGEST_TICK_GAP = 3.0
+#: The simulator may run this far [s of sim time] past reach_avoid's latest evaluation.
+LEAD = 2.0
+#: Wall seconds without sim-time progress that count as a stalled run.
+STALL = 60.0
 
 
 @dataclass
@@ -131,13 +137,25 @@ def probe_table(tmp_path_factory) -> Path:
     return path
 
 
-def set_real_time_factor(listener: Listener, value: float) -> None:
-    client = listener.node.create_client(SetParameters, "/simulator/set_parameters")
-    assert client.wait_for_service(timeout_sec=15.0), "the simulator's parameter service did not appear"
-    parameter = Parameter(name="real_time_factor",
-                          value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value))
-    result = call_service(client, SetParameters.Request(parameters=[parameter]))
-    assert result.results[0].successful, result.results[0].reason
+class SimulatorParameters:
+    """Set the simulator's double parameters (real_time_factor, hold_at) from the listener."""
+
+    def __init__(self, listener: Listener) -> None:
+        self.client = listener.node.create_client(SetParameters, "/simulator/set_parameters")
+        assert self.client.wait_for_service(timeout_sec=15.0), "the simulator's parameter service did not appear"
+
+    @staticmethod
+    def _request(name: str, value: float) -> SetParameters.Request:
+        parameter = Parameter(name=name, value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value))
+        return SetParameters.Request(parameters=[parameter])
+
+    def set(self, name: str, value: float) -> None:
+        result = call_service(self.client, self._request(name, value), timeout=STALL)
+        assert result.results[0].successful, result.results[0].reason
+
+    def send(self, name: str, value: float):
+        """Set without waiting for the reply (the simulator may end meanwhile); the future of the reply."""
+        return self.client.call_async(self._request(name, value))
 
 
 def fly(seed: int, auto_resolve: bool, table: Path, logs: Path) -> Run:
@@ -171,15 +189,34 @@ def fly(seed: int, auto_resolve: bool, table: Path, logs: Path) -> Run:
         # reach_avoid ticks on the simulator's clock with its states: both directions are connected.
         listener.wait_for(lambda: listener.received("/conflict_advisories")
                           and listener.received("/aircraft_states"), 30, "reach_avoid ticking on the simulator's states")
-        started = seconds(listener.received("/conflict_advisories")[-1].header.stamp)
-        listener.wait_for(lambda: seconds(listener.received("/conflict_advisories")[-1].header.stamp) > started, 10,
-                          "a second tick")
-        set_real_time_factor(listener, REAL_TIME_FACTOR)
-        deadline = time.monotonic() + 60.0
-        while simulator.running() and time.monotonic() < deadline:
-            time.sleep(0.2)
-        assert not simulator.running(), "the simulator did not reach the scenario's end in time"
-        time.sleep(0.5)
+        def evaluated() -> float:
+            return seconds(listener.received("/conflict_advisories")[-1].header.stamp)
+
+        started = evaluated()
+        listener.wait_for(lambda: evaluated() > started, 10, "a second tick")
+        # From here the simulator never runs more than LEAD past reach_avoid's latest evaluation.
+        simulator_parameters = SimulatorParameters(listener)
+        hold_at = evaluated() + LEAD
+        simulator_parameters.set("hold_at", hold_at)
+        simulator_parameters.set("real_time_factor", REAL_TIME_FACTOR)
+        progress = (seconds(listener.received("/aircraft_states")[-1].header.stamp), time.monotonic())
+        reply = None
+        while simulator.running():
+            if reply is not None and reply.done():
+                assert reply.result().results[0].successful, reply.result().results[0].reason
+                reply = None
+            if reply is None and evaluated() + LEAD > hold_at + 0.5:
+                hold_at = evaluated() + LEAD
+                reply = simulator_parameters.send("hold_at", hold_at)
+            now = seconds(listener.received("/aircraft_states")[-1].header.stamp)
+            if now > progress[0]:
+                progress = (now, time.monotonic())
+            assert time.monotonic() - progress[1] < STALL, \
+                f"sim time stood still at {now - START:.0f} s (evaluated {evaluated() - START:.0f} s, hold_at {hold_at - START:.0f} s)"
+            time.sleep(0.01)
+        # The last evaluations of the run's last states.
+        listener.wait_for(lambda: evaluated() >= seconds(listener.received("/aircraft_states")[-1].header.stamp)
+                          - 1.0, STALL, "reach_avoid's evaluation of the last states")
     finally:
         run.simulator_exit = simulator.stop() if simulator is not None else -1
         run.reach_exit = reach.stop()

@@ -199,6 +199,8 @@ class ReachAvoidNode(Node):
         self._ticks = ThreadPoolExecutor(max_workers=1, thread_name_prefix="reach_ticks")
         self._weather_job: Future | None = None
         self._tick_job: Future | None = None
+        self._tick_due = False          # a timer tick fell due while a tick was running
+        self._evaluated: AircraftStateArray | None = None   # the states message the last tick evaluated
         self._pending_forecast: WeatherForecast | None = None
         # Serialized /aircraft_states not decoded yet, oldest first (as bounded as the topic's queue).
         self._raw_states: deque[bytes] = deque(maxlen=STREAM.depth)
@@ -304,10 +306,34 @@ class ReachAvoidNode(Node):
             self.get_logger().error(f"pair tick worker: {self._stats['last_error']}", throttle_duration_sec=10.0)
 
     def _on_tick_timer(self) -> None:
-        if self._tick_job is not None and not self._tick_job.done():
-            self._stats["skipped_ticks"] += 1           # never queue a tick behind a late one
-            return
-        self._tick_job = self._submit_tick_work(self._tick)
+        with self._lock:
+            self._tick_due = True
+            if self._tick_job is not None and not self._tick_job.done():
+                self._stats["skipped_ticks"] += 1       # never queue a tick behind a late one: coalesce it
+                return
+            self._tick_job = self._submit_tick_work(self._run_ticks)
+
+    def _run_ticks(self) -> None:
+        """The timer's pair tick on the latest states, then :meth:`_catch_up`."""
+        with self._lock:
+            self._tick_due = False
+        self._tick()
+        self._catch_up()
+
+    def _catch_up(self) -> None:
+        """Evaluate the newest states once more if a timer tick fell due since the last tick and newer states
+        have come (on the ticks worker, after a tick and after decoding).
+
+        Late ticks are coalesced into one on the newest states, never lost: a simulation that stands
+        still (``hold``, ``hold_at``) fires no further timer ticks, yet the states it stopped at get
+        evaluated. A tick due while nothing newer has come waits for the next decoded states.
+        """
+        while True:
+            with self._lock:
+                if not self._tick_due or self._latest_states is self._evaluated:
+                    return
+                self._tick_due = False
+            self._tick()
 
     def _on_diagnostics_timer(self) -> None:
         self._submit_tick_work(self._publish_diagnostics)
@@ -565,7 +591,7 @@ class ReachAvoidNode(Node):
             with self._lock:
                 if not self._raw_states:
                     self._decoding = False
-                    return
+                    break
                 raw = self._raw_states.popleft()
             # Plain CDR: encapsulation (4 bytes), stamp (8), frame_id (length, characters, padding to 4), then
             # the aircraft count. Any other encoding is counted once decoded.
@@ -599,6 +625,7 @@ class ReachAvoidNode(Node):
             self._latest_states = message
             if self._weather_adviser is not None:
                 self._weather_adviser.on_states()
+        self._catch_up()
 
     def _traffic(self, message: AircraftStateArray) -> tuple[list[AircraftState], Traffic]:
         """The usable en-route aircraft of a states message, and their arrays (bad ones counted and logged)."""
@@ -650,6 +677,7 @@ class ReachAvoidNode(Node):
     def _tick(self) -> None:
         message = self._latest_states
         served = self.tables.get("conflict")
+        self._evaluated = message
         if message is None:
             return
         started = time.perf_counter()

@@ -8,7 +8,11 @@ whenever one changes), ``/sim/markers`` for RViz and ``/diagnostics``; subscribe
 The node paces itself on the wall clock (steady time), never on ``/clock``. With the
 parameter ``hold`` true the simulation stands still at its current time and republishes
 ``/clock`` and ``/aircraft_states`` once per wall second (so that nodes that join late see
-the traffic); setting it false at run time starts or resumes the run.
+the traffic); setting it false at run time starts or resumes the run. With ``hold_at`` a
+sim time T, the run stands still the same way once the next step would pass T, until
+``hold_at`` is moved later: a client that moves it on as it finishes its own work for each
+sim time keeps the simulation at most that far ahead of it, however slow it is (a closed
+loop faster than real time that a busy machine cannot break).
 """
 
 from __future__ import annotations
@@ -68,6 +72,9 @@ class SimulatorNode(Node):
         self.declare_parameter("hold", False, parameter_descriptor(
             "Stand still at the current sim time (clock and states republished each wall second); "
             "set false to run"))
+        self.declare_parameter("hold_at", 0.0, parameter_descriptor(
+            "Sim time [s since midnight] not to step past: stand still there as with hold until it is moved "
+            "later; 0 = none", low=0.0, high=1.0e9))
 
         scenario_path = str(resolve_scenario(self.get_parameter("scenario").value))
         seed = int(self.get_parameter("seed").value)
@@ -80,6 +87,7 @@ class SimulatorNode(Node):
         self.real_time_factor = float(self.get_parameter("real_time_factor").value)
         self.progress_period = float(self.get_parameter("progress_period").value)
         self.hold = bool(self.get_parameter("hold").value)
+        self.hold_at = float(self.get_parameter("hold_at").value)
         self._last_hold_publication = -math.inf
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
@@ -133,6 +141,8 @@ class SimulatorNode(Node):
                 self._anchor()
             elif parameter.name == "progress_period":
                 self.progress_period = float(parameter.value)
+            elif parameter.name == "hold_at":
+                self.hold_at = float(parameter.value)
             elif parameter.name == "hold" and bool(parameter.value) != self.hold:
                 self.hold = bool(parameter.value)
                 self._anchor()
@@ -149,7 +159,7 @@ class SimulatorNode(Node):
         if self.done:
             return
         started = time.monotonic()
-        if self.hold:
+        if self.hold or self._at_hold_time():
             if started - self._last_hold_publication >= HOLD_PERIOD:
                 self._last_hold_publication = started
                 self.clock_pub.publish(ClockMessage(clock=conversions.to_time(self.sim.time)))
@@ -161,7 +171,7 @@ class SimulatorNode(Node):
         else:
             target = math.inf
         while self.sim.time + self.sim.dt <= target + 1e-9 and self.sim.time < self.end_time - 1e-9 \
-                and self.context.ok():
+                and not self._at_hold_time() and self.context.ok():
             self.sim.step()
             self.clock_pub.publish(ClockMessage(clock=conversions.to_time(self.sim.time)))
             self._publish_due()
@@ -174,6 +184,10 @@ class SimulatorNode(Node):
                 f"({target - self.sim.time:.0f} sim s late)")
         if self.sim.time >= self.end_time - 1e-9:
             self._finish()
+
+    def _at_hold_time(self) -> bool:
+        """The next step would pass ``hold_at``."""
+        return self.hold_at > 0 and self.sim.time + self.sim.dt > self.hold_at + 1e-9
 
     def _publish_due(self) -> None:
         now = self.sim.time
@@ -268,12 +282,12 @@ class SimulatorNode(Node):
             "arrivals_holding": str(holding), "landings": str(len(self.sim.landings)),
             "commands_accepted": str(self.sim.commands_accepted), "commands_rejected": str(self.sim.commands_rejected),
             "last_rejection": self._last_rejection, "forecast_id": str(self.forecast_id),
-            "finished": str(self.done).lower(), "held": str(self.hold).lower(),
+            "finished": str(self.done).lower(), "held": str(self.hold or self._at_hold_time()).lower(),
         }
         status = DiagnosticStatus(
             level=level, name="atm_sim: simulator", hardware_id="atm_sim",
             message="falling behind real time" if self._behind else (
-                "finished" if self.done else "held" if self.hold else "running"),
+                "finished" if self.done else "held" if self.hold or self._at_hold_time() else "running"),
             values=[KeyValue(key=k, value=v) for k, v in values.items()],
         )
         self.diagnostics_pub.publish(DiagnosticArray(header=conversions.header(self.sim.time, ""), status=[status]))
