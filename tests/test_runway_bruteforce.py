@@ -161,7 +161,7 @@ def assert_same_optimum(problem: LandingProblem, truth: float) -> None:
     if not np.isfinite(truth):
         assert milp.status == SolveStatus.INFEASIBLE
         return
-    assert milp.ok, milp.message
+    assert milp.optimal, milp.message
     assert milp.cost == pytest.approx(truth, abs=1e-3)
     if problem.order == LandingOrder.FIXED and problem.has_monotone_costs():
         assert solve_fixed_order(problem).cost == pytest.approx(truth, abs=1e-6)

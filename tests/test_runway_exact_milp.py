@@ -218,7 +218,7 @@ def test_milp_with_earliness_costs_matches_an_integer_grid_dp(seed: int) -> None
     if not np.isfinite(truth):
         assert milp.status == SolveStatus.INFEASIBLE
         return
-    assert milp.ok
+    assert milp.optimal
     assert check_schedule(problem, milp.landing_times, milp.runway_indices, milp.holds) == pytest.approx(truth, abs=1e-4)
 
 

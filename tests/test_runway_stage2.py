@@ -9,6 +9,7 @@ import pytest
 import yaml
 
 from atm_runway import (
+    MilpSettings,
     Stage2Settings,
     SolveStatus,
     jfk_case,
@@ -140,7 +141,26 @@ def test_optimal_runway_choice_beats_the_controller_rule_and_matches_milp_on_a_s
     problem, _ = switch_problem(case.graph, routes, merge, switch_time, case.plan.initial, case.plan.next, settings)
     exact = solve_switch_time(case.graph, routes, merge, switch_time, case.plan.initial, case.plan.next, settings)
     milp = solve_milp(problem)
-    assert milp.ok and milp.cost == pytest.approx(exact.cost, abs=1e-3)
+    assert milp.optimal and milp.cost == pytest.approx(exact.cost, abs=1e-3)
+
+
+def test_a_milp_time_out_still_gives_every_aircraft_a_valid_plan(case, geometry) -> None:
+    # All 85 arrivals with the runway free in each node: HiGHS proves this in no 0.5 s we know of, and a
+    # schedule not proven optimal must still be a complete, valid plan no better than the exact optimum.
+    exact_settings = Stage2Settings()
+    settings = Stage2Settings(solver="milp", milp=MilpSettings(time_limit=0.5))
+    routes = plan_routes(case.graph, case.arrivals, case.plan.initial, case.plan.next)
+    switch_time = float(case.plan.switch_times[30])
+    exact = solve_switch_time(case.graph, routes, solve_merge_nodes(case.graph, routes, exact_settings), switch_time,
+                              case.plan.initial, case.plan.next, exact_settings)
+    result = solve_switch_time(case.graph, routes, solve_merge_nodes(case.graph, routes, settings), switch_time,
+                               case.plan.initial, case.plan.next, settings)
+    assert result.status in (SolveStatus.OPTIMAL, SolveStatus.FEASIBLE) and result.ok
+    check_switch_result(result, case, geometry, settings)
+    assert result.cost >= exact.cost - 1e-6
+    if result.status == SolveStatus.FEASIBLE:
+        assert not result.schedule.optimal and result.schedule.gap > 0
+        assert result.schedule.bound <= exact.cost + 1e-6
 
 
 def test_one_sequence_per_runway_node_cannot_carry_the_traffic(case) -> None:
