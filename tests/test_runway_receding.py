@@ -293,3 +293,23 @@ def test_a_refusal_does_not_echo_a_huge_callsign():
     with pytest.raises(InvalidInput, match="listed twice") as refusal:
         tracker.update(36010.0, [huge, huge])
     assert len(str(refusal.value)) < 200 and "1000000 characters" in str(refusal.value)
+
+
+def test_a_milp_time_out_is_flown_as_feasible_with_its_bound_and_gap():
+    """The default scenario's 85 JFK arrivals with 10 ms per Problem 5.8 MILP: every switch time's solve stops at
+    its limit with the schedule it started from; the plan is FEASIBLE (not OK), says so, carries a bound below
+    its cost, plans every arrival, and costs no less than the exact algorithm's plan."""
+    from atm_common.scenario import default_scenario_path
+    from atm_runway import MilpSettings
+
+    scenario = load_scenario(default_scenario_path(), seed=0)
+    tracker = ArrivalTracker(scenario.arrivals.graph, scenario.arrivals.holding_time)
+    exact = planner_for(scenario).plan(scenario.start_time, scenario.wind, tracker)
+    timed = planner_for(scenario, solver="milp", milp=MilpSettings(time_limit=0.01)).plan(
+        scenario.start_time, scenario.wind, tracker)
+    assert exact.status == ScheduleStatus.OK and exact.optimality_gap == 0.0 and exact.cost_bound == exact.cost
+    assert timed.status == ScheduleStatus.FEASIBLE and timed.ok, timed.message
+    assert "not proven optimal" in timed.message
+    assert timed.optimality_gap > 0.0 and timed.cost_bound < timed.cost
+    assert {f.callsign for f in timed.flights} == {f.callsign for f in exact.flights}
+    assert timed.cost >= exact.cost - 1e-6

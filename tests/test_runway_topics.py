@@ -19,7 +19,7 @@ from pathlib import Path
 import pytest
 import yaml
 from atm_msgs.msg import AircraftState, AircraftStateArray, FlightPlan, FlightPlanArray, RunwaySchedule, Waypoint
-from atm_common.conversions import header, to_time, wind_field
+from atm_common.conversions import from_time, header, to_time, wind_field
 from atm_common.ros_common import LATCHED
 from atm_common.scenario import load_scenario
 from diagnostic_msgs.msg import DiagnosticArray
@@ -116,7 +116,9 @@ def scripted(tmp_path_factory):
         manager.wait_for_output("not 'map': ignored", 60.0)
         count = len(listener.received("/runway/schedule"))
         now[0] = START + 90.0        # past the first periodic re-solve (replan_period 60 s)
-        listener.wait_for(lambda: len(listener.received("/runway/schedule")) > count, 120.0,
+        # The periodic re-solve on the new clock (the bad plans may have triggered one on the old clock first).
+        listener.wait_for(lambda: any(from_time(s.header.stamp) >= now[0] - 1e-6
+                                      for s in listener.received("/runway/schedule")[count:]), 120.0,
                           "a schedule after the bad plans (periodic re-solve)")
         # A states message stamped an hour before the clock: flagged and counted as stale.
         states.publish(AircraftStateArray(header=header(now[0] - 3600.0, "map")))

@@ -100,6 +100,11 @@ class ScheduleStatus(enum.IntEnum):
     INFEASIBLE_ARRIVALS = 2
     SOLVER_FAILED = 3
     INVALID_INPUT = 4
+    FEASIBLE = 5                # a valid schedule, the best the solver found within its time limit
+
+
+#: Outcomes with a schedule to fly.
+SCHEDULED = (ScheduleStatus.OK, ScheduleStatus.FEASIBLE)
 
 
 class InvalidInput(ValueError):
@@ -462,7 +467,8 @@ class RunwayPlan:
     """The result of one planning cycle.
 
     Attributes:
-        status, message: OK, or what went wrong.
+        status, message: OK; FEASIBLE (the best schedule the solver found in its time limit); or what
+            went wrong.
         time: planning time [s].
         current_configuration: runways in use for aircraft entering now.
         next_configuration: runways after the planned switch, () when none is planned.
@@ -472,6 +478,8 @@ class RunwayPlan:
         flights: every planned aircraft, by landing time (empty unless OK).
         switch_times, switch_costs: candidate t_s and J(t_s) [s-equivalent] (inf: infeasible).
         cost: sum of delays + hold penalty x holds of all flights [s-equivalent].
+        cost_bound, optimality_gap: a proven lower bound on ``cost`` and the relative gap
+            (cost - bound) / |cost| of the chosen switch's Problem 5.8 (``cost`` and 0 when OK).
         total_delay: sum of delays [s] (signed, the thesis's objective).
         total_holds: holding patterns of all flights.
         solve_time: wall-clock time of the cycle [s].
@@ -497,10 +505,13 @@ class RunwayPlan:
     future_count: int = 0
     frozen_count: int = 0
     missing: tuple[str, ...] = ()
+    cost_bound: float = math.nan
+    optimality_gap: float = 0.0
 
     @property
     def ok(self) -> bool:
-        return self.status == ScheduleStatus.OK
+        """A schedule to fly: OK (proven optimal for the switch chosen) or FEASIBLE (best within the time limit)."""
+        return self.status in SCHEDULED
 
 
 class PlanningError(Exception):
@@ -1009,17 +1020,23 @@ class RecedingHorizonPlanner:
         problem, schedule, nodes, note = best
         if note:
             notes.append(f"Problem 5.8: {note}")
+        if not schedule.optimal:
+            notes.append(f"Problem 5.8: the best schedule within the time limit, not proven optimal "
+                         f"(gap {100.0 * schedule.gap:.1f} %)")
         scheduled = self._scheduled(flights, problem, schedule, nodes, now)
         switch_time = candidates[best_index]
         total_holds = int(sum(sum(f.holds) for f in scheduled))
         total_delay = float(sum(f.delay for f in scheduled))
+        cost = total_delay + self.settings.stage2.hold_penalty * total_holds
         return RunwayPlan(
-            status=ScheduleStatus.OK, message="; ".join(notes), time=now, current_configuration=in_use,
+            status=ScheduleStatus.OK if schedule.optimal else ScheduleStatus.FEASIBLE, message="; ".join(notes),
+            time=now, current_configuration=in_use,
             next_configuration=upcoming if switch_time is not None else (), switch_time=switch_time,
             switch_window=window, switch_committed=committed,
             flights=tuple(sorted(scheduled, key=lambda f: (f.landing_time, f.callsign))),
             switch_times=np.array([np.nan if t is None else t for t in candidates], dtype=float), switch_costs=costs,
-            cost=total_delay + self.settings.stage2.hold_penalty * total_holds, total_delay=total_delay,
+            cost=cost, cost_bound=cost - (schedule.cost - schedule.bound), optimality_gap=float(schedule.gap),
+            total_delay=total_delay,
             total_holds=total_holds, solve_time=_time.perf_counter() - started,
             live_count=sum(f.live for f in flights), future_count=sum(not f.live for f in flights),
             frozen_count=sum(f.frozen for f in flights), missing=tuple(missing))

@@ -83,6 +83,7 @@ from .receding_horizon import (
     RecedingHorizonPlanner,
     RecedingHorizonSettings,
     RunwayPlan,
+    SCHEDULED,
     ScheduleStatus,
     default_configurations,
     parse_configurations,
@@ -481,8 +482,8 @@ class RunwayManagerNode(Node):
         message = self._schedule_message(plan)
         self.schedule_pub.publish(message)
         self._last_feasible = message
-        changed = self._last_status[0] != ScheduleStatus.OK
-        self._last_status = (ScheduleStatus.OK, plan.message)
+        changed = self._last_status[0] not in SCHEDULED
+        self._last_status = (plan.status, plan.message)
         if plan.message:
             self._warn("degraded", f"{format_clock(now)} schedule {message.schedule_id}: {plan.message}")
         if changed:
@@ -518,7 +519,7 @@ class RunwayManagerNode(Node):
         swept = [(float(t), float(c)) for t, c in zip(plan.switch_times, plan.switch_costs)
                  if plan.next_configuration and math.isfinite(t)]
         return RunwaySchedule(
-            header=header(plan.time, self.frame_id), schedule_id=self._schedule_id, status=RunwaySchedule.OK,
+            header=header(plan.time, self.frame_id), schedule_id=self._schedule_id, status=int(plan.status),
             status_message=plan.message, stale=False, current_configuration=list(plan.current_configuration),
             next_configuration=list(plan.next_configuration), switch_time=to_time(switch),
             switch_window_start=to_time(window[0]), switch_window_end=to_time(window[1]),
@@ -528,7 +529,7 @@ class RunwayManagerNode(Node):
                 landing_time=to_time(f.landing_time), nominal_landing_time=to_time(f.nominal_landing_time),
                 delay=float(f.delay), frozen=bool(f.frozen)) for f in plan.flights],
             total_delay=float(plan.total_delay), total_holds=int(plan.total_holds), cost=float(plan.cost),
-            cost_bound=float(plan.cost), optimality_gap=0.0,
+            cost_bound=float(plan.cost_bound), optimality_gap=float(plan.optimality_gap),
             candidate_switch_times=[to_time(t) for t, _ in swept], candidate_costs=[c for _, c in swept],
             solve_time=float(plan.solve_time))
 
@@ -567,7 +568,7 @@ class RunwayManagerNode(Node):
         values = {
             READY_KEY: "true",      # the terminal area is read: it plans as soon as states and wind come
             "status": ScheduleStatus(status).name, "status_message": reason,
-            "schedule_id": str(self._schedule_id), "stale": str(status != ScheduleStatus.OK).lower(),
+            "schedule_id": str(self._schedule_id), "stale": str(status not in SCHEDULED).lower(),
             "solves": str(self._solves), "coalesced_triggers": str(self._coalesced), "last_trigger": self._last_trigger,
             "solve_time_last": f"{times[-1]:.4f}" if times else "", "solve_time_mean": f"{statistics.fmean(times):.4f}"
             if times else "", "solve_time_max": f"{max(times):.4f}" if times else "",
@@ -590,7 +591,7 @@ class RunwayManagerNode(Node):
             "flight_plans_rejected": str(len(self._intake.rejected)), "flight_plan_problem": self._flight_plan_error,
         }
         level = DiagnosticStatus.OK if status == ScheduleStatus.OK and not reason else DiagnosticStatus.WARN
-        if self._last_feasible is None and status != ScheduleStatus.OK:
+        if self._last_feasible is None and status not in SCHEDULED:
             level = DiagnosticStatus.ERROR if reason != WAITING else DiagnosticStatus.WARN
         diagnostic = DiagnosticStatus(level=level, name="atm_runway: runway_manager", hardware_id="atm_runway",
                                       message=reason or ScheduleStatus(status).name,

@@ -11,7 +11,7 @@ import numpy as np
 
 from .common import DPI, LOG, MINUTE, Recording, clock, clock_axis, figure, seconds
 
-OK = 0                          # RunwaySchedule status
+SCHEDULED = (0, 5)              # RunwaySchedule OK and FEASIBLE: a schedule to fly
 
 
 @dataclass(frozen=True)
@@ -80,7 +80,9 @@ def _draw_schedule(ax, schedule: Any) -> None:
            title=f"Schedule {schedule.schedule_id} at {clock(seconds(schedule.header.stamp))}: "
                  f"{configuration}{switch}; total delay {schedule.total_delay / MINUTE:.1f} min, "
                  f"{schedule.total_holds} holds, cost {schedule.cost / MINUTE:.1f} min"
-                 + (" (stale)" if schedule.stale else ""))
+                 + (" (stale)" if schedule.stale else "")
+                 + (f" (not proven optimal: gap {100 * schedule.optimality_gap:.1f} %)"
+                    if schedule.status == 5 and not schedule.stale else ""))
     handles = [Line2D([], [], marker="o", mfc="white", mec="grey", ls="none", label="nominal landing"),
                Line2D([], [], marker="o", color="grey", ls="none", label="planned landing"),
                Line2D([], [], marker="s", color="grey", ls="none", label="planned, frozen")]
@@ -152,7 +154,7 @@ def render_runway(recording: Recording, path: Path) -> RunwayDrawing | None:
     if not schedules:
         LOG.info("runway.png skipped: no /runway/schedule with arrivals in the recording")
         return None
-    usable = [m for m in schedules if not m.stale and m.status == OK]
+    usable = [m for m in schedules if not m.stale and m.status in SCHEDULED]
     schedule = (usable or schedules)[-1]
     switching = [m for m in usable if m.next_configuration]
     swept = [m for m in switching if _candidates(m)[0].size > 1]
