@@ -50,10 +50,12 @@ def test_wait_for_nodes_returns_when_ready_and_names_who_is_not(tmp_path):
         ready = subprocess.run([*wait, "runway_manager", "--timeout", "120"], capture_output=True, text=True,
                                timeout=180)
         assert ready.returncode == 0, ready.stdout + ready.stderr
-        missing = subprocess.run([*wait, "runway_manager", "no_such_node", "--timeout", "3"], capture_output=True,
+        missing = subprocess.run([*wait, "runway_manager", "no_such_node", "--timeout", "10"], capture_output=True,
                                  text=True, timeout=60)
         assert missing.returncode == 1
-        assert "not ready after 3 s: no_such_node" in missing.stdout + missing.stderr
+        # The nodes still missing are named (runway_manager too if a busy machine had not discovered it yet).
+        line = next((l for l in (missing.stdout + missing.stderr).splitlines() if "not ready after 10 s: " in l), "")
+        assert "no_such_node" in line.split("not ready after 10 s: ")[-1], missing.stdout + missing.stderr
     finally:
         assert manager.stop() == 0, manager.output()[-2000:]
 

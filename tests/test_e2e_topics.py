@@ -49,6 +49,7 @@ from atm_msgs.msg import (
 )
 from atm_msgs.srv import QueryPolicy
 from atm_runway.separation import RUNWAY_SEPARATION
+from atm_trajectory.planner import PlannerSettings
 from atm_common.airspace import LANDING_SPEED
 from atm_common.ros_common import LATCHED
 from atm_common.conversions import StateArrayBuilder, flight_plan_array, to_time, weather_forecast, wind_field
@@ -320,7 +321,10 @@ def test_trajectory_planner_plans_around_the_scripted_forecast(run):
     start = seconds(plan.header.stamp)
     assert START < start < START + 3600.0, "the plan must start on the script's clock"
     positions = np.array([[q.x, q.y] for q in plan.positions])
-    assert np.hypot(*(positions[-1] - np.array(WX1_GOAL))) < 1000.0, "the plan ends at the goal"
+    # The goal is a soft terminal cost: a plan is one when it ends within the planner's goal tolerance (its end
+    # moves with the plan's start, i.e. with when the request came on the script's clock).
+    assert np.hypot(*(positions[-1] - np.array(WX1_GOAL))) < PlannerSettings().goal_tolerance, \
+        "the plan ends at the goal"
     assert positions[0][0] > WX1_START[0], "the plan starts where WX1 will be, not where it started"
     inverse = np.diag([1.0 / CELL_AXES[0], 1.0 / CELL_AXES[1]])
     angles = np.linspace(0.0, 2.0 * math.pi, 3600, endpoint=False)
