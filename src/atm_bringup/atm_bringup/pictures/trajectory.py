@@ -109,12 +109,17 @@ class RingDrawn:
         center: (2,) the cell's forecast centre then [m].
         clearance: distance from the plan's position then to the cell's protected ring [m]
             (negative inside it).
+        shape: (2, 2) the cell's shape matrix M then [1/m^2]; protected_radius: its ring's margin [m].
+        position: (2,) the plan's position then [m].
     """
 
     cell_id: int
     time: float
     center: np.ndarray
     clearance: float
+    shape: np.ndarray
+    protected_radius: float
+    position: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -157,21 +162,18 @@ def distinct_plans(published: list[tuple[float, Any]]) -> list[tuple[Any, Any]]:
     return [(first[k], last[k]) for k in first]
 
 
-def _cell_at(forecast: Any, cell_id: int, time: float) -> tuple[np.ndarray, np.ndarray, float] | None:
-    """(centre (2,) [m], M (2, 2), protected radius [m]) of a forecast cell at ``time``, interpolating the
-    centre linearly between the snapshots that hold it (held constant outside them)."""
-    samples = []
-    for snapshot in forecast.snapshots:
-        for center, shape, radius, identity in _cells(snapshot):
-            if identity == cell_id:
-                samples.append((seconds(snapshot.valid_time), center, shape, radius))
-    if not samples:
-        return None
-    times = np.array([s[0] for s in samples])
+def _cell_track(forecast: Any, cell_id: int, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A forecast cell at ``times`` (T,) [s]: centres (T, 2) [m], interpolated linearly between the snapshots
+    that hold the cell (held constant outside them), and the shape matrices (T, 2, 2) and protected radii (T,)
+    [m] of the snapshot nearest each time."""
+    samples = [(seconds(snapshot.valid_time), center, shape, radius) for snapshot in forecast.snapshots
+               for center, shape, radius, identity in _cells(snapshot) if identity == cell_id]
+    valid = np.array([s[0] for s in samples])
     centres = np.array([s[1] for s in samples])
-    nearest = samples[int(np.argmin(np.abs(times - time)))]
-    center = np.array([np.interp(time, times, centres[:, 0]), np.interp(time, times, centres[:, 1])])
-    return center, nearest[2], nearest[3]
+    nearest = np.argmin(np.abs(times[:, None] - valid[None, :]), axis=1)
+    interpolated = np.stack([np.interp(times, valid, centres[:, 0]), np.interp(times, valid, centres[:, 1])], axis=1)
+    return (interpolated, np.array([samples[k][2] for k in nearest]).reshape(-1, 2, 2),
+            np.array([samples[k][3] for k in nearest], dtype=float))
 
 
 def closest_passes(plan: Any, forecast: Any) -> list[RingDrawn]:
@@ -185,16 +187,13 @@ def closest_passes(plan: Any, forecast: Any) -> list[RingDrawn]:
     identities = sorted({int(c.id) for snapshot in forecast.snapshots for c in snapshot.cells})
     rings = []
     for identity in identities:
-        metric = []
-        for t, point in zip(times, xy):
-            center, shape, _ = _cell_at(forecast, identity, float(t))
-            offset = point - center
-            metric.append(math.sqrt(max(float(offset @ shape @ offset), 0.0)))
-        k = int(np.argmin(metric))
-        center, shape, radius = _cell_at(forecast, identity, float(times[k]))
-        ring = ellipse_outline(center, shape, radius, samples=720)
+        centres, shapes, radii = _cell_track(forecast, identity, times)
+        offsets = xy - centres
+        k = int(np.argmin(np.einsum("ni,nij,nj->n", offsets, shapes, offsets)))
+        ring = ellipse_outline(centres[k], shapes[k], radii[k], samples=720)
         distance = float(np.min(np.hypot(*(ring - xy[k]).T)))
-        rings.append(RingDrawn(identity, float(times[k]), center, -distance if _inside(ring, xy[k]) else distance))
+        rings.append(RingDrawn(identity, float(times[k]), centres[k], -distance if _inside(ring, xy[k]) else distance,
+                               shapes[k], float(radii[k]), xy[k]))
     return rings
 
 
@@ -288,17 +287,13 @@ def render_trajectory(recording: Recording, tracks: Tracks, path: Path) -> Traje
             points.append(np.array([goal]) / KM)
         if forecast is not None:
             rings = closest_passes(pairs[-1][0], forecast)
-            start_latest = seconds(pairs[-1][0].header.stamp)
-            xy_latest = np.array([[p.x, p.y] for p in pairs[-1][0].positions])
-            times_latest = start_latest + np.asarray(pairs[-1][0].sample_times, dtype=float)
             for index, ring in enumerate(rings):
-                center, shape, radius = _cell_at(forecast, ring.cell_id, ring.time)
-                cell = ellipse_outline(center, shape) / KM
-                grown = ellipse_outline(center, shape, radius) / KM
+                cell = ellipse_outline(ring.center, ring.shape) / KM
+                grown = ellipse_outline(ring.center, ring.shape, ring.protected_radius) / KM
                 ax.fill(cell[:, 0], cell[:, 1], color="tab:purple", alpha=0.15, lw=0)
                 ax.plot(grown[:, 0], grown[:, 1], ":", color="tab:purple", lw=1.3,
                         label="protected ring of each cell when the plan passes it" if index == 0 else None)
-                at = xy_latest[int(np.argmin(np.abs(times_latest - ring.time)))] / KM
+                at = ring.position / KM
                 ax.plot(at[0], at[1], "D", color="tab:purple", markersize=4)
                 ax.annotate(f"cell {ring.cell_id} {clock(ring.time)}, {ring.clearance / KM:+.1f} km", at,
                             fontsize=7, xytext=(5, -10), textcoords="offset points", color="tab:purple")
