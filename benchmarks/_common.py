@@ -56,15 +56,22 @@ class ProcessRun:
         return "\n".join(self.output.rstrip().splitlines()[-lines:])
 
 
-def stop_process_group(pgid: int, still_running: Callable[[], bool], grace_s: float = 10.0) -> None:
-    """Stop a process group started with ``start_new_session=True``: SIGINT, then SIGTERM, then SIGKILL.
+def stop_process_group(
+    pgid: int, still_running: Callable[[], bool], grace_s: float = 10.0
+) -> None:
+    """Stop a process group started with ``start_new_session=True``: SIGINT, then SIGTERM, then
+    SIGKILL.
 
     Args:
         pgid: the group id (the pid of the process that leads it).
         still_running: tells whether the leader has not exited yet; nothing is sent once it has.
         grace_s: how long each signal is given before the next one [s].
     """
-    for sig, wait_s in ((signal.SIGINT, grace_s), (signal.SIGTERM, grace_s / 2), (signal.SIGKILL, grace_s / 2)):
+    for sig, wait_s in (
+        (signal.SIGINT, grace_s),
+        (signal.SIGTERM, grace_s / 2),
+        (signal.SIGKILL, grace_s / 2),
+    ):
         if not still_running():
             return
         try:
@@ -76,8 +83,14 @@ def stop_process_group(pgid: int, still_running: Callable[[], bool], grace_s: fl
             time.sleep(0.05)
 
 
-def run_measured(command: Sequence[str], *, timeout_s: float, log_path: pathlib.Path,
-                 env: dict[str, str] | None = None, cwd: pathlib.Path | None = None) -> ProcessRun:
+def run_measured(
+    command: Sequence[str],
+    *,
+    timeout_s: float,
+    log_path: pathlib.Path,
+    env: dict[str, str] | None = None,
+    cwd: pathlib.Path | None = None,
+) -> ProcessRun:
     """Run a command in its own process group and measure its wall time, CPU time and peak RSS.
 
     The child is reaped with ``os.wait4`` so that its own resource usage is known exactly
@@ -89,8 +102,15 @@ def run_measured(command: Sequence[str], *, timeout_s: float, log_path: pathlib.
     outcome: dict[str, Any] = {}
     with open(log_path, "wb") as log:
         started = time.perf_counter()
-        process = subprocess.Popen(list(command), stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT,
-                                   env=env, cwd=cwd, start_new_session=True)
+        process = subprocess.Popen(
+            list(command),
+            stdin=subprocess.DEVNULL,
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            env=env,
+            cwd=cwd,
+            start_new_session=True,
+        )
 
         reaped = threading.Event()
 
@@ -118,8 +138,14 @@ def run_measured(command: Sequence[str], *, timeout_s: float, log_path: pathlib.
     returncode = os.waitstatus_to_exitcode(outcome["status"])
     process.returncode = returncode  # reaped here, so Popen must not wait for it again
     usage = outcome["usage"]
-    return ProcessRun(returncode=returncode, wall_s=outcome["wall_s"], peak_rss_mb=usage.ru_maxrss * 1024.0 / MIB,
-                      cpu_s=usage.ru_utime + usage.ru_stime, timed_out=timed_out, output=output)
+    return ProcessRun(
+        returncode=returncode,
+        wall_s=outcome["wall_s"],
+        peak_rss_mb=usage.ru_maxrss * 1024.0 / MIB,
+        cpu_s=usage.ru_utime + usage.ru_stime,
+        timed_out=timed_out,
+        output=output,
+    )
 
 
 def worker_result(output: str) -> dict | None:
@@ -127,7 +153,7 @@ def worker_result(output: str) -> dict | None:
     for line in reversed(output.splitlines()):
         if line.startswith(RESULT_MARKER):
             try:
-                return json.loads(line[len(RESULT_MARKER):])
+                return json.loads(line[len(RESULT_MARKER) :])
             except json.JSONDecodeError:
                 return None
     return None
@@ -161,8 +187,13 @@ def _memory_total_mb() -> float | None:
 
 def _git_commit() -> str | None:
     try:
-        result = subprocess.run(["git", "-C", str(REPO_ROOT), "rev-parse", "HEAD"], capture_output=True, text=True,
-                                timeout=10, check=False)
+        result = subprocess.run(
+            ["git", "-C", str(REPO_ROOT), "rev-parse", "HEAD"],
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=False,
+        )
     except (OSError, subprocess.TimeoutExpired):
         return None
     if result.returncode != 0:
@@ -216,14 +247,18 @@ class ContentionMeter:
         self._own = own_cpu_seconds()
 
     def report(self) -> dict[str, Any]:
-        """{'other_cpu_s', 'other_share'} since construction (share of all CPUs' time), or Nones."""
+        """{'other_cpu_s', 'other_share'} since construction (share of all CPUs' time), or
+        Nones."""
         busy = busy_cpu_seconds()
         wall = time.perf_counter() - self._wall
         if busy is None or self._busy is None or wall <= 0:
             return {"other_cpu_s": None, "other_share": None, "wall_s": wall}
         other = max((busy - self._busy) - (own_cpu_seconds() - self._own), 0.0)
-        return {"other_cpu_s": round(other, 2), "other_share": round(other / (wall * (os.cpu_count() or 1)), 3),
-                "wall_s": round(wall, 2)}
+        return {
+            "other_cpu_s": round(other, 2),
+            "other_share": round(other / (wall * (os.cpu_count() or 1)), 3),
+            "wall_s": round(wall, 2),
+        }
 
 
 def machine_info() -> dict[str, Any]:
@@ -254,11 +289,15 @@ def write_json(path: pathlib.Path, data: dict) -> None:
     path.write_text(json.dumps(data, indent=2, sort_keys=False) + "\n")
 
 
-def format_table(rows: Sequence[tuple[str, str, str]],
-                 headers: tuple[str, str, str] = ("figure", "value", "how")) -> str:
+def format_table(
+    rows: Sequence[tuple[str, str, str]],
+    headers: tuple[str, str, str] = ("figure", "value", "how"),
+) -> str:
     """A plain-text table of (name, value, note) rows."""
     widths = [max(len(str(row[i])) for row in [headers, *rows]) for i in range(2)]
-    lines = [f"{headers[0]:<{widths[0]}}  {headers[1]:>{widths[1]}}  {headers[2]}",
-             f"{'-' * widths[0]}  {'-' * widths[1]}  {'-' * len(headers[2])}"]
+    lines = [
+        f"{headers[0]:<{widths[0]}}  {headers[1]:>{widths[1]}}  {headers[2]}",
+        f"{'-' * widths[0]}  {'-' * widths[1]}  {'-' * len(headers[2])}",
+    ]
     lines += [f"{name:<{widths[0]}}  {value:>{widths[1]}}  {note}" for name, value, note in rows]
     return "\n".join(lines)

@@ -40,7 +40,8 @@ other processes took meanwhile, and the workers' CPU times are given beside the 
 Usage, from the workspace root:
 
     .venv/bin/python benchmarks/bench_reach.py --out benchmarks/results/bench_reach.json
-    .venv/bin/python benchmarks/bench_reach.py --out /tmp/r.json --hj-python /tmp/hj-venv/bin/python --refinement
+    .venv/bin/python benchmarks/bench_reach.py --out /tmp/r.json --hj-python
+        /tmp/hj-venv/bin/python --refinement
 
 Exit status: 0 when the core figures were measured, 1 when a worker failed, 2 on bad arguments.
 """
@@ -71,7 +72,11 @@ from _common import (  # noqa: E402
     write_json,
 )
 
-SOURCES = [REPO_ROOT / "src" / "atm_reach", REPO_ROOT / "src" / "atm_common", REPO_ROOT / "src" / "atm_sim"]
+SOURCES = [
+    REPO_ROOT / "src" / "atm_reach",
+    REPO_ROOT / "src" / "atm_common",
+    REPO_ROOT / "src" / "atm_sim",
+]
 KM = 1000.0
 THESIS = {"conflict": 0.013, "weather_cs1": 0.8308, "weather_cs2": 0.933}
 CONFLICT_REFERENCE = (6.79 * KM, 2.55 * KM, 3 * math.pi / 4)
@@ -103,11 +108,17 @@ def worker_conflict(out: pathlib.Path) -> dict[str, Any]:
     build_s = time.perf_counter() - build_started
     save_started = time.perf_counter()
     save_table(table, out)
-    return {"build_s": build_s, "save_s": time.perf_counter() - save_started, "import_s": imported - started,
-            "cpu_s": time.process_time() - cpu, "kernel_build_s": table.metadata["kernel"]["kernel_build_s"],
-            "solve_s": table.metadata["solve_s"], "nnz": table.metadata["kernel"]["nnz"],
-            "max_tail_mass_per_step": table.metadata["kernel"]["max_tail_mass_per_step"],
-            "file_mb": out.stat().st_size / 1e6}
+    return {
+        "build_s": build_s,
+        "save_s": time.perf_counter() - save_started,
+        "import_s": imported - started,
+        "cpu_s": time.process_time() - cpu,
+        "kernel_build_s": table.metadata["kernel"]["kernel_build_s"],
+        "solve_s": table.metadata["solve_s"],
+        "nnz": table.metadata["kernel"]["nnz"],
+        "max_tail_mass_per_step": table.metadata["kernel"]["max_tail_mass_per_step"],
+        "file_mb": out.stat().st_size / 1e6,
+    }
 
 
 def worker_weather(out: pathlib.Path) -> dict[str, Any]:
@@ -119,8 +130,12 @@ def worker_weather(out: pathlib.Path) -> dict[str, Any]:
     cpu = time.process_time()
     started = time.perf_counter()
     table = problem.build(problem.defaults, None)
-    return {"build_s": time.perf_counter() - started, "cpu_s": time.process_time() - cpu,
-            "covering_s": table.metadata["timings"]["covering_s"], "solve_s": table.metadata["solve_s"]}
+    return {
+        "build_s": time.perf_counter() - started,
+        "cpu_s": time.process_time() - cpu,
+        "covering_s": table.metadata["timings"]["covering_s"],
+        "solve_s": table.metadata["solve_s"],
+    }
 
 
 def worker_hj(out: pathlib.Path) -> dict[str, Any]:
@@ -131,20 +146,32 @@ def worker_hj(out: pathlib.Path) -> dict[str, Any]:
     except ImportError as error:
         return {"available": False, "reason": f"hj_reachability not importable: {error}"}
     grid = hj.Grid.from_lattice_parameters_and_boundary_conditions(
-        hj.sets.Box(jnp.array([-7.0, -10.0, 0.0]), jnp.array([20.0, 10.0, 2 * jnp.pi])), (90, 67, 65), periodic_dims=2)
+        hj.sets.Box(jnp.array([-7.0, -10.0, 0.0]), jnp.array([20.0, 10.0, 2 * jnp.pi])),
+        (90, 67, 65),
+        periodic_dims=2,
+    )
     values = jnp.linalg.norm(grid.states[..., :2], axis=-1) - 5.0
-    dynamics = hj.systems.Air3d(evader_speed=5.0, pursuer_speed=5.0, evader_max_turn_rate=1.0,
-                                pursuer_max_turn_rate=1.0)
-    settings = hj.SolverSettings.with_accuracy("low", hamiltonian_postprocessor=hj.solver.backwards_reachable_tube)
+    dynamics = hj.systems.Air3d(
+        evader_speed=5.0, pursuer_speed=5.0, evader_max_turn_rate=1.0, pursuer_max_turn_rate=1.0
+    )
+    settings = hj.SolverSettings.with_accuracy(
+        "low", hamiltonian_postprocessor=hj.solver.backwards_reachable_tube
+    )
     started = time.perf_counter()
     result = hj.step(settings, dynamics, grid, 0.0, values, -2.5, progress_bar=False)
     result.block_until_ready()
     solve_s = time.perf_counter() - started
     import jax
 
-    return {"available": True, "solve_s": solve_s, "version": getattr(hj, "__version__", "unknown"),
-            "jax": jax.__version__, "accuracy": "low", "includes_jit_compile": True,
-            "unsafe_fraction": float((result <= 0).mean())}
+    return {
+        "available": True,
+        "solve_s": solve_s,
+        "version": getattr(hj, "__version__", "unknown"),
+        "jax": jax.__version__,
+        "accuracy": "low",
+        "includes_jit_compile": True,
+        "unsafe_fraction": float((result <= 0).mean()),
+    }
 
 
 def worker_probe(out: pathlib.Path) -> dict[str, Any]:
@@ -163,21 +190,46 @@ def worker_probe(out: pathlib.Path) -> dict[str, Any]:
     save_started = time.perf_counter()
     save_table(table, out)
     # The slices are solved in a process pool: its CPU time is the children's, not this process's.
-    return {"build_s": build_s, "save_s": time.perf_counter() - save_started, "import_s": imported - started,
-            "cpu_s_parent": time.process_time() - cpu, "solve_s": table.metadata["solve_s"],
-            "kernel_s_sum": table.metadata["kernel_s"], "dp_steps": table.metadata["dp_steps"],
-            "shape": list(table.grid.shape), "file_mb": out.stat().st_size / 1e6}
+    return {
+        "build_s": build_s,
+        "save_s": time.perf_counter() - save_started,
+        "import_s": imported - started,
+        "cpu_s_parent": time.process_time() - cpu,
+        "solve_s": table.metadata["solve_s"],
+        "kernel_s_sum": table.metadata["kernel_s"],
+        "dp_steps": table.metadata["dp_steps"],
+        "shape": list(table.grid.shape),
+        "file_mb": out.stat().st_size / 1e6,
+    }
 
 
-WORKERS = {"conflict": worker_conflict, "probe": worker_probe, "weather": worker_weather, "hj": worker_hj}
+WORKERS = {
+    "conflict": worker_conflict,
+    "probe": worker_probe,
+    "weather": worker_weather,
+    "hj": worker_hj,
+}
 
 
-def run_worker(name: str, python: str, timeout_s: float, workdir: pathlib.Path) -> tuple[dict | None, Any]:
+def run_worker(
+    name: str, python: str, timeout_s: float, workdir: pathlib.Path
+) -> tuple[dict | None, Any]:
     env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join([str(s) for s in SOURCES] + [env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
+    env["PYTHONPATH"] = os.pathsep.join(
+        [str(s) for s in SOURCES] + [env.get("PYTHONPATH", "")]
+    ).rstrip(os.pathsep)
     out = workdir / f"{name}.atmr"
-    command = [python, str(pathlib.Path(__file__).resolve()), "--worker", name, "--worker-out", str(out)]
-    run = run_measured(command, timeout_s=timeout_s, log_path=workdir / f"{name}.log", env=env, cwd=REPO_ROOT)
+    command = [
+        python,
+        str(pathlib.Path(__file__).resolve()),
+        "--worker",
+        name,
+        "--worker-out",
+        str(out),
+    ]
+    run = run_measured(
+        command, timeout_s=timeout_s, log_path=workdir / f"{name}.log", env=env, cwd=REPO_ROOT
+    )
     return worker_result(run.output), run
 
 
@@ -185,10 +237,12 @@ def run_worker(name: str, python: str, timeout_s: float, workdir: pathlib.Path) 
 
 
 def conflict_reference(table_path: pathlib.Path | None, samples: int, seed: int) -> dict[str, Any]:
-    """Collision probability at the thesis's reference state, readings, conventions, Monte Carlo."""
+    """Collision probability at the thesis's reference state, readings, conventions, Monte
+    Carlo."""
     _core_path()
-    import numpy as np
     from dataclasses import replace
+
+    import numpy as np
 
     from atm_reach.models.conflict import ConflictParameters, simulate_closed_loop
     from atm_reach.problems import PROBLEMS
@@ -196,9 +250,15 @@ def conflict_reference(table_path: pathlib.Path | None, samples: int, seed: int)
     from atm_reach.tables import load_table
 
     state = np.array([CONFLICT_REFERENCE])
-    report: dict[str, Any] = {"state_km_rad": [6.79, 2.55, 3 * math.pi / 4], "thesis": THESIS["conflict"]}
-    default = load_table(table_path) if table_path and table_path.exists() else \
-        PROBLEMS["conflict"].build(PROBLEMS["conflict"].defaults, None)
+    report: dict[str, Any] = {
+        "state_km_rad": [6.79, 2.55, 3 * math.pi / 4],
+        "thesis": THESIS["conflict"],
+    }
+    default = (
+        load_table(table_path)
+        if table_path and table_path.exists()
+        else PROBLEMS["conflict"].build(PROBLEMS["conflict"].defaults, None)
+    )
     lookup = PolicyLookup(default)
     report["default_reading"] = float(lookup.query(state, default.n_steps).probability[0])
     report["default_reading_maneuver"] = int(lookup.query(state, default.n_steps).maneuver[0])
@@ -207,32 +267,42 @@ def conflict_reference(table_path: pathlib.Path | None, samples: int, seed: int)
     starts = np.repeat(state, samples, axis=0)
     own = lambda x, s: np.maximum(lookup.query(x, s).maneuver, 0)  # noqa: E731
     worst = lambda x, a, s, live: np.maximum(lookup.adversary_reply(x, a, s), 0)  # noqa: E731
-    report["monte_carlo_policy_vs_table_adversary"] = float(simulate_closed_loop(parameters, starts, own, worst, rng,
-                                                                                 default.grid).mean())
+    report["monte_carlo_policy_vs_table_adversary"] = float(
+        simulate_closed_loop(parameters, starts, own, worst, rng, default.grid).mean()
+    )
     report["monte_carlo_samples"] = samples
     variants = {
-        "other_reading": ConflictParameters.thesis(sigma_reading="brownian", sigma_a_reading="per_step_heading_std"),
+        "other_reading": ConflictParameters.thesis(
+            sigma_reading="brownian", sigma_a_reading="per_step_heading_std"
+        ),
         "other_sigma_only": ConflictParameters.thesis(sigma_reading="brownian"),
         "other_sigma_a_only": ConflictParameters.thesis(sigma_a_reading="per_step_heading_std"),
-        # atm_sim draws an independent turn-rate noise per aircraft: the relative heading gets sqrt(2) x.
-        "simulator_relative_heading_noise": replace(parameters,
-                                                    heading_noise_std=math.sqrt(2) * parameters.heading_noise_std),
+        # atm_sim draws an independent turn-rate noise per aircraft: the relative heading gets
+        # sqrt(2) x.
+        "simulator_relative_heading_noise": replace(
+            parameters, heading_noise_std=math.sqrt(2) * parameters.heading_noise_std
+        ),
         "exit_value_1": replace(parameters, exit_value=1.0),
         "linear_position_scheme": replace(parameters, integration="linear", window=4),
     }
     for name, variant in variants.items():
         table = PROBLEMS["conflict"].build(variant, None)
         report[name] = float(PolicyLookup(table).query(state, table.n_steps).probability[0])
-    cooperative = PROBLEMS["conflict-cooperative"].build(PROBLEMS["conflict-cooperative"].defaults, None)
-    report["cooperative"] = float(PolicyLookup(cooperative).query(state, cooperative.n_steps).probability[0])
+    cooperative = PROBLEMS["conflict-cooperative"].build(
+        PROBLEMS["conflict-cooperative"].defaults, None
+    )
+    report["cooperative"] = float(
+        PolicyLookup(cooperative).query(state, cooperative.n_steps).probability[0]
+    )
     return report
 
 
 def refinement_study() -> list[dict[str, Any]]:
     """The reference-state value on grids refined 1.5x and 2x (same domain, horizon, readings)."""
     _core_path()
-    import numpy as np
     from dataclasses import replace
+
+    import numpy as np
 
     from atm_reach.problems import PROBLEMS
     from atm_reach.query import PolicyLookup
@@ -241,10 +311,20 @@ def refinement_study() -> list[dict[str, Any]]:
     for factor in (1.0, 1.5, 2.0):
         shape = (int(round(89 * factor)) + 1, int(round(66 * factor)) + 1, int(round(65 * factor)))
         started = time.perf_counter()
-        table = PROBLEMS["conflict"].build(replace(PROBLEMS["conflict"].defaults, shape=shape), None)
-        value = PolicyLookup(table).query(np.array([CONFLICT_REFERENCE]), table.n_steps).probability[0]
-        rows.append({"factor": factor, "shape": list(shape), "value": float(value),
-                     "build_s": round(time.perf_counter() - started, 2)})
+        table = PROBLEMS["conflict"].build(
+            replace(PROBLEMS["conflict"].defaults, shape=shape), None
+        )
+        value = (
+            PolicyLookup(table).query(np.array([CONFLICT_REFERENCE]), table.n_steps).probability[0]
+        )
+        rows.append(
+            {
+                "factor": factor,
+                "shape": list(shape),
+                "value": float(value),
+                "build_s": round(time.perf_counter() - started, 2),
+            }
+        )
         del table
     return rows
 
@@ -252,20 +332,27 @@ def refinement_study() -> list[dict[str, Any]]:
 def weather_reference() -> dict[str, Any]:
     """Case study 1 and 2 success probabilities for the readings of the storm's drift."""
     _core_path()
-    import numpy as np
     from dataclasses import replace
+
+    import numpy as np
 
     from atm_reach.models.weather import thesis_cell
     from atm_reach.problems import PROBLEMS
     from atm_reach.query import PolicyLookup
 
     minute = 60.0
-    report: dict[str, Any] = {"cs1_state": [-60.0, -10.0, -0.1571], "cs2_state": [3620.0, 830.0, -0.0785],
-                              "cs1_thesis": THESIS["weather_cs1"], "cs2_thesis": THESIS["weather_cs2"]}
+    report: dict[str, Any] = {
+        "cs1_state": [-60.0, -10.0, -0.1571],
+        "cs2_state": [3620.0, 830.0, -0.0785],
+        "cs1_thesis": THESIS["weather_cs1"],
+        "cs2_thesis": THESIS["weather_cs2"],
+    }
     cs1 = PROBLEMS["weather-cs1"]
-    for name, drift in (("drift_per_minute", (7.1 * KM / minute, 6.4 * KM / minute)),
-                        ("drift_per_5_min", (7.1 * KM / (5 * minute), 6.4 * KM / (5 * minute))),
-                        ("stationary_cell", (0.0, 0.0))):
+    for name, drift in (
+        ("drift_per_minute", (7.1 * KM / minute, 6.4 * KM / minute)),
+        ("drift_per_5_min", (7.1 * KM / (5 * minute), 6.4 * KM / (5 * minute))),
+        ("stationary_cell", (0.0, 0.0)),
+    ):
         table = cs1.build(replace(cs1.defaults, drift=drift), None)
         answer = PolicyLookup(table).query(np.array([CS1_REFERENCE]), table.n_steps)
         report[f"cs1_{name}"] = float(answer.probability[0])
@@ -283,12 +370,24 @@ def weather_reference() -> dict[str, Any]:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--out", type=pathlib.Path, help="JSON results file")
-    parser.add_argument("--hj-python", default=None, help="interpreter of a venv holding hj-reachability (optional)")
-    parser.add_argument("--refinement", action="store_true", help="also run the grid-refinement study (slow)")
-    parser.add_argument("--mc-samples", type=int, default=20000, help="Monte Carlo runs at the reference state")
+    parser.add_argument(
+        "--hj-python",
+        default=None,
+        help="interpreter of a venv holding hj-reachability (optional)",
+    )
+    parser.add_argument(
+        "--refinement", action="store_true", help="also run the grid-refinement study (slow)"
+    )
+    parser.add_argument(
+        "--mc-samples", type=int, default=20000, help="Monte Carlo runs at the reference state"
+    )
     parser.add_argument("--seed", type=int, default=1)
-    parser.add_argument("--query-table", choices=("conflict", "game"), default="conflict",
-                        help="table the query benchmark asks: the probe (conflict) or the Model 1 game table")
+    parser.add_argument(
+        "--query-table",
+        choices=("conflict", "game"),
+        default="conflict",
+        help="table the query benchmark asks: the probe (conflict) or the Model 1 game table",
+    )
     parser.add_argument("--worker", choices=sorted(WORKERS), help=argparse.SUPPRESS)
     parser.add_argument("--worker-out", type=pathlib.Path, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
@@ -298,8 +397,13 @@ def main(argv: list[str] | None = None) -> int:
     if args.out is None:
         parser.error("--out is required")
     meter = ContentionMeter()
-    goals = {"conflict_build_s": 5.0, "conflict_peak_rss_mb": 1536, "weather_rebuild_s": 10.0,
-             "query_p99_ms": 2.0, "pair_tick_100_ms": 10.0}
+    goals = {
+        "conflict_build_s": 5.0,
+        "conflict_peak_rss_mb": 1536,
+        "weather_rebuild_s": 10.0,
+        "query_p99_ms": 2.0,
+        "pair_tick_100_ms": 10.0,
+    }
     results: dict[str, Any] = {"machine": machine_info(), "goals": goals}
     failed = False
     with tempfile.TemporaryDirectory(prefix="bench_reach_") as temporary:
@@ -320,7 +424,8 @@ def main(argv: list[str] | None = None) -> int:
         results["probe_build_s"] = round(probe["build_s"], 3) if probe else None
         results["probe_peak_rss_mb"] = round(run.peak_rss_mb, 1) if run.peak_rss_mb else None
         results["probe_worker_wall_s"] = round(run.wall_s, 3)
-        results["probe_worker_cpu_s"] = round(run.cpu_s, 3) if run.cpu_s is not None else None   # with its pool
+        # with its pool
+        results["probe_worker_cpu_s"] = round(run.cpu_s, 3) if run.cpu_s is not None else None
         results["probe_details"] = probe
         weather, run = run_worker("weather", sys.executable, 600, workdir)
         if weather is None or run.returncode != 0:
@@ -341,9 +446,16 @@ def main(argv: list[str] | None = None) -> int:
         from reach_node_figures import measure
 
         game = workdir / "conflict.atmr"
-        node = measure(workdir / "probe.atmr", log=workdir / "reach_avoid.log",
-                       game_table=game if game.exists() else None, query_table=args.query_table) \
-            if (workdir / "probe.atmr").exists() else {"available": False, "reason": "no conflict-probe table"}
+        node = (
+            measure(
+                workdir / "probe.atmr",
+                log=workdir / "reach_avoid.log",
+                game_table=game if game.exists() else None,
+                query_table=args.query_table,
+            )
+            if (workdir / "probe.atmr").exists()
+            else {"available": False, "reason": "no conflict-probe table"}
+        )
         results["query_p99_ms"] = node.get("query_p99_ms")
         results["query_p50_ms"] = node.get("query_p50_ms")
         results["echo_p99_ms"] = node.get("echo_p99_ms")
@@ -361,41 +473,115 @@ def main(argv: list[str] | None = None) -> int:
     node_rows = []
     details = results["node_details"] if results["node_details"].get("available") else {}
     if details:
-        node_rows.append(("  others' CPU share", f"{details['loaded']['cpu']['other_share']:.0%}",
-                          "of both CPUs, taken by other processes during those queries"))
-    for phase, how in (("idle", "no aircraft"), ("rebuilding", "ticking and building a weather table")):
+        node_rows.append(
+            (
+                "  others' CPU share",
+                f"{details['loaded']['cpu']['other_share']:.0%}",
+                "of both CPUs, taken by other processes during those queries",
+            )
+        )
+    for phase, how in (
+        ("idle", "no aircraft"),
+        ("rebuilding", "ticking and building a weather table"),
+    ):
         figures = details.get(phase)
         if figures:
-            node_rows.append((f"  {phase} p50/p99 ms", f"{figures['node']['p50_ms']}/{figures['node']['p99_ms']}",
-                              f"{how}; echo {figures['echo']['p50_ms']}/{figures['echo']['p99_ms']}, "
-                              f"others {figures['cpu']['other_share']:.0%}"))
+            node_rows.append(
+                (
+                    f"  {phase} p50/p99 ms",
+                    f"{figures['node']['p50_ms']}/{figures['node']['p99_ms']}",
+                    f"{how}; echo {figures['echo']['p50_ms']}/{figures['echo']['p99_ms']}, "
+                    f"others {figures['cpu']['other_share']:.0%}",
+                )
+            )
     rows = [
-        ("conflict_build_s", str(results["conflict_build_s"]), "goal <= 5 s (kernel + 25 DP steps, full grid)"),
-        ("conflict_peak_rss_mb", str(results["conflict_peak_rss_mb"]), "goal <= 1536 MiB (fresh worker)"),
-        ("probe_build_s", str(results["probe_build_s"]), "the node's conflict probe (probe, full grid)"),
-        ("probe_peak_rss_mb", str(results["probe_peak_rss_mb"]), "fresh worker: the largest of it and its pool's"),
-        ("weather_rebuild_s", str(results["weather_rebuild_s"]), "goal <= 10 s (covering + DP, 201x101x40)"),
+        (
+            "conflict_build_s",
+            str(results["conflict_build_s"]),
+            "goal <= 5 s (kernel + 25 DP steps, full grid)",
+        ),
+        (
+            "conflict_peak_rss_mb",
+            str(results["conflict_peak_rss_mb"]),
+            "goal <= 1536 MiB (fresh worker)",
+        ),
+        (
+            "probe_build_s",
+            str(results["probe_build_s"]),
+            "the node's conflict probe (probe, full grid)",
+        ),
+        (
+            "probe_peak_rss_mb",
+            str(results["probe_peak_rss_mb"]),
+            "fresh worker: the largest of it and its pool's",
+        ),
+        (
+            "weather_rebuild_s",
+            str(results["weather_rebuild_s"]),
+            "goal <= 10 s (covering + DP, 201x101x40)",
+        ),
         ("hj_reachability_s", str(results["hj_reachability_s"]), "deterministic air3d, optional"),
-        ("query_p99_ms", str(results["query_p99_ms"]),
-         f"goal <= 2 ms (service round trip through ROS, node ticking; table {args.query_table})"),
+        (
+            "query_p99_ms",
+            str(results["query_p99_ms"]),
+            "goal <= 2 ms (service round trip through ROS, node ticking; table "
+            f"{args.query_table})",
+        ),
         ("  query_p50_ms", str(results["query_p50_ms"]), "same queries"),
-        ("  echo_p99_ms", str(results["echo_p99_ms"]), "baseline: no-work service, alternated with the node"),
+        (
+            "  echo_p99_ms",
+            str(results["echo_p99_ms"]),
+            "baseline: no-work service, alternated with the node",
+        ),
         ("  echo_p50_ms", str(results["echo_p50_ms"]), "same"),
         *node_rows,
-        ("pair_tick_100_ms", str(results["pair_tick_100_ms"]), "goal <= 10 ms (9900 ordered pairs, in the node)"),
-        ("conflict P(collision)", f"{conflict_ref['default_reading']:.4f}", f"thesis {THESIS['conflict']}"),
-        ("  other sigma readings", f"{conflict_ref['other_reading']:.4f}", "Brownian wind, per-step heading std"),
-        ("  sim heading noise", f"{conflict_ref['simulator_relative_heading_noise']:.4f}", "sqrt(2) x (two aircraft)"),
-        ("  exit value 1", f"{conflict_ref['exit_value_1']:.4f}", "conservative out-of-domain bound"),
-        ("  Monte Carlo", f"{conflict_ref['monte_carlo_policy_vs_table_adversary']:.4f}",
-         "table policy vs table adversary, continuous dynamics"),
-        ("cs1 success", f"{weather_ref['cs1_drift_per_minute']:.4f}", f"thesis {THESIS['weather_cs1']}"),
+        (
+            "pair_tick_100_ms",
+            str(results["pair_tick_100_ms"]),
+            "goal <= 10 ms (9900 ordered pairs, in the node)",
+        ),
+        (
+            "conflict P(collision)",
+            f"{conflict_ref['default_reading']:.4f}",
+            f"thesis {THESIS['conflict']}",
+        ),
+        (
+            "  other sigma readings",
+            f"{conflict_ref['other_reading']:.4f}",
+            "Brownian wind, per-step heading std",
+        ),
+        (
+            "  sim heading noise",
+            f"{conflict_ref['simulator_relative_heading_noise']:.4f}",
+            "sqrt(2) x (two aircraft)",
+        ),
+        (
+            "  exit value 1",
+            f"{conflict_ref['exit_value_1']:.4f}",
+            "conservative out-of-domain bound",
+        ),
+        (
+            "  Monte Carlo",
+            f"{conflict_ref['monte_carlo_policy_vs_table_adversary']:.4f}",
+            "table policy vs table adversary, continuous dynamics",
+        ),
+        (
+            "cs1 success",
+            f"{weather_ref['cs1_drift_per_minute']:.4f}",
+            f"thesis {THESIS['weather_cs1']}",
+        ),
         ("  stationary cell", f"{weather_ref['cs1_stationary_cell']:.4f}", "b = 0"),
-        ("cs2 success", f"{weather_ref['cs2_drift_per_minute']:.4f}", f"thesis {THESIS['weather_cs2']}"),
+        (
+            "cs2 success",
+            f"{weather_ref['cs2_drift_per_minute']:.4f}",
+            f"thesis {THESIS['weather_cs2']}",
+        ),
         ("  drift per 5 min", f"{weather_ref['cs2_drift_per_5_min']:.4f}", "other reading of b"),
     ]
     for row in results["reference"].get("conflict_refinement", []):
-        rows.append((f"  grid x{row['factor']}", f"{row['value']:.4f}", "x".join(map(str, row["shape"]))))
+        rows.append(
+            (f"  grid x{row['factor']}", f"{row['value']:.4f}", "x".join(map(str, row["shape"])))
+        )
     print(format_table(rows))
     print(f"contention: {results['contention']}")
     return 1 if failed else 0

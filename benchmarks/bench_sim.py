@@ -85,25 +85,32 @@ from _common import (  # noqa: E402
 )
 
 # Units (SI inside, these at the edges: scenario file, BlueSky commands, printed figures).
-KNOT = 1852.0 / 3600.0          # [m/s]
-FOOT = 0.3048                   # [m]
-KILOMETRE = 1000.0              # [m]
-MINUTE = 60.0                   # [s]
-MIB = 1024.0 * 1024.0           # [bytes]
-EARTH_RADIUS = 6_371_000.0      # [m], spherical Earth for the BlueSky positions
+KNOT = 1852.0 / 3600.0  # [m/s]
+FOOT = 0.3048  # [m]
+KILOMETRE = 1000.0  # [m]
+MINUTE = 60.0  # [s]
+MIB = 1024.0 * 1024.0  # [bytes]
+EARTH_RADIUS = 6_371_000.0  # [m], spherical Earth for the BlueSky positions
 
 # The benchmark traffic and environment.
-SECTOR_SIZE = 600.0 * KILOMETRE                  # side of the square the aircraft start in [m]
-SPEED_RANGE = (250.0 * KNOT, 480.0 * KNOT)       # true airspeed [m/s]
-FLIGHT_LEVELS = range(290, 391, 10)              # FL290 ... FL390
-TYPE_MIX = (("A320", "LARGE"), ("A321", "LARGE"), ("B738", "LARGE"), ("B752", "B757"),
-            ("B763", "HEAVY"), ("B77W", "HEAVY"))
-WIND_SIGMA = 0.73 * KILOMETRE / MINUTE           # stochastic wind per component [m/s] (thesis section 3.4)
-WIND_BETA = 0.1 / KILOMETRE                      # spatial correlation decay [1/m]
-WIND_SAMPLE_PERIOD = 0.1 * MINUTE                # stochastic wind redrawn every [s]
-WIND_FROM = math.radians(270.0)                  # uniform deterministic wind, compass "from" [rad]
-WIND_SPEED = 15.0 * KNOT                         # [m/s]
-TURN_RATE_NOISE = 0.26 / MINUTE                  # actuator noise std on the turn rate [rad/s]
+SECTOR_SIZE = 600.0 * KILOMETRE  # side of the square the aircraft start in [m]
+SPEED_RANGE = (250.0 * KNOT, 480.0 * KNOT)  # true airspeed [m/s]
+FLIGHT_LEVELS = range(290, 391, 10)  # FL290 ... FL390
+TYPE_MIX = (
+    ("A320", "LARGE"),
+    ("A321", "LARGE"),
+    ("B738", "LARGE"),
+    ("B752", "B757"),
+    ("B763", "HEAVY"),
+    ("B77W", "HEAVY"),
+)
+# stochastic wind per component [m/s] (thesis section 3.4)
+WIND_SIGMA = 0.73 * KILOMETRE / MINUTE
+WIND_BETA = 0.1 / KILOMETRE  # spatial correlation decay [1/m]
+WIND_SAMPLE_PERIOD = 0.1 * MINUTE  # stochastic wind redrawn every [s]
+WIND_FROM = math.radians(270.0)  # uniform deterministic wind, compass "from" [rad]
+WIND_SPEED = 15.0 * KNOT  # [m/s]
+TURN_RATE_NOISE = 0.26 / MINUTE  # actuator noise std on the turn rate [rad/s]
 START_CLOCK = "12:00"
 #: Arbitrary latitude and longitude of the ENU origin for BlueSky [deg] (JFK).
 REFERENCE_LAT_LON = (40.6413, -73.7781)
@@ -148,13 +155,18 @@ def generate_traffic(count: int, seed: int) -> list[Flight]:
     flights = []
     for index in range(count):
         icao_type, wake = rng.choice(TYPE_MIX)
-        flights.append(Flight(
-            callsign=f"BM{index:04d}", icao_type=icao_type, wake=wake,
-            east=rng.uniform(-half, half), north=rng.uniform(-half, half),
-            altitude=rng.choice(FLIGHT_LEVELS) * 100.0 * FOOT,
-            heading=rng.uniform(-math.pi, math.pi),
-            airspeed=rng.uniform(*SPEED_RANGE),
-        ))
+        flights.append(
+            Flight(
+                callsign=f"BM{index:04d}",
+                icao_type=icao_type,
+                wake=wake,
+                east=rng.uniform(-half, half),
+                north=rng.uniform(-half, half),
+                altitude=rng.choice(FLIGHT_LEVELS) * 100.0 * FOOT,
+                heading=rng.uniform(-math.pi, math.pi),
+                airspeed=rng.uniform(*SPEED_RANGE),
+            )
+        )
     return flights
 
 
@@ -180,21 +192,40 @@ def scenario_document(flights: Sequence[Flight], duration: float) -> dict[str, A
             "beta_per_km": WIND_BETA * KILOMETRE,
             "sample_period_min": WIND_SAMPLE_PERIOD / MINUTE,
             "forecast_std_kt": 3.0,
-            "keyframes": [{"time": START_CLOCK, "from_deg": math.degrees(WIND_FROM), "speed_kt": WIND_SPEED / KNOT}],
+            "keyframes": [
+                {
+                    "time": START_CLOCK,
+                    "from_deg": math.degrees(WIND_FROM),
+                    "speed_kt": WIND_SPEED / KNOT,
+                }
+            ],
         },
         "actuator_noise": {"turn_rate_std_rad_per_min": TURN_RATE_NOISE * MINUTE},
         "weather": {
-            "cells": [{
-                "id": 1, "center_km": [0.0, 0.0], "altitude_ft": 35000.0, "semi_axes_km": [21.1, 7.2],
-                "orientation_deg": 90.0, "drift_kt": [0.0, 15.0], "center_noise_km2_per_min": 1.0,
-                "rotation_bound_deg": 30.0, "protected_radius_km": 8.0,
-            }],
+            "cells": [
+                {
+                    "id": 1,
+                    "center_km": [0.0, 0.0],
+                    "altitude_ft": 35000.0,
+                    "semi_axes_km": [21.1, 7.2],
+                    "orientation_deg": 90.0,
+                    "drift_kt": [0.0, 15.0],
+                    "center_noise_km2_per_min": 1.0,
+                    "rotation_bound_deg": 30.0,
+                    "protected_radius_km": 8.0,
+                }
+            ],
         },
         "en_route": [
-            {"callsign": f.callsign, "type": f.icao_type, "wake": f.wake,
-             "position_km": [round(f.east / KILOMETRE, 4), round(f.north / KILOMETRE, 4)],
-             "altitude_ft": round(f.altitude / FOOT, 1), "heading_deg": round(f.compass_deg, 4),
-             "speed_kt": round(f.airspeed / KNOT, 4)}
+            {
+                "callsign": f.callsign,
+                "type": f.icao_type,
+                "wake": f.wake,
+                "position_km": [round(f.east / KILOMETRE, 4), round(f.north / KILOMETRE, 4)],
+                "altitude_ft": round(f.altitude / FOOT, 1),
+                "heading_deg": round(f.compass_deg, 4),
+                "speed_kt": round(f.airspeed / KNOT, 4),
+            }
             for f in flights
         ],
     }
@@ -230,13 +261,23 @@ def _time_core_run(atm_sim, scenario, seed: int, physics_step: float) -> dict[st
         sim.step()
     wall, cpu = time.perf_counter() - started, time.process_time() - cpu_started
     simulated = sim.time - start_time
-    return {"simulated_s": simulated, "wall_s": wall, "speedup": simulated / wall,
-            "cpu_s": cpu, "speedup_per_cpu_s": simulated / cpu if cpu > 0 else None, "steps": sim.steps,
-            "setup_s": started - built, "aircraft_start": aircraft_start, "aircraft_end": len(sim.callsigns),
-            "mean_step_ms": 1e3 * wall / max(sim.steps, 1)}
+    return {
+        "simulated_s": simulated,
+        "wall_s": wall,
+        "speedup": simulated / wall,
+        "cpu_s": cpu,
+        "speedup_per_cpu_s": simulated / cpu if cpu > 0 else None,
+        "steps": sim.steps,
+        "setup_s": started - built,
+        "aircraft_start": aircraft_start,
+        "aircraft_end": len(sim.callsigns),
+        "mean_step_ms": 1e3 * wall / max(sim.steps, 1),
+    }
 
 
-def _profile_core_run(atm_sim, scenario, seed: int, physics_step: float, top: int) -> list[dict[str, Any]]:
+def _profile_core_run(
+    atm_sim, scenario, seed: int, physics_step: float, top: int
+) -> list[dict[str, Any]]:
     """cProfile of one run of the step loop: the ``top`` functions by own time."""
     import cProfile
     import pstats
@@ -249,7 +290,8 @@ def _profile_core_run(atm_sim, scenario, seed: int, physics_step: float, top: in
     profiler.disable()
     stats = pstats.Stats(profiler)
     total = stats.total_tt  # type: ignore[attr-defined]
-    rows = sorted(stats.stats.items(), key=lambda item: item[1][2], reverse=True)[:top]  # type: ignore[attr-defined]
+    # ignore[attr-defined]
+    rows = sorted(stats.stats.items(), key=lambda item: item[1][2], reverse=True)[:top]  # type:
 
     def where(path: str, line: int, name: str) -> str:
         for marker in ("site-packages/", "src/atm_sim/", "src/atm_common/"):
@@ -257,21 +299,32 @@ def _profile_core_run(atm_sim, scenario, seed: int, physics_step: float, top: in
                 path = path.split(marker, 1)[1]
         return f"{path}:{line}({name})"
 
-    return [{"function": where(*key), "ncalls": calls, "tottime_s": round(own, 4), "cumtime_s": round(cumulative, 4),
-             "share_of_total": round(own / total, 4) if total else None}
-            for key, (_, calls, own, cumulative, _) in rows]
+    return [
+        {
+            "function": where(*key),
+            "ncalls": calls,
+            "tottime_s": round(own, 4),
+            "cumtime_s": round(cumulative, 4),
+            "share_of_total": round(own / total, 4) if total else None,
+        }
+        for key, (_, calls, own, cumulative, _) in rows
+    ]
 
 
 def core_worker(spec: dict[str, Any]) -> dict[str, Any]:
     """Time the core's step loop on a scenario file (runs in its own process)."""
     atm_sim = _import_atm_sim()
     import numpy
+
     from atm_common.scenario import load_scenario
 
     loaded = time.perf_counter()
     scenario = load_scenario(spec["scenario"], seed=spec["seed"])
     load_s = time.perf_counter() - loaded
-    runs = [_time_core_run(atm_sim, scenario, spec["seed"], spec["physics_step"]) for _ in range(spec["repeats"])]
+    runs = [
+        _time_core_run(atm_sim, scenario, spec["seed"], spec["physics_step"])
+        for _ in range(spec["repeats"])
+    ]
     result: dict[str, Any] = {
         "speedup": statistics.median_low(run["speedup"] for run in runs) if runs else None,
         "runs": runs,
@@ -281,19 +334,44 @@ def core_worker(spec: dict[str, Any]) -> dict[str, Any]:
         "openblas_num_threads": os.environ.get("OPENBLAS_NUM_THREADS"),
     }
     if spec.get("profile_top"):
-        result["profile"] = _profile_core_run(atm_sim, scenario, spec["seed"], spec["physics_step"],
-                                              spec["profile_top"])
+        result["profile"] = _profile_core_run(
+            atm_sim, scenario, spec["seed"], spec["physics_step"], spec["profile_top"]
+        )
     return result
 
 
-def measure_core(scenario_path: pathlib.Path, *, seed: int, physics_step: float, repeats: int, timeout_s: float,
-                 workdir: pathlib.Path, env: dict[str, str], tag: str, profile_top: int = 0) -> dict[str, Any]:
-    """Run ``core_worker`` in a fresh interpreter; returns its result plus the process's peak RSS."""
+def measure_core(
+    scenario_path: pathlib.Path,
+    *,
+    seed: int,
+    physics_step: float,
+    repeats: int,
+    timeout_s: float,
+    workdir: pathlib.Path,
+    env: dict[str, str],
+    tag: str,
+    profile_top: int = 0,
+) -> dict[str, Any]:
+    """Run ``core_worker`` in a fresh interpreter; returns its result plus the process's peak
+    RSS."""
     spec_path = workdir / f"core_{tag}.json"
-    spec_path.write_text(json.dumps({"scenario": str(scenario_path), "seed": seed, "physics_step": physics_step,
-                                     "repeats": repeats, "profile_top": profile_top}))
-    run = run_measured([sys.executable, str(pathlib.Path(__file__).resolve()), "--core-worker", str(spec_path)],
-                       timeout_s=timeout_s, log_path=workdir / f"core_{tag}.log", env=env)
+    spec_path.write_text(
+        json.dumps(
+            {
+                "scenario": str(scenario_path),
+                "seed": seed,
+                "physics_step": physics_step,
+                "repeats": repeats,
+                "profile_top": profile_top,
+            }
+        )
+    )
+    run = run_measured(
+        [sys.executable, str(pathlib.Path(__file__).resolve()), "--core-worker", str(spec_path)],
+        timeout_s=timeout_s,
+        log_path=workdir / f"core_{tag}.log",
+        env=env,
+    )
     result = worker_result(run.output)
     if run.returncode != 0 or result is None:
         why = "timed out" if run.timed_out else f"exit code {run.returncode}"
@@ -316,7 +394,7 @@ class TopicObserver:
 
     def __init__(self, domain_id: int) -> None:
         self.domain_id = domain_id
-        self.first_clock: tuple[float, float] | None = None   # (wall [s], sim [s])
+        self.first_clock: tuple[float, float] | None = None  # (wall [s], sim [s])
         self.last_clock: tuple[float, float] | None = None
         self.clock_messages = 0
         self.states_messages = 0
@@ -337,13 +415,23 @@ class TopicObserver:
             from rclpy.signals import SignalHandlerOptions
             from rosgraph_msgs.msg import Clock
         except ImportError as error:
-            return f"rclpy or rosgraph_msgs not importable here ({error}); run inside scripts/with_env.sh"
+            return (
+                f"rclpy or rosgraph_msgs not importable here ({error}); "
+                "run inside scripts/with_env.sh"
+            )
         try:
             self._context = rclpy.Context()
-            rclpy.init(context=self._context, domain_id=self.domain_id,
-                       signal_handler_options=SignalHandlerOptions.NO)
+            rclpy.init(
+                context=self._context,
+                domain_id=self.domain_id,
+                signal_handler_options=SignalHandlerOptions.NO,
+            )
             self._node = rclpy.create_node("bench_sim_observer", context=self._context)
-            qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
+            qos = QoSProfile(
+                history=HistoryPolicy.KEEP_LAST,
+                depth=10,
+                reliability=ReliabilityPolicy.BEST_EFFORT,
+            )
             self._node.create_subscription(Clock, "/clock", self._on_clock, qos)
         except Exception as error:  # rclpy raises its own exception types from C
             return f"cannot watch /clock: {error}"
@@ -351,7 +439,9 @@ class TopicObserver:
             from atm_msgs.msg import AircraftStateArray
 
             self._states_type = AircraftStateArray
-            self._node.create_subscription(AircraftStateArray, "/aircraft_states", self._on_states, qos, raw=True)
+            self._node.create_subscription(
+                AircraftStateArray, "/aircraft_states", self._on_states, qos, raw=True
+            )
         except ImportError as error:
             self.states_note = f"atm_msgs not importable ({error}); aircraft count not checked"
         executor = SingleThreadedExecutor(context=self._context)
@@ -418,7 +508,8 @@ class NodeSettings:
 
 
 def node_command(settings: NodeSettings, scenario_path: pathlib.Path) -> list[str]:
-    """The command line of one node run (doubles written with a decimal point, as ROS typing needs)."""
+    """The command line of one node run (doubles written with a decimal point, as ROS typing
+    needs)."""
     parameters = {
         "scenario": str(scenario_path),
         "seed": str(int(settings.seed)),
@@ -444,15 +535,31 @@ def _finished_line(output: str) -> tuple[float, float] | None:
     return simulated, wall
 
 
-def measure_node(settings: NodeSettings, scenario_path: pathlib.Path, *, count: int, expected_sim_s: float,
-                 workdir: pathlib.Path, env: dict[str, str], tag: str) -> dict[str, Any]:
+def measure_node(
+    settings: NodeSettings,
+    scenario_path: pathlib.Path,
+    *,
+    count: int,
+    expected_sim_s: float,
+    workdir: pathlib.Path,
+    env: dict[str, str],
+    tag: str,
+) -> dict[str, Any]:
     """Run the node once on a scenario and time it; 'status' is ok, unavailable or failed."""
     if not settings.executable.exists():
-        return {"status": "unavailable", "speedup": None,
-                "reason": f"simulator node not built: {settings.executable} does not exist (run `make setup`)"}
+        return {
+            "status": "unavailable",
+            "speedup": None,
+            "reason": f"simulator node not built: {settings.executable} does not exist (run `make "
+            "setup`)",
+        }
     command = node_command(settings, scenario_path)
-    node_env = dict(env, ROS_DOMAIN_ID=str(settings.domain_id), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
-                    PYTHONUNBUFFERED="1")
+    node_env = dict(
+        env,
+        ROS_DOMAIN_ID=str(settings.domain_id),
+        ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
+        PYTHONUNBUFFERED="1",
+    )
     node_env.pop("ROS_LOCALHOST_ONLY", None)
     observer: TopicObserver | None = None
     observer_note: str | None = "not observed (--no-observe)"
@@ -464,13 +571,19 @@ def measure_node(settings: NodeSettings, scenario_path: pathlib.Path, *, count: 
             observer = None
     launched = time.perf_counter()
     try:
-        run = run_measured(command, timeout_s=settings.timeout, log_path=workdir / f"node_{tag}.log", env=node_env)
+        run = run_measured(
+            command, timeout_s=settings.timeout, log_path=workdir / f"node_{tag}.log", env=node_env
+        )
     finally:
         if observer:
             observer.stop()
     result: dict[str, Any] = {
-        "command": command, "returncode": run.returncode, "timed_out": run.timed_out,
-        "wall_total_s": run.wall_s, "cpu_s": run.cpu_s, "peak_rss_mb": run.peak_rss_mb,
+        "command": command,
+        "returncode": run.returncode,
+        "timed_out": run.timed_out,
+        "wall_total_s": run.wall_s,
+        "cpu_s": run.cpu_s,
+        "peak_rss_mb": run.peak_rss_mb,
     }
     _add_clock_figures(result, observer, launched)
     if observer_note:
@@ -479,12 +592,17 @@ def measure_node(settings: NodeSettings, scenario_path: pathlib.Path, *, count: 
         result["aircraft_note"] = observer.states_note
     finished = _finished_line(run.output)
     if finished:
-        result.update(log_simulated_s=finished[0], log_wall_s=finished[1],
-                      speedup_log=finished[0] / finished[1] if finished[1] > 0 else None)
+        result.update(
+            log_simulated_s=finished[0],
+            log_wall_s=finished[1],
+            speedup_log=finished[0] / finished[1] if finished[1] > 0 else None,
+        )
     return _judge_node_run(result, run, count=count, expected_sim_s=expected_sim_s)
 
 
-def _add_clock_figures(result: dict[str, Any], observer: TopicObserver | None, launched: float) -> None:
+def _add_clock_figures(
+    result: dict[str, Any], observer: TopicObserver | None, launched: float
+) -> None:
     """Speed from the /clock messages seen (first to last received), and the start-up time."""
     if observer is None:
         return
@@ -492,18 +610,29 @@ def _add_clock_figures(result: dict[str, Any], observer: TopicObserver | None, l
         result["clock_note"] = f"{observer.clock_messages} /clock messages received"
         return
     (wall_0, sim_0), (wall_1, sim_1) = observer.first_clock, observer.last_clock
-    result.update(clock_messages=observer.clock_messages, clock_span_sim_s=sim_1 - sim_0,
-                  clock_span_wall_s=wall_1 - wall_0, startup_s=wall_0 - launched,
-                  speedup_clock=(sim_1 - sim_0) / (wall_1 - wall_0) if wall_1 > wall_0 else None,
-                  states_messages=observer.states_messages, aircraft_seen=observer.aircraft_max or None)
+    result.update(
+        clock_messages=observer.clock_messages,
+        clock_span_sim_s=sim_1 - sim_0,
+        clock_span_wall_s=wall_1 - wall_0,
+        startup_s=wall_0 - launched,
+        speedup_clock=(sim_1 - sim_0) / (wall_1 - wall_0) if wall_1 > wall_0 else None,
+        states_messages=observer.states_messages,
+        aircraft_seen=observer.aircraft_max or None,
+    )
 
 
-def _judge_node_run(result: dict[str, Any], run: ProcessRun, *, count: int, expected_sim_s: float) -> dict[str, Any]:
+def _judge_node_run(
+    result: dict[str, Any], run: ProcessRun, *, count: int, expected_sim_s: float
+) -> dict[str, Any]:
     """Pick the figure (/clock first, the node's own line second) and decide ok or failed."""
     clock_ok = result.get("speedup_clock") is not None and (
-        result["clock_span_sim_s"] >= 0.5 * expected_sim_s or run.timed_out)
+        result["clock_span_sim_s"] >= 0.5 * expected_sim_s or run.timed_out
+    )
     if clock_ok:
-        result.update(speedup=result["speedup_clock"], speedup_source="/clock observed from the benchmark process")
+        result.update(
+            speedup=result["speedup_clock"],
+            speedup_source="/clock observed from the benchmark process",
+        )
     elif result.get("speedup_log") is not None:
         result.update(speedup=result["speedup_log"], speedup_source="the node's 'finished:' line")
     else:
@@ -516,15 +645,26 @@ def _judge_node_run(result: dict[str, Any], run: ProcessRun, *, count: int, expe
     if result.get("aircraft_seen") not in (None, count):
         notes.append(f"the node published {result['aircraft_seen']} aircraft, expected {count}")
     if run.timed_out:
-        notes.append(f"overran its time limit and was stopped after {run.wall_s:.0f} s; the figure covers the part "
-                     "it ran")
+        notes.append(
+            f"overran its time limit and was stopped after {run.wall_s:.0f} s; the figure covers "
+            "the part "
+            "it ran"
+        )
     if notes:
         result["notes"] = notes
     if result["speedup"] is None:
-        why = "timed out" if run.timed_out else f"exit code {run.returncode}, no 'finished:' line and no /clock"
-        result.update(status="failed", reason=f"simulator node gave no figure ({why}):\n{run.tail()}")
+        why = (
+            "timed out"
+            if run.timed_out
+            else f"exit code {run.returncode}, no 'finished:' line and no /clock"
+        )
+        result.update(
+            status="failed", reason=f"simulator node gave no figure ({why}):\n{run.tail()}"
+        )
     elif run.returncode != 0 and not run.timed_out:
-        result.update(status="failed", reason=f"simulator node exited with {run.returncode}:\n{run.tail()}")
+        result.update(
+            status="failed", reason=f"simulator node exited with {run.returncode}:\n{run.tail()}"
+        )
     else:
         result["status"] = "ok"
     return result
@@ -539,7 +679,8 @@ BLUESKY_PROBE = (
 
 
 def _clean_env() -> dict[str, str]:
-    """This environment minus what would let another interpreter import the workspace's packages."""
+    """This environment minus what would let another interpreter import the workspace's
+    packages."""
     env = dict(os.environ)
     for name in ("PYTHONPATH", "PYTHONHOME", "PYTHONSTARTUP"):
         env.pop(name, None)
@@ -552,14 +693,22 @@ def probe_bluesky(python: str) -> tuple[str | None, str | None]:
     import subprocess
 
     try:
-        done = subprocess.run([python, "-c", BLUESKY_PROBE], capture_output=True, text=True, timeout=60,
-                              env=_clean_env(), check=False)
+        done = subprocess.run(
+            [python, "-c", BLUESKY_PROBE],
+            capture_output=True,
+            text=True,
+            timeout=60,
+            env=_clean_env(),
+            check=False,
+        )
     except (OSError, subprocess.TimeoutExpired) as error:
         return None, f"cannot run {python}: {error}"
     if done.returncode != 0:
         last = (done.stderr.strip().splitlines() or ["?"])[-1]
-        return None, (f"bluesky-simulator is not installed for {python} ({last}); it is an optional extra: "
-                      "pip install bluesky-simulator into a separate venv and pass --bluesky-python")
+        return None, (
+            f"bluesky-simulator is not installed for {python} ({last}); it is an optional extra: "
+            "pip install bluesky-simulator into a separate venv and pass --bluesky-python"
+        )
     return done.stdout.strip(), None
 
 
@@ -571,17 +720,32 @@ def to_lat_lon(east: float, north: float) -> tuple[float, float]:
     return lat, lon
 
 
-def bluesky_spec(flights: Sequence[Flight], *, duration: float, physics_step: float,
-                 workdir: pathlib.Path) -> dict[str, Any]:
+def bluesky_spec(
+    flights: Sequence[Flight], *, duration: float, physics_step: float, workdir: pathlib.Path
+) -> dict[str, Any]:
     """What the BlueSky worker flies, in BlueSky's units (deg, ft, kt)."""
     aircraft = []
     for f in flights:
         lat, lon = to_lat_lon(f.east, f.north)
-        aircraft.append({"callsign": f.callsign, "type": f.icao_type, "lat": lat, "lon": lon,
-                         "heading_deg": f.compass_deg, "altitude_ft": f.altitude / FOOT, "tas_kt": f.airspeed / KNOT})
-    return {"aircraft": aircraft, "duration_s": duration, "dt_s": physics_step, "workdir": str(workdir),
-            "reference": list(REFERENCE_LAT_LON),
-            "wind": {"from_deg": math.degrees(WIND_FROM), "speed_kt": WIND_SPEED / KNOT}}
+        aircraft.append(
+            {
+                "callsign": f.callsign,
+                "type": f.icao_type,
+                "lat": lat,
+                "lon": lon,
+                "heading_deg": f.compass_deg,
+                "altitude_ft": f.altitude / FOOT,
+                "tas_kt": f.airspeed / KNOT,
+            }
+        )
+    return {
+        "aircraft": aircraft,
+        "duration_s": duration,
+        "dt_s": physics_step,
+        "workdir": str(workdir),
+        "reference": list(REFERENCE_LAT_LON),
+        "wind": {"from_deg": math.degrees(WIND_FROM), "speed_kt": WIND_SPEED / KNOT},
+    }
 
 
 def _bluesky_config(workdir: pathlib.Path, dt: float) -> pathlib.Path:
@@ -603,7 +767,8 @@ def _bluesky_config(workdir: pathlib.Path, dt: float) -> pathlib.Path:
 
 
 def bluesky_worker(spec: dict[str, Any]) -> dict[str, Any]:
-    """Fly the traffic in BlueSky, headless and detached, and time bluesky.sim.step() (own process)."""
+    """Fly the traffic in BlueSky, headless and detached, and time bluesky.sim.step() (own
+    process)."""
     import importlib.metadata
     import resource
 
@@ -620,22 +785,33 @@ def bluesky_worker(spec: dict[str, Any]) -> dict[str, Any]:
     init_s = time.perf_counter() - started
     lat0, lon0 = spec["reference"]
     stack.stack(f"DT {spec['dt_s']}")
-    stack.stack(f"WIND {lat0} {lon0} {spec['wind']['from_deg']:.3f} {spec['wind']['speed_kt']:.3f}")
+    stack.stack(
+        f"WIND {lat0} {lon0} {spec['wind']['from_deg']:.3f} {spec['wind']['speed_kt']:.3f}"
+    )
     for a in spec["aircraft"]:
         # CRE takes calibrated airspeed [kt]; convert the true airspeed at the aircraft's altitude.
-        cas_kt = float(aero.vtas2cas(a["tas_kt"] * aero.kts, a["altitude_ft"] * aero.ft)) / aero.kts
-        stack.stack(f"CRE {a['callsign']} {a['type']} {a['lat']:.6f} {a['lon']:.6f} {a['heading_deg']:.4f} "
-                    f"{a['altitude_ft']:.0f} {cas_kt:.4f}")
+        cas_kt = (
+            float(aero.vtas2cas(a["tas_kt"] * aero.kts, a["altitude_ft"] * aero.ft)) / aero.kts
+        )
+        stack.stack(
+            f"CRE {a['callsign']} {a['type']} {a['lat']:.6f} {a['lon']:.6f} "
+            f"{a['heading_deg']:.4f} "
+            f"{a['altitude_ft']:.0f} {cas_kt:.4f}"
+        )
     count = len(spec["aircraft"])
     for _ in range(10):  # the first steps process the commands and switch the sim to OP
         bs.sim.step()
         if bs.sim.state == bs.OP and bs.traf.ntraf == count:
             break
     if bs.sim.state != bs.OP or bs.traf.ntraf != count:
-        raise RuntimeError(f"BlueSky did not start: state {bs.sim.state}, {bs.traf.ntraf} of {count} aircraft")
+        raise RuntimeError(
+            f"BlueSky did not start: state {bs.sim.state}, {bs.traf.ntraf} of {count} aircraft"
+        )
     requested = {a["callsign"]: a["tas_kt"] for a in spec["aircraft"]}
-    tas_error = max(abs(float(tas) / aero.kts - requested[callsign])
-                    for callsign, tas in zip(bs.traf.id, bs.traf.tas, strict=True))
+    tas_error = max(
+        abs(float(tas) / aero.kts - requested[callsign])
+        for callsign, tas in zip(bs.traf.id, bs.traf.tas, strict=True)
+    )
     sim_start, wall_start = bs.sim.simt, time.perf_counter()
     while bs.sim.simt - sim_start < spec["duration_s"] - 1e-9:
         bs.sim.step()
@@ -649,8 +825,13 @@ def bluesky_worker(spec: dict[str, Any]) -> dict[str, Any]:
         detection = "off (the ConflictDetection base class, BlueSky's default)"
     return {
         "version": importlib.metadata.version("bluesky-simulator"),
-        "speedup": simulated / wall, "simulated_s": simulated, "wall_s": wall, "init_s": init_s,
-        "simdt_s": float(bs.sim.simdt), "aircraft": count, "aircraft_end": int(bs.traf.ntraf),
+        "speedup": simulated / wall,
+        "simulated_s": simulated,
+        "wall_s": wall,
+        "init_s": init_s,
+        "simdt_s": float(bs.sim.simdt),
+        "aircraft": count,
+        "aircraft_end": int(bs.traf.ntraf),
         "max_tas_error_kt": tas_error,
         "performance_model": str(bs.settings.performance_model),
         "conflict_detection": detection,
@@ -658,27 +839,56 @@ def bluesky_worker(spec: dict[str, Any]) -> dict[str, Any]:
     }
 
 
-def measure_bluesky(flights: Sequence[Flight], *, python: str, duration: float, physics_step: float, timeout_s: float,
-                    workdir: pathlib.Path, bluesky_workdir: pathlib.Path) -> dict[str, Any]:
-    """Run ``bluesky_worker`` with ``python``; speedup None and a reason where BlueSky is unavailable."""
+def measure_bluesky(
+    flights: Sequence[Flight],
+    *,
+    python: str,
+    duration: float,
+    physics_step: float,
+    timeout_s: float,
+    workdir: pathlib.Path,
+    bluesky_workdir: pathlib.Path,
+) -> dict[str, Any]:
+    """Run ``bluesky_worker`` with ``python``; speedup None and a reason where BlueSky is
+    unavailable."""
     version, reason = probe_bluesky(python)
     if version is None:
         return {"speedup": None, "reason": reason, "python": python}
     spec_path = workdir / "bluesky.json"
-    spec_path.write_text(json.dumps(bluesky_spec(flights, duration=duration, physics_step=physics_step,
-                                                 workdir=bluesky_workdir)))
+    spec_path.write_text(
+        json.dumps(
+            bluesky_spec(
+                flights, duration=duration, physics_step=physics_step, workdir=bluesky_workdir
+            )
+        )
+    )
     bluesky_workdir.mkdir(parents=True, exist_ok=True)
-    run = run_measured([python, str(pathlib.Path(__file__).resolve()), "--bluesky-worker", str(spec_path)],
-                       timeout_s=timeout_s, log_path=workdir / "bluesky.log", env=_clean_env(),
-                       cwd=bluesky_workdir)
+    run = run_measured(
+        [python, str(pathlib.Path(__file__).resolve()), "--bluesky-worker", str(spec_path)],
+        timeout_s=timeout_s,
+        log_path=workdir / "bluesky.log",
+        env=_clean_env(),
+        cwd=bluesky_workdir,
+    )
     result = worker_result(run.output)
     if run.returncode != 0 or result is None:
         why = "timed out" if run.timed_out else f"exit code {run.returncode}"
-        return {"speedup": None, "version": version, "python": python,
-                "reason": f"BlueSky run failed ({why}):\n{run.tail()}"}
-    result.update(python=python, peak_rss_mb=run.peak_rss_mb, how=(
-        "bluesky.init(mode='sim', detached=True), no plugins, CRE with CAS converted from the TAS at altitude, "
-        "one WIND vector (uniform wind), bluesky.sim.step() in a loop at simdt; init and the first steps not timed"))
+        return {
+            "speedup": None,
+            "version": version,
+            "python": python,
+            "reason": f"BlueSky run failed ({why}):\n{run.tail()}",
+        }
+    result.update(
+        python=python,
+        peak_rss_mb=run.peak_rss_mb,
+        how=(
+            "bluesky.init(mode='sim', detached=True), no plugins, CRE with CAS converted from the "
+            "TAS at altitude, "
+            "one WIND vector (uniform wind), bluesky.sim.step() in a loop at simdt; init and the "
+            "first steps not timed"
+        ),
+    )
     return result
 
 
@@ -707,12 +917,21 @@ class Outcome:
     failures: list[str]
 
 
-def _measure_cores(args: argparse.Namespace, scenarios: dict[int, pathlib.Path], env: dict[str, str],
-                   workdir: pathlib.Path, outcome: Outcome) -> None:
+def _measure_cores(
+    args: argparse.Namespace,
+    scenarios: dict[int, pathlib.Path],
+    env: dict[str, str],
+    workdir: pathlib.Path,
+    outcome: Outcome,
+) -> None:
     """core_speedup_N for every count, the one-BLAS-thread diagnostic and the optional profile."""
     largest = max(scenarios)
-    common = {"seed": args.seed, "physics_step": args.physics_step, "timeout_s": args.core_timeout,
-              "workdir": workdir}
+    common = {
+        "seed": args.seed,
+        "physics_step": args.physics_step,
+        "timeout_s": args.core_timeout,
+        "workdir": workdir,
+    }
     outcome.details["core"] = {}
     for n, path in scenarios.items():
         print(f"[bench_sim] core, {n} aircraft ...", flush=True)
@@ -723,31 +942,56 @@ def _measure_cores(args: argparse.Namespace, scenarios: dict[int, pathlib.Path],
             outcome.failures.append(core["error"])
     if env.get("OPENBLAS_NUM_THREADS") != "1" and not args.no_diagnostics:
         print(f"[bench_sim] core, {largest} aircraft, OPENBLAS_NUM_THREADS=1 ...", flush=True)
-        core = measure_core(scenarios[largest], repeats=args.core_repeats, env=_child_env(1),
-                            tag=f"{largest}_blas1", **common)
+        core = measure_core(
+            scenarios[largest],
+            repeats=args.core_repeats,
+            env=_child_env(1),
+            tag=f"{largest}_blas1",
+            **common,
+        )
         outcome.details["core"][f"{largest}_blas1"] = core
         outcome.figures[f"core_speedup_{largest}_blas1"] = _round(core["speedup"])
     if args.profile:
         print(f"[bench_sim] core profile, {largest} aircraft ...", flush=True)
-        profiled = measure_core(scenarios[largest], repeats=0, env=env, tag=f"{largest}_profile",
-                                profile_top=args.profile, **common)
+        profiled = measure_core(
+            scenarios[largest],
+            repeats=0,
+            env=env,
+            tag=f"{largest}_profile",
+            profile_top=args.profile,
+            **common,
+        )
         outcome.details["core_profile"] = profiled.get("profile") or profiled.get("error")
 
 
-def _measure_nodes(args: argparse.Namespace, scenarios: dict[int, pathlib.Path], env: dict[str, str],
-                   workdir: pathlib.Path, outcome: Outcome) -> None:
+def _measure_nodes(
+    args: argparse.Namespace,
+    scenarios: dict[int, pathlib.Path],
+    env: dict[str, str],
+    workdir: pathlib.Path,
+    outcome: Outcome,
+) -> None:
     """sim_speedup_N for every count, peak_rss_mb, and the one-BLAS-thread diagnostic."""
     largest = max(scenarios)
     duration = args.duration_min * MINUTE
-    settings = NodeSettings(executable=args.node_executable, seed=args.seed, physics_step=args.physics_step,
-                            publish_rate=args.publish_rate, progress_period=max(duration / 4.0, 60.0),
-                            timeout=args.node_timeout, domain_id=args.domain_id, observe=not args.no_observe)
+    settings = NodeSettings(
+        executable=args.node_executable,
+        seed=args.seed,
+        physics_step=args.physics_step,
+        publish_rate=args.publish_rate,
+        progress_period=max(duration / 4.0, 60.0),
+        timeout=args.node_timeout,
+        domain_id=args.domain_id,
+        observe=not args.no_observe,
+    )
     nodes: dict[str, Any] = {}
     outcome.details["node"] = nodes
     reason = "skipped (--skip-node)" if args.skip_node else None
-    for n, path in ([] if args.skip_node else scenarios.items()):
+    for n, path in [] if args.skip_node else scenarios.items():
         print(f"[bench_sim] simulator node, {n} aircraft ...", flush=True)
-        node = measure_node(settings, path, count=n, expected_sim_s=duration, workdir=workdir, env=env, tag=str(n))
+        node = measure_node(
+            settings, path, count=n, expected_sim_s=duration, workdir=workdir, env=env, tag=str(n)
+        )
         nodes[str(n)] = node
         if node["status"] == "failed":
             outcome.failures.append(node["reason"])
@@ -755,36 +999,62 @@ def _measure_nodes(args: argparse.Namespace, scenarios: dict[int, pathlib.Path],
             reason = reason or node["reason"]
     for n in scenarios:
         outcome.figures[f"sim_speedup_{n}"] = _round(nodes.get(str(n), {}).get("speedup"))
-    rss = [node["peak_rss_mb"] for node in nodes.values() if node["status"] == "ok" and node.get("peak_rss_mb")]
+    rss = [
+        node["peak_rss_mb"]
+        for node in nodes.values()
+        if node["status"] == "ok" and node.get("peak_rss_mb")
+    ]
     outcome.figures["peak_rss_mb"] = _round(max(rss)) if rss else None
     if reason:
         outcome.figures["sim_speedup_reason"] = reason
-    if nodes.get(str(largest), {}).get("status") == "ok" and env.get("OPENBLAS_NUM_THREADS") != "1" \
-            and not args.no_diagnostics:
-        print(f"[bench_sim] simulator node, {largest} aircraft, OPENBLAS_NUM_THREADS=1 ...", flush=True)
-        node = measure_node(settings, scenarios[largest], count=largest, expected_sim_s=duration, workdir=workdir,
-                            env=_child_env(1), tag=f"{largest}_blas1")
+    if (
+        nodes.get(str(largest), {}).get("status") == "ok"
+        and env.get("OPENBLAS_NUM_THREADS") != "1"
+        and not args.no_diagnostics
+    ):
+        print(
+            f"[bench_sim] simulator node, {largest} aircraft, OPENBLAS_NUM_THREADS=1 ...",
+            flush=True,
+        )
+        node = measure_node(
+            settings,
+            scenarios[largest],
+            count=largest,
+            expected_sim_s=duration,
+            workdir=workdir,
+            env=_child_env(1),
+            tag=f"{largest}_blas1",
+        )
         outcome.details[f"node_{largest}_blas1"] = node
         outcome.figures[f"sim_speedup_{largest}_blas1"] = _round(node["speedup"])
 
 
-def _measure_bluesky(args: argparse.Namespace, flights: Sequence[Flight], workdir: pathlib.Path,
-                     outcome: Outcome) -> None:
+def _measure_bluesky(
+    args: argparse.Namespace, flights: Sequence[Flight], workdir: pathlib.Path, outcome: Outcome
+) -> None:
     """bluesky_speedup_N and the ratios for the largest count, or null with a reason."""
     n = len(flights)
     if args.skip_bluesky:
         bluesky: dict[str, Any] = {"speedup": None, "reason": "skipped (--skip-bluesky)"}
     else:
         print(f"[bench_sim] BlueSky, {n} aircraft ({args.bluesky_python}) ...", flush=True)
-        bluesky = measure_bluesky(flights, python=args.bluesky_python, duration=args.duration_min * MINUTE,
-                                  physics_step=args.physics_step, timeout_s=args.bluesky_timeout, workdir=workdir,
-                                  bluesky_workdir=args.bluesky_workdir)
+        bluesky = measure_bluesky(
+            flights,
+            python=args.bluesky_python,
+            duration=args.duration_min * MINUTE,
+            physics_step=args.physics_step,
+            timeout_s=args.bluesky_timeout,
+            workdir=workdir,
+            bluesky_workdir=args.bluesky_workdir,
+        )
     outcome.details["bluesky"] = bluesky
     outcome.figures[f"bluesky_speedup_{n}"] = _round(bluesky["speedup"])
-    outcome.figures[f"bluesky_ratio_{n}"] = _round(_ratio(outcome.figures.get(f"sim_speedup_{n}"),
-                                                          bluesky["speedup"]), 3)
+    outcome.figures[f"bluesky_ratio_{n}"] = _round(
+        _ratio(outcome.figures.get(f"sim_speedup_{n}"), bluesky["speedup"]), 3
+    )
     outcome.figures[f"bluesky_core_ratio_{n}"] = _round(
-        _ratio(outcome.details["core"].get(str(n), {}).get("speedup"), bluesky["speedup"]), 3)
+        _ratio(outcome.details["core"].get(str(n), {}).get("speedup"), bluesky["speedup"]), 3
+    )
     if bluesky["speedup"] is None:
         outcome.figures["bluesky_reason"] = bluesky["reason"]
 
@@ -792,8 +1062,11 @@ def _measure_bluesky(args: argparse.Namespace, flights: Sequence[Flight], workdi
 def _ordered_figures(figures: dict[str, Any], counts: Sequence[int]) -> dict[str, Any]:
     """The headline keys first (the issue's), then the core figures, diagnostics and reasons."""
     largest = counts[-1]
-    order = [f"sim_speedup_{n}" for n in counts] + ["peak_rss_mb", f"bluesky_speedup_{largest}",
-                                                    f"bluesky_ratio_{largest}"]
+    order = [f"sim_speedup_{n}" for n in counts] + [
+        "peak_rss_mb",
+        f"bluesky_speedup_{largest}",
+        f"bluesky_ratio_{largest}",
+    ]
     order += [f"core_speedup_{n}" for n in counts] + [f"bluesky_core_ratio_{largest}"]
     ordered = {key: figures[key] for key in order if key in figures}
     ordered.update((key, value) for key, value in figures.items() if key not in ordered)
@@ -809,8 +1082,10 @@ def run_benchmark(args: argparse.Namespace) -> int:
     env = _child_env(args.blas_threads)
     scratch = pathlib.Path(tempfile.mkdtemp(prefix="bench_sim_"))
     flights = {n: generate_traffic(n, args.seed) for n in counts}
-    scenarios = {n: write_scenario(scenario_document(flights[n], duration), scratch / f"bench_{n}.yaml")
-                 for n in counts}
+    scenarios = {
+        n: write_scenario(scenario_document(flights[n], duration), scratch / f"bench_{n}.yaml")
+        for n in counts
+    }
     outcome = Outcome(figures={}, details={}, failures=[])
     _measure_cores(args, scenarios, env, scratch, outcome)
     _measure_nodes(args, scenarios, env, scratch, outcome)
@@ -821,9 +1096,15 @@ def run_benchmark(args: argparse.Namespace) -> int:
     goal_figure = outcome.figures.get(f"sim_speedup_{GOAL_AIRCRAFT}")
     report = {
         **_ordered_figures(outcome.figures, counts),
-        "goal": {"aircraft": GOAL_AIRCRAFT, "physics_step_s": 1.0, "required_speedup": GOAL_SPEEDUP,
-                 "figure": f"sim_speedup_{GOAL_AIRCRAFT}",
-                 "met": None if goal_figure is None or args.physics_step != 1.0 else goal_figure >= GOAL_SPEEDUP},
+        "goal": {
+            "aircraft": GOAL_AIRCRAFT,
+            "physics_step_s": 1.0,
+            "required_speedup": GOAL_SPEEDUP,
+            "figure": f"sim_speedup_{GOAL_AIRCRAFT}",
+            "met": None
+            if goal_figure is None or args.physics_step != 1.0
+            else goal_figure >= GOAL_SPEEDUP,
+        },
         "machine": info,
         "method": _method(args, duration),
         "scenario": _scenario_summary(scenarios[counts[-1]], duration, counts),
@@ -837,15 +1118,21 @@ def run_benchmark(args: argparse.Namespace) -> int:
     for warning in warnings:
         print(f"WARNING: {warning}")
     node_runs = dict(outcome.details["node"])
-    node_runs.update((key.removeprefix("node_"), value) for key, value in outcome.details.items()
-                     if key.startswith("node_"))
+    node_runs.update(
+        (key.removeprefix("node_"), value)
+        for key, value in outcome.details.items()
+        if key.startswith("node_")
+    )
     for name, node in node_runs.items():
         for note in node.get("notes", []):
             print(f"NOTE: node run {name}: {note}")
     write_json(args.out, report)
     print(f"\nwrote {args.out}")
     if outcome.failures:
-        print(f"\nFAILED (logs kept in {scratch}):\n" + "\n\n".join(outcome.failures), file=sys.stderr)
+        print(
+            f"\nFAILED (logs kept in {scratch}):\n" + "\n\n".join(outcome.failures),
+            file=sys.stderr,
+        )
         return 1
     shutil.rmtree(scratch, ignore_errors=True)
     return 0
@@ -857,39 +1144,70 @@ def _load_warnings(info: dict[str, Any]) -> list[str]:
     warnings = []
     load = info.get("load_average_at_start")
     if load and load[0] > 0.5:
-        warnings.append(f"the load average was {load[0]:.2f} on {cpus} CPUs when the benchmark started")
+        warnings.append(
+            f"the load average was {load[0]:.2f} on {cpus} CPUs when the benchmark started"
+        )
     other = info.get("other_processes") or {}
     if other.get("other_share") is not None and other["other_share"] > 0.05:
-        warnings.append(f"other processes used {other['other_cpu_s']:.0f} CPU-s ({100 * other['other_share']:.0f} % "
-                        f"of the machine) during the run")
+        warnings.append(
+            f"other processes used {other['other_cpu_s']:.0f} CPU-s "
+            f"({100 * other['other_share']:.0f} % "
+            f"of the machine) during the run"
+        )
     if warnings:
-        warnings.append("other work shared the CPUs, so the figures are lower and noisier than on an idle machine")
+        warnings.append(
+            "other work shared the CPUs, so the figures are lower and noisier than on an idle "
+            "machine"
+        )
     return warnings
 
 
 def _method(args: argparse.Namespace, duration: float) -> dict[str, str]:
     return {
         "speedup": "simulated seconds per wall second",
-        "sim_speedup": (f"the simulator node ({args.node_executable}) run by scripts/with_env.sh with "
-                        f"real_time_factor 0, physics_step {args.physics_step} s, publish_rate {args.publish_rate} Hz, "
-                        f"stop_at_end true; timed from the benchmark process over the /clock messages it received "
-                        f"(first to last, so start-up and shut-down are excluded; best-effort subscriptions to /clock "
-                        f"and /aircraft_states), the node's 'finished: simulated S s in W s wall' line as cross-check "
-                        f"and fallback ('speedup_source' tells which); one run per aircraft count"),
-        "peak_rss_mb": ("peak resident set size of the node process [MiB = 2^20 bytes], ru_maxrss of the rusage "
-                        "os.wait4 returns for it (it includes the environment set-up helpers the wrapper script "
-                        "waited for, which are far smaller); largest over the aircraft counts"),
-        "core_speedup": (f"engine.Simulation.step() in a loop to the scenario's end ({duration:.0f} s), in a "
-                         f"worker process, construction not timed, median (low) of {args.core_repeats} runs; no ROS, "
-                         f"no message conversion, no snapshot"),
-        "bluesky": ("the same aircraft in BlueSky (bluesky-simulator) run headless and detached, stepped with "
-                    "bluesky.sim.step(); ratio = sim_speedup / bluesky_speedup (bluesky_core_ratio uses core_speedup)"),
-        "blas": "OPENBLAS_NUM_THREADS of the core workers and the node: " + (
-            os.environ.get("OPENBLAS_NUM_THREADS", "unset") if args.blas_threads is None else str(args.blas_threads)),
+        "sim_speedup": (
+            f"the simulator node ({args.node_executable}) run by scripts/with_env.sh with "
+            f"real_time_factor 0, physics_step {args.physics_step} s, publish_rate "
+            f"{args.publish_rate} Hz, "
+            "stop_at_end true; timed from the benchmark process over the /clock messages it "
+            "received "
+            "(first to last, so start-up and shut-down are excluded; best-effort subscriptions "
+            "to /clock "
+            "and /aircraft_states), the node's 'finished: simulated S s in W s wall' line as "
+            "cross-check "
+            f"and fallback ('speedup_source' tells which); one run per aircraft count"
+        ),
+        "peak_rss_mb": (
+            "peak resident set size of the node process [MiB = 2^20 bytes], ru_maxrss of the "
+            "rusage "
+            "os.wait4 returns for it (it includes the environment set-up helpers the wrapper "
+            "script "
+            "waited for, which are far smaller); largest over the aircraft counts"
+        ),
+        "core_speedup": (
+            f"engine.Simulation.step() in a loop to the scenario's end ({duration:.0f} s), in a "
+            f"worker process, construction not timed, median (low) of {args.core_repeats} runs; "
+            "no ROS, "
+            f"no message conversion, no snapshot"
+        ),
+        "bluesky": (
+            "the same aircraft in BlueSky (bluesky-simulator) run headless and detached, stepped "
+            "with "
+            "bluesky.sim.step(); ratio = sim_speedup / bluesky_speedup (bluesky_core_ratio uses "
+            "core_speedup)"
+        ),
+        "blas": "OPENBLAS_NUM_THREADS of the core workers and the node: "
+        + (
+            os.environ.get("OPENBLAS_NUM_THREADS", "unset")
+            if args.blas_threads is None
+            else str(args.blas_threads)
+        ),
     }
 
 
-def _scenario_summary(example: pathlib.Path, duration: float, counts: Sequence[int]) -> dict[str, Any]:
+def _scenario_summary(
+    example: pathlib.Path, duration: float, counts: Sequence[int]
+) -> dict[str, Any]:
     return {
         "aircraft_counts": list(counts),
         "simulated_s": duration,
@@ -898,16 +1216,22 @@ def _scenario_summary(example: pathlib.Path, duration: float, counts: Sequence[i
         "speed_kt": [SPEED_RANGE[0] / KNOT, SPEED_RANGE[1] / KNOT],
         "flight_levels": [FLIGHT_LEVELS[0], FLIGHT_LEVELS[-1]],
         "types": [t for t, _ in TYPE_MIX],
-        "wind": {"sigma_km_per_min": WIND_SIGMA / (KILOMETRE / MINUTE), "beta_per_km": WIND_BETA * KILOMETRE,
-                 "sample_period_min": WIND_SAMPLE_PERIOD / MINUTE, "uniform_from_deg": math.degrees(WIND_FROM),
-                 "uniform_speed_kt": WIND_SPEED / KNOT},
+        "wind": {
+            "sigma_km_per_min": WIND_SIGMA / (KILOMETRE / MINUTE),
+            "beta_per_km": WIND_BETA * KILOMETRE,
+            "sample_period_min": WIND_SAMPLE_PERIOD / MINUTE,
+            "uniform_from_deg": math.degrees(WIND_FROM),
+            "uniform_speed_kt": WIND_SPEED / KNOT,
+        },
         "turn_rate_noise_rad_per_min": TURN_RATE_NOISE * MINUTE,
         "storm_cells": 1,
         "example_file": example.name,
     }
 
 
-def _table_rows(report: dict[str, Any], counts: Sequence[int], largest: int) -> list[tuple[str, str, str]]:
+def _table_rows(
+    report: dict[str, Any], counts: Sequence[int], largest: int
+) -> list[tuple[str, str, str]]:
     def show(value: Any, unit: str = "x") -> str:
         return "null" if value is None else f"{value:,.1f} {unit}".rstrip()
 
@@ -918,14 +1242,22 @@ def _table_rows(report: dict[str, Any], counts: Sequence[int], largest: int) -> 
         if core.get("runs"):
             median = next(run for run in core["runs"] if run["speedup"] == core["speedup"])
             spread = ", ".join(f"{run['speedup']:.0f}" for run in core["runs"])
-            note = (f"core only, median of {len(core['runs'])} runs ({spread}), {median['steps']} steps, "
-                    f"{median['mean_step_ms']:.3f} ms/step")
+            note = (
+                f"core only, median of {len(core['runs'])} runs ({spread}), {median['steps']} "
+                "steps, "
+                f"{median['mean_step_ms']:.3f} ms/step"
+            )
         else:
             note = core.get("error", "").splitlines()[0]
         rows.append((f"core_speedup_{n}", show(report[f"core_speedup_{n}"]), note))
     if f"core_speedup_{largest}_blas1" in report:
-        rows.append((f"core_speedup_{largest}_blas1", show(report[f"core_speedup_{largest}_blas1"]),
-                     "core only, OPENBLAS_NUM_THREADS=1 (diagnostic)"))
+        rows.append(
+            (
+                f"core_speedup_{largest}_blas1",
+                show(report[f"core_speedup_{largest}_blas1"]),
+                "core only, OPENBLAS_NUM_THREADS=1 (diagnostic)",
+            )
+        )
     for n in counts:
         node = details["node"].get(str(n), {"status": "skipped", "reason": "--skip-node"})
         if node["status"] == "ok":
@@ -938,15 +1270,34 @@ def _table_rows(report: dict[str, Any], counts: Sequence[int], largest: int) -> 
             note = f"node {node['status']}: {node['reason'].splitlines()[0]}"
         rows.append((f"sim_speedup_{n}", show(report[f"sim_speedup_{n}"]), note))
     if f"sim_speedup_{largest}_blas1" in report:
-        rows.append((f"sim_speedup_{largest}_blas1", show(report[f"sim_speedup_{largest}_blas1"]),
-                     "node, OPENBLAS_NUM_THREADS=1 (diagnostic)"))
-    rows.append(("peak_rss_mb", show(report["peak_rss_mb"], "MiB"), "node process peak RSS (wait4 rusage)"))
+        rows.append(
+            (
+                f"sim_speedup_{largest}_blas1",
+                show(report[f"sim_speedup_{largest}_blas1"]),
+                "node, OPENBLAS_NUM_THREADS=1 (diagnostic)",
+            )
+        )
+    rows.append(
+        ("peak_rss_mb", show(report["peak_rss_mb"], "MiB"), "node process peak RSS (wait4 rusage)")
+    )
     bluesky = details["bluesky"]
-    note = (f"BlueSky {bluesky['version']}, {bluesky['aircraft']} aircraft, {bluesky['simdt_s']} s step"
-            if bluesky.get("speedup") else bluesky["reason"].splitlines()[0])
+    note = (
+        f"BlueSky {bluesky['version']}, {bluesky['aircraft']} aircraft, {bluesky['simdt_s']} s "
+        "step"
+        if bluesky.get("speedup")
+        else bluesky["reason"].splitlines()[0]
+    )
     rows.append((f"bluesky_speedup_{largest}", show(report[f"bluesky_speedup_{largest}"]), note))
-    rows.append((f"bluesky_ratio_{largest}", show(report[f"bluesky_ratio_{largest}"], ""), "sim / BlueSky"))
-    rows.append((f"bluesky_core_ratio_{largest}", show(report[f"bluesky_core_ratio_{largest}"], ""), "core / BlueSky"))
+    rows.append(
+        (f"bluesky_ratio_{largest}", show(report[f"bluesky_ratio_{largest}"], ""), "sim / BlueSky")
+    )
+    rows.append(
+        (
+            f"bluesky_core_ratio_{largest}",
+            show(report[f"bluesky_core_ratio_{largest}"], ""),
+            "core / BlueSky",
+        )
+    )
     goal = report["goal"]
     verdict = {True: "met", False: "NOT met", None: "not measured"}[goal["met"]]
     rows.append(("goal", verdict, f"{goal['figure']} >= {goal['required_speedup']:.0f}x"))
@@ -954,36 +1305,94 @@ def _table_rows(report: dict[str, Any], counts: Sequence[int], largest: int) -> 
 
 
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
-                                     formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    parser.add_argument("--out", type=pathlib.Path, help="JSON file to write (its folder is created)")
-    parser.add_argument("--aircraft", type=int, nargs="+", default=[50, 200], help="aircraft counts")
-    parser.add_argument("--duration-min", type=float, default=30.0, help="simulated time of every run [min]")
+    parser = argparse.ArgumentParser(
+        description=__doc__.split("\n\n")[0],
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    parser.add_argument(
+        "--out", type=pathlib.Path, help="JSON file to write (its folder is created)"
+    )
+    parser.add_argument(
+        "--aircraft", type=int, nargs="+", default=[50, 200], help="aircraft counts"
+    )
+    parser.add_argument(
+        "--duration-min", type=float, default=30.0, help="simulated time of every run [min]"
+    )
     parser.add_argument("--physics-step", type=float, default=1.0, help="physics step [s]")
-    parser.add_argument("--publish-rate", type=float, default=1.0, help="node's aircraft-state rate [Hz of sim time]")
+    parser.add_argument(
+        "--publish-rate",
+        type=float,
+        default=1.0,
+        help="node's aircraft-state rate [Hz of sim time]",
+    )
     parser.add_argument("--seed", type=int, default=1, help="seeds the traffic and the simulator")
-    parser.add_argument("--core-repeats", type=int, default=3, help="runs of the core loop per count (median)")
-    parser.add_argument("--core-timeout", type=float, default=600.0, help="wall-time limit of one core worker [s]")
-    parser.add_argument("--node-executable", type=pathlib.Path,
-                        default=REPO_ROOT / "install" / "lib" / "atm_sim" / "simulator", help="the simulator node")
-    parser.add_argument("--node-timeout", type=float, default=300.0, help="wall-time limit of one node run [s]")
-    parser.add_argument("--domain-id", type=int, default=int(os.environ.get("ROS_DOMAIN_ID") or 1 + os.getpid() % 100),
-                        help="ROS_DOMAIN_ID of the node runs (default: ROS_DOMAIN_ID, else one from the pid)")
-    parser.add_argument("--skip-node", action="store_true", help="measure the core (and BlueSky) only")
-    parser.add_argument("--no-observe", action="store_true",
-                        help="do not subscribe to /clock; time the node by its own 'finished:' line only")
-    parser.add_argument("--blas-threads", type=int, default=None,
-                        help="OPENBLAS_NUM_THREADS for the core workers and the node (default: inherited)")
-    parser.add_argument("--no-diagnostics", action="store_true",
-                        help="skip the OPENBLAS_NUM_THREADS=1 runs of the core and the node (largest count)")
-    parser.add_argument("--profile", type=int, nargs="?", const=15, default=0, metavar="TOP",
-                        help="also cProfile the core loop for the largest count and report the TOP functions")
-    parser.add_argument("--bluesky-python", default=os.environ.get("ATM_BENCH_BLUESKY_PYTHON", sys.executable),
-                        help="interpreter that has bluesky-simulator ($ATM_BENCH_BLUESKY_PYTHON, else this one)")
-    parser.add_argument("--bluesky-workdir", type=pathlib.Path,
-                        default=pathlib.Path(tempfile.gettempdir()) / "atm_bench_bluesky",
-                        help="BlueSky's working folder (settings, navdata cache; kept to make later runs start faster)")
-    parser.add_argument("--bluesky-timeout", type=float, default=600.0, help="wall-time limit of the BlueSky run [s]")
+    parser.add_argument(
+        "--core-repeats", type=int, default=3, help="runs of the core loop per count (median)"
+    )
+    parser.add_argument(
+        "--core-timeout", type=float, default=600.0, help="wall-time limit of one core worker [s]"
+    )
+    parser.add_argument(
+        "--node-executable",
+        type=pathlib.Path,
+        default=REPO_ROOT / "install" / "lib" / "atm_sim" / "simulator",
+        help="the simulator node",
+    )
+    parser.add_argument(
+        "--node-timeout", type=float, default=300.0, help="wall-time limit of one node run [s]"
+    )
+    parser.add_argument(
+        "--domain-id",
+        type=int,
+        default=int(os.environ.get("ROS_DOMAIN_ID") or 1 + os.getpid() % 100),
+        help="ROS_DOMAIN_ID of the node runs (default: ROS_DOMAIN_ID, else one from the pid)",
+    )
+    parser.add_argument(
+        "--skip-node", action="store_true", help="measure the core (and BlueSky) only"
+    )
+    parser.add_argument(
+        "--no-observe",
+        action="store_true",
+        help="do not subscribe to /clock; time the node by its own 'finished:' line only",
+    )
+    parser.add_argument(
+        "--blas-threads",
+        type=int,
+        default=None,
+        help="OPENBLAS_NUM_THREADS for the core workers and the node (default: inherited)",
+    )
+    parser.add_argument(
+        "--no-diagnostics",
+        action="store_true",
+        help="skip the OPENBLAS_NUM_THREADS=1 runs of the core and the node (largest count)",
+    )
+    parser.add_argument(
+        "--profile",
+        type=int,
+        nargs="?",
+        const=15,
+        default=0,
+        metavar="TOP",
+        help="also cProfile the core loop for the largest count and report the TOP functions",
+    )
+    parser.add_argument(
+        "--bluesky-python",
+        default=os.environ.get("ATM_BENCH_BLUESKY_PYTHON", sys.executable),
+        help="interpreter that has bluesky-simulator ($ATM_BENCH_BLUESKY_PYTHON, else this one)",
+    )
+    parser.add_argument(
+        "--bluesky-workdir",
+        type=pathlib.Path,
+        default=pathlib.Path(tempfile.gettempdir()) / "atm_bench_bluesky",
+        help="BlueSky's working folder (settings, navdata cache; kept to make later runs start "
+        "faster)",
+    )
+    parser.add_argument(
+        "--bluesky-timeout",
+        type=float,
+        default=600.0,
+        help="wall-time limit of the BlueSky run [s]",
+    )
     parser.add_argument("--skip-bluesky", action="store_true", help="do not look for BlueSky")
     parser.add_argument("--core-worker", type=pathlib.Path, help=argparse.SUPPRESS)
     parser.add_argument("--bluesky-worker", type=pathlib.Path, help=argparse.SUPPRESS)
@@ -991,8 +1400,16 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     if not (args.core_worker or args.bluesky_worker):
         if args.out is None:
             parser.error("--out FILE.json is required")
-        if min(args.aircraft) < 1 or args.duration_min <= 0 or args.physics_step <= 0 or args.core_repeats < 1:
-            parser.error("aircraft counts, --duration-min, --physics-step and --core-repeats must be positive")
+        if (
+            min(args.aircraft) < 1
+            or args.duration_min <= 0
+            or args.physics_step <= 0
+            or args.core_repeats < 1
+        ):
+            parser.error(
+                "aircraft counts, --duration-min, --physics-step and --core-repeats must be "
+                "positive"
+            )
     return args
 
 

@@ -72,23 +72,27 @@ class BlueSkyError(RuntimeError):
 
 # --------------------------------------------------------------------------- geometry
 class Frame:
-    """Conversions between the local ENU frame about ORIGIN and BlueSky's lat/lon, with its geo functions."""
+    """Conversions between the local ENU frame about ORIGIN and BlueSky's lat/lon, with its geo
+    functions."""
 
     def __init__(self, geo, origin: tuple[float, float] = ORIGIN) -> None:
         self.geo = geo
         self.lat0, self.lon0 = origin
 
     def to_enu(self, lat, lon) -> tuple[np.ndarray, np.ndarray]:
-        """Latitude, longitude [deg] (scalars or arrays) -> east, north [m] (bearing and distance from ORIGIN)."""
+        """Latitude, longitude [deg] (scalars or arrays) -> east, north [m] (bearing and distance
+        from ORIGIN)."""
         lat = np.asarray(lat, dtype=float)
         lon = np.asarray(lon, dtype=float)
         qdr, dist_nm = self.geo.qdrdist(self.lat0, self.lon0, lat, lon)
-        dist = np.nan_to_num(np.asarray(dist_nm, dtype=float)) * NM  # arccos of 1 + rounding at the origin
+        # arccos of 1 + rounding at the origin
+        dist = np.nan_to_num(np.asarray(dist_nm, dtype=float)) * NM
         qdr = np.radians(np.asarray(qdr, dtype=float))
         return dist * np.sin(qdr), dist * np.cos(qdr)
 
     def to_lat_lon(self, east: float, north: float) -> tuple[float, float]:
-        """East, north [m] -> latitude, longitude [deg]: qdrpos, corrected until qdrdist gives the same back."""
+        """East, north [m] -> latitude, longitude [deg]: qdrpos, corrected until qdrdist gives the
+        same back."""
         distance = math.hypot(east, north)
         if distance < 1e-9:
             return self.lat0, self.lon0
@@ -96,7 +100,10 @@ class Frame:
         aim_bearing, aim_distance = bearing, distance
         lat, lon = self.lat0, self.lon0
         for _ in range(8):
-            lat, lon = (float(v) for v in self.geo.qdrpos(self.lat0, self.lon0, aim_bearing, aim_distance / NM))
+            lat, lon = (
+                float(v)
+                for v in self.geo.qdrpos(self.lat0, self.lon0, aim_bearing, aim_distance / NM)
+            )
             e, n = (float(v) for v in self.to_enu(lat, lon))
             error_distance = math.hypot(e, n) - distance
             error_bearing = (math.degrees(math.atan2(e, n)) - bearing + 180.0) % 360.0 - 180.0
@@ -107,7 +114,8 @@ class Frame:
         return lat, lon
 
     def convergence(self, lat, lon) -> np.ndarray:
-        """Bearing of the local meridian's north in the ENU frame [rad, clockwise from the frame's north]."""
+        """Bearing of the local meridian's north in the ENU frame [rad, clockwise from the frame's
+        north]."""
         lat = np.asarray(lat, dtype=float)
         lon = np.asarray(lon, dtype=float)
         lat2, lon2 = self.geo.qdrpos(lat, lon, 0.0, _DIRECTION_PROBE_M / NM)
@@ -116,18 +124,22 @@ class Frame:
         return np.arctan2(e2 - e1, n2 - n1)
 
     def yaw_to_compass(self, yaw, lat, lon) -> np.ndarray:
-        """ENU yaw [rad, 0 = east, ccw] at the given place -> compass heading [deg, local north, cw]."""
+        """ENU yaw [rad, 0 = east, ccw] at the given place -> compass heading [deg, local north,
+        cw]."""
         grid_bearing = math.pi / 2.0 - np.asarray(yaw, dtype=float)
         return np.degrees(grid_bearing - self.convergence(lat, lon)) % 360.0
 
     def compass_to_yaw(self, compass_deg, lat, lon) -> np.ndarray:
         """Compass heading [deg] at the given place -> ENU yaw [rad] in (-pi, pi]."""
-        grid_bearing = np.radians(np.asarray(compass_deg, dtype=float)) + self.convergence(lat, lon)
+        grid_bearing = np.radians(np.asarray(compass_deg, dtype=float)) + self.convergence(
+            lat, lon
+        )
         yaw = math.pi / 2.0 - grid_bearing
         return np.angle(np.exp(1j * yaw))
 
     def vector_to_local(self, ve, vn, lat, lon) -> tuple[np.ndarray, np.ndarray]:
-        """An ENU vector (east, north) at the given place -> (east, north) along the local meridian."""
+        """An ENU vector (east, north) at the given place -> (east, north) along the local
+        meridian."""
         c = self.convergence(lat, lon)
         ve = np.asarray(ve, dtype=float)
         vn = np.asarray(vn, dtype=float)
@@ -142,7 +154,12 @@ class Session:
         started = time.perf_counter()
         import bluesky as bs
 
-        bs.init(mode="sim", detached=True, workdir=str(workdir), configfile=str(workdir / "settings.cfg"))
+        bs.init(
+            mode="sim",
+            detached=True,
+            workdir=str(workdir),
+            configfile=str(workdir / "settings.cfg"),
+        )
         from bluesky import stack
         from bluesky.stack import simstack
         from bluesky.tools import aero, geo
@@ -153,10 +170,14 @@ class Session:
         self.frame = Frame(geo)
         compiled = bool(getattr(bs.settings, "prefer_compiled", True))
         if compiled or not geo.kwikqdrdist_matrix.__module__.endswith("_geo"):
-            raise BlueSkyError("BlueSky uses its compiled geo functions (their kwikqdrdist_matrix returns one bearing "
-                               f"both ways in 1.1.1): prefer_compiled = {bs.settings.prefer_compiled}, "
-                               f"kwikqdrdist_matrix from {geo.kwikqdrdist_matrix.__module__}")
-        # Detached, BlueSky's echoes go to a Node.send that drops them: keep them to check the commands.
+            raise BlueSkyError(
+                "BlueSky uses its compiled geo functions (their kwikqdrdist_matrix returns one "
+                "bearing "
+                f"both ways in 1.1.1): prefer_compiled = {bs.settings.prefer_compiled}, "
+                f"kwikqdrdist_matrix from {geo.kwikqdrdist_matrix.__module__}"
+            )
+        # Detached, BlueSky's echoes go to a Node.send that drops them: keep them to check the
+        # commands.
         self.messages: list[tuple[Any, Any]] = []
         bs.net.send = lambda topic, data="", to_group=b"": self.messages.append((topic, data))
         self.cd_times: list[float] = []
@@ -164,28 +185,37 @@ class Session:
 
     # ------------------------------------------------------------------ commands
     def command(self, line: str) -> str:
-        """Stack and process one command; raise BlueSkyError when BlueSky refuses or does not know it."""
+        """Stack and process one command; raise BlueSkyError when BlueSky refuses or does not know
+        it."""
         self.messages.clear()
         self.stack.stack(line)
         self.simstack.process()
         texts = []
         for topic, data in self.messages:
             if topic in (b"STACK", "STACK"):
-                raise BlueSkyError(f"BlueSky does not know the command {line!r} (forwarded to a GUI)")
+                raise BlueSkyError(
+                    f"BlueSky does not know the command {line!r} (forwarded to a GUI)"
+                )
             if topic in ("ECHO", b"ECHO") and isinstance(data, dict):
                 text = str(data.get("text", ""))
-                if data.get("flags", 0) != 0 or text.startswith(("Syntax error", "Error", "Unknown")) \
-                        or "doesn't exist" in text or "not added" in text:
+                if (
+                    data.get("flags", 0) != 0
+                    or text.startswith(("Syntax error", "Error", "Unknown"))
+                    or "doesn't exist" in text
+                    or "not added" in text
+                ):
                     raise BlueSkyError(f"BlueSky refused {line!r}: {text}")
                 texts.append(text)
         return "\n".join(texts)
 
     def _wrap_asas(self) -> None:
-        """Time the conflict detection and resolution updates (the selected methods behind their proxies)."""
+        """Time the conflict detection and resolution updates (the selected methods behind their
+        proxies)."""
         traf = self.bs.traf
         for proxy, times in ((traf.cd, self.cd_times), (traf.cr, self.cr_times)):
             current = proxy.__dict__.get("update") or proxy.update
-            original = getattr(current, "_timed_original", current)  # not a wrapper of a wrapper after a reset
+            # not a wrapper of a wrapper after a reset
+            original = getattr(current, "_timed_original", current)
 
             def timed(*args, _original=original, _times=times, **kwargs):
                 started = time.perf_counter()
@@ -223,7 +253,10 @@ class Session:
             perf = ownship.perf
             cas_limits = perf.vmin, perf.vmax
             tas_min, tas_max = perf.currentlimits()[:2]
-            perf.vmin, perf.vmax = np.asarray(tas_min, dtype=float), np.asarray(tas_max, dtype=float)
+            perf.vmin, perf.vmax = (
+                np.asarray(tas_min, dtype=float),
+                np.asarray(tas_max, dtype=float),
+            )
             try:
                 return _original(conf, ownship, intruder)
             finally:
@@ -252,7 +285,9 @@ class Session:
         aircraft = encounter["aircraft"]
         callsigns = [str(a["callsign"]).upper() for a in aircraft]
         if len(set(callsigns)) != len(callsigns):
-            raise BlueSkyError(f"encounter {encounter.get('id')}: callsigns repeat (BlueSky ids are upper case)")
+            raise BlueSkyError(
+                f"encounter {encounter.get('id')}: callsigns repeat (BlueSky ids are upper case)"
+            )
         tas_error_kt = {}
         waypoints: dict[str, list[dict[str, Any]]] = {}
         for a, callsign in zip(aircraft, callsigns):
@@ -260,23 +295,34 @@ class Session:
             lat, lon = frame.to_lat_lon(east, north)
             altitude_ft = float(a["altitude"]) / FT
             compass = float(frame.yaw_to_compass(float(a["heading"]), lat, lon))
-            # CRE takes the calibrated airspeed [kt]: BlueSky's own conversion from the TAS at that altitude.
+            # CRE takes the calibrated airspeed [kt]: BlueSky's own conversion from the TAS at that
+            # altitude.
             cas_kt = float(aero.vtas2cas(float(a["tas"]), float(a["altitude"]))) / aero.kts
-            self.command(f"CRE {callsign} {a.get('icao_type', 'A320')} {lat:.9f} {lon:.9f} {compass:.6f} "
-                         f"{altitude_ft:.4f} {cas_kt:.6f}")
+            self.command(
+                f"CRE {callsign} {a.get('icao_type', 'A320')} {lat:.9f} {lon:.9f} {compass:.6f} "
+                f"{altitude_ft:.4f} {cas_kt:.6f}"
+            )
             idx = bs.traf.id2idx(callsign)
             if idx < 0:
                 raise BlueSkyError(f"CRE {callsign} did not create the aircraft")
             tas_error_kt[callsign] = abs(float(bs.traf.tas[idx]) - float(a["tas"])) / KT
             if tas_error_kt[callsign] > 1.0:
-                raise BlueSkyError(f"{callsign}: TAS {bs.traf.tas[idx] / KT:.2f} kt after CRE, "
-                                   f"asked {float(a['tas']) / KT:.2f} kt")
+                raise BlueSkyError(
+                    f"{callsign}: TAS {bs.traf.tas[idx] / KT:.2f} kt after CRE, "
+                    f"asked {float(a['tas']) / KT:.2f} kt"
+                )
             waypoints[callsign] = []
             for name, we, wn in a.get("route", []):
                 wlat, wlon = frame.to_lat_lon(float(we), float(wn))
                 self.command(f"ADDWPT {callsign} {wlat:.9f} {wlon:.9f}")
-                waypoints[callsign].append({"name": str(name), "bluesky_name": bs.traf.ap.route[idx].wpname[-1],
-                                            "lat": wlat, "lon": wlon})
+                waypoints[callsign].append(
+                    {
+                        "name": str(name),
+                        "bluesky_name": bs.traf.ap.route[idx].wpname[-1],
+                        "lat": wlat,
+                        "lon": wlon,
+                    }
+                )
             if a.get("route"):
                 self.command(f"LNAV {callsign} ON")
             self.command(f"VNAV {callsign} OFF")
@@ -286,15 +332,24 @@ class Session:
 
         disturbance = encounter.get("disturbance") or {}
         period = float(disturbance.get("period_s") or 0.0)
-        wind = {str(k).upper(): np.asarray(v, dtype=float).reshape(-1, 2) for k, v in
-                (disturbance.get("wind") or {}).items()}
-        noise = {str(k).upper(): np.asarray(v, dtype=float).reshape(-1) for k, v in
-                 (disturbance.get("turn_noise") or {}).items()}
+        wind = {
+            str(k).upper(): np.asarray(v, dtype=float).reshape(-1, 2)
+            for k, v in (disturbance.get("wind") or {}).items()
+        }
+        noise = {
+            str(k).upper(): np.asarray(v, dtype=float).reshape(-1)
+            for k, v in (disturbance.get("turn_noise") or {}).items()
+        }
         if (wind or noise) and period <= 0.0:
-            raise BlueSkyError(f"encounter {encounter.get('id')}: disturbance without a positive period_s")
+            raise BlueSkyError(
+                f"encounter {encounter.get('id')}: disturbance without a positive period_s"
+            )
         unknown = (set(wind) | set(noise)) - set(callsigns)
         if unknown:
-            raise BlueSkyError(f"encounter {encounter.get('id')}: disturbance for unknown aircraft {sorted(unknown)}")
+            raise BlueSkyError(
+                f"encounter {encounter.get('id')}: disturbance for unknown aircraft "
+                f"{sorted(unknown)}"
+            )
         index = [bs.traf.id2idx(c) for c in callsigns]
 
         traf = bs.traf
@@ -310,14 +365,17 @@ class Session:
         update_pos = type(traf).update_pos.__get__(traf)
 
         def disturbed_airspeed() -> None:
-            """BlueSky's heading (and speed) update, then the turn noise of this step on top of it."""
+            """BlueSky's heading (and speed) update, then the turn noise of this step on top of
+            it."""
             update_airspeed()
             k = period_index()
             for callsign, i in zip(callsigns, index):
                 rates = noise.get(callsign)
                 if rates is not None and k < len(rates):
                     # ENU yaw rate (ccw positive) [rad/s]: the compass heading decreases.
-                    traf.hdg[i] = (float(traf.hdg[i]) - math.degrees(float(rates[k]) * sim_dt)) % 360.0
+                    traf.hdg[i] = (
+                        float(traf.hdg[i]) - math.degrees(float(rates[k]) * sim_dt)
+                    ) % 360.0
 
         def disturbed_pos() -> None:
             """BlueSky's position update, then the displacement by this step's wind."""
@@ -326,13 +384,18 @@ class Session:
             for callsign, i in zip(callsigns, index):
                 vectors = wind.get(callsign)
                 if vectors is not None and k < len(vectors):
-                    le, ln = (float(v) for v in frame.vector_to_local(vectors[k][0], vectors[k][1],
-                                                                      traf.lat[i], traf.lon[i]))
+                    le, ln = (
+                        float(v)
+                        for v in frame.vector_to_local(
+                            vectors[k][0], vectors[k][1], traf.lat[i], traf.lon[i]
+                        )
+                    )
                     traf.lat[i] += math.degrees(sim_dt * ln / aero.Rearth)
                     traf.lon[i] += math.degrees(sim_dt * le / traf.coslat[i] / aero.Rearth)
                     traf.coslat[i] = math.cos(math.radians(traf.lat[i]))
 
-        # Instance attributes in front of Traffic's methods, for this encounter only (removed below).
+        # Instance attributes in front of Traffic's methods, for this encounter only (removed
+        # below).
         traf.update_airspeed = disturbed_airspeed if noise else update_airspeed
         traf.update_pos = disturbed_pos if wind else update_pos
 
@@ -370,7 +433,9 @@ class Session:
             before = len(self.cd_times)
             bs.sim.step()
             if bs.sim.state != bs.OP:
-                raise BlueSkyError(f"BlueSky is not running (state {bs.sim.state}) at t = {t0:.1f} s")
+                raise BlueSkyError(
+                    f"BlueSky is not running (state {bs.sim.state}) at t = {t0:.1f} s"
+                )
             if len(self.cd_times) > before:  # ASAS ran this step, on the states at t0
                 n_cd += 1
                 for pair in bs.traf.cd.confpairs_unique:
@@ -382,10 +447,15 @@ class Session:
                     if active[j]:
                         active_updates[callsign] += 1
                         commanded = float(bs.traf.cr.trk[i])
-                        deviation = abs((commanded - float(bs.traf.ap.trk[i]) + 180.0) % 360.0 - 180.0)
+                        deviation = abs(
+                            (commanded - float(bs.traf.ap.trk[i]) + 180.0) % 360.0 - 180.0
+                        )
                         max_deviation[callsign] = max(max_deviation[callsign], deviation)
                         previous = last_command[callsign]
-                        if previous is None or abs((commanded - previous + 180.0) % 360.0 - 180.0) > 0.5:
+                        if (
+                            previous is None
+                            or abs((commanded - previous + 180.0) % 360.0 - 180.0) > 0.5
+                        ):
                             heading_commands[callsign] += 1
                             last_command[callsign] = commanded
                         if not was_active[j]:
@@ -410,25 +480,39 @@ class Session:
         for name, arrays in (("wind", wind), ("turn_noise", noise)):
             short = sorted(c for c, v in arrays.items() if len(v) < flown_periods[0])
             if short:
-                warnings.append(f"{name} arrays of {short} cover fewer than the {flown_periods[0]} periods flown; "
-                                "zero was used past their end")
+                warnings.append(
+                    f"{name} arrays of {short} cover fewer than the {flown_periods[0]} periods "
+                    "flown; "
+                    "zero was used past their end"
+                )
         return {
             "id": encounter.get("id"),
             "tracks": tracks,
             "conflict_start_s": min(pair_first.values()) if pair_first else None,
             "conflict_start_s_per_pair": pair_first,
             "resolution_commands": episodes,
-            "resolution_detail": {c: {"episodes": episodes[c], "asas_active_updates": active_updates[c],
-                                      "heading_commands": heading_commands[c],
-                                      "max_commanded_heading_change_deg": round(max_deviation[c], 4)}
-                                  for c in callsigns},
-            "decision_time_s_per_pair": (float(np.mean(per_update)) / pairs_checked
-                                         if pairs_checked and len(per_update) else None),
-            "decision_time": {"asas_updates": int(len(cd)), "pairs_checked_per_update": pairs_checked,
-                              "cd_mean_s": float(np.mean(cd)) if len(cd) else None,
-                              "cr_mean_s": float(np.mean(cr)) if len(cr) else None,
-                              "how": "wall time of bs.traf.cd.update + bs.traf.cr.update per ASAS update "
-                                     "(time.perf_counter), divided by n(n-1)/2 aircraft pairs"},
+            "resolution_detail": {
+                c: {
+                    "episodes": episodes[c],
+                    "asas_active_updates": active_updates[c],
+                    "heading_commands": heading_commands[c],
+                    "max_commanded_heading_change_deg": round(max_deviation[c], 4),
+                }
+                for c in callsigns
+            },
+            "decision_time_s_per_pair": (
+                float(np.mean(per_update)) / pairs_checked
+                if pairs_checked and len(per_update)
+                else None
+            ),
+            "decision_time": {
+                "asas_updates": int(len(cd)),
+                "pairs_checked_per_update": pairs_checked,
+                "cd_mean_s": float(np.mean(cd)) if len(cd) else None,
+                "cr_mean_s": float(np.mean(cr)) if len(cr) else None,
+                "how": "wall time of bs.traf.cd.update + bs.traf.cr.update per ASAS update "
+                "(time.perf_counter), divided by n(n-1)/2 aircraft pairs",
+            },
             "route_waypoints": waypoints,
             "initial_tas_error_kt": {c: round(v, 6) for c, v in tas_error_kt.items()},
             "asas_updates_with_states": n_cd,
@@ -437,11 +521,16 @@ class Session:
         }
 
 
-HOW = ("BlueSky bluesky-simulator {version}, bs.init(mode='sim', detached=True), settings.cfg with "
-       "prefer_compiled = False; per encounter: sim reset, DT, NOISE OFF, ASAS STATEBASED, RESO MVP|OFF, ZONER, "
-       "ZONEDH, DTLOOK, CRE (CAS from the TAS at altitude), ADDWPT per route point, LNAV ON, VNAV OFF; "
-       "bs.sim.step() until duration_s; turn noise added after BlueSky's heading update, wind displacement after its "
-       "position update, in every step")
+HOW = (
+    "BlueSky bluesky-simulator {version}, bs.init(mode='sim', detached=True), settings.cfg with "
+    "prefer_compiled = False; per encounter: sim reset, DT, NOISE OFF, ASAS STATEBASED, RESO "
+    "MVP|OFF, ZONER, "
+    "ZONEDH, DTLOOK, CRE (CAS from the TAS at altitude), ADDWPT per route point, LNAV ON, VNAV "
+    "OFF; "
+    "bs.sim.step() until duration_s; turn noise added after BlueSky's heading update, wind "
+    "displacement after its "
+    "position update, in every step"
+)
 
 
 def main(argv: list[str]) -> int:
@@ -459,8 +548,14 @@ def main(argv: list[str]) -> int:
     for encounter in spec["encounters"]:
         print(f"[bluesky_arm] encounter {encounter.get('id')} ...", flush=True)
         results.append(session.fly(encounter))
-    output = {"bluesky_version": version, "settings": settings, "init_s": session.init_s,
-              "how": HOW.format(version=version), "origin_lat_lon": list(ORIGIN), "encounters": results}
+    output = {
+        "bluesky_version": version,
+        "settings": settings,
+        "init_s": session.init_s,
+        "how": HOW.format(version=version),
+        "origin_lat_lon": list(ORIGIN),
+        "encounters": results,
+    }
     pathlib.Path(argv[2]).write_text(json.dumps(output))
     print(f"[bluesky_arm] {len(results)} encounters written to {argv[2]}", flush=True)
     return 0

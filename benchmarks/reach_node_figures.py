@@ -6,8 +6,10 @@ it measures the node on a conflict-probe table file (and optionally a game table
 prints the figures as JSON:
 
     scripts/with_env.sh python benchmarks/reach_node_figures.py /path/to/probe.atmr
-    scripts/with_env.sh python benchmarks/reach_node_figures.py probe.atmr --game-table conflict.atmr --query-table game
-    scripts/with_env.sh python benchmarks/reach_node_figures.py probe.atmr --queries 100 --aircraft 20 --no-rebuild  # smoke
+    scripts/with_env.sh python benchmarks/reach_node_figures.py probe.atmr --game-table
+        conflict.atmr --query-table game
+    scripts/with_env.sh python benchmarks/reach_node_figures.py probe.atmr --queries 100 --aircraft
+        20 --no-rebuild  # smoke
 
 The queries go to table ``conflict`` (the probe: a pair's probability and the value of
 every heading change, at random relative states and speeds inside the table's) or to
@@ -30,7 +32,8 @@ import pathlib
 import subprocess
 import sys
 import time
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -41,7 +44,7 @@ if str(_HERE) not in sys.path:
 from _common import REPO_ROOT, busy_cpu_seconds, load_average, own_cpu_seconds, stop_process_group  # noqa: E402
 
 ECHO_SERVICE = "/bench/echo_policy"
-TICK_PERIOD_S = 0.2           # the node's tick period during the measurement (5x its default rate)
+TICK_PERIOD_S = 0.2  # the node's tick period during the measurement (5x its default rate)
 
 
 def _percentile(values: list[float], q: float) -> float:
@@ -61,13 +64,15 @@ def echo_server() -> None:
     Same executor, spin loop and GIL switch interval as the reach-avoid node, no work.
     """
     import rclpy
-    from atm_msgs.srv import QueryPolicy
     from rclpy.executors import ExternalShutdownException
     from rclpy.node import Node
 
+    from atm_msgs.srv import QueryPolicy
     from atm_reach.reach_node import GIL_SWITCH_INTERVAL_S
 
-    def answer(request: QueryPolicy.Request, response: QueryPolicy.Response) -> QueryPolicy.Response:
+    def answer(
+        request: QueryPolicy.Request, response: QueryPolicy.Response
+    ) -> QueryPolicy.Response:
         response.status = QueryPolicy.Response.OK
         response.in_domain = True
         response.probability = 0.0
@@ -99,7 +104,8 @@ def _stat_fields(pid: int) -> list[str] | None:
 
 
 def _process_cpu_seconds(pid: int) -> float:
-    """User + system CPU time of a process and its children, all their threads [s] (/proc/<pid>/stat).
+    """User + system CPU time of a process and its children, all their threads [s]
+    (/proc/<pid>/stat).
 
     The children are those still running (the node's table build) plus those ended and
     reaped (counted in the parent's cutime and cstime), so a build that starts or ends
@@ -126,7 +132,9 @@ class _LoadMeter:
 
     def _sample(self) -> dict[str, float]:
         sample = {name: _process_cpu_seconds(pid) for name, pid in self.pids.items()}
-        sample.update(wall=time.perf_counter(), busy=busy_cpu_seconds() or math.nan, client=own_cpu_seconds())
+        sample.update(
+            wall=time.perf_counter(), busy=busy_cpu_seconds() or math.nan, client=own_cpu_seconds()
+        )
         return sample
 
     def report(self) -> dict[str, Any]:
@@ -136,15 +144,22 @@ class _LoadMeter:
         busy = used.pop("busy")
         ours = sum(used.values())
         report = {f"{name}_cpu_s": round(value, 3) for name, value in used.items()}
-        report.update(wall_s=round(wall, 3), other_cpu_s=round(max(busy - ours, 0.0), 3),
-                      other_share=round(max(busy - ours, 0.0) / (wall * (os.cpu_count() or 1)), 3),
-                      load_average=load_average())
+        report.update(
+            wall_s=round(wall, 3),
+            other_cpu_s=round(max(busy - ours, 0.0), 3),
+            other_share=round(max(busy - ours, 0.0) / (wall * (os.cpu_count() or 1)), 3),
+            load_average=load_average(),
+        )
         return report
 
 
 def _summary(round_trips: list[float]) -> dict[str, float]:
-    return {"p50_ms": round(_percentile(round_trips, 50), 3), "p90_ms": round(_percentile(round_trips, 90), 3),
-            "p99_ms": round(_percentile(round_trips, 99), 3), "max_ms": round(max(round_trips), 3)}
+    return {
+        "p50_ms": round(_percentile(round_trips, 50), 3),
+        "p90_ms": round(_percentile(round_trips, 90), 3),
+        "p99_ms": round(_percentile(round_trips, 99), 3),
+        "max_ms": round(max(round_trips), 3),
+    }
 
 
 def _forecast(forecast_id: int):
@@ -152,18 +167,36 @@ def _forecast(forecast_id: int):
     from atm_common.conversions import weather_forecast
     from atm_common.weather import StormCell, ellipse_shape_matrix
 
-    cell = StormCell(cell_id=1, center=np.array([-560e3, -200e3]), altitude=11000.0,
-                     shape_matrix=ellipse_shape_matrix((20e3, 7e3), 0.0), drift=np.array([0.0, 5.0]),
-                     diffusion=np.eye(2) * 1e6 / 60.0, rotation_bound=math.pi / 6, protected_radius=8e3)
+    cell = StormCell(
+        cell_id=1,
+        center=np.array([-560e3, -200e3]),
+        altitude=11000.0,
+        shape_matrix=ellipse_shape_matrix((20e3, 7e3), 0.0),
+        drift=np.array([0.0, 5.0]),
+        diffusion=np.eye(2) * 1e6 / 60.0,
+        rotation_bound=math.pi / 6,
+        protected_radius=8e3,
+    )
     times = 72000.0 + 300.0 * np.arange(7)
-    snapshots = [[StormCell(**{**cell.__dict__, "center": cell.center + cell.drift * (t - times[0])})] for t in times]
+    snapshots = [
+        [StormCell(**{**cell.__dict__, "center": cell.center + cell.drift * (t - times[0])})]
+        for t in times
+    ]
     return weather_forecast(times, snapshots, times[0], forecast_id, 300.0, "map")
 
 
-def measure(table: pathlib.Path, queries: int = 2000, aircraft: int = 100, seed: int = 1,
-            log: pathlib.Path | None = None, rebuild: bool = True, game_table: pathlib.Path | None = None,
-            query_table: str = "conflict") -> dict[str, Any]:
-    """Start the node on ``table`` and an echo server; time ``queries`` round trips to each, idle and under load.
+def measure(
+    table: pathlib.Path,
+    queries: int = 2000,
+    aircraft: int = 100,
+    seed: int = 1,
+    log: pathlib.Path | None = None,
+    rebuild: bool = True,
+    game_table: pathlib.Path | None = None,
+    query_table: str = "conflict",
+) -> dict[str, Any]:
+    """Start the node on ``table`` and an echo server; time ``queries`` round trips to each, idle
+    and under load.
 
     Args:
         table: the conflict-probe table file (the node's ``conflict_table``).
@@ -183,13 +216,13 @@ def measure(table: pathlib.Path, queries: int = 2000, aircraft: int = 100, seed:
     node's own measurement (diagnostics ``tick_ms``).
     """
     import rclpy
-    from atm_msgs.msg import AircraftState, AircraftStateArray, WeatherForecast
-    from atm_msgs.srv import QueryPolicy
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import Point
     from rclpy.node import Node
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
+    from atm_msgs.msg import AircraftState, AircraftStateArray, WeatherForecast
+    from atm_msgs.srv import QueryPolicy
     from atm_reach.models.probe import ProbeParameters
     from atm_reach.tables import TableError, load_table
 
@@ -197,35 +230,74 @@ def measure(table: pathlib.Path, queries: int = 2000, aircraft: int = 100, seed:
     if not executable.exists():
         return {"available": False, "reason": f"{executable} not built"}
     if query_table not in ("conflict", "game") or (query_table == "game" and game_table is None):
-        return {"available": False, "reason": f"query table {query_table!r} needs a game table file"}
+        return {
+            "available": False,
+            "reason": f"query table {query_table!r} needs a game table file",
+        }
     try:
         probe = ProbeParameters.from_dict(dict(load_table(table).parameters))
     except (TableError, TypeError, ValueError) as error:
-        return {"available": False, "reason": f"{table} is not a usable conflict-probe table: {error}"}
+        return {
+            "available": False,
+            "reason": f"{table} is not a usable conflict-probe table: {error}",
+        }
     low_speed, high_speed = probe.speed_range
-    arguments = ["-p", f"conflict_table:={table}", "-p", f"weather_rebuild:={str(rebuild).lower()}",
-                 "-p", f"tick_period:={TICK_PERIOD_S}", "-p", "pair_range:=500000.0"]
+    arguments = [
+        "-p",
+        f"conflict_table:={table}",
+        "-p",
+        f"weather_rebuild:={str(rebuild).lower()}",
+        "-p",
+        f"tick_period:={TICK_PERIOD_S}",
+        "-p",
+        "pair_range:=500000.0",
+    ]
     if game_table is not None:
         arguments += ["-p", f"game_table:={game_table}"]
     output = open(log or "/dev/null", "w")
-    process = subprocess.Popen([str(executable), "--ros-args", *arguments],
-                               stdout=output, stderr=subprocess.STDOUT, start_new_session=True)
-    echo = subprocess.Popen([sys.executable, str(pathlib.Path(__file__).resolve()), "--echo-server"],
-                            stdout=output, stderr=subprocess.STDOUT, start_new_session=True)
+    process = subprocess.Popen(
+        [str(executable), "--ros-args", *arguments],
+        stdout=output,
+        stderr=subprocess.STDOUT,
+        start_new_session=True,
+    )
+    echo = subprocess.Popen(
+        [sys.executable, str(pathlib.Path(__file__).resolve()), "--echo-server"],
+        stdout=output,
+        stderr=subprocess.STDOUT,
+        start_new_session=True,
+    )
     rclpy.init()
     node = Node("bench_reach_node")
     executor = _make_executor()
     executor.add_node(node)
-    diagnostics: list[dict[str, Any]] = []       # the node's reports, with their stamps [s] as "stamp_s"
-    node.create_subscription(DiagnosticArray, "/diagnostics", lambda array: diagnostics.extend(
-        dict({kv.key: kv.value for kv in status.values},
-             stamp_s=array.header.stamp.sec + 1e-9 * array.header.stamp.nanosec)
-        for status in array.status if status.name == "atm_reach: reach_avoid"), 10)
+    # the node's reports, with their stamps [s] as "stamp_s"
+    diagnostics: list[dict[str, Any]] = []
+    node.create_subscription(
+        DiagnosticArray,
+        "/diagnostics",
+        lambda array: diagnostics.extend(
+            dict(
+                {kv.key: kv.value for kv in status.values},
+                stamp_s=array.header.stamp.sec + 1e-9 * array.header.stamp.nanosec,
+            )
+            for status in array.status
+            if status.name == "atm_reach: reach_avoid"
+        ),
+        10,
+    )
     client = node.create_client(QueryPolicy, "/reach/query_policy")
     echo_client = node.create_client(QueryPolicy, ECHO_SERVICE)
     publisher = node.create_publisher(AircraftStateArray, "/aircraft_states", 10)
-    forecasts = node.create_publisher(WeatherForecast, "/weather/forecast", QoSProfile(
-        depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    forecasts = node.create_publisher(
+        WeatherForecast,
+        "/weather/forecast",
+        QoSProfile(
+            depth=1,
+            reliability=ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL,
+        ),
+    )
     rng = np.random.default_rng(seed)
 
     def round_trip(service, request) -> float | None:
@@ -233,32 +305,47 @@ def measure(table: pathlib.Path, queries: int = 2000, aircraft: int = 100, seed:
         future = service.call_async(request)
         executor.spin_until_future_complete(future, timeout_sec=5.0)
         elapsed = (time.perf_counter() - started) * 1e3
-        if not future.done() or future.result().status not in (QueryPolicy.Response.OK,
-                                                                QueryPolicy.Response.OUT_OF_DOMAIN):
+        if not future.done() or future.result().status not in (
+            QueryPolicy.Response.OK,
+            QueryPolicy.Response.OUT_OF_DOMAIN,
+        ):
             return None
         return elapsed
 
-    def phase(count: int, between: Callable[[], None] | None = None,
-              until: Callable[[], bool] | None = None) -> tuple[list[float], list[float]] | None:
+    def phase(
+        count: int,
+        between: Callable[[], None] | None = None,
+        until: Callable[[], bool] | None = None,
+    ) -> tuple[list[float], list[float]] | None:
         """``count`` node queries at random relative states, each followed by one echo query.
 
         With ``until``, the queries go on beyond ``count`` until it holds (at most 120 s).
         """
         node_trips, echo_trips = [], []
         deadline = time.monotonic() + 120.0
-        while len(node_trips) < count or (until is not None and not until() and time.monotonic() < deadline):
+        while len(node_trips) < count or (
+            until is not None and not until() and time.monotonic() < deadline
+        ):
             if between is not None:
                 between()
-            if query_table == "game":      # the thesis grid: 7 km behind to 20 km ahead, 10 km either side
-                request = QueryPolicy.Request(table="game", relative_x=float(rng.uniform(-7e3, 20e3)),
-                                              relative_y=float(rng.uniform(-10e3, 10e3)),
-                                              relative_heading=float(rng.uniform(0, 2 * math.pi)))
-            else:                          # pairs up to 100 km ahead, 30 km either side, speeds in the table's
-                request = QueryPolicy.Request(table="conflict", relative_x=float(rng.uniform(-20e3, 100e3)),
-                                              relative_y=float(rng.uniform(-30e3, 30e3)),
-                                              relative_heading=float(rng.uniform(0, 2 * math.pi)),
-                                              own_speed=float(rng.uniform(low_speed, high_speed)),
-                                              intruder_speed=float(rng.uniform(low_speed, high_speed)))
+            # the thesis grid: 7 km behind to 20 km ahead, 10 km either side
+            if query_table == "game":
+                request = QueryPolicy.Request(
+                    table="game",
+                    relative_x=float(rng.uniform(-7e3, 20e3)),
+                    relative_y=float(rng.uniform(-10e3, 10e3)),
+                    relative_heading=float(rng.uniform(0, 2 * math.pi)),
+                )
+            # pairs up to 100 km ahead, 30 km either side, speeds in the table's
+            else:
+                request = QueryPolicy.Request(
+                    table="conflict",
+                    relative_x=float(rng.uniform(-20e3, 100e3)),
+                    relative_y=float(rng.uniform(-30e3, 30e3)),
+                    relative_heading=float(rng.uniform(0, 2 * math.pi)),
+                    own_speed=float(rng.uniform(low_speed, high_speed)),
+                    intruder_speed=float(rng.uniform(low_speed, high_speed)),
+                )
             node_trip, echo_trip = round_trip(client, request), round_trip(echo_client, request)
             if node_trip is None or echo_trip is None:
                 return None
@@ -267,9 +354,11 @@ def measure(table: pathlib.Path, queries: int = 2000, aircraft: int = 100, seed:
         return node_trips, echo_trips
 
     try:
-        if not client.wait_for_service(timeout_sec=60.0) or not echo_client.wait_for_service(timeout_sec=60.0):
+        if not client.wait_for_service(timeout_sec=60.0) or not echo_client.wait_for_service(
+            timeout_sec=60.0
+        ):
             return {"available": False, "reason": "query or echo service did not appear"}
-        if phase(50) is None:           # first requests after discovery: not measured
+        if phase(50) is None:  # first requests after discovery: not measured
             return {"available": False, "reason": "a warm-up query failed"}
         pids = {"node": process.pid, "echo": echo.pid}
         meter = _LoadMeter(pids)
@@ -282,10 +371,15 @@ def measure(table: pathlib.Path, queries: int = 2000, aircraft: int = 100, seed:
         scene.header.frame_id = "map"
         for index in range(aircraft):
             east, north = rng.uniform(-30e3, 30e3, 2)
-            scene.aircraft.append(AircraftState(
-                callsign=f"B{index:03d}", position=Point(x=float(east), y=float(north), z=10_000.0),
-                heading=float(rng.uniform(-math.pi, math.pi)), true_airspeed=0.5 * (low_speed + high_speed),
-                flight_mode=AircraftState.LATERAL_NAVIGATION))
+            scene.aircraft.append(
+                AircraftState(
+                    callsign=f"B{index:03d}",
+                    position=Point(x=float(east), y=float(north), z=10_000.0),
+                    heading=float(rng.uniform(-math.pi, math.pi)),
+                    true_airspeed=0.5 * (low_speed + high_speed),
+                    flight_mode=AircraftState.LATERAL_NAVIGATION,
+                )
+            )
         pairs = aircraft * (aircraft - 1)
 
         def every_pair_ticked() -> bool:
@@ -313,16 +407,27 @@ def measure(table: pathlib.Path, queries: int = 2000, aircraft: int = 100, seed:
             return {"available": False, "reason": "a query failed under load"}
         # Diagnostics come once a second: keep ticking until 15 reports with every pair.
         deadline = time.monotonic() + 30.0
-        while time.monotonic() < deadline and \
-                sum(int(d.get("pairs", 0)) == pairs for d in diagnostics[diagnostics_before:]) < 15:
+        while (
+            time.monotonic() < deadline
+            and sum(int(d.get("pairs", 0)) == pairs for d in diagnostics[diagnostics_before:]) < 15
+        ):
             republish()
             executor.spin_once(timeout_sec=0.05)
         samples = [d for d in diagnostics[diagnostics_before:] if int(d.get("pairs", 0)) == pairs]
         if not samples:
-            return {"available": False, "reason": "no tick with every pair was reported under load"}
-        # Ticks per second around the loaded phase: the last report before it to the first after it.
-        first, last = diagnostics[diagnostics_before - 1], diagnostics[min(diagnostics_after, len(diagnostics) - 1)]
-        tick_rate = (int(last["ticks"]) - int(first["ticks"])) / max(last["stamp_s"] - first["stamp_s"], 1e-9)
+            return {
+                "available": False,
+                "reason": "no tick with every pair was reported under load",
+            }
+        # Ticks per second around the loaded phase: the last report before it to the first after
+        # it.
+        first, last = (
+            diagnostics[diagnostics_before - 1],
+            diagnostics[min(diagnostics_after, len(diagnostics) - 1)],
+        )
+        tick_rate = (int(last["ticks"]) - int(first["ticks"])) / max(
+            last["stamp_s"] - first["stamp_s"], 1e-9
+        )
         tick = [float(d["tick_ms"]) for d in samples]
         evaluation = [float(d["evaluation_ms"]) for d in samples]
         node_loaded, echo_loaded = _summary(loaded[0]), _summary(loaded[1])
@@ -332,28 +437,45 @@ def measure(table: pathlib.Path, queries: int = 2000, aircraft: int = 100, seed:
             forecasts.publish(_forecast(forecast_id=1))
 
             def weather_table_served() -> bool:
-                return bool(diagnostics) and int(diagnostics[-1].get("weather_forecast_id", -1)) == 1
+                return (
+                    bool(diagnostics) and int(diagnostics[-1].get("weather_forecast_id", -1)) == 1
+                )
 
             meter = _LoadMeter(pids)
             trips = phase(queries, republish, until=weather_table_served)
             rebuild_load = meter.report()
             if trips is None:
-                return {"available": False, "reason": "a query failed during a weather table build"}
+                return {
+                    "available": False,
+                    "reason": "a query failed during a weather table build",
+                }
             if not weather_table_served():
-                return {"available": False, "reason": "the weather table was not built within 120 s"}
+                return {
+                    "available": False,
+                    "reason": "the weather table was not built within 120 s",
+                }
             built_s = float(diagnostics[-1].get("weather_rebuild_s", "nan"))
             # The phase runs from the forecast until a report says the table is served: the
             # whole build, child start-up and loading included, plus up to a report period.
-            rebuilding = {"node": _summary(trips[0]), "echo": _summary(trips[1]), "cpu": rebuild_load,
-                          "queries": len(trips[0]), "weather_rebuild_s": round(built_s, 3)}
+            rebuilding = {
+                "node": _summary(trips[0]),
+                "echo": _summary(trips[1]),
+                "cpu": rebuild_load,
+                "queries": len(trips[0]),
+                "weather_rebuild_s": round(built_s, 3),
+            }
         return {
             "available": True,
             "query_table": query_table,
             "query_p50_ms": node_loaded["p50_ms"],
             "query_p99_ms": node_loaded["p99_ms"],
             "queries": queries,
-            "loaded": {"node": node_loaded, "echo": echo_loaded, "cpu": loaded_load,
-                       "node_ticks_per_s": round(tick_rate, 2)},
+            "loaded": {
+                "node": node_loaded,
+                "echo": echo_loaded,
+                "cpu": loaded_load,
+                "node_ticks_per_s": round(tick_rate, 2),
+            },
             "idle": {"node": node_idle, "echo": echo_idle, "cpu": idle_load},
             "rebuilding": rebuilding,
             "echo_p50_ms": echo_loaded["p50_ms"],
@@ -383,14 +505,29 @@ def main(argv: list[str] | None = None) -> int:
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("table", nargs="?", type=pathlib.Path, help="conflict-probe table file")
-    parser.add_argument("--game-table", type=pathlib.Path, help="thesis game table, served as table 'game'")
-    parser.add_argument("--query-table", choices=("conflict", "game"), default="conflict",
-                        help="table the queries ask (default conflict: the probe)")
+    parser.add_argument(
+        "--game-table", type=pathlib.Path, help="thesis game table, served as table 'game'"
+    )
+    parser.add_argument(
+        "--query-table",
+        choices=("conflict", "game"),
+        default="conflict",
+        help="table the queries ask (default conflict: the probe)",
+    )
     parser.add_argument("--queries", type=int, default=2000)
     parser.add_argument("--aircraft", type=int, default=100, help="aircraft of the loaded phases")
-    parser.add_argument("--no-rebuild", dest="rebuild", action="store_false",
-                        help="leave out the phase during a weather-table build")
-    parser.add_argument("--log", type=pathlib.Path, default=None, help="file for the node's and echo server's output")
+    parser.add_argument(
+        "--no-rebuild",
+        dest="rebuild",
+        action="store_false",
+        help="leave out the phase during a weather-table build",
+    )
+    parser.add_argument(
+        "--log",
+        type=pathlib.Path,
+        default=None,
+        help="file for the node's and echo server's output",
+    )
     parser.add_argument("--echo-server", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.echo_server:
@@ -398,8 +535,15 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if args.table is None:
         parser.error("a table file is required")
-    result = measure(args.table, queries=args.queries, aircraft=args.aircraft, log=args.log, rebuild=args.rebuild,
-                     game_table=args.game_table, query_table=args.query_table)
+    result = measure(
+        args.table,
+        queries=args.queries,
+        aircraft=args.aircraft,
+        log=args.log,
+        rebuild=args.rebuild,
+        game_table=args.game_table,
+        query_table=args.query_table,
+    )
     print(json.dumps(result, indent=2))
     return 0 if result.get("available") else 1
 

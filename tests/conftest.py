@@ -21,7 +21,8 @@ import pytest  # noqa: E402
 
 @pytest.fixture(scope="session")
 def small_probe():
-    """The reduced conflict-probe table (``ProbeParameters().small()``), solved once per session."""
+    """The reduced conflict-probe table (``ProbeParameters().small()``), solved once per
+    session."""
     from atm_reach.models.probe import ProbeLookup, ProbeParameters, solve_probe
 
     parameters = ProbeParameters().small()

@@ -1,4 +1,5 @@
-"""A small kinematic world for closed-loop tests of the resolution logic: direct to waypoints, or vectors."""
+"""A small kinematic world for closed-loop tests of the resolution logic: direct to waypoints, or
+vectors."""
 
 from __future__ import annotations
 
@@ -33,12 +34,20 @@ class Flight:
     def step(self, dt: float) -> None:
         while len(self.route) > 1 and np.linalg.norm(self.route[0] - self.position) < 2000.0:
             self.route.pop(0)
-        target = self.vector if self.vector is not None else float(bearing(self.position, self.route[0]))
+        target = (
+            self.vector
+            if self.vector is not None
+            else float(bearing(self.position, self.route[0]))
+        )
         error = float(wrap(target - self.heading))
         self.heading += max(-TURN_RATE * dt, min(TURN_RATE * dt, error))
-        self.position = self.position + dt * self.speed * np.array([math.cos(self.heading), math.sin(self.heading)])
+        self.position = self.position + dt * self.speed * np.array(
+            [math.cos(self.heading), math.sin(self.heading)]
+        )
 
 
 def straight(callsign: str, start, end, speed: float = SPEED) -> Flight:
     start, end = np.asarray(start, float), np.asarray(end, float)
-    return Flight(callsign, start, [end, end + 500e3 * (end - start) / np.linalg.norm(end - start)], speed)
+    return Flight(
+        callsign, start, [end, end + 500e3 * (end - start) / np.linalg.norm(end - start)], speed
+    )

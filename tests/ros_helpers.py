@@ -8,8 +8,9 @@ import subprocess
 import threading
 import time
 from collections import defaultdict
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import rclpy
 from ament_index_python.packages import get_package_prefix
@@ -37,7 +38,8 @@ def ros_args(parameters: dict[str, Any]) -> list[str]:
 
 
 def wait_for(predicate: Callable[[], bool], timeout: float, what: str) -> None:
-    """Poll ``predicate`` every 50 ms until it holds; AssertionError naming ``what`` after ``timeout`` s."""
+    """Poll ``predicate`` every 50 ms until it holds; AssertionError naming ``what`` after
+    ``timeout`` s."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         if predicate():
@@ -50,12 +52,16 @@ def wait_for(predicate: Callable[[], bool], timeout: float, what: str) -> None:
 class NodeProcess:
     """A node in its own process group, its output in a log file; stopped with SIGINT."""
 
-    def __init__(self, package: str, name: str, parameters: dict[str, Any], log_path: Path) -> None:
+    def __init__(
+        self, package: str, name: str, parameters: dict[str, Any], log_path: Path
+    ) -> None:
         self.log_path = log_path
         self._log = open(log_path, "w")
         self.process = subprocess.Popen(
             [str(executable(package, name)), *ros_args(parameters)],
-            stdout=self._log, stderr=subprocess.STDOUT, start_new_session=True,
+            stdout=self._log,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
         )
 
     def running(self) -> bool:
@@ -80,13 +86,16 @@ class NodeProcess:
         return self.log_path.read_text()
 
     def wait_for_output(self, text: str, timeout: float) -> None:
-        """Wait until ``text`` is in the node's output; AssertionError with the output's tail if the
+        """Wait until ``text`` is in the node's output; AssertionError with the output's tail if
+        the
         node exits first or ``timeout`` s pass."""
         deadline = time.monotonic() + timeout
         while text not in self.output():
             assert self.running(), f"{self.log_path.name} exited early:\n{self.output()[-3000:]}"
-            assert time.monotonic() < deadline, (f"timed out after {timeout:.0f} s waiting for {text!r} in "
-                                                 f"{self.log_path.name}:\n{self.output()[-3000:]}")
+            assert time.monotonic() < deadline, (
+                f"timed out after {timeout:.0f} s waiting for {text!r} in "
+                f"{self.log_path.name}:\n{self.output()[-3000:]}"
+            )
             time.sleep(0.1)
 
 
@@ -133,7 +142,8 @@ class Listener:
 
 
 def call_service(client, request, timeout: float = 10.0):
-    """Call a service from a Listener's client and wait for the response (its executor spins it)."""
+    """Call a service from a Listener's client and wait for the response (its executor spins
+    it)."""
     future = client.call_async(request)
     deadline = time.monotonic() + timeout
     while not future.done():
@@ -144,20 +154,27 @@ def call_service(client, request, timeout: float = 10.0):
 
 
 def set_parameters(listener: Listener, node: str, **values: bool | int | float | str) -> None:
-    """Set parameters of the running node ``node`` through its parameter service; AssertionError if refused."""
-    from rclpy.parameter import Parameter
+    """Set parameters of the running node ``node`` through its parameter service; AssertionError if
+    refused."""
     from rcl_interfaces.srv import SetParameters
+    from rclpy.parameter import Parameter
 
     client = listener.node.create_client(SetParameters, f"/{node}/set_parameters")
-    assert client.wait_for_service(timeout_sec=15.0), f"the parameter service of {node} did not appear"
-    request = SetParameters.Request(parameters=[Parameter(name, value=value).to_parameter_msg()
-                                                for name, value in values.items()])
+    assert client.wait_for_service(timeout_sec=15.0), (
+        f"the parameter service of {node} did not appear"
+    )
+    request = SetParameters.Request(
+        parameters=[
+            Parameter(name, value=value).to_parameter_msg() for name, value in values.items()
+        ]
+    )
     for result in call_service(client, request).results:
         assert result.successful, result.reason
 
 
 def wait_ready(listener: Listener, names: list[str], timeout: float) -> None:
-    """Wait until each named node's /diagnostics status says it is ready (``listener`` subscribes /diagnostics)."""
+    """Wait until each named node's /diagnostics status says it is ready (``listener`` subscribes
+    /diagnostics)."""
     from atm_bringup.readiness import ReadinessWatch
 
     def ready() -> bool:
@@ -170,7 +187,8 @@ def wait_ready(listener: Listener, names: list[str], timeout: float) -> None:
 
 
 def latest_status(listener: Listener, name: str) -> dict[str, str]:
-    """The key-value pairs of the latest /diagnostics status named ``name`` ("atm_reach: reach_avoid"), {} if none."""
+    """The key-value pairs of the latest /diagnostics status named ``name`` ("atm_reach:
+    reach_avoid"), {} if none."""
     for array in reversed(listener.received("/diagnostics")):
         for status in array.status:
             if status.name == name:
@@ -179,7 +197,8 @@ def latest_status(listener: Listener, name: str) -> dict[str, str]:
 
 
 def advisories_at(listener: Listener, stamp: float) -> list | None:
-    """The advisories of the snapshot stamped ``stamp`` [s] once published on /conflict_advisories, else None."""
+    """The advisories of the snapshot stamped ``stamp`` [s] once published on /conflict_advisories,
+    else None."""
     for message in reversed(listener.received("/conflict_advisories")):
         if abs(message.header.stamp.sec + 1e-9 * message.header.stamp.nanosec - stamp) < 1e-6:
             return message.advisories

@@ -24,11 +24,11 @@ from pathlib import Path
 import pytest
 import yaml
 from ament_index_python.packages import get_package_share_directory
-from atm_common.scenario import default_scenario_path
 from rcl_interfaces.msg import ParameterType
 from rcl_interfaces.srv import GetParameters, ListParameters
-
 from ros_helpers import Listener, call_service, executable
+
+from atm_common.scenario import default_scenario_path
 
 SHARE = Path(get_package_share_directory("atm_bringup"))
 LAUNCH = SHARE / "launch"
@@ -38,16 +38,38 @@ COMMON = {"params_file", "log_level"}
 NODES = {
     "simulator.launch.py": ("atm_sim", "simulator", "simulator", {"scenario", "seed"}),
     "reach_avoid.launch.py": ("atm_reach", "reach_avoid", "reach_avoid", {"use_sim_time"}),
-    "trajectory_planner.launch.py": ("atm_trajectory", "trajectory_planner", "trajectory_planner", {"use_sim_time"}),
-    "runway_manager.launch.py": ("atm_runway", "runway_manager", "runway_manager", {"scenario", "use_sim_time"}),
+    "trajectory_planner.launch.py": (
+        "atm_trajectory",
+        "trajectory_planner",
+        "trajectory_planner",
+        {"use_sim_time"},
+    ),
+    "runway_manager.launch.py": (
+        "atm_runway",
+        "runway_manager",
+        "runway_manager",
+        {"scenario", "use_sim_time"},
+    ),
 }
-GRAPH_ARGUMENTS = {"scenario", "seed", "params_file", "use_sim_time", "log_level", "use_simulator", "use_reach_avoid",
-                   "use_trajectory_planner", "use_runway_manager"}
+GRAPH_ARGUMENTS = {
+    "scenario",
+    "seed",
+    "params_file",
+    "use_sim_time",
+    "log_level",
+    "use_simulator",
+    "use_reach_avoid",
+    "use_trajectory_planner",
+    "use_runway_manager",
+}
 
 
 def calls(tree: ast.AST, name: str) -> list[ast.Call]:
-    return [n for n in ast.walk(tree) if isinstance(n, ast.Call)
-            and getattr(n.func, "id", getattr(n.func, "attr", None)) == name]
+    return [
+        n
+        for n in ast.walk(tree)
+        if isinstance(n, ast.Call) and getattr(n.func, "id", getattr(n.func, "attr", None)) == name
+    ]
 
 
 def keyword(call: ast.Call, name: str):
@@ -61,7 +83,10 @@ def declared(tree: ast.AST) -> set[str]:
 
 def parse(name: str) -> ast.Module:
     tree = ast.parse((LAUNCH / name).read_text(), filename=name)
-    assert any(isinstance(n, ast.FunctionDef) and n.name == "generate_launch_description" for n in tree.body)
+    assert any(
+        isinstance(n, ast.FunctionDef) and n.name == "generate_launch_description"
+        for n in tree.body
+    )
     return tree
 
 
@@ -71,23 +96,41 @@ def test_node_launch_file_starts_its_node_with_the_graph_arguments(launch_file):
     tree = parse(launch_file)
     assert COMMON | arguments <= declared(tree), f"{launch_file} declares {sorted(declared(tree))}"
     (node,) = calls(tree, "Node")
-    assert (keyword(node, "package"), keyword(node, "executable"), keyword(node, "name")) == (package, name, node_name)
-    assert node_name in yaml.safe_load(PARAMS.read_text()), f"no '{node_name}' section in atm_params.yaml"
+    assert (keyword(node, "package"), keyword(node, "executable"), keyword(node, "name")) == (
+        package,
+        name,
+        node_name,
+    )
+    assert node_name in yaml.safe_load(PARAMS.read_text()), (
+        f"no '{node_name}' section in atm_params.yaml"
+    )
     source = ast.get_source_segment((LAUNCH / launch_file).read_text(), node)
     if node_name == "simulator":
-        assert '"use_sim_time": False' in source, "the simulator owns /clock: it must not run on sim time"
+        assert '"use_sim_time": False' in source, (
+            "the simulator owns /clock: it must not run on sim time"
+        )
     else:
-        assert '"use_sim_time": ParameterValue(use_sim_time' in source, f"{node_name} must follow use_sim_time"
+        assert '"use_sim_time": ParameterValue(use_sim_time' in source, (
+            f"{node_name} must follow use_sim_time"
+        )
 
 
 def test_graph_launch_file_includes_every_node_behind_its_switch():
     tree = parse("atm.launch.py")
     assert GRAPH_ARGUMENTS <= declared(tree), f"atm.launch.py declares {sorted(declared(tree))}"
-    included = ast.literal_eval(next(n.value for n in tree.body if isinstance(n, ast.Assign)
-                                     and [getattr(t, "id", "") for t in n.targets] == ["NODES"]))
-    assert included == {"simulator.launch.py": "use_simulator", "reach_avoid.launch.py": "use_reach_avoid",
-                        "trajectory_planner.launch.py": "use_trajectory_planner",
-                        "runway_manager.launch.py": "use_runway_manager"}
+    included = ast.literal_eval(
+        next(
+            n.value
+            for n in tree.body
+            if isinstance(n, ast.Assign) and [getattr(t, "id", "") for t in n.targets] == ["NODES"]
+        )
+    )
+    assert included == {
+        "simulator.launch.py": "use_simulator",
+        "reach_avoid.launch.py": "use_reach_avoid",
+        "trajectory_planner.launch.py": "use_trajectory_planner",
+        "runway_manager.launch.py": "use_runway_manager",
+    }
     assert all((LAUNCH / name).exists() for name in included)
     assert (SHARE / "config" / "atm.rviz").exists()
 
@@ -99,13 +142,22 @@ def test_rviz_config_shows_the_graph_topics_in_the_nodes_frame():
     for display in manager["Displays"]:
         if "Topic" in display:
             topics[display["Class"].split("/")[-1]].add(display["Topic"]["Value"])
-    assert topics["MarkerArray"] == {"/sim/markers", "/reach/markers", "/runway/markers", "/trajectory/markers"}
+    assert topics["MarkerArray"] == {
+        "/sim/markers",
+        "/reach/markers",
+        "/runway/markers",
+        "/trajectory/markers",
+    }
     assert topics["Path"] == {"/trajectory/path"}
-    # The simulator and runway_manager stamp the scenario's frame_id, reach_avoid its frame_id parameter.
+    # The simulator and runway_manager stamp the scenario's frame_id, reach_avoid its frame_id
+    # parameter.
     scenario_frame = yaml.safe_load(default_scenario_path().read_text())["frame_id"]
     params = yaml.safe_load(PARAMS.read_text())
-    assert manager["Global Options"]["Fixed Frame"] == scenario_frame == \
-        params["reach_avoid"]["ros__parameters"]["frame_id"]
+    assert (
+        manager["Global Options"]["Fixed Frame"]
+        == scenario_frame
+        == params["reach_avoid"]["ros__parameters"]["frame_id"]
+    )
     view = manager["Views"]["Current"]
     assert view["Class"] == "rviz_default_plugins/TopDownOrtho"
     # Scale is pixels per metre: a 1500 px wide window must show a few hundred km.
@@ -114,21 +166,36 @@ def test_rviz_config_shows_the_graph_topics_in_the_nodes_frame():
 
 def parameter_value(value):
     """rcl_interfaces/ParameterValue -> Python value (None when not set)."""
-    kinds = {ParameterType.PARAMETER_BOOL: "bool_value", ParameterType.PARAMETER_INTEGER: "integer_value",
-             ParameterType.PARAMETER_DOUBLE: "double_value", ParameterType.PARAMETER_STRING: "string_value",
-             ParameterType.PARAMETER_INTEGER_ARRAY: "integer_array_value",
-             ParameterType.PARAMETER_DOUBLE_ARRAY: "double_array_value"}
-    return list(getattr(value, kinds[value.type])) if "array" in kinds.get(value.type, "") else \
-        getattr(value, kinds[value.type]) if value.type in kinds else None
+    kinds = {
+        ParameterType.PARAMETER_BOOL: "bool_value",
+        ParameterType.PARAMETER_INTEGER: "integer_value",
+        ParameterType.PARAMETER_DOUBLE: "double_value",
+        ParameterType.PARAMETER_STRING: "string_value",
+        ParameterType.PARAMETER_INTEGER_ARRAY: "integer_array_value",
+        ParameterType.PARAMETER_DOUBLE_ARRAY: "double_array_value",
+    }
+    return (
+        list(getattr(value, kinds[value.type]))
+        if "array" in kinds.get(value.type, "")
+        else getattr(value, kinds[value.type])
+        if value.type in kinds
+        else None
+    )
 
 
 def test_parameters_file_reaches_every_node(small_probe_table, tmp_path):
-    """Each node started with --params-file holds every key of its section, with the file's value."""
+    """Each node started with --params-file holds every key of its section, with the file's
+    value."""
     sections = yaml.safe_load(PARAMS.read_text())
-    overrides = {"reach_avoid": {"conflict_table": str(small_probe_table)}}    # not the user's table cache
+    # not the user's table cache
+    overrides = {"reach_avoid": {"conflict_table": str(small_probe_table)}}
     started = {}
-    for name, package in (("simulator", "atm_sim"), ("reach_avoid", "atm_reach"), ("runway_manager", "atm_runway"),
-                          ("trajectory_planner", "atm_trajectory")):
+    for name, package in (
+        ("simulator", "atm_sim"),
+        ("reach_avoid", "atm_reach"),
+        ("runway_manager", "atm_runway"),
+        ("trajectory_planner", "atm_trajectory"),
+    ):
         try:
             path = executable(package, name)
         except (FileNotFoundError, KeyError, LookupError):
@@ -137,23 +204,35 @@ def test_parameters_file_reaches_every_node(small_probe_table, tmp_path):
         for key, value in overrides.get(name, {}).items():
             command += ["-p", f"{key}:={value}"]
         log = open(tmp_path / f"{name}.log", "w")
-        started[name] = (subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, start_new_session=True), log)
+        started[name] = (
+            subprocess.Popen(
+                command, stdout=log, stderr=subprocess.STDOUT, start_new_session=True
+            ),
+            log,
+        )
     assert {"simulator", "reach_avoid", "runway_manager"} <= set(started)
     listener = Listener("bringup_params_listener")
     try:
-        for name, (process, _) in started.items():
+        for name in started:
             expected = dict(sections[name]["ros__parameters"], **overrides.get(name, {}))
             lister = listener.node.create_client(ListParameters, f"/{name}/list_parameters")
             getter = listener.node.create_client(GetParameters, f"/{name}/get_parameters")
-            assert lister.wait_for_service(timeout_sec=60.0), \
+            assert lister.wait_for_service(timeout_sec=60.0), (
                 f"{name} did not come up:\n{(tmp_path / f'{name}.log').read_text()[-2000:]}"
+            )
             names = set(call_service(lister, ListParameters.Request()).result.names)
-            assert set(expected) <= names, f"{name}: keys it does not declare: {sorted(set(expected) - names)}"
+            assert set(expected) <= names, (
+                f"{name}: keys it does not declare: {sorted(set(expected) - names)}"
+            )
             values = call_service(getter, GetParameters.Request(names=list(expected))).values
             for key, value in zip(expected, values):
                 held, wanted = parameter_value(value), expected[key]
-                if isinstance(wanted, float) or (isinstance(wanted, list) and wanted and isinstance(wanted[0], float)):
-                    assert held == pytest.approx(wanted), f"{name}.{key}: holds {held}, file says {wanted}"
+                if isinstance(wanted, float) or (
+                    isinstance(wanted, list) and wanted and isinstance(wanted[0], float)
+                ):
+                    assert held == pytest.approx(wanted), (
+                        f"{name}.{key}: holds {held}, file says {wanted}"
+                    )
                 else:
                     assert held == wanted, f"{name}.{key}: holds {held!r}, file says {wanted!r}"
     finally:
@@ -171,11 +250,15 @@ def test_parameters_file_reaches_every_node(small_probe_table, tmp_path):
     assert all(code == 0 for code in codes.values()), codes
 
 
-@pytest.mark.skipif(importlib.util.find_spec("launch") is None, reason="launch is not installed (no ROS 2 install)")
+@pytest.mark.skipif(
+    importlib.util.find_spec("launch") is None, reason="launch is not installed (no ROS 2 install)"
+)
 def test_generate_launch_description_declares_the_arguments():
     """With the real launch package: the descriptions build and declare what the AST says."""
     for launch_file in ["atm.launch.py", *NODES]:
-        spec = importlib.util.spec_from_file_location(launch_file.replace(".", "_"), LAUNCH / launch_file)
+        spec = importlib.util.spec_from_file_location(
+            launch_file.replace(".", "_"), LAUNCH / launch_file
+        )
         module = importlib.util.module_from_spec(spec)
         spec.loader.exec_module(module)
         description = module.generate_launch_description()

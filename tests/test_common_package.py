@@ -33,7 +33,8 @@ class BlockSimulator(importlib.abc.MetaPathFinder):
 
 sys.meta_path.insert(0, BlockSimulator())
 package = importlib.import_module(sys.argv[1])
-names = [package.__name__] + [info.name for info in pkgutil.walk_packages(package.__path__, package.__name__ + ".")]
+modules = pkgutil.walk_packages(package.__path__, package.__name__ + ".")
+names = [package.__name__] + [info.name for info in modules]
 for name in names:
     importlib.import_module(name)
 assert not any(n == "atm_sim" or n.startswith("atm_sim.") for n in sys.modules)
@@ -60,14 +61,18 @@ def _imported_modules(source: pathlib.Path) -> set[str]:
 
 def _dependencies(package: str) -> set[str]:
     root = ElementTree.parse(REPO / "src" / package / "package.xml").getroot()
-    return {element.text.strip() for element in root if element.tag.endswith("depend") and element.text}
+    return {
+        element.text.strip() for element in root if element.tag.endswith("depend") and element.text
+    }
 
 
 @pytest.mark.parametrize("package", DECISION_PACKAGES + ("atm_common",))
 def test_every_module_imports_with_the_simulator_blocked(package):
-    run = subprocess.run([sys.executable, "-c", IMPORT_ALL, package], capture_output=True, text=True, timeout=300)
+    run = subprocess.run(
+        [sys.executable, "-c", IMPORT_ALL, package], capture_output=True, text=True, timeout=300
+    )
     assert run.returncode == 0, run.stderr[-3000:]
-    assert int(run.stdout.split()[-1]) >= 5          # the walk found the package's modules
+    assert int(run.stdout.split()[-1]) >= 5  # the walk found the package's modules
 
 
 @pytest.mark.parametrize("package", DECISION_PACKAGES + ("atm_common",))

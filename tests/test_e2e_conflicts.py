@@ -33,35 +33,50 @@ import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-from atm_common.conversions import from_time as seconds
 import numpy as np
 import pytest
 import yaml
 from ament_index_python.packages import get_package_share_directory
-from atm_msgs.msg import AircraftCommand, AircraftState, AircraftStateArray, ConflictAdvisory, ConflictAdvisoryArray
-from atm_msgs.srv import QueryPolicy
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from ros_helpers import Listener, NodeProcess, call_service
 
+from atm_common.conversions import from_time as seconds
+from atm_msgs.msg import (
+    AircraftCommand,
+    AircraftState,
+    AircraftStateArray,
+    ConflictAdvisory,
+    ConflictAdvisoryArray,
+)
+from atm_msgs.srv import QueryPolicy
 from atm_reach.models.probe import KNOT, ProbeParameters
 from atm_reach.problems import build_table
 from atm_reach.tables import save_table
-from ros_helpers import Listener, NodeProcess, call_service
 
 SCENARIO = Path(__file__).parent / "data" / "e2e_conflicts.yaml"
 SEEDS = (1, 2)
-#: The probe at the thesis's radius (5 km), for the scenario's 162 kt: 100-200 kt keeps the build short.
+#: The probe at the thesis's radius (5 km), for the scenario's 162 kt: 100-200 kt keeps the build
+#: short.
 PROBE = replace(ProbeParameters.thesis_radius(), speed_range=(100.0 * KNOT, 200.0 * KNOT))
-PROTECTED_RADIUS = PROBE.protected_radius   # [m] Rc
-SAME_LEVEL = 300.0                 # [m] pairs closer than this vertically share a flight level
-REAL_TIME_FACTOR = 30.0            # reach_avoid keeps its 1 s tick at this pace on two shared cores
-START = 20 * 3600.0                # 20:00, the scenario's start [s]
-END = START + 9 * 60.0             # the scenario's end
+PROTECTED_RADIUS = PROBE.protected_radius  # [m] Rc
+SAME_LEVEL = 300.0  # [m] pairs closer than this vertically share a flight level
+# reach_avoid keeps its 1 s tick at this pace on two shared cores
+REAL_TIME_FACTOR = 30.0
+START = 20 * 3600.0  # 20:00, the scenario's start [s]
+END = START + 9 * 60.0  # the scenario's end
 RECORD = QoSProfile(depth=5000, reliability=ReliabilityPolicy.RELIABLE)
 #: The designed pairs (callsigns sorted); every other same-level pair is checked too.
-ENCOUNTERS = [pair for copy in "ABC" for pair in
-              ((f"AAL1{copy}", f"UAL2{copy}"), (f"DAL3{copy}", f"JBU4{copy}"), (f"AAL6{copy}", f"SWA5{copy}"))]
+ENCOUNTERS = [
+    pair
+    for copy in "ABC"
+    for pair in (
+        (f"AAL1{copy}", f"UAL2{copy}"),
+        (f"DAL3{copy}", f"JBU4{copy}"),
+        (f"AAL6{copy}", f"SWA5{copy}"),
+    )
+]
 #: A 162 kt pair closes at up to 167 m/s: 500 m in 3 s, a tenth of Rc.
 LONGEST_TICK_GAP = 3.0
 #: The simulator may run this far [s of sim time] past reach_avoid's latest evaluation.
@@ -72,7 +87,8 @@ STALL = 60.0
 
 @dataclass
 class PairRecord:
-    """One same-level pair: closest approach [m] and when [s], and the first time it was closer than Rc."""
+    """One same-level pair: closest approach [m] and when [s], and the first time it was closer
+    than Rc."""
 
     closest: float = math.inf
     closest_time: float = math.nan
@@ -95,16 +111,21 @@ class Run:
     reach_log: str = ""
 
     def describe(self) -> str:
-        return ", ".join(f"{a}-{b} {self.pairs[(a, b)].closest / 1000:.2f} km" for a, b in ENCOUNTERS)
+        return ", ".join(
+            f"{a}-{b} {self.pairs[(a, b)].closest / 1000:.2f} km" for a, b in ENCOUNTERS
+        )
 
 
 def same_level_pairs(states: list[AircraftStateArray]) -> dict[tuple[str, str], PairRecord]:
-    """Every pair that ever shared a flight level: closest horizontal distance, and when it first lost Rc."""
+    """Every pair that ever shared a flight level: closest horizontal distance, and when it first
+    lost Rc."""
     pairs: dict[tuple[str, str], PairRecord] = {}
     for message in states:
         now = seconds(message.header.stamp)
         aircraft = sorted(message.aircraft, key=lambda a: a.callsign)
-        positions = np.array([[a.position.x, a.position.y, a.position.z] for a in aircraft]).reshape(-1, 3)
+        positions = np.array(
+            [[a.position.x, a.position.y, a.position.z] for a in aircraft]
+        ).reshape(-1, 3)
         for i, j in itertools.combinations(range(len(aircraft)), 2):
             if abs(positions[i, 2] - positions[j, 2]) >= SAME_LEVEL:
                 continue
@@ -118,12 +139,24 @@ def same_level_pairs(states: list[AircraftStateArray]) -> dict[tuple[str, str], 
 
 
 def shipped_parameters() -> dict:
-    """reach_avoid's thresholds and ranges from atm_bringup's parameters file (what the graph runs with)."""
+    """reach_avoid's thresholds and ranges from atm_bringup's parameters file (what the graph runs
+    with)."""
     path = Path(get_package_share_directory("atm_bringup")) / "config" / "atm_params.yaml"
     section = yaml.safe_load(path.read_text())["reach_avoid"]["ros__parameters"]
-    return {key: section[key] for key in ("tick_period", "pair_range", "vertical_separation", "alert_threshold",
-                                          "resume_threshold", "resolution_target", "traffic_threshold", "min_hold",
-                                          "report_threshold")}
+    return {
+        key: section[key]
+        for key in (
+            "tick_period",
+            "pair_range",
+            "vertical_separation",
+            "alert_threshold",
+            "resume_threshold",
+            "resolution_target",
+            "traffic_threshold",
+            "min_hold",
+            "report_threshold",
+        )
+    }
 
 
 PARAMETERS = shipped_parameters()
@@ -131,7 +164,8 @@ PARAMETERS = shipped_parameters()
 
 @pytest.fixture(scope="module")
 def probe_table(tmp_path_factory) -> Path:
-    """The conflict probe for the scenario's speeds and the thesis's radius, built once for the module."""
+    """The conflict probe for the scenario's speeds and the thesis's radius, built once for the
+    module."""
     path = tmp_path_factory.mktemp("e2e_tables") / "probe-thesis.atmr"
     save_table(build_table("probe-thesis", PROBE.to_dict()), path)
     return path
@@ -142,11 +176,16 @@ class SimulatorParameters:
 
     def __init__(self, listener: Listener) -> None:
         self.client = listener.node.create_client(SetParameters, "/simulator/set_parameters")
-        assert self.client.wait_for_service(timeout_sec=15.0), "the simulator's parameter service did not appear"
+        assert self.client.wait_for_service(timeout_sec=15.0), (
+            "the simulator's parameter service did not appear"
+        )
 
     @staticmethod
     def _request(name: str, value: float) -> SetParameters.Request:
-        parameter = Parameter(name=name, value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value))
+        parameter = Parameter(
+            name=name,
+            value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value),
+        )
         return SetParameters.Request(parameters=[parameter])
 
     def set(self, name: str, value: float) -> None:
@@ -154,41 +193,87 @@ class SimulatorParameters:
         assert result.results[0].successful, result.results[0].reason
 
     def send(self, name: str, value: float):
-        """Set without waiting for the reply (the simulator may end meanwhile); the future of the reply."""
+        """Set without waiting for the reply (the simulator may end meanwhile); the future of the
+        reply."""
         return self.client.call_async(self._request(name, value))
 
 
 def fly(seed: int, auto_resolve: bool, table: Path, logs: Path) -> Run:
-    """One seeded run: both nodes, the simulator at 1x until they are connected, then at REAL_TIME_FACTOR to the end."""
+    """One seeded run: both nodes, the simulator at 1x until they are connected, then at
+    REAL_TIME_FACTOR to the end."""
     run = Run(seed, auto_resolve)
     mode = "on" if auto_resolve else "off"
     listener = Listener(f"e2e_conflicts_{mode}_{seed}")
-    for message_type, topic in [(AircraftStateArray, "/aircraft_states"), (ConflictAdvisoryArray, "/conflict_advisories"),
-                                (AircraftCommand, "/aircraft_commands")]:
+    for message_type, topic in [
+        (AircraftStateArray, "/aircraft_states"),
+        (ConflictAdvisoryArray, "/conflict_advisories"),
+        (AircraftCommand, "/aircraft_commands"),
+    ]:
         listener.subscribe(message_type, topic, RECORD)
     query = listener.node.create_client(QueryPolicy, "/reach/query_policy")
-    reach = NodeProcess("atm_reach", "reach_avoid", {
-        **PARAMETERS, "use_sim_time": True, "conflict_table": str(table), "auto_resolve": auto_resolve,
-        "weather_rebuild": False,
-    }, logs / f"reach_avoid_{mode}_{seed}.log")
+    reach = NodeProcess(
+        "atm_reach",
+        "reach_avoid",
+        {
+            **PARAMETERS,
+            "use_sim_time": True,
+            "conflict_table": str(table),
+            "auto_resolve": auto_resolve,
+            "weather_rebuild": False,
+        },
+        logs / f"reach_avoid_{mode}_{seed}.log",
+    )
     simulator = None
     try:
-        assert query.wait_for_service(timeout_sec=30.0), "reach_avoid's query service did not appear"
-        listener.wait_for(lambda: call_service(query, QueryPolicy.Request(
-            relative_x=8000.0, relative_y=0.0, relative_heading=math.pi)).status == QueryPolicy.Response.OK,
-            30, "the conflict table to be served")
-        # The encounters are inside the look-ahead from the first state on: reach_avoid vectors at its first
+        assert query.wait_for_service(timeout_sec=30.0), (
+            "reach_avoid's query service did not appear"
+        )
+        listener.wait_for(
+            lambda: (
+                call_service(
+                    query,
+                    QueryPolicy.Request(
+                        relative_x=8000.0, relative_y=0.0, relative_heading=math.pi
+                    ),
+                ).status
+                == QueryPolicy.Response.OK
+            ),
+            30,
+            "the conflict table to be served",
+        )
+        # The encounters are inside the look-ahead from the first state on: reach_avoid vectors at
+        # its first
         # tick, so its command publisher must know the recorder before the simulator starts.
-        listener.wait_for(lambda: listener.node.count_publishers("/aircraft_commands") >= 1, 30,
-                          "reach_avoid's command publisher to be discovered")
+        listener.wait_for(
+            lambda: listener.node.count_publishers("/aircraft_commands") >= 1,
+            30,
+            "reach_avoid's command publisher to be discovered",
+        )
         # Real time while the simulator starts and is discovered.
-        simulator = NodeProcess("atm_sim", "simulator", {
-            "scenario": str(SCENARIO), "seed": seed, "physics_step": 1.0, "publish_rate": 1.0,
-            "real_time_factor": 1.0, "stop_at_end": True, "progress_period": 60.0,
-        }, logs / f"simulator_{mode}_{seed}.log")
-        # reach_avoid ticks on the simulator's clock with its states: both directions are connected.
-        listener.wait_for(lambda: listener.received("/conflict_advisories")
-                          and listener.received("/aircraft_states"), 30, "reach_avoid ticking on the simulator's states")
+        simulator = NodeProcess(
+            "atm_sim",
+            "simulator",
+            {
+                "scenario": str(SCENARIO),
+                "seed": seed,
+                "physics_step": 1.0,
+                "publish_rate": 1.0,
+                "real_time_factor": 1.0,
+                "stop_at_end": True,
+                "progress_period": 60.0,
+            },
+            logs / f"simulator_{mode}_{seed}.log",
+        )
+        # reach_avoid ticks on the simulator's clock with its states: both directions are
+        # connected.
+        listener.wait_for(
+            lambda: (
+                listener.received("/conflict_advisories") and listener.received("/aircraft_states")
+            ),
+            30,
+            "reach_avoid ticking on the simulator's states",
+        )
+
         def evaluated() -> float:
             return seconds(listener.received("/conflict_advisories")[-1].header.stamp)
 
@@ -199,7 +284,10 @@ def fly(seed: int, auto_resolve: bool, table: Path, logs: Path) -> Run:
         hold_at = evaluated() + LEAD
         simulator_parameters.set("hold_at", hold_at)
         simulator_parameters.set("real_time_factor", REAL_TIME_FACTOR)
-        progress = (seconds(listener.received("/aircraft_states")[-1].header.stamp), time.monotonic())
+        progress = (
+            seconds(listener.received("/aircraft_states")[-1].header.stamp),
+            time.monotonic(),
+        )
         reply = None
         while simulator.running():
             if reply is not None and reply.done():
@@ -211,12 +299,20 @@ def fly(seed: int, auto_resolve: bool, table: Path, logs: Path) -> Run:
             now = seconds(listener.received("/aircraft_states")[-1].header.stamp)
             if now > progress[0]:
                 progress = (now, time.monotonic())
-            assert time.monotonic() - progress[1] < STALL, \
-                f"sim time stood still at {now - START:.0f} s (evaluated {evaluated() - START:.0f} s, hold_at {hold_at - START:.0f} s)"
+            assert time.monotonic() - progress[1] < STALL, (
+                f"sim time stood still at {now - START:.0f} s (evaluated "
+                f"{evaluated() - START:.0f} s, hold_at {hold_at - START:.0f} s)"
+            )
             time.sleep(0.01)
         # The last evaluations of the run's last states.
-        listener.wait_for(lambda: evaluated() >= seconds(listener.received("/aircraft_states")[-1].header.stamp)
-                          - 1.0, STALL, "reach_avoid's evaluation of the last states")
+        listener.wait_for(
+            lambda: (
+                evaluated()
+                >= seconds(listener.received("/aircraft_states")[-1].header.stamp) - 1.0
+            ),
+            STALL,
+            "reach_avoid's evaluation of the last states",
+        )
     finally:
         run.simulator_exit = simulator.stop() if simulator is not None else -1
         run.reach_exit = reach.stop()
@@ -227,13 +323,27 @@ def fly(seed: int, auto_resolve: bool, table: Path, logs: Path) -> Run:
         run.commands = listener.received("/aircraft_commands")
         listener.close()
     stamps = [seconds(m.header.stamp) for m in states]
-    assert stamps and all(b - a <= 1.0 + 1e-6 for a, b in zip(stamps, stamps[1:])), "aircraft states were lost"
+    assert stamps and all(b - a <= 1.0 + 1e-6 for a, b in zip(stamps, stamps[1:])), (
+        "aircraft states were lost"
+    )
     assert stamps[0] < START + 60.0 and stamps[-1] > END - 30.0, "the run was not recorded whole"
-    ticks = sorted({seconds(m.header.stamp) for m in run.advisories if seconds(m.header.stamp) >= stamps[0] + 5.0})
+    ticks = sorted(
+        {
+            seconds(m.header.stamp)
+            for m in run.advisories
+            if seconds(m.header.stamp) >= stamps[0] + 5.0
+        }
+    )
     gaps = np.diff(ticks)
-    assert ticks and len(ticks) >= (stamps[-1] - ticks[0]) / LONGEST_TICK_GAP and gaps.max() <= 2 * LONGEST_TICK_GAP, (
-        f"reach_avoid evaluated the pairs at only {len(ticks)} of {stamps[-1] - stamps[0]:.0f} sim seconds "
-        f"(largest gap {gaps.max():.0f} s): the loop was not closed at the pace of the encounters")
+    assert (
+        ticks
+        and len(ticks) >= (stamps[-1] - ticks[0]) / LONGEST_TICK_GAP
+        and gaps.max() <= 2 * LONGEST_TICK_GAP
+    ), (
+        f"reach_avoid evaluated the pairs at only {len(ticks)} of {stamps[-1] - stamps[0]:.0f} "
+        "sim seconds "
+        f"(largest gap {gaps.max():.0f} s): the loop was not closed at the pace of the encounters"
+    )
     run.pairs = same_level_pairs(states)
     run.last_states = states[-1]
     assert set(ENCOUNTERS) <= set(run.pairs), "an encounter's aircraft were not on the same level"
@@ -241,44 +351,66 @@ def fly(seed: int, auto_resolve: bool, table: Path, logs: Path) -> Run:
 
 
 def test_auto_resolve_keeps_every_pair_separated(probe_table, tmp_path):
-    """With auto_resolve every encounter of every seed stays at least Rc apart, by one vector and one resume
+    """With auto_resolve every encounter of every seed stays at least Rc apart, by one vector and
+    one resume
     per aircraft at most, and every aircraft ends on its route."""
     for seed in SEEDS:
         run = fly(seed, True, probe_table, tmp_path)
-        assert run.simulator_exit == 0 and run.reach_exit == 0, run.reach_log[-2000:] + run.simulator_log[-2000:]
+        assert run.simulator_exit == 0 and run.reach_exit == 0, (
+            run.reach_log[-2000:] + run.simulator_log[-2000:]
+        )
         lost = {pair: r.closest for pair, r in run.pairs.items() if r.closest < PROTECTED_RADIUS}
         assert not lost, f"seed {seed}: separation lost with auto_resolve ({run.describe()})"
         kinds = {c.command_type for c in run.commands}
-        assert kinds <= {AircraftCommand.HEADING, AircraftCommand.RESUME_NAV}, f"seed {seed}: command types {kinds}"
+        assert kinds <= {AircraftCommand.HEADING, AircraftCommand.RESUME_NAV}, (
+            f"seed {seed}: command types {kinds}"
+        )
         by_aircraft: dict[str, list[int]] = {}
         for command in run.commands:
             by_aircraft.setdefault(command.callsign, []).append(command.command_type)
-        assert all(len(c) <= 2 for c in by_aircraft.values()), f"seed {seed}: chatter {by_aircraft}"
+        assert all(len(c) <= 2 for c in by_aircraft.values()), (
+            f"seed {seed}: chatter {by_aircraft}"
+        )
         # Back on the route: each vector ended by a resume, and LNAV flown at the end.
-        assert all(c == [AircraftCommand.HEADING, AircraftCommand.RESUME_NAV] for c in by_aircraft.values()), \
-            f"seed {seed}: {by_aircraft}"
+        assert all(
+            c == [AircraftCommand.HEADING, AircraftCommand.RESUME_NAV]
+            for c in by_aircraft.values()
+        ), f"seed {seed}: {by_aircraft}"
         unvectored = [pair for pair in ENCOUNTERS if not set(pair) & set(by_aircraft)]
         assert not unvectored, f"seed {seed}: no aircraft of {unvectored} was vectored"
-        off_route = {a.callsign: a.flight_mode for a in run.last_states.aircraft
-                     if a.flight_mode != AircraftState.LATERAL_NAVIGATION or not a.route}
+        off_route = {
+            a.callsign: a.flight_mode
+            for a in run.last_states.aircraft
+            if a.flight_mode != AircraftState.LATERAL_NAVIGATION or not a.route
+        }
         assert not off_route, f"seed {seed}: not on their route at the end: {off_route}"
         assert "command rejected" not in run.simulator_log, run.simulator_log[-2000:]
 
 
 def test_without_resolution_pairs_lose_separation(probe_table, tmp_path):
-    """With auto_resolve off, the same seeds have pairs closer than Rc; the node gave them a resolution
+    """With auto_resolve off, the same seeds have pairs closer than Rc; the node gave them a
+    resolution
     advisory before they were."""
     lost = []
     for seed in SEEDS:
         run = fly(seed, False, probe_table, tmp_path)
-        assert run.simulator_exit == 0 and run.reach_exit == 0, run.reach_log[-2000:] + run.simulator_log[-2000:]
+        assert run.simulator_exit == 0 and run.reach_exit == 0, (
+            run.reach_log[-2000:] + run.simulator_log[-2000:]
+        )
         assert not run.commands, "reach_avoid commanded with auto_resolve off"
         for (a, b), record in run.pairs.items():
             if record.lost_at is None:
                 continue
             lost.append((seed, a, b, record.closest))
-            advised = [seconds(m.header.stamp) for m in run.advisories for x in m.advisories
-                       if {x.ownship, x.intruder} == {a, b} and x.alert_level == ConflictAdvisory.RESOLUTION_ADVISORY]
-            assert advised and min(advised) < record.lost_at, \
-                f"seed {seed}: {a}-{b} lost separation at {record.lost_at - START:.0f} s without a resolution advisory"
+            advised = [
+                seconds(m.header.stamp)
+                for m in run.advisories
+                for x in m.advisories
+                if {x.ownship, x.intruder} == {a, b}
+                and x.alert_level == ConflictAdvisory.RESOLUTION_ADVISORY
+            ]
+            assert advised and min(advised) < record.lost_at, (
+                f"seed {seed}: {a}-{b} lost separation at {record.lost_at - START:.0f} s without "
+                "a resolution advisory"
+            )
     assert lost, "no pair lost separation without resolution: the scenario tests nothing"

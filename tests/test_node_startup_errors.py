@@ -1,4 +1,5 @@
-"""A node given an out-of-range or mistyped start-up parameter exits with one FATAL line naming it, code 2.
+"""A node given an out-of-range or mistyped start-up parameter exits with one FATAL line naming it,
+code 2.
 
 Each node declares its parameters with ranges; rclpy refuses an override outside them
 while the node is constructed. That must end the process as a bad scenario file does - one
@@ -10,7 +11,6 @@ from __future__ import annotations
 import subprocess
 
 import pytest
-
 from ros_helpers import executable, ros_args
 
 CASES = [
@@ -19,20 +19,42 @@ CASES = [
     ("atm_reach", "reach_avoid", {"alert_threshold": 0.001, "resume_threshold": 0.5}, "alert_off"),
     ("atm_reach", "reach_avoid", {"weather_shape": "[2000, 2000, 400]"}, "weather_shape"),
     ("atm_reach", "reach_avoid", {"weather_shape": "[0, 0, 0]"}, "weather_shape"),
-    ("atm_reach", "reach_avoid", {"weather_box": "[-460000.0, -660000.0, -250000.0, -150000.0]"}, "weather_box"),
-    ("atm_reach", "reach_avoid", {"weather_target": "[0.0, 1000.0, 0.0, 1000.0]"}, "weather_target"),
+    (
+        "atm_reach",
+        "reach_avoid",
+        {"weather_box": "[-460000.0, -660000.0, -250000.0, -150000.0]"},
+        "weather_box",
+    ),
+    (
+        "atm_reach",
+        "reach_avoid",
+        {"weather_target": "[0.0, 1000.0, 0.0, 1000.0]"},
+        "weather_target",
+    ),
     ("atm_sim", "simulator", {"seed": -1}, "seed"),
     ("atm_runway", "runway_manager", {"replan_period": -1.0}, "replan_period"),
-    ("atm_trajectory", "trajectory_planner", {"samples_per_mode": 1, "warm_up": False}, "samples_per_mode"),
+    (
+        "atm_trajectory",
+        "trajectory_planner",
+        {"samples_per_mode": 1, "warm_up": False},
+        "samples_per_mode",
+    ),
     ("atm_trajectory", "trajectory_planner", {"lead_time": "soon", "warm_up": False}, "lead_time"),
 ]
 
 
-@pytest.mark.parametrize("package, name, parameters, named", CASES,
-                         ids=[f"{c[1]}-{'-'.join(c[2])}" for c in CASES])
-def test_bad_start_up_parameter_is_one_fatal_line_and_exit_code_2(package, name, parameters, named):
-    run = subprocess.run([str(executable(package, name)), *ros_args(parameters)], capture_output=True, text=True,
-                         timeout=120)
+@pytest.mark.parametrize(
+    "package, name, parameters, named", CASES, ids=[f"{c[1]}-{'-'.join(c[2])}" for c in CASES]
+)
+def test_bad_start_up_parameter_is_one_fatal_line_and_exit_code_2(
+    package, name, parameters, named
+):
+    run = subprocess.run(
+        [str(executable(package, name)), *ros_args(parameters)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     output = run.stdout + run.stderr
     assert run.returncode == 2, output[-2000:]
     assert "Traceback" not in output, output[-2000:]

@@ -22,11 +22,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from ros_helpers import wait_for
 
 from atm_reach.builder import BuildCancelled, BuildError, TableBuilder
 from atm_reach.problems import PROBLEMS
 from atm_reach.tables import load_table
-from ros_helpers import wait_for
 
 
 def alive(pid: int | None) -> bool:
@@ -40,12 +40,22 @@ def alive(pid: int | None) -> bool:
     return state != "Z"
 
 
-@pytest.mark.parametrize("name, parameters", [
-    ("conflict-small", PROBLEMS["conflict-small"].defaults),
-    # the default thesis cell: the forecast cells must survive the JSON trip exactly
-    ("weather-cs2", replace(PROBLEMS["weather-cs2"].defaults, shape=(41, 21, 16), n_rotation_samples=32,
-                            horizon_steps=8)),
-])
+@pytest.mark.parametrize(
+    "name, parameters",
+    [
+        ("conflict-small", PROBLEMS["conflict-small"].defaults),
+        # the default thesis cell: the forecast cells must survive the JSON trip exactly
+        (
+            "weather-cs2",
+            replace(
+                PROBLEMS["weather-cs2"].defaults,
+                shape=(41, 21, 16),
+                n_rotation_samples=32,
+                horizon_steps=8,
+            ),
+        ),
+    ],
+)
 def test_child_build_equals_in_process_build(tmp_path, name, parameters):
     table = TableBuilder().build(name, parameters, tmp_path / "child.atmr")
     reference = PROBLEMS[name].build(parameters, None)
@@ -69,7 +79,9 @@ def test_parameters_that_do_not_load_fail_with_the_childs_reason(tmp_path):
     # The same child goes on serving.
     pid = builder.child_pid
     assert alive(pid)
-    table = builder.build("conflict-small", PROBLEMS["conflict-small"].defaults, tmp_path / "after.atmr")
+    table = builder.build(
+        "conflict-small", PROBLEMS["conflict-small"].defaults, tmp_path / "after.atmr"
+    )
     assert table.problem == "conflict-small" and builder.child_pid == pid
     builder.stop()
 
@@ -101,14 +113,14 @@ def test_stop_ends_a_running_build_and_refuses_new_ones(tmp_path):
     def run() -> None:
         try:
             builder.build("weather-cs2", PROBLEMS["weather-cs2"].defaults, out)
-        except BaseException as error:      # noqa: BLE001 -- recorded for the assertion
+        except BaseException as error:  # noqa: BLE001 -- recorded for the assertion
             outcome.append(error)
 
     worker = threading.Thread(target=run)
     worker.start()
     wait_for(lambda: builder.child_pid is not None, 60.0, "the child to start")
     pid = builder.child_pid
-    time.sleep(0.5)                             # into the build (the default table takes seconds)
+    time.sleep(0.5)  # into the build (the default table takes seconds)
     started = time.monotonic()
     builder.stop()
     worker.join(timeout=10.0)
@@ -118,28 +130,39 @@ def test_stop_ends_a_running_build_and_refuses_new_ones(tmp_path):
     assert not out.exists()
     assert not alive(pid)
     with pytest.raises(BuildCancelled):
-        builder.build("conflict-small", PROBLEMS["conflict-small"].defaults, tmp_path / "later.atmr")
+        builder.build(
+            "conflict-small", PROBLEMS["conflict-small"].defaults, tmp_path / "later.atmr"
+        )
 
 
 def test_build_dies_with_its_parent(tmp_path):
     """SIGKILL of the process that started a build ends the build: its standard input closes."""
     out = tmp_path / "orphan.atmr"
-    parent = subprocess.Popen([sys.executable, "-c", textwrap.dedent(f"""
+    parent = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            textwrap.dedent(f"""
         import threading, time
         from pathlib import Path
         from atm_reach.builder import TableBuilder
         from atm_reach.problems import PROBLEMS
         builder = TableBuilder()
+        problem = PROBLEMS["weather-cs2"]
         threading.Thread(target=builder.build, daemon=True,
-                         args=("weather-cs2", PROBLEMS["weather-cs2"].defaults, Path({str(out)!r}))).start()
+                         args=("weather-cs2", problem.defaults, Path({str(out)!r}))).start()
         while builder.child_pid is None:
             time.sleep(0.01)
         print(builder.child_pid, flush=True)
         time.sleep(600)
-        """)], stdout=subprocess.PIPE, text=True)
+        """),
+        ],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     child = None
     try:
-        child = int(parent.stdout.readline())          # the child has started the build
+        child = int(parent.stdout.readline())  # the child has started the build
         assert alive(child)
         os.kill(parent.pid, signal.SIGKILL)
         parent.wait()

@@ -21,7 +21,12 @@ import numpy as np
 import pytest
 
 from atm_reach.dp import Objective, Order, complementary_reach, safety_direct, solve
-from atm_reach.models.conflict import ConflictOperator, ConflictParameters, relative_step, unsafe_set
+from atm_reach.models.conflict import (
+    ConflictOperator,
+    ConflictParameters,
+    relative_step,
+    unsafe_set,
+)
 
 KM = 1000.0
 
@@ -39,7 +44,9 @@ def small():
         "model1": complementary_reach(operator, safe, horizon),
         "model2": complementary_reach(operator, safe, horizon, cooperative=True),
         "direct": safety_direct(operator, safe, horizon),
-        "minmax": solve(operator, ~safe, safe, ~safe, horizon, Objective("min", "max", Order.ADVERSARY_FIRST)),
+        "minmax": solve(
+            operator, ~safe, safe, ~safe, horizon, Objective("min", "max", Order.ADVERSARY_FIRST)
+        ),
     }
 
 
@@ -69,7 +76,9 @@ def test_lemma_3_4_direct_safety_is_one_minus_complementary_reach(small):
     h = operator.expectations(small["model1"].values[steps - 1])  # (a, d, S)
     policy = small["model1"].control[steps - 1]
     picked = np.take_along_axis(h.max(axis=1), np.maximum(policy, 0)[None], axis=0)[0]
-    np.testing.assert_allclose(np.where(safe, picked, 1.0), small["model1"].values[steps], atol=1e-6)
+    np.testing.assert_allclose(
+        np.where(safe, picked, 1.0), small["model1"].values[steps], atol=1e-6
+    )
 
 
 def test_policies_are_undecided_exactly_in_the_unsafe_set(small):
@@ -79,7 +88,9 @@ def test_policies_are_undecided_exactly_in_the_unsafe_set(small):
     assert np.all(small["model1"].adversary[:, :, unsafe] == -1)
 
 
-def rounded_game_tree(states: np.ndarray, parameters: ConflictParameters, grid, horizon: int) -> np.ndarray:
+def rounded_game_tree(
+    states: np.ndarray, parameters: ConflictParameters, grid, horizon: int
+) -> np.ndarray:
     """Noise-free minmax collision indicator by enumerating every action sequence.
 
     Each successor of Eq. 3.29 is rounded to the nearest node (the CELL kernel's noise-free
@@ -90,8 +101,12 @@ def rounded_game_tree(states: np.ndarray, parameters: ConflictParameters, grid, 
     levels = [states]
     for _ in range(horizon):
         x = levels[-1]
-        nxt = relative_step(np.repeat(x, n * n, axis=0), np.tile(np.repeat(actions, n), len(x)),
-                            np.tile(actions, n * len(x)), parameters)
+        nxt = relative_step(
+            np.repeat(x, n * n, axis=0),
+            np.tile(np.repeat(actions, n), len(x)),
+            np.tile(actions, n * len(x)),
+            parameters,
+        )
         levels.append(nxt)
 
     def snap(x):
@@ -112,15 +127,20 @@ def rounded_game_tree(states: np.ndarray, parameters: ConflictParameters, grid, 
     alive = [np.ones(len(states), dtype=bool)]
     for _ in range(horizon):
         x = snapped[-1]
-        nxt = relative_step(np.repeat(x, n * n, axis=0), np.tile(np.repeat(actions, n), len(x)),
-                            np.tile(actions, n * len(x)), parameters)
+        nxt = relative_step(
+            np.repeat(x, n * n, axis=0),
+            np.tile(np.repeat(actions, n), len(x)),
+            np.tile(actions, n * len(x)),
+            parameters,
+        )
         nxt, inside = snap(nxt)
         snapped.append(nxt)
         alive.append(np.repeat(alive[-1], n * n) & inside)
     collide = [np.hypot(s[:, 0], s[:, 1]) < parameters.protected_radius for s in snapped]
     value = (collide[-1] & alive[-1]).astype(float)
     for level in range(horizon - 1, -1, -1):
-        worst = value.reshape(-1, n, n).max(axis=2).min(axis=1)  # own ship min, intruder max after seeing it
+        # own ship min, intruder max after seeing it
+        worst = value.reshape(-1, n, n).max(axis=2).min(axis=1)
         here = collide[level] & alive[level]
         value = np.where(here, 1.0, np.where(alive[level], worst, 0.0))
     return value
@@ -151,6 +171,8 @@ def test_full_thesis_table_footprint():
     assert parameters.shape == (90, 67, 65) and parameters.horizon_steps == 25
     assert parameters.wind_displacement_std == pytest.approx(73.0)
     assert parameters.heading_noise_std == pytest.approx(0.026)
-    other = ConflictParameters.thesis(sigma_reading="brownian", sigma_a_reading="per_step_heading_std")
+    other = ConflictParameters.thesis(
+        sigma_reading="brownian", sigma_a_reading="per_step_heading_std"
+    )
     assert other.wind_displacement_std == pytest.approx(0.73 * KM * np.sqrt(0.1))
     assert other.heading_noise_std == pytest.approx(0.26)

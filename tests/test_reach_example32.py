@@ -29,7 +29,9 @@ def thesis_value(mode: int, v0: np.ndarray) -> np.ndarray:
     """The thesis's r*(q, v0) for N = 1 (section 3.3)."""
     a = np.abs(v0)
     if mode == 0:
-        return np.where(a <= 0.25, 1.0, np.where(a <= 0.5, 0.125, np.where(a <= 0.625, 0.625 - a, 0.0)))
+        return np.where(
+            a <= 0.25, 1.0, np.where(a <= 0.5, 0.125, np.where(a <= 0.625, 0.625 - a, 0.0))
+        )
     return np.where(a <= 0.25, 1.0, np.where(a <= 2.0, 0.125, 0.0))
 
 
@@ -63,7 +65,9 @@ def test_mode_q2_matches_the_closed_form_up_to_the_action_grid(solved):
     offset = np.min(np.abs(-v[:, None] / 2 - parameters.actions[None, :]), axis=1)
     band = (np.abs(v) > 0.25) & (np.abs(v) < 2.0)
     assert np.allclose(offset[band], 1.0 / 64.0)
-    np.testing.assert_allclose(result.values[1][1][band], thesis_value(1, v)[band] - offset[band] / 2, atol=1e-12)
+    np.testing.assert_allclose(
+        result.values[1][1][band], thesis_value(1, v)[band] - offset[band] / 2, atol=1e-12
+    )
     np.testing.assert_allclose(result.values[1][1][~band], thesis_value(1, v)[~band], atol=1e-12)
 
 
@@ -72,9 +76,12 @@ def test_maxmin_policies_are_the_thesis_policies(solved):
     actions = parameters.actions
     v = grid.points(1)
     control = result.control[0]
-    # Mode q1: mu* = -2 v0 (clipped to [-1, 1]) wherever the value is positive and undetermined elsewhere.
+    # Mode q1: mu* = -2 v0 (clipped to [-1, 1]) wherever the value is positive and undetermined
+    # elsewhere.
     live = (np.abs(v) > 0.25) & (np.abs(v) < 0.625)
-    np.testing.assert_allclose(actions[control[0][live]], np.clip(-2.0 * v[live], -1.0, 1.0), atol=1e-12)
+    np.testing.assert_allclose(
+        actions[control[0][live]], np.clip(-2.0 * v[live], -1.0, 1.0), atol=1e-12
+    )
     # Mode q2: mu* = -v0 / 2, here the nearest action (unique, 1/64 away).
     live = (np.abs(v) > 0.25) & (np.abs(v) < 2.0)
     nearest = actions[np.argmin(np.abs(-v[live, None] / 2 - actions[None, :]), axis=1)]
@@ -90,8 +97,8 @@ def test_worst_case_adversary_is_the_thesis_strategy(solved):
     adversary = result.adversary[0]  # (n_control, mode, v): reply to every control
     for mode, gain in ((0, 2.0), (1, 0.5)):
         live = (np.abs(v) > 0.25) & (np.abs(v) < 2.0)
-        drift = gain * v[live][None, :] + actions[:, None]            # (n_control, n_live)
-        thesis_reply = np.where(drift < 0, -1.0, 1.0)                 # gamma*(x, a) of section 3.3
+        drift = gain * v[live][None, :] + actions[:, None]  # (n_control, n_live)
+        thesis_reply = np.where(drift < 0, -1.0, 1.0)  # gamma*(x, a) of section 3.3
         chosen = actions[adversary[:, mode][:, live]]
         h_chosen = closed_form_h(drift + chosen)
         h_thesis = closed_form_h(drift + thesis_reply)
@@ -100,6 +107,8 @@ def test_worst_case_adversary_is_the_thesis_strategy(solved):
         np.testing.assert_allclose(h_chosen, h_all.min(axis=-1), atol=1e-12)
         np.testing.assert_allclose(h_chosen, h_thesis, atol=1e-12)
         # ... and is the thesis's reply wherever the worst case is unique.
-        unique = np.sum(np.isclose(h_all, h_all.min(axis=-1, keepdims=True), atol=1e-12), axis=-1) == 1
+        unique = (
+            np.sum(np.isclose(h_all, h_all.min(axis=-1, keepdims=True), atol=1e-12), axis=-1) == 1
+        )
         assert unique.sum() >= 20
         np.testing.assert_array_equal(chosen[unique], thesis_reply[unique])

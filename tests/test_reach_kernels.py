@@ -34,7 +34,9 @@ DRIFT = np.array([0.37, -0.21])
 
 def std_at(states: np.ndarray) -> np.ndarray:
     """A state-dependent noise std per axis, shape (m, 2)."""
-    return np.stack([0.11 + 0.04 * np.abs(states[:, 0]), 0.19 + 0.03 * np.abs(states[:, 1])], axis=1)
+    return np.stack(
+        [0.11 + 0.04 * np.abs(states[:, 0]), 0.19 + 0.03 * np.abs(states[:, 1])], axis=1
+    )
 
 
 def box_problem(exit_value: float, grid: Grid, integration: Integration = Integration.CELL):
@@ -43,10 +45,19 @@ def box_problem(exit_value: float, grid: Grid, integration: Integration = Integr
     std = std_at(states)
     windows = []
     for dim, axis in enumerate(grid.axes):
-        width = 2 * axis.n + 1  # the window always covers the whole domain: no truncation inside it
-        windows.append(axis_window(axis.coordinate(states[:, dim] + DRIFT[dim]), std[:, dim] / axis.spacing, width,
-                                   integration))
-    return MatrixOperator(grid, [[product_csr(grid, windows, dtype=np.float64)]], exit_value, dtype=np.float64)
+        # the window always covers the whole domain: no truncation inside it
+        width = 2 * axis.n + 1
+        windows.append(
+            axis_window(
+                axis.coordinate(states[:, dim] + DRIFT[dim]),
+                std[:, dim] / axis.spacing,
+                width,
+                integration,
+            )
+        )
+    return MatrixOperator(
+        grid, [[product_csr(grid, windows, dtype=np.float64)]], exit_value, dtype=np.float64
+    )
 
 
 @pytest.fixture(scope="module")
@@ -63,7 +74,8 @@ def test_one_step_box_target_is_a_product_of_cdf_differences(small_grid, exit_va
     grid = small_grid
     h = grid.spacings
     states = grid.states()
-    # Target: the cells of nodes with x1 in [-0.2, 0.3] and x2 in [-0.3, 0.1]; its edges are cell edges.
+    # Target: the cells of nodes with x1 in [-0.2, 0.3] and x2 in [-0.3, 0.1]; its edges are cell
+    # edges.
     x1, x2 = states[..., 0], states[..., 1]
     target = (x1 > -0.2 - 1e-9) & (x1 < 0.3 + 1e-9) & (x2 > -0.3 - 1e-9) & (x2 < 0.1 + 1e-9)
     box = ((-0.2 - h[0] / 2, 0.3 + h[0] / 2), (-0.3 - h[1] / 2, 0.1 + h[1] / 2))
@@ -72,10 +84,16 @@ def test_one_step_box_target_is_a_product_of_cdf_differences(small_grid, exit_va
     flat = states.reshape(-1, 2)
     mean = flat + DRIFT
     std = std_at(flat)
-    p_box = cdf_box(box[0][0], box[0][1], mean[:, 0], std[:, 0]) * cdf_box(box[1][0], box[1][1], mean[:, 1], std[:, 1])
+    p_box = cdf_box(box[0][0], box[0][1], mean[:, 0], std[:, 0]) * cdf_box(
+        box[1][0], box[1][1], mean[:, 1], std[:, 1]
+    )
     domain = [(axis.lo - axis.spacing / 2, axis.hi + axis.spacing / 2) for axis in grid.axes]
-    p_stay = cdf_box(*domain[0], mean[:, 0], std[:, 0]) * cdf_box(*domain[1], mean[:, 1], std[:, 1])
-    expected = np.where(target.ravel(), 1.0, p_box + exit_value * (1.0 - p_stay)).reshape(grid.shape)
+    p_stay = cdf_box(*domain[0], mean[:, 0], std[:, 0]) * cdf_box(
+        *domain[1], mean[:, 1], std[:, 1]
+    )
+    expected = np.where(target.ravel(), 1.0, p_box + exit_value * (1.0 - p_stay)).reshape(
+        grid.shape
+    )
     np.testing.assert_allclose(result.values[1], expected, atol=1e-6)  # float32 storage
     assert np.abs(result.values[1] - expected).max() < 1e-6
 
@@ -94,20 +112,35 @@ def test_exit_value_brackets_the_value(small_grid):
     values = []
     for exit_value in (0.0, 0.5, 1.0):
         operator = box_problem(exit_value, grid, Integration.LINEAR)
-        values.append(maxmin_reach_avoid(operator, target, np.ones(grid.shape, bool), 6, dtype=np.float64).values[-1])
+        values.append(
+            maxmin_reach_avoid(
+                operator, target, np.ones(grid.shape, bool), 6, dtype=np.float64
+            ).values[-1]
+        )
     assert np.all(values[0] <= values[1] + 1e-7) and np.all(values[1] <= values[2] + 1e-7)
     assert (values[2] - values[0]).max() > 0.3  # the convention matters near the boundary ...
     centre = tuple(np.array(grid.shape) // 2)
-    assert values[2][centre] - values[0][centre] < (values[2] - values[0]).max()  # ... less in the middle
+    # ... less in the middle
+    assert values[2][centre] - values[0][centre] < (values[2] - values[0]).max()
 
 
 def hat_expectation(node: float, spacing: float, mean: float, std: float) -> float:
     """E[hat((X - node) / spacing)], X ~ N(mean, std^2), by quadrature."""
     density = stats.norm(mean, std).pdf
-    left, _ = integrate.quad(lambda x: (x - node + spacing) / spacing * density(x), node - spacing, node,
-                             epsabs=1e-13, epsrel=1e-12)
-    right, _ = integrate.quad(lambda x: (node + spacing - x) / spacing * density(x), node, node + spacing,
-                              epsabs=1e-13, epsrel=1e-12)
+    left, _ = integrate.quad(
+        lambda x: (x - node + spacing) / spacing * density(x),
+        node - spacing,
+        node,
+        epsabs=1e-13,
+        epsrel=1e-12,
+    )
+    right, _ = integrate.quad(
+        lambda x: (node + spacing - x) / spacing * density(x),
+        node,
+        node + spacing,
+        epsabs=1e-13,
+        epsrel=1e-12,
+    )
     return left + right
 
 
@@ -117,7 +150,8 @@ def test_linear_weights_are_hat_function_expectations(u, scale):
     window = axis_window(np.array([u]), np.array([scale]), width, Integration.LINEAR)
     nodes = window.start[0] + np.arange(width)
     expected = np.array([hat_expectation(n, 1.0, u, scale) for n in nodes])
-    # Interior nodes: the hat expectation; the two end nodes also hold the lumped tails (tiny here).
+    # Interior nodes: the hat expectation; the two end nodes also hold the lumped tails (tiny
+    # here).
     np.testing.assert_allclose(window.weights[0][1:-1], expected[1:-1], atol=1e-10)
     assert abs(window.weights[0].sum() - 1.0) < 1e-12
     assert window.tail[0] < 1e-12
@@ -138,8 +172,10 @@ def test_cell_weights_are_cdf_differences_and_tails_are_lumped():
     edges = start - 0.5 + np.arange(width + 1)
     cdf = stats.norm.cdf((edges - u) / scale)
     np.testing.assert_allclose(window.weights[0][1:-1], np.diff(cdf)[1:-1], atol=1e-14)
-    np.testing.assert_allclose(window.weights[0][0], cdf[1], atol=1e-14)          # everything below edge 1
-    np.testing.assert_allclose(window.weights[0][-1], 1.0 - cdf[-2], atol=1e-14)  # everything above
+    # everything below edge 1
+    np.testing.assert_allclose(window.weights[0][0], cdf[1], atol=1e-14)
+    # everything above
+    np.testing.assert_allclose(window.weights[0][-1], 1.0 - cdf[-2], atol=1e-14)
     np.testing.assert_allclose(window.tail[0], cdf[0] + 1.0 - cdf[-1], atol=1e-14)
     # Documented bound: the mean is at least (width - 1) / 2 cells from the window's edges.
     assert window.tail[0] <= 2 * stats.norm.sf((width - 1) / 2 / scale) + 1e-15
@@ -149,7 +185,9 @@ def test_uniform_noise_weights_are_overlap_lengths():
     u, half, width = 10.25, 3.0, 9
     window = axis_window(np.array([u]), np.array([half]), width, Integration.CELL, Noise.UNIFORM)
     edges = window.start[0] - 0.5 + np.arange(width + 1)
-    overlap = np.clip(np.minimum(edges[1:], u + half) - np.maximum(edges[:-1], u - half), 0.0, None) / (2 * half)
+    overlap = np.clip(
+        np.minimum(edges[1:], u + half) - np.maximum(edges[:-1], u - half), 0.0, None
+    ) / (2 * half)
     np.testing.assert_allclose(window.weights[0], overlap, atol=1e-14)
 
 
@@ -157,7 +195,8 @@ def test_noise_free_limit():
     u = np.array([2.3, 5.5, 7.0])
     cell = axis_window(u, np.zeros(3), 3, Integration.CELL)
     np.testing.assert_array_equal(cell.weights, np.array([[0, 1, 0]] * 3, dtype=float))
-    np.testing.assert_array_equal(cell.start + 1, [2, 6, 7])  # the cell containing the point (half up)
+    # the cell containing the point (half up)
+    np.testing.assert_array_equal(cell.start + 1, [2, 6, 7])
     linear = axis_window(u, np.zeros(3), 4, Integration.LINEAR)
     nodes = linear.start[:, None] + np.arange(4)
     np.testing.assert_allclose((linear.weights * nodes).sum(axis=1), u, atol=1e-12)
@@ -178,5 +217,7 @@ def test_circulant_heading_kernel(integration):
         assert mean == pytest.approx(shift / axis.spacing, abs=1e-9)
     else:  # the cells' CDF differences from the node: the mean of the rounded position
         edges = np.arange(-32, 33) - 0.5
-        cdf = stats.norm.cdf((np.append(edges, 32.5) - shift / axis.spacing) / (std / axis.spacing))
+        cdf = stats.norm.cdf(
+            (np.append(edges, 32.5) - shift / axis.spacing) / (std / axis.spacing)
+        )
         np.testing.assert_allclose(kernel[0][offsets.argsort()], np.diff(cdf), atol=1e-12)

@@ -44,8 +44,12 @@ N_RUNS = 1500
 
 @pytest.fixture(scope="module")
 def game():
-    parameters = ConflictParameters.thesis(sigma_reading="brownian", sigma_a_reading="per_step_heading_std",
-                                           integration="linear", heading_integration="linear").small()
+    parameters = ConflictParameters.thesis(
+        sigma_reading="brownian",
+        sigma_a_reading="per_step_heading_std",
+        integration="linear",
+        heading_integration="linear",
+    ).small()
     table = PROBLEMS["conflict"].build(parameters, None)
     lookup = PolicyLookup(table)
     grid = table.grid
@@ -54,8 +58,12 @@ def game():
     hi = np.array([grid.axes[0].hi, grid.axes[1].hi, 2 * np.pi])
     candidates = lo + (hi - lo) * rng.random((20000, 3))
     value = lookup.query(candidates, table.n_steps).probability
-    clear = np.hypot(candidates[:, 0], candidates[:, 1]) > parameters.protected_radius + 2 * grid.axes[0].spacing
-    margin = 1000.0  # start away from the domain's edges, where the exit convention acts within a cell
+    clear = (
+        np.hypot(candidates[:, 0], candidates[:, 1])
+        > parameters.protected_radius + 2 * grid.axes[0].spacing
+    )
+    # start away from the domain's edges, where the exit convention acts within a cell
+    margin = 1000.0
     clear &= (candidates[:, 0] > lo[0] + margin) & (candidates[:, 0] < hi[0] - margin)
     clear &= (candidates[:, 1] > lo[1] + margin) & (candidates[:, 1] < hi[1] - margin)
     states = candidates[(value >= 0.05) & (value <= 0.95) & clear][:N_STATES]
@@ -67,8 +75,9 @@ def run(game, own, intruder, seed):
     parameters, table, lookup, states, _ = game
     rng = np.random.default_rng(seed)
     starts = np.repeat(states, N_RUNS, axis=0)
-    outcome = simulate_closed_loop(parameters, starts, own(lookup, rng), intruder(lookup, rng, len(starts)), rng,
-                                   table.grid)
+    outcome = simulate_closed_loop(
+        parameters, starts, own(lookup, rng), intruder(lookup, rng, len(starts)), rng, table.grid
+    )
     estimate = outcome.reshape(len(states), N_RUNS).mean(axis=1)
     standard_error = np.sqrt(np.maximum(estimate * (1 - estimate), 1.0 / N_RUNS) / N_RUNS)
     return estimate, standard_error

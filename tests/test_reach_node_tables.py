@@ -14,17 +14,23 @@ from __future__ import annotations
 import math
 
 import pytest
-from atm_msgs.srv import QueryPolicy
+from ros_helpers import Listener, NodeProcess, call_service
 
+from atm_msgs.srv import QueryPolicy
 from atm_reach.models.probe import ProbeParameters
 from atm_reach.problems import PROBLEMS
 from atm_reach.tables import load_table, save_table
-from ros_helpers import Listener, NodeProcess, call_service
 
-SPEED = 450 * 1852.0 / 3600.0      # [m/s] inside the probe tables' speeds (400-500 kt small, 250-520 kt full)
+# [m/s] inside the probe tables' speeds (400-500 kt small, 250-520 kt full)
+SPEED = 450 * 1852.0 / 3600.0
 #: Head-on, 80 km apart, 1 km offset: the straight-line miss (1 km) is far inside Rc = 5 nmi.
-HEAD_ON = dict(relative_x=80_000.0, relative_y=1000.0, relative_heading=math.pi, own_speed=SPEED,
-               intruder_speed=SPEED)
+HEAD_ON = dict(
+    relative_x=80_000.0,
+    relative_y=1000.0,
+    relative_heading=math.pi,
+    own_speed=SPEED,
+    intruder_speed=SPEED,
+)
 #: Head-on with a 20 km offset: more than twice Rc from the other's track, never close.
 CLEAR = dict(HEAD_ON, relative_y=20_000.0)
 
@@ -35,7 +41,8 @@ def call(client, **fields) -> QueryPolicy.Response:
 
 @pytest.fixture(scope="module")
 def game_table(tmp_path_factory):
-    """The thesis's Model 1 on its reduced grid (``conflict-small``), a valid table of another kind."""
+    """The thesis's Model 1 on its reduced grid (``conflict-small``), a valid table of another
+    kind."""
     problem = PROBLEMS["conflict-small"]
     path = tmp_path_factory.mktemp("game") / "conflict-small.atmr"
     save_table(problem.build(problem.defaults, None), path)
@@ -55,7 +62,8 @@ def start(parameters: dict, log) -> NodeProcess:
 
 
 def test_corrupted_table_is_refused_and_missing_one_is_built(small_probe_table, tmp_path):
-    """A flipped byte makes the node serve NO_TABLE (and keep running); a missing file is built and served.
+    """A flipped byte makes the node serve NO_TABLE (and keep running); a missing file is built and
+    served.
 
     The build is the full ``probe`` problem (the node builds a problem's defaults): about
     30-60 s on two shared cores.
@@ -75,17 +83,27 @@ def test_corrupted_table_is_refused_and_missing_one_is_built(small_probe_table, 
         processes[0].wait_for_output("conflict table refused", 10.0)
         assert processes[0].running()
         assert processes[0].stop() == 0
-        processes.append(start({"conflict_table": str(built), "conflict_problem": "probe"}, tmp_path / "built.log"))
+        processes.append(
+            start(
+                {"conflict_table": str(built), "conflict_problem": "probe"}, tmp_path / "built.log"
+            )
+        )
         assert client.wait_for_service(timeout_sec=30.0)
         processes[1].wait_for_output("building 'probe'", 30.0)
-        listener.wait_for(lambda: call(client, **HEAD_ON).status == QueryPolicy.Response.OK, 240,
-                          "the built table to be served")
+        listener.wait_for(
+            lambda: call(client, **HEAD_ON).status == QueryPolicy.Response.OK,
+            240,
+            "the built table to be served",
+        )
         head_on, clear = call(client, **HEAD_ON), call(client, **CLEAR)
         assert head_on.probability > 0.9 and head_on.heading_change != 0.0
         assert clear.probability < 1e-6 and clear.heading_change == 0.0
-        table = load_table(built)          # the file written is a complete, verified table of that problem
+        # the file written is a complete, verified table of that problem
+        table = load_table(built)
         assert table.problem == "probe" and head_on.table_id == table.content_hash[:16]
-        assert table.parameters["speed_range"] == pytest.approx(list(ProbeParameters().speed_range))
+        assert table.parameters["speed_range"] == pytest.approx(
+            list(ProbeParameters().speed_range)
+        )
     finally:
         codes = [p.stop() for p in processes]
         listener.close()
@@ -93,10 +111,14 @@ def test_corrupted_table_is_refused_and_missing_one_is_built(small_probe_table, 
 
 
 def test_missing_table_of_a_problem_that_is_not_a_probe_is_not_built(tmp_path):
-    """conflict_problem must name a probe problem: the node says so and serves NO_TABLE, building nothing."""
+    """conflict_problem must name a probe problem: the node says so and serves NO_TABLE, building
+    nothing."""
     missing = tmp_path / "missing.atmr"
     listener = Listener("reach_table_problem_listener")
-    process = start({"conflict_table": str(missing), "conflict_problem": "conflict-small"}, tmp_path / "problem.log")
+    process = start(
+        {"conflict_table": str(missing), "conflict_problem": "conflict-small"},
+        tmp_path / "problem.log",
+    )
     try:
         client = listener.node.create_client(QueryPolicy, "/reach/query_policy")
         assert client.wait_for_service(timeout_sec=30.0)
@@ -109,39 +131,75 @@ def test_missing_table_of_a_problem_that_is_not_a_probe_is_not_built(tmp_path):
     assert code == 0
 
 
-def test_a_table_is_accepted_only_for_the_role_it_is_loaded_into(small_probe_table, game_table, example_table,
-                                                                  tmp_path):
-    """Game table or Example 3.2 as the conflict probe: NO_TABLE; a probe as the game table: refused;
+def test_a_table_is_accepted_only_for_the_role_it_is_loaded_into(
+    small_probe_table, game_table, example_table, tmp_path
+):
+    """Game table or Example 3.2 as the conflict probe: NO_TABLE; a probe as the game table:
+    refused;
     each in its own role: served, the answer naming the file's content hash."""
     listener = Listener("reach_table_roles_listener")
     processes = []
     try:
         client = listener.node.create_client(QueryPolicy, "/reach/query_policy")
-        for index, (wrong, kind) in enumerate(((game_table, "conflict-small"), (example_table, "example32"))):
-            processes.append(start({"conflict_table": str(wrong), "game_table": str(small_probe_table)},
-                                   tmp_path / f"wrong_{index}.log"))
+        for index, (wrong, kind) in enumerate(
+            ((game_table, "conflict-small"), (example_table, "example32"))
+        ):
+            processes.append(
+                start(
+                    {"conflict_table": str(wrong), "game_table": str(small_probe_table)},
+                    tmp_path / f"wrong_{index}.log",
+                )
+            )
             assert client.wait_for_service(timeout_sec=30.0)
             processes[-1].wait_for_output("game table refused", 15.0)
             output = processes[-1].output()
-            assert "conflict table refused" in output and f"a '{kind}' table, not a conflict probe" in output
+            assert (
+                "conflict table refused" in output
+                and f"a '{kind}' table, not a conflict probe" in output
+            )
             assert "a 'probe' table, not a pairwise conflict game" in output
             for table in ("conflict", "game"):
                 answer = call(client, table=table, **HEAD_ON)
-                assert answer.status == QueryPolicy.Response.NO_TABLE, (table, answer.status_message)
+                assert answer.status == QueryPolicy.Response.NO_TABLE, (
+                    table,
+                    answer.status_message,
+                )
             assert processes[-1].running()
             assert processes[-1].stop() == 0
-        processes.append(start({"conflict_table": str(small_probe_table), "game_table": str(game_table)},
-                               tmp_path / "right.log"))
+        processes.append(
+            start(
+                {"conflict_table": str(small_probe_table), "game_table": str(game_table)},
+                tmp_path / "right.log",
+            )
+        )
         assert client.wait_for_service(timeout_sec=30.0)
-        listener.wait_for(lambda: call(client, table="game", relative_x=8000.0, relative_y=0.0,
-                                       relative_heading=math.pi).status == QueryPolicy.Response.OK, 30,
-                          "the game table to be served")
+        listener.wait_for(
+            lambda: (
+                call(
+                    client,
+                    table="game",
+                    relative_x=8000.0,
+                    relative_y=0.0,
+                    relative_heading=math.pi,
+                ).status
+                == QueryPolicy.Response.OK
+            ),
+            30,
+            "the game table to be served",
+        )
         probe = call(client, **HEAD_ON)
-        assert probe.status == QueryPolicy.Response.OK and probe.table_id == load_table(small_probe_table).content_hash[:16]
+        assert (
+            probe.status == QueryPolicy.Response.OK
+            and probe.table_id == load_table(small_probe_table).content_hash[:16]
+        )
         assert len(probe.action_values) == len(probe.action_heading_changes) > 10
-        # Game table: 8 km ahead head-on at 5 km/min (thesis Model 1): 3 km from the 5 km disc, closing
-        # at 10 km/min (18 s), more than a turn at 1 rad/min can avoid: a high collision probability.
-        game = call(client, table="game", relative_x=8000.0, relative_y=0.0, relative_heading=math.pi)
+        # Game table: 8 km ahead head-on at 5 km/min (thesis Model 1): 3 km from the 5 km disc,
+        # closing
+        # at 10 km/min (18 s), more than a turn at 1 rad/min can avoid: a high collision
+        # probability.
+        game = call(
+            client, table="game", relative_x=8000.0, relative_y=0.0, relative_heading=math.pi
+        )
         assert game.table_id == load_table(game_table).content_hash[:16] != probe.table_id
         assert game.in_domain and game.probability > 0.5 and not game.action_values
         assert "collision" in game.table_kind
@@ -151,16 +209,25 @@ def test_a_table_is_accepted_only_for_the_role_it_is_loaded_into(small_probe_tab
     assert codes == [0, 0, 0]
 
 
-def test_a_policy_table_of_another_problem_is_refused_as_the_game_table(small_probe_table, example_table, tmp_path):
+def test_a_policy_table_of_another_problem_is_refused_as_the_game_table(
+    small_probe_table, example_table, tmp_path
+):
     listener = Listener("reach_table_game_role_listener")
-    process = start({"conflict_table": str(small_probe_table), "game_table": str(example_table)},
-                    tmp_path / "example_game.log")
+    process = start(
+        {"conflict_table": str(small_probe_table), "game_table": str(example_table)},
+        tmp_path / "example_game.log",
+    )
     try:
         client = listener.node.create_client(QueryPolicy, "/reach/query_policy")
         assert client.wait_for_service(timeout_sec=30.0)
-        listener.wait_for(lambda: call(client, **HEAD_ON).status == QueryPolicy.Response.OK, 30, "the probe")
+        listener.wait_for(
+            lambda: call(client, **HEAD_ON).status == QueryPolicy.Response.OK, 30, "the probe"
+        )
         answer = call(client, table="game", relative_x=0.0, relative_y=0.0, relative_heading=0.0)
-        assert answer.status == QueryPolicy.Response.NO_TABLE, (answer.table_kind, answer.status_message)
+        assert answer.status == QueryPolicy.Response.NO_TABLE, (
+            answer.table_kind,
+            answer.status_message,
+        )
         assert "game table refused" in process.output()
     finally:
         code = process.stop()
@@ -169,34 +236,68 @@ def test_a_policy_table_of_another_problem_is_refused_as_the_game_table(small_pr
 
 
 def test_weather_table_rebuilt_for_each_forecast(tmp_path, small_probe_table):
-    """A forecast triggers a weather-table build in the background; queries name the forecast it belongs to,
+    """A forecast triggers a weather-table build in the background; queries name the forecast it
+    belongs to,
     and a position inside the storm has a lower success probability than one far from it."""
     import numpy as np
-    from atm_msgs.msg import WeatherForecast
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
     from atm_common.conversions import weather_forecast
     from atm_common.weather import StormCell, ellipse_shape_matrix
+    from atm_msgs.msg import WeatherForecast
 
-    cell = StormCell(cell_id=1, center=np.array([-560e3, -200e3]), altitude=11000.0,
-                     shape_matrix=ellipse_shape_matrix((20e3, 7e3), 0.0), drift=np.array([0.0, 5.0]),
-                     diffusion=np.eye(2) * 1e6 / 60.0, rotation_bound=math.pi / 6, protected_radius=8e3)
+    cell = StormCell(
+        cell_id=1,
+        center=np.array([-560e3, -200e3]),
+        altitude=11000.0,
+        shape_matrix=ellipse_shape_matrix((20e3, 7e3), 0.0),
+        drift=np.array([0.0, 5.0]),
+        diffusion=np.eye(2) * 1e6 / 60.0,
+        rotation_bound=math.pi / 6,
+        protected_radius=8e3,
+    )
     times = 72000.0 + 300.0 * np.arange(7)
-    snapshots = [[StormCell(**{**cell.__dict__, "center": cell.center + cell.drift * (t - times[0])})] for t in times]
-    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    snapshots = [
+        [StormCell(**{**cell.__dict__, "center": cell.center + cell.drift * (t - times[0])})]
+        for t in times
+    ]
+    latched = QoSProfile(
+        depth=1,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL,
+    )
     listener = Listener("reach_weather_listener")
     publisher = listener.node.create_publisher(WeatherForecast, "/weather/forecast", latched)
     publisher.publish(weather_forecast(times, snapshots, times[0], 7, 300.0, "map"))
-    process = NodeProcess("atm_reach", "reach_avoid", {
-        "conflict_table": str(small_probe_table), "weather_shape": "[81, 41, 24]"}, tmp_path / "weather.log")
+    process = NodeProcess(
+        "atm_reach",
+        "reach_avoid",
+        {"conflict_table": str(small_probe_table), "weather_shape": "[81, 41, 24]"},
+        tmp_path / "weather.log",
+    )
     try:
         client = listener.node.create_client(QueryPolicy, "/reach/query_policy")
         assert client.wait_for_service(timeout_sec=30.0)
-        listener.wait_for(lambda: call(client, table="weather", relative_x=-640e3, relative_y=-200e3,
-                                       relative_heading=0.0).status == QueryPolicy.Response.OK, 90,
-                          "the weather table")
-        far = call(client, table="weather", relative_x=-640e3, relative_y=-240e3, relative_heading=0.0)
-        inside = call(client, table="weather", relative_x=-560e3, relative_y=-200e3, relative_heading=0.0)
+        listener.wait_for(
+            lambda: (
+                call(
+                    client,
+                    table="weather",
+                    relative_x=-640e3,
+                    relative_y=-200e3,
+                    relative_heading=0.0,
+                ).status
+                == QueryPolicy.Response.OK
+            ),
+            90,
+            "the weather table",
+        )
+        far = call(
+            client, table="weather", relative_x=-640e3, relative_y=-240e3, relative_heading=0.0
+        )
+        inside = call(
+            client, table="weather", relative_x=-560e3, relative_y=-200e3, relative_heading=0.0
+        )
         assert far.table_id.startswith("forecast-7:")
         assert 0.0 <= inside.probability < far.probability <= 1.0
         assert "weather table for forecast 7 built" in process.output()

@@ -18,7 +18,12 @@ import numpy as np
 import pytest
 
 from atm_reach.dp import MAXMIN, game_step, maxmin_reach_avoid
-from atm_reach.models.quadrotor import QuadrotorParameters, quadrotor_sets, quadrotor_step, solve_quadrotor
+from atm_reach.models.quadrotor import (
+    QuadrotorParameters,
+    quadrotor_sets,
+    quadrotor_step,
+    solve_quadrotor,
+)
 
 
 @pytest.fixture(scope="module")
@@ -83,7 +88,10 @@ def test_closed_loop_monte_carlo_matches_the_stationary_value(solved):
     x = np.repeat(chosen, runs, axis=0)
     success = np.zeros(len(x))
     live = np.ones(len(x), dtype=bool)
-    control, adversary = result.control[0].ravel(), result.adversary[0].reshape(len(parameters.pitch_actions), -1)
+    control, adversary = (
+        result.control[0].ravel(),
+        result.adversary[0].reshape(len(parameters.pitch_actions), -1),
+    )
     pitch, acceleration = parameters.pitch_actions, parameters.acceleration_actions
     std = parameters.noise * parameters.time_step
     h_p, h_v = grid.spacings

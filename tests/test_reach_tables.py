@@ -48,7 +48,7 @@ def saved(table, tmp_path):
 
 def split(raw: bytes):
     magic, version, length, checksum = HEADER.unpack_from(raw)
-    payload = raw[HEADER.size:]
+    payload = raw[HEADER.size :]
     archive = np.load(io.BytesIO(payload), allow_pickle=False)
     contents = {k: archive[k] for k in archive.files}
     return version, contents
@@ -59,7 +59,9 @@ def forge(path, contents, version=1):
     buffer = io.BytesIO()
     np.savez(buffer, **contents)
     payload = buffer.getvalue()
-    path.write_bytes(HEADER.pack(b"ATMREACH", version, len(payload), hashlib.sha256(payload).digest()) + payload)
+    path.write_bytes(
+        HEADER.pack(b"ATMREACH", version, len(payload), hashlib.sha256(payload).digest()) + payload
+    )
 
 
 def metadata_of(contents):
@@ -94,7 +96,9 @@ def test_round_trip(table, saved):
 def test_every_flipped_byte_is_refused(saved):
     raw = saved.read_bytes()
     rng = np.random.default_rng(3)
-    positions = sorted(set(range(0, 64)) | set(rng.integers(64, len(raw), 150).tolist()) | {len(raw) - 1})
+    positions = sorted(
+        set(range(0, 64)) | set(rng.integers(64, len(raw), 150).tolist()) | {len(raw) - 1}
+    )
     for position in positions:
         damaged = bytearray(raw)
         damaged[position] ^= 0x5A
@@ -155,7 +159,12 @@ def test_inconsistent_but_rehashed_tables_are_refused(saved):
     forge(saved, with_metadata(dict(contents, values=values), metadata_of(contents)))
     with pytest.raises(TableCorruptedError, match="finite"):
         load_table(saved)
-    forge(saved, with_metadata({k: v for k, v in contents.items() if k != "adversary_policy"}, metadata_of(contents)))
+    forge(
+        saved,
+        with_metadata(
+            {k: v for k, v in contents.items() if k != "adversary_policy"}, metadata_of(contents)
+        ),
+    )
     with pytest.raises(TableCorruptedError, match="missing"):
         load_table(saved)
 
@@ -203,29 +212,42 @@ def test_vectorised_query(table):
     steps = rng.integers(0, 4, 500)
     answer = lookup.query(states, steps)
     assert answer.in_domain.all() and answer.valid.all()
-    # Independent evaluation: nearest node in x1, x2 (CELL), linear in the periodic heading (LINEAR).
+    # Independent evaluation: nearest node in x1, x2 (CELL), linear in the periodic heading
+    # (LINEAR).
     x1 = np.argmin(np.abs(states[:, :1] - grid.points(0)[None]), axis=1)
     x2 = np.argmin(np.abs(states[:, 1:2] - grid.points(1)[None]), axis=1)
     headings = grid.points(2)
     expected = np.empty(500)
     for i in range(500):
         profile = table.values[steps[i], x1[i], x2[i]]
-        expected[i] = np.interp(np.mod(states[i, 2], 2 * np.pi), np.append(headings, 2 * np.pi),
-                                np.append(profile, profile[0]))
+        expected[i] = np.interp(
+            np.mod(states[i, 2], 2 * np.pi),
+            np.append(headings, 2 * np.pi),
+            np.append(profile, profile[0]),
+        )
     np.testing.assert_allclose(answer.probability, expected, atol=1e-6)
     nearest = grid.nearest_index(states)
     for i in range(500):
         want = -1 if steps[i] == 0 else table.control_policy[steps[i] - 1][tuple(nearest[i])]
         assert answer.maneuver[i] == want
     has = answer.maneuver >= 0
-    np.testing.assert_allclose(answer.action[has, 0], table.control_actions[answer.maneuver[has], 0])
+    np.testing.assert_allclose(
+        answer.action[has, 0], table.control_actions[answer.maneuver[has], 0]
+    )
     assert np.all(np.isnan(answer.action[~has]))
 
 
 def test_query_flags_bad_input(table):
     lookup = PolicyLookup(table)
-    states = np.array([[8000.0, 3000.0, 1.0], [np.nan, 0.0, 0.0], [50_000.0, 0.0, 0.0], [5000.0, -12_000.0, 1.0],
-                       [5000.0, 1000.0, np.inf]])
+    states = np.array(
+        [
+            [8000.0, 3000.0, 1.0],
+            [np.nan, 0.0, 0.0],
+            [50_000.0, 0.0, 0.0],
+            [5000.0, -12_000.0, 1.0],
+            [5000.0, 1000.0, np.inf],
+        ]
+    )
     answer = lookup.query(states, np.array([2, 2, 2, 2, 2]))
     np.testing.assert_array_equal(answer.in_domain, [True, False, False, False, False])
     np.testing.assert_array_equal(answer.valid, [True, False, True, True, False])

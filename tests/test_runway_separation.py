@@ -7,6 +7,7 @@ import itertools
 import numpy as np
 import pytest
 
+from atm_common.airspace import WakeCategory
 from atm_runway import (
     RUNWAY_SEPARATION,
     TABLE_5_1_MINUTES,
@@ -16,7 +17,6 @@ from atm_runway import (
     separation_matrix,
     time_separation,
 )
-from atm_common.airspace import WakeCategory
 
 # The thesis's Table 5.1, typed in again here (minutes, leading rows x trailing columns).
 PRINTED = [
@@ -47,21 +47,26 @@ def test_distance_over_trailing_landing_speed_reproduces_the_table() -> None:
 
 def test_minimum_approach_speed_reading_does_not_reproduce_the_table() -> None:
     distances = np.array(PRINTED) * np.array(LANDING_KT)[None, :] / 60.0 * 1852.0
-    at_minimum_speed = time_separation(distances, 0.88 * np.array(LANDING_KT) * 1852.0 / 3600.0) / 60.0
+    at_minimum_speed = (
+        time_separation(distances, 0.88 * np.array(LANDING_KT) * 1852.0 / 3600.0) / 60.0
+    )
     assert np.max(np.abs(at_minimum_speed - np.array(PRINTED))) > 0.2
 
 
 def test_leading_rows_trailing_columns() -> None:
     categories = [WakeCategory.HEAVY, WakeCategory.SMALL, WakeCategory.B757]
     pairs = separation_matrix(np.array([int(c) for c in categories]))
-    assert pairs[0, 1] == pytest.approx(4.00 * 60)   # Small behind Heavy
-    assert pairs[1, 0] == pytest.approx(1.00 * 60)   # Heavy behind Small
-    assert pairs[2, 1] == pytest.approx(3.33 * 60)   # Small behind B757
+    assert pairs[0, 1] == pytest.approx(4.00 * 60)  # Small behind Heavy
+    assert pairs[1, 0] == pytest.approx(1.00 * 60)  # Heavy behind Small
+    assert pairs[2, 1] == pytest.approx(3.33 * 60)  # Small behind B757
 
 
 def _brute_triangle(table: np.ndarray) -> bool:
     k = table.shape[0]
-    return all(table[a, c] <= table[a, b] + table[b, c] + 1e-9 for a, b, c in itertools.product(range(k), repeat=3))
+    return all(
+        table[a, c] <= table[a, b] + table[b, c] + 1e-9
+        for a, b, c in itertools.product(range(k), repeat=3)
+    )
 
 
 def test_table_satisfies_the_triangle_inequality() -> None:
@@ -80,5 +85,7 @@ def test_triangle_inequality_detects_violations_and_pair_matrices_agree() -> Non
         categories = rng.integers(0, 4, size=12)
         pairs = separation_matrix(categories, table)
         present = np.unique(categories)
-        assert pairwise_triangle_inequality(pairs) == _brute_triangle(table[np.ix_(present, present)])
+        assert pairwise_triangle_inequality(pairs) == _brute_triangle(
+            table[np.ix_(present, present)]
+        )
     assert outcomes == {True, False}

@@ -1,4 +1,5 @@
-"""Stage 1: runway winds, their probabilities against a Monte Carlo, Eq. 5.2 and the switch window."""
+"""Stage 1: runway winds, their probabilities against a Monte Carlo, Eq. 5.2 and the switch
+window."""
 
 from __future__ import annotations
 
@@ -7,6 +8,7 @@ import pytest
 import yaml
 from scipy.stats import norm
 
+from atm_common.scenario import default_scenario_path
 from atm_runway import (
     WindLimits,
     configuration_feasible,
@@ -16,19 +18,30 @@ from atm_runway import (
     runway_heading_deg,
     wind_components,
 )
-from atm_common.scenario import default_scenario_path
 
 KT = 1852.0 / 3600.0
 
 
 def _wind_from(from_deg: float, speed_kt: float) -> np.ndarray:
-    """ENU wind vector [m/s] for a wind blowing from a compass direction (independent of the package)."""
+    """ENU wind vector [m/s] for a wind blowing from a compass direction (independent of the
+    package)."""
     towards = np.radians(from_deg + 180.0)
     return speed_kt * KT * np.array([np.sin(towards), np.cos(towards)])
 
 
-@pytest.mark.parametrize("designator, heading", [("22L", 220), ("22R", 220), ("31L", 310), ("4R", 40),
-                                                 ("04L", 40), ("13", 130), ("36", 360), ("9C", 90)])
+@pytest.mark.parametrize(
+    "designator, heading",
+    [
+        ("22L", 220),
+        ("22R", 220),
+        ("31L", 310),
+        ("4R", 40),
+        ("04L", 40),
+        ("13", 130),
+        ("36", 360),
+        ("9C", 90),
+    ],
+)
 def test_designator_headings(designator: str, heading: float) -> None:
     assert runway_heading_deg(designator) == heading
 
@@ -49,15 +62,19 @@ def test_components_by_geometry() -> None:
     # A wind from 130 (left of the 220 course) blows towards 310, the right-hand side.
     tail, cross = wind_components(_wind_from(130.0, 10.0), "22L")
     assert tail == pytest.approx(0.0, abs=1e-9) and cross == pytest.approx(10 * KT)
-    # A wind from 010 blows towards 190, 120 degrees off the 310 course: 10 cos 120 = -5 kt of tailwind, and
+    # A wind from 010 blows towards 190, 120 degrees off the 310 course: 10 cos 120 = -5 kt of
+    # tailwind, and
     # 10 cos 150 = -8.66 kt towards 040 (the right of 310), i.e. 8.66 kt blowing to the left.
     tail, cross = wind_components(_wind_from(10.0, 10.0), "31L")
     assert tail == pytest.approx(-5.0 * KT) and cross == pytest.approx(-10.0 * np.sqrt(3) / 2 * KT)
 
 
-@pytest.mark.parametrize("from_deg, speed_kt", [(40, 7.0), (40, 9.0), (345, 13.0), (130, 19.0), (250, 8.0),
-                                                (60, 24.0)])
-def test_probabilities_match_a_monte_carlo_of_the_forecast_error(from_deg: float, speed_kt: float) -> None:
+@pytest.mark.parametrize(
+    "from_deg, speed_kt", [(40, 7.0), (40, 9.0), (345, 13.0), (130, 19.0), (250, 8.0), (60, 24.0)]
+)
+def test_probabilities_match_a_monte_carlo_of_the_forecast_error(
+    from_deg: float, speed_kt: float
+) -> None:
     rng = np.random.default_rng(int(from_deg * 10 + speed_kt))
     std = 3.0 * KT
     limits = WindLimits()
@@ -70,22 +87,29 @@ def test_probabilities_match_a_monte_carlo_of_the_forecast_error(from_deg: float
         tail_ok = samples @ along <= 8.0 * KT
         cross_ok = np.abs(samples @ across) <= 20.0 * KT
         p = limit_probabilities(mean, std, designator, limits)
-        for estimate, exact in ((tail_ok.mean(), p.tailwind), (cross_ok.mean(), p.crosswind),
-                                ((tail_ok & cross_ok).mean(), p.tailwind * p.crosswind)):
+        for estimate, exact in (
+            (tail_ok.mean(), p.tailwind),
+            (cross_ok.mean(), p.crosswind),
+            ((tail_ok & cross_ok).mean(), p.tailwind * p.crosswind),
+        ):
             standard_error = np.sqrt(max(exact * (1 - exact), 1e-6) / samples.shape[0])
             assert abs(estimate - exact) <= 5 * standard_error + 1e-4
 
 
 def test_eq_5_2_needs_every_runway_at_the_level() -> None:
     std = 3.0 * KT
-    wind = _wind_from(10.0, 14.0)   # tailwind about 9.9 kt on 22, headwind on 31
+    wind = _wind_from(10.0, 14.0)  # tailwind about 9.9 kt on 22, headwind on 31
     limits = WindLimits(feasibility_level=0.5)
     assert not configuration_feasible(wind, std, ("22L", "22R"), limits)
     assert configuration_feasible(wind, std, ("31L", "31R"), limits)
     assert not configuration_feasible(wind, std, ("22L", "31L"), limits)
     p = limit_probabilities(wind, std, "22L", limits)
-    assert configuration_feasible(wind, std, ("22L",), WindLimits(feasibility_level=p.tailwind * 0.999))
-    assert not configuration_feasible(wind, std, ("22L",), WindLimits(feasibility_level=p.tailwind * 1.001))
+    assert configuration_feasible(
+        wind, std, ("22L",), WindLimits(feasibility_level=p.tailwind * 0.999)
+    )
+    assert not configuration_feasible(
+        wind, std, ("22L",), WindLimits(feasibility_level=p.tailwind * 1.001)
+    )
 
 
 @pytest.mark.parametrize("level", [0.5, 0.9, 0.99])
@@ -98,14 +122,19 @@ def test_first_infeasibility_of_a_linear_tailwind_ramp(level: float) -> None:
         return _wind_from(40.0, t / 300.0)
 
     limits = WindLimits(feasibility_level=level, forecast_interval=1800.0)
-    plan = plan_configurations(wind, std, ("22L", "22R"), [("31L", "31R"), ("4L",)], start, end, limits)
+    plan = plan_configurations(
+        wind, std, ("22L", "22R"), [("31L", "31R"), ("4L",)], start, end, limits
+    )
     # Tailwind mean m(t) = t / 300 kt; P(tailwind <= 8) = level when m = 8 - 3 Phi^-1(level).
     expected = 300.0 * (8.0 - 3.0 * norm.ppf(level))
     assert plan.first_infeasibility == pytest.approx(expected, abs=1.0)
     centre = 60.0 * round(expected / 60.0)
-    assert plan.switch_window == pytest.approx((max(start, centre - 1800.0), min(end, centre + 1800.0)))
+    assert plan.switch_window == pytest.approx(
+        (max(start, centre - 1800.0), min(end, centre + 1800.0))
+    )
     assert np.allclose(np.diff(plan.switch_times), 60.0)
-    # The wind blows towards 220: runway 4 (040) has a headwind, 31 (310) a pure crosswind that reaches
+    # The wind blows towards 220: runway 4 (040) has a headwind, 31 (310) a pure crosswind that
+    # reaches
     # 24 kt by the end, beyond 20 kt: only 4L stays feasible.
     assert plan.next == ("4L",)
 

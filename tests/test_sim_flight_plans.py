@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 
 from atm_common import scenario
-from atm_common.flight_plan import FlightKind, FlightPlan
-from atm_common.conversions import flight_plan_array, flight_plans_from_message, from_time
 from atm_common.aircraft import Command, CommandType
+from atm_common.conversions import flight_plan_array, flight_plans_from_message, from_time
+from atm_common.flight_plan import FlightKind, FlightPlan
 from atm_sim.engine import CommandRejected, Simulation
 
 KT = 1852.0 / 3600.0
@@ -29,25 +29,70 @@ EDGES = [("E1", "M"), ("E2", "M"), ("M", "RA"), ("M", "RB"), ("E1", "RB")]
 def document():
     """Two en-route aircraft (one with a route, one appearing later without), three arrivals."""
     return {
-        "name": "plans", "start_time": "10:00", "duration_min": 60, "domain_km": [-300, 300, -300, 300],
-        "wind": {"sigma_km_per_min": 0.0, "keyframes": [{"time": "10:00", "from_deg": 270, "speed_kt": 10}]},
+        "name": "plans",
+        "start_time": "10:00",
+        "duration_min": 60,
+        "domain_km": [-300, 300, -300, 300],
+        "wind": {
+            "sigma_km_per_min": 0.0,
+            "keyframes": [{"time": "10:00", "from_deg": 270, "speed_kt": 10}],
+        },
         "waypoints": {"ALPHA": [-100, 50], "BRAVO": [100, 80], "CHARL": [280, 80]},
         "en_route": [
-            {"callsign": "RTE1", "type": "A321", "wake": "LARGE", "position_km": [-250, 0], "altitude_ft": 33000,
-             "speed_kt": 450, "route": ["ALPHA", "BRAVO", "CHARL"], "requested_altitude_ft": 37000,
-             "requested_speed_kt": 470},
-            {"callsign": "LATE2", "type": "B763", "wake": "HEAVY", "position_km": [250, -250], "altitude_ft": 35000,
-             "heading_deg": 270, "speed_kt": 480, "spawn": "10:20"},
+            {
+                "callsign": "RTE1",
+                "type": "A321",
+                "wake": "LARGE",
+                "position_km": [-250, 0],
+                "altitude_ft": 33000,
+                "speed_kt": 450,
+                "route": ["ALPHA", "BRAVO", "CHARL"],
+                "requested_altitude_ft": 37000,
+                "requested_speed_kt": 470,
+            },
+            {
+                "callsign": "LATE2",
+                "type": "B763",
+                "wake": "HEAVY",
+                "position_km": [250, -250],
+                "altitude_ft": 35000,
+                "heading_deg": 270,
+                "speed_kt": 480,
+                "spawn": "10:20",
+            },
         ],
         "arrivals": {
-            "entry_altitude_ft": 11000, "holding_time_min": 3, "default_runway": "22L",
-            "graph": {"nodes_km": NODES_KM, "runways": {"RA": ["22L", "22R"], "RB": ["31L"]},
-                      "entry_nodes": ["E1", "E2"],
-                      "edges": [{"from": a, "to": b, "speed_factor": 1.2} for a, b in EDGES]},
+            "entry_altitude_ft": 11000,
+            "holding_time_min": 3,
+            "default_runway": "22L",
+            "graph": {
+                "nodes_km": NODES_KM,
+                "runways": {"RA": ["22L", "22R"], "RB": ["31L"]},
+                "entry_nodes": ["E1", "E2"],
+                "edges": [{"from": a, "to": b, "speed_factor": 1.2} for a, b in EDGES],
+            },
             "aircraft": [
-                {"callsign": "ARR1", "wake": "LARGE", "type": "A320", "entry_node": "E1", "entry_time": "10:00:30"},
-                {"callsign": "ARR2", "wake": "HEAVY", "type": "B772", "entry_node": "E2", "entry_time": "10:05"},
-                {"callsign": "ARR3", "wake": "SMALL", "type": "C56X", "entry_node": "E1", "entry_time": "10:40"},
+                {
+                    "callsign": "ARR1",
+                    "wake": "LARGE",
+                    "type": "A320",
+                    "entry_node": "E1",
+                    "entry_time": "10:00:30",
+                },
+                {
+                    "callsign": "ARR2",
+                    "wake": "HEAVY",
+                    "type": "B772",
+                    "entry_node": "E2",
+                    "entry_time": "10:05",
+                },
+                {
+                    "callsign": "ARR3",
+                    "wake": "SMALL",
+                    "type": "C56X",
+                    "entry_node": "E1",
+                    "entry_time": "10:40",
+                },
             ],
         },
     }
@@ -74,8 +119,12 @@ def brute_force_route(start, goal):
 
 def descent_altitudes(nodes):
     """Planned altitude [m] at each node: min(11000 ft, remaining length x tan 3 deg)."""
-    remaining = [sum(1000.0 * math.dist(NODES_KM[a], NODES_KM[b]) for a, b in zip(nodes[i:], nodes[i + 1:]))
-                 for i in range(len(nodes))]
+    remaining = [
+        sum(
+            1000.0 * math.dist(NODES_KM[a], NODES_KM[b]) for a, b in zip(nodes[i:], nodes[i + 1 :])
+        )
+        for i in range(len(nodes))
+    ]
     return [min(11000 * FT, r * math.tan(math.radians(3.0))) for r in remaining]
 
 
@@ -84,7 +133,8 @@ def by_callsign(plans):
 
 
 def test_plans_cover_every_aircraft_before_it_appears():
-    """At the start the plans list the flying and the pending en-route aircraft and every arrival still to
+    """At the start the plans list the flying and the pending en-route aircraft and every arrival
+    still to
     enter, with the file's route, level, speed, entry fix, entry time and runway."""
     sim = simulation()
     plans = by_callsign(sim.flight_plans())
@@ -92,34 +142,54 @@ def test_plans_cover_every_aircraft_before_it_appears():
     rte = plans["RTE1"]
     assert rte.kind == FlightKind.EN_ROUTE and rte.icao_type == "A321" and rte.wake_category == 2
     assert rte.route_names == ("ALPHA", "BRAVO", "CHARL")
-    assert rte.route_positions == pytest.approx(np.array([[-100e3, 50e3, 37000 * FT], [100e3, 80e3, 37000 * FT],
-                                                          [280e3, 80e3, 37000 * FT]]))
-    assert rte.requested_altitude == pytest.approx(37000 * FT) and rte.requested_speed == pytest.approx(470 * KT)
-    assert (rte.entry_fix, rte.destination_node, rte.runway, rte.expected_entry_time) == ("", "", "", 0.0)
+    assert rte.route_positions == pytest.approx(
+        np.array(
+            [[-100e3, 50e3, 37000 * FT], [100e3, 80e3, 37000 * FT], [280e3, 80e3, 37000 * FT]]
+        )
+    )
+    assert rte.requested_altitude == pytest.approx(
+        37000 * FT
+    ) and rte.requested_speed == pytest.approx(470 * KT)
+    assert (rte.entry_fix, rte.destination_node, rte.runway, rte.expected_entry_time) == (
+        "",
+        "",
+        "",
+        0.0,
+    )
     late = plans["LATE2"]
     assert late.route_names == ("LATE2X",)
     assert late.route_positions == pytest.approx(np.array([[-300e3, -250e3, 35000 * FT]]))
     assert late.requested_speed == pytest.approx(480 * KT) and late.wake_category == 0
-    for callsign, entry, time, wake, speed_kt in (("ARR1", "E1", 36030.0, 2, 130.0), ("ARR2", "E2", 36300.0, 0, 150.0),
-                                                  ("ARR3", "E1", 38400.0, 3, 90.0)):
+    for callsign, entry, time, wake, speed_kt in (
+        ("ARR1", "E1", 36030.0, 2, 130.0),
+        ("ARR2", "E2", 36300.0, 0, 150.0),
+        ("ARR3", "E1", 38400.0, 3, 90.0),
+    ):
         plan = plans[callsign]
         nodes = brute_force_route(entry, "RA")
         assert plan.kind == FlightKind.ARRIVAL and plan.wake_category == wake
         assert plan.route_names == tuple(nodes)
-        assert plan.route_positions[:, :2] == pytest.approx(1000.0 * np.array([NODES_KM[n] for n in nodes]))
+        assert plan.route_positions[:, :2] == pytest.approx(
+            1000.0 * np.array([NODES_KM[n] for n in nodes])
+        )
         assert plan.route_positions[:, 2] == pytest.approx(descent_altitudes(nodes))
-        assert (plan.entry_fix, plan.expected_entry_time, plan.destination_node, plan.runway) == \
-            (entry, pytest.approx(time), "RA", "22L")
+        assert (plan.entry_fix, plan.expected_entry_time, plan.destination_node, plan.runway) == (
+            entry,
+            pytest.approx(time),
+            "RA",
+            "22L",
+        )
         assert plan.requested_altitude == pytest.approx(11000 * FT)
         assert plan.requested_speed == pytest.approx(speed_kt * KT * 1.2)
 
 
 def test_spawning_does_not_change_plans_but_leaving_and_landing_do():
-    """The version stays while aircraft appear and enter; it changes when an arrival lands and when an
+    """The version stays while aircraft appear and enter; it changes when an arrival lands and when
+    an
     en-route aircraft leaves the domain, whose plans are then gone."""
     sim = simulation()
     version = sim.flight_plan_version
-    while sim.time < 36300.0 + 1.0:                 # RTE1 flying, ARR1 and ARR2 entered
+    while sim.time < 36300.0 + 1.0:  # RTE1 flying, ARR1 and ARR2 entered
         sim.step()
         assert sim.flight_plan_version == version or sim.landings
     assert {"ARR1", "ARR2"} <= {a.spec.callsign for a in sim.arrivals}
@@ -139,7 +209,8 @@ def test_spawning_does_not_change_plans_but_leaving_and_landing_do():
 
 
 def test_runway_and_route_commands_change_an_arrival_plan():
-    """RUNWAY for an arrival not yet entered reroutes its plan to the other runway node (new version); a HOLD
+    """RUNWAY for an arrival not yet entered reroutes its plan to the other runway node (new
+    version); a HOLD
     does not change the plan; ROUTE changes it again; a rejected RUNWAY changes nothing."""
     sim = simulation()
     version = sim.flight_plan_version
@@ -152,9 +223,11 @@ def test_runway_and_route_commands_change_an_arrival_plan():
     assert plan.destination_node == "RB"
     with pytest.raises(CommandRejected):
         sim.apply_command(Command("ARR2", CommandType.RUNWAY, runway="09X"))
-    sim.apply_command(Command("ARR2", CommandType.RUNWAY, runway="31L"))         # the same again: no change
+    # the same again: no change
+    sim.apply_command(Command("ARR2", CommandType.RUNWAY, runway="31L"))
     assert sim.flight_plan_version == version + 1
-    sim.apply_command(Command("ARR1", CommandType.RUNWAY, runway="22R"))         # same node, other runway
+    # same node, other runway
+    sim.apply_command(Command("ARR1", CommandType.RUNWAY, runway="22R"))
     assert sim.flight_plan_version == version + 2
     assert by_callsign(sim.flight_plans())["ARR1"].runway == "22R"
     sim.step()
@@ -168,7 +241,8 @@ def test_runway_and_route_commands_change_an_arrival_plan():
 
 
 def test_snapshot_shows_the_waypoints_still_to_fly():
-    """An en-route aircraft's snapshot route is its plan's waypoints not yet sequenced, the next one first."""
+    """An en-route aircraft's snapshot route is its plan's waypoints not yet sequenced, the next
+    one first."""
     sim = simulation()
     seen = []
     while sim.callsigns and sim.callsigns[0] == "RTE1":
@@ -183,14 +257,26 @@ def test_snapshot_shows_the_waypoints_still_to_fly():
 def assert_same_plans(decoded, original):
     assert len(decoded) == len(original)
     for back, plan in zip(decoded, original):
-        for name in ("callsign", "icao_type", "wake_category", "kind", "route_names", "requested_altitude",
-                     "requested_speed", "entry_fix", "expected_entry_time", "destination_node", "runway"):
+        for name in (
+            "callsign",
+            "icao_type",
+            "wake_category",
+            "kind",
+            "route_names",
+            "requested_altitude",
+            "requested_speed",
+            "entry_fix",
+            "expected_entry_time",
+            "destination_node",
+            "runway",
+        ):
             assert getattr(back, name) == getattr(plan, name), name
         assert np.array_equal(back.route_positions, plan.route_positions)
 
 
 def test_flight_plan_message_round_trip():
-    """flight_plan_array -> flight_plans_from_message gives back every field; header stamp and frame set."""
+    """flight_plan_array -> flight_plans_from_message gives back every field; header stamp and
+    frame set."""
     sim = simulation()
     sim.apply_command(Command("ARR1", CommandType.RUNWAY, runway="31L"))
     plans = sim.flight_plans()
@@ -201,17 +287,21 @@ def test_flight_plan_message_round_trip():
     assert_same_plans(flight_plans_from_message(message), plans)
 
 
-@pytest.mark.parametrize("damage, fragment", [
-    (lambda m: setattr(m.plans[0].route[1].position, "y", math.nan), "non-finite position"),
-    (lambda m: setattr(m.plans[2], "requested_speed", math.inf), "non-finite"),
-    (lambda m: setattr(m.plans[1], "callsign", "RTE1"), "duplicate"),
-    (lambda m: setattr(m.plans[3], "kind", 5), "unknown kind"),
-    (lambda m: setattr(m.plans[3], "wake_category", 9), "wake category"),
-    (lambda m: setattr(m.plans[0], "callsign", ""), "callsign"),
-    (lambda m: setattr(m.plans[0].route[0], "name", ""), "no name"),
-])
+@pytest.mark.parametrize(
+    "damage, fragment",
+    [
+        (lambda m: setattr(m.plans[0].route[1].position, "y", math.nan), "non-finite position"),
+        (lambda m: setattr(m.plans[2], "requested_speed", math.inf), "non-finite"),
+        (lambda m: setattr(m.plans[1], "callsign", "RTE1"), "duplicate"),
+        (lambda m: setattr(m.plans[3], "kind", 5), "unknown kind"),
+        (lambda m: setattr(m.plans[3], "wake_category", 9), "wake category"),
+        (lambda m: setattr(m.plans[0], "callsign", ""), "callsign"),
+        (lambda m: setattr(m.plans[0].route[0], "name", ""), "no name"),
+    ],
+)
 def test_invalid_flight_plan_messages_are_refused(damage, fragment):
-    """NaN positions, non-finite values, duplicate callsigns, unknown kinds or categories and empty names
+    """NaN positions, non-finite values, duplicate callsigns, unknown kinds or categories and empty
+    names
     are ValueErrors naming the problem."""
     message = flight_plan_array(simulation().flight_plans(), 36000.0, "map")
     damage(message)
@@ -220,7 +310,8 @@ def test_invalid_flight_plan_messages_are_refused(damage, fragment):
 
 
 def test_flight_plan_compares_by_identity():
-    """Plans hold arrays, so they compare by identity; contents compare through route_names/route_positions."""
+    """Plans hold arrays, so they compare by identity; contents compare through
+    route_names/route_positions."""
     plan = simulation().flight_plans()[0]
     assert isinstance(plan, FlightPlan) and plan == plan
     copy = flight_plans_from_message(flight_plan_array([plan], 0.0, "map"))[0]

@@ -20,8 +20,8 @@ import pytest
 from scipy import stats
 
 from atm_common import scenario
-from atm_sim.engine import Simulation
 from atm_common.weather import StormCell, StormTruth, ellipse_shape_matrix, rotation
+from atm_sim.engine import Simulation
 
 KT = 1852.0 / 3600.0
 
@@ -38,16 +38,25 @@ def own_shape(a, b, phi):
     return np.outer(u, u) / a**2 + np.outer(w, w) / b**2
 
 
-C0 = np.array([10_000.0, -5_000.0])         # [m]
-DRIFT = np.array([12.0, -4.0])               # [m/s]
-Q = np.array([[2.0, 0.6], [0.6, 1.0]]) * 1e6 / 60.0     # km^2/min -> m^2/s, correlated axes
+C0 = np.array([10_000.0, -5_000.0])  # [m]
+DRIFT = np.array([12.0, -4.0])  # [m/s]
+Q = np.array([[2.0, 0.6], [0.6, 1.0]]) * 1e6 / 60.0  # km^2/min -> m^2/s, correlated axes
 M_NOMINAL = own_shape(21_100.0, 7_200.0, 0.4)
 
 
-def make_cell(cell_id=1, diffusion=Q, rotation_bound=math.pi / 6, center=C0, drift=DRIFT, shape=M_NOMINAL):
-    return StormCell(cell_id=cell_id, center=np.array(center, dtype=float), altitude=11_000.0,
-                     shape_matrix=np.array(shape, dtype=float), drift=np.array(drift, dtype=float),
-                     diffusion=np.array(diffusion, dtype=float), rotation_bound=rotation_bound, protected_radius=8000.0)
+def make_cell(
+    cell_id=1, diffusion=Q, rotation_bound=math.pi / 6, center=C0, drift=DRIFT, shape=M_NOMINAL
+):
+    return StormCell(
+        cell_id=cell_id,
+        center=np.array(center, dtype=float),
+        altitude=11_000.0,
+        shape_matrix=np.array(shape, dtype=float),
+        drift=np.array(drift, dtype=float),
+        diffusion=np.array(diffusion, dtype=float),
+        rotation_bound=rotation_bound,
+        protected_radius=8000.0,
+    )
 
 
 def moment_checks(centers, mu, cov, n_tests_extra=0):
@@ -57,18 +66,24 @@ def moment_checks(centers, mu, cov, n_tests_extra=0):
     alpha = 1e-3 / n_tests
     mean_dev = centers.mean(axis=0) - mu
     hotelling = n * mean_dev @ np.linalg.solve(cov, mean_dev)
-    assert hotelling < stats.chi2.isf(alpha, 2), f"mean {centers.mean(axis=0)} vs {mu}: T^2 = {hotelling:.2f}"
+    assert hotelling < stats.chi2.isf(alpha, 2), (
+        f"mean {centers.mean(axis=0)} vs {mu}: T^2 = {hotelling:.2f}"
+    )
     y = np.linalg.solve(np.linalg.cholesky(cov), (centers - mu).T).T
     lo, hi = stats.chi2.ppf(alpha / 2, n), stats.chi2.isf(alpha / 2, n)
     for axis in range(2):
-        assert lo < np.sum(y[:, axis] ** 2) < hi, f"whitened variance {axis}: {np.mean(y[:, axis] ** 2):.4f}"
+        assert lo < np.sum(y[:, axis] ** 2) < hi, (
+            f"whitened variance {axis}: {np.mean(y[:, axis] ** 2):.4f}"
+        )
     assert abs(np.sum(y[:, 0] * y[:, 1]) / math.sqrt(n)) < stats.norm.isf(alpha / 2)
 
 
 def test_centre_drift_and_spread_eq_4_2():
-    """3000 independent cells after steps of 30, 90, 60, 120, 300 s (T = 600 s): centre ~ N(c0 + b T, Q T).
+    """3000 independent cells after steps of 30, 90, 60, 120, 300 s (T = 600 s): centre ~ N(c0 + b
+    T, Q T).
 
-    Uneven steps check that Q is a covariance *rate* (a per-step N(0, Q) or a dt^2 scaling would fail).
+    Uneven steps check that Q is a covariance *rate* (a per-step N(0, Q) or a dt^2 scaling would
+    fail).
     """
     n = 3000
     truth = StormTruth([make_cell(i) for i in range(n)], np.random.default_rng(4242))
@@ -93,7 +108,9 @@ def test_singular_diffusion_steps():
     north follows the drift exactly, east has variance q T (chi2, alpha 1e-3)."""
     q = 1e6 / 60.0
     n, dt, k = 1000, 60.0, 5
-    truth = StormTruth([make_cell(i, diffusion=np.diag([q, 0.0])) for i in range(n)], np.random.default_rng(3))
+    truth = StormTruth(
+        [make_cell(i, diffusion=np.diag([q, 0.0])) for i in range(n)], np.random.default_rng(3)
+    )
     for _ in range(k):
         truth.step(dt)
     assert truth.centers[:, 1] == pytest.approx(C0[1] + DRIFT[1] * k * dt, abs=1e-6)
@@ -110,11 +127,15 @@ def test_zero_diffusion_is_deterministic():
 
 
 def test_rotation_angle_uniform_and_shape_rotated():
-    """resample_rotation draws theta ~ U[-a, a] (KS test, p > 1e-3, pooled over 5 redraws of 1000 cells)
-    and the true shape is R(theta) M R(theta)^T: same eigenvalues as M, rotated major-axis tip on the boundary."""
+    """resample_rotation draws theta ~ U[-a, a] (KS test, p > 1e-3, pooled over 5 redraws of 1000
+    cells)
+    and the true shape is R(theta) M R(theta)^T: same eigenvalues as M, rotated major-axis tip on
+    the boundary."""
     a = math.pi / 6
     n = 1000
-    truth = StormTruth([make_cell(i, rotation_bound=a) for i in range(n)], np.random.default_rng(11))
+    truth = StormTruth(
+        [make_cell(i, rotation_bound=a) for i in range(n)], np.random.default_rng(11)
+    )
     angles = []
     for _ in range(5):
         truth.resample_rotation()
@@ -133,18 +154,28 @@ def test_rotation_angle_uniform_and_shape_rotated():
 
 
 def test_rotation_bounds_per_cell():
-    """Each cell draws within its own bound: theta / a_i ~ U[-1, 1] (KS, p > 1e-3); a = 0 gives theta = 0."""
+    """Each cell draws within its own bound: theta / a_i ~ U[-1, 1] (KS, p > 1e-3); a = 0 gives
+    theta = 0."""
     bounds = np.linspace(0.05, 1.0, 2000)
-    truth = StormTruth([make_cell(i, rotation_bound=b) for i, b in enumerate(bounds)] + [make_cell(2000, rotation_bound=0.0)],
-                       np.random.default_rng(5))
+    truth = StormTruth(
+        [make_cell(i, rotation_bound=b) for i, b in enumerate(bounds)]
+        + [make_cell(2000, rotation_bound=0.0)],
+        np.random.default_rng(5),
+    )
     truth.resample_rotation()
     assert truth.angles[-1] == 0.0
-    assert stats.kstest(truth.angles[:-1] / bounds, stats.uniform(loc=-1, scale=2).cdf).pvalue > 1e-3
+    assert (
+        stats.kstest(truth.angles[:-1] / bounds, stats.uniform(loc=-1, scale=2).cdf).pvalue > 1e-3
+    )
 
 
 def test_forecast_moves_true_centre_with_drift():
-    """forecast(leads) gives c(now) + b lead with the nominal (unrotated) shape and leaves the truth alone."""
-    truth = StormTruth([make_cell(1), make_cell(2, center=[0.0, 0.0], drift=[-3.0, 7.0])], np.random.default_rng(8))
+    """forecast(leads) gives c(now) + b lead with the nominal (unrotated) shape and leaves the
+    truth alone."""
+    truth = StormTruth(
+        [make_cell(1), make_cell(2, center=[0.0, 0.0], drift=[-3.0, 7.0])],
+        np.random.default_rng(8),
+    )
     truth.step(120.0)
     truth.resample_rotation()
     now = truth.centers.copy()
@@ -160,26 +191,32 @@ def test_forecast_moves_true_centre_with_drift():
     assert np.array_equal(truth.centers, now)
 
 
-@pytest.mark.parametrize("shape", [
-    [[1.0, 0.0], [0.0, -1.0]],          # indefinite
-    [[1.0, 2.0], [2.0, 1.0]],           # indefinite, positive diagonal
-    [[1.0, 0.0], [0.0, 0.0]],           # singular
-    [[1.0, 0.5], [0.0, 1.0]],           # not symmetric
-    [[np.nan, 0.0], [0.0, 1.0]],
-    [1.0, 1.0],                         # wrong shape
-])
+@pytest.mark.parametrize(
+    "shape",
+    [
+        [[1.0, 0.0], [0.0, -1.0]],  # indefinite
+        [[1.0, 2.0], [2.0, 1.0]],  # indefinite, positive diagonal
+        [[1.0, 0.0], [0.0, 0.0]],  # singular
+        [[1.0, 0.5], [0.0, 1.0]],  # not symmetric
+        [[np.nan, 0.0], [0.0, 1.0]],
+        [1.0, 1.0],  # wrong shape
+    ],
+)
 def test_cell_rejects_bad_shape_matrix(shape):
     """A cell's shape matrix must be 2x2, finite, symmetric and positive definite."""
     with pytest.raises(ValueError):
         make_cell(shape=shape)
 
 
-@pytest.mark.parametrize("kwargs", [
-    {"diffusion": [[1.0, 0.0], [0.0, -1.0]]},
-    {"diffusion": [[1.0, 2.0], [2.0, 1.0]]},
-    {"rotation_bound": -0.1},
-    {"rotation_bound": 4.0},
-])
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"diffusion": [[1.0, 0.0], [0.0, -1.0]]},
+        {"diffusion": [[1.0, 2.0], [2.0, 1.0]]},
+        {"rotation_bound": -0.1},
+        {"rotation_bound": 4.0},
+    ],
+)
 def test_cell_rejects_bad_diffusion_and_bounds(kwargs):
     """Q must be symmetric positive semi-definite and the rotation bound within [0, pi]."""
     with pytest.raises(ValueError):
@@ -192,7 +229,7 @@ def test_ellipse_shape_matrix_semi_axes_from_eigenvalues():
     a, b, phi = 21_100.0, 7_200.0, 0.3
     m = ellipse_shape_matrix((a, b), phi)
     assert np.allclose(m, m.T)
-    values, vectors = np.linalg.eigh(m)                     # ascending: 1/a^2 first
+    values, vectors = np.linalg.eigh(m)  # ascending: 1/a^2 first
     assert 1 / np.sqrt(values) == pytest.approx([a, b], rel=1e-12)
     major = vectors[:, 0]
     assert abs(major @ np.array([math.cos(phi), math.sin(phi)])) == pytest.approx(1.0, rel=1e-12)
@@ -210,17 +247,34 @@ def test_ellipse_shape_matrix_semi_axes_from_eigenvalues():
 
 
 def test_scenario_cell_units():
-    """A YAML cell converts: km -> m, compass orientation -> ENU, kt -> m/s, km^2/min -> m^2/s, deg -> rad."""
-    doc = {"duration_min": 10, "weather": {"cells": [{
-        "id": 3, "center_km": [-550, -215], "altitude_ft": 36000, "semi_axes_km": [21.1, 7.2],
-        "orientation_deg": 30, "drift_kt": [0, 15], "center_noise_km2_per_min": 1.0,
-        "rotation_bound_deg": 30, "protected_radius_km": 8}]}}
+    """A YAML cell converts: km -> m, compass orientation -> ENU, kt -> m/s, km^2/min -> m^2/s, deg
+    -> rad."""
+    doc = {
+        "duration_min": 10,
+        "weather": {
+            "cells": [
+                {
+                    "id": 3,
+                    "center_km": [-550, -215],
+                    "altitude_ft": 36000,
+                    "semi_axes_km": [21.1, 7.2],
+                    "orientation_deg": 30,
+                    "drift_kt": [0, 15],
+                    "center_noise_km2_per_min": 1.0,
+                    "rotation_bound_deg": 30,
+                    "protected_radius_km": 8,
+                }
+            ]
+        },
+    }
     cell = scenario.parse_scenario(doc).weather.cells[0]
     assert cell.cell_id == 3
     assert cell.center == pytest.approx([-550_000.0, -215_000.0])
     assert cell.altitude == pytest.approx(36000 * 0.3048)
     # Compass 30 deg (north-north-east) is ENU angle 60 deg.
-    assert cell.shape_matrix == pytest.approx(own_shape(21_100.0, 7_200.0, math.radians(60.0)), rel=1e-12)
+    assert cell.shape_matrix == pytest.approx(
+        own_shape(21_100.0, 7_200.0, math.radians(60.0)), rel=1e-12
+    )
     assert cell.drift == pytest.approx([0.0, 15 * KT])
     assert cell.diffusion == pytest.approx(np.eye(2) * 1e6 / 60.0)
     assert cell.rotation_bound == pytest.approx(math.pi / 6)
@@ -228,11 +282,19 @@ def test_scenario_cell_units():
 
 
 def test_engine_redraws_rotation_every_rotation_period():
-    """In a Simulation (10 s steps, 1 min rotation period) the true cell's angle changes only when the
+    """In a Simulation (10 s steps, 1 min rotation period) the true cell's angle changes only when
+    the
     clock crosses a whole minute, and forecasts are issued for now + 0, 5, ..., 30 min."""
-    doc = {"duration_min": 10, "start_time": "20:00",
-           "weather": {"rotation_period_min": 1, "forecast_step_min": 5, "forecast_horizon_min": 30,
-                       "cells": [{"center_km": [0, 0], "semi_axes_km": [10, 5], "rotation_bound_deg": 30}]}}
+    doc = {
+        "duration_min": 10,
+        "start_time": "20:00",
+        "weather": {
+            "rotation_period_min": 1,
+            "forecast_step_min": 5,
+            "forecast_horizon_min": 30,
+            "cells": [{"center_km": [0, 0], "semi_axes_km": [10, 5], "rotation_bound_deg": 30}],
+        },
+    }
     sim = Simulation(scenario.parse_scenario(doc), seed=1, physics_step=10.0)
     angles = [sim.storms.angles[0]]
     times = [sim.time]
@@ -240,7 +302,9 @@ def test_engine_redraws_rotation_every_rotation_period():
         sim.step()
         angles.append(sim.storms.angles[0])
         times.append(sim.time)
-    changed = [t for t, before, after in zip(times[1:], angles[:-1], angles[1:]) if after != before]
+    changed = [
+        t for t, before, after in zip(times[1:], angles[:-1], angles[1:]) if after != before
+    ]
     assert changed == [72000.0 + 60.0 * k for k in range(1, 6)]
     valid, cells = sim.forecast_cells()
     assert valid == pytest.approx(sim.time + 300.0 * np.arange(7))
@@ -248,10 +312,17 @@ def test_engine_redraws_rotation_every_rotation_period():
 
 
 def test_true_shape_is_the_forecast_shape_at_issue_times():
-    """Eq. 4.3: theta = 0 when a forecast is issued (the truth is observed), uniform in [-a, a] after."""
-    doc = {"duration_min": 30, "start_time": "20:00",
-           "weather": {"rotation_period_min": 1, "forecast_period_min": 5,
-                       "cells": [{"center_km": [0, 0], "semi_axes_km": [10, 5], "rotation_bound_deg": 30}]}}
+    """Eq. 4.3: theta = 0 when a forecast is issued (the truth is observed), uniform in [-a, a]
+    after."""
+    doc = {
+        "duration_min": 30,
+        "start_time": "20:00",
+        "weather": {
+            "rotation_period_min": 1,
+            "forecast_period_min": 5,
+            "cells": [{"center_km": [0, 0], "semi_axes_km": [10, 5], "rotation_bound_deg": 30}],
+        },
+    }
     sim = Simulation(scenario.parse_scenario(doc), seed=2, physics_step=60.0)
     nominal = ellipse_shape_matrix((10_000.0, 5_000.0), 0.0)
     for minute in range(0, 21):

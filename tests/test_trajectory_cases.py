@@ -24,28 +24,51 @@ MMO = openap.prop.aircraft("A320")["mmo"]
 OEW = openap.prop.aircraft("A320")["oew"]
 
 
-def resimulate(planner: TrajectoryPlanner, plan, obstacles=None, wind=None) -> tuple[np.ndarray, np.ndarray]:
+def resimulate(
+    planner: TrajectoryPlanner, plan, obstacles=None, wind=None
+) -> tuple[np.ndarray, np.ndarray]:
     """(times (k,), states (k, n)) of the plan's inputs integrated by scipy."""
     obstacles = plan.obstacles if obstacles is None else obstacles
     model = planner.model(len(obstacles))
     initial = plan.initial_state
-    x = model.state(initial.position, initial.airspeed, initial.heading, initial.mass, initial.flight_path_angle)
-    params = model.parameters(plan.goal, wind if wind is not None else plan.wind, obstacles, planner.settings.weights,
-                              mass_reference=initial.mass, altitude=initial.position[2])
+    x = model.state(
+        initial.position,
+        initial.airspeed,
+        initial.heading,
+        initial.mass,
+        initial.flight_path_angle,
+    )
+    params = model.parameters(
+        plan.goal,
+        wind if wind is not None else plan.wind,
+        obstacles,
+        planner.settings.weights,
+        mass_reference=initial.mass,
+        altitude=initial.position[2],
+    )
     control = plan.trajectory.control
     times, states = [np.zeros(1)], [x[None, :]]
     state, inputs = ca.SX.sym("x", model.system.n_states), ca.SX.sym("u", model.system.n_inputs)
     for i, q in enumerate(control.modes):
         # the mode's vector field with this plan's parameters bound (halves the call overhead)
-        f = ca.Function("f", [state, inputs], [model.system.mode(q).dynamics(state, inputs, params)])
+        f = ca.Function(
+            "f", [state, inputs], [model.system.mode(q).dynamics(state, inputs, params)]
+        )
         signal = control.inputs[i]
         for k in range(signal.coefficients.shape[0]):
             a, b = signal.breaks[k], signal.breaks[k + 1]
             if b <= a:
                 continue
             grid = np.linspace(a, b, max(2, int(np.ceil(b - a)) + 1))
-            solution = solve_ivp(lambda t, s: np.asarray(f(s, signal(t))).ravel(), (a, b), x,
-                                 method="DOP853", t_eval=grid, rtol=1e-9, atol=1e-9 * np.abs(x) + 1e-9)
+            solution = solve_ivp(
+                lambda t, s, f=f, signal=signal: np.asarray(f(s, signal(t))).ravel(),
+                (a, b),
+                x,
+                method="DOP853",
+                t_eval=grid,
+                rtol=1e-9,
+                atol=1e-9 * np.abs(x) + 1e-9,
+            )
             assert solution.success
             x = solution.y[:, -1]
             times.append(solution.t[1:])
@@ -79,7 +102,8 @@ def test_case1_inserts_a_speed_maneuver_that_lowers_the_cost(case1) -> None:
     assert 1 in plan.mode_sequence and 2 in plan.mode_sequence  # a speed maneuver was inserted
     assert last.cost < 0.97 * first.cost  # the thesis: 214.23 -> 202.97 (-5.3 %)
     assert plan.final_time < first.final_time
-    assert plan.theta > -case.settings.theta_tolerance  # stopped because no insertion helps any more
+    # stopped because no insertion helps any more
+    assert plan.theta > -case.settings.theta_tolerance
 
 
 def test_case1_plan_keeps_storm_and_envelope_on_an_independent_simulation(case1) -> None:
@@ -94,8 +118,13 @@ def test_case1_plan_keeps_storm_and_envelope_on_an_independent_simulation(case1)
     # the returned trajectory is the one the inputs fly, and its cost is the reported one
     assert np.max(np.hypot(x[-1] - plan.positions[-1, 0], y[-1] - plan.positions[-1, 1])) < 1.0
     weights = case.settings.weights
-    cost = (weights.distance * ((x[-1] - case.goal[0]) ** 2 + (y[-1] - case.goal[1]) ** 2) / weights.distance_unit**2
-            - weights.mass * (m[-1] - case.initial.mass) / weights.mass_unit + weights.time * times[-1])
+    cost = (
+        weights.distance
+        * ((x[-1] - case.goal[0]) ** 2 + (y[-1] - case.goal[1]) ** 2)
+        / weights.distance_unit**2
+        - weights.mass * (m[-1] - case.initial.mass) / weights.mass_unit
+        + weights.time * times[-1]
+    )
     assert abs(cost - plan.cost) < 1e-4 * plan.cost
 
 
@@ -117,8 +146,10 @@ def test_case2_climbs_over_the_storm_and_lowers_the_cost(case2) -> None:
     assert h.max() <= 11500.0 + 1e-3 and h.min() >= FL360 - 1e-3
     assert (V / speed_of_sound(h)).max() <= MMO * (1 + 1e-6)
     climb_rate = V * np.sin(gamma)
-    in_mode3 = np.isin(np.searchsorted(plan.trajectory.control.boundaries, times, side="right") - 1,
-                       [k for k, q in enumerate(plan.trajectory.control.modes) if q == 3])
+    in_mode3 = np.isin(
+        np.searchsorted(plan.trajectory.control.boundaries, times, side="right") - 1,
+        [k for k, q in enumerate(plan.trajectory.control.modes) if q == 3],
+    )
     wrap = openap.WRAP("A320")
     assert climb_rate[in_mode3].max() <= wrap.climb_vs_conmach()["maximum"] * (1 + 1e-6)
     assert climb_rate[in_mode3].min() >= wrap.descent_vs_conmach()["minimum"] * (1 + 1e-6)
@@ -126,7 +157,9 @@ def test_case2_climbs_over_the_storm_and_lowers_the_cost(case2) -> None:
 
 def test_moved_storm_is_detected_and_replanned_warm(case1) -> None:
     case, planner, plan = case1
-    moved = EllipsoidObstacle(case.obstacles[0].center + np.array([0.0, 2 * KM, 0.0]), case.obstacles[0].shape_matrix)
+    moved = EllipsoidObstacle(
+        case.obstacles[0].center + np.array([0.0, 2 * KM, 0.0]), case.obstacles[0].shape_matrix
+    )
     report = planner.check(plan, [moved])
     assert not report.feasible and report.violations  # the old plan now cuts the storm
     planner.prepare_replan(plan)
@@ -136,18 +169,30 @@ def test_moved_storm_is_detected_and_replanned_warm(case1) -> None:
     assert planner.check(replanned, [moved]).feasible
     times, states = resimulate(planner, replanned, [moved])
     i = planner.model(1).index
-    storm = ((states[:, i["x"]] - moved.center[0]) / (21.1 * KM)) ** 2 + \
-        ((states[:, i["y"]] - moved.center[1]) / (7.2 * KM)) ** 2
+    storm = ((states[:, i["x"]] - moved.center[0]) / (21.1 * KM)) ** 2 + (
+        (states[:, i["y"]] - moved.center[1]) / (7.2 * KM)
+    ) ** 2
     assert storm.min() >= 1.0 - 1e-6
     # The primal-dual warm start needs fewer IPOPT iterations than a cold start of the same NLP
     # from the same primal point (the previous plan), and reaches the same optimum.
     model = planner.model(1)
     initial = case.initial
     x0 = model.state(initial.position, initial.airspeed, initial.heading, initial.mass)
-    params = model.parameters(case.goal, case.wind, [moved], case.settings.weights, mass_reference=initial.mass,
-                              altitude=initial.position[2])
+    params = model.parameters(
+        case.goal,
+        case.wind,
+        [moved],
+        case.settings.weights,
+        mass_reference=initial.mass,
+        altitude=initial.position[2],
+    )
     nlp = transcription(model.system, plan.warm_start.modes, case.settings.algorithm().stage1)
-    cold = nlp.solve(x0, params, guess=nlp.guess_from_trajectory(plan.trajectory), backoff=plan.warm_start.backoff)
+    cold = nlp.solve(
+        x0,
+        params,
+        guess=nlp.guess_from_trajectory(plan.trajectory),
+        backoff=plan.warm_start.backoff,
+    )
     warm = nlp.solve(x0, params, warm_start=plan.warm_start, backoff=plan.warm_start.backoff)
     assert cold.success and warm.success
     assert warm.iterations < cold.iterations

@@ -28,17 +28,30 @@ def _system() -> SwitchedSystem:
     x, u, p = ca.SX.sym("x", 2), ca.SX.sym("u", 1), ca.SX.sym("p", 2)
     fields = {
         1: (ca.vertcat(x[1], -ca.sin(x[0]) + u[0]), x[0] ** 2 + 0.1 * u[0] ** 2),
-        2: (ca.vertcat(x[1] + 0.5 * x[0] * u[0], -x[0] - 0.3 * x[1] ** 3), 0.5 * ca.sumsqr(x) + 0.2 * u[0] ** 2),
+        2: (
+            ca.vertcat(x[1] + 0.5 * x[0] * u[0], -x[0] - 0.3 * x[1] ** 3),
+            0.5 * ca.sumsqr(x) + 0.2 * u[0] ** 2,
+        ),
         3: (ca.vertcat(-x[0] + u[0] ** 2, x[0] * x[1]), x[1] ** 2 + 1.0),
     }
     modes = tuple(
-        Mode(q, f"mode {q}", ca.Function(f"f{q}", [x, u, p], [f]), ca.Function(f"l{q}", [x, u, p], [ell]), (0,),
-             ca.Function(f"b{q}", [x, p], [ca.DM([-2.0]), ca.DM([2.0])]), (np.array([-2.0]), np.array([2.0])),
-             np.zeros(1))
-        for q, (f, ell) in fields.items())
+        Mode(
+            q,
+            f"mode {q}",
+            ca.Function(f"f{q}", [x, u, p], [f]),
+            ca.Function(f"l{q}", [x, u, p], [ell]),
+            (0,),
+            ca.Function(f"b{q}", [x, p], [ca.DM([-2.0]), ca.DM([2.0])]),
+            (np.array([-2.0]), np.array([2.0])),
+            np.zeros(1),
+        )
+        for q, (f, ell) in fields.items()
+    )
     h = ca.Function("h", [x, p], [ca.vertcat(x[0] - 5.0, x[1] ** 2 - 1.0)])
     g = ca.Function("g", [x, p], [ca.sumsqr(x - p)])
-    return SwitchedSystem(("a", "b"), ("u",), modes, h, ("x_max", "speed"), g, 2, np.ones(2), np.ones(1))
+    return SwitchedSystem(
+        ("a", "b"), ("u",), modes, h, ("x_max", "speed"), g, 2, np.ones(2), np.ones(1)
+    )
 
 
 SYSTEM = _system()
@@ -49,7 +62,9 @@ SIGNAL = PiecewiseQuadratic.linear(_KNOTS, (0.5 * np.sin(1.3 * _KNOTS) + 0.2)[:,
 
 def _control(switches: tuple[float, float]) -> HybridControl:
     bounds = np.array([0.0, switches[0], switches[1], FINAL_TIME])
-    return HybridControl((1, 2, 1), bounds, tuple(SIGNAL.restrict(bounds[i], bounds[i + 1]) for i in range(3)))
+    return HybridControl(
+        (1, 2, 1), bounds, tuple(SIGNAL.restrict(bounds[i], bounds[i + 1]) for i in range(3))
+    )
 
 
 def _reference(control: HybridControl) -> tuple[float, np.ndarray, dict]:
@@ -65,10 +80,14 @@ def _reference(control: HybridControl) -> tuple[float, np.ndarray, dict]:
             if b <= a:
                 continue
 
-            def rhs(t, state, q=q):
+            def rhs(t, state, q=q, signal=signal):
                 u = signal(t)
-                return np.concatenate([np.asarray(f[q](state[:2], u, PARAMETERS)).ravel(),
-                                       [float(ell[q](state[:2], u, PARAMETERS))]])
+                return np.concatenate(
+                    [
+                        np.asarray(f[q](state[:2], u, PARAMETERS)).ravel(),
+                        [float(ell[q](state[:2], u, PARAMETERS))],
+                    ]
+                )
 
             solution = solve_ivp(rhs, (a, b), z, method="DOP853", rtol=1e-11, atol=1e-12)
             z = solution.y[:, -1]
@@ -110,10 +129,20 @@ def _one_sided(control: HybridControl, mode: int, time: float, value: np.ndarray
     return 2 * slopes[1] - slopes[0]
 
 
-@pytest.mark.parametrize("mode, time, value", [
-    (3, 0.5, 1.2), (3, 1.5, -0.7), (2, 0.7, 0.3), (3, 0.0, 0.4), (2, FINAL_TIME, 1.0), (1, 2.4, -1.5),
-])
-def test_insertion_cost_derivative_matches_finite_differences(mode: int, time: float, value: float) -> None:
+@pytest.mark.parametrize(
+    "mode, time, value",
+    [
+        (3, 0.5, 1.2),
+        (3, 1.5, -0.7),
+        (2, 0.7, 0.3),
+        (3, 0.0, 0.4),
+        (2, FINAL_TIME, 1.0),
+        (1, 2.4, -1.5),
+    ],
+)
+def test_insertion_cost_derivative_matches_finite_differences(
+    mode: int, time: float, value: float
+) -> None:
     """Prop. 2.4(b): grad_eta J = p(t)^T Delta_eta f + Delta_eta l, including t = 0 and t = t_f."""
     derivative = insertion_derivatives(SYSTEM, BASE_TRAJECTORY, mode, time, np.array([value]))
     truth = _one_sided(BASE, mode, time, np.array([value]))
@@ -121,10 +150,13 @@ def test_insertion_cost_derivative_matches_finite_differences(mode: int, time: f
 
 
 def test_insertion_state_and_constraint_variations_match_finite_differences() -> None:
-    """Prop. 2.4(a) and the term of Eq. 2.37: phi(t, t_hat) Delta_eta f and dh/dx of it at a later time."""
+    """Prop. 2.4(a) and the term of Eq. 2.37: phi(t, t_hat) Delta_eta f and dh/dx of it at a later
+    time."""
     mode, time, value = 3, 0.8, np.array([0.9])
     later = int(np.searchsorted(BASE_TRAJECTORY.times, 2.5))  # a node well after the insertion
-    derivative = insertion_derivatives(SYSTEM, BASE_TRAJECTORY, mode, time, value, points=[(1, later)])
+    derivative = insertion_derivatives(
+        SYSTEM, BASE_TRAJECTORY, mode, time, value, points=[(1, later)]
+    )
     inserted = BASE.insert(mode, time, 1e-3, value)
     half = BASE.insert(mode, time, 5e-4, value)
     _, final, _ = _reference(BASE)
@@ -148,7 +180,8 @@ def test_insertion_state_and_constraint_variations_match_finite_differences() ->
 
 
 def test_inserting_the_active_mode_with_its_own_input_changes_nothing() -> None:
-    """Section 2.4: inserting sigma(t) with mu(t) leaves xi unchanged, so theta_0 = 0 is attainable."""
+    """Section 2.4: inserting sigma(t) with mu(t) leaves xi unchanged, so theta_0 = 0 is
+    attainable."""
     t = 1.4
     derivative = insertion_derivatives(SYSTEM, BASE_TRAJECTORY, 2, t, BASE.input_at(t))
     assert abs(derivative.cost) < 1e-12
@@ -162,8 +195,12 @@ def test_structured_stage1_derivatives_equal_casadi_automatic_ones() -> None:
     from atm_trajectory.stage1 import Stage1Settings, Stage1Transcription
 
     model = A320Model(vertical=True, max_obstacles=1)
-    obstacle = EllipsoidObstacle.ellipse((-2854e3, 5018e3), (10e3, 10e3), altitude=11000.0, vertical_semi_axis=50.0)
-    params = model.parameters((-2754e3, 5018e3, 11000.0), obstacles=[obstacle], mass_reference=62400.0)
+    obstacle = EllipsoidObstacle.ellipse(
+        (-2854e3, 5018e3), (10e3, 10e3), altitude=11000.0, vertical_semi_axis=50.0
+    )
+    params = model.parameters(
+        (-2754e3, 5018e3, 11000.0), obstacles=[obstacle], mass_reference=62400.0
+    )
     x0 = model.state((-3154e3, 5018e3, 11000.0), 218.4, 0.0, 62400.0)
     rng = np.random.default_rng(3)
     values = {}
@@ -175,9 +212,13 @@ def test_structured_stage1_derivatives_equal_casadi_automatic_ones() -> None:
             if derivatives == "structured":
                 w = 0.1 * rng.standard_normal(nlp.n_variables)
                 w[:3] = 0.5
-                P = np.concatenate([params, x0, 0.01 * rng.random(model.system.n_constraints * 12)])
+                P = np.concatenate(
+                    [params, x0, 0.01 * rng.random(model.system.n_constraints * 12)]
+                )
                 lam = rng.standard_normal(nlp.n_constraints)
-            hessian = np.triu(np.array(ca.densify(solver.get_function("nlp_hess_l")(w, P, 0.7, lam))))
+            hessian = np.triu(
+                np.array(ca.densify(solver.get_function("nlp_hess_l")(w, P, 0.7, lam)))
+            )
             jacobian = np.array(ca.densify(solver.get_function("nlp_jac_g")(w, P)[1]))
             gradient = np.array(solver.get_function("nlp_grad_f")(w, P)[1]).ravel()
             values[derivatives] = (hessian, jacobian, gradient)

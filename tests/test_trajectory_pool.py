@@ -14,6 +14,7 @@ import threading
 
 import numpy as np
 import pytest
+
 from atm_trajectory.forecast import CellTrack, clearance
 from atm_trajectory.online import CHECK, PLAN, REPLAN, OnlinePlanner, PlanningJob, route_goal
 from atm_trajectory.planner import AircraftState, PlannerSettings, PlanStatus
@@ -24,62 +25,122 @@ SPEED = 218.0
 SETTINGS = PlannerSettings(samples_per_mode=20, max_iterations=2, solver_iterations=300)
 
 
-def static_cell(cell_id: int, east: float, north: float, radius: float, protected: float = 5 * KM) -> CellTrack:
-    shape = np.eye(2) / radius ** 2
-    return CellTrack(cell_id, times=np.array([0.0, 1e5]), centers=np.array([[east, north], [east, north]]),
-                     shape_matrices=np.array([shape, shape]), altitude=11000.0, protected_radius=protected,
-                     vertical_semi_axis=0.0)
+def static_cell(
+    cell_id: int, east: float, north: float, radius: float, protected: float = 5 * KM
+) -> CellTrack:
+    shape = np.eye(2) / radius**2
+    return CellTrack(
+        cell_id,
+        times=np.array([0.0, 1e5]),
+        centers=np.array([[east, north], [east, north]]),
+        shape_matrices=np.array([shape, shape]),
+        altitude=11000.0,
+        protected_radius=protected,
+        vertical_semi_axis=0.0,
+    )
 
 
-ROUTE = [("A", np.array([100 * KM, 0.0, 11000.0])), ("B", np.array([200 * KM, 0.0, 11000.0])),
-         ("C", np.array([300 * KM, 0.0, 11000.0]))]
+ROUTE = [
+    ("A", np.array([100 * KM, 0.0, 11000.0])),
+    ("B", np.array([200 * KM, 0.0, 11000.0])),
+    ("C", np.array([300 * KM, 0.0, 11000.0])),
+]
 START = np.array([0.0, 0.0, 11000.0])
 
 
 def test_route_goal_is_the_first_waypoint_beyond_the_last_cell_met():
     assert route_goal(START, SPEED, 0.0, ROUTE, [static_cell(1, 150 * KM, 0.0, 20 * KM)])[0] == "B"
-    assert route_goal(START, SPEED, 0.0, ROUTE, [static_cell(1, 150 * KM, 0.0, 20 * KM),
-                                                 static_cell(2, 250 * KM, 3 * KM, 10 * KM)])[0] == "C"
+    assert (
+        route_goal(
+            START,
+            SPEED,
+            0.0,
+            ROUTE,
+            [static_cell(1, 150 * KM, 0.0, 20 * KM), static_cell(2, 250 * KM, 3 * KM, 10 * KM)],
+        )[0]
+        == "C"
+    )
     assert route_goal(START, SPEED, 0.0, ROUTE, [static_cell(1, 50 * KM, 0.0, 10 * KM)])[0] == "A"
     # A cell 40 km off the route, 10 km radius + 5 km protected: not met.
-    assert route_goal(START, SPEED, 0.0, ROUTE, [static_cell(1, 150 * KM, 40 * KM, 10 * KM)]) is None
+    assert (
+        route_goal(START, SPEED, 0.0, ROUTE, [static_cell(1, 150 * KM, 40 * KM, 10 * KM)]) is None
+    )
     # Only the protected radius reaches the route: met.
-    assert route_goal(START, SPEED, 0.0, ROUTE, [static_cell(1, 150 * KM, 13 * KM, 10 * KM)])[0] == "B"
+    assert (
+        route_goal(START, SPEED, 0.0, ROUTE, [static_cell(1, 150 * KM, 13 * KM, 10 * KM)])[0]
+        == "B"
+    )
     assert route_goal(START, SPEED, 0.0, ROUTE, []) is None
     assert route_goal(START, SPEED, 0.0, [], [static_cell(1, 150 * KM, 0.0, 20 * KM)]) is None
 
 
 def test_route_goal_is_time_consistent():
-    """A cell crossing the second leg northwards at 50 m/s is there at t = 0 but gone when the flight arrives."""
+    """A cell crossing the second leg northwards at 50 m/s is there at t = 0 but gone when the
+    flight arrives."""
     shape = np.eye(2) / (10 * KM) ** 2
-    crossing = CellTrack(7, times=np.array([0.0, 1000.0]), centers=np.array([[150 * KM, 0.0], [150 * KM, 50 * KM]]),
-                         shape_matrices=np.array([shape, shape]), altitude=11000.0, protected_radius=0.0,
-                         vertical_semi_axis=0.0)
-    assert route_goal(START, SPEED, 0.0, ROUTE, [crossing]) is None       # the flight is at 150 km after 688 s
-    late = CellTrack(7, times=crossing.times + 600.0, centers=crossing.centers, shape_matrices=crossing.shape_matrices,
-                     altitude=11000.0, protected_radius=0.0, vertical_semi_axis=0.0)
-    assert route_goal(START, SPEED, 0.0, ROUTE, [late])[0] == "B"          # there at 600-800 s
+    crossing = CellTrack(
+        7,
+        times=np.array([0.0, 1000.0]),
+        centers=np.array([[150 * KM, 0.0], [150 * KM, 50 * KM]]),
+        shape_matrices=np.array([shape, shape]),
+        altitude=11000.0,
+        protected_radius=0.0,
+        vertical_semi_axis=0.0,
+    )
+    # the flight is at 150 km after 688 s
+    assert route_goal(START, SPEED, 0.0, ROUTE, [crossing]) is None
+    late = CellTrack(
+        7,
+        times=crossing.times + 600.0,
+        centers=crossing.centers,
+        shape_matrices=crossing.shape_matrices,
+        altitude=11000.0,
+        protected_radius=0.0,
+        vertical_semi_axis=0.0,
+    )
+    assert route_goal(START, SPEED, 0.0, ROUTE, [late])[0] == "B"  # there at 600-800 s
 
 
 def job(callsign: str, north: float = 0.0, kind: str = PLAN, tracks=None, **fields) -> PlanningJob:
     initial = AircraftState(np.array([0.0, north, 11000.0]), SPEED, 0.0, 62400.0)
     tracks = (static_cell(1, 200 * KM, north + 5 * KM, 30 * KM),) if tracks is None else tracks
-    return PlanningJob(callsign, (400 * KM, north), initial, start_time=0.0, ground_speed=SPEED, wind=None,
-                       tracks=tracks, forecast_id=1, corridor=100 * KM, margin=0.0, kind=kind, **fields)
+    return PlanningJob(
+        callsign,
+        (400 * KM, north),
+        initial,
+        start_time=0.0,
+        ground_speed=SPEED,
+        wind=None,
+        tracks=tracks,
+        forecast_id=1,
+        corridor=100 * KM,
+        margin=0.0,
+        kind=kind,
+        **fields,
+    )
 
 
 @pytest.fixture(scope="module")
 def pool():
     log = []
-    planners = PlannerPool(SETTINGS, workers=2, warm_up=False, log=lambda level, text: log.append((level, text)))
+    planners = PlannerPool(
+        SETTINGS, workers=2, warm_up=False, log=lambda level, text: log.append((level, text))
+    )
     planners.log = log
     yield planners
     planners.close()
 
 
-def run(pool: PlannerPool, callsign: str, prepared, is_goal: bool = False, on_iteration=None) -> Ticket:
-    ticket = Ticket(callsign, prepare=lambda: prepared, on_done=lambda outcome: None, is_goal=is_goal,
-                    on_iteration=on_iteration)
+def run(
+    pool: PlannerPool, callsign: str, prepared, is_goal: bool = False, on_iteration=None
+) -> Ticket:
+    ticket = Ticket(
+        callsign,
+        prepare=lambda: prepared,
+        on_done=lambda outcome: None,
+        is_goal=is_goal,
+        on_iteration=on_iteration,
+    )
     pool.submit(ticket)
     return ticket
 
@@ -88,8 +149,10 @@ def test_pool_plans_as_the_core_does_and_keeps_each_callsign_on_its_worker(pool)
     reference = OnlinePlanner(SETTINGS).run(job("REF"))
     assert reference.planned and reference.plan.obstacles
     iterations = []
-    tickets = [run(pool, f"AC{k}", job(f"AC{k}"), on_iteration=iterations.append if k == 0 else None)
-               for k in range(3)]
+    tickets = [
+        run(pool, f"AC{k}", job(f"AC{k}"), on_iteration=iterations.append if k == 0 else None)
+        for k in range(3)
+    ]
     for ticket in tickets:
         assert ticket.done.wait(600.0)
         outcome = ticket.outcome
@@ -97,14 +160,19 @@ def test_pool_plans_as_the_core_does_and_keeps_each_callsign_on_its_worker(pool)
         assert outcome.plan.mode_sequence == reference.plan.mode_sequence
         assert outcome.plan.cost == pytest.approx(reference.plan.cost, rel=1e-6)
         np.testing.assert_allclose(outcome.plan.positions, reference.plan.positions, atol=1e-3)
-        assert outcome.plan.trajectory is None and outcome.plan.warm_start is None       # crossed processes light
+        # crossed processes light
+        assert outcome.plan.trajectory is None and outcome.plan.warm_start is None
         times = outcome.plan.dense_times
-        assert clearance((static_cell(1, 200 * KM, 5 * KM, 30 * KM),), times, outcome.plan.dense_positions).clear
+        assert clearance(
+            (static_cell(1, 200 * KM, 5 * KM, 30 * KM),), times, outcome.plan.dense_positions
+        ).clear
     assert iterations and iterations[0].iteration == 1
     # The same forecast again: the check runs on the worker holding the plan, which stands.
     check = run(pool, "AC1", job("AC1", kind=CHECK))
     assert check.done.wait(600.0)
-    assert check.outcome.status == PlanStatus.OK and check.outcome.plan is None, check.outcome.message
+    assert check.outcome.status == PlanStatus.OK and check.outcome.plan is None, (
+        check.outcome.message
+    )
     assert "theta" in check.outcome.message
     # The cell moved onto the plan's path: the check re-plans around it, from the geometric guess.
     moved = (static_cell(1, 200 * KM, -25 * KM, 30 * KM),)
@@ -118,10 +186,15 @@ def test_pool_plans_as_the_core_does_and_keeps_each_callsign_on_its_worker(pool)
 
 def test_a_new_goal_preempts_only_its_own_callsign(pool):
     blocker = threading.Event()
-    first = Ticket("SAME", prepare=lambda: (blocker.wait(60.0), job("SAME"))[1], on_done=lambda o: None, is_goal=True)
+    first = Ticket(
+        "SAME",
+        prepare=lambda: (blocker.wait(60.0), job("SAME"))[1],
+        on_done=lambda o: None,
+        is_goal=True,
+    )
     other = run(pool, "OTHER", job("OTHER", north=50 * KM), is_goal=True)
     pool.submit(first)
-    queued = run(pool, "SAME", job("SAME"), is_goal=True)          # waits behind the running first
+    queued = run(pool, "SAME", job("SAME"), is_goal=True)  # waits behind the running first
     replacing = run(pool, "SAME", job("SAME", north=10 * KM), is_goal=True)
     blocker.set()
     for ticket in (first, queued, replacing, other):
@@ -135,8 +208,10 @@ def test_a_new_goal_preempts_only_its_own_callsign(pool):
 
 def test_replans_coalesce_and_yield_to_a_queued_goal(pool):
     blocker = threading.Event()
-    busy = [Ticket(f"BUSY{k}", prepare=lambda: (blocker.wait(60.0), None)[1], on_done=lambda o: None)
-            for k in range(pool.size)]
+    busy = [
+        Ticket(f"BUSY{k}", prepare=lambda: (blocker.wait(60.0), None)[1], on_done=lambda o: None)
+        for k in range(pool.size)
+    ]
     for ticket in busy:
         pool.submit(ticket)
     replan_1 = run(pool, "COAL", job("COAL", kind=REPLAN))

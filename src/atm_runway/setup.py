@@ -20,7 +20,7 @@ setup(
     maintainer="ATM decision-support maintainers",
     maintainer_email="maintainers@atm-decision-support.org",
     description="Runway-configuration switching and arrival scheduling (Stage 1 wind feasibility, "
-                "Stage 2 exact and MILP landing schedules).",
+    "Stage 2 exact and MILP landing schedules).",
     license="Apache-2.0",
     entry_points={
         "console_scripts": [

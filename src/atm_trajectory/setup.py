@@ -19,7 +19,8 @@ setup(
     zip_safe=False,
     maintainer="ATM decision-support maintainers",
     maintainer_email="maintainers@atm-decision-support.org",
-    description="Mode-insertion trajectory optimisation (switched systems, A320) of the ATM decision-support stack.",
+    description="Mode-insertion trajectory optimisation (switched systems, A320) of the ATM "
+    "decision-support stack.",
     license="Apache-2.0",
     entry_points={
         "console_scripts": [

@@ -53,12 +53,15 @@ def tidy(line: str) -> str:
     if not match:
         return line
     level = "" if match["level"] == "INFO" else f"{match['level']} "
-    return f"[{match['node']}] {level}{line[match.end():]}"
+    return f"[{match['node']}] {level}{line[match.end() :]}"
 
 
 NODES = ("reach_avoid", "trajectory_planner", "runway_manager")
-QUIET = re.compile(r": (HEADING|SPEED|TURN_RATE|ALTITUDE|HOLD|RUNWAY|ROUTE|RESUME_NAV) obeyed$|commands sent$")
-READY_TIMEOUT = 180.0       # wall seconds a node may take to get ready (a first run builds the conflict probe)
+QUIET = re.compile(
+    r": (HEADING|SPEED|TURN_RATE|ALTITUDE|HOLD|RUNWAY|ROUTE|RESUME_NAV) obeyed$|commands sent$"
+)
+# wall seconds a node may take to get ready (a first run builds the conflict probe)
+READY_TIMEOUT = 180.0
 
 
 def graph_nodes(arguments: argparse.Namespace, output: Path) -> list[NodeSpec]:
@@ -75,9 +78,22 @@ def graph_nodes(arguments: argparse.Namespace, output: Path) -> list[NodeSpec]:
     unknown = sorted(set(chosen) - set(NODES))
     if unknown:
         raise SystemExit(f"unknown node(s) {', '.join(unknown)}; choose from {', '.join(NODES)}")
-    specs = [NodeSpec("atm_bringup", "recorder", {"use_sim_time": True, "output": str(output / "recording")})] \
-        if arguments.record else []
-    packages = {"reach_avoid": "atm_reach", "trajectory_planner": "atm_trajectory", "runway_manager": "atm_runway"}
+    specs = (
+        [
+            NodeSpec(
+                "atm_bringup",
+                "recorder",
+                {"use_sim_time": True, "output": str(output / "recording")},
+            )
+        ]
+        if arguments.record
+        else []
+    )
+    packages = {
+        "reach_avoid": "atm_reach",
+        "trajectory_planner": "atm_trajectory",
+        "runway_manager": "atm_runway",
+    }
     for name in NODES:
         if name in chosen:
             parameters = dict(runway) if name == "runway_manager" else {}
@@ -110,8 +126,14 @@ class Graph:
         self.selector = selectors.DefaultSelector()
 
     def start(self, spec: NodeSpec) -> None:
-        process = subprocess.Popen(spec.command(self.params_file), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                   start_new_session=True, text=True, bufsize=1)
+        process = subprocess.Popen(
+            spec.command(self.params_file),
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+            text=True,
+            bufsize=1,
+        )
         self.processes[spec.executable] = process
         self.logs[spec.executable] = open(self.output / f"{spec.executable}.log", "w")
         self.seen[spec.executable] = []
@@ -133,19 +155,25 @@ class Graph:
             print(tidy(line), flush=True)
 
     def wait_ready(self, name: str, is_ready, interrupted) -> bool:
-        """Pump the logs until ``is_ready(name)`` (its ready status on /diagnostics), it exits, or the time-out."""
+        """Pump the logs until ``is_ready(name)`` (its ready status on /diagnostics), it exits, or
+        the time-out."""
         deadline = time.monotonic() + READY_TIMEOUT
         while time.monotonic() < deadline and not interrupted():
             if is_ready(name):
                 return True
             if self.processes[name].poll() is not None:
-                print(f"[demo] {name} exited with {self.processes[name].returncode} before it was ready", flush=True)
+                print(
+                    f"[demo] {name} exited with {self.processes[name].returncode} before it was "
+                    "ready",
+                    flush=True,
+                )
                 return False
             self.pump(0.2)
         return False
 
     def finish(self) -> dict[str, int]:
-        """Stop the decision-support nodes, then the recorder (so it records to the end); drain the logs."""
+        """Stop the decision-support nodes, then the recorder (so it records to the end); drain the
+        logs."""
         recorder = {k: v for k, v in self.processes.items() if k == "recorder"}
         stop({k: v for k, v in self.processes.items() if k != "recorder"})
         stop(recorder)
@@ -158,7 +186,8 @@ class Graph:
 
 
 def reach_parameter(params_file: Path, name: str, default):
-    """reach_avoid's parameter ``name`` in the params file (``default`` when it is not there or unreadable)."""
+    """reach_avoid's parameter ``name`` in the params file (``default`` when it is not there or
+    unreadable)."""
     import yaml
 
     try:
@@ -169,17 +198,21 @@ def reach_parameter(params_file: Path, name: str, default):
 
 
 def reach_alert_threshold(params_file: Path, default: float = 0.15) -> float:
-    """reach_avoid's alert_threshold in the params file (a conflict counts as detected from it on)."""
+    """reach_avoid's alert_threshold in the params file (a conflict counts as detected from it
+    on)."""
     return reach_parameter(params_file, "alert_threshold", default)
 
 
 def reach_conflict_table(params_file: Path) -> Path:
     """The conflict-probe table file reach_avoid loads (or builds), from the params file."""
-    return Path(reach_parameter(params_file, "conflict_table", "~/.cache/atm_reach/probe.atmr")).expanduser()
+    return Path(
+        reach_parameter(params_file, "conflict_table", "~/.cache/atm_reach/probe.atmr")
+    ).expanduser()
 
 
 def protected_radius(table: Path) -> float | None:
-    """Rc [m] of a conflict-probe table file, None when it cannot be read (the summary keeps its default)."""
+    """Rc [m] of a conflict-probe table file, None when it cannot be read (the summary keeps its
+    default)."""
     from atm_reach.tables import TableError, load_table
 
     try:
@@ -191,10 +224,14 @@ def protected_radius(table: Path) -> float | None:
 
 def run(arguments: argparse.Namespace) -> int:
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    output = Path(arguments.output or Path("output") / datetime.datetime.now().strftime("demo-%Y%m%d-%H%M%S"))
+    output = Path(
+        arguments.output or Path("output") / datetime.datetime.now().strftime("demo-%Y%m%d-%H%M%S")
+    )
     output.mkdir(parents=True, exist_ok=True)
-    params_file = Path(arguments.params_file or Path(get_package_share_directory("atm_bringup")) / "config"
-                       / "atm_params.yaml")
+    params_file = Path(
+        arguments.params_file
+        or Path(get_package_share_directory("atm_bringup")) / "config" / "atm_params.yaml"
+    )
     from .monitor import GraphSummary, Monitor, summary_text
 
     graph = Graph(output, params_file)
@@ -213,8 +250,13 @@ def run(arguments: argparse.Namespace) -> int:
         for spec in graph_nodes(arguments, output):
             graph.start(spec)
             if spec.executable != "simulator" and not graph.wait_ready(
-                    spec.executable, lambda name: not monitor.readiness.missing([name]), lambda: interrupted):
-                print(f"[demo] {spec.executable} is not ready; going on without waiting", flush=True)
+                spec.executable,
+                lambda name: not monitor.readiness.missing([name]),
+                lambda: interrupted,
+            ):
+                print(
+                    f"[demo] {spec.executable} is not ready; going on without waiting", flush=True
+                )
             elif spec.executable == "reach_avoid":
                 # Separation is judged against the table's protected radius (loaded or just built).
                 radius = protected_radius(conflict_table)
@@ -247,7 +289,9 @@ def run(arguments: argparse.Namespace) -> int:
         try:
             from .pictures import render
 
-            for picture in render(bag, output, conflict_table=conflict_table, alert_threshold=summary.alert_threshold):
+            for picture in render(
+                bag, output, conflict_table=conflict_table, alert_threshold=summary.alert_threshold
+            ):
                 print(f"[demo] picture {picture}", flush=True)
         except Exception as error:  # noqa: BLE001 - the recording stays usable without pictures
             print(f"[demo] pictures failed: {type(error).__name__}: {error}", flush=True)
@@ -258,16 +302,31 @@ def run(arguments: argparse.Namespace) -> int:
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--scenario", help="scenario YAML file (default: the embedded default scenario)")
+    parser.add_argument(
+        "--scenario", help="scenario YAML file (default: the embedded default scenario)"
+    )
     parser.add_argument("--seed", type=int, default=0, help="random seed of the simulator")
-    parser.add_argument("--real-time-factor", type=float, default=None,
-                        help="sim seconds per wall second (default from the params file)")
-    parser.add_argument("--duration", type=float, default=None, help="sim seconds to run (default: the scenario's)")
+    parser.add_argument(
+        "--real-time-factor",
+        type=float,
+        default=None,
+        help="sim seconds per wall second (default from the params file)",
+    )
+    parser.add_argument(
+        "--duration", type=float, default=None, help="sim seconds to run (default: the scenario's)"
+    )
     parser.add_argument("--params-file", help="parameters YAML keyed by node name")
-    parser.add_argument("--nodes", default=",".join(NODES),
-                        help=f"decision-support nodes to start with the simulator (default: {','.join(NODES)})")
-    parser.add_argument("--no-record", dest="record", action="store_false", help="do not record a rosbag2 (MCAP)")
-    parser.add_argument("--progress-period", type=float, default=5.0, help="wall seconds between progress lines")
+    parser.add_argument(
+        "--nodes",
+        default=",".join(NODES),
+        help=f"decision-support nodes to start with the simulator (default: {','.join(NODES)})",
+    )
+    parser.add_argument(
+        "--no-record", dest="record", action="store_false", help="do not record a rosbag2 (MCAP)"
+    )
+    parser.add_argument(
+        "--progress-period", type=float, default=5.0, help="wall seconds between progress lines"
+    )
     parser.add_argument("--output", help="output folder (default: output/demo-<date>-<time>)")
     sys.exit(run(parser.parse_args(argv)))
 

@@ -20,7 +20,7 @@ import time
 
 from atm_common.ros_common import READY_KEY
 
-DEFAULT_TIMEOUT = 300.0     # wall seconds (a first run builds the conflict probe in about 20-60 s)
+DEFAULT_TIMEOUT = 300.0  # wall seconds (a first run builds the conflict probe in about 20-60 s)
 
 
 def status_node(status) -> str:
@@ -29,7 +29,8 @@ def status_node(status) -> str:
 
 
 class ReadinessWatch:
-    """The latest ready value of every node seen on /diagnostics (feed it DiagnosticArray messages)."""
+    """The latest ready value of every node seen on /diagnostics (feed it DiagnosticArray
+    messages)."""
 
     def __init__(self) -> None:
         self.ready: dict[str, bool] = {}
@@ -46,7 +47,8 @@ class ReadinessWatch:
 
 
 def wait_for_nodes(names: list[str], timeout: float) -> int:
-    """Exit code of ``wait_for_nodes``: 0 when every node of ``names`` is ready within ``timeout`` wall seconds."""
+    """Exit code of ``wait_for_nodes``: 0 when every node of ``names`` is ready within ``timeout``
+    wall seconds."""
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -84,8 +86,14 @@ def main(argv: list[str] | None = None) -> None:
     import rclpy.utilities
 
     parser = argparse.ArgumentParser(prog="wait_for_nodes", description=__doc__.split("\n\n")[0])
-    parser.add_argument("nodes", nargs="+", help="node names (reach_avoid, trajectory_planner, runway_manager, ...)")
-    parser.add_argument("--timeout", type=float, default=DEFAULT_TIMEOUT, help="wall seconds to wait at most")
+    parser.add_argument(
+        "nodes",
+        nargs="+",
+        help="node names (reach_avoid, trajectory_planner, runway_manager, ...)",
+    )
+    parser.add_argument(
+        "--timeout", type=float, default=DEFAULT_TIMEOUT, help="wall seconds to wait at most"
+    )
     command_line = sys.argv if argv is None else ["wait_for_nodes", *argv]
     arguments = parser.parse_args(rclpy.utilities.remove_ros_args(command_line)[1:])
     raise SystemExit(wait_for_nodes(arguments.nodes, arguments.timeout))

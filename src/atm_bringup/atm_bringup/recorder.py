@@ -59,6 +59,7 @@ from pathlib import Path
 
 import rclpy
 from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -76,18 +77,18 @@ from rosbags.interfaces import (
 )
 from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
-
-from atm_common.ros_common import READY_KEY, parameter_descriptor
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from std_msgs.msg import Header
 
-DISCOVERY_PERIOD = 0.5      # wall seconds between topic discoveries
-FLUSH_PERIOD = 2.0          # wall seconds between flushes of the pending MCAP chunk to disk
-QUEUE_DEPTH = 1000          # subscription queue: room for a burst while the writer is busy
+from atm_common.ros_common import READY_KEY, parameter_descriptor
+
+DISCOVERY_PERIOD = 0.5  # wall seconds between topic discoveries
+FLUSH_PERIOD = 2.0  # wall seconds between flushes of the pending MCAP chunk to disk
+QUEUE_DEPTH = 1000  # subscription queue: room for a burst while the writer is busy
 CLOCK_TOPIC = "/clock"
 CLOCK_TYPE = "rosgraph_msgs/msg/Clock"
-HOLD_LIMIT = 0.5            # wall seconds a message waits for a later /clock before the clock counts as stopped
-CLOCK_WAIT_WARNING = 5.0    # wall seconds without /clock before saying that messages are held back
+# wall seconds a message waits for a later /clock before the clock counts as stopped
+HOLD_LIMIT = 0.5
+CLOCK_WAIT_WARNING = 5.0  # wall seconds without /clock before saying that messages are held back
 
 
 def _patterns(value) -> list[str]:
@@ -106,13 +107,19 @@ def _qos_time(duration) -> QosTime:
 
 
 def offered_qos(profile: QoSProfile) -> Qos:
-    """A publisher's QoS profile as rosbags records it (rmw enumeration values, durations [s, ns])."""
-    return Qos(history=QosHistory(int(profile.history)), depth=int(profile.depth),
-               reliability=QosReliability(int(profile.reliability)), durability=QosDurability(int(profile.durability)),
-               deadline=_qos_time(profile.deadline), lifespan=_qos_time(profile.lifespan),
-               liveliness=QosLiveliness(int(profile.liveliness)),
-               liveliness_lease_duration=_qos_time(profile.liveliness_lease_duration),
-               avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions))
+    """A publisher's QoS profile as rosbags records it (rmw enumeration values, durations [s,
+    ns])."""
+    return Qos(
+        history=QosHistory(int(profile.history)),
+        depth=int(profile.depth),
+        reliability=QosReliability(int(profile.reliability)),
+        durability=QosDurability(int(profile.durability)),
+        deadline=_qos_time(profile.deadline),
+        lifespan=_qos_time(profile.lifespan),
+        liveliness=QosLiveliness(int(profile.liveliness)),
+        liveliness_lease_duration=_qos_time(profile.liveliness_lease_duration),
+        avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions),
+    )
 
 
 def subscription_qos(offered: list[QoSProfile]) -> QoSProfile:
@@ -123,14 +130,20 @@ def subscription_qos(offered: list[QoSProfile]) -> QoSProfile:
     (a transient_local subscription does not match a volatile one).
     """
     reliable = all(p.reliability == ReliabilityPolicy.RELIABLE for p in offered)
-    latched = bool(offered) and all(p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in offered)
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=QUEUE_DEPTH,
-                      reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+    latched = bool(offered) and all(
+        p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in offered
+    )
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=QUEUE_DEPTH,
+        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
+    )
 
 
 def _referenced_types(fields) -> list[str]:
-    """Message types named by a parsed definition's fields (nested sequences and arrays included)."""
+    """Message types named by a parsed definition's fields (nested sequences and arrays
+    included)."""
     names = []
 
     def visit(node) -> None:
@@ -146,7 +159,8 @@ def _referenced_types(fields) -> list[str]:
 
 
 class MessageTypes:
-    """Message definitions for MCAP schemas: the installed ``.msg`` files first, rosbags' Jazzy store second."""
+    """Message definitions for MCAP schemas: the installed ``.msg`` files first, rosbags' Jazzy
+    store second."""
 
     def __init__(self) -> None:
         self.typestore = get_typestore(Stores.EMPTY)
@@ -154,7 +168,8 @@ class MessageTypes:
         self.sources: dict[str, str] = {}
 
     def definition(self, msgtype: str) -> tuple[str, str]:
-        """(concatenated ros2msg definition, RIHS01 type hash) of ``msgtype``, e.g. ``"atm_msgs/msg/RunwaySchedule"``.
+        """(concatenated ros2msg definition, RIHS01 type hash) of ``msgtype``, e.g.
+        ``"atm_msgs/msg/RunwaySchedule"``.
 
         Raises:
             LookupError: no definition of the type or of a type it contains.
@@ -173,7 +188,9 @@ class MessageTypes:
             types = {msgtype: self._fallback.fielddefs[msgtype]}
             self.sources[msgtype] = "rosbags Jazzy store"
         else:
-            raise LookupError(f"no message definition of {msgtype} (no .msg file in the ament index)")
+            raise LookupError(
+                f"no message definition of {msgtype} (no .msg file in the ament index)"
+            )
         for dependency in _referenced_types(types[msgtype][1]):
             self._ensure(dependency)
         self.typestore.register(types)
@@ -194,13 +211,15 @@ class MessageTypes:
 
 
 def message_class(msgtype: str):
-    """The Python class of ``"package/msg/Type"`` (its type support is what a raw subscription needs)."""
+    """The Python class of ``"package/msg/Type"`` (its type support is what a raw subscription
+    needs)."""
     package, kind, name = msgtype.split("/")
     return getattr(importlib.import_module(f"{package}.{kind}"), name)
 
 
 def clock_nanoseconds(data: bytes) -> int:
-    """Time carried by a serialized rosgraph_msgs/Clock [ns] (CDR: 4-byte header, int32 sec, uint32 nanosec)."""
+    """Time carried by a serialized rosgraph_msgs/Clock [ns] (CDR: 4-byte header, int32 sec, uint32
+    nanosec)."""
     order = "<" if data[1] & 1 else ">"
     sec, nanosec = struct.unpack_from(order + "iI", data, 4)
     return sec * 1_000_000_000 + nanosec
@@ -228,29 +247,40 @@ class RecorderNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__("recorder", **kwargs)
-        self.declare_parameter("output", "", parameter_descriptor(
-            "Bag folder to create (must not exist); empty = rosbag2_<date>-<time> in the working directory",
-            read_only=True))
+        self.declare_parameter(
+            "output",
+            "",
+            parameter_descriptor(
+                "Bag folder to create (must not exist); empty = rosbag2_<date>-<time> in the "
+                "working directory",
+                read_only=True,
+            ),
+        )
         topics = parameter_descriptor(
-            "Topics to record: names or shell-style patterns, comma-separated or a string array; empty = all",
-            read_only=True)
+            "Topics to record: names or shell-style patterns, comma-separated or a string array; "
+            "empty = all",
+            read_only=True,
+        )
         topics.dynamic_typing = True
         self.declare_parameter("topics", "", topics)
         exclude = parameter_descriptor(
-            "Topics not to record: names or shell-style patterns, comma-separated or a string array",
-            read_only=True)
+            "Topics not to record: names or shell-style patterns, comma-separated or a string "
+            "array",
+            read_only=True,
+        )
         exclude.dynamic_typing = True
         self.declare_parameter("exclude", "", exclude)
 
         self.topics = _patterns(self.get_parameter("topics").value)
         self.exclude = _patterns(self.get_parameter("exclude").value)
-        output = str(self.get_parameter("output").value) or \
-            datetime.datetime.now().strftime("rosbag2_%Y_%m_%d-%H_%M_%S")
+        output = str(self.get_parameter("output").value) or datetime.datetime.now().strftime(
+            "rosbag2_%Y_%m_%d-%H_%M_%S"
+        )
         self.path = Path(output).expanduser().resolve()
         self.sim_time = bool(self.get_parameter("use_sim_time").value)
         self.types = MessageTypes()
         self.writer = Writer(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
-        self.writer.open()      # WriterError if the folder exists: handled in main()
+        self.writer.open()  # WriterError if the folder exists: handled in main()
         self.recorded: dict[str, RecordedTopic] = {}
         self._skipped: set[tuple[str, str]] = set()
         # Messages waiting for the sim time of their reception: (received [ns system time],
@@ -259,8 +289,9 @@ class RecorderNode(Node):
         self._pending: list[tuple[int, int, RecordedTopic, bytes, int | None]] = []
         self._sequence = 0
         self._clock_history: list[tuple[int, int]] = []
-        self._last_stamp = -1           # [ns] the latest stamp written (stamps never go back but with /clock)
-        self._timing_clock = -1         # [ns] the latest sim time of the timing subscription
+        # [ns] the latest stamp written (stamps never go back but with /clock)
+        self._last_stamp = -1
+        self._timing_clock = -1  # [ns] the latest sim time of the timing subscription
         self._closed = False
         self._started = time.monotonic()
         self._warned_clock = False
@@ -271,24 +302,41 @@ class RecorderNode(Node):
         self._diagnostics = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self.create_timer(1.0, self._publish_diagnostics, clock=steady)
         if self.sim_time:
-            # Sim time from the first /clock on, whether or not /clock is recorded or discovered yet.
-            self.create_subscription(message_class(CLOCK_TYPE), CLOCK_TOPIC, self._on_clock,
-                                     QoSProfile(depth=QUEUE_DEPTH, reliability=ReliabilityPolicy.BEST_EFFORT),
-                                     raw=True)
+            # Sim time from the first /clock on, whether or not /clock is recorded or discovered
+            # yet.
+            self.create_subscription(
+                message_class(CLOCK_TYPE),
+                CLOCK_TOPIC,
+                self._on_clock,
+                QoSProfile(depth=QUEUE_DEPTH, reliability=ReliabilityPolicy.BEST_EFFORT),
+                raw=True,
+            )
         self.get_logger().info(
             f"recording {'all topics' if not self.topics else ', '.join(self.topics)}"
-            f"{' except ' + ', '.join(self.exclude) if self.exclude else ''} into {self.path} (mcap), stamped on "
-            f"{'sim time (/clock)' if self.sim_time else 'the system clock'}")
+            f"{' except ' + ', '.join(self.exclude) if self.exclude else ''} into {self.path} "
+            "(mcap), stamped on "
+            f"{'sim time (/clock)' if self.sim_time else 'the system clock'}"
+        )
         self._discover()
 
     def _publish_diagnostics(self) -> None:
         """The recorder's status: ready (the bag is open), topics and messages recorded so far."""
-        values = {READY_KEY: str(not self._closed).lower(), "topics": str(len(self.recorded)),
-                  "messages": str(sum(t.count for t in self.recorded.values())), "path": str(self.path)}
-        status = DiagnosticStatus(level=DiagnosticStatus.OK, name="atm_bringup: recorder", hardware_id="atm_bringup",
-                                  message="recording", values=[KeyValue(key=k, value=v) for k, v in values.items()])
-        self._diagnostics.publish(DiagnosticArray(header=Header(stamp=self.get_clock().now().to_msg()),
-                                                  status=[status]))
+        values = {
+            READY_KEY: str(not self._closed).lower(),
+            "topics": str(len(self.recorded)),
+            "messages": str(sum(t.count for t in self.recorded.values())),
+            "path": str(self.path),
+        }
+        status = DiagnosticStatus(
+            level=DiagnosticStatus.OK,
+            name="atm_bringup: recorder",
+            hardware_id="atm_bringup",
+            message="recording",
+            values=[KeyValue(key=k, value=v) for k, v in values.items()],
+        )
+        self._diagnostics.publish(
+            DiagnosticArray(header=Header(stamp=self.get_clock().now().to_msg()), status=[status])
+        )
 
     # ------------------------------------------------------------------ discovery
     def _wanted(self, name: str) -> bool:
@@ -305,17 +353,23 @@ class RecorderNode(Node):
         if self._closed:
             return
         # /clock first: the other subscriptions' first messages then find their sim time.
-        for name, types in sorted(self.get_topic_names_and_types(), key=lambda item: item[0] != CLOCK_TOPIC):
+        for name, types in sorted(
+            self.get_topic_names_and_types(), key=lambda item: item[0] != CLOCK_TOPIC
+        ):
             if not self._wanted(name):
                 continue
             if name in self.recorded:
                 self._check_publishers(self.recorded[name])
                 continue
             if len(types) != 1:
-                self._skip(name, "", f"{name} carries several types ({', '.join(types)}): not recorded")
+                self._skip(
+                    name, "", f"{name} carries several types ({', '.join(types)}): not recorded"
+                )
                 continue
-            publishers = [p for p in self.get_publishers_info_by_topic(name) if p.topic_type == types[0]]
-            if publishers:       # a topic with subscribers only has no offered QoS yet: next time
+            publishers = [
+                p for p in self.get_publishers_info_by_topic(name) if p.topic_type == types[0]
+            ]
+            if publishers:  # a topic with subscribers only has no offered QoS yet: next time
                 self._record(name, types[0], publishers)
 
     def _skip(self, name: str, msgtype: str, reason: str) -> None:
@@ -332,24 +386,37 @@ class RecorderNode(Node):
             return
         offered_hashes = {str(p.topic_type_hash) for p in publishers}
         if offered_hashes - {rihs01}:
-            self.get_logger().warning(f"{name}: the publishers' type hash {', '.join(sorted(offered_hashes))} differs "
-                                      f"from the definition found ({rihs01}); the schema may not decode the data")
+            self.get_logger().warning(
+                f"{name}: the publishers' type hash {', '.join(sorted(offered_hashes))} differs "
+                f"from the definition found ({rihs01}); the schema may not decode the data"
+            )
         offered = [p.qos_profile for p in publishers]
         qos = subscription_qos(offered)
-        connection = self.writer.add_connection(name, msgtype, msgdef=msgdef, rihs01=rihs01,
-                                                offered_qos_profiles=[offered_qos(p) for p in offered])
+        connection = self.writer.add_connection(
+            name,
+            msgtype,
+            msgdef=msgdef,
+            rihs01=rihs01,
+            offered_qos_profiles=[offered_qos(p) for p in offered],
+        )
         topic = RecordedTopic(name, msgtype, connection, qos)
         latched = topic.latched
         topic.subscription = self.create_subscription(
-            cls, name, lambda data, info: self._on_message(topic, data, info), qos, raw=True)
+            cls, name, lambda data, info: self._on_message(topic, data, info), qos, raw=True
+        )
         self.recorded[name] = topic
         durabilities = {p.durability for p in offered}
         if DurabilityPolicy.TRANSIENT_LOCAL in durabilities and not latched:
-            self.get_logger().warning(f"{name}: publishers offer both transient_local and volatile durability; "
-                                      f"recorded volatile, latched data published before now may be missed")
+            self.get_logger().warning(
+                f"{name}: publishers offer both transient_local and volatile durability; "
+                f"recorded volatile, latched data published before now may be missed"
+            )
         self.get_logger().info(
-            f"recording {name} ({msgtype}, {'reliable' if qos.reliability == ReliabilityPolicy.RELIABLE else 'best effort'}"
-            f"{', latched' if latched else ''}, {len(publishers)} publisher{'s' if len(publishers) != 1 else ''})")
+            f"recording {name} ({msgtype}, "
+            f"{'reliable' if qos.reliability == ReliabilityPolicy.RELIABLE else 'best effort'}"
+            f"{', latched' if latched else ''}, {len(publishers)} "
+            f"publisher{'s' if len(publishers) != 1 else ''})"
+        )
 
     def _check_publishers(self, topic: RecordedTopic) -> None:
         """A publisher that joined later with QoS the subscription cannot match is said once."""
@@ -358,19 +425,25 @@ class RecorderNode(Node):
         for publisher in self.get_publishers_info_by_topic(topic.name):
             qos = publisher.qos_profile
             volatile = topic.latched and qos.durability != DurabilityPolicy.TRANSIENT_LOCAL
-            best_effort = qos.reliability == ReliabilityPolicy.BEST_EFFORT and \
-                topic.qos.reliability == ReliabilityPolicy.RELIABLE
+            best_effort = (
+                qos.reliability == ReliabilityPolicy.BEST_EFFORT
+                and topic.qos.reliability == ReliabilityPolicy.RELIABLE
+            )
             if volatile or best_effort:
                 topic.warned_incompatible = True
                 self.get_logger().warning(
-                    f"{topic.name}: publisher {publisher.node_namespace.rstrip('/')}/{publisher.node_name} offers "
-                    f"{'volatile durability' if volatile else 'best-effort reliability'}, incompatible with the "
-                    f"recording subscription: its messages are not recorded")
+                    f"{topic.name}: publisher "
+                    f"{publisher.node_namespace.rstrip('/')}/{publisher.node_name} offers "
+                    f"{'volatile durability' if volatile else 'best-effort reliability'}, "
+                    "incompatible with the "
+                    f"recording subscription: its messages are not recorded"
+                )
                 return
 
     # ------------------------------------------------------------------ messages
     def _on_clock(self, data: bytes, info: dict) -> None:
-        """The sim clock as this process receives it, from the timing subscription (there from the start)."""
+        """The sim clock as this process receives it, from the timing subscription (there from the
+        start)."""
         if not self._closed and len(data) >= 12:
             value = clock_nanoseconds(data)
             # Best effort delivers in order or not at all: a step back here is sim time
@@ -382,7 +455,8 @@ class RecorderNode(Node):
             self._release()
 
     def _clock_tick(self, received: int, value: int) -> None:
-        """One /clock reception [ns system time, ns sim time] into the history, kept in reception order.
+        """One /clock reception [ns system time, ns sim time] into the history, kept in reception
+        order.
 
         Both the best-effort timing subscription and the recording subscription of /clock
         (reliable when its publisher is) report here, so a sample one of them drops the
@@ -398,8 +472,11 @@ class RecorderNode(Node):
             self._write(topic, received, data)
             return
         # A /clock message is received at the sim time it carries, by definition.
-        own_time = clock_nanoseconds(data) if topic.name == CLOCK_TOPIC and topic.msgtype == CLOCK_TYPE \
-            and len(data) >= 12 else None
+        own_time = (
+            clock_nanoseconds(data)
+            if topic.name == CLOCK_TOPIC and topic.msgtype == CLOCK_TYPE and len(data) >= 12
+            else None
+        )
         if own_time is not None:
             self._clock_tick(received, own_time)
         self._sequence += 1
@@ -420,10 +497,15 @@ class RecorderNode(Node):
             if not history:
                 if not force:
                     return
-                self._write(topic, received, data)      # never any /clock: system time (module docstring)
+                # never any /clock: system time (module docstring)
+                self._write(topic, received, data)
                 heapq.heappop(self._pending)
                 continue
-            if received > history[-1][0] and not force and (wall_limit is None or received > wall_limit):
+            if (
+                received > history[-1][0]
+                and not force
+                and (wall_limit is None or received > wall_limit)
+            ):
                 return
             heapq.heappop(self._pending)
             drop = bisect.bisect_right(history, (received, math.inf)) - 1
@@ -441,18 +523,25 @@ class RecorderNode(Node):
         if self._closed:
             return
         self._release(wall_limit=time.time_ns() - int(HOLD_LIMIT * 1e9))
-        if self._pending and not self._clock_history and not self._warned_clock \
-                and time.monotonic() - self._started > CLOCK_WAIT_WARNING:
+        if (
+            self._pending
+            and not self._clock_history
+            and not self._warned_clock
+            and time.monotonic() - self._started > CLOCK_WAIT_WARNING
+        ):
             self._warned_clock = True
-            self.get_logger().info(f"no {CLOCK_TOPIC} yet: {len(self._pending)} messages held back until the "
-                                   f"first sim time arrives")
+            self.get_logger().info(
+                f"no {CLOCK_TOPIC} yet: {len(self._pending)} messages held back until the "
+                f"first sim time arrives"
+            )
 
     def _write(self, topic: RecordedTopic, stamp: int, data: bytes) -> None:
         self.writer.write(topic.connection, stamp, data)
         topic.count += 1
 
     def _flush(self) -> None:
-        """Put the pending chunk on disk (rosbags' MCAP writer otherwise holds up to 1 MiB in memory)."""
+        """Put the pending chunk on disk (rosbags' MCAP writer otherwise holds up to 1 MiB in
+        memory)."""
         storage = self.writer.storage
         chunk = getattr(storage, "chunk", None)
         if chunk is None or self._closed:
@@ -463,20 +552,27 @@ class RecorderNode(Node):
 
     # ------------------------------------------------------------------ closing
     def close(self) -> None:
-        """Write what is held back, then the MCAP summary and metadata.yaml; log the summary (idempotent)."""
+        """Write what is held back, then the MCAP summary and metadata.yaml; log the summary
+        (idempotent)."""
         if self._closed:
             return
         self._closed = True
         if self._pending and not self._clock_history:
-            self.get_logger().warning(f"no {CLOCK_TOPIC} received: {len(self._pending)} messages written with their "
-                                      f"system-clock receive times")
+            self.get_logger().warning(
+                f"no {CLOCK_TOPIC} received: {len(self._pending)} messages written with their "
+                f"system-clock receive times"
+            )
         self._release(force=True)
         self.writer.close()
         total = sum(t.count for t in self.recorded.values())
-        lines = [f"  {t.name}: {t.count}" for t in sorted(self.recorded.values(), key=lambda t: t.name)]
+        lines = [
+            f"  {t.name}: {t.count}" for t in sorted(self.recorded.values(), key=lambda t: t.name)
+        ]
         duration = (self.writer.max_timestamp - self.writer.min_timestamp) * 1e-9 if total else 0.0
-        self.get_logger().info(f"bag {self.path} closed: {total} messages on {len(self.recorded)} topics over "
-                               f"{duration:.1f} s\n" + "\n".join(lines))
+        self.get_logger().info(
+            f"bag {self.path} closed: {total} messages on {len(self.recorded)} topics over "
+            f"{duration:.1f} s\n" + "\n".join(lines)
+        )
 
     def destroy_node(self) -> None:
         self.close()

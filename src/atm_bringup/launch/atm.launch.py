@@ -1,4 +1,5 @@
-"""Launch the decision-support graph: ros2 launch atm_bringup atm.launch.py [scenario:=FILE] [seed:=N].
+"""Launch the decision-support graph: ros2 launch atm_bringup atm.launch.py [scenario:=FILE]
+[seed:=N].
 
 One launch file per node (simulator, reach_avoid, trajectory_planner, runway_manager),
 each switched on or off by its ``use_*`` argument. The simulator owns /clock; every
@@ -24,8 +25,13 @@ import os
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, EmitEvent, IncludeLaunchDescription, OpaqueFunction, \
-    RegisterEventHandler
+from launch.actions import (
+    DeclareLaunchArgument,
+    EmitEvent,
+    IncludeLaunchDescription,
+    OpaqueFunction,
+    RegisterEventHandler,
+)
 from launch.conditions import IfCondition
 from launch.event_handlers import OnProcessExit
 from launch.events import Shutdown
@@ -59,7 +65,8 @@ def _process_name(event) -> str:
 
 
 def _on_process_exit(event, context):
-    """A node that fails shuts the graph down with an error; the simulator ending its scenario shuts it down."""
+    """A node that fails shuts the graph down with an error; the simulator ending its scenario
+    shuts it down."""
     if context.is_shutdown:
         return None
     name = _process_name(event)
@@ -71,23 +78,34 @@ def _on_process_exit(event, context):
 
 
 def _simulator_when_ready(context, simulator: IncludeLaunchDescription):
-    """The simulator, started once every decision node launched is ready (or at once when none is)."""
+    """The simulator, started once every decision node launched is ready (or at once when none
+    is)."""
     if not IfCondition(LaunchConfiguration("use_simulator")).evaluate(context):
         return []
-    names = [name for launch_file, name in DECISION_NODES.items()
-             if IfCondition(LaunchConfiguration(NODES[launch_file])).evaluate(context)]
+    names = [
+        name
+        for launch_file, name in DECISION_NODES.items()
+        if IfCondition(LaunchConfiguration(NODES[launch_file])).evaluate(context)
+    ]
     if not names:
         return [simulator]
     timeout = context.perform_substitution(LaunchConfiguration("ready_timeout"))
-    waiter = Node(package="atm_bringup", executable="wait_for_nodes", name="wait_for_nodes", output="screen",
-                  arguments=[*names, "--timeout", timeout])
+    waiter = Node(
+        package="atm_bringup",
+        executable="wait_for_nodes",
+        name="wait_for_nodes",
+        output="screen",
+        arguments=[*names, "--timeout", timeout],
+    )
 
     def after_wait(event, wait_context):
         if wait_context.is_shutdown:
-            return None             # stopped by the shutdown of the graph, whatever its exit code
+            return None  # stopped by the shutdown of the graph, whatever its exit code
         if event.returncode != 0:
-            raise RuntimeError(f"{', '.join(names)} did not all get ready within {timeout} s "
-                               f"(wait_for_nodes exit code {event.returncode}): the simulator is not started")
+            raise RuntimeError(
+                f"{', '.join(names)} did not all get ready within {timeout} s "
+                f"(wait_for_nodes exit code {event.returncode}): the simulator is not started"
+            )
         return [simulator]
 
     return [RegisterEventHandler(OnProcessExit(target_action=waiter, on_exit=after_wait)), waiter]
@@ -96,28 +114,57 @@ def _simulator_when_ready(context, simulator: IncludeLaunchDescription):
 def generate_launch_description() -> LaunchDescription:
     bringup = get_package_share_directory("atm_bringup")
     launch_dir = os.path.join(bringup, "launch")
-    forwarded = {name: LaunchConfiguration(name)
-                 for name in ("scenario", "seed", "params_file", "use_sim_time", "log_level")}
+    forwarded = {
+        name: LaunchConfiguration(name)
+        for name in ("scenario", "seed", "params_file", "use_sim_time", "log_level")
+    }
     arguments = [
-        DeclareLaunchArgument("scenario", default_value="",
-                              description="Scenario YAML file; empty = the embedded default"),
-        DeclareLaunchArgument("seed", default_value="0", description="Random seed of the scenario and the simulation"),
-        DeclareLaunchArgument("params_file", default_value=os.path.join(bringup, "config", "atm_params.yaml"),
-                              description="Parameters of every node, keyed by node name"),
-        DeclareLaunchArgument("use_sim_time", default_value="true",
-                              description="Run the decision-support nodes on the simulator's /clock"),
+        DeclareLaunchArgument(
+            "scenario",
+            default_value="",
+            description="Scenario YAML file; empty = the embedded default",
+        ),
+        DeclareLaunchArgument(
+            "seed", default_value="0", description="Random seed of the scenario and the simulation"
+        ),
+        DeclareLaunchArgument(
+            "params_file",
+            default_value=os.path.join(bringup, "config", "atm_params.yaml"),
+            description="Parameters of every node, keyed by node name",
+        ),
+        DeclareLaunchArgument(
+            "use_sim_time",
+            default_value="true",
+            description="Run the decision-support nodes on the simulator's /clock",
+        ),
         DeclareLaunchArgument("log_level", default_value="info", description="Logging level"),
-        DeclareLaunchArgument("use_simulator", default_value="true", description="Start the simulator"),
-        DeclareLaunchArgument("use_reach_avoid", default_value="true", description="Start the reach-avoid node"),
-        DeclareLaunchArgument("use_trajectory_planner", default_value="true",
-                              description="Start the trajectory planner"),
-        DeclareLaunchArgument("use_runway_manager", default_value="true", description="Start the runway manager"),
-        DeclareLaunchArgument("ready_timeout", default_value="300",
-                              description="Wall seconds the decision nodes may take to get ready before the simulator "
-                                          "starts (a first run builds the conflict probe)"),
+        DeclareLaunchArgument(
+            "use_simulator", default_value="true", description="Start the simulator"
+        ),
+        DeclareLaunchArgument(
+            "use_reach_avoid", default_value="true", description="Start the reach-avoid node"
+        ),
+        DeclareLaunchArgument(
+            "use_trajectory_planner",
+            default_value="true",
+            description="Start the trajectory planner",
+        ),
+        DeclareLaunchArgument(
+            "use_runway_manager", default_value="true", description="Start the runway manager"
+        ),
+        DeclareLaunchArgument(
+            "ready_timeout",
+            default_value="300",
+            description="Wall seconds the decision nodes may take to get ready before the "
+            "simulator "
+            "starts (a first run builds the conflict probe)",
+        ),
         DeclareLaunchArgument("use_rviz", default_value="false", description="Start RViz"),
-        DeclareLaunchArgument("rviz_config", default_value=os.path.join(bringup, "config", "atm.rviz"),
-                              description="RViz configuration file"),
+        DeclareLaunchArgument(
+            "rviz_config",
+            default_value=os.path.join(bringup, "config", "atm.rviz"),
+            description="RViz configuration file",
+        ),
     ]
     includes = {
         launch_file: IncludeLaunchDescription(
@@ -136,7 +183,14 @@ def generate_launch_description() -> LaunchDescription:
         package="tf2_ros",
         executable="static_transform_publisher",
         name="map_overhead_publisher",
-        arguments=["--z", str(OVERHEAD_HEIGHT), "--frame-id", "map", "--child-frame-id", "map_overhead"],
+        arguments=[
+            "--z",
+            str(OVERHEAD_HEIGHT),
+            "--frame-id",
+            "map",
+            "--child-frame-id",
+            "map_overhead",
+        ],
         condition=IfCondition(LaunchConfiguration("use_rviz")),
     )
     rviz = Node(
@@ -145,7 +199,9 @@ def generate_launch_description() -> LaunchDescription:
         name="rviz2",
         output="screen",
         arguments=["-d", LaunchConfiguration("rviz_config")],
-        parameters=[{"use_sim_time": ParameterValue(LaunchConfiguration("use_sim_time"), value_type=bool)}],
+        parameters=[
+            {"use_sim_time": ParameterValue(LaunchConfiguration("use_sim_time"), value_type=bool)}
+        ],
         condition=IfCondition(LaunchConfiguration("use_rviz")),
     )
     return LaunchDescription([*arguments, *lifecycle, *includes.values(), overhead, rviz])

@@ -1,4 +1,5 @@
-"""Launch the reach-avoid node: ros2 launch atm_bringup reach_avoid.launch.py [use_sim_time:=false].
+"""Launch the reach-avoid node: ros2 launch atm_bringup reach_avoid.launch.py
+[use_sim_time:=false].
 
 Serves the conflict-probe and weather tables (and a thesis game table if given), watches
 every en-route pair on the simulator's /clock (use_sim_time true) and, with
@@ -21,17 +22,27 @@ def generate_launch_description() -> LaunchDescription:
     params_file = LaunchConfiguration("params_file")
     use_sim_time = LaunchConfiguration("use_sim_time")
     log_level = LaunchConfiguration("log_level")
-    return LaunchDescription([
-        DeclareLaunchArgument("params_file", default_value=os.path.join(bringup, "config", "atm_params.yaml"),
-                              description="Parameters of every node, keyed by node name"),
-        DeclareLaunchArgument("use_sim_time", default_value="true", description="Run on the simulator's /clock"),
-        DeclareLaunchArgument("log_level", default_value="info", description="Logging level"),
-        Node(
-            package="atm_reach",
-            executable="reach_avoid",
-            name="reach_avoid",
-            output="screen",
-            parameters=[params_file, {"use_sim_time": ParameterValue(use_sim_time, value_type=bool)}],
-            arguments=["--ros-args", "--log-level", log_level],
-        ),
-    ])
+    return LaunchDescription(
+        [
+            DeclareLaunchArgument(
+                "params_file",
+                default_value=os.path.join(bringup, "config", "atm_params.yaml"),
+                description="Parameters of every node, keyed by node name",
+            ),
+            DeclareLaunchArgument(
+                "use_sim_time", default_value="true", description="Run on the simulator's /clock"
+            ),
+            DeclareLaunchArgument("log_level", default_value="info", description="Logging level"),
+            Node(
+                package="atm_reach",
+                executable="reach_avoid",
+                name="reach_avoid",
+                output="screen",
+                parameters=[
+                    params_file,
+                    {"use_sim_time": ParameterValue(use_sim_time, value_type=bool)},
+                ],
+                arguments=["--ros-args", "--log-level", log_level],
+            ),
+        ]
+    )

@@ -22,21 +22,37 @@ def generate_launch_description() -> LaunchDescription:
     params_file = LaunchConfiguration("params_file")
     use_sim_time = LaunchConfiguration("use_sim_time")
     log_level = LaunchConfiguration("log_level")
-    return LaunchDescription([
-        DeclareLaunchArgument("scenario", default_value="",
-                              description="Scenario YAML file whose terminal area is managed; empty = the embedded "
-                                          "default"),
-        DeclareLaunchArgument("params_file", default_value=os.path.join(bringup, "config", "atm_params.yaml"),
-                              description="Parameters of every node, keyed by node name"),
-        DeclareLaunchArgument("use_sim_time", default_value="true", description="Run on the simulator's /clock"),
-        DeclareLaunchArgument("log_level", default_value="info", description="Logging level"),
-        Node(
-            package="atm_runway",
-            executable="runway_manager",
-            name="runway_manager",
-            output="screen",
-            parameters=[params_file, {"terminal_area": scenario,
-                                      "use_sim_time": ParameterValue(use_sim_time, value_type=bool)}],
-            arguments=["--ros-args", "--log-level", log_level],
-        ),
-    ])
+    return LaunchDescription(
+        [
+            DeclareLaunchArgument(
+                "scenario",
+                default_value="",
+                description="Scenario YAML file whose terminal area is managed; empty = the "
+                "embedded "
+                "default",
+            ),
+            DeclareLaunchArgument(
+                "params_file",
+                default_value=os.path.join(bringup, "config", "atm_params.yaml"),
+                description="Parameters of every node, keyed by node name",
+            ),
+            DeclareLaunchArgument(
+                "use_sim_time", default_value="true", description="Run on the simulator's /clock"
+            ),
+            DeclareLaunchArgument("log_level", default_value="info", description="Logging level"),
+            Node(
+                package="atm_runway",
+                executable="runway_manager",
+                name="runway_manager",
+                output="screen",
+                parameters=[
+                    params_file,
+                    {
+                        "terminal_area": scenario,
+                        "use_sim_time": ParameterValue(use_sim_time, value_type=bool),
+                    },
+                ],
+                arguments=["--ros-args", "--log-level", log_level],
+            ),
+        ]
+    )

@@ -20,20 +20,38 @@ def generate_launch_description() -> LaunchDescription:
     seed = LaunchConfiguration("seed")
     params_file = LaunchConfiguration("params_file")
     log_level = LaunchConfiguration("log_level")
-    return LaunchDescription([
-        DeclareLaunchArgument("scenario", default_value="",
-                              description="Scenario YAML file; empty = the embedded default"),
-        DeclareLaunchArgument("seed", default_value="0", description="Random seed of the scenario and the simulation"),
-        DeclareLaunchArgument("params_file", default_value=os.path.join(bringup, "config", "atm_params.yaml"),
-                              description="Parameters of every node, keyed by node name"),
-        DeclareLaunchArgument("log_level", default_value="info", description="Logging level"),
-        Node(
-            package="atm_sim",
-            executable="simulator",
-            name="simulator",
-            output="screen",
-            parameters=[params_file, {"scenario": scenario, "seed": ParameterValue(seed, value_type=int),
-                                      "use_sim_time": False}],
-            arguments=["--ros-args", "--log-level", log_level],
-        ),
-    ])
+    return LaunchDescription(
+        [
+            DeclareLaunchArgument(
+                "scenario",
+                default_value="",
+                description="Scenario YAML file; empty = the embedded default",
+            ),
+            DeclareLaunchArgument(
+                "seed",
+                default_value="0",
+                description="Random seed of the scenario and the simulation",
+            ),
+            DeclareLaunchArgument(
+                "params_file",
+                default_value=os.path.join(bringup, "config", "atm_params.yaml"),
+                description="Parameters of every node, keyed by node name",
+            ),
+            DeclareLaunchArgument("log_level", default_value="info", description="Logging level"),
+            Node(
+                package="atm_sim",
+                executable="simulator",
+                name="simulator",
+                output="screen",
+                parameters=[
+                    params_file,
+                    {
+                        "scenario": scenario,
+                        "seed": ParameterValue(seed, value_type=int),
+                        "use_sim_time": False,
+                    },
+                ],
+                arguments=["--ros-args", "--log-level", log_level],
+            ),
+        ]
+    )

@@ -131,7 +131,9 @@ class AirspaceGraph:
             settled.add(node)
             for nxt in self._successors.get(node, []):
                 if nxt not in settled:
-                    heapq.heappush(frontier, (distance + self.edges[(node, nxt)].length, nxt, path + [nxt]))
+                    heapq.heappush(
+                        frontier, (distance + self.edges[(node, nxt)].length, nxt, path + [nxt])
+                    )
         return None
 
     def route_length(self, nodes: list[str]) -> float:

@@ -5,6 +5,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import Point, Vector3
+from std_msgs.msg import Header
+
 from atm_msgs.msg import (
     AircraftCommand,
     AircraftState,
@@ -18,12 +22,9 @@ from atm_msgs.msg import (
 )
 from atm_msgs.msg import FlightPlan as FlightPlanMessage
 from atm_msgs.msg import Waypoint as WaypointMessage
-from builtin_interfaces.msg import Time
-from geometry_msgs.msg import Point, Vector3
-from std_msgs.msg import Header
 
-from .airspace import WakeCategory
 from .aircraft import AircraftSnapshot, Command
+from .airspace import WakeCategory
 from .flight_plan import FlightKind, FlightPlan
 from .weather import StormCell
 from .wind import PolynomialWind, WindModel
@@ -66,8 +67,11 @@ class StateArrayBuilder:
             state = self._states.get(s.callsign)
             if state is None:
                 state = self._states[s.callsign] = AircraftState(
-                    callsign=s.callsign, wake_category=s.wake_category, icao_type=s.icao_type,
-                    entry_time=s.entry_time)
+                    callsign=s.callsign,
+                    wake_category=s.wake_category,
+                    icao_type=s.icao_type,
+                    entry_time=s.entry_time,
+                )
             position, velocity = state.position, state.ground_velocity
             position.x, position.y, position.z = s.position
             velocity.x, velocity.y, velocity.z = s.ground_velocity
@@ -93,9 +97,16 @@ class StateArrayBuilder:
 def command_from_message(message: AircraftCommand) -> Command:
     """AircraftCommand -> core Command (values are checked by the engine)."""
     return Command(
-        callsign=message.callsign, command_type=int(message.command_type), turn_rate=message.turn_rate,
-        heading=message.heading, airspeed=message.airspeed, altitude=message.altitude, holds=int(message.holds),
-        node=message.node, route=tuple(message.route), runway=message.runway,
+        callsign=message.callsign,
+        command_type=int(message.command_type),
+        turn_rate=message.turn_rate,
+        heading=message.heading,
+        airspeed=message.airspeed,
+        altitude=message.altitude,
+        holds=int(message.holds),
+        node=message.node,
+        route=tuple(message.route),
+        runway=message.runway,
     )
 
 
@@ -115,22 +126,35 @@ def weather_cell(cell: StormCell) -> WeatherCell:
 def cell_from_message(message: WeatherCell) -> StormCell:
     """WeatherCell -> core StormCell (raises ValueError on an invalid cell)."""
     return StormCell(
-        cell_id=int(message.id), center=np.array([message.center.x, message.center.y]), altitude=message.center.z,
+        cell_id=int(message.id),
+        center=np.array([message.center.x, message.center.y]),
+        altitude=message.center.z,
         shape_matrix=np.asarray(message.shape_matrix, dtype=float).reshape(2, 2),
         drift=np.array([message.center_drift.x, message.center_drift.y]),
         diffusion=np.asarray(message.center_diffusion, dtype=float).reshape(2, 2),
-        rotation_bound=message.rotation_bound, protected_radius=message.protected_radius,
+        rotation_bound=message.rotation_bound,
+        protected_radius=message.protected_radius,
         vertical_semi_axis=message.vertical_semi_axis,
     )
 
 
-def weather_forecast(times: list[float] | np.ndarray, snapshots: list[list[StormCell]], issue_time: float,
-                     forecast_id: int, step: float, frame_id: str) -> WeatherForecast:
+def weather_forecast(
+    times: list[float] | np.ndarray,
+    snapshots: list[list[StormCell]],
+    issue_time: float,
+    forecast_id: int,
+    step: float,
+    frame_id: str,
+) -> WeatherForecast:
     """Cells at valid times -> WeatherForecast."""
     return WeatherForecast(
-        header=header(issue_time, frame_id), forecast_id=forecast_id, step=float(step),
-        snapshots=[WeatherSnapshot(valid_time=to_time(t), cells=[weather_cell(c) for c in cells])
-                   for t, cells in zip(times, snapshots)],
+        header=header(issue_time, frame_id),
+        forecast_id=forecast_id,
+        step=float(step),
+        snapshots=[
+            WeatherSnapshot(valid_time=to_time(t), cells=[weather_cell(c) for c in cells])
+            for t, cells in zip(times, snapshots)
+        ],
     )
 
 
@@ -141,14 +165,25 @@ def wind_field(model: WindModel, seconds: float, frame_id: str) -> WindField:
     east_min, east_max, north_min, north_max = model.domain
     return WindField(
         header=header(seconds, frame_id),
-        origin_east=float(model.origin[0]), origin_north=float(model.origin[1]),
+        origin_east=float(model.origin[0]),
+        origin_north=float(model.origin[1]),
         length_scale=float(model.length_scale),
-        east_min=float(east_min), east_max=float(east_max), north_min=float(north_min), north_max=float(north_max),
-        forecast=[WindPolynomial(valid_time=to_time(t), degree=p.degree,
-                                 east_coefficients=[float(c) for c in p.east_coefficients],
-                                 north_coefficients=[float(c) for c in p.north_coefficients])
-                  for t, p in entries],
-        forecast_std=float(model.forecast_std), sigma=float(model.sigma), beta=float(model.beta),
+        east_min=float(east_min),
+        east_max=float(east_max),
+        north_min=float(north_min),
+        north_max=float(north_max),
+        forecast=[
+            WindPolynomial(
+                valid_time=to_time(t),
+                degree=p.degree,
+                east_coefficients=[float(c) for c in p.east_coefficients],
+                north_coefficients=[float(c) for c in p.north_coefficients],
+            )
+            for t, p in entries
+        ],
+        forecast_std=float(model.forecast_std),
+        sigma=float(model.sigma),
+        beta=float(model.beta),
         sample_period=float(model.sample_period),
     )
 
@@ -160,20 +195,37 @@ def wind_from_message(message: WindField) -> WindModel:
         ValueError: a field is non-finite, the forecast is empty or its times do not increase.
     """
     keyframes = tuple(
-        PolynomialWind(int(entry.degree), np.asarray(entry.east_coefficients, dtype=float),
-                       np.asarray(entry.north_coefficients, dtype=float))
+        PolynomialWind(
+            int(entry.degree),
+            np.asarray(entry.east_coefficients, dtype=float),
+            np.asarray(entry.north_coefficients, dtype=float),
+        )
         for entry in message.forecast
     )
-    scalars = [message.origin_east, message.origin_north, message.length_scale, message.east_min,
-               message.east_max, message.north_min, message.north_max, message.forecast_std, message.sigma,
-               message.beta, message.sample_period]
+    scalars = [
+        message.origin_east,
+        message.origin_north,
+        message.length_scale,
+        message.east_min,
+        message.east_max,
+        message.north_min,
+        message.north_max,
+        message.forecast_std,
+        message.sigma,
+        message.beta,
+        message.sample_period,
+    ]
     if not all(math.isfinite(v) for v in scalars):
         raise ValueError("wind field has a non-finite parameter")
     return WindModel(
-        origin=(message.origin_east, message.origin_north), length_scale=message.length_scale,
+        origin=(message.origin_east, message.origin_north),
+        length_scale=message.length_scale,
         domain=(message.east_min, message.east_max, message.north_min, message.north_max),
         keyframe_times=np.array([from_time(entry.valid_time) for entry in message.forecast]),
-        keyframes=keyframes, forecast_std=message.forecast_std, sigma=message.sigma, beta=message.beta,
+        keyframes=keyframes,
+        forecast_std=message.forecast_std,
+        sigma=message.sigma,
+        beta=message.beta,
         sample_period=message.sample_period,
     )
 
@@ -199,24 +251,37 @@ def forecast_from_message(message: WeatherForecast) -> tuple[np.ndarray, list[li
     times = np.array([from_time(snapshot.valid_time) for snapshot in message.snapshots])
     if np.any(np.diff(times) < 0):
         raise ValueError("weather snapshots must be ordered by valid time")
-    return times, [[cell_from_message(cell) for cell in snapshot.cells] for snapshot in message.snapshots]
+    return times, [
+        [cell_from_message(cell) for cell in snapshot.cells] for snapshot in message.snapshots
+    ]
 
 
 def flight_plan_message(plan: FlightPlan) -> FlightPlanMessage:
     """Core FlightPlan -> atm_msgs/FlightPlan."""
     return FlightPlanMessage(
-        callsign=plan.callsign, icao_type=plan.icao_type, wake_category=int(plan.wake_category), kind=int(plan.kind),
-        route=[WaypointMessage(name=name, position=Point(x=float(p[0]), y=float(p[1]), z=float(p[2])))
-               for name, p in plan.route],
-        requested_altitude=float(plan.requested_altitude), requested_speed=float(plan.requested_speed),
-        entry_fix=plan.entry_fix, expected_entry_time=float(plan.expected_entry_time),
-        destination_node=plan.destination_node, runway=plan.runway,
+        callsign=plan.callsign,
+        icao_type=plan.icao_type,
+        wake_category=int(plan.wake_category),
+        kind=int(plan.kind),
+        route=[
+            WaypointMessage(name=name, position=Point(x=float(p[0]), y=float(p[1]), z=float(p[2])))
+            for name, p in plan.route
+        ],
+        requested_altitude=float(plan.requested_altitude),
+        requested_speed=float(plan.requested_speed),
+        entry_fix=plan.entry_fix,
+        expected_entry_time=float(plan.expected_entry_time),
+        destination_node=plan.destination_node,
+        runway=plan.runway,
     )
 
 
 def flight_plan_array(plans: list[FlightPlan], seconds: float, frame_id: str) -> FlightPlanArray:
-    """Flight plans issued at sim time ``seconds`` [s] -> FlightPlanArray (positions in ENU frame ``frame_id``)."""
-    return FlightPlanArray(header=header(seconds, frame_id), plans=[flight_plan_message(p) for p in plans])
+    """Flight plans issued at sim time ``seconds`` [s] -> FlightPlanArray (positions in ENU frame
+    ``frame_id``)."""
+    return FlightPlanArray(
+        header=header(seconds, frame_id), plans=[flight_plan_message(p) for p in plans]
+    )
 
 
 def flight_plan_from_message(message: FlightPlanMessage) -> FlightPlan:
@@ -235,7 +300,9 @@ def flight_plan_from_message(message: FlightPlanMessage) -> FlightPlan:
         raise ValueError(f"{where}: unknown wake category {message.wake_category}")
     route = []
     for index, waypoint in enumerate(message.route):
-        position = np.array([waypoint.position.x, waypoint.position.y, waypoint.position.z], dtype=float)
+        position = np.array(
+            [waypoint.position.x, waypoint.position.y, waypoint.position.z], dtype=float
+        )
         if not waypoint.name:
             raise ValueError(f"{where}: waypoint {index} has no name")
         if not np.all(np.isfinite(position)):
@@ -245,10 +312,16 @@ def flight_plan_from_message(message: FlightPlanMessage) -> FlightPlan:
     if not all(math.isfinite(v) for v in scalars):
         raise ValueError(f"{where}: non-finite requested altitude, speed or entry time")
     return FlightPlan(
-        callsign=message.callsign, icao_type=message.icao_type, wake_category=int(message.wake_category),
-        kind=FlightKind(message.kind), route=tuple(route), requested_altitude=float(message.requested_altitude),
-        requested_speed=float(message.requested_speed), entry_fix=message.entry_fix,
-        expected_entry_time=float(message.expected_entry_time), destination_node=message.destination_node,
+        callsign=message.callsign,
+        icao_type=message.icao_type,
+        wake_category=int(message.wake_category),
+        kind=FlightKind(message.kind),
+        route=tuple(route),
+        requested_altitude=float(message.requested_altitude),
+        requested_speed=float(message.requested_speed),
+        entry_fix=message.entry_fix,
+        expected_entry_time=float(message.expected_entry_time),
+        destination_node=message.destination_node,
         runway=message.runway,
     )
 

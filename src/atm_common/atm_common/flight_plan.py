@@ -75,9 +75,14 @@ class FlightPlan:
         return np.array([position for _, position in self.route], dtype=float)
 
 
-def en_route_flight_plan(callsign: str, icao_type: str, wake_category: WakeCategory,
-                         waypoints: tuple[tuple[str, np.ndarray], ...], requested_altitude: float,
-                         requested_speed: float) -> FlightPlan:
+def en_route_flight_plan(
+    callsign: str,
+    icao_type: str,
+    wake_category: WakeCategory,
+    waypoints: tuple[tuple[str, np.ndarray], ...],
+    requested_altitude: float,
+    requested_speed: float,
+) -> FlightPlan:
     """An en-route plan over named waypoints, each at the requested altitude.
 
     Args:
@@ -85,14 +90,29 @@ def en_route_flight_plan(callsign: str, icao_type: str, wake_category: WakeCateg
         requested_altitude: [m]; the z of every waypoint.
         requested_speed: true airspeed [m/s].
     """
-    route = tuple((name, np.array([float(p[0]), float(p[1]), float(requested_altitude)])) for name, p in waypoints)
-    return FlightPlan(callsign=callsign, icao_type=icao_type, wake_category=int(wake_category),
-                      kind=FlightKind.EN_ROUTE, route=route, requested_altitude=float(requested_altitude),
-                      requested_speed=float(requested_speed))
+    route = tuple(
+        (name, np.array([float(p[0]), float(p[1]), float(requested_altitude)]))
+        for name, p in waypoints
+    )
+    return FlightPlan(
+        callsign=callsign,
+        icao_type=icao_type,
+        wake_category=int(wake_category),
+        kind=FlightKind.EN_ROUTE,
+        route=route,
+        requested_altitude=float(requested_altitude),
+        requested_speed=float(requested_speed),
+    )
 
 
-def arrival_flight_plan(spec: ArrivalSpec, nodes: list[str], runway: str, graph: AirspaceGraph,
-                        entry_altitude: float, glide_slope: float) -> FlightPlan:
+def arrival_flight_plan(
+    spec: ArrivalSpec,
+    nodes: list[str],
+    runway: str,
+    graph: AirspaceGraph,
+    entry_altitude: float,
+    glide_slope: float,
+) -> FlightPlan:
     """An arrival's plan along graph nodes ``nodes`` (entry fix first, runway node last).
 
     A node's planned altitude is that of the simulator's descent profile: the entry
@@ -108,15 +128,32 @@ def arrival_flight_plan(spec: ArrivalSpec, nodes: list[str], runway: str, graph:
     """
     remaining = [graph.route_length(nodes[index:]) for index in range(len(nodes))]
     route = tuple(
-        (node, np.array([float(graph.positions[node][0]), float(graph.positions[node][1]),
-                         float(min(entry_altitude, distance * math.tan(glide_slope)))]))
+        (
+            node,
+            np.array(
+                [
+                    float(graph.positions[node][0]),
+                    float(graph.positions[node][1]),
+                    float(min(entry_altitude, distance * math.tan(glide_slope))),
+                ]
+            ),
+        )
         for node, distance in zip(nodes, remaining)
     )
     first_edge = graph.edges.get((nodes[0], nodes[1])) if len(nodes) > 1 else None
-    speed = LANDING_SPEED[WakeCategory(spec.wake_category)] * (first_edge.speed_factor if first_edge else 1.0)
+    speed = LANDING_SPEED[WakeCategory(spec.wake_category)] * (
+        first_edge.speed_factor if first_edge else 1.0
+    )
     return FlightPlan(
-        callsign=spec.callsign, icao_type=spec.icao_type or REPRESENTATIVE_TYPE[WakeCategory(spec.wake_category)],
-        wake_category=int(spec.wake_category), kind=FlightKind.ARRIVAL, route=route, requested_altitude=float(entry_altitude),
-        requested_speed=float(speed), entry_fix=spec.entry_node, expected_entry_time=float(spec.entry_time),
-        destination_node=nodes[-1], runway=runway,
+        callsign=spec.callsign,
+        icao_type=spec.icao_type or REPRESENTATIVE_TYPE[WakeCategory(spec.wake_category)],
+        wake_category=int(spec.wake_category),
+        kind=FlightKind.ARRIVAL,
+        route=route,
+        requested_altitude=float(entry_altitude),
+        requested_speed=float(speed),
+        entry_fix=spec.entry_node,
+        expected_entry_time=float(spec.entry_time),
+        destination_node=nodes[-1],
+        runway=runway,
     )

@@ -1,5 +1,7 @@
-"""What every node of the graph shares: QoS profiles, parameter descriptors, throttled warnings, input age,
-the clock jumping back (a restarted simulator, a looping recording), and the process around a node (``run_node``)."""
+"""What every node of the graph shares: QoS profiles, parameter descriptors, throttled warnings,
+input age,
+the clock jumping back (a restarted simulator, a looping recording), and the process around a node
+(``run_node``)."""
 
 from __future__ import annotations
 
@@ -7,10 +9,9 @@ import math
 import signal
 import threading
 import time
-from typing import Callable
+from collections.abc import Callable
 
 import rclpy
-
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.clock import JumpHandle, JumpThreshold, TimeJump
 from rclpy.duration import Duration
@@ -19,31 +20,38 @@ from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedE
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 #: Data a late joiner must get (tables, the latest forecast, plan or schedule).
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+LATCHED = QoSProfile(
+    depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
+)
 #: State streams.
 STREAM = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 #: Aircraft commands: bursts of a few hundred must not overwrite each other.
 COMMANDS = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE)
 
 
-#: Key of a node's /diagnostics status that says whether it serves ("true") or is still starting ("false").
+#: Key of a node's /diagnostics status that says whether it serves ("true") or is still starting
+#: ("false").
 READY_KEY = "ready"
 
-#: [s] an input stamped further behind the node's clock than this is stale: it is used, flagged and counted.
+#: [s] an input stamped further behind the node's clock than this is stale: it is used, flagged and
+#: counted.
 STALE_INPUT_AGE = 60.0
 
 
 def stamp_age(node, stamp) -> float:
-    """How far ``stamp`` (builtin_interfaces/Time) lies behind ``node``'s clock [s]; negative when ahead of it."""
+    """How far ``stamp`` (builtin_interfaces/Time) lies behind ``node``'s clock [s]; negative when
+    ahead of it."""
     return node.get_clock().now().nanoseconds * 1e-9 - (stamp.sec + stamp.nanosec * 1e-9)
 
 
-#: [s] a clock that jumps back by more than this has restarted: every node clears its traffic state.
+#: [s] a clock that jumps back by more than this has restarted: every node clears its traffic
+#: state.
 CLOCK_RESET_JUMP = 1.0
 
 
 def on_clock_reset(node, callback, threshold: float = CLOCK_RESET_JUMP) -> JumpHandle:
-    """Call ``callback(jump_seconds)`` whenever ``node``'s clock jumps back by more than ``threshold`` [s].
+    """Call ``callback(jump_seconds)`` whenever ``node``'s clock jumps back by more than
+    ``threshold`` [s].
 
     With sim time that is a /clock going back: a simulator restarted, or a recording played
     again from its start. ``jump_seconds`` is negative. The callback runs on the thread that
@@ -53,19 +61,30 @@ def on_clock_reset(node, callback, threshold: float = CLOCK_RESET_JUMP) -> JumpH
     def after_jump(jump: TimeJump) -> None:
         callback(jump.delta.nanoseconds * 1e-9)
 
-    limit = JumpThreshold(min_forward=None, min_backward=Duration(nanoseconds=-int(threshold * 1e9)),
-                          on_clock_change=False)
+    limit = JumpThreshold(
+        min_forward=None,
+        min_backward=Duration(nanoseconds=-int(threshold * 1e9)),
+        on_clock_change=False,
+    )
     return node.get_clock().create_jump_callback(limit, post_callback=after_jump)
 
 
-def parameter_descriptor(description: str, read_only: bool = False, low: float | None = None,
-                         high: float | None = None, integer: bool = False) -> ParameterDescriptor:
-    """A ParameterDescriptor with a description and, given ``low``/``high``, a range (integer or float)."""
+def parameter_descriptor(
+    description: str,
+    read_only: bool = False,
+    low: float | None = None,
+    high: float | None = None,
+    integer: bool = False,
+) -> ParameterDescriptor:
+    """A ParameterDescriptor with a description and, given ``low``/``high``, a range (integer or
+    float)."""
     descriptor = ParameterDescriptor(description=description, read_only=read_only)
     if low is not None and integer:
         descriptor.integer_range = [IntegerRange(from_value=int(low), to_value=int(high), step=1)]
     elif low is not None:
-        descriptor.floating_point_range = [FloatingPointRange(from_value=low, to_value=high, step=0.0)]
+        descriptor.floating_point_range = [
+            FloatingPointRange(from_value=low, to_value=high, step=0.0)
+        ]
     return descriptor
 
 
@@ -86,10 +105,15 @@ class ThrottledWarnings:
             self._last[key] = (text, now)
 
 
-def run_node(name: str, make_node: Callable[[], object], args: list[str] | None = None, *,
-             make_executor: Callable[[], Executor] = SingleThreadedExecutor,
-             finished: Callable[[object], bool] | None = None,
-             startup_errors: tuple[type[BaseException], ...] = (ValueError, ParameterException)) -> None:
+def run_node(
+    name: str,
+    make_node: Callable[[], object],
+    args: list[str] | None = None,
+    *,
+    make_executor: Callable[[], Executor] = SingleThreadedExecutor,
+    finished: Callable[[object], bool] | None = None,
+    startup_errors: tuple[type[BaseException], ...] = (ValueError, ParameterException),
+) -> None:
     """The process of one node: start it, spin it until shutdown, stop it cleanly.
 
     * ``make_node()`` raising one of ``startup_errors`` (a parameter out of range, a bad

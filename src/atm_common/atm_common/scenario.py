@@ -142,10 +142,12 @@ class Scenario:
         start_time: sim time of the start, seconds since midnight [s].
         duration: [s].
         frame_id: ENU frame name used in message headers.
-        domain: (east_min, east_max, north_min, north_max) [m]; en-route aircraft leaving it are removed.
+        domain: (east_min, east_max, north_min, north_max) [m]; en-route aircraft leaving it are
+            removed.
         envelope: command limits.
         wind: wind model.
-        turn_rate_noise_std: actuator noise on the turn rate, drawn every wind sample period [rad/s].
+        turn_rate_noise_std: actuator noise on the turn rate, drawn every wind sample period
+            [rad/s].
         en_route: en-route aircraft.
         weather: weather cells.
         arrivals: arrival traffic, or None.
@@ -185,14 +187,18 @@ def _number(section: dict, key: str, default: Any = None, *, where: str) -> floa
     return number
 
 
-def _vector(section: dict, key: str, length: int, *, where: str, default: Any = None) -> np.ndarray:
+def _vector(
+    section: dict, key: str, length: int, *, where: str, default: Any = None
+) -> np.ndarray:
     value = section.get(key, default)
     try:
         array = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
         raise ScenarioError(f"{where}: '{key}' must be a list of {length} numbers") from None
     if array.shape != (length,) or not np.all(np.isfinite(array)):
-        raise ScenarioError(f"{where}: '{key}' must be a list of {length} finite numbers, got {value!r}")
+        raise ScenarioError(
+            f"{where}: '{key}' must be a list of {length} finite numbers, got {value!r}"
+        )
     return array
 
 
@@ -200,7 +206,10 @@ def _wake(value: Any, *, where: str) -> WakeCategory:
     try:
         return WakeCategory[str(value).upper()]
     except KeyError:
-        raise ScenarioError(f"{where}: wake category must be one of {[c.name for c in WakeCategory]}, got {value!r}") from None
+        raise ScenarioError(
+            f"{where}: wake category must be one of {[c.name for c in WakeCategory]}, got "
+            f"{value!r}"
+        ) from None
 
 
 def _clock(value: Any, *, where: str) -> float:
@@ -213,30 +222,57 @@ def _clock(value: Any, *, where: str) -> float:
 def _parse_envelope(section: dict) -> FlightEnvelope:
     where = "envelope"
     default = FlightEnvelope()
-    speeds = _vector(section, "speed_kt", 2, where=where, default=[default.min_speed / KNOT, default.max_speed / KNOT])
-    altitudes = _vector(section, "altitude_ft", 2, where=where, default=[0.0, default.max_altitude / FOOT])
-    arrival_range = _vector(section, "arrival_speed_fraction", 2, where=where, default=list(default.arrival_speed_range))
+    speeds = _vector(
+        section,
+        "speed_kt",
+        2,
+        where=where,
+        default=[default.min_speed / KNOT, default.max_speed / KNOT],
+    )
+    altitudes = _vector(
+        section, "altitude_ft", 2, where=where, default=[0.0, default.max_altitude / FOOT]
+    )
+    arrival_range = _vector(
+        section,
+        "arrival_speed_fraction",
+        2,
+        where=where,
+        default=list(default.arrival_speed_range),
+    )
     envelope = FlightEnvelope(
         min_speed=speeds[0] * KNOT,
         max_speed=speeds[1] * KNOT,
         max_turn_rate=np.radians(_number(section, "max_turn_rate_deg_s", 3.0, where=where)),
-        standard_turn_rate=np.radians(_number(section, "standard_turn_rate_deg_s", 1.5, where=where)),
+        standard_turn_rate=np.radians(
+            _number(section, "standard_turn_rate_deg_s", 1.5, where=where)
+        ),
         min_altitude=altitudes[0] * FOOT,
         max_altitude=altitudes[1] * FOOT,
-        vertical_rate=_number(section, "vertical_rate_ft_min", 2000.0, where=where) * FOOT / MINUTE,
+        vertical_rate=_number(section, "vertical_rate_ft_min", 2000.0, where=where)
+        * FOOT
+        / MINUTE,
         arrival_speed_range=(float(arrival_range[0]), float(arrival_range[1])),
         max_holds=int(_number(section, "max_holds", 10, where=where)),
     )
-    if not (0 < envelope.min_speed < envelope.max_speed and envelope.min_altitude < envelope.max_altitude
-            and 0 < envelope.standard_turn_rate <= envelope.max_turn_rate and envelope.vertical_rate > 0
-            and 0 < envelope.arrival_speed_range[0] < 1 < envelope.arrival_speed_range[1] and envelope.max_holds >= 0):
+    if not (
+        0 < envelope.min_speed < envelope.max_speed
+        and envelope.min_altitude < envelope.max_altitude
+        and 0 < envelope.standard_turn_rate <= envelope.max_turn_rate
+        and envelope.vertical_rate > 0
+        and 0 < envelope.arrival_speed_range[0] < 1 < envelope.arrival_speed_range[1]
+        and envelope.max_holds >= 0
+    ):
         raise ScenarioError(f"envelope: inconsistent limits {envelope}")
     return envelope
 
 
-def _parse_wind(section: dict, start_time: float, domain: tuple[float, float, float, float]) -> WindModel:
+def _parse_wind(
+    section: dict, start_time: float, domain: tuple[float, float, float, float]
+) -> WindModel:
     where = "wind"
-    keyframes_raw = section.get("keyframes") or [{"time": start_time, "speed_kt": 0.0, "from_deg": 0.0}]
+    keyframes_raw = section.get("keyframes") or [
+        {"time": start_time, "speed_kt": 0.0, "from_deg": 0.0}
+    ]
     degree = max(int(k.get("degree", 0)) for k in keyframes_raw)
     size = n_coefficients(degree)
     times, keyframes = [], []
@@ -252,7 +288,9 @@ def _parse_wind(section: dict, start_time: float, domain: tuple[float, float, fl
                 except (TypeError, ValueError):
                     raise ScenarioError(f"{here}: '{key}' must be a list of numbers") from None
                 if values.size > size or not np.all(np.isfinite(values)):
-                    raise ScenarioError(f"{here}: '{key}' has more than {size} coefficients or a non-finite one")
+                    raise ScenarioError(
+                        f"{here}: '{key}' has more than {size} coefficients or a non-finite one"
+                    )
                 target[: values.size] = values
         else:
             speed = _number(raw, "speed_kt", where=here) * KNOT
@@ -283,7 +321,9 @@ def _parse_cell(raw: dict, index: int) -> StormCell:
     try:
         noise_matrix = np.asarray(noise, dtype=float)
     except (TypeError, ValueError):
-        raise ScenarioError(f"{where}: 'center_noise_km2_per_min' must be a number or a 2x2 matrix") from None
+        raise ScenarioError(
+            f"{where}: 'center_noise_km2_per_min' must be a number or a 2x2 matrix"
+        ) from None
     if noise_matrix.ndim == 0:
         noise_matrix = float(noise_matrix) * np.eye(2)
     try:
@@ -315,7 +355,10 @@ def _parse_weather(section: dict) -> WeatherSpec:
         truth_period=_number(section, "truth_period_s", 10.0, where=where),
         rotation_period=_number(section, "rotation_period_min", 1.0, where=where) * MINUTE,
     )
-    if min(spec.forecast_period, spec.forecast_step, spec.truth_period, spec.rotation_period) <= 0 or spec.forecast_horizon < 0:
+    if (
+        min(spec.forecast_period, spec.forecast_step, spec.truth_period, spec.rotation_period) <= 0
+        or spec.forecast_horizon < 0
+    ):
         raise ScenarioError("weather: periods must be positive and the horizon non-negative")
     if len({c.cell_id for c in spec.cells}) != len(spec.cells):
         raise ScenarioError("weather: cell ids must be unique")
@@ -327,7 +370,9 @@ def _parse_graph(section: dict) -> AirspaceGraph:
     nodes = section.get("nodes_km") or {}
     if not nodes:
         raise ScenarioError(f"{where}: 'nodes_km' is required")
-    positions = {str(name): _vector(nodes, name, 2, where=f"{where}.nodes_km") * KILOMETRE for name in nodes}
+    positions = {
+        str(name): _vector(nodes, name, 2, where=f"{where}.nodes_km") * KILOMETRE for name in nodes
+    }
     edges = {}
     for index, raw in enumerate(section.get("edges") or []):
         here = f"{where}.edges[{index}]"
@@ -336,10 +381,17 @@ def _parse_graph(section: dict) -> AirspaceGraph:
             raise ScenarioError(f"{here}: unknown node in {start}->{end}")
         straight = float(np.linalg.norm(positions[end] - positions[start]))
         length = _number(raw, "length_km", straight / KILOMETRE, where=here) * KILOMETRE
-        edges[(start, end)] = Edge(start, end, length, _number(raw, "speed_factor", 1.0, where=here))
-    runways = {str(node): tuple(str(d) for d in designators) for node, designators in (section.get("runways") or {}).items()}
+        edges[(start, end)] = Edge(
+            start, end, length, _number(raw, "speed_factor", 1.0, where=here)
+        )
+    runways = {
+        str(node): tuple(str(d) for d in designators)
+        for node, designators in (section.get("runways") or {}).items()
+    }
     try:
-        return AirspaceGraph(positions, edges, runways, tuple(str(n) for n in section.get("entry_nodes") or []))
+        return AirspaceGraph(
+            positions, edges, runways, tuple(str(n) for n in section.get("entry_nodes") or [])
+        )
     except ValueError as error:
         raise ScenarioError(f"{where}: {error}") from None
 
@@ -353,18 +405,22 @@ def _parse_arrivals(section: dict, rng: np.random.Generator) -> ArrivalSpecs:
         probabilities_raw = traffic.get("type_probabilities")
         probabilities = (
             {_wake(k, where=f"{where}.traffic"): float(v) for k, v in probabilities_raw.items()}
-            if probabilities_raw else dict(JFK_TYPE_PROBABILITIES)
+            if probabilities_raw
+            else dict(JFK_TYPE_PROBABILITIES)
         )
         try:
-            aircraft.extend(generate_arrivals(
-                counts_per_interval=[int(c) for c in traffic.get("counts", [])],
-                interval=_number(traffic, "interval_min", 15.0, where=f"{where}.traffic") * MINUTE,
-                start_time=_clock(traffic.get("start", "00:00"), where=f"{where}.traffic"),
-                type_probabilities=probabilities,
-                entry_nodes=graph.entry_nodes,
-                rng=rng,
-                callsign_prefix=str(traffic.get("callsign_prefix", "ARR")),
-            ))
+            aircraft.extend(
+                generate_arrivals(
+                    counts_per_interval=[int(c) for c in traffic.get("counts", [])],
+                    interval=_number(traffic, "interval_min", 15.0, where=f"{where}.traffic")
+                    * MINUTE,
+                    start_time=_clock(traffic.get("start", "00:00"), where=f"{where}.traffic"),
+                    type_probabilities=probabilities,
+                    entry_nodes=graph.entry_nodes,
+                    rng=rng,
+                    callsign_prefix=str(traffic.get("callsign_prefix", "ARR")),
+                )
+            )
         except ValueError as error:
             raise ScenarioError(f"{where}.traffic: {error}") from None
     for index, raw in enumerate(section.get("aircraft") or []):
@@ -375,14 +431,25 @@ def _parse_arrivals(section: dict, rng: np.random.Generator) -> ArrivalSpecs:
         entry = str(raw.get("entry_node"))
         if entry not in graph.positions:
             raise ScenarioError(f"{here}: unknown entry node {entry!r}")
-        aircraft.append(ArrivalSpec(str(raw["callsign"]), wake, str(raw.get("type", "A320")), entry,
-                                    _clock(raw.get("entry_time"), where=here)))
+        aircraft.append(
+            ArrivalSpec(
+                str(raw["callsign"]),
+                wake,
+                str(raw.get("type", "A320")),
+                entry,
+                _clock(raw.get("entry_time"), where=here),
+            )
+        )
     default_runway = str(section.get("default_runway", ""))
     if graph.runway_node_of(default_runway) is None:
-        raise ScenarioError(f"{where}: default_runway {default_runway!r} is not a runway of the graph")
+        raise ScenarioError(
+            f"{where}: default_runway {default_runway!r} is not a runway of the graph"
+        )
     for spec in aircraft:
         if graph.shortest_route(spec.entry_node, graph.runway_node_of(default_runway)) is None:
-            raise ScenarioError(f"{where}: no route from {spec.entry_node} to runway {default_runway}")
+            raise ScenarioError(
+                f"{where}: no route from {spec.entry_node} to runway {default_runway}"
+            )
     if len({a.callsign for a in aircraft}) != len(aircraft):
         raise ScenarioError(f"{where}: callsigns must be unique")
     holding_time = _number(section, "holding_time_min", 3.0, where=where) * MINUTE
@@ -405,7 +472,7 @@ def _parse_waypoints(section: Any) -> dict[str, np.ndarray]:
     if not isinstance(section, dict):
         raise ScenarioError("waypoints: must be a mapping NAME: [east_km, north_km]")
     waypoints = {}
-    for raw_name, value in section.items():
+    for raw_name in section:
         name = "" if raw_name is None else str(raw_name).strip()
         if not name:
             raise ScenarioError(f"waypoints: empty waypoint name (key {raw_name!r})")
@@ -413,28 +480,38 @@ def _parse_waypoints(section: Any) -> dict[str, np.ndarray]:
     return waypoints
 
 
-def _parse_route(raw: dict, waypoints: dict[str, np.ndarray], *, where: str) -> tuple[tuple[str, np.ndarray], ...]:
-    """An aircraft's ``route: [NAME, ...]`` -> ((name, ENU (2,) [m]), ...), names checked against ``waypoints``."""
+def _parse_route(
+    raw: dict, waypoints: dict[str, np.ndarray], *, where: str
+) -> tuple[tuple[str, np.ndarray], ...]:
+    """An aircraft's ``route: [NAME, ...]`` -> ((name, ENU (2,) [m]), ...), names checked against
+    ``waypoints``."""
     names = raw.get("route")
     if names is None:
         return ()
     if isinstance(names, str) or not isinstance(names, list) or not names:
-        raise ScenarioError(f"{where}: 'route' must be a non-empty list of waypoint names, got {names!r}")
+        raise ScenarioError(
+            f"{where}: 'route' must be a non-empty list of waypoint names, got {names!r}"
+        )
     route = []
     for index, value in enumerate(names):
         name = "" if value is None else str(value).strip()
         if not name:
             raise ScenarioError(f"{where}.route[{index}]: empty waypoint name")
         if name not in waypoints:
-            raise ScenarioError(f"{where}.route[{index}]: unknown waypoint {name!r} (not in 'waypoints')")
+            raise ScenarioError(
+                f"{where}.route[{index}]: unknown waypoint {name!r} (not in 'waypoints')"
+            )
         if route and route[-1][0] == name:
-            raise ScenarioError(f"{where}.route[{index}]: waypoint {name!r} repeats the one before it")
+            raise ScenarioError(
+                f"{where}.route[{index}]: waypoint {name!r} repeats the one before it"
+            )
         route.append((name, waypoints[name].copy()))
     return tuple(route)
 
 
-def exit_waypoint(callsign: str, position: np.ndarray, heading: float,
-                  domain: tuple[float, float, float, float]) -> tuple[str, np.ndarray]:
+def exit_waypoint(
+    callsign: str, position: np.ndarray, heading: float, domain: tuple[float, float, float, float]
+) -> tuple[str, np.ndarray]:
     """The generated exit waypoint of an aircraft without a route.
 
     Args:
@@ -458,8 +535,12 @@ def exit_waypoint(callsign: str, position: np.ndarray, heading: float,
     return f"{callsign}X", start + max(float(reach), 0.0) * direction
 
 
-def _parse_en_route(entries: list, start_time: float, waypoints: dict[str, np.ndarray],
-                    domain: tuple[float, float, float, float]) -> tuple[EnRouteSpec, ...]:
+def _parse_en_route(
+    entries: list,
+    start_time: float,
+    waypoints: dict[str, np.ndarray],
+    domain: tuple[float, float, float, float],
+) -> tuple[EnRouteSpec, ...]:
     aircraft = []
     for index, raw in enumerate(entries or []):
         where = f"en_route[{index}]"
@@ -480,19 +561,27 @@ def _parse_en_route(entries: list, start_time: float, waypoints: dict[str, np.nd
         airspeed = _number(raw, "speed_kt", where=where) * KNOT
         if not route:
             route = (exit_waypoint(callsign, position, heading, domain),)
-        aircraft.append(EnRouteSpec(
-            callsign=callsign,
-            icao_type=str(raw.get("type", "A320")),
-            wake_category=_wake(raw.get("wake", "LARGE"), where=where),
-            position=np.array([position[0], position[1], altitude]),
-            heading=float(wrap_angle(heading)),
-            airspeed=airspeed,
-            spawn_time=_clock(raw.get("spawn", start_time), where=where),
-            mass=_number(raw, "mass_kg", where=where) if raw.get("mass_kg") is not None else None,
-            route=route,
-            requested_altitude=_number(raw, "requested_altitude_ft", altitude / FOOT, where=where) * FOOT,
-            requested_speed=_number(raw, "requested_speed_kt", airspeed / KNOT, where=where) * KNOT,
-        ))
+        aircraft.append(
+            EnRouteSpec(
+                callsign=callsign,
+                icao_type=str(raw.get("type", "A320")),
+                wake_category=_wake(raw.get("wake", "LARGE"), where=where),
+                position=np.array([position[0], position[1], altitude]),
+                heading=float(wrap_angle(heading)),
+                airspeed=airspeed,
+                spawn_time=_clock(raw.get("spawn", start_time), where=where),
+                mass=_number(raw, "mass_kg", where=where)
+                if raw.get("mass_kg") is not None
+                else None,
+                route=route,
+                requested_altitude=_number(
+                    raw, "requested_altitude_ft", altitude / FOOT, where=where
+                )
+                * FOOT,
+                requested_speed=_number(raw, "requested_speed_kt", airspeed / KNOT, where=where)
+                * KNOT,
+            )
+        )
     if len({a.callsign for a in aircraft}) != len(aircraft):
         raise ScenarioError("en_route: callsigns must be unique")
     return tuple(aircraft)
@@ -512,10 +601,15 @@ def parse_scenario(document: dict, seed: int = 0, source: str = "") -> Scenario:
     if not isinstance(document, dict):
         raise ScenarioError("a scenario file must hold a YAML mapping")
     start_time = _clock(document.get("start_time", "00:00"), where="start_time")
-    domain_values = _vector(document, "domain_km", 4, where="scenario", default=[-1000, 1000, -1000, 1000]) * KILOMETRE
+    domain_values = (
+        _vector(document, "domain_km", 4, where="scenario", default=[-1000, 1000, -1000, 1000])
+        * KILOMETRE
+    )
     domain = tuple(float(v) for v in domain_values)
     if not (domain[0] < domain[1] and domain[2] < domain[3]):
-        raise ScenarioError("domain_km must be [east_min, east_max, north_min, north_max] with min < max")
+        raise ScenarioError(
+            "domain_km must be [east_min, east_max, north_min, north_max] with min < max"
+        )
     rng = np.random.default_rng([seed, 0x5CE7A])
     arrivals_section = document.get("arrivals")
     waypoints = _parse_waypoints(document.get("waypoints"))
@@ -527,9 +621,15 @@ def parse_scenario(document: dict, seed: int = 0, source: str = "") -> Scenario:
         domain=domain,  # type: ignore[arg-type]
         envelope=_parse_envelope(document.get("envelope") or {}),
         wind=_parse_wind(document.get("wind") or {}, start_time, domain),  # type: ignore[arg-type]
-        turn_rate_noise_std=_number(document.get("actuator_noise") or {}, "turn_rate_std_rad_per_min", 0.0,
-                                    where="actuator_noise") / MINUTE,
-        en_route=_parse_en_route(document.get("en_route") or [], start_time, waypoints, domain),  # type: ignore[arg-type]
+        turn_rate_noise_std=_number(
+            document.get("actuator_noise") or {},
+            "turn_rate_std_rad_per_min",
+            0.0,
+            where="actuator_noise",
+        )
+        / MINUTE,
+        # ignore[arg-type]
+        en_route=_parse_en_route(document.get("en_route") or [], start_time, waypoints, domain),  # type:
         weather=_parse_weather(document.get("weather") or {}),
         arrivals=_parse_arrivals(arrivals_section, rng) if arrivals_section else None,
         waypoints=waypoints,
@@ -543,14 +643,20 @@ def parse_scenario(document: dict, seed: int = 0, source: str = "") -> Scenario:
 def embedded_scenario_names() -> list[str]:
     """Names of the scenarios shipped with the package (``default``, ``thesis_conflicts``, ...)."""
     folder = importlib.resources.files("atm_common") / "scenarios"
-    return sorted(entry.name[: -len(".yaml")] for entry in folder.iterdir() if entry.name.endswith(".yaml"))
+    return sorted(
+        entry.name[: -len(".yaml")] for entry in folder.iterdir() if entry.name.endswith(".yaml")
+    )
 
 
 def embedded_scenario_path(name: str) -> pathlib.Path:
     """Path of the embedded scenario ``name``; raises ScenarioError for an unknown name."""
     if name not in embedded_scenario_names():
-        raise ScenarioError(f"no embedded scenario {name!r}; embedded: {', '.join(embedded_scenario_names())}")
-    return pathlib.Path(str(importlib.resources.files("atm_common") / "scenarios" / f"{name}.yaml"))
+        raise ScenarioError(
+            f"no embedded scenario {name!r}; embedded: {', '.join(embedded_scenario_names())}"
+        )
+    return pathlib.Path(
+        str(importlib.resources.files("atm_common") / "scenarios" / f"{name}.yaml")
+    )
 
 
 def resolve_scenario(source: str | pathlib.Path) -> pathlib.Path:
@@ -563,17 +669,23 @@ def resolve_scenario(source: str | pathlib.Path) -> pathlib.Path:
     if text == "":
         return default_scenario_path()
     path = pathlib.Path(text)
-    if not path.exists() and path.name == text and not text.endswith((".yaml", ".yml")) \
-            and text in embedded_scenario_names():
+    if (
+        not path.exists()
+        and path.name == text
+        and not text.endswith((".yaml", ".yml"))
+        and text in embedded_scenario_names()
+    ):
         return embedded_scenario_path(text)
     return path
 
 
 def load_scenario(source: str | pathlib.Path, seed: int = 0) -> Scenario:
-    """Read and convert a scenario file, or an embedded scenario by name; raises ScenarioError with the reason.
+    """Read and convert a scenario file, or an embedded scenario by name; raises ScenarioError with
+    the reason.
 
     Args:
-        source: a YAML file path, or the name of an embedded scenario (``embedded_scenario_names()``).
+        source: a YAML file path, or the name of an embedded scenario
+            (``embedded_scenario_names()``).
         seed: seeds the random parts of the file (generated arrival traffic).
     """
     path = resolve_scenario(source)
@@ -581,7 +693,8 @@ def load_scenario(source: str | pathlib.Path, seed: int = 0) -> Scenario:
 
 
 def _read_yaml(path: pathlib.Path, what: str) -> Any:
-    """The YAML document of ``path``; ScenarioError naming ``what`` and the file if unreadable or invalid."""
+    """The YAML document of ``path``; ScenarioError naming ``what`` and the file if unreadable or
+    invalid."""
     try:
         return yaml.safe_load(path.read_text())
     except OSError as error:
@@ -592,12 +705,14 @@ def _read_yaml(path: pathlib.Path, what: str) -> Any:
 
 @dataclass(frozen=True)
 class TerminalArea:
-    """The configuration a runway manager needs: a scenario file's ``arrivals`` section without its traffic.
+    """The configuration a runway manager needs: a scenario file's ``arrivals`` section without its
+    traffic.
 
     Attributes:
         name: the file's scenario name.
         frame_id: ENU frame name of the positions.
-        arrivals: graph, default runway, entry altitude, holding time and airport; ``aircraft`` empty.
+        arrivals: graph, default runway, entry altitude, holding time and airport; ``aircraft``
+            empty.
     """
 
     name: str
@@ -606,7 +721,8 @@ class TerminalArea:
 
 
 def load_terminal_area(source: str | pathlib.Path) -> TerminalArea:
-    """The terminal area of a scenario file (or embedded scenario); its arrival traffic is not read.
+    """The terminal area of a scenario file (or embedded scenario); its arrival traffic is not
+    read.
 
     Raises:
         ScenarioError: unreadable file, no ``arrivals`` section, or an invalid graph.
@@ -614,10 +730,18 @@ def load_terminal_area(source: str | pathlib.Path) -> TerminalArea:
     path = resolve_scenario(source)
     document = _read_yaml(path, "terminal area")
     if not isinstance(document, dict) or not isinstance(document.get("arrivals"), dict):
-        raise ScenarioError(f"{path} has no 'arrivals' section (the terminal-area graph and runways)")
-    section = {key: value for key, value in document["arrivals"].items() if key not in ("traffic", "aircraft")}
+        raise ScenarioError(
+            f"{path} has no 'arrivals' section (the terminal-area graph and runways)"
+        )
+    section = {
+        key: value
+        for key, value in document["arrivals"].items()
+        if key not in ("traffic", "aircraft")
+    }
     arrivals = _parse_arrivals(section, np.random.default_rng(0))
-    return TerminalArea(str(document.get("name", path.stem)), str(document.get("frame_id", "map")), arrivals)
+    return TerminalArea(
+        str(document.get("name", path.stem)), str(document.get("frame_id", "map")), arrivals
+    )
 
 
 def default_scenario_path() -> pathlib.Path:
@@ -626,5 +750,6 @@ def default_scenario_path() -> pathlib.Path:
 
 
 def default_scenario(seed: int = 0) -> Scenario:
-    """The embedded default scenario: en-route jets on routes with conflicts, a drifting storm, JFK arrivals."""
+    """The embedded default scenario: en-route jets on routes with conflicts, a drifting storm, JFK
+    arrivals."""
     return load_scenario(default_scenario_path(), seed=seed)

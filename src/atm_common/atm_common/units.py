@@ -12,12 +12,12 @@ import math
 
 import numpy as np
 
-KNOT = 1852.0 / 3600.0          # [m/s] per knot
-NAUTICAL_MILE = 1852.0          # [m]
-FOOT = 0.3048                   # [m]
-KILOMETRE = 1000.0              # [m]
-MINUTE = 60.0                   # [s]
-HOUR = 3600.0                   # [s]
+KNOT = 1852.0 / 3600.0  # [m/s] per knot
+NAUTICAL_MILE = 1852.0  # [m]
+FOOT = 0.3048  # [m]
+KILOMETRE = 1000.0  # [m]
+MINUTE = 60.0  # [s]
+HOUR = 3600.0  # [s]
 
 
 def compass_to_yaw(compass_deg: float | np.ndarray) -> float | np.ndarray:

@@ -69,20 +69,43 @@ class StormCell:
     vertical_semi_axis: float = 0.0
 
     def __post_init__(self) -> None:
-        for name, shape in (("center", (2,)), ("shape_matrix", (2, 2)), ("drift", (2,)), ("diffusion", (2, 2))):
+        for name, shape in (
+            ("center", (2,)),
+            ("shape_matrix", (2, 2)),
+            ("drift", (2,)),
+            ("diffusion", (2, 2)),
+        ):
             value = np.asarray(getattr(self, name), dtype=float)
             if value.shape != shape or not np.all(np.isfinite(value)):
-                raise ValueError(f"storm cell {self.cell_id}: {name} must be finite with shape {shape}")
+                raise ValueError(
+                    f"storm cell {self.cell_id}: {name} must be finite with shape {shape}"
+                )
             object.__setattr__(self, name, value)
-        if not np.allclose(self.shape_matrix, self.shape_matrix.T) or np.any(np.linalg.eigvalsh(self.shape_matrix) <= 0):
-            raise ValueError(f"storm cell {self.cell_id}: shape matrix must be symmetric positive definite")
-        if not np.allclose(self.diffusion, self.diffusion.T) or np.any(np.linalg.eigvalsh(self.diffusion) < 0):
-            raise ValueError(f"storm cell {self.cell_id}: diffusion must be symmetric positive semi-definite")
-        if not 0 <= self.rotation_bound <= np.pi or self.protected_radius < 0 or self.vertical_semi_axis < 0:
-            raise ValueError(f"storm cell {self.cell_id}: rotation bound, protected radius or height out of range")
+        if not np.allclose(self.shape_matrix, self.shape_matrix.T) or np.any(
+            np.linalg.eigvalsh(self.shape_matrix) <= 0
+        ):
+            raise ValueError(
+                f"storm cell {self.cell_id}: shape matrix must be symmetric positive definite"
+            )
+        if not np.allclose(self.diffusion, self.diffusion.T) or np.any(
+            np.linalg.eigvalsh(self.diffusion) < 0
+        ):
+            raise ValueError(
+                f"storm cell {self.cell_id}: diffusion must be symmetric positive semi-definite"
+            )
+        if (
+            not 0 <= self.rotation_bound <= np.pi
+            or self.protected_radius < 0
+            or self.vertical_semi_axis < 0
+        ):
+            raise ValueError(
+                f"storm cell {self.cell_id}: rotation bound, protected radius or height out of "
+                "range"
+            )
 
     def contains(self, points: np.ndarray) -> np.ndarray:
-        """Whether horizontal points (n, 2) [m] lie inside the ellipse (protected radius not added)."""
+        """Whether horizontal points (n, 2) [m] lie inside the ellipse (protected radius not
+        added)."""
         offsets = np.atleast_2d(points)[:, :2] - self.center
         return np.einsum("ni,ij,nj->n", offsets, self.shape_matrix, offsets) <= 1.0
 
@@ -104,7 +127,8 @@ class StormTruth:
         self.centers = np.array([c.center for c in cells], dtype=float).reshape(len(cells), 2)
         self.angles = np.zeros(len(cells))
         self._rng = rng
-        # Factors of Q (a singular, positive semi-definite Q is valid too); Q dt = (L sqrt(dt))(...)^T.
+        # Factors of Q (a singular, positive semi-definite Q is valid too); Q dt = (L
+        # sqrt(dt))(...)^T.
         self._noise_factors = [_noise_factor(c.diffusion) for c in cells]
 
     def step(self, dt: float) -> None:
@@ -123,7 +147,13 @@ class StormTruth:
         truth = []
         for index, cell in enumerate(self.nominal):
             r = rotation(self.angles[index])
-            truth.append(replace(cell, center=self.centers[index].copy(), shape_matrix=r @ cell.shape_matrix @ r.T))
+            truth.append(
+                replace(
+                    cell,
+                    center=self.centers[index].copy(),
+                    shape_matrix=r @ cell.shape_matrix @ r.T,
+                )
+            )
         return truth
 
     def forecast(self, lead_times: np.ndarray) -> list[list[StormCell]]:
@@ -133,6 +163,9 @@ class StormTruth:
             One list of cells per lead time: centre c + b * lead, nominal shape.
         """
         return [
-            [replace(cell, center=self.centers[index] + cell.drift * lead) for index, cell in enumerate(self.nominal)]
+            [
+                replace(cell, center=self.centers[index] + cell.drift * lead)
+                for index, cell in enumerate(self.nominal)
+            ]
             for lead in np.asarray(lead_times, dtype=float)
         ]

@@ -73,8 +73,12 @@ class PolynomialWind:
         """
         uv = np.atleast_2d(np.asarray(normalised_positions, dtype=float))
         exponents = monomial_exponents(self.degree)
-        monomials = uv[:, None, 0] ** exponents[None, :, 0] * uv[:, None, 1] ** exponents[None, :, 1]
-        return np.stack([monomials @ self.east_coefficients, monomials @ self.north_coefficients], axis=1)
+        monomials = (
+            uv[:, None, 0] ** exponents[None, :, 0] * uv[:, None, 1] ** exponents[None, :, 1]
+        )
+        return np.stack(
+            [monomials @ self.east_coefficients, monomials @ self.north_coefficients], axis=1
+        )
 
 
 @dataclass(frozen=True)
@@ -195,7 +199,9 @@ def sample_correlated_wind(
     return sigma * factor @ rng.standard_normal((n, 2))
 
 
-def relative_displacement_covariance(distance: float, sigma: float, beta: float, dt: float) -> np.ndarray:
+def relative_displacement_covariance(
+    distance: float, sigma: float, beta: float, dt: float
+) -> np.ndarray:
     """Covariance of the wind-driven relative displacement of two aircraft over ``dt`` (Eq. 3.30).
 
     Args:

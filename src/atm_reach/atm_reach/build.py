@@ -9,7 +9,8 @@ Examples::
 
     python -m atm_reach.build --list
     python -m atm_reach.build --problem conflict --out tables/conflict.atmr
-    python -m atm_reach.build --problem conflict --out /tmp/c.atmr --set integration='"cell"' --set exit_value=1
+    python -m atm_reach.build --problem conflict --out /tmp/c.atmr --set integration='"cell"' --set
+        exit_value=1
     python -m atm_reach.build --problem weather-cs2 --out /tmp/cs2.atmr --set n_rotation_samples=64
 
 ``--parameters FILE`` starts from a complete parameter set in the JSON form a table file
@@ -39,8 +40,9 @@ import queue
 import sys
 import threading
 import time
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 #: Niceness of a ``--serve`` process: its builds take the CPU the node's queries leave.
 SERVE_NICENESS = 10
@@ -60,14 +62,18 @@ def _parse_overrides(items: Sequence[str]) -> dict[str, Any]:
 
 
 def _watch_stdin(lines: queue.Queue | None = None) -> None:
-    """Exit the process (status 3) once standard input reaches end of file: the parent is gone or done.
+    """Exit the process (status 3) once standard input reaches end of file: the parent is gone or
+    done.
 
-    With ``lines``, each line read (one ``--serve`` request) is put on it; without, input is discarded.
+    With ``lines``, each line read (one ``--serve`` request) is put on it; without, input is
+    discarded.
     """
+
     def watch() -> None:
         pending = b""
         try:
-            while chunk := os.read(0, 65536):   # the raw descriptor: no lock held at interpreter shutdown
+            # the raw descriptor: no lock held at interpreter shutdown
+            while chunk := os.read(0, 65536):
                 if lines is None:
                     continue
                 pending += chunk
@@ -82,12 +88,13 @@ def _watch_stdin(lines: queue.Queue | None = None) -> None:
 
 
 def serve() -> int:
-    """Build tables on request until standard input closes (``--serve``, see the module docstring)."""
+    """Build tables on request until standard input closes (``--serve``, see the module
+    docstring)."""
     from .problems import PROBLEMS
     from .tables import save_table
 
     replies = os.fdopen(os.dup(1), "w", buffering=1)
-    os.dup2(2, 1)                               # prints of the builds go to standard error
+    os.dup2(2, 1)  # prints of the builds go to standard error
     sys.stdout = sys.stderr
     try:
         os.nice(SERVE_NICENESS)
@@ -103,13 +110,21 @@ def serve() -> int:
             out = Path(request["out"])
             parameters = problem.from_dict(request["parameters"])
         except (json.JSONDecodeError, KeyError, TypeError, ValueError, AttributeError) as error:
-            reply = {"ok": False, "status": 2, "error": f"bad --parameters: {type(error).__name__}: {error}"}
+            reply = {
+                "ok": False,
+                "status": 2,
+                "error": f"bad --parameters: {type(error).__name__}: {error}",
+            }
         else:
             try:
                 save_table(problem.build(parameters, None), out)
                 reply = {"ok": True, "seconds": round(time.perf_counter() - started, 3)}
             except (MemoryError, OSError, ValueError) as error:
-                reply = {"ok": False, "status": 1, "error": f"{request['problem']} failed: {error}"}
+                reply = {
+                    "ok": False,
+                    "status": 1,
+                    "error": f"{request['problem']} failed: {error}",
+                }
         replies.write(json.dumps(reply) + "\n")
 
 
@@ -118,19 +133,37 @@ def main(argv: Sequence[str] | None = None) -> int:
     from .problems import PROBLEMS
     from .tables import save_table
 
-    parser = argparse.ArgumentParser(prog="atm-reach-build", description="Build a stochastic reach-avoid policy table.")
+    parser = argparse.ArgumentParser(
+        prog="atm-reach-build", description="Build a stochastic reach-avoid policy table."
+    )
     parser.add_argument("--problem", choices=sorted(PROBLEMS), help="which problem to solve")
     parser.add_argument("--out", type=Path, help="table file to write (.atmr)")
-    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                        help="override a parameter (repeatable)")
-    parser.add_argument("--parameters", type=Path, metavar="FILE",
-                        help="start from this complete parameter set (JSON, as stored in a table file)")
+    parser.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a parameter (repeatable)",
+    )
+    parser.add_argument(
+        "--parameters",
+        type=Path,
+        metavar="FILE",
+        help="start from this complete parameter set (JSON, as stored in a table file)",
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
-    parser.add_argument("--exit-with-parent", action="store_true",
-                        help="stop the build when standard input closes")
-    parser.add_argument("--list", action="store_true", help="list the problems and their default parameters")
-    parser.add_argument("--serve", action="store_true",
-                        help="build on requests read from standard input until it closes (JSON lines)")
+    parser.add_argument(
+        "--exit-with-parent", action="store_true", help="stop the build when standard input closes"
+    )
+    parser.add_argument(
+        "--list", action="store_true", help="list the problems and their default parameters"
+    )
+    parser.add_argument(
+        "--serve",
+        action="store_true",
+        help="build on requests read from standard input until it closes (JSON lines)",
+    )
     args = parser.parse_args(argv)
     if args.serve:
         return serve()
@@ -164,7 +197,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not args.no_progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=problem.steps(parameters), desc=args.problem, unit="step", file=sys.stderr)
+        bar = tqdm(
+            total=problem.steps(parameters), desc=args.problem, unit="step", file=sys.stderr
+        )
         progress = bar.update
     started = time.perf_counter()
     try:
@@ -179,8 +214,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         bar.close()
     wall = time.perf_counter() - started
     size_mb = args.out.stat().st_size / 1e6
-    print(f"{args.problem}: grid {'x'.join(map(str, table.grid.shape))}, {table.n_steps} steps, "
-          f"built and written in {wall:.2f} s -> {args.out} ({size_mb:.1f} MB, content {digest[:16]})")
+    print(
+        f"{args.problem}: grid {'x'.join(map(str, table.grid.shape))}, {table.n_steps} steps, "
+        f"built and written in {wall:.2f} s -> {args.out} ({size_mb:.1f} MB, content "
+        f"{digest[:16]})"
+    )
     return 0
 
 

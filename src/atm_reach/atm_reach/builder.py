@@ -1,4 +1,5 @@
-"""Table builds in a child process: the reach-avoid node keeps ``python -m atm_reach.build --serve``.
+"""Table builds in a child process: the reach-avoid node keeps ``python -m atm_reach.build
+--serve``.
 
 A build is seconds of CPU-bound numpy/scipy work. Run on a thread of the node's own
 interpreter, it holds the GIL in stretches of up to tens of milliseconds between numpy
@@ -38,7 +39,8 @@ QUOTED_LINES = 6
 
 
 class BuildError(RuntimeError):
-    """The child process did not produce a table (its exit status and last output lines say why)."""
+    """The child process did not produce a table (its exit status and last output lines say
+    why)."""
 
 
 class BuildCancelled(BuildError):
@@ -46,7 +48,8 @@ class BuildCancelled(BuildError):
 
 
 class TableBuilder:
-    """Runs table builds, one at a time, in a child interpreter it keeps (``python -m atm_reach.build --serve``).
+    """Runs table builds, one at a time, in a child interpreter it keeps (``python -m
+    atm_reach.build --serve``).
 
     Thread-safe: :meth:`build` blocks its calling thread; :meth:`stop` may come from any
     other thread and ends the running build and every later one.
@@ -55,7 +58,7 @@ class TableBuilder:
     def __init__(self) -> None:
         self._lock = threading.Lock()
         self._process: subprocess.Popen | None = None
-        self._errors = None                     # the child's standard error (a temporary file)
+        self._errors = None  # the child's standard error (a temporary file)
         self._stopped = False
 
     @property
@@ -70,9 +73,13 @@ class TableBuilder:
             if self._errors is not None:
                 self._errors.close()
             self._errors = tempfile.TemporaryFile()
-            self._process = subprocess.Popen([sys.executable, "-m", "atm_reach.build", "--serve"],
-                                             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=self._errors,
-                                             env={**os.environ, **CHILD_ENVIRONMENT})
+            self._process = subprocess.Popen(
+                [sys.executable, "-m", "atm_reach.build", "--serve"],
+                stdin=subprocess.PIPE,
+                stdout=subprocess.PIPE,
+                stderr=self._errors,
+                env={**os.environ, **CHILD_ENVIRONMENT},
+            )
         return self._process
 
     def _quoted_errors(self) -> str:
@@ -84,7 +91,8 @@ class TableBuilder:
         return " | ".join(text.strip().splitlines()[-QUOTED_LINES:]) or "no output"
 
     def build(self, problem: str, parameters: Any, out: Path | None = None) -> ReachTable:
-        """Build ``problem`` with ``parameters`` (its parameter dataclass) into ``out`` and load it.
+        """Build ``problem`` with ``parameters`` (its parameter dataclass) into ``out`` and load
+        it.
 
         Args:
             out: the table file to write; None: a temporary file, removed once loaded.
@@ -100,8 +108,10 @@ class TableBuilder:
         document = parameters.to_dict()
         with tempfile.TemporaryDirectory(prefix="atm_reach_build_") as scratch:
             out = Path(scratch) / "table.atmr" if out is None else out
-            request = json.dumps({"problem": problem, "parameters": document, "out": str(out)}) + "\n"
-            for attempt in range(2):            # a child found dead is replaced once
+            request = (
+                json.dumps({"problem": problem, "parameters": document, "out": str(out)}) + "\n"
+            )
+            for attempt in range(2):  # a child found dead is replaced once
                 with self._lock:
                     if self._stopped:
                         raise BuildCancelled(f"{problem} build cancelled")
@@ -110,7 +120,7 @@ class TableBuilder:
                     process.stdin.write(request.encode("utf-8"))
                     process.stdin.flush()
                     line = process.stdout.readline()
-                except (OSError, ValueError):   # the child is gone, or stop() closed its pipe
+                except (OSError, ValueError):  # the child is gone, or stop() closed its pipe
                     line = b""
                 if self._stopped:
                     raise BuildCancelled(f"{problem} build cancelled")
@@ -118,14 +128,21 @@ class TableBuilder:
                     break
                 status = process.wait()
                 if attempt:
-                    raise BuildError(f"{problem} build process exited with status {status}: {self._quoted_errors()}")
+                    raise BuildError(
+                        f"{problem} build process exited with status {status}: "
+                        f"{self._quoted_errors()}"
+                    )
             reply = json.loads(line)
             if not reply.get("ok"):
-                raise BuildError(f"{problem} build failed with status {reply.get('status')}: {reply.get('error')}")
+                raise BuildError(
+                    f"{problem} build failed with status {reply.get('status')}: "
+                    f"{reply.get('error')}"
+                )
             return load_table(out, expected_problem=problem, expected_parameters=document)
 
     def stop(self, timeout_s: float = 2.0) -> None:
-        """End the child (standard input closed, then killed after ``timeout_s``) and refuse new builds."""
+        """End the child (standard input closed, then killed after ``timeout_s``) and refuse new
+        builds."""
         with self._lock:
             self._stopped = True
             process = self._process

@@ -4,7 +4,8 @@ Every recursion here is one instance of the sum-multiplicative backward recursio
 
     V_N = terminal,     V_k(x) = r_k(x) + c_k(x) * ext_{a, d} H(x, a, d, V_{k+1})
 
-with ``H`` the expectation of Eq. 3.6 (supplied by a :class:`~atm_reach.kernels.TransitionOperator`):
+with ``H`` the expectation of Eq. 3.6 (supplied by a
+:class:`~atm_reach.kernels.TransitionOperator`):
 
 * reach-avoid, Eq. 3.7 / Theorem 3.1: ``r = 1_K``, ``c = 1_{K' \\ K}``, ``terminal = 1_K``,
   ``ext = sup_a inf_d`` with the adversary seeing the control (:data:`MAXMIN`);
@@ -33,8 +34,8 @@ from __future__ import annotations
 import contextlib
 import enum
 import time
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
-from typing import Callable, Iterator
 
 import numpy as np
 
@@ -70,10 +71,15 @@ class Objective:
 
     def __post_init__(self) -> None:
         if self.control not in ("max", "min") or self.adversary not in ("max", "min"):
-            raise ValueError(f"player directions must be 'max' or 'min', got {self.control!r}, {self.adversary!r}")
+            raise ValueError(
+                f"player directions must be 'max' or 'min', got {self.control!r}, "
+                f"{self.adversary!r}"
+            )
         object.__setattr__(self, "order", Order(self.order))
         if self.order is Order.JOINT and self.control != self.adversary:
-            raise ValueError("a cooperative (JOINT) objective needs both players in the same direction")
+            raise ValueError(
+                "a cooperative (JOINT) objective needs both players in the same direction"
+            )
         if self.order is not Order.JOINT and self.control == self.adversary:
             raise ValueError("players with the same direction cooperate: use Order.JOINT")
 
@@ -81,7 +87,7 @@ class Objective:
         return {"control": self.control, "adversary": self.adversary, "order": self.order.value}
 
     @classmethod
-    def from_dict(cls, data: dict) -> "Objective":
+    def from_dict(cls, data: dict) -> Objective:
         return cls(data["control"], data["adversary"], Order(data["order"]))
 
 
@@ -116,7 +122,9 @@ def _extremum(direction: str, values: np.ndarray, axis: int) -> tuple[np.ndarray
     return best, index
 
 
-def game_step(expectations: np.ndarray, objective: Objective) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def game_step(
+    expectations: np.ndarray, objective: Objective
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """One step of the game on ``H`` of shape (nA, nD, *S).
 
     Returns:
@@ -162,13 +170,16 @@ class DPResult:
     info: dict = field(default_factory=dict)
 
 
-def _as_schedule(array: np.ndarray | float, horizon: int, shape: tuple[int, ...], name: str,
-                 dtype: type) -> Callable[[int], np.ndarray]:
+def _as_schedule(
+    array: np.ndarray | float, horizon: int, shape: tuple[int, ...], name: str, dtype: type
+) -> Callable[[int], np.ndarray]:
     """A function k -> array of ``shape``, from a constant, an array or a (N + 1, ...) stack."""
     array = np.asarray(array)
     if array.ndim == len(shape) + 1:
         if array.shape[0] != horizon + 1:
-            raise ValueError(f"{name} has {array.shape[0]} time slices, expected N + 1 = {horizon + 1}")
+            raise ValueError(
+                f"{name} has {array.shape[0]} time slices, expected N + 1 = {horizon + 1}"
+            )
         np.broadcast_shapes(array.shape[1:], shape)
         return lambda k: np.broadcast_to(array[k].astype(dtype, copy=False), shape)
     constant = np.broadcast_to(array.astype(dtype), shape)
@@ -192,10 +203,17 @@ def single_threaded_blas() -> Iterator[None]:
         yield
 
 
-def solve(operator: TransitionOperator, reward: np.ndarray | float, continuation: np.ndarray | float,
-          terminal: np.ndarray, horizon: int, objective: Objective,
-          dtype: type = np.float32, progress: Callable[[int], None] | None = None,
-          exit_value: float | None = None) -> DPResult:
+def solve(
+    operator: TransitionOperator,
+    reward: np.ndarray | float,
+    continuation: np.ndarray | float,
+    terminal: np.ndarray,
+    horizon: int,
+    objective: Objective,
+    dtype: type = np.float32,
+    progress: Callable[[int], None] | None = None,
+    exit_value: float | None = None,
+) -> DPResult:
     """The finite-horizon sum-multiplicative recursion (module docstring).
 
     Args:
@@ -222,17 +240,25 @@ def solve(operator: TransitionOperator, reward: np.ndarray | float, continuation
     value = np.broadcast_to(np.asarray(terminal, dtype=dtype), shape).copy()
     values = np.empty((horizon + 1,) + shape, dtype=np.float32)
     values[0] = value
-    control_shape = (horizon,) + ((operator.n_disturbance,) if objective.order is Order.ADVERSARY_FIRST else ()) + shape
+    control_shape = (
+        (horizon,)
+        + ((operator.n_disturbance,) if objective.order is Order.ADVERSARY_FIRST else ())
+        + shape
+    )
     replies = (operator.n_control,) if objective.order is not Order.ADVERSARY_FIRST else ()
     adversary_shape = (horizon,) + replies + shape
     control = np.empty(control_shape, dtype=np.int8)
     adversary = np.empty(adversary_shape, dtype=np.int8)
     changes = np.empty(horizon)
-    undecided_at = _as_schedule(np.asarray(continuation) <= 0, horizon, shape, "continuation", np.int8)
+    undecided_at = _as_schedule(
+        np.asarray(continuation) <= 0, horizon, shape, "continuation", np.int8
+    )
     with single_threaded_blas():
         for steps_to_go in range(1, horizon + 1):
             k = horizon - steps_to_go
-            best, chosen_control, chosen_adversary = game_step(operator.expectations(value, exit_value), objective)
+            best, chosen_control, chosen_adversary = game_step(
+                operator.expectations(value, exit_value), objective
+            )
             new_value = best.astype(dtype, copy=False)
             new_value *= continuation_at(k)
             new_value += reward_at(k)
@@ -242,17 +268,22 @@ def solve(operator: TransitionOperator, reward: np.ndarray | float, continuation
             control[steps_to_go - 1] -= undecided
             np.multiply(chosen_adversary, 1 - undecided, out=adversary[steps_to_go - 1])
             adversary[steps_to_go - 1] -= undecided
-            new_value_change = np.subtract(new_value, value, dtype=np.float64 if dtype == np.float64 else np.float32)
+            new_value_change = np.subtract(
+                new_value, value, dtype=np.float64 if dtype == np.float64 else np.float32
+            )
             changes[steps_to_go - 1] = float(max(new_value_change.max(), -new_value_change.min()))
             value = new_value
             values[steps_to_go] = value
             if progress is not None:
                 progress(1)
-    return DPResult(values, control, adversary, objective, horizon, changes, time.perf_counter() - started)
+    return DPResult(
+        values, control, adversary, objective, horizon, changes, time.perf_counter() - started
+    )
 
 
-def maxmin_reach_avoid(operator: TransitionOperator, target: np.ndarray, safe: np.ndarray, horizon: int,
-                       **kwargs) -> DPResult:
+def maxmin_reach_avoid(
+    operator: TransitionOperator, target: np.ndarray, safe: np.ndarray, horizon: int, **kwargs
+) -> DPResult:
     """Maxmin reach-avoid probability and policies, Eq. 3.7 / Theorem 3.1.
 
     Args:
@@ -263,22 +294,29 @@ def maxmin_reach_avoid(operator: TransitionOperator, target: np.ndarray, safe: n
     return solve(operator, target, safe & ~target, target, horizon, MAXMIN, **kwargs)
 
 
-def minmax_reach_avoid(operator: TransitionOperator, target: np.ndarray, safe: np.ndarray, horizon: int,
-                       **kwargs) -> DPResult:
+def minmax_reach_avoid(
+    operator: TransitionOperator, target: np.ndarray, safe: np.ndarray, horizon: int, **kwargs
+) -> DPResult:
     """Minmax reach-avoid probability, Eq. 3.28 / Theorem 3.2 (the control sees the adversary)."""
     target, safe = _indicators(target, safe)
     return solve(operator, target, safe & ~target, target, horizon, MINMAX, **kwargs)
 
 
-def cooperative_reach_avoid(operator: TransitionOperator, target: np.ndarray, safe: np.ndarray, horizon: int,
-                            **kwargs) -> DPResult:
+def cooperative_reach_avoid(
+    operator: TransitionOperator, target: np.ndarray, safe: np.ndarray, horizon: int, **kwargs
+) -> DPResult:
     """Maxmax reach-avoid probability (both players maximise, section 3.4 Model 2)."""
     target, safe = _indicators(target, safe)
     return solve(operator, target, safe & ~target, target, horizon, COOPERATIVE_MAX, **kwargs)
 
 
-def complementary_reach(operator: TransitionOperator, safe: np.ndarray, horizon: int,
-                        cooperative: bool = False, **kwargs) -> DPResult:
+def complementary_reach(
+    operator: TransitionOperator,
+    safe: np.ndarray,
+    horizon: int,
+    cooperative: bool = False,
+    **kwargs,
+) -> DPResult:
     """Probability of reaching ``X \\ S`` (e.g. a collision), Eq. 3.24 with K' = X.
 
     Non-cooperative: ``inf_a sup_d`` with the adversary seeing the control (Model 1); the
@@ -291,7 +329,9 @@ def complementary_reach(operator: TransitionOperator, safe: np.ndarray, horizon:
     return solve(operator, unsafe, safe, unsafe, horizon, objective, **kwargs)
 
 
-def safety_direct(operator: TransitionOperator, safe: np.ndarray, horizon: int, **kwargs) -> DPResult:
+def safety_direct(
+    operator: TransitionOperator, safe: np.ndarray, horizon: int, **kwargs
+) -> DPResult:
     """Maxmin safety probability by the direct recursion Eq. 3.25 / 3.26 (``sup_a inf_d 1_S H``).
 
     An operator's ``exit_value`` is the convention of the complementary reach problem
@@ -303,8 +343,14 @@ def safety_direct(operator: TransitionOperator, safe: np.ndarray, horizon: int, 
     return solve(operator, 0.0, safe, safe, horizon, MAXMIN, **kwargs)
 
 
-def stochastic_set_reach_avoid(operator: TransitionOperator, target_cover: np.ndarray, safe_cover: np.ndarray,
-                               horizon: int, objective: Objective | None = None, **kwargs) -> DPResult:
+def stochastic_set_reach_avoid(
+    operator: TransitionOperator,
+    target_cover: np.ndarray,
+    safe_cover: np.ndarray,
+    horizon: int,
+    objective: Objective | None = None,
+    **kwargs,
+) -> DPResult:
     """Reach-avoid with time-varying stochastic target and safe sets, Theorem 4.1 / Eq. 4.10.
 
     Args:
@@ -316,16 +362,32 @@ def stochastic_set_reach_avoid(operator: TransitionOperator, target_cover: np.nd
     target_cover = np.asarray(target_cover, dtype=float)
     safe_cover = np.asarray(safe_cover, dtype=float)
     if np.any(safe_cover < target_cover - 1e-12):
-        raise ValueError("the safe set's covering function must dominate the target's (K_k inside K'_k)")
+        raise ValueError(
+            "the safe set's covering function must dominate the target's (K_k inside K'_k)"
+        )
     if target_cover.ndim == 0 or target_cover.shape[0] != horizon + 1:
         raise ValueError(f"covering functions need N + 1 = {horizon + 1} time slices")
-    return solve(operator, target_cover, safe_cover - target_cover, target_cover[-1], horizon,
-                 objective or MAXMIN, **kwargs)
+    return solve(
+        operator,
+        target_cover,
+        safe_cover - target_cover,
+        target_cover[-1],
+        horizon,
+        objective or MAXMIN,
+        **kwargs,
+    )
 
 
-def infinite_horizon(operator: TransitionOperator, target: np.ndarray, safe: np.ndarray,
-                     objective: Objective = MAXMIN, tolerance: float = 1e-8, max_iterations: int = 10_000,
-                     dtype: type = np.float64, progress: Callable[[int], None] | None = None) -> DPResult:
+def infinite_horizon(
+    operator: TransitionOperator,
+    target: np.ndarray,
+    safe: np.ndarray,
+    objective: Objective = MAXMIN,
+    tolerance: float = 1e-8,
+    max_iterations: int = 10_000,
+    dtype: type = np.float64,
+    progress: Callable[[int], None] | None = None,
+) -> DPResult:
     """Infinite-horizon reach-avoid value by iterating T from ``1_K`` (section 4.3, Eq. 4.20-4.21).
 
     Stops at the first ``N`` with ``||T^{N}[1_K] - T^{N-1}[1_K]||_inf <= tolerance`` (the
@@ -348,7 +410,9 @@ def infinite_horizon(operator: TransitionOperator, target: np.ndarray, safe: np.
     control = adversary = None
     with single_threaded_blas():
         for _ in range(max_iterations):
-            best, chosen_control, chosen_adversary = game_step(operator.expectations(value), objective)
+            best, chosen_control, chosen_adversary = game_step(
+                operator.expectations(value), objective
+            )
             new_value = reward + continuation * best
             change = float(np.max(np.abs(new_value - value)))
             changes.append(change)
@@ -363,9 +427,17 @@ def infinite_horizon(operator: TransitionOperator, target: np.ndarray, safe: np.
     control[..., undecided] = -1
     adversary[..., undecided] = -1
     values = np.stack([np.broadcast_to(reward, shape), value]).astype(np.float32)
-    return DPResult(values, control[None], adversary[None], objective, len(changes), np.array(changes),
-                    time.perf_counter() - started, converged=converged,
-                    info={"stationary_value_float64": value})
+    return DPResult(
+        values,
+        control[None],
+        adversary[None],
+        objective,
+        len(changes),
+        np.array(changes),
+        time.perf_counter() - started,
+        converged=converged,
+        info={"stationary_value_float64": value},
+    )
 
 
 def _indicators(target: np.ndarray, safe: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

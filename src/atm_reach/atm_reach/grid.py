@@ -18,8 +18,9 @@ bounded axis is ``[lo - h/2, hi + h/2]`` for ``CELL`` and ``[lo, hi]`` for ``LIN
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -56,7 +57,9 @@ class Axis:
             if self.periodic:
                 raise ValueError(f"axis {self.name!r}: a discrete axis cannot be periodic")
             if self.n < 1 or self.lo != 0.0 or self.hi != float(self.n - 1):
-                raise ValueError(f"discrete axis {self.name!r} must have lo = 0, hi = n - 1, n >= 1")
+                raise ValueError(
+                    f"discrete axis {self.name!r} must have lo = 0, hi = n - 1, n >= 1"
+                )
             return
         if self.n < 2:
             raise ValueError(f"axis {self.name!r}: needs at least 2 nodes, got {self.n}")
@@ -64,7 +67,7 @@ class Axis:
             raise ValueError(f"axis {self.name!r}: hi must exceed lo, got [{self.lo}, {self.hi}]")
 
     @classmethod
-    def modes(cls, n: int, name: str = "mode") -> "Axis":
+    def modes(cls, n: int, name: str = "mode") -> Axis:
         """A discrete axis of ``n`` modes."""
         return cls(0.0, float(n - 1), n, discrete=True, name=name, unit="")
 
@@ -104,13 +107,27 @@ class Axis:
         return u
 
     def to_dict(self) -> dict[str, Any]:
-        return {"lo": self.lo, "hi": self.hi, "n": self.n, "periodic": self.periodic,
-                "discrete": self.discrete, "name": self.name, "unit": self.unit}
+        return {
+            "lo": self.lo,
+            "hi": self.hi,
+            "n": self.n,
+            "periodic": self.periodic,
+            "discrete": self.discrete,
+            "name": self.name,
+            "unit": self.unit,
+        }
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> "Axis":
-        return cls(float(data["lo"]), float(data["hi"]), int(data["n"]), bool(data["periodic"]),
-                   bool(data["discrete"]), str(data["name"]), str(data["unit"]))
+    def from_dict(cls, data: dict[str, Any]) -> Axis:
+        return cls(
+            float(data["lo"]),
+            float(data["hi"]),
+            int(data["n"]),
+            bool(data["periodic"]),
+            bool(data["discrete"]),
+            str(data["name"]),
+            str(data["unit"]),
+        )
 
 
 @dataclass(frozen=True)
@@ -129,10 +146,17 @@ class Grid:
             raise ValueError("a grid needs at least one axis")
 
     @classmethod
-    def from_bounds(cls, lo: Sequence[float], hi: Sequence[float], shape: Sequence[int],
-                    periodic_dims: Sequence[int] = (), names: Sequence[str] | None = None,
-                    units: Sequence[str] | None = None) -> "Grid":
-        """A grid of continuous axes (cf. hj_reachability's ``Grid.from_lattice_parameters_and_boundary_conditions``).
+    def from_bounds(
+        cls,
+        lo: Sequence[float],
+        hi: Sequence[float],
+        shape: Sequence[int],
+        periodic_dims: Sequence[int] = (),
+        names: Sequence[str] | None = None,
+        units: Sequence[str] | None = None,
+    ) -> Grid:
+        """A grid of continuous axes (cf. hj_reachability's
+        ``Grid.from_lattice_parameters_and_boundary_conditions``).
 
         Args:
             lo, hi: per-axis bounds; on a periodic axis ``hi`` is the period end.
@@ -143,8 +167,19 @@ class Grid:
         ndim = len(shape)
         names = list(names) if names is not None else [f"x{i + 1}" for i in range(ndim)]
         units = list(units) if units is not None else [""] * ndim
-        return cls(tuple(Axis(lo[i], hi[i], shape[i], periodic=i in periodic_dims, name=names[i], unit=units[i])
-                         for i in range(ndim)))
+        return cls(
+            tuple(
+                Axis(
+                    lo[i],
+                    hi[i],
+                    shape[i],
+                    periodic=i in periodic_dims,
+                    name=names[i],
+                    unit=units[i],
+                )
+                for i in range(ndim)
+            )
+        )
 
     @property
     def ndim(self) -> int:
@@ -172,7 +207,9 @@ class Grid:
         mesh = np.meshgrid(*[axis.points for axis in self.axes], indexing="ij")
         return np.stack(mesh, axis=-1)
 
-    def in_domain(self, states: np.ndarray, margin_cells: float | Sequence[float] = 0.0) -> np.ndarray:
+    def in_domain(
+        self, states: np.ndarray, margin_cells: float | Sequence[float] = 0.0
+    ) -> np.ndarray:
         """Whether states lie inside the computational domain.
 
         Periodic axes always contain a finite coordinate; a bounded axis contains
@@ -194,7 +231,9 @@ class Grid:
                 inside &= (x == np.round(x)) & (x >= 0) & (x <= axis.n - 1)
             elif not axis.periodic:
                 margin = margins[dim] * axis.spacing
-                inside &= (x >= axis.lo - margin - 1e-9 * axis.spacing) & (x <= axis.hi + margin + 1e-9 * axis.spacing)
+                inside &= (x >= axis.lo - margin - 1e-9 * axis.spacing) & (
+                    x <= axis.hi + margin + 1e-9 * axis.spacing
+                )
         return inside
 
     def nearest_index(self, states: np.ndarray) -> np.ndarray:
@@ -209,7 +248,9 @@ class Grid:
         states = np.asarray(states, dtype=float)
         index = np.empty(states.shape, dtype=np.int64)
         for dim, axis in enumerate(self.axes):
-            u = axis.coordinate(np.nan_to_num(states[..., dim], nan=axis.lo, posinf=axis.lo, neginf=axis.lo))
+            u = axis.coordinate(
+                np.nan_to_num(states[..., dim], nan=axis.lo, posinf=axis.lo, neginf=axis.lo)
+            )
             i = np.floor(u + 0.5).astype(np.int64)
             index[..., dim] = np.mod(i, axis.n) if axis.periodic else np.clip(i, 0, axis.n - 1)
         return index
@@ -218,8 +259,9 @@ class Grid:
         """Multi-index (..., ndim) -> flat C-order index (...)."""
         return np.ravel_multi_index(tuple(np.moveaxis(np.asarray(index), -1, 0)), self.shape)
 
-    def interpolation_stencil(self, states: np.ndarray, linear: Sequence[bool] | None = None
-                              ) -> tuple[np.ndarray, np.ndarray]:
+    def interpolation_stencil(
+        self, states: np.ndarray, linear: Sequence[bool] | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Flat node indices and weights of (multi)linear interpolation at states.
 
         Bounded axes clamp to the edge nodes, periodic axes wrap, discrete axes use the
@@ -255,10 +297,16 @@ class Grid:
                 continue
             lower = np.minimum(np.floor(u).astype(np.int64), axis.n - 1)
             frac = u - lower
-            upper = np.mod(lower + 1, axis.n) if axis.periodic else np.minimum(lower + 1, axis.n - 1)
-            index = np.concatenate([index + (lower * strides[dim])[:, None], index + (upper * strides[dim])[:, None]],
-                                   axis=1)
-            weight = np.concatenate([weight * (1.0 - frac)[:, None], weight * frac[:, None]], axis=1)
+            upper = (
+                np.mod(lower + 1, axis.n) if axis.periodic else np.minimum(lower + 1, axis.n - 1)
+            )
+            index = np.concatenate(
+                [index + (lower * strides[dim])[:, None], index + (upper * strides[dim])[:, None]],
+                axis=1,
+            )
+            weight = np.concatenate(
+                [weight * (1.0 - frac)[:, None], weight * frac[:, None]], axis=1
+            )
         return index, weight
 
     def interpolate(self, values: np.ndarray, states: np.ndarray) -> np.ndarray:
@@ -281,5 +329,5 @@ class Grid:
         return {"axes": [axis.to_dict() for axis in self.axes]}
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> "Grid":
+    def from_dict(cls, data: dict[str, Any]) -> Grid:
         return cls(tuple(Axis.from_dict(axis) for axis in data["axes"]))

@@ -44,8 +44,9 @@ unbounded problem on the same grid.
 from __future__ import annotations
 
 import enum
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Protocol, Sequence
+from typing import Protocol
 
 import numpy as np
 import scipy.sparse as sp
@@ -87,7 +88,9 @@ def _cdf(noise: Noise, edge: np.ndarray, mean: np.ndarray, scale: np.ndarray) ->
     return smooth if all_positive else np.where(positive, smooth, (mean < edge).astype(float))
 
 
-def _partial_expectation(noise: Noise, t: np.ndarray, mean: np.ndarray, scale: np.ndarray) -> np.ndarray:
+def _partial_expectation(
+    noise: Noise, t: np.ndarray, mean: np.ndarray, scale: np.ndarray
+) -> np.ndarray:
     """G(t) = E[(mean + noise - t)^+], elementwise (broadcast)."""
     scale = np.asarray(scale, dtype=float)
     positive = scale > 0
@@ -129,8 +132,13 @@ def window_start(u: np.ndarray, width: int) -> np.ndarray:
     return np.floor(np.asarray(u, dtype=float) - (width - 1) / 2.0 + 0.5).astype(np.int64)
 
 
-def axis_window(u: np.ndarray, scale: np.ndarray, width: int, integration: Integration = Integration.LINEAR,
-                noise: Noise = Noise.GAUSSIAN) -> AxisWindow:
+def axis_window(
+    u: np.ndarray,
+    scale: np.ndarray,
+    width: int,
+    integration: Integration = Integration.LINEAR,
+    noise: Noise = Noise.GAUSSIAN,
+) -> AxisWindow:
     """Kernel weights along one axis, in node coordinates.
 
     Args:
@@ -211,7 +219,9 @@ def window_indices(axis: Axis, window: AxisWindow) -> tuple[np.ndarray, np.ndarr
     return index, inside
 
 
-def product_csr(grid: Grid, windows: Sequence[AxisWindow], dtype: type = np.float32) -> sp.csr_matrix:
+def product_csr(
+    grid: Grid, windows: Sequence[AxisWindow], dtype: type = np.float32
+) -> sp.csr_matrix:
     """Sparse transition matrix of a product kernel, with the exit state as last column.
 
     Row ``r`` (``windows[d].start`` of shape ``(m,)``: one row per state the windows were
@@ -235,15 +245,21 @@ def product_csr(grid: Grid, windows: Sequence[AxisWindow], dtype: type = np.floa
         raise ValueError(f"need one window per axis ({grid.ndim}), got {len(windows)}")
     n_rows = int(windows[0].start.shape[0])
     n_columns = grid.size
-    index_type = np.int32 if max(n_rows * int(np.prod([w.width for w in windows]) + 1), n_columns + 1) < \
-        np.iinfo(np.int32).max else np.int64
+    index_type = (
+        np.int32
+        if max(n_rows * int(np.prod([w.width for w in windows]) + 1), n_columns + 1)
+        < np.iinfo(np.int32).max
+        else np.int64
+    )
     strides = np.cumprod((grid.shape[1:] + (1,))[::-1])[::-1]
     weights = np.ones((n_rows, 1), dtype=dtype)
     columns = np.zeros((n_rows, 1), dtype=index_type)
     stays = np.ones(n_rows)
     for dim, (axis, window) in enumerate(zip(grid.axes, windows)):
         if window.start.shape != (n_rows,):
-            raise ValueError(f"window of axis {dim} has shape {window.start.shape}, expected ({n_rows},)")
+            raise ValueError(
+                f"window of axis {dim} has shape {window.start.shape}, expected ({n_rows},)"
+            )
         index, inside = window_indices(axis, window)
         axis_weights = window.weights
         if not np.all(inside):
@@ -267,13 +283,20 @@ def product_csr(grid: Grid, windows: Sequence[AxisWindow], dtype: type = np.floa
         counts = nonzero.sum(axis=1)
         indptr = np.zeros(n_rows + 1, dtype=index_type)
         np.cumsum(counts, out=indptr[1:])
-        return sp.csr_matrix((weights[nonzero], columns[nonzero], indptr), shape=(n_rows, n_columns + 1))
+        return sp.csr_matrix(
+            (weights[nonzero], columns[nonzero], indptr), shape=(n_rows, n_columns + 1)
+        )
     indptr = np.arange(0, n_rows * per_row + 1, per_row, dtype=index_type)
     return sp.csr_matrix((weights.ravel(), columns.ravel(), indptr), shape=(n_rows, n_columns + 1))
 
 
-def circulant(axis: Axis, shift: float, scale: float, integration: Integration = Integration.LINEAR,
-              noise: Noise = Noise.GAUSSIAN) -> np.ndarray:
+def circulant(
+    axis: Axis,
+    shift: float,
+    scale: float,
+    integration: Integration = Integration.LINEAR,
+    noise: Noise = Noise.GAUSSIAN,
+) -> np.ndarray:
     """Dense kernel of a periodic axis under a constant shift plus noise.
 
     ``P[k, k'] = P(next node k' | current node k)`` for the next coordinate
@@ -298,12 +321,19 @@ def circulant(axis: Axis, shift: float, scale: float, integration: Integration =
     return matrix
 
 
-def circulant_tail(axis: Axis, shift: float, scale: float, integration: Integration = Integration.LINEAR,
-                   noise: Noise = Noise.GAUSSIAN) -> float:
+def circulant_tail(
+    axis: Axis,
+    shift: float,
+    scale: float,
+    integration: Integration = Integration.LINEAR,
+    noise: Noise = Noise.GAUSSIAN,
+) -> float:
     """Largest probability a :func:`circulant` kernel lumps (beyond half a period)."""
     n = axis.n
     u = np.arange(n, dtype=float) + shift / axis.spacing
-    return float(axis_window(u, np.full(n, scale / axis.spacing), n, integration, noise).tail.max())
+    return float(
+        axis_window(u, np.full(n, scale / axis.spacing), n, integration, noise).tail.max()
+    )
 
 
 class TransitionOperator(Protocol):
@@ -339,8 +369,14 @@ class MatrixOperator:
         tail_mass: largest probability lumped by window truncation (for the record).
     """
 
-    def __init__(self, grid: Grid, matrices: Sequence[Sequence[sp.csr_matrix]], exit_value: float,
-                 dtype: type = np.float64, tail_mass: float = 0.0) -> None:
+    def __init__(
+        self,
+        grid: Grid,
+        matrices: Sequence[Sequence[sp.csr_matrix]],
+        exit_value: float,
+        dtype: type = np.float64,
+        tail_mass: float = 0.0,
+    ) -> None:
         self.grid = grid
         self.n_control = len(matrices)
         self.n_disturbance = len(matrices[0])
@@ -364,5 +400,9 @@ class MatrixOperator:
         return probability.reshape((self.n_control, self.n_disturbance) + self.grid.shape)
 
     def diagnostics(self) -> dict:
-        return {"operator": "matrix", "nnz": int(self.matrix.nnz), "dtype": self.dtype.name,
-                "max_tail_mass_per_step": self._tail_mass}
+        return {
+            "operator": "matrix",
+            "nnz": int(self.matrix.nnz),
+            "dtype": self.dtype.name,
+            "max_tail_mass_per_step": self._tail_mass,
+        }

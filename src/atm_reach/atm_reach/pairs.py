@@ -19,7 +19,8 @@ from typing import NamedTuple
 import numpy as np
 from scipy.spatial import cKDTree
 
-#: Aircraft per altitude block of :func:`closest_pairs` (the pairs of two blocks are compared at once).
+#: Aircraft per altitude block of :func:`closest_pairs` (the pairs of two blocks are compared at
+#: once).
 BLOCK_SIZE = 256
 #: Relative half-width of the shell around the horizontal range in which pairs a k-d tree counts
 #: are decided again on their distances (the tree's rounding may differ from NumPy's).
@@ -30,7 +31,8 @@ class PairSelection(NamedTuple):
     """Ordered pairs chosen for evaluation among those in range.
 
     Attributes:
-        own, intruder: (m,) int indices: both orders of every chosen pair, sorted by (own, intruder).
+        own, intruder: (m,) int indices: both orders of every chosen pair, sorted by (own,
+            intruder).
         in_range: ordered pairs in range, chosen or not.
     """
 
@@ -44,8 +46,11 @@ class PairSelection(NamedTuple):
         return self.in_range - len(self.own)
 
 
-def _finite(positions: np.ndarray, altitudes: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(n, 2) positions [m], (n,) altitudes [m] as float arrays, and the indices of the finite aircraft."""
+def _finite(
+    positions: np.ndarray, altitudes: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(n, 2) positions [m], (n,) altitudes [m] as float arrays, and the indices of the finite
+    aircraft."""
     positions = np.asarray(positions, dtype=float).reshape(-1, 2)
     altitudes = np.asarray(altitudes, dtype=float).reshape(-1)
     finite = np.all(np.isfinite(positions), axis=1) & np.isfinite(altitudes)
@@ -53,7 +58,8 @@ def _finite(positions: np.ndarray, altitudes: np.ndarray) -> tuple[np.ndarray, n
 
 
 def _both_orders(first: np.ndarray, second: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(own, intruder) of the unordered pairs (first, second), each in both orders, sorted by (own, intruder)."""
+    """(own, intruder) of the unordered pairs (first, second), each in both orders, sorted by (own,
+    intruder)."""
     own = np.concatenate([first, second]).astype(np.intp)
     intruder = np.concatenate([second, first]).astype(np.intp)
     order = np.argsort(own * (int(intruder.max(initial=0)) + 1) + intruder, kind="stable")
@@ -61,14 +67,19 @@ def _both_orders(first: np.ndarray, second: np.ndarray) -> tuple[np.ndarray, np.
 
 
 def _horizontal(positions: np.ndarray, first: np.ndarray, second: np.ndarray) -> np.ndarray:
-    """Horizontal distances [m] of the pairs (first, second) of (n, 2) positions [m] (as ``np.linalg.norm``)."""
+    """Horizontal distances [m] of the pairs (first, second) of (n, 2) positions [m] (as
+    ``np.linalg.norm``)."""
     east = positions[first, 0] - positions[second, 0]
     north = positions[first, 1] - positions[second, 1]
     return np.sqrt(east * east + north * north)
 
 
-def candidate_pairs(positions: np.ndarray, altitudes: np.ndarray, horizontal_range: float,
-                    vertical_separation: float) -> tuple[np.ndarray, np.ndarray]:
+def candidate_pairs(
+    positions: np.ndarray,
+    altitudes: np.ndarray,
+    horizontal_range: float,
+    vertical_separation: float,
+) -> tuple[np.ndarray, np.ndarray]:
     """Ordered pairs (own, intruder), own != intruder, close enough to evaluate: all of them.
 
     A pair is close enough when it is closer than ``horizontal_range`` horizontally and
@@ -83,32 +94,47 @@ def candidate_pairs(positions: np.ndarray, altitudes: np.ndarray, horizontal_ran
         vertical_separation: only pairs closer than this vertically [m].
 
     Returns:
-        (own, intruder): int arrays of the same length, every ordered pair once, sorted by (own, intruder).
+        (own, intruder): int arrays of the same length, every ordered pair once, sorted by (own,
+            intruder).
     """
     positions, altitudes, usable = _finite(positions, altitudes)
     if len(usable) < 2 or not (horizontal_range > 0.0 and vertical_separation > 0.0):
         return _both_orders(np.zeros(0, np.intp), np.zeros(0, np.intp))
-    found = cKDTree(positions[usable]).query_pairs(horizontal_range * (1.0 + _SHELL), output_type="ndarray")
+    found = cKDTree(positions[usable]).query_pairs(
+        horizontal_range * (1.0 + _SHELL), output_type="ndarray"
+    )
     first, second = usable[found[:, 0]], usable[found[:, 1]]
-    close = (_horizontal(positions, first, second) < horizontal_range) & \
-        (np.abs(altitudes[first] - altitudes[second]) < vertical_separation)
+    close = (_horizontal(positions, first, second) < horizontal_range) & (
+        np.abs(altitudes[first] - altitudes[second]) < vertical_separation
+    )
     return _both_orders(first[close], second[close])
 
 
 def _count_in_range(tree_a: cKDTree, tree_b: cKDTree, same: bool, horizontal_range: float) -> int:
-    """Pairs of an aircraft of block a and one of block b closer than ``horizontal_range`` horizontally
+    """Pairs of an aircraft of block a and one of block b closer than ``horizontal_range``
+    horizontally
     (``same``: a is b, each unordered pair once); exact as the distances NumPy computes."""
-    low, high = tree_a.count_neighbors(tree_b, [horizontal_range * (1.0 - _SHELL), horizontal_range * (1.0 + _SHELL)])
-    if low != high:         # pairs at about the range: counted on their distances, as listed pairs are decided
+    low, high = tree_a.count_neighbors(
+        tree_b, [horizontal_range * (1.0 - _SHELL), horizontal_range * (1.0 + _SHELL)]
+    )
+    # pairs at about the range: counted on their distances, as listed pairs are decided
+    if low != high:
         positions_a, positions_b = tree_a.data, tree_b.data
         distance = np.linalg.norm(positions_a[:, None, :] - positions_b[None, :, :], axis=2)
         low = int(np.count_nonzero(distance < horizontal_range))
     return (int(low) - tree_a.n) // 2 if same else int(low)
 
 
-def closest_pairs(positions: np.ndarray, altitudes: np.ndarray, horizontal_range: float,
-                  vertical_separation: float, max_pairs: int, block_size: int = BLOCK_SIZE) -> PairSelection:
-    """The ordered pairs close enough to evaluate (as :func:`candidate_pairs`), at most ``max_pairs``.
+def closest_pairs(
+    positions: np.ndarray,
+    altitudes: np.ndarray,
+    horizontal_range: float,
+    vertical_separation: float,
+    max_pairs: int,
+    block_size: int = BLOCK_SIZE,
+) -> PairSelection:
+    """The ordered pairs close enough to evaluate (as :func:`candidate_pairs`), at most
+    ``max_pairs``.
 
     When more are in range, the pairs closest horizontally are chosen; both orders of a
     pair are chosen or dropped together (at most ``max_pairs // 2`` pairs), and among pairs
@@ -133,7 +159,7 @@ def closest_pairs(positions: np.ndarray, altitudes: np.ndarray, horizontal_range
         The chosen pairs, sorted by (own, intruder), and the count of ordered pairs in range.
     """
     positions, altitudes, usable = _finite(positions, altitudes)
-    capacity = max(0, int(max_pairs)) // 2            # unordered pairs kept
+    capacity = max(0, int(max_pairs)) // 2  # unordered pairs kept
     if len(usable) < 2 or not (horizontal_range > 0.0 and vertical_separation > 0.0):
         return PairSelection(*_both_orders(np.zeros(0, np.intp), np.zeros(0, np.intp)), 0)
     order = usable[np.argsort(altitudes[usable], kind="stable")]
@@ -142,16 +168,21 @@ def closest_pairs(positions: np.ndarray, altitudes: np.ndarray, horizontal_range
     ends = np.minimum(starts + max(1, int(block_size)), len(order))
     trees = [cKDTree(xy[start:end]) for start, end in zip(starts, ends)]
     in_range = 0
-    kept_first, kept_second, kept_distance = np.zeros(0, np.intp), np.zeros(0, np.intp), np.zeros(0)
-    bound = np.inf if capacity else 0.0       # only pairs closer than this can still be kept [m]
+    kept_first, kept_second, kept_distance = (
+        np.zeros(0, np.intp),
+        np.zeros(0, np.intp),
+        np.zeros(0),
+    )
+    bound = np.inf if capacity else 0.0  # only pairs closer than this can still be kept [m]
     for a, (start_a, end_a) in enumerate(zip(starts, ends)):
         for b in range(a, len(starts)):
             start_b, end_b = starts[b], ends[b]
             if z[start_b] - z[end_a - 1] >= vertical_separation:
-                break                           # this block and every later one are too high
+                break  # this block and every later one are too high
             limit = min(horizontal_range, bound)
             if z[end_b - 1] - z[start_a] < vertical_separation:
-                # Every pair of the two blocks is close enough vertically: count on the trees, list the close ones.
+                # Every pair of the two blocks is close enough vertically: count on the trees, list
+                # the close ones.
                 count = _count_in_range(trees[a], trees[b], a == b, horizontal_range)
                 in_range += count
                 if count == 0 or limit == 0.0:
@@ -160,23 +191,37 @@ def closest_pairs(positions: np.ndarray, altitudes: np.ndarray, horizontal_range
                     found = trees[a].query_pairs(limit * (1.0 + _SHELL), output_type="ndarray")
                     first, second = found[:, 0] + start_a, found[:, 1] + start_a
                 else:
-                    found = trees[a].sparse_distance_matrix(trees[b], limit * (1.0 + _SHELL), output_type="ndarray")
-                    first, second = found["i"].astype(np.intp) + start_a, found["j"].astype(np.intp) + start_b
+                    found = trees[a].sparse_distance_matrix(
+                        trees[b], limit * (1.0 + _SHELL), output_type="ndarray"
+                    )
+                    first, second = (
+                        found["i"].astype(np.intp) + start_a,
+                        found["j"].astype(np.intp) + start_b,
+                    )
                 distance = _horizontal(xy, first, second)
                 keep = distance < limit
                 first, second, distance = first[keep], second[keep], distance[keep]
             else:
-                # Only some pairs are close enough vertically: those of each aircraft of block a are a run
-                # of block b (sorted by altitude), taken a little wide and decided on the altitudes.
+                # Only some pairs are close enough vertically: those of each aircraft of block a
+                # are a run
+                # of block b (sorted by altitude), taken a little wide and decided on the
+                # altitudes.
                 first = np.arange(start_a, end_a)
                 low = first + 1 if a == b else np.full(len(first), start_b)
-                high = start_b + np.searchsorted(z[start_b:end_b], z[first] + vertical_separation * (1.0 + _SHELL),
-                                                 side="right")
+                high = start_b + np.searchsorted(
+                    z[start_b:end_b], z[first] + vertical_separation * (1.0 + _SHELL), side="right"
+                )
                 runs = np.maximum(high - low, 0)
                 first = np.repeat(first, runs)
-                second = np.arange(len(first)) - np.repeat(np.cumsum(runs) - runs, runs) + np.repeat(low, runs)
+                second = (
+                    np.arange(len(first))
+                    - np.repeat(np.cumsum(runs) - runs, runs)
+                    + np.repeat(low, runs)
+                )
                 distance = _horizontal(xy, first, second)
-                close = (distance < horizontal_range) & (np.abs(z[first] - z[second]) < vertical_separation)
+                close = (distance < horizontal_range) & (
+                    np.abs(z[first] - z[second]) < vertical_separation
+                )
                 in_range += int(np.count_nonzero(close))
                 keep = close & (distance < limit)
                 first, second, distance = first[keep], second[keep], distance[keep]
@@ -188,15 +233,19 @@ def closest_pairs(positions: np.ndarray, altitudes: np.ndarray, horizontal_range
             if len(kept_distance) >= capacity:
                 if len(kept_distance) > capacity:
                     closest = np.argpartition(kept_distance, capacity - 1)[:capacity]
-                    kept_first, kept_second, kept_distance = \
-                        kept_first[closest], kept_second[closest], kept_distance[closest]
+                    kept_first, kept_second, kept_distance = (
+                        kept_first[closest],
+                        kept_second[closest],
+                        kept_distance[closest],
+                    )
                 bound = float(kept_distance.max())
     own, intruder = _both_orders(order[kept_first], order[kept_second])
     return PairSelection(own, intruder, 2 * in_range)
 
 
-def relative_states(positions: np.ndarray, headings: np.ndarray, own: np.ndarray,
-                    intruder: np.ndarray) -> np.ndarray:
+def relative_states(
+    positions: np.ndarray, headings: np.ndarray, own: np.ndarray, intruder: np.ndarray
+) -> np.ndarray:
     """Relative states of the given pairs (Eq. 3.29 coordinates).
 
     Args:

@@ -26,8 +26,8 @@ Conventions:
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 
@@ -110,8 +110,10 @@ class PolicyLookup:
         self.grid = table.grid
         shape = self.grid.shape
         if table.control_policy.shape[1:] != shape:
-            raise ValueError("this table's control policy depends on the adversary's action (minmax game); "
-                             "PolicyLookup serves control-first and cooperative tables only")
+            raise ValueError(
+                "this table's control policy depends on the adversary's action (minmax game); "
+                "PolicyLookup serves control-first and cooperative tables only"
+            )
         default = table.metadata.get("integration", Integration.LINEAR.value)
         schemes = table.metadata.get("axis_integration", [default] * self.grid.ndim)
         self.axis_integration = tuple(Integration(s) for s in schemes)
@@ -144,14 +146,27 @@ class PolicyLookup:
                     margin = float(np.float64(self._margin[dim]) * axis.spacing)
                     low = axis.lo - margin - 1e-9 * axis.spacing
                     high = axis.hi + margin + 1e-9 * axis.spacing
-            plan.append(_AxisPlan(kind, axis.lo, axis.spacing, axis.n, int(strides[dim]), axis.periodic, low, high))
+            plan.append(
+                _AxisPlan(
+                    kind,
+                    axis.lo,
+                    axis.spacing,
+                    axis.n,
+                    int(strides[dim]),
+                    axis.periodic,
+                    low,
+                    high,
+                )
+            )
         return tuple(plan)
 
     @property
     def n_steps(self) -> int:
         return self.table.n_steps
 
-    def _slices(self, steps_to_go: np.ndarray, m: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _slices(
+        self, steps_to_go: np.ndarray, m: int
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(value slice, policy slice, covered) per query."""
         steps = np.broadcast_to(np.asarray(steps_to_go), (m,))
         integral = np.isfinite(steps) & (np.mod(np.nan_to_num(steps, nan=-1.0), 1.0) == 0)
@@ -206,7 +221,8 @@ class PolicyLookup:
         return PolicyAnswer(maneuver, action, probability, in_domain, valid)
 
     def query_state(self, state: Sequence[float], steps_to_go: int | float) -> StateAnswer:
-        """Recommended manoeuvre and probability at one state (the answer of :meth:`query` for m = 1).
+        """Recommended manoeuvre and probability at one state (the answer of :meth:`query` for m =
+        1).
 
         Args:
             state: (ndim,) coordinates in the grid's axis order and units (SI).
@@ -222,7 +238,9 @@ class PolicyLookup:
             steps = int(steps_to_go)
         else:
             steps_float = float(steps_to_go)
-            steps = int(steps_float) if math.isfinite(steps_float) and steps_float % 1.0 == 0 else -1
+            steps = (
+                int(steps_float) if math.isfinite(steps_float) and steps_float % 1.0 == 0 else -1
+            )
         if self.table.stationary:
             covered, value_slice = steps >= 0, min(steps, 1)
         else:
@@ -263,9 +281,12 @@ class PolicyLookup:
             lower = min(math.floor(u), axis.n - 1)
             fraction = u - lower
             upper = (lower + 1) % axis.n if axis.periodic else min(lower + 1, axis.n - 1)
-            corners = [corner + lower * axis.stride for corner in corners] + \
-                [corner + upper * axis.stride for corner in corners]
-            weights = [weight * (1.0 - fraction) for weight in weights] + [weight * fraction for weight in weights]
+            corners = [corner + lower * axis.stride for corner in corners] + [
+                corner + upper * axis.stride for corner in corners
+            ]
+            weights = [weight * (1.0 - fraction) for weight in weights] + [
+                weight * fraction for weight in weights
+            ]
         values = self._values
         probability = values.item(value_slice, corners[0]) * weights[0]
         for corner, weight in zip(corners[1:], weights[1:]):
@@ -276,9 +297,11 @@ class PolicyLookup:
         action = self._action_rows[maneuver] if maneuver >= 0 else self._no_action
         return StateAnswer(maneuver, action, probability, in_domain, valid)
 
-    def adversary_reply(self, states: np.ndarray, control_index: np.ndarray,
-                        steps_to_go: np.ndarray | int) -> np.ndarray:
-        """The table's adversary action (worst case, or the cooperative partner's) at the nearest node.
+    def adversary_reply(
+        self, states: np.ndarray, control_index: np.ndarray, steps_to_go: np.ndarray | int
+    ) -> np.ndarray:
+        """The table's adversary action (worst case, or the cooperative partner's) at the nearest
+        node.
 
         Args:
             states: (m, ndim); control_index: (m,) the control's action indices.
@@ -289,16 +312,23 @@ class PolicyLookup:
         states = np.asarray(states, dtype=float)
         m = states.shape[0]
         value_slice, policy_slice, covered = self._slices(steps_to_go, m)
-        usable = covered & (value_slice > 0) & np.all(np.isfinite(states), axis=1) & \
-            self.grid.in_domain(states, self._margin)
+        usable = (
+            covered
+            & (value_slice > 0)
+            & np.all(np.isfinite(states), axis=1)
+            & self.grid.in_domain(states, self._margin)
+        )
         control_index = np.broadcast_to(np.asarray(control_index, dtype=np.int64), (m,))
         usable &= (control_index >= 0) & (control_index < len(self._actions))
         reply = np.full(m, -1, dtype=np.int8)
         if np.any(usable):
             nearest = self.grid.nearest_index(states[usable])
             flat = self.grid.flat_index(nearest)
-            adversary = self._adversary.reshape(self._adversary.shape[:2] + (-1,)) if \
-                self._adversary.ndim == self.grid.ndim + 2 else None
+            adversary = (
+                self._adversary.reshape(self._adversary.shape[:2] + (-1,))
+                if self._adversary.ndim == self.grid.ndim + 2
+                else None
+            )
             if adversary is None:
                 raise ValueError("this table stores an adversary policy, not a reply strategy")
             reply[usable] = adversary[policy_slice[usable], control_index[usable], flat]

@@ -1,4 +1,5 @@
-"""ROS 2 node `reach_avoid`: conflict advisories and resolutions for every aircraft pair, and table queries.
+"""ROS 2 node `reach_avoid`: conflict advisories and resolutions for every aircraft pair, and table
+queries.
 
 * Loads the conflict-probe table (``conflict_table``, :mod:`atm_reach.models.probe`) at
   start; a missing file is built in a background process and written for the next start;
@@ -65,16 +66,6 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
-from atm_msgs.msg import (
-    AircraftCommand,
-    AircraftState,
-    AircraftStateArray,
-    ConflictAdvisory,
-    ConflictAdvisoryArray,
-    FlightPlanArray,
-    WeatherForecast,
-)
-from atm_msgs.srv import QueryPolicy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, Vector3
 from rcl_interfaces.msg import SetParametersResult
@@ -86,21 +77,52 @@ from std_msgs.msg import ColorRGBA, Header
 from threadpoolctl import threadpool_limits
 from visualization_msgs.msg import Marker, MarkerArray
 
+from atm_common.ros_common import (
+    COMMANDS,
+    LATCHED,
+    READY_KEY,
+    STALE_INPUT_AGE,
+    STREAM,
+    on_clock_reset,
+    parameter_descriptor,
+    run_node,
+    stamp_age,
+)
+from atm_msgs.msg import (
+    AircraftCommand,
+    AircraftState,
+    AircraftStateArray,
+    ConflictAdvisory,
+    ConflictAdvisoryArray,
+    FlightPlanArray,
+    WeatherForecast,
+)
+from atm_msgs.srv import QueryPolicy
+
 from .builder import BuildCancelled, BuildError, TableBuilder
 from .models import weather as weather_model
 from .models.probe import ProbeLookup, velocity
 from .pairs import closest_pairs
 from .problems import PROBLEMS
 from .query import PolicyLookup
-from .resolution import PairAdvice, PairStatus, ResolutionSettings, Resolver, Traffic, smallest_safe_change
+from .resolution import (
+    PairAdvice,
+    PairStatus,
+    ResolutionSettings,
+    Resolver,
+    Traffic,
+    smallest_safe_change,
+)
 from .tables import TableError, load_table
 from .weather_advice import AdviceSettings
 from .weather_service import WeatherAdviser
-from atm_common.ros_common import COMMANDS, LATCHED, STALE_INPUT_AGE, STREAM, READY_KEY, \
-    on_clock_reset, parameter_descriptor, run_node, stamp_age
 
-EN_ROUTE_MODES = {AircraftState.CONTROL_SPEED, AircraftState.CONTROL_HEADING, AircraftState.CONTROL_ALTITUDE,
-                  AircraftState.LATERAL_NAVIGATION}
+EN_ROUTE_MODES = {
+    AircraftState.CONTROL_SPEED,
+    AircraftState.CONTROL_HEADING,
+    AircraftState.CONTROL_ALTITUDE,
+    AircraftState.LATERAL_NAVIGATION,
+}
 #: Problems whose tables the node serves as its conflict probe.
 PROBE_PROBLEMS = ("probe", "probe-thesis")
 #: Problems whose tables the node serves as table 'game' (relative state x1, x2, x3 of Eq. 3.29).
@@ -124,7 +146,9 @@ class ServedTable:
         self.probe = ProbeLookup.from_table(table) if table.problem in PROBE_PROBLEMS else None
         self.lookup = PolicyLookup(table) if self.probe is None else None
         self.kind = str(table.metadata.get("event", table.problem))
-        self.time_step = float(table.metadata.get("time_step_s", table.parameters.get("time_step", 0.0)))
+        self.time_step = float(
+            table.metadata.get("time_step_s", table.parameters.get("time_step", 0.0))
+        )
 
 
 class ReachAvoidNode(Node):
@@ -133,124 +157,332 @@ class ReachAvoidNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__("reach_avoid", **kwargs)
         default_table = str(Path.home() / ".cache" / "atm_reach" / "probe.atmr")
-        self.declare_parameter("conflict_table", default_table, parameter_descriptor(
-            "Conflict-probe table file (built there if missing)", read_only=True))
-        self.declare_parameter("conflict_problem", "probe", parameter_descriptor(
-            "Probe problem to build when the conflict table file is missing (probe, probe-thesis)", read_only=True))
-        self.declare_parameter("game_table", "", parameter_descriptor(
-            "Thesis game table served to queries as table 'game' (empty = none)", read_only=True))
-        self.declare_parameter("tick_period", 1.0, parameter_descriptor("Seconds between pair evaluations", low=0.05, high=60.0))
-        self.declare_parameter("pair_range", 200_000.0, parameter_descriptor(
-            "Evaluate pairs closer than this horizontally [m]", low=1000.0, high=1_000_000.0))
-        self.declare_parameter("vertical_separation", 300.0, parameter_descriptor(
-            "Evaluate pairs closer than this vertically [m]", low=0.0, high=10_000.0))
-        self.declare_parameter("max_pairs", ResolutionSettings.max_pairs, parameter_descriptor(
-            "Most ordered pairs evaluated per tick, the closest horizontally", low=2, high=1_000_000, integer=True))
+        self.declare_parameter(
+            "conflict_table",
+            default_table,
+            parameter_descriptor(
+                "Conflict-probe table file (built there if missing)", read_only=True
+            ),
+        )
+        self.declare_parameter(
+            "conflict_problem",
+            "probe",
+            parameter_descriptor(
+                "Probe problem to build when the conflict table file is missing (probe, "
+                "probe-thesis)",
+                read_only=True,
+            ),
+        )
+        self.declare_parameter(
+            "game_table",
+            "",
+            parameter_descriptor(
+                "Thesis game table served to queries as table 'game' (empty = none)",
+                read_only=True,
+            ),
+        )
+        self.declare_parameter(
+            "tick_period",
+            1.0,
+            parameter_descriptor("Seconds between pair evaluations", low=0.05, high=60.0),
+        )
+        self.declare_parameter(
+            "pair_range",
+            200_000.0,
+            parameter_descriptor(
+                "Evaluate pairs closer than this horizontally [m]", low=1000.0, high=1_000_000.0
+            ),
+        )
+        self.declare_parameter(
+            "vertical_separation",
+            300.0,
+            parameter_descriptor(
+                "Evaluate pairs closer than this vertically [m]", low=0.0, high=10_000.0
+            ),
+        )
+        self.declare_parameter(
+            "max_pairs",
+            ResolutionSettings.max_pairs,
+            parameter_descriptor(
+                "Most ordered pairs evaluated per tick, the closest horizontally",
+                low=2,
+                high=1_000_000,
+                integer=True,
+            ),
+        )
         defaults = ResolutionSettings()
-        self.declare_parameter("alert_threshold", defaults.alert_on, parameter_descriptor(
-            "Probability of the own navigation above which an aircraft is vectored", low=0.0, high=1.0))
-        self.declare_parameter("resume_threshold", defaults.alert_off, parameter_descriptor(
-            "Probability of the direct course to the next waypoint at or below which a vector ends "
-            "(below alert_threshold)", low=0.0, high=1.0))
-        self.declare_parameter("resolution_target", defaults.target, parameter_descriptor(
-            "Largest probability a chosen heading change may have against any intruder", low=0.0, high=1.0))
-        self.declare_parameter("traffic_threshold", defaults.traffic, parameter_descriptor(
-            "Probability from which a pair is a traffic advisory", low=0.0, high=1.0))
-        self.declare_parameter("min_hold", defaults.min_hold, parameter_descriptor(
-            "Shortest time a vector is held before resuming [s]", low=0.0, high=3600.0))
-        self.declare_parameter("report_threshold", defaults.report, parameter_descriptor(
-            "Advise only pairs whose collision probability reaches this (0 = every evaluated pair)", low=0.0, high=1.0))
-        self.declare_parameter("auto_resolve", False, parameter_descriptor(
-            "Send the vectors and resumes to the aircraft (else advisories only)"))
-        self.declare_parameter("frame_id", "map", parameter_descriptor("ENU frame the aircraft states must be in",
-                                                              read_only=True))
-        self.declare_parameter("weather_rebuild", True, parameter_descriptor(
-            "Rebuild the weather table on every new forecast", read_only=True))
-        self.declare_parameter("weather_box", [-660_000.0, -460_000.0, -250_000.0, -150_000.0], parameter_descriptor(
-            "Weather table domain and safe box [east_min, east_max, north_min, north_max] [m]", read_only=True))
-        self.declare_parameter("weather_target", [-493_000.0, -467_000.0, -213_000.0, -187_000.0], parameter_descriptor(
-            "Weather table target box [east_min, east_max, north_min, north_max] [m]", read_only=True))
-        self.declare_parameter("weather_speed", 7.1 * KM / 60.0, parameter_descriptor(
-            "Aircraft speed of the weather table [m/s]", read_only=True, low=10.0, high=400.0))
-        self.declare_parameter("weather_shape", [201, 101, 40], parameter_descriptor(
-            "Weather table grid nodes (east, north, heading), each >= 3, at most "
-            f"{weather_model.MAX_GRID_NODES:,} in all", read_only=True))
+        self.declare_parameter(
+            "alert_threshold",
+            defaults.alert_on,
+            parameter_descriptor(
+                "Probability of the own navigation above which an aircraft is vectored",
+                low=0.0,
+                high=1.0,
+            ),
+        )
+        self.declare_parameter(
+            "resume_threshold",
+            defaults.alert_off,
+            parameter_descriptor(
+                "Probability of the direct course to the next waypoint at or below which a vector "
+                "ends "
+                "(below alert_threshold)",
+                low=0.0,
+                high=1.0,
+            ),
+        )
+        self.declare_parameter(
+            "resolution_target",
+            defaults.target,
+            parameter_descriptor(
+                "Largest probability a chosen heading change may have against any intruder",
+                low=0.0,
+                high=1.0,
+            ),
+        )
+        self.declare_parameter(
+            "traffic_threshold",
+            defaults.traffic,
+            parameter_descriptor(
+                "Probability from which a pair is a traffic advisory", low=0.0, high=1.0
+            ),
+        )
+        self.declare_parameter(
+            "min_hold",
+            defaults.min_hold,
+            parameter_descriptor(
+                "Shortest time a vector is held before resuming [s]", low=0.0, high=3600.0
+            ),
+        )
+        self.declare_parameter(
+            "report_threshold",
+            defaults.report,
+            parameter_descriptor(
+                "Advise only pairs whose collision probability reaches this (0 = every evaluated "
+                "pair)",
+                low=0.0,
+                high=1.0,
+            ),
+        )
+        self.declare_parameter(
+            "auto_resolve",
+            False,
+            parameter_descriptor(
+                "Send the vectors and resumes to the aircraft (else advisories only)"
+            ),
+        )
+        self.declare_parameter(
+            "frame_id",
+            "map",
+            parameter_descriptor("ENU frame the aircraft states must be in", read_only=True),
+        )
+        self.declare_parameter(
+            "weather_rebuild",
+            True,
+            parameter_descriptor(
+                "Rebuild the weather table on every new forecast", read_only=True
+            ),
+        )
+        self.declare_parameter(
+            "weather_box",
+            [-660_000.0, -460_000.0, -250_000.0, -150_000.0],
+            parameter_descriptor(
+                "Weather table domain and safe box [east_min, east_max, north_min, north_max] [m]",
+                read_only=True,
+            ),
+        )
+        self.declare_parameter(
+            "weather_target",
+            [-493_000.0, -467_000.0, -213_000.0, -187_000.0],
+            parameter_descriptor(
+                "Weather table target box [east_min, east_max, north_min, north_max] [m]",
+                read_only=True,
+            ),
+        )
+        self.declare_parameter(
+            "weather_speed",
+            7.1 * KM / 60.0,
+            parameter_descriptor(
+                "Aircraft speed of the weather table [m/s]", read_only=True, low=10.0, high=400.0
+            ),
+        )
+        self.declare_parameter(
+            "weather_shape",
+            [201, 101, 40],
+            parameter_descriptor(
+                "Weather table grid nodes (east, north, heading), each >= 3, at most "
+                f"{weather_model.MAX_GRID_NODES:,} in all",
+                read_only=True,
+            ),
+        )
         advice_defaults = AdviceSettings()
-        self.declare_parameter("weather_advice", True, parameter_descriptor(
-            "Advise every en-route aircraft whose route meets a forecast cell (/weather_advisories)", read_only=True))
-        self.declare_parameter("weather_look_ahead", advice_defaults.look_ahead, parameter_descriptor(
-            "Routes are checked against the forecast this far ahead [s]", read_only=True, low=60.0, high=7200.0))
-        self.declare_parameter("weather_advice_period", 30.0, parameter_descriptor(
-            "Seconds of sim time between weather advice rounds (and on every forecast)", read_only=True,
-            low=1.0, high=3600.0))
-        self.declare_parameter("weather_grid_spacing", advice_defaults.grid_spacing, parameter_descriptor(
-            "East and north node spacing of the advice tables [m]", read_only=True, low=500.0, high=20_000.0))
-        self.declare_parameter("weather_builders", 1, parameter_descriptor(
-            "Advice tables built at the same time (child processes)", read_only=True, low=1, high=8, integer=True))
+        self.declare_parameter(
+            "weather_advice",
+            True,
+            parameter_descriptor(
+                "Advise every en-route aircraft whose route meets a forecast cell "
+                "(/weather_advisories)",
+                read_only=True,
+            ),
+        )
+        self.declare_parameter(
+            "weather_look_ahead",
+            advice_defaults.look_ahead,
+            parameter_descriptor(
+                "Routes are checked against the forecast this far ahead [s]",
+                read_only=True,
+                low=60.0,
+                high=7200.0,
+            ),
+        )
+        self.declare_parameter(
+            "weather_advice_period",
+            30.0,
+            parameter_descriptor(
+                "Seconds of sim time between weather advice rounds (and on every forecast)",
+                read_only=True,
+                low=1.0,
+                high=3600.0,
+            ),
+        )
+        self.declare_parameter(
+            "weather_grid_spacing",
+            advice_defaults.grid_spacing,
+            parameter_descriptor(
+                "East and north node spacing of the advice tables [m]",
+                read_only=True,
+                low=500.0,
+                high=20_000.0,
+            ),
+        )
+        self.declare_parameter(
+            "weather_builders",
+            1,
+            parameter_descriptor(
+                "Advice tables built at the same time (child processes)",
+                read_only=True,
+                low=1,
+                high=8,
+                integer=True,
+            ),
+        )
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        self._settings()        # inconsistent thresholds: ValueError before anything starts
-        self._weather_grid().check_grid()       # a box, target or grid that no forecast could use: the same
+        self._settings()  # inconsistent thresholds: ValueError before anything starts
+        # a box, target or grid that no forecast could use: the same
+        self._weather_grid().check_grid()
 
         self.frame_id = str(self.get_parameter("frame_id").value)
-        self.tables: dict[str, ServedTable] = {}          # replaced whole, never mutated: atomic swaps
+        # replaced whole, never mutated: atomic swaps
+        self.tables: dict[str, ServedTable] = {}
         self._lock = threading.Lock()
         self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="reach_tables")
         self._builder = TableBuilder()
         self._ticks = ThreadPoolExecutor(max_workers=1, thread_name_prefix="reach_ticks")
         self._weather_job: Future | None = None
         self._tick_job: Future | None = None
-        self._tick_due = False          # a timer tick fell due while a tick was running
-        self._evaluated: AircraftStateArray | None = None   # the states message the last tick evaluated
+        self._tick_due = False  # a timer tick fell due while a tick was running
+        # the states message the last tick evaluated
+        self._evaluated: AircraftStateArray | None = None
         self._pending_forecast: WeatherForecast | None = None
-        # Serialized /aircraft_states not decoded yet, oldest first (as bounded as the topic's queue).
+        # Serialized /aircraft_states not decoded yet, oldest first (as bounded as the topic's
+        # queue).
         self._raw_states: deque[bytes] = deque(maxlen=STREAM.depth)
         self._decoding = False
         self._latest_states: AircraftStateArray | None = None
-        self._waypoints: dict[str, dict[str, tuple[float, float]]] = {}   # callsign -> waypoint -> ENU [m]
+        # callsign -> waypoint -> ENU [m]
+        self._waypoints: dict[str, dict[str, tuple[float, float]]] = {}
         self._resolver: Resolver | None = None
         self._resolver_table = ""
         self._vectors_taken_over = False
         self._advisory_pool: dict[tuple[str, str], ConflictAdvisory] = {}
-        self._stats = {"ticks": 0, "pairs": 0, "advised": 0, "tick_ms": 0.0, "evaluation_ms": 0.0,
-                       "decision_us_per_pair": 0.0, "invalid_states": 0, "duplicate_callsigns": 0,
-                       "out_of_table_speeds": 0, "rejected_messages": 0, "stale_messages": 0, "rejected_flight_plans": 0,
-                       "flight_plans": 0, "vectors": 0, "vectors_sent": 0, "resumes_sent": 0,
-                       "skipped_ticks": 0, "max_probability": 0.0, "weather_rebuild_s": math.nan,
-                       "weather_forecast_id": -1, "last_error": ""}
+        self._stats = {
+            "ticks": 0,
+            "pairs": 0,
+            "advised": 0,
+            "tick_ms": 0.0,
+            "evaluation_ms": 0.0,
+            "decision_us_per_pair": 0.0,
+            "invalid_states": 0,
+            "duplicate_callsigns": 0,
+            "out_of_table_speeds": 0,
+            "rejected_messages": 0,
+            "stale_messages": 0,
+            "rejected_flight_plans": 0,
+            "flight_plans": 0,
+            "vectors": 0,
+            "vectors_sent": 0,
+            "resumes_sent": 0,
+            "skipped_ticks": 0,
+            "max_probability": 0.0,
+            "weather_rebuild_s": math.nan,
+            "weather_forecast_id": -1,
+            "last_error": "",
+        }
 
         self._stats["clock_resets"] = 0
         self.create_service(QueryPolicy, "/reach/query_policy", self._on_query)
-        self.create_subscription(AircraftStateArray, "/aircraft_states", self._on_states, STREAM, raw=True)
+        self.create_subscription(
+            AircraftStateArray, "/aircraft_states", self._on_states, STREAM, raw=True
+        )
         self.create_subscription(FlightPlanArray, "/flight_plans", self._on_flight_plans, LATCHED)
         self.create_subscription(WeatherForecast, "/weather/forecast", self._on_forecast, LATCHED)
-        self.advisories_pub = self.create_publisher(ConflictAdvisoryArray, "/conflict_advisories", LATCHED)
+        self.advisories_pub = self.create_publisher(
+            ConflictAdvisoryArray, "/conflict_advisories", LATCHED
+        )
         self.markers_pub = self.create_publisher(MarkerArray, "/reach/markers", LATCHED)
         self.commands_pub = self.create_publisher(AircraftCommand, "/aircraft_commands", COMMANDS)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", STREAM)
-        self._tick_timer = self.create_timer(float(self.get_parameter("tick_period").value), self._on_tick_timer)
+        self._tick_timer = self.create_timer(
+            float(self.get_parameter("tick_period").value), self._on_tick_timer
+        )
         # Diagnostics on the wall clock: readiness must show before any /clock arrives.
-        self.create_timer(1.0, self._on_diagnostics_timer, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.create_timer(
+            1.0, self._on_diagnostics_timer, clock=Clock(clock_type=ClockType.STEADY_TIME)
+        )
         self._weather_adviser: WeatherAdviser | None = None
         if bool(self.get_parameter("weather_advice").value):
-            settings = AdviceSettings(look_ahead=float(self.get_parameter("weather_look_ahead").value),
-                                      grid_spacing=float(self.get_parameter("weather_grid_spacing").value))
+            settings = AdviceSettings(
+                look_ahead=float(self.get_parameter("weather_look_ahead").value),
+                grid_spacing=float(self.get_parameter("weather_grid_spacing").value),
+            )
             self._weather_adviser = WeatherAdviser(
-                self, settings, int(self.get_parameter("weather_builders").value), self.frame_id,
-                lambda: self._latest_states, lambda: self._waypoints, EN_ROUTE_MODES, LATCHED)
-            self.create_timer(float(self.get_parameter("weather_advice_period").value), self._weather_adviser.request)
+                self,
+                settings,
+                int(self.get_parameter("weather_builders").value),
+                self.frame_id,
+                lambda: self._latest_states,
+                lambda: self._waypoints,
+                EN_ROUTE_MODES,
+                LATCHED,
+            )
+            self.create_timer(
+                float(self.get_parameter("weather_advice_period").value),
+                self._weather_adviser.request,
+            )
         self._clock_jump = on_clock_reset(self, self._on_clock_reset)
         self._load_conflict_table()
         self._load_game_table()
 
     # ------------------------------------------------------------------ parameters
     def _on_set_parameters(self, parameters) -> SetParametersResult:
-        names = ("tick_period", "pair_range", "alert_threshold", "vertical_separation", "report_threshold",
-                 "resume_threshold", "resolution_target", "traffic_threshold", "min_hold")
+        names = (
+            "tick_period",
+            "pair_range",
+            "alert_threshold",
+            "vertical_separation",
+            "report_threshold",
+            "resume_threshold",
+            "resolution_target",
+            "traffic_threshold",
+            "min_hold",
+        )
         for parameter in parameters:
             if parameter.name in names:
                 value = float(parameter.value)
                 if not math.isfinite(value) or value < 0:
-                    return SetParametersResult(successful=False, reason=f"{parameter.name} must be finite, >= 0")
+                    return SetParametersResult(
+                        successful=False, reason=f"{parameter.name} must be finite, >= 0"
+                    )
         proposed = {p.name: p.value for p in parameters}
         try:
             self._settings(proposed)
@@ -263,23 +495,37 @@ class ReachAvoidNode(Node):
         return SetParametersResult(successful=True)
 
     def _settings(self, overrides: dict | None = None) -> ResolutionSettings:
-        """The resolution settings from the parameters (``overrides`` taking precedence); raises ValueError."""
+        """The resolution settings from the parameters (``overrides`` taking precedence); raises
+        ValueError."""
         overrides = overrides or {}
 
         def value(name: str) -> float:
-            return float(overrides[name]) if name in overrides else float(self.get_parameter(name).value)
+            return (
+                float(overrides[name])
+                if name in overrides
+                else float(self.get_parameter(name).value)
+            )
 
-        return ResolutionSettings(alert_on=value("alert_threshold"), alert_off=value("resume_threshold"),
-                                  target=value("resolution_target"), traffic=value("traffic_threshold"),
-                                  report=value("report_threshold"), min_hold=value("min_hold"),
-                                  pair_range=value("pair_range"), vertical_separation=value("vertical_separation"),
-                                  max_pairs=int(value("max_pairs")))
+        return ResolutionSettings(
+            alert_on=value("alert_threshold"),
+            alert_off=value("resume_threshold"),
+            target=value("resolution_target"),
+            traffic=value("traffic_threshold"),
+            report=value("report_threshold"),
+            min_hold=value("min_hold"),
+            pair_range=value("pair_range"),
+            vertical_separation=value("vertical_separation"),
+            max_pairs=int(value("max_pairs")),
+        )
 
-    # ------------------------------------------------------------------ work off the executor thread
+    # ------------------------------------------------------------------ work off the executor
+    # thread
     def _on_clock_reset(self, jump: float) -> None:
         self._stats["clock_resets"] += 1
-        self.get_logger().warning(f"clock jumped back {-jump:.0f} s (a restarted simulator or a replayed recording): "
-                                  "states, vectors and advisories cleared")
+        self.get_logger().warning(
+            f"clock jumped back {-jump:.0f} s (a restarted simulator or a replayed recording): "
+            "states, vectors and advisories cleared"
+        )
         self._submit_tick_work(self._reset_traffic)
 
     def _reset_traffic(self) -> None:
@@ -290,26 +536,33 @@ class ReachAvoidNode(Node):
         self._resolver = None
         self._vectors_taken_over = False
         self._advisory_pool = {}
-        self.advisories_pub.publish(ConflictAdvisoryArray(
-            header=Header(stamp=self.get_clock().now().to_msg(), frame_id=self.frame_id)))
+        self.advisories_pub.publish(
+            ConflictAdvisoryArray(
+                header=Header(stamp=self.get_clock().now().to_msg(), frame_id=self.frame_id)
+            )
+        )
 
     def _submit_tick_work(self, job, *args) -> Future:
-        """Run ``job`` on the ``reach_ticks`` worker (in submission order); its exceptions are logged."""
+        """Run ``job`` on the ``reach_ticks`` worker (in submission order); its exceptions are
+        logged."""
         future = self._ticks.submit(job, *args)
         future.add_done_callback(self._report_failure)
         return future
 
     def _report_failure(self, future: Future) -> None:
         error = None if future.cancelled() else future.exception()
-        if error is not None and self.context.ok():       # not a tick cut short by the shutdown
+        if error is not None and self.context.ok():  # not a tick cut short by the shutdown
             self._stats["last_error"] = f"{type(error).__name__}: {error}"
-            self.get_logger().error(f"pair tick worker: {self._stats['last_error']}", throttle_duration_sec=10.0)
+            self.get_logger().error(
+                f"pair tick worker: {self._stats['last_error']}", throttle_duration_sec=10.0
+            )
 
     def _on_tick_timer(self) -> None:
         with self._lock:
             self._tick_due = True
             if self._tick_job is not None and not self._tick_job.done():
-                self._stats["skipped_ticks"] += 1       # never queue a tick behind a late one: coalesce it
+                # never queue a tick behind a late one: coalesce it
+                self._stats["skipped_ticks"] += 1
                 return
             self._tick_job = self._submit_tick_work(self._run_ticks)
 
@@ -321,11 +574,14 @@ class ReachAvoidNode(Node):
         self._catch_up()
 
     def _catch_up(self) -> None:
-        """Evaluate the newest states once more if a timer tick fell due since the last tick and newer states
+        """Evaluate the newest states once more if a timer tick fell due since the last tick and
+        newer states
         have come (on the ticks worker, after a tick and after decoding).
 
-        Late ticks are coalesced into one on the newest states, never lost: a simulation that stands
-        still (``hold``, ``hold_at``) fires no further timer ticks, yet the states it stopped at get
+        Late ticks are coalesced into one on the newest states, never lost: a simulation that
+        stands
+        still (``hold``, ``hold_at``) fires no further timer ticks, yet the states it stopped at
+        get
         evaluated. A tick due while nothing newer has come waits for the next decoded states.
         """
         while True:
@@ -352,8 +608,10 @@ class ReachAvoidNode(Node):
             try:
                 table = load_table(path)
                 if table.problem not in PROBE_PROBLEMS:
-                    raise TableError(f"{path}: a '{table.problem}' table, not a conflict probe "
-                                     f"({', '.join(PROBE_PROBLEMS)})")
+                    raise TableError(
+                        f"{path}: a '{table.problem}' table, not a conflict probe "
+                        f"({', '.join(PROBE_PROBLEMS)})"
+                    )
                 served = ServedTable("conflict", table, table.content_hash[:16])
             except (TableError, ValueError) as error:
                 self._stats["last_error"] = str(error)
@@ -362,15 +620,23 @@ class ReachAvoidNode(Node):
             self._install(served)
             parameters = served.probe.parameters
             self.get_logger().info(
-                f"conflict table {path} loaded ({table.problem}, {'x'.join(map(str, table.grid.shape))}, "
-                f"Rc {parameters.protected_radius:.0f} m, look-ahead {parameters.horizon:.0f} s, speeds "
-                f"{parameters.speed_range[0]:.0f}-{parameters.speed_range[1]:.0f} m/s, id {served.table_id})")
+                f"conflict table {path} loaded ({table.problem}, "
+                f"{'x'.join(map(str, table.grid.shape))}, "
+                f"Rc {parameters.protected_radius:.0f} m, look-ahead {parameters.horizon:.0f} s, "
+                "speeds "
+                f"{parameters.speed_range[0]:.0f}-{parameters.speed_range[1]:.0f} m/s, id "
+                f"{served.table_id})"
+            )
             return
         if problem not in PROBE_PROBLEMS:
-            self.get_logger().error(f"no table at {path} and {problem!r} is not a probe problem to build "
-                                    f"({', '.join(PROBE_PROBLEMS)})")
+            self.get_logger().error(
+                f"no table at {path} and {problem!r} is not a probe problem to build "
+                f"({', '.join(PROBE_PROBLEMS)})"
+            )
             return
-        self.get_logger().info(f"no conflict table at {path}: building '{problem}' in the background")
+        self.get_logger().info(
+            f"no conflict table at {path}: building '{problem}' in the background"
+        )
         self._worker.submit(self._build_conflict_table, problem, path)
 
     def _build_conflict_table(self, problem: str, path: Path) -> None:
@@ -385,7 +651,9 @@ class ReachAvoidNode(Node):
             self.get_logger().error(self._stats["last_error"])
             return
         self._install(ServedTable("conflict", table, table.content_hash[:16]))
-        self.get_logger().info(f"conflict table built in {time.perf_counter() - started:.1f} s and written to {path}")
+        self.get_logger().info(
+            f"conflict table built in {time.perf_counter() - started:.1f} s and written to {path}"
+        )
 
     def _load_game_table(self) -> None:
         name = str(self.get_parameter("game_table").value)
@@ -394,8 +662,10 @@ class ReachAvoidNode(Node):
         try:
             table = load_table(Path(name).expanduser())
             if table.problem not in GAME_PROBLEMS:
-                raise TableError(f"{name}: a '{table.problem}' table, not a pairwise conflict game "
-                                 f"({', '.join(GAME_PROBLEMS)})")
+                raise TableError(
+                    f"{name}: a '{table.problem}' table, not a pairwise conflict game "
+                    f"({', '.join(GAME_PROBLEMS)})"
+                )
             served = ServedTable("game", table, table.content_hash[:16])
         except (TableError, ValueError) as error:
             self._stats["last_error"] = str(error)
@@ -410,8 +680,10 @@ class ReachAvoidNode(Node):
         if not bool(self.get_parameter("weather_rebuild").value):
             return
         if not message.snapshots or not message.snapshots[0].cells:
-            self.get_logger().warning(f"forecast {message.forecast_id} has no cells: weather table kept",
-                                      throttle_duration_sec=30.0)
+            self.get_logger().warning(
+                f"forecast {message.forecast_id} has no cells: weather table kept",
+                throttle_duration_sec=30.0,
+            )
             return
         with self._lock:
             self._pending_forecast = message
@@ -424,22 +696,28 @@ class ReachAvoidNode(Node):
 
         times, snapshots = forecast_from_message(message)
         lead = times - times[0]
-        cells = [weather_model.CellForecast.from_storm_cells(snapshots, lead, index)
-                 for index in range(len(snapshots[0]))]
+        cells = [
+            weather_model.CellForecast.from_storm_cells(snapshots, lead, index)
+            for index in range(len(snapshots[0]))
+        ]
         return replace(self._weather_grid(), cells=tuple(cells))
 
     def _weather_grid(self) -> weather_model.CaseStudy2Parameters:
         """Case study 2 with the parameters' speed, box, target and grid (the default cells)."""
         defaults = weather_model.CaseStudy2Parameters()
         return replace(
-            defaults, aircraft=replace(defaults.aircraft, speed=float(self.get_parameter("weather_speed").value)),
+            defaults,
+            aircraft=replace(
+                defaults.aircraft, speed=float(self.get_parameter("weather_speed").value)
+            ),
             box=tuple(float(v) for v in self.get_parameter("weather_box").value),
             target=tuple(float(v) for v in self.get_parameter("weather_target").value),
             shape=tuple(int(v) for v in self.get_parameter("weather_shape").value),
         )
 
     def _rebuild_weather(self) -> None:
-        """Build weather tables until no newer forecast is waiting (a burst of forecasts builds once)."""
+        """Build weather tables until no newer forecast is waiting (a burst of forecasts builds
+        once)."""
         while True:
             with self._lock:
                 message, self._pending_forecast = self._pending_forecast, None
@@ -452,25 +730,36 @@ class ReachAvoidNode(Node):
             except BuildCancelled:
                 return
             except (ValueError, OSError, BuildError, TableError) as error:
-                self._stats["last_error"] = f"weather table for forecast {message.forecast_id} failed: {error}"
-                self.get_logger().error(self._stats["last_error"] + "; the previous weather table stays")
+                self._stats["last_error"] = (
+                    f"weather table for forecast {message.forecast_id} failed: {error}"
+                )
+                self.get_logger().error(
+                    self._stats["last_error"] + "; the previous weather table stays"
+                )
                 continue
             seconds = time.perf_counter() - started
             table_id = f"forecast-{message.forecast_id}:{table.content_hash[:16]}"
             self._install(ServedTable("weather", table, table_id))
             self._stats["weather_rebuild_s"] = seconds
             self._stats["weather_forecast_id"] = int(message.forecast_id)
-            self.get_logger().info(f"weather table for forecast {message.forecast_id} built in {seconds:.1f} s "
-                                   f"(id {table_id})")
+            self.get_logger().info(
+                f"weather table for forecast {message.forecast_id} built in {seconds:.1f} s "
+                f"(id {table_id})"
+            )
 
     # ------------------------------------------------------------------ queries
-    def _on_query(self, request: QueryPolicy.Request, response: QueryPolicy.Response) -> QueryPolicy.Response:
+    def _on_query(
+        self, request: QueryPolicy.Request, response: QueryPolicy.Response
+    ) -> QueryPolicy.Response:
         name = request.table or "conflict"
         served = self.tables.get(name)
         if served is None:
             response.status = QueryPolicy.Response.NO_TABLE
             response.status_message = f"no '{name[:64]}' table loaded" + (
-                "" if name in ("conflict", "game", "weather") else " (tables: conflict, game, weather)")
+                ""
+                if name in ("conflict", "game", "weather")
+                else " (tables: conflict, game, weather)"
+            )
             response.probability = math.nan
             return response
         response.table_id = served.table_id
@@ -482,16 +771,25 @@ class ReachAvoidNode(Node):
         heading = request.relative_heading
         if math.isfinite(heading):
             # The weather table's heading axis starts at -pi, the conflict table's at 0.
-            heading = math.remainder(heading, 2 * math.pi) if name == "weather" else \
-                math.fmod(heading, 2 * math.pi) % (2 * math.pi)
+            heading = (
+                math.remainder(heading, 2 * math.pi)
+                if name == "weather"
+                else math.fmod(heading, 2 * math.pi) % (2 * math.pi)
+            )
         answer = lookup.query_state((request.relative_x, request.relative_y, heading), steps)
         response.in_domain = answer.in_domain
         response.probability = answer.probability
-        finite = all(math.isfinite(v) for v in (request.relative_x, request.relative_y, request.relative_heading))
+        finite = all(
+            math.isfinite(v)
+            for v in (request.relative_x, request.relative_y, request.relative_heading)
+        )
         if not answer.valid:
             response.status = QueryPolicy.Response.INVALID_INPUT
-            response.status_message = ("non-finite relative state" if not finite else
-                                       f"steps_to_go {request.steps_to_go} outside 1..{lookup.n_steps} (0 = all)")
+            response.status_message = (
+                "non-finite relative state"
+                if not finite
+                else f"steps_to_go {request.steps_to_go} outside 1..{lookup.n_steps} (0 = all)"
+            )
         elif not answer.in_domain:
             response.status = QueryPolicy.Response.OUT_OF_DOMAIN
             response.status_message = "state outside the table's grid"
@@ -500,14 +798,22 @@ class ReachAvoidNode(Node):
             response.maneuver, response.turn_rate = self._maneuver(answer.action[0])
         return response
 
-    def _query_probe(self, probe: ProbeLookup, request: QueryPolicy.Request,
-                     response: QueryPolicy.Response) -> QueryPolicy.Response:
-        """One pair for the probe: own ship at the origin heading along x, the intruder at the relative state."""
+    def _query_probe(
+        self, probe: ProbeLookup, request: QueryPolicy.Request, response: QueryPolicy.Response
+    ) -> QueryPolicy.Response:
+        """One pair for the probe: own ship at the origin heading along x, the intruder at the
+        relative state."""
         low, high = probe.parameters.speed_range
         nominal = 0.5 * (low + high)
         own_speed = request.own_speed or nominal
         intruder_speed = request.intruder_speed or nominal
-        state = (request.relative_x, request.relative_y, request.relative_heading, own_speed, intruder_speed)
+        state = (
+            request.relative_x,
+            request.relative_y,
+            request.relative_heading,
+            own_speed,
+            intruder_speed,
+        )
         response.probability = math.nan
         if not all(math.isfinite(v) for v in state):
             response.status = QueryPolicy.Response.INVALID_INPUT
@@ -515,26 +821,46 @@ class ReachAvoidNode(Node):
             return response
         if not bool(np.all(probe.speeds_covered(np.array([own_speed, intruder_speed])))):
             response.status = QueryPolicy.Response.OUT_OF_DOMAIN
-            response.status_message = (f"speeds {own_speed:.1f}/{intruder_speed:.1f} m/s outside the table's "
-                                       f"{low:.1f}-{high:.1f} m/s")
+            response.status_message = (
+                f"speeds {own_speed:.1f}/{intruder_speed:.1f} m/s outside the table's "
+                f"{low:.1f}-{high:.1f} m/s"
+            )
             return response
         own_position = np.zeros((1, 2))
         intruder_position = np.array([[request.relative_x, request.relative_y]])
-        intruder_velocity = velocity(np.array([request.relative_heading]), np.array([intruder_speed]))
-        response.probability = float(probe.pair_probability(own_position[0], velocity(0.0, own_speed),
-                                                            intruder_position[0], intruder_velocity[0]))
-        values = probe.action_values(own_position, np.zeros(1), np.array([own_speed]), intruder_position,
-                                     intruder_velocity)[0]
+        intruder_velocity = velocity(
+            np.array([request.relative_heading]), np.array([intruder_speed])
+        )
+        response.probability = float(
+            probe.pair_probability(
+                own_position[0],
+                velocity(0.0, own_speed),
+                intruder_position[0],
+                intruder_velocity[0],
+            )
+        )
+        values = probe.action_values(
+            own_position, np.zeros(1), np.array([own_speed]), intruder_position, intruder_velocity
+        )[0]
         response.in_domain = True
         response.action_heading_changes = probe.heading_changes.tolist()
         response.action_values = values.tolist()
         settings = self._settings()
         change = 0.0
         if response.probability > settings.alert_on:
-            change = float(probe.heading_changes[smallest_safe_change(probe.heading_changes, values, settings.target)])
+            change = float(
+                probe.heading_changes[
+                    smallest_safe_change(probe.heading_changes, values, settings.target)
+                ]
+            )
         response.heading_change = change
-        response.maneuver = ConflictAdvisory.LEFT if change > 0 else ConflictAdvisory.RIGHT if change < 0 \
+        response.maneuver = (
+            ConflictAdvisory.LEFT
+            if change > 0
+            else ConflictAdvisory.RIGHT
+            if change < 0
             else ConflictAdvisory.STRAIGHT
+        )
         response.status = QueryPolicy.Response.OK
         return response
 
@@ -556,25 +882,34 @@ class ReachAvoidNode(Node):
 
         if message.header.frame_id != self.frame_id:
             self._stats["rejected_flight_plans"] += 1
-            self.get_logger().warning(f"flight plans in frame '{message.header.frame_id[:64]}', expected "
-                                      f"'{self.frame_id}': ignored", throttle_duration_sec=10.0)
+            self.get_logger().warning(
+                f"flight plans in frame '{message.header.frame_id[:64]}', expected "
+                f"'{self.frame_id}': ignored",
+                throttle_duration_sec=10.0,
+            )
             return
         try:
             plans = flight_plans_from_message(message)
         except ValueError as error:
             self._stats["rejected_flight_plans"] += 1
-            self.get_logger().warning(f"flight plans refused, the previous ones stay: {str(error)[:200]}",
-                                      throttle_duration_sec=10.0)
+            self.get_logger().warning(
+                f"flight plans refused, the previous ones stay: {str(error)[:200]}",
+                throttle_duration_sec=10.0,
+            )
             return
-        self._waypoints = {plan.callsign: {name: (float(p[0]), float(p[1])) for name, p in plan.route}
-                           for plan in plans}
+        self._waypoints = {
+            plan.callsign: {name: (float(p[0]), float(p[1])) for name, p in plan.route}
+            for plan in plans
+        }
         self._stats["flight_plans"] = len(plans)
         if self._weather_adviser is not None:
-            self._weather_adviser.request()     # the routes changed: which aircraft meet the weather may too
+            # the routes changed: which aircraft meet the weather may too
+            self._weather_adviser.request()
 
     # ------------------------------------------------------------------ pairs
     def _on_states(self, raw: bytes) -> None:
-        """Queue a serialized states message for the ticks worker (decoding it costs milliseconds)."""
+        """Queue a serialized states message for the ticks worker (decoding it costs
+        milliseconds)."""
         with self._lock:
             self._raw_states.append(raw)
             if self._decoding:
@@ -583,7 +918,8 @@ class ReachAvoidNode(Node):
         self._submit_tick_work(self._decode_states)
 
     def _decode_states(self) -> None:
-        """Decode the queued states messages in arrival order; the last one in the node's frame is kept.
+        """Decode the queued states messages in arrival order; the last one in the node's frame is
+        kept.
 
         A message of more than MAX_AIRCRAFT aircraft is refused whole, before it is decoded.
         """
@@ -593,42 +929,51 @@ class ReachAvoidNode(Node):
                     self._decoding = False
                     break
                 raw = self._raw_states.popleft()
-            # Plain CDR: encapsulation (4 bytes), stamp (8), frame_id (length, characters, padding to 4), then
+            # Plain CDR: encapsulation (4 bytes), stamp (8), frame_id (length, characters, padding
+            # to 4), then
             # the aircraft count. Any other encoding is counted once decoded.
             message, count = None, -1
             if len(raw) >= 16 and raw[0] == 0 and raw[1] in (0, 1):
                 order = "little" if raw[1] == 1 else "big"
                 at = 4 + ((12 + int.from_bytes(raw[12:16], order) + 3) & ~3)
                 if at + 4 <= len(raw):
-                    count = int.from_bytes(raw[at:at + 4], order)
+                    count = int.from_bytes(raw[at : at + 4], order)
             if count < 0:
                 message = deserialize_message(raw, AircraftStateArray)
                 count = len(message.aircraft)
             if count > MAX_AIRCRAFT:
                 self._stats["rejected_messages"] += 1
-                self.get_logger().warning(f"aircraft states of {count} aircraft, more than MAX_AIRCRAFT "
-                                          f"({MAX_AIRCRAFT}) in one message: refused, the previous states stay",
-                                          throttle_duration_sec=10.0)
+                self.get_logger().warning(
+                    f"aircraft states of {count} aircraft, more than MAX_AIRCRAFT "
+                    f"({MAX_AIRCRAFT}) in one message: refused, the previous states stay",
+                    throttle_duration_sec=10.0,
+                )
                 continue
             if message is None:
                 message = deserialize_message(raw, AircraftStateArray)
             if message.header.frame_id != self.frame_id:
                 self._stats["rejected_messages"] += 1
-                self.get_logger().warning(f"aircraft states in frame '{message.header.frame_id[:64]}', expected "
-                                          f"'{self.frame_id}': ignored", throttle_duration_sec=10.0)
+                self.get_logger().warning(
+                    f"aircraft states in frame '{message.header.frame_id[:64]}', expected "
+                    f"'{self.frame_id}': ignored",
+                    throttle_duration_sec=10.0,
+                )
                 continue
             age = stamp_age(self, message.header.stamp)
             if age > STALE_INPUT_AGE:
                 self._stats["stale_messages"] += 1
-                self.get_logger().warning(f"aircraft states stamped {age:.0f} s behind the clock: stale (used)",
-                                          throttle_duration_sec=10.0)
+                self.get_logger().warning(
+                    f"aircraft states stamped {age:.0f} s behind the clock: stale (used)",
+                    throttle_duration_sec=10.0,
+                )
             self._latest_states = message
             if self._weather_adviser is not None:
                 self._weather_adviser.on_states()
         self._catch_up()
 
     def _traffic(self, message: AircraftStateArray) -> tuple[list[AircraftState], Traffic]:
-        """The usable en-route aircraft of a states message, and their arrays (bad ones counted and logged)."""
+        """The usable en-route aircraft of a states message, and their arrays (bad ones counted and
+        logged)."""
         seen: set[str] = set()
         en_route, duplicates = [], []
         for state in message.aircraft:
@@ -641,16 +986,25 @@ class ReachAvoidNode(Node):
             en_route.append(state)
         if duplicates:
             self._stats["duplicate_callsigns"] += len(duplicates)
-            self.get_logger().warning(f"callsigns given twice in one states message, first state kept: "
-                                      f"{', '.join(c[:16] for c in duplicates[:5])}", throttle_duration_sec=10.0)
-        values = np.array([[a.position.x, a.position.y, a.position.z, a.heading, a.true_airspeed]
-                           for a in en_route]).reshape(-1, 5)
+            self.get_logger().warning(
+                f"callsigns given twice in one states message, first state kept: "
+                f"{', '.join(c[:16] for c in duplicates[:5])}",
+                throttle_duration_sec=10.0,
+            )
+        values = np.array(
+            [
+                [a.position.x, a.position.y, a.position.z, a.heading, a.true_airspeed]
+                for a in en_route
+            ]
+        ).reshape(-1, 5)
         finite = np.all(np.isfinite(values), axis=1)
         if not np.all(finite):
             bad = [en_route[i].callsign[:16] for i in np.flatnonzero(~finite)]
             self._stats["invalid_states"] += len(bad)
-            self.get_logger().warning(f"non-finite state for {', '.join(bad[:5])}: left out of the pair check",
-                                      throttle_duration_sec=10.0)
+            self.get_logger().warning(
+                f"non-finite state for {', '.join(bad[:5])}: left out of the pair check",
+                throttle_duration_sec=10.0,
+            )
         aircraft = [a for a, ok in zip(en_route, finite) if ok]
         values = values[finite]
         waypoints = np.full((len(aircraft), 2), np.nan)
@@ -659,12 +1013,19 @@ class ReachAvoidNode(Node):
                 position = self._waypoints.get(state.callsign, {}).get(state.route[0])
                 if position is not None:
                     waypoints[index] = position
-        traffic = Traffic(tuple(a.callsign for a in aircraft), values[:, :2], values[:, 2], values[:, 3], values[:, 4],
-                          waypoints)
+        traffic = Traffic(
+            tuple(a.callsign for a in aircraft),
+            values[:, :2],
+            values[:, 2],
+            values[:, 3],
+            values[:, 4],
+            waypoints,
+        )
         return aircraft, traffic
 
     def _current_resolver(self, served: ServedTable) -> Resolver:
-        """The resolver of the served probe with the present settings (its vectors kept across setting changes)."""
+        """The resolver of the served probe with the present settings (its vectors kept across
+        setting changes)."""
         settings = self._settings()
         if self._resolver is None or self._resolver_table != served.table_id:
             self._resolver = Resolver(served.probe, settings)
@@ -690,15 +1051,24 @@ class ReachAvoidNode(Node):
         dropped = 0
         if served is None:
             if len(aircraft) >= 2:
-                selection = closest_pairs(traffic.position, traffic.altitude,
-                                          float(self.get_parameter("pair_range").value),
-                                          float(self.get_parameter("vertical_separation").value), max_pairs)
+                selection = closest_pairs(
+                    traffic.position,
+                    traffic.altitude,
+                    float(self.get_parameter("pair_range").value),
+                    float(self.get_parameter("vertical_separation").value),
+                    max_pairs,
+                )
                 dropped = selection.dropped
                 advisories.advisories = [
-                    ConflictAdvisory(ownship=aircraft[i].callsign, intruder=aircraft[j].callsign,
-                                     status=ConflictAdvisory.NO_TABLE, status_message="no conflict table loaded yet",
-                                     collision_probability=math.nan)
-                    for i, j in zip(selection.own.tolist(), selection.intruder.tolist())]
+                    ConflictAdvisory(
+                        ownship=aircraft[i].callsign,
+                        intruder=aircraft[j].callsign,
+                        status=ConflictAdvisory.NO_TABLE,
+                        status_message="no conflict table loaded yet",
+                        collision_probability=math.nan,
+                    )
+                    for i, j in zip(selection.own.tolist(), selection.intruder.tolist())
+                ]
             self._stats["pairs"] = len(advisories.advisories)
         else:
             resolver = self._current_resolver(served)
@@ -712,7 +1082,9 @@ class ReachAvoidNode(Node):
             self._stats["pairs"] = result.pairs
             dropped = result.pairs_dropped
             self._stats["vectors"] = len(resolver.vectors)
-            self._stats["out_of_table_speeds"] = int(np.count_nonzero(~served.probe.speeds_covered(traffic.speed)))
+            self._stats["out_of_table_speeds"] = int(
+                np.count_nonzero(~served.probe.speeds_covered(traffic.speed))
+            )
             advisories.advisories = self._advisories(result.advice, served)
             probabilities = [a.probability for a in result.advice if math.isfinite(a.probability)]
             max_probability = max(probabilities, default=0.0)
@@ -721,8 +1093,11 @@ class ReachAvoidNode(Node):
         self._stats["pairs_dropped"] = dropped
         if dropped:
             self.get_logger().warning(
-                f"{self._stats['pairs'] + dropped} ordered pairs in range, more than max_pairs ({max_pairs}): the "
-                f"{self._stats['pairs']} closest evaluated, {dropped} dropped", throttle_duration_sec=10.0)
+                f"{self._stats['pairs'] + dropped} ordered pairs in range, more than max_pairs "
+                f"({max_pairs}): the "
+                f"{self._stats['pairs']} closest evaluated, {dropped} dropped",
+                throttle_duration_sec=10.0,
+            )
         self._stats["advised"] = len(advisories.advisories)
         self.advisories_pub.publish(advisories)
         if self.markers_pub.get_subscription_count():
@@ -732,8 +1107,11 @@ class ReachAvoidNode(Node):
         self._stats["tick_ms"] = (time.perf_counter() - started) * 1e3
         self._stats["max_probability"] = float(max_probability)
 
-    def _take_over_vectors(self, resolver: Resolver, aircraft: list[AircraftState], now: float) -> None:
-        """At the first tick after a (re)start, adopt the vectors an earlier instance of this node gave.
+    def _take_over_vectors(
+        self, resolver: Resolver, aircraft: list[AircraftState], now: float
+    ) -> None:
+        """At the first tick after a (re)start, adopt the vectors an earlier instance of this node
+        gave.
 
         An aircraft off its route on a heading (CONTROL_HEADING while it turns onto it,
         CONTROL_SPEED once it holds it) that still has route waypoints keeps that heading
@@ -741,25 +1119,42 @@ class ReachAvoidNode(Node):
         """
         self._vectors_taken_over = True
         for state in aircraft:
-            if state.flight_mode in VECTOR_MODES and state.route and state.callsign not in resolver.vectors:
+            if (
+                state.flight_mode in VECTOR_MODES
+                and state.route
+                and state.callsign not in resolver.vectors
+            ):
                 resolver.adopt(state.callsign, float(state.heading), now)
-                self.get_logger().info(f"{state.callsign}: on a vector (heading {math.degrees(state.heading):.0f} "
-                                       "deg ENU) when this node started: taken over")
+                self.get_logger().info(
+                    f"{state.callsign}: on a vector (heading {math.degrees(state.heading):.0f} "
+                    "deg ENU) when this node started: taken over"
+                )
 
     def _send(self, commands) -> None:
         stamp = self.get_clock().now().to_msg()
         for command in commands:
             if command.resume:
-                message = AircraftCommand(header=Header(stamp=stamp, frame_id=self.frame_id), callsign=command.callsign,
-                                          command_type=AircraftCommand.RESUME_NAV)
+                message = AircraftCommand(
+                    header=Header(stamp=stamp, frame_id=self.frame_id),
+                    callsign=command.callsign,
+                    command_type=AircraftCommand.RESUME_NAV,
+                )
                 self._stats["resumes_sent"] += 1
-                self.get_logger().info(f"{command.callsign}: resume navigation (p = {command.probability:.4f})")
+                self.get_logger().info(
+                    f"{command.callsign}: resume navigation (p = {command.probability:.4f})"
+                )
             else:
-                message = AircraftCommand(header=Header(stamp=stamp, frame_id=self.frame_id), callsign=command.callsign,
-                                          command_type=AircraftCommand.HEADING, heading=command.heading)
+                message = AircraftCommand(
+                    header=Header(stamp=stamp, frame_id=self.frame_id),
+                    callsign=command.callsign,
+                    command_type=AircraftCommand.HEADING,
+                    heading=command.heading,
+                )
                 self._stats["vectors_sent"] += 1
-                self.get_logger().info(f"{command.callsign}: heading {math.degrees(command.heading):.0f} deg ENU "
-                                       f"(p = {command.probability:.3f} against {command.intruder})")
+                self.get_logger().info(
+                    f"{command.callsign}: heading {math.degrees(command.heading):.0f} deg ENU "
+                    f"(p = {command.probability:.3f} against {command.intruder})"
+                )
             self.commands_pub.publish(message)
 
     def _advisories(self, advice: list[PairAdvice], served: ServedTable) -> list[ConflictAdvisory]:
@@ -775,11 +1170,18 @@ class ReachAvoidNode(Node):
         for pair in advice:
             key = (pair.own, pair.intruder)
             advisory = pool.get(key) or ConflictAdvisory(ownship=pair.own, intruder=pair.intruder)
-            advisory.relative_x, advisory.relative_y, advisory.relative_heading = (float(v) for v in pair.relative_state)
+            advisory.relative_x, advisory.relative_y, advisory.relative_heading = (
+                float(v) for v in pair.relative_state
+            )
             advisory.collision_probability = pair.probability
             advisory.heading_change = pair.heading_change
-            advisory.maneuver = ConflictAdvisory.LEFT if pair.heading_change > 0 else \
-                ConflictAdvisory.RIGHT if pair.heading_change < 0 else ConflictAdvisory.STRAIGHT
+            advisory.maneuver = (
+                ConflictAdvisory.LEFT
+                if pair.heading_change > 0
+                else ConflictAdvisory.RIGHT
+                if pair.heading_change < 0
+                else ConflictAdvisory.STRAIGHT
+            )
             advisory.turn_rate = 0.0
             advisory.alert_level = int(pair.alert_level)
             advisory.time_to_closest_approach = pair.time_to_closest_approach
@@ -792,27 +1194,47 @@ class ReachAvoidNode(Node):
             else:
                 advisory.status = ConflictAdvisory.OUT_OF_TABLE_SPEEDS
                 low, high = served.probe.parameters.speed_range
-                advisory.status_message = f"a speed outside the table's {low:.0f}-{high:.0f} m/s: no advice"
+                advisory.status_message = (
+                    f"a speed outside the table's {low:.0f}-{high:.0f} m/s: no advice"
+                )
                 advisory.action_heading_changes, advisory.action_values = [], []
             self._advisory_pool[key] = advisory
             advisories.append(advisory)
         return advisories
 
-    def _markers(self, header: Header, positions: dict[str, tuple[float, float, float]],
-                 advisories: list[ConflictAdvisory]) -> MarkerArray:
+    def _markers(
+        self,
+        header: Header,
+        positions: dict[str, tuple[float, float, float]],
+        advisories: list[ConflictAdvisory],
+    ) -> MarkerArray:
         """A line per advised pair, green (safe) to red (collision probability 1)."""
-        line = Marker(header=header, ns="conflict_pairs", id=0, type=Marker.LINE_LIST, action=Marker.ADD,
-                      scale=Vector3(x=500.0, y=0.0, z=0.0))
+        line = Marker(
+            header=header,
+            ns="conflict_pairs",
+            id=0,
+            type=Marker.LINE_LIST,
+            action=Marker.ADD,
+            scale=Vector3(x=500.0, y=0.0, z=0.0),
+        )
         line.pose.orientation.w = 1.0
         for advisory in advisories:
             if advisory.ownship > advisory.intruder or advisory.status != ConflictAdvisory.OK:
-                continue            # one line per unordered pair
+                continue  # one line per unordered pair
             p = float(advisory.collision_probability)
             colour = ColorRGBA(r=min(1.0, 2 * p), g=max(0.0, 1.0 - 2 * p), b=0.0, a=1.0)
-            line.points += [Point(x=positions[advisory.ownship][0], y=positions[advisory.ownship][1],
-                                  z=positions[advisory.ownship][2]),
-                            Point(x=positions[advisory.intruder][0], y=positions[advisory.intruder][1],
-                                  z=positions[advisory.intruder][2])]
+            line.points += [
+                Point(
+                    x=positions[advisory.ownship][0],
+                    y=positions[advisory.ownship][1],
+                    z=positions[advisory.ownship][2],
+                ),
+                Point(
+                    x=positions[advisory.intruder][0],
+                    y=positions[advisory.intruder][1],
+                    z=positions[advisory.intruder][2],
+                ),
+            ]
             line.colors += [colour, colour]
         markers = [Marker(header=header, action=Marker.DELETEALL)]
         if line.points:
@@ -824,18 +1246,23 @@ class ReachAvoidNode(Node):
         tables = self.tables
         values = {name: str(value) for name, value in self._stats.items()}
         if self._weather_adviser is not None:
-            values.update({name: str(value) for name, value in self._weather_adviser.stats.items()})
+            values.update(
+                {name: str(value) for name, value in self._weather_adviser.stats.items()}
+            )
         for name, served in tables.items():
             values[f"table_{name}"] = served.table_id
         conflict_loaded = "conflict" in tables
         values[READY_KEY] = str(conflict_loaded).lower()
         status = DiagnosticStatus(
             level=DiagnosticStatus.OK if conflict_loaded else DiagnosticStatus.WARN,
-            name="atm_reach: reach_avoid", hardware_id="atm_reach",
+            name="atm_reach: reach_avoid",
+            hardware_id="atm_reach",
             message="serving" if conflict_loaded else "no conflict table yet",
-            values=[KeyValue(key=k, value=v) for k, v in values.items()])
-        self.diagnostics_pub.publish(DiagnosticArray(
-            header=Header(stamp=self.get_clock().now().to_msg()), status=[status]))
+            values=[KeyValue(key=k, value=v) for k, v in values.items()],
+        )
+        self.diagnostics_pub.publish(
+            DiagnosticArray(header=Header(stamp=self.get_clock().now().to_msg()), status=[status])
+        )
 
     def destroy_node(self) -> None:
         if self._weather_adviser is not None:
@@ -847,7 +1274,8 @@ class ReachAvoidNode(Node):
 
 
 def make_executor() -> Executor:
-    """The rclpy EventsExecutor where this rclpy has it (7.1.4 and later), else a SingleThreadedExecutor.
+    """The rclpy EventsExecutor where this rclpy has it (7.1.4 and later), else a
+    SingleThreadedExecutor.
 
     The EventsExecutor dispatches from its own event queue instead of rebuilding a wait set
     of every entity per callback: a fraction of the per-request overhead.

@@ -6,7 +6,8 @@ the pair loses separation within the look-ahead if both keep flying as they inte
 the own ship. An aircraft's intent is its vector if it has one, else the course to the
 next waypoint of its flight plan, else its present heading. A candidate manoeuvre is
 predicted as a turn at the table's rate from the present heading; intents are predicted
-from the present positions, the same from either aircraft of a pair. An aircraft is left to its own navigation while that probability stays
+from the present positions, the same from either aircraft of a pair. An aircraft is left to its own
+navigation while that probability stays
 below ``alert_on``; when it does not, it is vectored onto the *smallest* heading change
 whose worst value over all its intruders is at most ``target`` (a resolution advisory),
 and it keeps that vector until resuming its route is safe again: at least ``min_hold``
@@ -14,7 +15,8 @@ after the vector began, the direct course to its next waypoint must have a proba
 at most ``alert_off`` (< ``alert_on``: hysteresis), and then it is told to resume its
 navigation. The alert looks ``horizon`` ahead; a manoeuvre and a resume are judged on the
 whole pass (:meth:`~atm_reach.models.probe.ProbeLookup.probability`), so that neither
-merely pushes the conflict beyond the look-ahead. A vector is strengthened only if its own probability rises above ``alert_on``.
+merely pushes the conflict beyond the look-ahead. A vector is strengthened only if its own
+probability rises above ``alert_on``.
 
 Coordination, so that two aircraft never turn into each other:
 
@@ -101,14 +103,20 @@ class ResolutionSettings:
             if not (math.isfinite(value) and 0.0 <= value <= 1.0):
                 raise ValueError(f"{name} must lie in [0, 1], got {value}")
         if not self.alert_off < self.alert_on:
-            raise ValueError(f"alert_off ({self.alert_off}) must be below alert_on ({self.alert_on})")
+            raise ValueError(
+                f"alert_off ({self.alert_off}) must be below alert_on ({self.alert_on})"
+            )
         if not self.target <= self.alert_on:
             raise ValueError("target must not exceed alert_on")
         for name in ("min_hold", "pair_range", "vertical_separation", "pass_window"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0.0):
                 raise ValueError(f"{name} must be finite and >= 0, got {value}")
-        if not (math.isfinite(self.max_pairs) and self.max_pairs == int(self.max_pairs) and self.max_pairs >= 0):
+        if not (
+            math.isfinite(self.max_pairs)
+            and self.max_pairs == int(self.max_pairs)
+            and self.max_pairs >= 0
+        ):
             raise ValueError(f"max_pairs must be an integer >= 0, got {self.max_pairs}")
 
 
@@ -132,8 +140,13 @@ class Traffic:
 
     def __post_init__(self) -> None:
         n = len(self.callsigns)
-        for name, shape in (("position", (n, 2)), ("altitude", (n,)), ("heading", (n,)), ("speed", (n,)),
-                            ("next_waypoint", (n, 2))):
+        for name, shape in (
+            ("position", (n, 2)),
+            ("altitude", (n,)),
+            ("heading", (n,)),
+            ("speed", (n,)),
+            ("next_waypoint", (n, 2)),
+        ):
             array = np.asarray(getattr(self, name), dtype=float).reshape(shape)
             object.__setattr__(self, name, array)
         if len(set(self.callsigns)) != n:
@@ -172,7 +185,8 @@ class PairAdvice:
         time_to_closest_approach: [s] at the present velocities (negative once passed).
         distance_at_closest_approach: [m] at the present velocities.
         action_values: (k,) Q of every heading change against this intruder (empty unless OK).
-        relative_state: (3,) intruder in the own frame: x ahead, y left [m], heading difference [rad].
+        relative_state: (3,) intruder in the own frame: x ahead, y left [m], heading difference
+            [rad].
     """
 
     own: str
@@ -199,7 +213,8 @@ class Vector:
 
 @dataclass(frozen=True)
 class TickResult:
-    """One tick: the advice of every evaluated pair, the commands to send, the pairs evaluated and the
+    """One tick: the advice of every evaluated pair, the commands to send, the pairs evaluated and
+    the
     pairs in range left out (beyond ``max_pairs``), ordered pairs both."""
 
     advice: list[PairAdvice]
@@ -214,9 +229,11 @@ def bearing(origin: np.ndarray, target: np.ndarray) -> np.ndarray:
     return np.arctan2(delta[..., 1], delta[..., 0])
 
 
-def smallest_safe_change(changes: np.ndarray, worst_value: np.ndarray, target: float,
-                         allowed: np.ndarray | None = None) -> int:
-    """Index of the smallest heading change (right before left at equal size) whose value is <= ``target``.
+def smallest_safe_change(
+    changes: np.ndarray, worst_value: np.ndarray, target: float, allowed: np.ndarray | None = None
+) -> int:
+    """Index of the smallest heading change (right before left at equal size) whose value is <=
+    ``target``.
 
     Among ``allowed`` changes first (all when None); with none safe enough, the least dangerous
     allowed one (the smaller on a tie); with none allowed, the least dangerous of all.
@@ -225,7 +242,9 @@ def smallest_safe_change(changes: np.ndarray, worst_value: np.ndarray, target: f
         changes: (k,) heading changes [rad], 0 first; worst_value: (k,) their values [-].
     """
     changes = np.asarray(changes, dtype=float)
-    allowed = np.ones(len(changes), dtype=bool) if allowed is None else np.asarray(allowed, dtype=bool)
+    allowed = (
+        np.ones(len(changes), dtype=bool) if allowed is None else np.asarray(allowed, dtype=bool)
+    )
     if not np.any(allowed):
         return int(np.argmin(worst_value))
     for index in np.lexsort((changes > 0, np.abs(changes))):
@@ -251,16 +270,21 @@ class Resolver:
             vectors advised to them.
     """
 
-    def __init__(self, lookup: ProbeLookup, settings: ResolutionSettings | None = None,
-                 vectors_flown: bool = True) -> None:
+    def __init__(
+        self,
+        lookup: ProbeLookup,
+        settings: ResolutionSettings | None = None,
+        vectors_flown: bool = True,
+    ) -> None:
         self.lookup = lookup
         self.settings = settings or ResolutionSettings()
         self.vectors_flown = vectors_flown
-        self._sharing: set[str] = set()       # partners asked, this tick, to share a resolution
+        self._sharing: set[str] = set()  # partners asked, this tick, to share a resolution
         self.vectors: dict[str, Vector] = {}
         self.senses: dict[frozenset[str], float] = {}
         self.changes = lookup.heading_changes
-        # Candidates by size, right before left at equal size (the rules of the air's turn to the right).
+        # Candidates by size, right before left at equal size (the rules of the air's turn to the
+        # right).
         self._by_size = np.lexsort((self.changes > 0, np.abs(self.changes)))
 
     # ------------------------------------------------------------------ intents
@@ -269,15 +293,22 @@ class Resolver:
         if np.all(np.isfinite(waypoint)):
             return float(bearing(traffic.position[index], waypoint))
         vector = self.vectors.get(traffic.callsigns[index])
-        return vector.resume_heading if vector is not None and math.isfinite(vector.resume_heading) \
+        return (
+            vector.resume_heading
+            if vector is not None and math.isfinite(vector.resume_heading)
             else float(traffic.heading[index])
+        )
 
     def _intent(self, traffic: Traffic) -> np.ndarray:
-        """The heading each aircraft is predicted to fly: its vector if it has one, else the course to its
+        """The heading each aircraft is predicted to fly: its vector if it has one, else the course
+        to its
         next waypoint (its navigation), else its present heading."""
         known = np.all(np.isfinite(traffic.next_waypoint), axis=1)
-        intent = np.where(known, bearing(traffic.position, np.where(known[:, None], traffic.next_waypoint, 0.0)),
-                          traffic.heading)
+        intent = np.where(
+            known,
+            bearing(traffic.position, np.where(known[:, None], traffic.next_waypoint, 0.0)),
+            traffic.heading,
+        )
         for index, callsign in enumerate(traffic.callsigns):
             vector = self.vectors.get(callsign)
             if vector is not None and self.vectors_flown:
@@ -285,12 +316,14 @@ class Resolver:
         return intent
 
     def adopt(self, callsign: str, heading: float, time: float) -> None:
-        """Take over a vector given before (e.g. by an earlier instance of the node): held, then resumed."""
+        """Take over a vector given before (e.g. by an earlier instance of the node): held, then
+        resumed."""
         self.vectors[callsign] = Vector(float(heading), float(time))
 
     # ------------------------------------------------------------------ the tick
     def tick(self, time: float, traffic: Traffic) -> TickResult:
-        """Evaluate the pairs in range (the ``max_pairs`` closest), decide vectors and resumes, and say what to send.
+        """Evaluate the pairs in range (the ``max_pairs`` closest), decide vectors and resumes, and
+        say what to send.
 
         Aircraft no longer in ``traffic`` lose their vectors (and senses) silently.
         """
@@ -300,13 +333,22 @@ class Resolver:
         self.senses = {k: s for k, s in self.senses.items() if k <= present}
         n = len(traffic.callsigns)
         covered = self.lookup.speeds_covered(traffic.speed)
-        finite = np.all(np.isfinite(traffic.position), axis=1) & np.isfinite(traffic.heading) & \
-            np.isfinite(traffic.altitude) & np.isfinite(traffic.speed)
+        finite = (
+            np.all(np.isfinite(traffic.position), axis=1)
+            & np.isfinite(traffic.heading)
+            & np.isfinite(traffic.altitude)
+            & np.isfinite(traffic.speed)
+        )
         if n < 2:
             return TickResult([], self._drop_vectors_of(traffic, ~covered), 0)
         usable = np.flatnonzero(finite)
-        selection = closest_pairs(traffic.position[usable], traffic.altitude[usable], settings.pair_range,
-                                  settings.vertical_separation, settings.max_pairs)
+        selection = closest_pairs(
+            traffic.position[usable],
+            traffic.altitude[usable],
+            settings.pair_range,
+            settings.vertical_separation,
+            settings.max_pairs,
+        )
         own, intruder = usable[selection.own], usable[selection.intruder]
         intent = self._intent(traffic)
         commands: list[ResolutionCommand] = []
@@ -314,41 +356,65 @@ class Resolver:
         # Decide one own ship at a time, the most endangered first (module docstring).
         ok = covered[own] & covered[intruder]
         nominal = np.full(len(own), np.nan)
-        nominal[ok] = self._probability(traffic, own[ok], intruder[ok], self._nominal_headings(traffic, intent)[own[ok]],
-                                        intent)
-        # Only own ships with a vector or a pair above the target can have something to decide (an own
-        # ship is vectored above alert_on, a sharing partner above the target; a pair's value is symmetric).
+        nominal[ok] = self._probability(
+            traffic,
+            own[ok],
+            intruder[ok],
+            self._nominal_headings(traffic, intent)[own[ok]],
+            intent,
+        )
+        # Only own ships with a vector or a pair above the target can have something to decide (an
+        # own
+        # ship is vectored above alert_on, a sharing partner above the target; a pair's value is
+        # symmetric).
         worst = np.full(n, -1.0)
         np.fmax.at(worst, own[ok], np.nan_to_num(nominal[ok], nan=-1.0))
         vectored = np.array([c in self.vectors for c in traffic.callsigns])
-        deciding = np.flatnonzero((worst > min(settings.target, settings.alert_on)) | (vectored & covered & finite))
+        deciding = np.flatnonzero(
+            (worst > min(settings.target, settings.alert_on)) | (vectored & covered & finite)
+        )
         by_own = {i: [] for i in deciding.tolist()}
         for row in np.flatnonzero(ok & np.isin(own, deciding)).tolist():
             by_own[int(own[row])].append(row)
         for i in sorted(by_own, key=lambda k: (-worst[k], traffic.callsigns[k])):
-            command = self._decide(time, traffic, intent, i, intruder[np.array(by_own[i], dtype=int)])
+            command = self._decide(
+                time, traffic, intent, i, intruder[np.array(by_own[i], dtype=int)]
+            )
             if command is not None:
                 commands.append(command)
                 if self.vectors_flown:
                     intent[i] = command.heading
         commands.extend(self._drop_vectors_of(traffic, ~covered))
-        if commands:        # the intents changed: the pairs' probabilities after this tick's decisions
-            nominal[ok] = self._probability(traffic, own[ok], intruder[ok],
-                                            self._nominal_headings(traffic, intent)[own[ok]], intent)
+        # the intents changed: the pairs' probabilities after this tick's decisions
+        if commands:
+            nominal[ok] = self._probability(
+                traffic,
+                own[ok],
+                intruder[ok],
+                self._nominal_headings(traffic, intent)[own[ok]],
+                intent,
+            )
         advice = self._advice(traffic, intent, own, intruder, ok, nominal)
         self._forget_senses(traffic, advice)
         return TickResult(advice, commands, int(len(own)), selection.dropped)
 
     def _nominal_headings(self, traffic: Traffic, intent: np.ndarray) -> np.ndarray:
-        """What each own ship would fly if left alone: its route (the resume course) once vectored."""
+        """What each own ship would fly if left alone: its route (the resume course) once
+        vectored."""
         nominal = intent.copy()
         for index, callsign in enumerate(traffic.callsigns):
             if callsign in self.vectors:
                 nominal[index] = self._resume_course(traffic, index)
         return nominal
 
-    def _states(self, traffic: Traffic, own: np.ndarray, intruder: np.ndarray, own_heading: np.ndarray,
-                intruder_heading: np.ndarray) -> np.ndarray:
+    def _states(
+        self,
+        traffic: Traffic,
+        own: np.ndarray,
+        intruder: np.ndarray,
+        own_heading: np.ndarray,
+        intruder_heading: np.ndarray,
+    ) -> np.ndarray:
         """Relative (u, w, c) of pairs once both have turned onto the given headings.
 
         Each aircraft turns from its present heading at the table's rate and then holds the
@@ -365,11 +431,20 @@ class Resolver:
         extra = np.asarray(own_heading).ndim - 1
         shape = (slice(None),) + (None,) * extra
         change = wrap(own_heading - traffic.heading[own][shape])
-        end, heading, duration = turned(traffic.position[own][shape], traffic.heading[own][shape],
-                                        traffic.speed[own][shape], change, rate)
+        end, heading, duration = turned(
+            traffic.position[own][shape],
+            traffic.heading[own][shape],
+            traffic.speed[own][shape],
+            change,
+            rate,
+        )
         other_end, other_heading, other_duration = turned(
-            traffic.position[intruder], traffic.heading[intruder], traffic.speed[intruder],
-            wrap(intruder_heading - traffic.heading[intruder]), rate)
+            traffic.position[intruder],
+            traffic.heading[intruder],
+            traffic.speed[intruder],
+            wrap(intruder_heading - traffic.heading[intruder]),
+            rate,
+        )
         both = np.maximum(duration, other_duration[shape])
         own_velocity = velocity(heading, traffic.speed[own][shape])
         other_velocity = velocity(other_heading, traffic.speed[intruder])[shape]
@@ -377,62 +452,115 @@ class Resolver:
         other_then = other_end[shape] + other_velocity * (both - other_duration[shape])[..., None]
         return probe_coordinates(other_then - own_then, other_velocity - own_velocity)
 
-    def _probability(self, traffic: Traffic, own: np.ndarray, intruder: np.ndarray, own_heading: np.ndarray,
-                     intent: np.ndarray, whole_pass: bool = False) -> np.ndarray:
-        """Probability of pairs with the own ships flying ``own_heading`` and the intruders their intents.
+    def _probability(
+        self,
+        traffic: Traffic,
+        own: np.ndarray,
+        intruder: np.ndarray,
+        own_heading: np.ndarray,
+        intent: np.ndarray,
+        whole_pass: bool = False,
+    ) -> np.ndarray:
+        """Probability of pairs with the own ships flying ``own_heading`` and the intruders their
+        intents.
 
-        ``whole_pass``: judged on the whole pass (:meth:`ProbeLookup.probability`), as for resuming.
+        ``whole_pass``: judged on the whole pass (:meth:`ProbeLookup.probability`), as for
+        resuming.
         """
         if len(own) == 0:
             return np.zeros(0)
-        state = self._states(traffic, own, intruder, np.asarray(own_heading, float), intent[intruder])
+        state = self._states(
+            traffic, own, intruder, np.asarray(own_heading, float), intent[intruder]
+        )
         return self.lookup.probability(state, whole_pass, self.settings.pass_window)
 
-    def _action_values(self, traffic: Traffic, intent: np.ndarray, i: int, intruders: np.ndarray,
-                       base_heading: float) -> tuple[np.ndarray, np.ndarray]:
-        """Q (whole pass) and post-manoeuvre signed miss distance, shape (m intruders, k actions), for
-        changes from ``base_heading`` (intruders on their intents, turns modelled as in :meth:`_states`)."""
+    def _action_values(
+        self,
+        traffic: Traffic,
+        intent: np.ndarray,
+        i: int,
+        intruders: np.ndarray,
+        base_heading: float,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Q (whole pass) and post-manoeuvre signed miss distance, shape (m intruders, k actions),
+        for
+        changes from ``base_heading`` (intruders on their intents, turns modelled as in
+        :meth:`_states`)."""
         m = len(intruders)
         headings = np.broadcast_to(base_heading + self.changes, (m, len(self.changes)))
         state = self._states(traffic, np.full(m, i), intruders, headings, intent[intruders])
         return self.lookup.probability(state, True, self.settings.pass_window), state[..., 1]
 
-    def _decide(self, time: float, traffic: Traffic, intent: np.ndarray, i: int,
-                intruders: np.ndarray) -> ResolutionCommand | None:
+    def _decide(
+        self, time: float, traffic: Traffic, intent: np.ndarray, i: int, intruders: np.ndarray
+    ) -> ResolutionCommand | None:
         settings = self.settings
         callsign = traffic.callsigns[i]
         vector = self.vectors.get(callsign)
         base = vector.heading if vector is not None else float(intent[i])
-        held = self._probability(traffic, np.full(len(intruders), i), intruders, np.full(len(intruders), base), intent)
+        held = self._probability(
+            traffic, np.full(len(intruders), i), intruders, np.full(len(intruders), base), intent
+        )
         worst = int(np.nanargmax(held)) if len(held) else 0
         if vector is None:
             if callsign in self._sharing:
                 # The first aircraft of the pair counted on this one to share the resolution: it
                 # turns unless its course already clears the whole pass to the target.
-                held = self._probability(traffic, np.full(len(intruders), i), intruders,
-                                         np.full(len(intruders), base), intent, whole_pass=True)
+                held = self._probability(
+                    traffic,
+                    np.full(len(intruders), i),
+                    intruders,
+                    np.full(len(intruders), base),
+                    intent,
+                    whole_pass=True,
+                )
                 trigger = settings.target
             else:
                 trigger = settings.alert_on
             if not held.size or not np.nanmax(held) > trigger:
                 return None
-            return self._vector(time, traffic, intent, i, intruders, base, float(np.nanmax(held)), intruders[worst])
+            return self._vector(
+                time, traffic, intent, i, intruders, base, float(np.nanmax(held)), intruders[worst]
+            )
         if held.size and np.nanmax(held) > settings.alert_on:
-            return self._vector(time, traffic, intent, i, intruders, base, float(np.nanmax(held)), intruders[worst])
+            return self._vector(
+                time, traffic, intent, i, intruders, base, float(np.nanmax(held)), intruders[worst]
+            )
         if time - vector.since < settings.min_hold:
             return None
         course = self._resume_course(traffic, i)
-        resumed = self._probability(traffic, np.full(len(intruders), i), intruders, np.full(len(intruders), course),
-                                    intent, whole_pass=True)
+        resumed = self._probability(
+            traffic,
+            np.full(len(intruders), i),
+            intruders,
+            np.full(len(intruders), course),
+            intent,
+            whole_pass=True,
+        )
         if resumed.size and np.nanmax(resumed) > settings.alert_off:
             return None
         del self.vectors[callsign]
-        return ResolutionCommand(callsign, True, course, float(np.nanmax(resumed)) if resumed.size else 0.0,
-                                 traffic.callsigns[intruders[int(np.nanargmax(resumed))]] if resumed.size else "")
+        return ResolutionCommand(
+            callsign,
+            True,
+            course,
+            float(np.nanmax(resumed)) if resumed.size else 0.0,
+            traffic.callsigns[intruders[int(np.nanargmax(resumed))]] if resumed.size else "",
+        )
 
-    def _vector(self, time: float, traffic: Traffic, intent: np.ndarray, i: int, intruders: np.ndarray,
-                base: float, probability: float, worst: int) -> ResolutionCommand:
-        """Vector own ship ``i`` onto the smallest coherent heading change from ``base`` that is safe enough."""
+    def _vector(
+        self,
+        time: float,
+        traffic: Traffic,
+        intent: np.ndarray,
+        i: int,
+        intruders: np.ndarray,
+        base: float,
+        probability: float,
+        worst: int,
+    ) -> ResolutionCommand:
+        """Vector own ship ``i`` onto the smallest coherent heading change from ``base`` that is
+        safe enough."""
         values, miss = self._action_values(traffic, intent, i, intruders, base)
         callsign = traffic.callsigns[i]
         coherent = np.ones(len(self.changes), dtype=bool)
@@ -441,20 +569,33 @@ class Resolver:
             sense = self.senses.get(frozenset((callsign, traffic.callsigns[j])))
             if sense is not None:
                 # Keep the pair's sense wherever the manoeuvre still matters for this pair.
-                coherent &= (np.sign(miss[row]) == sense) | (np.abs(miss[row]) > 2.0 * radius) | (values[row] <= 0.0)
+                coherent &= (
+                    (np.sign(miss[row]) == sense)
+                    | (np.abs(miss[row]) > 2.0 * radius)
+                    | (values[row] <= 0.0)
+                )
         worst_value = np.nan_to_num(values, nan=1.0).max(axis=0)
         shared = self._shared_choice(traffic, intent, i, intruders, base, values, coherent)
         choice = shared if shared is not None else self._smallest_safe(worst_value, coherent)
         if shared is not None:
-            self._sharing.add(traffic.callsigns[int(intruders[int(np.nanargmax(np.nan_to_num(values[:, 0], nan=-1.0)))])])
+            self._sharing.add(
+                traffic.callsigns[
+                    int(intruders[int(np.nanargmax(np.nan_to_num(values[:, 0], nan=-1.0)))])
+                ]
+            )
         heading = float(wrap(base + self.changes[choice]))
         vector = self.vectors.get(callsign)
         if vector is None:
-            vector = self.vectors[callsign] = Vector(heading, time, resume_heading=self._resume_course(traffic, i))
+            vector = self.vectors[callsign] = Vector(
+                heading, time, resume_heading=self._resume_course(traffic, i)
+            )
         vector.heading, vector.since = heading, time
         for row, j in enumerate(intruders):
-            if values[row, 0] > self.settings.traffic or values[row, choice] > self.settings.traffic or \
-                    traffic.callsigns[j] == traffic.callsigns[worst]:
+            if (
+                values[row, 0] > self.settings.traffic
+                or values[row, choice] > self.settings.traffic
+                or traffic.callsigns[j] == traffic.callsigns[worst]
+            ):
                 key = frozenset((callsign, traffic.callsigns[j]))
                 vector.intruders.add(traffic.callsigns[j])
                 if key not in self.senses:
@@ -462,8 +603,16 @@ class Resolver:
                     self.senses[key] = float(np.sign(after)) if after != 0.0 else 1.0
         return ResolutionCommand(callsign, False, heading, probability, traffic.callsigns[worst])
 
-    def _shared_choice(self, traffic: Traffic, intent: np.ndarray, i: int, intruders: np.ndarray, base: float,
-                       values: np.ndarray, coherent: np.ndarray) -> int | None:
+    def _shared_choice(
+        self,
+        traffic: Traffic,
+        intent: np.ndarray,
+        i: int,
+        intruders: np.ndarray,
+        base: float,
+        values: np.ndarray,
+        coherent: np.ndarray,
+    ) -> int | None:
         """The smallest own change that is safe if the partner also turns, by at most as much.
 
         The partner is the most dangerous intruder when it too is under this logic and has no
@@ -471,27 +620,51 @@ class Resolver:
         in the same tick and then finds a change of its own, seeing the own ship's vector. Two
         turns of half the size cost about half the extra path of one (it grows as the square of
         the heading change). The joint manoeuvre must keep the pair's sense; every other
-        intruder must be cleared by the own ship's change alone. None: no partner, or no such change.
+        intruder must be cleared by the own ship's change alone. None: no partner, or no such
+        change.
         """
-        if not (self.settings.share and self.vectors_flown) or not len(intruders) or \
-                traffic.callsigns[i] in self.vectors:
-            return None             # shared only when a resolution starts, not when a vector is strengthened
+        if (
+            not (self.settings.share and self.vectors_flown)
+            or not len(intruders)
+            or traffic.callsigns[i] in self.vectors
+        ):
+            # shared only when a resolution starts, not when a vector is strengthened
+            return None
         row = int(np.nanargmax(np.nan_to_num(values[:, 0], nan=-1.0)))
         j = int(intruders[row])
         if traffic.callsigns[j] in self.vectors:
             return None
         speed_i, speed_j = traffic.speed[i], traffic.speed[j]
         rate = self.lookup.parameters.turn_rate
-        end_i, heading_i, duration_i = turned(traffic.position[i], traffic.heading[i], speed_i,
-                                              wrap(base + self.changes - traffic.heading[i]), rate)
-        end_j, heading_j, duration_j = turned(traffic.position[j], traffic.heading[j], speed_j,
-                                              wrap(intent[j] + self.changes - traffic.heading[j]), rate)
-        both = np.maximum(duration_i[:, None], duration_j[None, :])           # (own action, partner action)
+        end_i, heading_i, duration_i = turned(
+            traffic.position[i],
+            traffic.heading[i],
+            speed_i,
+            wrap(base + self.changes - traffic.heading[i]),
+            rate,
+        )
+        end_j, heading_j, duration_j = turned(
+            traffic.position[j],
+            traffic.heading[j],
+            speed_j,
+            wrap(intent[j] + self.changes - traffic.heading[j]),
+            rate,
+        )
+        # (own action, partner action)
+        both = np.maximum(duration_i[:, None], duration_j[None, :])
         velocity_i, velocity_j = velocity(heading_i, speed_i), velocity(heading_j, speed_j)
-        position_i = end_i[:, None, :] + velocity_i[:, None, :] * (both - duration_i[:, None])[..., None]
-        position_j = end_j[None, :, :] + velocity_j[None, :, :] * (both - duration_j[None, :])[..., None]
-        state = probe_coordinates(position_j - position_i, velocity_j[None, :, :] - velocity_i[:, None, :])
-        joint = np.nan_to_num(self.lookup.probability(state, True, self.settings.pass_window), nan=1.0)
+        position_i = (
+            end_i[:, None, :] + velocity_i[:, None, :] * (both - duration_i[:, None])[..., None]
+        )
+        position_j = (
+            end_j[None, :, :] + velocity_j[None, :, :] * (both - duration_j[None, :])[..., None]
+        )
+        state = probe_coordinates(
+            position_j - position_i, velocity_j[None, :, :] - velocity_i[:, None, :]
+        )
+        joint = np.nan_to_num(
+            self.lookup.probability(state, True, self.settings.pass_window), nan=1.0
+        )
         sense = self.senses.get(frozenset((traffic.callsigns[i], traffic.callsigns[j])))
         if sense is not None:
             joint = np.where(np.sign(state[..., 1]) == sense, joint, 1.0)
@@ -506,7 +679,8 @@ class Resolver:
         return None
 
     def _smallest_safe(self, worst_value: np.ndarray, coherent: np.ndarray) -> int:
-        """Index of the smallest change with a value <= target (coherent first), else the least dangerous."""
+        """Index of the smallest change with a value <= target (coherent first), else the least
+        dangerous."""
         return smallest_safe_change(self.changes, worst_value, self.settings.target, coherent)
 
     def _drop_vectors_of(self, traffic: Traffic, uncovered: np.ndarray) -> list[ResolutionCommand]:
@@ -515,12 +689,23 @@ class Resolver:
         for index in np.flatnonzero(uncovered):
             callsign = traffic.callsigns[index]
             if self.vectors.pop(callsign, None) is not None:
-                commands.append(ResolutionCommand(callsign, True, self._resume_course(traffic, index), math.nan, ""))
+                commands.append(
+                    ResolutionCommand(
+                        callsign, True, self._resume_course(traffic, index), math.nan, ""
+                    )
+                )
         return commands
 
     # ------------------------------------------------------------------ advice
-    def _advice(self, traffic: Traffic, intent: np.ndarray, own: np.ndarray, intruder: np.ndarray,
-                ok: np.ndarray, nominal: np.ndarray) -> list[PairAdvice]:
+    def _advice(
+        self,
+        traffic: Traffic,
+        intent: np.ndarray,
+        own: np.ndarray,
+        intruder: np.ndarray,
+        ok: np.ndarray,
+        nominal: np.ndarray,
+    ) -> list[PairAdvice]:
         """The advice of the pairs worth reporting, after this tick's decisions.
 
         Reported: pairs whose probability (both on their intents) reaches ``report``, and
@@ -529,46 +714,91 @@ class Resolver:
         """
         settings = self.settings
         relative = traffic.position[intruder] - traffic.position[own]
-        closing = velocity(traffic.heading[intruder], traffic.speed[intruder]) - \
-            velocity(traffic.heading[own], traffic.speed[own])
+        closing = velocity(traffic.heading[intruder], traffic.speed[intruder]) - velocity(
+            traffic.heading[own], traffic.speed[own]
+        )
         time_to, distance = closest_approach(relative, closing)
         parameters = self.lookup.parameters
-        relevant = (distance < 2.0 * parameters.protected_radius) & (time_to >= 0.0) & (time_to <= parameters.horizon)
-        reported = np.flatnonzero((ok & (np.nan_to_num(nominal, nan=-1.0) >= settings.report)) | (~ok & relevant))
+        relevant = (
+            (distance < 2.0 * parameters.protected_radius)
+            & (time_to >= 0.0)
+            & (time_to <= parameters.horizon)
+        )
+        reported = np.flatnonzero(
+            (ok & (np.nan_to_num(nominal, nan=-1.0) >= settings.report)) | (~ok & relevant)
+        )
         own, intruder, relative = own[reported], intruder[reported], relative[reported]
         values = np.zeros((len(reported), len(self.changes)))
         good = ok[reported]
         if np.any(good):
             values[good] = self.lookup.action_values(
-                traffic.position[own[good]], traffic.heading[own[good]], traffic.speed[own[good]],
-                traffic.position[intruder[good]], velocity(intent[intruder[good]], traffic.speed[intruder[good]]))
+                traffic.position[own[good]],
+                traffic.heading[own[good]],
+                traffic.speed[own[good]],
+                traffic.position[intruder[good]],
+                velocity(intent[intruder[good]], traffic.speed[intruder[good]]),
+            )
         cos_h, sin_h = np.cos(traffic.heading[own]), np.sin(traffic.heading[own])
-        states = np.stack([cos_h * relative[:, 0] + sin_h * relative[:, 1],
-                           -sin_h * relative[:, 0] + cos_h * relative[:, 1],
-                           np.mod(traffic.heading[intruder] - traffic.heading[own], 2.0 * np.pi)], axis=1)
+        states = np.stack(
+            [
+                cos_h * relative[:, 0] + sin_h * relative[:, 1],
+                -sin_h * relative[:, 0] + cos_h * relative[:, 1],
+                np.mod(traffic.heading[intruder] - traffic.heading[own], 2.0 * np.pi),
+            ],
+            axis=1,
+        )
         advice: list[PairAdvice] = []
         for row, (i, j) in enumerate(zip(own.tolist(), intruder.tolist())):
             pair = reported[row]
             own_call, intruder_call = traffic.callsigns[i], traffic.callsigns[j]
             if not good[row]:
-                advice.append(PairAdvice(own_call, intruder_call, PairStatus.OUT_OF_TABLE_SPEEDS, math.nan,
-                                         AlertLevel.CLEAR, 0.0, float(time_to[pair]), float(distance[pair]),
-                                         np.zeros(0), states[row]))
+                advice.append(
+                    PairAdvice(
+                        own_call,
+                        intruder_call,
+                        PairStatus.OUT_OF_TABLE_SPEEDS,
+                        math.nan,
+                        AlertLevel.CLEAR,
+                        0.0,
+                        float(time_to[pair]),
+                        float(distance[pair]),
+                        np.zeros(0),
+                        states[row],
+                    )
+                )
                 continue
             vector = self.vectors.get(own_call)
             if vector is not None and intruder_call in vector.intruders:
-                level, change = AlertLevel.RESOLUTION_ADVISORY, float(wrap(vector.heading - traffic.heading[i]))
+                level, change = (
+                    AlertLevel.RESOLUTION_ADVISORY,
+                    float(wrap(vector.heading - traffic.heading[i])),
+                )
             elif nominal[pair] >= settings.traffic:
                 level, change = AlertLevel.TRAFFIC_ADVISORY, 0.0
             else:
                 level, change = AlertLevel.CLEAR, 0.0
-            advice.append(PairAdvice(own_call, intruder_call, PairStatus.OK, float(nominal[pair]), level, change,
-                                     float(time_to[pair]), float(distance[pair]), values[row], states[row]))
+            advice.append(
+                PairAdvice(
+                    own_call,
+                    intruder_call,
+                    PairStatus.OK,
+                    float(nominal[pair]),
+                    level,
+                    change,
+                    float(time_to[pair]),
+                    float(distance[pair]),
+                    values[row],
+                    states[row],
+                )
+            )
         return advice
 
     def _forget_senses(self, traffic: Traffic, advice: list[PairAdvice]) -> None:
-        """A pair's sense ends once neither aircraft holds a vector against the other and the pair is clear."""
-        active = {frozenset((a.own, a.intruder)) for a in advice if a.alert_level != AlertLevel.CLEAR}
+        """A pair's sense ends once neither aircraft holds a vector against the other and the pair
+        is clear."""
+        active = {
+            frozenset((a.own, a.intruder)) for a in advice if a.alert_level != AlertLevel.CLEAR
+        }
         for key in list(self.senses):
             held = any(c in self.vectors and key - {c} <= self.vectors[c].intruders for c in key)
             if key not in active and not held:

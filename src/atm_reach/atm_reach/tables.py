@@ -118,7 +118,11 @@ class ReachTable:
             "library_version": self.metadata.get("library_version", library_version()),
             "grid": self.grid.to_dict(),
             "parameters": self.parameters,
-            "metadata": {k: v for k, v in self.metadata.items() if k not in ("library_version", "content_hash")},
+            "metadata": {
+                k: v
+                for k, v in self.metadata.items()
+                if k not in ("library_version", "content_hash")
+            },
         }
         return _jsonable(document)
 
@@ -127,8 +131,12 @@ class ReachTable:
             "values": np.ascontiguousarray(self.values, dtype=np.float32),
             "control_policy": np.ascontiguousarray(self.control_policy, dtype=np.int8),
             "adversary_policy": np.ascontiguousarray(self.adversary_policy, dtype=np.int8),
-            "control_actions": np.ascontiguousarray(np.atleast_2d(self.control_actions), dtype=np.float64),
-            "adversary_actions": np.ascontiguousarray(np.atleast_2d(self.adversary_actions), dtype=np.float64),
+            "control_actions": np.ascontiguousarray(
+                np.atleast_2d(self.control_actions), dtype=np.float64
+            ),
+            "adversary_actions": np.ascontiguousarray(
+                np.atleast_2d(self.adversary_actions), dtype=np.float64
+            ),
         }
 
     @property
@@ -155,11 +163,14 @@ def _jsonable(value: Any) -> Any:
 
 
 def _canonical(document: dict[str, Any]) -> bytes:
-    return json.dumps(document, sort_keys=True, separators=(",", ":"), allow_nan=False).encode("utf-8")
+    return json.dumps(document, sort_keys=True, separators=(",", ":"), allow_nan=False).encode(
+        "utf-8"
+    )
 
 
 def content_hash(document: dict[str, Any], arrays: dict[str, np.ndarray]) -> str:
-    """SHA-256 over the canonical JSON of ``document`` and the arrays (name, dtype, shape, bytes)."""
+    """SHA-256 over the canonical JSON of ``document`` and the arrays (name, dtype, shape,
+    bytes)."""
     digest = hashlib.sha256()
     digest.update(_canonical({k: v for k, v in document.items() if k != "content_hash"}))
     for name in sorted(arrays):
@@ -199,8 +210,11 @@ def save_table(table: ReachTable, path: str | os.PathLike) -> str:
     return document["content_hash"]
 
 
-def load_table(path: str | os.PathLike, expected_problem: str | None = None,
-               expected_parameters: dict[str, Any] | None = None) -> ReachTable:
+def load_table(
+    path: str | os.PathLike,
+    expected_problem: str | None = None,
+    expected_parameters: dict[str, Any] | None = None,
+) -> ReachTable:
     """Read and verify a table file (module docstring lists the checks).
 
     Args:
@@ -221,22 +235,28 @@ def load_table(path: str | os.PathLike, expected_problem: str | None = None,
     except TableError:
         raise
     except Exception as error:  # noqa: BLE001 -- anything a damaged file provokes
-        raise TableCorruptedError(f"table file {path} is damaged: {type(error).__name__}: {error}") from error
+        raise TableCorruptedError(
+            f"table file {path} is damaged: {type(error).__name__}: {error}"
+        ) from error
 
 
-def _parse(raw: bytes, name: str, expected_problem: str | None,
-           expected_parameters: dict[str, Any] | None) -> ReachTable:
+def _parse(
+    raw: bytes, name: str, expected_problem: str | None, expected_parameters: dict[str, Any] | None
+) -> ReachTable:
     if len(raw) < _HEADER.size:
         raise TableCorruptedError(f"{name}: {len(raw)} bytes is too short for a table header")
     magic, version, length, checksum = _HEADER.unpack_from(raw)
     if magic != MAGIC:
         raise TableCorruptedError(f"{name}: not an atm_reach table (bad magic {magic!r})")
     if version != FORMAT_VERSION:
-        raise TableMismatchError(f"{name}: table format version {version}, this library reads {FORMAT_VERSION}")
-    payload = raw[_HEADER.size:]
+        raise TableMismatchError(
+            f"{name}: table format version {version}, this library reads {FORMAT_VERSION}"
+        )
+    payload = raw[_HEADER.size :]
     if len(payload) != length:
-        raise TableCorruptedError(f"{name}: truncated or padded: payload has {len(payload)} bytes, "
-                                  f"header says {length}")
+        raise TableCorruptedError(
+            f"{name}: truncated or padded: payload has {len(payload)} bytes, header says {length}"
+        )
     if hashlib.sha256(payload).digest() != checksum:
         raise TableCorruptedError(f"{name}: checksum mismatch (the file was modified or damaged)")
     try:
@@ -257,30 +277,55 @@ def _parse(raw: bytes, name: str, expected_problem: str | None,
         raise TableCorruptedError(f"{name}: metadata is not valid JSON: {error}") from error
     if not isinstance(document, dict):
         raise TableCorruptedError(f"{name}: metadata is not a JSON object")
-    for key in ("problem", "grid", "parameters", "metadata", "library_version", "content_hash", "format_version"):
+    for key in (
+        "problem",
+        "grid",
+        "parameters",
+        "metadata",
+        "library_version",
+        "content_hash",
+        "format_version",
+    ):
         if key not in document:
             raise TableCorruptedError(f"{name}: metadata lacks {key!r}")
     arrays = {key: contents[key] for key in _ARRAYS}
     if content_hash(document, arrays) != document["content_hash"]:
         raise TableCorruptedError(f"{name}: content hash mismatch (arrays or metadata altered)")
     grid = Grid.from_dict(document["grid"])
-    table = ReachTable(problem=str(document["problem"]), grid=grid, values=arrays["values"],
-                       control_policy=arrays["control_policy"], adversary_policy=arrays["adversary_policy"],
-                       control_actions=arrays["control_actions"], adversary_actions=arrays["adversary_actions"],
-                       parameters=document["parameters"],
-                       metadata=dict(document["metadata"], library_version=document["library_version"],
-                                     content_hash=document["content_hash"]))
+    table = ReachTable(
+        problem=str(document["problem"]),
+        grid=grid,
+        values=arrays["values"],
+        control_policy=arrays["control_policy"],
+        adversary_policy=arrays["adversary_policy"],
+        control_actions=arrays["control_actions"],
+        adversary_actions=arrays["adversary_actions"],
+        parameters=document["parameters"],
+        metadata=dict(
+            document["metadata"],
+            library_version=document["library_version"],
+            content_hash=document["content_hash"],
+        ),
+    )
     _check_consistency(table, name)
     _check_version(str(document["library_version"]), name)
     if expected_problem is not None and table.problem != expected_problem:
-        raise TableMismatchError(f"{name}: table is for problem {table.problem!r}, expected {expected_problem!r}")
+        raise TableMismatchError(
+            f"{name}: table is for problem {table.problem!r}, expected {expected_problem!r}"
+        )
     if expected_parameters is not None:
         expected = _jsonable(expected_parameters)
-        differing = sorted(key for key in expected if table.parameters.get(key, _MISSING) != expected[key])
+        differing = sorted(
+            key for key in expected if table.parameters.get(key, _MISSING) != expected[key]
+        )
         if differing:
-            details = ", ".join(f"{key}: file {table.parameters.get(key, '<missing>')!r} != {expected[key]!r}"
-                                for key in differing)
-            raise TableMismatchError(f"{name}: parameters differ from the expected ones ({details})")
+            details = ", ".join(
+                f"{key}: file {table.parameters.get(key, '<missing>')!r} != {expected[key]!r}"
+                for key in differing
+            )
+            raise TableMismatchError(
+                f"{name}: parameters differ from the expected ones ({details})"
+            )
     return table
 
 
@@ -290,29 +335,52 @@ _MISSING = object()
 def _check_version(version: str, name: str) -> None:
     ours = library_version().split(".")[0]
     if version.split(".")[0] != ours:
-        raise TableMismatchError(f"{name}: written by atm_reach {version}, this is {library_version()}")
+        raise TableMismatchError(
+            f"{name}: written by atm_reach {version}, this is {library_version()}"
+        )
 
 
 def _check_consistency(table: ReachTable, name: str) -> None:
     """Shapes, dtypes and ranges of a table's arrays against its grid and action sets."""
     shape = table.grid.shape
     values = table.values
-    if values.dtype != np.float32 or values.ndim != len(shape) + 1 or values.shape[1:] != shape or values.shape[0] < 1:
-        raise TableCorruptedError(f"{name}: values have shape {values.shape} {values.dtype}, grid is {shape}")
-    if not np.all(np.isfinite(values)) or values.min(initial=0.0) < -1e-6 or values.max(initial=0.0) > 1 + 1e-6:
+    if (
+        values.dtype != np.float32
+        or values.ndim != len(shape) + 1
+        or values.shape[1:] != shape
+        or values.shape[0] < 1
+    ):
+        raise TableCorruptedError(
+            f"{name}: values have shape {values.shape} {values.dtype}, grid is {shape}"
+        )
+    if (
+        not np.all(np.isfinite(values))
+        or values.min(initial=0.0) < -1e-6
+        or values.max(initial=0.0) > 1 + 1e-6
+    ):
         raise TableCorruptedError(f"{name}: values outside [0, 1] or not finite")
     n_steps = values.shape[0] - 1
     n_control, n_adversary = len(table.control_actions), len(table.adversary_actions)
-    if table.control_actions.ndim != 2 or table.adversary_actions.ndim != 2 or n_control < 1 or n_adversary < 1:
+    if (
+        table.control_actions.ndim != 2
+        or table.adversary_actions.ndim != 2
+        or n_control < 1
+        or n_adversary < 1
+    ):
         raise TableCorruptedError(f"{name}: action tables must be 2-D and non-empty")
-    for label, policy, count, other in (("control", table.control_policy, n_control, n_adversary),
-                                        ("adversary", table.adversary_policy, n_adversary, n_control)):
+    for label, policy, count, other in (
+        ("control", table.control_policy, n_control, n_adversary),
+        ("adversary", table.adversary_policy, n_adversary, n_control),
+    ):
         if policy.dtype != np.int8:
             raise TableCorruptedError(f"{name}: {label} policy is {policy.dtype}, expected int8")
         if policy.shape == (0,) and (label == "control" or n_adversary == 1):
-            continue    # nothing stored: a single-player adversary, or actions evaluated at query time
+            # nothing stored: a single-player adversary, or actions evaluated at query time
+            continue
         if policy.shape not in ((n_steps,) + shape, (n_steps, other) + shape):
-            raise TableCorruptedError(f"{name}: {label} policy has shape {policy.shape}, expected "
-                                      f"{(n_steps,) + shape} or {(n_steps, other) + shape}")
+            raise TableCorruptedError(
+                f"{name}: {label} policy has shape {policy.shape}, expected "
+                f"{(n_steps,) + shape} or {(n_steps, other) + shape}"
+            )
         if policy.size and (policy.min() < -1 or policy.max() >= count):
             raise TableCorruptedError(f"{name}: {label} policy indices outside [-1, {count})")

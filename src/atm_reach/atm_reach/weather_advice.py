@@ -30,8 +30,8 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
-from typing import Sequence
 
 import numpy as np
 
@@ -81,13 +81,23 @@ class AdviceSettings:
         edges = np.asarray(self.speed_classes, dtype=float)
         if edges.ndim != 1 or len(edges) < 2 or np.any(np.diff(edges) <= 0) or edges[0] <= 0:
             raise ValueError("speed_classes must be at least two increasing positive edges")
-        for name in ("look_ahead", "route_step", "grid_spacing", "time_step", "target_half_width", "box_quantum",
-                     "max_box_extent", "validity"):
+        for name in (
+            "look_ahead",
+            "route_step",
+            "grid_spacing",
+            "time_step",
+            "target_half_width",
+            "box_quantum",
+            "max_box_extent",
+            "validity",
+        ):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be positive and finite, got {value}")
         if self.headings < 4 or self.max_horizon_steps < 1 or self.rotation_samples < 1:
-            raise ValueError("headings >= 4, max_horizon_steps >= 1 and rotation_samples >= 1 are required")
+            raise ValueError(
+                "headings >= 4, max_horizon_steps >= 1 and rotation_samples >= 1 are required"
+            )
 
     def speed_class(self, speed: float) -> int:
         """Index of the class holding ``speed`` [m/s], -1 outside every class."""
@@ -160,13 +170,21 @@ def cell_tracks(cell: CellForecast, lead_times: np.ndarray) -> tuple[np.ndarray,
         drift = (cell.centers[-1] - cell.centers[-2]) / (lead[-1] - lead[-2])
         beyond = t > lead[-1]
         centers[beyond] = cell.centers[-1] + np.outer(t[beyond] - lead[-1], drift)
-    shapes = np.stack([np.stack([np.interp(t, lead, cell.shape_matrices[:, i, j]) for j in range(2)], axis=-1)
-                       for i in range(2)], axis=-2)
+    shapes = np.stack(
+        [
+            np.stack([np.interp(t, lead, cell.shape_matrices[:, i, j]) for j in range(2)], axis=-1)
+            for i in range(2)
+        ],
+        axis=-2,
+    )
     return centers, shapes
 
 
-def distance_to_ellipses(points: np.ndarray, centers: np.ndarray, shapes: np.ndarray) -> np.ndarray:
-    """Euclidean distance from points (m, 2) to their ellipses x^T M x <= 1 (0 inside), shape (m,) [m].
+def distance_to_ellipses(
+    points: np.ndarray, centers: np.ndarray, shapes: np.ndarray
+) -> np.ndarray:
+    """Euclidean distance from points (m, 2) to their ellipses x^T M x <= 1 (0 inside), shape (m,)
+    [m].
 
     In each ellipse's principal frame (semi-axes a, b) the nearest boundary point of an
     outside point (x, y) is (a^2 x / (a^2 + t), b^2 y / (b^2 + t)) where t > 0 solves
@@ -174,8 +192,8 @@ def distance_to_ellipses(points: np.ndarray, centers: np.ndarray, shapes: np.nda
     below max(a, b) |(x, y)|); found by bisection to double precision.
     """
     eigenvalues, eigenvectors = np.linalg.eigh(shapes)
-    axes = 1.0 / np.sqrt(np.maximum(eigenvalues, 1e-30))                 # (m, 2) semi-axes
-    local = np.einsum("mji,mj->mi", eigenvectors, points - centers)       # principal-frame offsets
+    axes = 1.0 / np.sqrt(np.maximum(eigenvalues, 1e-30))  # (m, 2) semi-axes
+    local = np.einsum("mji,mj->mi", eigenvectors, points - centers)  # principal-frame offsets
     outside = np.sum((local / axes) ** 2, axis=-1) > 1.0
     distance = np.zeros(len(local))
     if not outside.any():
@@ -183,7 +201,7 @@ def distance_to_ellipses(points: np.ndarray, centers: np.ndarray, shapes: np.nda
     q, ax = np.abs(local[outside]), axes[outside]
     low = np.zeros(len(q))
     high = ax.max(axis=-1) * np.hypot(q[:, 0], q[:, 1])
-    squared = ax ** 2
+    squared = ax**2
     for _ in range(64):
         t = 0.5 * (low + high)
         f = np.sum((squared * q / (squared + t[:, None])) ** 2 / squared, axis=-1) - 1.0
@@ -195,8 +213,11 @@ def distance_to_ellipses(points: np.ndarray, centers: np.ndarray, shapes: np.nda
     return distance
 
 
-def inside_dilated(points: np.ndarray, centers: np.ndarray, shapes: np.ndarray, radius: float) -> np.ndarray:
-    """Whether points (m, 2) lie in their ellipses grown by ``radius`` (the Minkowski sum with a disc), (m,) bool.
+def inside_dilated(
+    points: np.ndarray, centers: np.ndarray, shapes: np.ndarray, radius: float
+) -> np.ndarray:
+    """Whether points (m, 2) lie in their ellipses grown by ``radius`` (the Minkowski sum with a
+    disc), (m,) bool.
 
     Only points within the circle of the largest semi-axis plus ``radius`` about the centre
     can be inside; the exact distance is computed for those alone (most route points of a
@@ -204,7 +225,8 @@ def inside_dilated(points: np.ndarray, centers: np.ndarray, shapes: np.ndarray, 
     """
     trace = shapes[:, 0, 0] + shapes[:, 1, 1]
     determinant = shapes[:, 0, 0] * shapes[:, 1, 1] - shapes[:, 0, 1] * shapes[:, 1, 0]
-    smallest = 0.5 * (trace - np.sqrt(np.maximum(trace ** 2 - 4.0 * determinant, 0.0)))   # eigenvalue of the major axis
+    # eigenvalue of the major axis
+    smallest = 0.5 * (trace - np.sqrt(np.maximum(trace**2 - 4.0 * determinant, 0.0)))
     reach = 1.0 / np.sqrt(np.maximum(smallest, 1e-30)) + radius
     near = np.hypot(*(points - centers).T) <= reach * (1.0 + 1e-9)
     inside = np.zeros(len(points), dtype=bool)
@@ -213,13 +235,16 @@ def inside_dilated(points: np.ndarray, centers: np.ndarray, shapes: np.ndarray, 
     return inside
 
 
-def route_encounter(flight: RouteFlight, forecast: Forecast, now: float, settings: AdviceSettings) -> Encounter | None:
-    """The flight's encounter with the forecast within the look-ahead, or None (module docstring)."""
+def route_encounter(
+    flight: RouteFlight, forecast: Forecast, now: float, settings: AdviceSettings
+) -> Encounter | None:
+    """The flight's encounter with the forecast within the look-ahead, or None (module
+    docstring)."""
     if not flight.route or not (flight.speed > 0 and math.isfinite(flight.speed)):
         return None
     points = np.vstack([flight.position] + [p for _, p in flight.route]).astype(float)
     legs = np.hypot(*np.diff(points, axis=0).T)
-    along = np.concatenate([[0.0], np.cumsum(legs)])          # arc length at each route point [m]
+    along = np.concatenate([[0.0], np.cumsum(legs)])  # arc length at each route point [m]
     reach = min(along[-1], flight.speed * settings.look_ahead)
     s = np.arange(0.0, reach + settings.route_step, settings.route_step)
     s = np.minimum(s, reach)
@@ -236,10 +261,15 @@ def route_encounter(flight: RouteFlight, forecast: Forecast, now: float, setting
     if not hit.any():
         return None
     first, last = int(np.argmax(hit)), int(len(hit) - 1 - np.argmax(hit[::-1]))
-    beyond = np.flatnonzero(along[1:] > s[last])                # route waypoints past the last hit
+    beyond = np.flatnonzero(along[1:] > s[last])  # route waypoints past the last hit
     index = int(beyond[0]) if beyond.size else len(flight.route) - 1
-    return Encounter(flight.callsign, float(s[first] / flight.speed), tuple(sorted(met)), flight.route[index],
-                     settings.speed_class(flight.speed))
+    return Encounter(
+        flight.callsign,
+        float(s[first] / flight.speed),
+        tuple(sorted(met)),
+        flight.route[index],
+        settings.speed_class(flight.speed),
+    )
 
 
 @dataclass
@@ -254,7 +284,8 @@ class TableRequest:
 
     @property
     def group(self) -> tuple[str, int]:
-        """(target waypoint, speed class): what successive forecasts' tables of these aircraft share."""
+        """(target waypoint, speed class): what successive forecasts' tables of these aircraft
+        share."""
         return self.target_name, self.speed_class
 
 
@@ -262,21 +293,32 @@ def _snap(low: float, high: float, quantum: float) -> tuple[float, float]:
     return math.floor(low / quantum) * quantum, math.ceil(high / quantum) * quantum
 
 
-def table_requests(encounters: Sequence[Encounter], flights: dict[str, RouteFlight], forecast: Forecast,
-                   settings: AdviceSettings) -> list[TableRequest]:
+def table_requests(
+    encounters: Sequence[Encounter],
+    flights: dict[str, RouteFlight],
+    forecast: Forecast,
+    settings: AdviceSettings,
+) -> list[TableRequest]:
     """One request per (target waypoint, speed class) among ``encounters`` (module docstring)."""
     groups: dict[tuple, list[Encounter]] = {}
     for encounter in encounters:
         if encounter.speed_class < 0:
             continue
         name, position = encounter.target
-        key = (name, round(float(position[0]), 1), round(float(position[1]), 1), encounter.speed_class)
+        key = (
+            name,
+            round(float(position[0]), 1),
+            round(float(position[1]), 1),
+            encounter.speed_class,
+        )
         groups.setdefault(key, []).append(encounter)
     requests = []
     for (name, tx, ty, speed_class), members in sorted(groups.items()):
         target = np.array([tx, ty])
         half = settings.max_box_extent / 2.0
-        positions = np.array([np.clip(flights[e.callsign].position, target - half, target + half) for e in members])
+        positions = np.array(
+            [np.clip(flights[e.callsign].position, target - half, target + half) for e in members]
+        )
         reach = settings.target_half_width + settings.margin
         low = np.minimum(positions.min(axis=0) - settings.margin, target - reach)
         high = np.maximum(positions.max(axis=0) + settings.margin, target + reach)
@@ -285,31 +327,58 @@ def table_requests(encounters: Sequence[Encounter], flights: dict[str, RouteFlig
         box = (east[0], east[1], north[0], north[1])
         speed = settings.class_speed(speed_class)
         farthest = float(np.max(np.hypot(*(positions - target).T)))
-        steps = int(math.ceil(1.3 * farthest / (speed * settings.time_step) + settings.validity / settings.time_step))
+        steps = int(
+            math.ceil(
+                1.3 * farthest / (speed * settings.time_step)
+                + settings.validity / settings.time_step
+            )
+        )
         steps = int(min(max(steps, 2), settings.max_horizon_steps))
-        shape = (int(round((box[1] - box[0]) / settings.grid_spacing)) + 1,
-                 int(round((box[3] - box[2]) / settings.grid_spacing)) + 1, settings.headings)
+        shape = (
+            int(round((box[1] - box[0]) / settings.grid_spacing)) + 1,
+            int(round((box[3] - box[2]) / settings.grid_spacing)) + 1,
+            settings.headings,
+        )
         cells = tuple(c for c in forecast.cells if _near_box(c, box, steps * settings.time_step))
         aircraft = replace(AircraftParameters(), speed=speed, time_step=settings.time_step)
         half_target = settings.target_half_width
         parameters = CaseStudy2Parameters(
-            aircraft=aircraft, horizon_steps=steps, cells=cells,
-            target=(tx - half_target, tx + half_target, ty - half_target, ty + half_target), box=box, shape=shape,
-            n_rotation_samples=settings.rotation_samples, raster_spacing=max(250.0, settings.grid_spacing / 5.0))
-        content = hashlib.sha256(json.dumps(parameters.to_dict(), sort_keys=True).encode()).hexdigest()[:16]
-        requests.append(TableRequest(content, parameters, sorted(e.callsign for e in members), name, speed_class))
+            aircraft=aircraft,
+            horizon_steps=steps,
+            cells=cells,
+            target=(tx - half_target, tx + half_target, ty - half_target, ty + half_target),
+            box=box,
+            shape=shape,
+            n_rotation_samples=settings.rotation_samples,
+            raster_spacing=max(250.0, settings.grid_spacing / 5.0),
+        )
+        content = hashlib.sha256(
+            json.dumps(parameters.to_dict(), sort_keys=True).encode()
+        ).hexdigest()[:16]
+        requests.append(
+            TableRequest(
+                content, parameters, sorted(e.callsign for e in members), name, speed_class
+            )
+        )
     return requests
 
 
 def _near_box(cell: CellForecast, box: tuple[float, float, float, float], horizon: float) -> bool:
-    """Whether the cell can come within its own extent (plus protected radius and 5 sigma) of the box."""
+    """Whether the cell can come within its own extent (plus protected radius and 5 sigma) of the
+    box."""
     lead = np.linspace(0.0, horizon, 31)
     centers, shapes = cell_tracks(cell, lead)
     extent = 1.0 / np.sqrt(np.linalg.eigvalsh(shapes).min(axis=-1)) + cell.protected_radius
     spread = 5.0 * np.sqrt(np.linalg.eigvalsh(cell.diffusion * lead[:, None, None]).max(axis=-1))
     reach = extent + spread
-    return bool(np.any((centers[:, 0] + reach >= box[0]) & (centers[:, 0] - reach <= box[1])
-                       & (centers[:, 1] + reach >= box[2]) & (centers[:, 1] - reach <= box[3])))
+    return bool(
+        np.any(
+            (centers[:, 0] + reach >= box[0])
+            & (centers[:, 0] - reach <= box[1])
+            & (centers[:, 1] + reach >= box[2])
+            & (centers[:, 1] - reach <= box[3])
+        )
+    )
 
 
 @dataclass(frozen=True)
@@ -333,19 +402,31 @@ class Advice:
     steps_to_go: int = 0
 
 
-def advise(flight: RouteFlight, lookup: PolicyLookup, issue_time: float, now: float, time_step: float) -> Advice:
+def advise(
+    flight: RouteFlight, lookup: PolicyLookup, issue_time: float, now: float, time_step: float
+) -> Advice:
     """The table's advice at the flight's state at time ``now`` (module docstring)."""
     steps = lookup.n_steps - int(math.floor(max(now - issue_time, 0.0) / time_step + 1e-9))
     if steps < 1:
         return Advice("expired", steps_to_go=steps)
     headings = lookup.grid.points(2)
     heading = math.remainder(flight.heading, 2.0 * math.pi)
-    states = np.column_stack([np.full(len(headings) + 1, flight.position[0]),
-                              np.full(len(headings) + 1, flight.position[1]),
-                              np.concatenate([[heading], headings])])
+    states = np.column_stack(
+        [
+            np.full(len(headings) + 1, flight.position[0]),
+            np.full(len(headings) + 1, flight.position[1]),
+            np.concatenate([[heading], headings]),
+        ]
+    )
     answer = lookup.query(states, steps)
     if not bool(answer.in_domain[0]):
         return Advice("out_of_domain", steps_to_go=steps)
     best = int(np.nanargmax(answer.probability[1:]))
-    return Advice("ok", float(answer.probability[0]), float(answer.action[0][0]), float(headings[best]),
-                  float(answer.probability[1 + best]), steps)
+    return Advice(
+        "ok",
+        float(answer.probability[0]),
+        float(answer.action[0][0]),
+        float(headings[best]),
+        float(answer.probability[1 + best]),
+        steps,
+    )

@@ -10,7 +10,8 @@ ROS node that runs it in receding horizon is a thin layer on top.
 * ``exact``: exact first-come-first-served algorithms (greedy; label setting with runway choice).
 * ``greedy``: a fast feasible schedule for any landing problem (the MILP's start).
 * ``milp``: the HiGHS MILP for the general problem (runway choice, any order, any convex costs).
-* ``position_shifting``: exact dynamic programme for constrained position shifting (one landing sequence).
+* ``position_shifting``: exact dynamic programme for constrained position shifting (one landing
+  sequence).
 * ``schedule``: Stage 2 - Problem 5.7 at the merge fixes, Problem 5.8 per switch time, the sweep.
 * ``jfk``: the JFK case study of section 5.4 and its sensitivity study.
 * ``receding_horizon``: Stage 1 and 2 re-solved from live traffic (fixed times of passed
@@ -20,6 +21,7 @@ ROS node that runs it in receding horizon is a thin layer on top.
 
 from .arrival_times import ArrivalControlSettings, ArrivalTimeSet, edge_speed
 from .exact import earliest_schedule, first_come_first_served_runways, solve_fixed_order
+from .greedy import greedy_schedule
 from .jfk import (
     THESIS_FIGURES,
     JfkCase,
@@ -30,7 +32,6 @@ from .jfk import (
     run_stage2,
     sensitivity_study,
 )
-from .greedy import greedy_schedule
 from .landing_problem import (
     LandingOrder,
     LandingProblem,
@@ -42,6 +43,20 @@ from .landing_problem import (
 )
 from .milp import MilpSettings, build_model, solve_milp
 from .position_shifting import solve_position_shifting
+from .receding_horizon import (
+    ArrivalCommand,
+    ArrivalObservation,
+    ArrivalTracker,
+    CommandLedger,
+    InvalidInput,
+    RecedingHorizonPlanner,
+    RecedingHorizonSettings,
+    RunwayPlan,
+    ScheduledFlight,
+    ScheduleStatus,
+    default_configurations,
+    parse_configurations,
+)
 from .schedule import (
     ArrivalPlan,
     ArrivalRoute,
@@ -56,20 +71,6 @@ from .schedule import (
     solve_switch_time,
     sweep_switch_times,
     switch_problem,
-)
-from .receding_horizon import (
-    ArrivalCommand,
-    ArrivalObservation,
-    ArrivalTracker,
-    CommandLedger,
-    InvalidInput,
-    RecedingHorizonPlanner,
-    RecedingHorizonSettings,
-    RunwayPlan,
-    ScheduledFlight,
-    ScheduleStatus,
-    default_configurations,
-    parse_configurations,
 )
 from .separation import (
     CATEGORIES,
@@ -99,24 +100,76 @@ from .wind_feasibility import (
 __version__ = "0.1.0"
 
 __all__ = [
-    "ArrivalControlSettings", "ArrivalTimeSet", "edge_speed",
-    "earliest_schedule", "first_come_first_served_runways", "solve_fixed_order",
-    "THESIS_FIGURES", "JfkCase", "JfkCaseSettings", "SensitivityStudy", "jfk_case", "perturbed_arrivals",
-    "run_stage2", "sensitivity_study",
+    "ArrivalControlSettings",
+    "ArrivalTimeSet",
+    "edge_speed",
+    "earliest_schedule",
+    "first_come_first_served_runways",
+    "solve_fixed_order",
+    "THESIS_FIGURES",
+    "JfkCase",
+    "JfkCaseSettings",
+    "SensitivityStudy",
+    "jfk_case",
+    "perturbed_arrivals",
+    "run_stage2",
+    "sensitivity_study",
     "greedy_schedule",
-    "LandingOrder", "LandingProblem", "LandingSchedule", "SolveStatus", "relative_gap", "schedule_cost",
+    "LandingOrder",
+    "LandingProblem",
+    "LandingSchedule",
+    "SolveStatus",
+    "relative_gap",
+    "schedule_cost",
     "separation_violations",
-    "MilpSettings", "build_model", "solve_milp", "solve_position_shifting",
-    "ArrivalPlan", "ArrivalRoute", "MergeSchedule", "Stage2Settings", "SwitchResult", "SwitchSweep",
-    "configurations_at", "nominal_times", "plan_routes", "solve_merge_nodes", "solve_switch_time",
-    "sweep_switch_times", "switch_problem",
-    "ArrivalCommand", "ArrivalObservation", "ArrivalTracker", "CommandLedger", "InvalidInput",
-    "RecedingHorizonPlanner", "RecedingHorizonSettings", "RunwayPlan", "ScheduledFlight", "ScheduleStatus",
-    "default_configurations", "parse_configurations",
-    "CATEGORIES", "LANDING_SPEEDS", "RUNWAY_SEPARATION", "TABLE_5_1_MINUTES", "WAKE_SEPARATION_NMI",
-    "distance_rule_separation", "pairwise_triangle_inequality", "satisfies_triangle_inequality",
-    "separation_matrix", "time_separation",
-    "ConfigurationPlan", "RunwayWindProbability", "WindLimits", "configuration_feasible", "limit_probabilities",
-    "plan_configurations", "plan_from_wind_model", "runway_direction", "runway_heading_deg", "wind_components",
+    "MilpSettings",
+    "build_model",
+    "solve_milp",
+    "solve_position_shifting",
+    "ArrivalPlan",
+    "ArrivalRoute",
+    "MergeSchedule",
+    "Stage2Settings",
+    "SwitchResult",
+    "SwitchSweep",
+    "configurations_at",
+    "nominal_times",
+    "plan_routes",
+    "solve_merge_nodes",
+    "solve_switch_time",
+    "sweep_switch_times",
+    "switch_problem",
+    "ArrivalCommand",
+    "ArrivalObservation",
+    "ArrivalTracker",
+    "CommandLedger",
+    "InvalidInput",
+    "RecedingHorizonPlanner",
+    "RecedingHorizonSettings",
+    "RunwayPlan",
+    "ScheduledFlight",
+    "ScheduleStatus",
+    "default_configurations",
+    "parse_configurations",
+    "CATEGORIES",
+    "LANDING_SPEEDS",
+    "RUNWAY_SEPARATION",
+    "TABLE_5_1_MINUTES",
+    "WAKE_SEPARATION_NMI",
+    "distance_rule_separation",
+    "pairwise_triangle_inequality",
+    "satisfies_triangle_inequality",
+    "separation_matrix",
+    "time_separation",
+    "ConfigurationPlan",
+    "RunwayWindProbability",
+    "WindLimits",
+    "configuration_feasible",
+    "limit_probabilities",
+    "plan_configurations",
+    "plan_from_wind_model",
+    "runway_direction",
+    "runway_heading_deg",
+    "wind_components",
     "__version__",
 ]

@@ -66,25 +66,43 @@ class ArrivalTimeSet:
         lower = np.atleast_1d(np.asarray(self.lower, dtype=float))
         upper = np.atleast_1d(np.asarray(self.upper, dtype=float))
         holds = np.atleast_1d(np.asarray(self.holds, dtype=int))
-        if lower.ndim != 1 or lower.shape != upper.shape or lower.shape != holds.shape or lower.size == 0:
+        if (
+            lower.ndim != 1
+            or lower.shape != upper.shape
+            or lower.shape != holds.shape
+            or lower.size == 0
+        ):
             raise ValueError("an arrival-time set needs matching non-empty lower, upper and holds")
-        if not (np.all(np.isfinite(lower)) and np.all(np.isfinite(upper))) or np.any(upper < lower):
+        if not (np.all(np.isfinite(lower)) and np.all(np.isfinite(upper))) or np.any(
+            upper < lower
+        ):
             raise ValueError("arrival-time intervals must be finite with upper >= lower")
-        if np.any(np.diff(lower) < 0) or np.any(np.diff(upper) < 0) or np.any(np.diff(holds) < 0) or np.any(holds < 0):
-            raise ValueError("arrival-time pieces must be ordered: lower, upper and holds non-decreasing")
+        if (
+            np.any(np.diff(lower) < 0)
+            or np.any(np.diff(upper) < 0)
+            or np.any(np.diff(holds) < 0)
+            or np.any(holds < 0)
+        ):
+            raise ValueError(
+                "arrival-time pieces must be ordered: lower, upper and holds non-decreasing"
+            )
         for name, value in (("lower", lower), ("upper", upper), ("holds", holds)):
             value.setflags(write=False)
             object.__setattr__(self, name, value)
 
     @classmethod
-    def interval(cls, lower: float, upper: float, holds: int = 0) -> "ArrivalTimeSet":
+    def interval(cls, lower: float, upper: float, holds: int = 0) -> ArrivalTimeSet:
         """A single interval [lower, upper] [s]."""
         return cls(np.array([lower]), np.array([upper]), np.array([holds]))
 
     @classmethod
     def after_edge(
-        cls, departure_time: float, length: float, nominal_speed: float, settings: ArrivalControlSettings
-    ) -> "ArrivalTimeSet":
+        cls,
+        departure_time: float,
+        length: float,
+        nominal_speed: float,
+        settings: ArrivalControlSettings,
+    ) -> ArrivalTimeSet:
         """Crossing times of an edge's end node: the union of I_k, k = 0..H (section 5.3).
 
         Args:
@@ -128,7 +146,7 @@ class ArrivalTimeSet:
         piece = int(np.argmax(reachable))
         return max(bound, float(self.lower[piece])), int(self.holds[piece])
 
-    def shifted(self, offset: float) -> "ArrivalTimeSet":
+    def shifted(self, offset: float) -> ArrivalTimeSet:
         """The same set ``offset`` [s] later."""
         return ArrivalTimeSet(self.lower + offset, self.upper + offset, self.holds)
 
@@ -143,7 +161,9 @@ class ArrivalTimeSet:
         return [(low, high) for low, high in merged]
 
 
-def edge_speed(length: float, departure_time: float, crossing_time: float, holds: int, holding_time: float) -> float:
+def edge_speed(
+    length: float, departure_time: float, crossing_time: float, holds: int, holding_time: float
+) -> float:
     """Speed flown on an edge given its end-node crossing time and the holds flown first.
 
     Args:

@@ -46,20 +46,32 @@ import time as _time
 
 import numpy as np
 
-from .landing_problem import LandingOrder, LandingProblem, LandingSchedule, SolveStatus, schedule_cost
+from .landing_problem import (
+    LandingOrder,
+    LandingProblem,
+    LandingSchedule,
+    SolveStatus,
+    schedule_cost,
+)
 from .separation import row_classes
 
 
 def _check_applicable(problem: LandingProblem) -> None:
     if problem.order != LandingOrder.FIXED:
-        raise ValueError(f"the exact algorithm solves the fixed-order case only (order=FIXED, not "
-                         f"{problem.order.name}); milp.solve_milp solves the others")
+        raise ValueError(
+            f"the exact algorithm solves the fixed-order case only (order=FIXED, not "
+            f"{problem.order.name}); milp.solve_milp solves the others"
+        )
     if not problem.has_monotone_costs():
-        raise ValueError("the exact algorithm needs costs non-decreasing in time (earliness cost <= 0 <= lateness)")
+        raise ValueError(
+            "the exact algorithm needs costs non-decreasing in time (earliness cost <= 0 <= "
+            "lateness)"
+        )
 
 
-def _greedy_pass(problem: LandingProblem, choose_runway: bool,
-                 runway_indices: np.ndarray | None = None) -> tuple[list[float], list[int], list[int], str | None]:
+def _greedy_pass(
+    problem: LandingProblem, choose_runway: bool, runway_indices: np.ndarray | None = None
+) -> tuple[list[float], list[int], list[int], str | None]:
     """Earliest-feasible times in reference order (plain Python: this is the hot loop of a sweep).
 
     Each aircraft is separated from every earlier aircraft on a dependent runway. With
@@ -80,9 +92,14 @@ def _greedy_pass(problem: LandingProblem, choose_runway: bool,
     cross = problem.cross_separation.tolist()
     dependence = problem.runway_dependence.tolist()
     runway_count = len(problem.runways)
-    dependents = [[q for q in range(runway_count) if dependence[r][q]] for r in range(runway_count)]
-    allowed = [list(np.flatnonzero(row)) for row in problem.allowed_runways] if choose_runway \
+    dependents = [
+        [q for q in range(runway_count) if dependence[r][q]] for r in range(runway_count)
+    ]
+    allowed = (
+        [list(np.flatnonzero(row)) for row in problem.allowed_runways]
+        if choose_runway
         else [[int(r)] for r in np.asarray(runway_indices, dtype=int)]
+    )
     targets = problem.target_times.tolist()
     early = problem.earliness_cost.tolist()
     late = problem.lateness_cost.tolist()
@@ -91,7 +108,8 @@ def _greedy_pass(problem: LandingProblem, choose_runway: bool,
     times = [float("nan")] * n
     runways = [-1] * n
     holds = [0] * n
-    last_on: list[int] = [-1] * runway_count          # last aircraft on each runway (triangle case)
+    # last aircraft on each runway (triangle case)
+    last_on: list[int] = [-1] * runway_count
     placed_on: list[list[int]] = [[] for _ in range(runway_count)]  # every aircraft on each runway
     for aircraft in problem.reference_order:
         window = problem.windows[aircraft]
@@ -118,14 +136,23 @@ def _greedy_pass(problem: LandingProblem, choose_runway: bool,
                 bound_needed = bound
                 continue
             gap = landing[0] - targets[aircraft]
-            cost = (late[aircraft] * gap if gap >= 0 else -early[aircraft] * gap) + hold_cost * landing[1]
+            cost = (
+                late[aircraft] * gap if gap >= 0 else -early[aircraft] * gap
+            ) + hold_cost * landing[1]
             option = (landing[0], cost, int(runway), landing[1])
             if best is None or option[:2] < best[:2]:
                 best = option
         if best is None:
-            return times, runways, holds, (
-                f"{problem.names[aircraft]} cannot land within its window after the aircraft ahead of it "
-                f"(needs {bound_needed:.1f} s, latest {window.latest:.1f} s)")
+            return (
+                times,
+                runways,
+                holds,
+                (
+                    f"{problem.names[aircraft]} cannot land within its window after the aircraft "
+                    "ahead of it "
+                    f"(needs {bound_needed:.1f} s, latest {window.latest:.1f} s)"
+                ),
+            )
         times[aircraft], runways[aircraft], holds[aircraft] = best[0], best[2], best[3]
         last_on[best[2]] = aircraft
         placed_on[best[2]].append(aircraft)
@@ -146,15 +173,27 @@ def earliest_schedule(problem: LandingProblem, runway_indices: np.ndarray) -> La
     started = _time.perf_counter()
     runways = np.asarray(runway_indices, dtype=int)
     n = problem.size
-    if runways.shape != (n,) or np.any((runways < 0) | (runways >= len(problem.runways))) \
-            or np.any(~problem.allowed_runways[np.arange(n), runways]):
+    if (
+        runways.shape != (n,)
+        or np.any((runways < 0) | (runways >= len(problem.runways)))
+        or np.any(~problem.allowed_runways[np.arange(n), runways])
+    ):
         raise ValueError("runway_indices must give each aircraft one of its allowed runways")
     times, _, holds, reason = _greedy_pass(problem, choose_runway=False, runway_indices=runways)
     if reason is not None:
-        return LandingSchedule.failure(SolveStatus.INFEASIBLE, reason, n, _time.perf_counter() - started)
+        return LandingSchedule.failure(
+            SolveStatus.INFEASIBLE, reason, n, _time.perf_counter() - started
+        )
     times_array, holds_array = np.array(times), np.array(holds, dtype=int)
-    return LandingSchedule(SolveStatus.OPTIMAL, "", times_array, runways.copy(), holds_array,
-                           schedule_cost(problem, times_array, holds_array), _time.perf_counter() - started)
+    return LandingSchedule(
+        SolveStatus.OPTIMAL,
+        "",
+        times_array,
+        runways.copy(),
+        holds_array,
+        schedule_cost(problem, times_array, holds_array),
+        _time.perf_counter() - started,
+    )
 
 
 def first_come_first_served_runways(problem: LandingProblem) -> np.ndarray:
@@ -198,8 +237,14 @@ _STRICT_UPPER: dict[int, np.ndarray] = {}
 _UNUSED = -1e18
 
 
-def _pareto_keep(times: np.ndarray, kinds: np.ndarray, costs: np.ndarray, slack: np.ndarray,
-                 permutations: np.ndarray, tolerance: float = 1e-9) -> np.ndarray:
+def _pareto_keep(
+    times: np.ndarray,
+    kinds: np.ndarray,
+    costs: np.ndarray,
+    slack: np.ndarray,
+    permutations: np.ndarray,
+    tolerance: float = 1e-9,
+) -> np.ndarray:
     """Indices of labels that no other label dominates.
 
     Args:
@@ -221,11 +266,12 @@ def _pareto_keep(times: np.ndarray, kinds: np.ndarray, costs: np.ndarray, slack:
         return np.arange(count)
     by_cost = np.argsort(costs, kind="stable")
     times, kinds = times[by_cost], kinds[by_cost]
-    permuted_times = times[:, permutations]            # (m, P, R)
+    permuted_times = times[:, permutations]  # (m, P, R)
     permuted_kinds = kinds[:, permutations]
-    ahead = permuted_times[:, :, None, :] - times[None, None, :, :]                       # (m, P, m, R)
+    # (m, P, m, R)
+    ahead = permuted_times[:, :, None, :] - times[None, None, :, :]
     allowance = slack[permuted_kinds[:, :, None, :], kinds[None, None, :, :]]
-    no_later = np.all(ahead <= allowance + tolerance, axis=3).any(axis=1)               # (m, m)
+    no_later = np.all(ahead <= allowance + tolerance, axis=3).any(axis=1)  # (m, m)
     upper = _STRICT_UPPER.get(count)
     if upper is None:
         upper = _STRICT_UPPER.setdefault(count, np.triu(np.ones((count, count), dtype=bool), k=1))
@@ -233,9 +279,11 @@ def _pareto_keep(times: np.ndarray, kinds: np.ndarray, costs: np.ndarray, slack:
     return by_cost[~dominated]
 
 
-def _interchangeable_permutations(problem: LandingProblem, group: np.ndarray, members: list[int],
-                                  limit: int = 24) -> np.ndarray:
-    """Permutations of the group's runways that map every member's allowed set and the dependence onto themselves."""
+def _interchangeable_permutations(
+    problem: LandingProblem, group: np.ndarray, members: list[int], limit: int = 24
+) -> np.ndarray:
+    """Permutations of the group's runways that map every member's allowed set and the dependence
+    onto themselves."""
     width = group.size
     allowed = problem.allowed_runways[np.ix_(np.asarray(members, dtype=int), group)]
     dependence = problem.runway_dependence[np.ix_(group, group)]
@@ -245,8 +293,9 @@ def _interchangeable_permutations(problem: LandingProblem, group: np.ndarray, me
     found = []
     for permutation in itertools.permutations(range(width)):
         permutation = np.asarray(permutation)
-        if np.array_equal(allowed[:, permutation], allowed) and \
-                np.array_equal(dependence[np.ix_(permutation, permutation)], dependence):
+        if np.array_equal(allowed[:, permutation], allowed) and np.array_equal(
+            dependence[np.ix_(permutation, permutation)], dependence
+        ):
             found.append(permutation)
         if len(found) >= limit:
             break
@@ -254,10 +303,18 @@ def _interchangeable_permutations(problem: LandingProblem, group: np.ndarray, me
     return np.array(found, dtype=int)
 
 
-def _solve_group(problem: LandingProblem, group: np.ndarray, aircraft_order: list[int],
-                 column_class: np.ndarray, class_rows: np.ndarray, times_out: np.ndarray,
-                 runways_out: np.ndarray, holds_out: np.ndarray) -> str | None:
-    """Label-setting over the aircraft of one runway group; fills the outputs, or returns why infeasible.
+def _solve_group(
+    problem: LandingProblem,
+    group: np.ndarray,
+    aircraft_order: list[int],
+    column_class: np.ndarray,
+    class_rows: np.ndarray,
+    times_out: np.ndarray,
+    runways_out: np.ndarray,
+    holds_out: np.ndarray,
+) -> str | None:
+    """Label-setting over the aircraft of one runway group; fills the outputs, or returns why
+    infeasible.
 
     A label's state is, per runway of the group, the last landing time and the
     separation kind of the aircraft that made it (aircraft of one kind impose the same
@@ -279,13 +336,20 @@ def _solve_group(problem: LandingProblem, group: np.ndarray, aircraft_order: lis
     # Kind ``kind_count`` is an unused runway: it releases everyone at any time.
     kind_rows = np.vstack([class_rows[first_of_kind], np.full((1, class_rows.shape[1]), _UNUSED)])
     slack = np.full((kind_count + 1, kind_count + 1), -np.inf)
-    slack[:kind_count, :kind_count] = np.min(kind_rows[None, :kind_count, :] - kind_rows[:kind_count, None, :], axis=2)
+    slack[:kind_count, :kind_count] = np.min(
+        kind_rows[None, :kind_count, :] - kind_rows[:kind_count, None, :], axis=2
+    )
     slack[kind_count, :] = np.inf
     # future_use[step, r]: some aircraft from ``step`` on may use a runway dependent on r.
     future_use = np.zeros((len(aircraft_order) + 1, width), dtype=bool)
     for step in range(len(aircraft_order) - 1, -1, -1):
-        future_use[step] = future_use[step + 1] | np.any(local_dependence[allowed_local[step]], axis=0)
-    forget = [np.flatnonzero(~future_use[step + 1] & future_use[step]) for step in range(len(aircraft_order))]
+        future_use[step] = future_use[step + 1] | np.any(
+            local_dependence[allowed_local[step]], axis=0
+        )
+    forget = [
+        np.flatnonzero(~future_use[step + 1] & future_use[step])
+        for step in range(len(aircraft_order))
+    ]
     label_times = np.zeros((1, width))
     label_kinds = np.full((1, width), kind_count, dtype=int)
     label_costs = np.zeros(1)
@@ -304,12 +368,15 @@ def _solve_group(problem: LandingProblem, group: np.ndarray, aircraft_order: lis
         count, width_options = label_costs.size, options.size
         if count * width_options > indices.size:
             indices = np.arange(2 * count * width_options)
-        # Earliest time behind each runway's last aircraft, then behind every runway an option depends on.
+        # Earliest time behind each runway's last aircraft, then behind every runway an option
+        # depends on.
         own_release = label_times + kind_rows[label_kinds, column_class[aircraft]]
         if independent:
             bound = own_release[:, options].reshape(-1)
         else:
-            bound = np.max(own_release[:, None, :] + dependence_mask[options][None, :, :], axis=2).reshape(-1)
+            bound = np.max(
+                own_release[:, None, :] + dependence_mask[options][None, :, :], axis=2
+            ).reshape(-1)
         flat_index = indices[: count * width_options]
         parents = flat_index // width_options
         choices = options[flat_index % width_options]
@@ -318,9 +385,17 @@ def _solve_group(problem: LandingProblem, group: np.ndarray, aircraft_order: lis
         feasible = piece < len(window)
         if not feasible.all():
             if not feasible.any():
-                return (f"{problem.names[aircraft]} cannot land within its window after the aircraft ahead of it "
-                        f"(latest {window.latest:.1f} s)")
-            bound, parents, choices, piece = bound[feasible], parents[feasible], choices[feasible], piece[feasible]
+                return (
+                    f"{problem.names[aircraft]} cannot land within its window after the aircraft "
+                    "ahead of it "
+                    f"(latest {window.latest:.1f} s)"
+                )
+            bound, parents, choices, piece = (
+                bound[feasible],
+                parents[feasible],
+                choices[feasible],
+                piece[feasible],
+            )
         landing = np.maximum(bound, window.lower[piece])
         holds = window.holds[piece]
         gap = landing - problem.target_times[aircraft]
@@ -336,8 +411,14 @@ def _solve_group(problem: LandingProblem, group: np.ndarray, aircraft_order: lis
             all_times[:, forget[step]] = 0.0
             all_kinds[:, forget[step]] = kind_count
         survivors = _pareto_keep(all_times, all_kinds, all_costs, slack, permutations)
-        label_times, label_kinds, label_costs = all_times[survivors], all_kinds[survivors], all_costs[survivors]
-        history.append((parents[survivors], choices[survivors], landing[survivors], holds[survivors]))
+        label_times, label_kinds, label_costs = (
+            all_times[survivors],
+            all_kinds[survivors],
+            all_costs[survivors],
+        )
+        history.append(
+            (parents[survivors], choices[survivors], landing[survivors], holds[survivors])
+        )
     label = int(np.argmin(label_costs))
     for step in range(len(aircraft_order) - 1, -1, -1):
         parents, choices, landed, held = history[step]
@@ -367,20 +448,39 @@ def solve_fixed_order(problem: LandingProblem) -> LandingSchedule:
     # Trailing separation classes: aircraft whose separation columns coincide.
     column_class = row_classes(np.ascontiguousarray(problem.separation.T))
     _, first_of_class = np.unique(column_class, return_index=True)
-    class_rows = problem.separation[:, first_of_class]  # [i, c]: separation behind i for trailing class c
+    # [i, c]: separation behind i for trailing class c
+    class_rows = problem.separation[:, first_of_class]
     if not problem.separation_is_metric:
-        raise ValueError("runway choice in the exact algorithm needs a separation satisfying the triangle inequality")
+        raise ValueError(
+            "runway choice in the exact algorithm needs a separation satisfying the triangle "
+            "inequality"
+        )
     if problem.has_distinct_cross_separation:
-        raise ValueError("runway choice in the exact algorithm needs cross_runway_separation None (or equal to "
-                         "separation); milp.solve_milp takes any")
+        raise ValueError(
+            "runway choice in the exact algorithm needs cross_runway_separation None (or equal to "
+            "separation); milp.solve_milp takes any"
+        )
     times = np.full(n, np.nan)
     runways = np.full(n, -1, dtype=int)
     holds = np.zeros(n, dtype=int)
     order = np.asarray(problem.reference_order, dtype=int)
     for group in _runway_groups(problem):
-        members = [int(a) for a in order[problem.allowed_runways[np.ix_(order, group)].any(axis=1)]]
-        reason = _solve_group(problem, group, members, column_class, class_rows, times, runways, holds)
+        members = [
+            int(a) for a in order[problem.allowed_runways[np.ix_(order, group)].any(axis=1)]
+        ]
+        reason = _solve_group(
+            problem, group, members, column_class, class_rows, times, runways, holds
+        )
         if reason is not None:
-            return LandingSchedule.failure(SolveStatus.INFEASIBLE, reason, n, _time.perf_counter() - started)
-    return LandingSchedule(SolveStatus.OPTIMAL, "", times, runways, holds, schedule_cost(problem, times, holds),
-                           _time.perf_counter() - started)
+            return LandingSchedule.failure(
+                SolveStatus.INFEASIBLE, reason, n, _time.perf_counter() - started
+            )
+    return LandingSchedule(
+        SolveStatus.OPTIMAL,
+        "",
+        times,
+        runways,
+        holds,
+        schedule_cost(problem, times, holds),
+        _time.perf_counter() - started,
+    )

@@ -22,10 +22,11 @@ not the runway manager's and are passed over. The array is the whole set of plan
 from __future__ import annotations
 
 from collections import Counter
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Sequence
 
 import numpy as np
+
 from atm_common.airspace import AirspaceGraph, ArrivalSpec, WakeCategory
 from atm_common.flight_plan import FlightKind, FlightPlan
 
@@ -56,8 +57,10 @@ class FlightPlanIntake:
         """One line for the log: counts and the first reasons of refusal."""
         text = f"{len(self.arrivals)} arrival plan(s), {self.en_route} en-route passed over"
         if self.rejected:
-            reasons = "; ".join(f"{callsign[:32] or '<no callsign>'}: {reason[:200]}"
-                                for callsign, reason in self.rejected[:3])
+            reasons = "; ".join(
+                f"{callsign[:32] or '<no callsign>'}: {reason[:200]}"
+                for callsign, reason in self.rejected[:3]
+            )
             more = f" (+{len(self.rejected) - 3} more)" if len(self.rejected) > 3 else ""
             text += f"; {len(self.rejected)} rejected: {reasons}{more}"
         if self.kept:
@@ -79,8 +82,11 @@ def check_arrival_plan(plan: FlightPlan, graph: AirspaceGraph) -> str:
     offsets = np.hypot(*(positions - expected).T)
     if np.any(offsets > POSITION_TOLERANCE):
         worst = int(np.argmax(offsets))
-        return (f"route point {names[worst]} lies {offsets[worst] / 1000:.1f} km from the graph's node of that name "
-                f"(another terminal area?)")
+        return (
+            f"route point {names[worst]} lies {offsets[worst] / 1000:.1f} km from the graph's "
+            "node of that name "
+            f"(another terminal area?)"
+        )
     if plan.entry_fix != names[0]:
         return f"the route starts at {names[0]}, not at the entry fix {plan.entry_fix!r}"
     if not graph.is_runway(names[-1]):
@@ -89,14 +95,19 @@ def check_arrival_plan(plan: FlightPlan, graph: AirspaceGraph) -> str:
     if gaps:
         return f"the route's leg(s) {gaps} are not edges of the graph"
     if plan.destination_node and plan.destination_node != names[-1]:
-        return f"destination node {plan.destination_node!r} is not the route's last point {names[-1]}"
+        return (
+            f"destination node {plan.destination_node!r} is not the route's last point {names[-1]}"
+        )
     if plan.runway and graph.runway_node_of(plan.runway) != names[-1]:
         return f"runway {plan.runway!r} is not at the route's runway node {names[-1]}"
     return ""
 
 
-def arrivals_from_flight_plans(plans: Sequence[FlightPlan | tuple[str, str]], graph: AirspaceGraph,
-                               previous: dict[str, ArrivalSpec] | None = None) -> FlightPlanIntake:
+def arrivals_from_flight_plans(
+    plans: Sequence[FlightPlan | tuple[str, str]],
+    graph: AirspaceGraph,
+    previous: dict[str, ArrivalSpec] | None = None,
+) -> FlightPlanIntake:
     """The arrivals of one FlightPlanArray (module docstring).
 
     Args:
@@ -120,7 +131,9 @@ def arrivals_from_flight_plans(plans: Sequence[FlightPlan | tuple[str, str]], gr
             continue
         if counts[plan.callsign] > 1:
             if plan.callsign not in {c for c, _ in rejected}:
-                rejected.append((plan.callsign, f"{counts[plan.callsign]} plans with this callsign"))
+                rejected.append(
+                    (plan.callsign, f"{counts[plan.callsign]} plans with this callsign")
+                )
             continue
         if plan.kind != FlightKind.ARRIVAL:
             en_route += 1
@@ -129,8 +142,13 @@ def arrivals_from_flight_plans(plans: Sequence[FlightPlan | tuple[str, str]], gr
         if reason:
             rejected.append((plan.callsign, reason))
             continue
-        accepted[plan.callsign] = ArrivalSpec(plan.callsign, WakeCategory(plan.wake_category), plan.icao_type,
-                                              plan.entry_fix, float(plan.expected_entry_time))
+        accepted[plan.callsign] = ArrivalSpec(
+            plan.callsign,
+            WakeCategory(plan.wake_category),
+            plan.icao_type,
+            plan.entry_fix,
+            float(plan.expected_entry_time),
+        )
         decoded[plan.callsign] = plan
     kept = []
     for callsign, _ in rejected:

@@ -19,7 +19,9 @@ import numpy as np
 from .landing_problem import LandingProblem, LandingSchedule, SolveStatus, schedule_cost
 
 
-def _best_time(low: float, high: float, target: float, early: float, late: float) -> tuple[float, float]:
+def _best_time(
+    low: float, high: float, target: float, early: float, late: float
+) -> tuple[float, float]:
     """Least-cost time in [low, high] [s] of e max(0, T - t) + l max(0, t - T) and that cost."""
     best = None
     for time in (low, min(max(target, low), high), high):
@@ -30,7 +32,9 @@ def _best_time(low: float, high: float, target: float, early: float, late: float
     return best
 
 
-def _insert(problem: LandingProblem, seek_target: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray, str | None]:
+def _insert(
+    problem: LandingProblem, seek_target: bool
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, str | None]:
     n = problem.size
     separation, cross = problem.separation.tolist(), problem.cross_separation.tolist()
     dependence = problem.runway_dependence.tolist()
@@ -47,12 +51,16 @@ def _insert(problem: LandingProblem, seek_target: bool) -> tuple[np.ndarray, np.
                 if dependence[other_runway][runway]:
                     matrix = separation if other_runway == runway else cross
                     bound = max(bound, other_time + matrix[other][aircraft])
-            for low, high, count in zip(window.lower.tolist(), window.upper.tolist(), window.holds.tolist()):
+            for low, high, count in zip(
+                window.lower.tolist(), window.upper.tolist(), window.holds.tolist()
+            ):
                 if high < bound:
                     continue
                 start = max(bound, low)
                 if seek_target:
-                    time, cost = _best_time(start, high, targets[aircraft], early[aircraft], late[aircraft])
+                    time, cost = _best_time(
+                        start, high, targets[aircraft], early[aircraft], late[aircraft]
+                    )
                 else:
                     time, cost = start, problem.aircraft_cost(aircraft, start, 0)
                 option = (cost + problem.hold_cost * count, time, runway, count)
@@ -61,7 +69,12 @@ def _insert(problem: LandingProblem, seek_target: bool) -> tuple[np.ndarray, np.
                 if not seek_target:
                     break
         if best is None:
-            return times, runways, holds, f"{problem.names[aircraft]} fits on no runway after the aircraft ahead of it"
+            return (
+                times,
+                runways,
+                holds,
+                f"{problem.names[aircraft]} fits on no runway after the aircraft ahead of it",
+            )
         _, times[aircraft], runways[aircraft], holds[aircraft] = best
         placed.append((aircraft, best[2], best[1]))
     return times, runways, holds, None
@@ -79,6 +92,14 @@ def greedy_schedule(problem: LandingProblem) -> LandingSchedule:
     for seek_target in (True, False):
         times, runways, holds, reason = _insert(problem, seek_target)
         if reason is None:
-            return LandingSchedule(SolveStatus.FEASIBLE, "greedy insertion in reference order", times, runways, holds,
-                                   schedule_cost(problem, times, holds))
-    return LandingSchedule.failure(SolveStatus.INFEASIBLE, f"greedy insertion: {reason}", problem.size)
+            return LandingSchedule(
+                SolveStatus.FEASIBLE,
+                "greedy insertion in reference order",
+                times,
+                runways,
+                holds,
+                schedule_cost(problem, times, holds),
+            )
+    return LandingSchedule.failure(
+        SolveStatus.INFEASIBLE, f"greedy insertion: {reason}", problem.size
+    )

@@ -16,10 +16,11 @@ midnight, durations in seconds).
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Sequence
 
 import numpy as np
+
 from atm_common.airspace import AirspaceGraph, ArrivalSpec
 from atm_common.scenario import Scenario, default_scenario
 from atm_common.units import MINUTE, parse_clock
@@ -89,27 +90,52 @@ def jfk_case(settings: JfkCaseSettings = JfkCaseSettings()) -> JfkCase:
     if scenario.arrivals is None:
         raise ValueError("the default scenario has no arrivals")
     start, end = settings.horizon
-    plan = plan_from_wind_model(scenario.wind, scenario.arrivals.airport, INITIAL_CONFIGURATION, NEXT_CONFIGURATIONS,
-                                start, end, settings.wind_limits)
+    plan = plan_from_wind_model(
+        scenario.wind,
+        scenario.arrivals.airport,
+        INITIAL_CONFIGURATION,
+        NEXT_CONFIGURATIONS,
+        start,
+        end,
+        settings.wind_limits,
+    )
     arrivals = tuple(a for a in scenario.arrivals.aircraft if start <= a.entry_time <= end)
     return JfkCase(scenario, scenario.arrivals.graph, arrivals, plan, settings)
 
 
-def run_stage2(case: JfkCase, arrivals: Sequence[ArrivalSpec] | None = None, stage2: Stage2Settings | None = None,
-               keep_results: bool = False, reuse_equal_partitions: bool = False) -> SwitchSweep:
+def run_stage2(
+    case: JfkCase,
+    arrivals: Sequence[ArrivalSpec] | None = None,
+    stage2: Stage2Settings | None = None,
+    keep_results: bool = False,
+    reuse_equal_partitions: bool = False,
+) -> SwitchSweep:
     """Stage 2 of the case over its switch times (optionally on other arrivals or settings)."""
     if not case.plan.feasible or not case.plan.next:
-        raise ValueError(f"Stage 1 gives no switch to optimise: {case.plan.message or 'no switch needed'}")
-    return sweep_switch_times(case.graph, case.arrivals if arrivals is None else arrivals, case.plan.initial,
-                              case.plan.next, case.plan.switch_times, stage2 or case.settings.stage2, keep_results,
-                              reuse_equal_partitions)
+        raise ValueError(
+            f"Stage 1 gives no switch to optimise: {case.plan.message or 'no switch needed'}"
+        )
+    return sweep_switch_times(
+        case.graph,
+        case.arrivals if arrivals is None else arrivals,
+        case.plan.initial,
+        case.plan.next,
+        case.plan.switch_times,
+        stage2 or case.settings.stage2,
+        keep_results,
+        reuse_equal_partitions,
+    )
 
 
-def perturbed_arrivals(arrivals: Sequence[ArrivalSpec], rng: np.random.Generator,
-                       half_width: float = 0.5 * MINUTE) -> tuple[ArrivalSpec, ...]:
+def perturbed_arrivals(
+    arrivals: Sequence[ArrivalSpec], rng: np.random.Generator, half_width: float = 0.5 * MINUTE
+) -> tuple[ArrivalSpec, ...]:
     """The arrivals with every entry time moved by U[-half_width, half_width] [s], re-sorted."""
     offsets = rng.uniform(-half_width, half_width, size=len(arrivals))
-    moved = [dataclasses.replace(a, entry_time=a.entry_time + float(d)) for a, d in zip(arrivals, offsets)]
+    moved = [
+        dataclasses.replace(a, entry_time=a.entry_time + float(d))
+        for a, d in zip(arrivals, offsets)
+    ]
     return tuple(sorted(moved, key=lambda a: a.entry_time))
 
 
@@ -138,11 +164,20 @@ class SensitivityStudy:
 
     def fraction_within(self, low: float, high: float) -> float:
         """Fraction of runs whose t_s* is in [low, high] [s]."""
-        return float(np.mean((self.best_switch_times >= low - 1e-6) & (self.best_switch_times <= high + 1e-6)))
+        return float(
+            np.mean(
+                (self.best_switch_times >= low - 1e-6) & (self.best_switch_times <= high + 1e-6)
+            )
+        )
 
 
-def sensitivity_study(case: JfkCase, runs: int = 100, seed: int = 1, half_width: float = 0.5 * MINUTE,
-                      stage2: Stage2Settings | None = None) -> SensitivityStudy:
+def sensitivity_study(
+    case: JfkCase,
+    runs: int = 100,
+    seed: int = 1,
+    half_width: float = 0.5 * MINUTE,
+    stage2: Stage2Settings | None = None,
+) -> SensitivityStudy:
     """Stage 2 on ``runs`` perturbations of the entry times, U[-half_width, half_width] [s] each.
 
     Each run solves Problem 5.8 once per distinct partition of the arrivals by the grid's
@@ -153,8 +188,12 @@ def sensitivity_study(case: JfkCase, runs: int = 100, seed: int = 1, half_width:
     best, holds, final_holds, delayed, worst, savings = [], [], [], [], [], []
     infeasible = 0
     for _ in range(runs):
-        sweep = run_stage2(case, perturbed_arrivals(case.arrivals, rng, half_width), stage2,
-                           reuse_equal_partitions=True)
+        sweep = run_stage2(
+            case,
+            perturbed_arrivals(case.arrivals, rng, half_width),
+            stage2,
+            reuse_equal_partitions=True,
+        )
         if sweep.best is None:
             infeasible += 1
             best.append(np.nan)
@@ -171,5 +210,12 @@ def sensitivity_study(case: JfkCase, runs: int = 100, seed: int = 1, half_width:
         delayed.append(sweep.best.delayed_count)
         worst.append(float(np.max(sweep.best.delays)))
         savings.append(float(finite.max() - finite.min()))
-    return SensitivityStudy(np.array(best), np.array(holds), np.array(final_holds), np.array(delayed),
-                            np.array(worst), np.array(savings), infeasible)
+    return SensitivityStudy(
+        np.array(best),
+        np.array(holds),
+        np.array(final_holds),
+        np.array(delayed),
+        np.array(worst),
+        np.array(savings),
+        infeasible,
+    )

@@ -127,8 +127,14 @@ class LandingProblem:
         separation = np.asarray(self.separation, dtype=float)
         if target.shape != (n,) or separation.shape != (n, n):
             raise ValueError(f"{n} aircraft need target_times (n,) and separation (n, n)")
-        if not np.all(np.isfinite(target)) or not np.all(np.isfinite(separation)) or np.any(separation < 0):
-            raise ValueError("target times and separations must be finite, separations non-negative")
+        if (
+            not np.all(np.isfinite(target))
+            or not np.all(np.isfinite(separation))
+            or np.any(separation < 0)
+        ):
+            raise ValueError(
+                "target times and separations must be finite, separations non-negative"
+            )
         cross = None
         if self.cross_runway_separation is not None:
             cross = np.asarray(self.cross_runway_separation, dtype=float)
@@ -139,16 +145,31 @@ class LandingProblem:
         if np.any(early + late < -1e-12):
             raise ValueError("costs must be convex: earliness + lateness >= 0")
         runway_count = len(self.runways)
-        allowed = (np.ones((n, runway_count), dtype=bool) if self.allowed_runways is None
-                   else np.asarray(self.allowed_runways, dtype=bool))
-        dependence = (np.eye(runway_count, dtype=bool) if self.runway_dependence is None
-                      else np.asarray(self.runway_dependence, dtype=bool))
+        allowed = (
+            np.ones((n, runway_count), dtype=bool)
+            if self.allowed_runways is None
+            else np.asarray(self.allowed_runways, dtype=bool)
+        )
+        dependence = (
+            np.eye(runway_count, dtype=bool)
+            if self.runway_dependence is None
+            else np.asarray(self.runway_dependence, dtype=bool)
+        )
         if allowed.shape != (n, runway_count) or (n and not np.all(allowed.any(axis=1))):
-            raise ValueError("allowed_runways must be (n, R) with at least one runway per aircraft")
-        if dependence.shape != (runway_count, runway_count) or not np.array_equal(dependence, dependence.T) \
-                or not np.all(np.diag(dependence)):
-            raise ValueError("runway_dependence must be symmetric (R, R) with True on the diagonal")
-        order = tuple(int(i) for i in self.reference_order) or tuple(int(i) for i in np.argsort(target, kind="stable"))
+            raise ValueError(
+                "allowed_runways must be (n, R) with at least one runway per aircraft"
+            )
+        if (
+            dependence.shape != (runway_count, runway_count)
+            or not np.array_equal(dependence, dependence.T)
+            or not np.all(np.diag(dependence))
+        ):
+            raise ValueError(
+                "runway_dependence must be symmetric (R, R) with True on the diagonal"
+            )
+        order = tuple(int(i) for i in self.reference_order) or tuple(
+            int(i) for i in np.argsort(target, kind="stable")
+        )
         if sorted(order) != list(range(n)):
             raise ValueError("reference_order must be a permutation of the aircraft")
         landing_order = LandingOrder(self.order)
@@ -156,15 +177,24 @@ class LandingProblem:
             if self.position_shift is None or int(self.position_shift) < 0:
                 raise ValueError("order=SHIFTED needs position_shift >= 0")
         elif self.position_shift is not None:
-            raise ValueError(f"position_shift is only meaningful with order=SHIFTED (order is {landing_order.name})")
+            raise ValueError(
+                "position_shift is only meaningful with order=SHIFTED (order is "
+                f"{landing_order.name})"
+            )
         if self.hold_cost < 0:
             raise ValueError("hold_cost must be non-negative")
         names = tuple(self.names) or tuple(f"aircraft {i}" for i in range(n))
         if len(names) != n:
             raise ValueError("names must have one entry per aircraft")
-        for name, value in (("target_times", target), ("separation", separation), ("earliness_cost", early),
-                            ("lateness_cost", late), ("allowed_runways", allowed), ("runway_dependence", dependence),
-                            ("cross_runway_separation", cross)):
+        for name, value in (
+            ("target_times", target),
+            ("separation", separation),
+            ("earliness_cost", early),
+            ("lateness_cost", late),
+            ("allowed_runways", allowed),
+            ("runway_dependence", dependence),
+            ("cross_runway_separation", cross),
+        ):
             if value is not None:
                 value.setflags(write=False)
             object.__setattr__(self, name, value)
@@ -180,18 +210,27 @@ class LandingProblem:
     @property
     def cross_separation(self) -> np.ndarray:
         """Separation between dependent different runways, shape (n, n) [s]."""
-        return self.separation if self.cross_runway_separation is None else self.cross_runway_separation
+        return (
+            self.separation
+            if self.cross_runway_separation is None
+            else self.cross_runway_separation
+        )
 
     @functools.cached_property
     def has_distinct_cross_separation(self) -> bool:
-        """Whether some pair of different dependent runways exists and the cross matrix differs there."""
-        if self.cross_runway_separation is None or not np.any(self.runway_dependence & ~np.eye(len(self.runways),
-                                                                                               dtype=bool)):
+        """Whether some pair of different dependent runways exists and the cross matrix differs
+        there."""
+        if self.cross_runway_separation is None or not np.any(
+            self.runway_dependence & ~np.eye(len(self.runways), dtype=bool)
+        ):
             return False
         return not np.array_equal(self.cross_runway_separation, self.separation)
 
-    def separation_between(self, leader: int, trailer: int, leader_runway: int, trailer_runway: int) -> float | None:
-        """Time ``trailer`` must land after ``leader`` on the given runways [s]; None when independent."""
+    def separation_between(
+        self, leader: int, trailer: int, leader_runway: int, trailer_runway: int
+    ) -> float | None:
+        """Time ``trailer`` must land after ``leader`` on the given runways [s]; None when
+        independent."""
         if not self.runway_dependence[leader_runway, trailer_runway]:
             return None
         matrix = self.separation if leader_runway == trailer_runway else self.cross_separation
@@ -215,7 +254,8 @@ class LandingProblem:
 
 
 def relative_gap(cost: float, bound: float) -> float:
-    """(cost - bound) / |cost|, HiGHS's definition of the MIP gap: 0 when equal, inf when cost is 0 and bound not."""
+    """(cost - bound) / |cost|, HiGHS's definition of the MIP gap: 0 when equal, inf when cost is 0
+    and bound not."""
     if not np.isfinite(cost) or not np.isfinite(bound):
         return float("inf")
     difference = max(0.0, cost - bound)
@@ -276,9 +316,18 @@ class LandingSchedule:
         return self.status == SolveStatus.OPTIMAL
 
     @classmethod
-    def failure(cls, status: SolveStatus, message: str, size: int, solve_time: float = 0.0) -> "LandingSchedule":
-        return cls(status, message, np.full(size, np.nan), np.full(size, -1, dtype=int), np.zeros(size, dtype=int),
-                   float("inf"), solve_time)
+    def failure(
+        cls, status: SolveStatus, message: str, size: int, solve_time: float = 0.0
+    ) -> LandingSchedule:
+        return cls(
+            status,
+            message,
+            np.full(size, np.nan),
+            np.full(size, -1, dtype=int),
+            np.zeros(size, dtype=int),
+            float("inf"),
+            solve_time,
+        )
 
 
 def schedule_cost(problem: LandingProblem, landing_times: np.ndarray, holds: np.ndarray) -> float:
@@ -288,7 +337,9 @@ def schedule_cost(problem: LandingProblem, landing_times: np.ndarray, holds: np.
     return float(np.sum(slope * gap) + problem.hold_cost * np.sum(holds))
 
 
-def separation_violations(problem: LandingProblem, schedule: LandingSchedule, tolerance: float = 1e-4) -> list[str]:
+def separation_violations(
+    problem: LandingProblem, schedule: LandingSchedule, tolerance: float = 1e-4
+) -> list[str]:
     """Every way ``schedule`` breaks ``problem``: windows, holds, runways, separation, order.
 
     The solvers' own consistency check (the tests use an independent one).
@@ -303,14 +354,23 @@ def separation_violations(problem: LandingProblem, schedule: LandingSchedule, to
         if needed is None:
             problems.append(f"{problem.names[i]} lands at {times[i]:.3f} s, outside its window")
         elif needed != holds[i]:
-            problems.append(f"{problem.names[i]} has {holds[i]} holds, its landing time needs {needed}")
-        if not (0 <= runways[i] < len(problem.runways)) or not problem.allowed_runways[i, runways[i]]:
+            problems.append(
+                f"{problem.names[i]} has {holds[i]} holds, its landing time needs {needed}"
+            )
+        if (
+            not (0 <= runways[i] < len(problem.runways))
+            or not problem.allowed_runways[i, runways[i]]
+        ):
             problems.append(f"{problem.names[i]} is on a runway it may not use")
     position = {aircraft: place for place, aircraft in enumerate(problem.reference_order)}
     fixed_order = problem.order == LandingOrder.FIXED
     for i in range(problem.size):
         for j in range(problem.size):
-            needed = None if i == j else problem.separation_between(i, j, int(runways[i]), int(runways[j]))
+            needed = (
+                None
+                if i == j
+                else problem.separation_between(i, j, int(runways[i]), int(runways[j]))
+            )
             if needed is None:
                 continue
             if fixed_order:
@@ -318,12 +378,18 @@ def separation_violations(problem: LandingProblem, schedule: LandingSchedule, to
             else:
                 leader_first = times[i] < times[j] or (times[i] == times[j] and i < j)
             if leader_first and times[j] < times[i] + needed - tolerance:
-                problems.append(f"{problem.names[j]} lands {times[j] - times[i]:.3f} s after {problem.names[i]}, "
-                                f"needs {needed:.3f} s")
+                problems.append(
+                    f"{problem.names[j]} lands {times[j] - times[i]:.3f} s after "
+                    f"{problem.names[i]}, "
+                    f"needs {needed:.3f} s"
+                )
     if problem.order == LandingOrder.SHIFTED:
         for i in range(problem.size):
-            dependent = [j for j in range(problem.size)
-                         if j != i and problem.runway_dependence[runways[i], runways[j]]]
+            dependent = [
+                j
+                for j in range(problem.size)
+                if j != i and problem.runway_dependence[runways[i], runways[j]]
+            ]
             place = sum(1 for j in dependent if times[j] < times[i])
             reference = sum(1 for j in dependent if position[j] < position[i])
             if abs(place - reference) > problem.position_shift:

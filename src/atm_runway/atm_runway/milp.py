@@ -65,7 +65,14 @@ import scipy.sparse
 
 from .exact import solve_fixed_order
 from .greedy import greedy_schedule
-from .landing_problem import LandingOrder, LandingProblem, LandingSchedule, SolveStatus, relative_gap, schedule_cost
+from .landing_problem import (
+    LandingOrder,
+    LandingProblem,
+    LandingSchedule,
+    SolveStatus,
+    relative_gap,
+    schedule_cost,
+)
 
 try:  # HiGHS prints its banner once per process on the first Highs(); that is all it prints here.
     import highspy
@@ -125,7 +132,7 @@ class _Model:
         self.entries_col.extend(columns)
         self.entries_value.extend(values)
 
-    def to_highs(self) -> "highspy.HighsLp":
+    def to_highs(self) -> highspy.HighsLp:
         lp = highspy.HighsLp()
         lp.num_col_ = len(self.cost)
         lp.num_row_ = len(self.row_lower)
@@ -136,16 +143,21 @@ class _Model:
         lp.row_upper_ = np.asarray(self.row_upper, dtype=float)
         lp.offset_ = self.offset
         matrix = scipy.sparse.csc_matrix(
-            (np.asarray(self.entries_value, dtype=float), (np.asarray(self.entries_row, dtype=int),
-                                                           np.asarray(self.entries_col, dtype=int))),
-            shape=(lp.num_row_, lp.num_col_))
+            (
+                np.asarray(self.entries_value, dtype=float),
+                (np.asarray(self.entries_row, dtype=int), np.asarray(self.entries_col, dtype=int)),
+            ),
+            shape=(lp.num_row_, lp.num_col_),
+        )
         matrix.sum_duplicates()
         lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
         lp.a_matrix_.start_ = matrix.indptr.astype(np.int32)
         lp.a_matrix_.index_ = matrix.indices.astype(np.int32)
         lp.a_matrix_.value_ = matrix.data
-        lp.integrality_ = [highspy.HighsVarType.kInteger if flag else highspy.HighsVarType.kContinuous
-                           for flag in self.integer]
+        lp.integrality_ = [
+            highspy.HighsVarType.kInteger if flag else highspy.HighsVarType.kContinuous
+            for flag in self.integer
+        ]
         return lp
 
 
@@ -157,16 +169,20 @@ class _Layout:
     pieces: list[list[int] | None]
     runway: list[dict[int, int] | None]
     order: list[tuple[int, int, int]] = field(default_factory=list)  # (a, b, column of d_ab)
-    #: Per aircraft, its cost as a non-negative sum of (column, coefficient), or None where a cost may be negative.
+    #: Per aircraft, its cost as a non-negative sum of (column, coefficient), or None where a cost
+    #: may be negative.
     cost_terms: list[list[tuple[int, float]] | None] = field(default_factory=list)
 
 
 INF = float("inf")
-#: A relation indicator: a constant 0/1 or a column, with the separations it brings (a leads, b leads) [s].
+#: A relation indicator: a constant 0/1 or a column, with the separations it brings (a leads, b
+#: leads) [s].
 _Term = tuple[float | int, float, float]
 
 
-def build_model(problem: LandingProblem, settings: MilpSettings = MilpSettings()) -> tuple[_Model, _Layout, float]:
+def build_model(
+    problem: LandingProblem, settings: MilpSettings = MilpSettings()
+) -> tuple[_Model, _Layout, float]:
     """The MILP of ``problem`` (see the module docstring).
 
     Returns:
@@ -196,12 +212,18 @@ def build_model(problem: LandingProblem, settings: MilpSettings = MilpSettings()
     fixed = allowed.sum(axis=1) == 1
     surely = may & fixed[:, None] & fixed[None, :]
     implied = np.zeros((n, n), dtype=bool)
-    if fixed_order and n > 2 and problem.separation_is_metric and not problem.has_distinct_cross_separation:
+    if (
+        fixed_order
+        and n > 2
+        and problem.separation_is_metric
+        and not problem.has_distinct_cross_separation
+    ):
         implied = (surely.astype(int) @ surely.astype(int)) > 0
     displacement: list[list[tuple[int, float]]] = [[] for _ in range(n)]
     displacement_constant = np.zeros(n)
     for first_place, second_place in zip(*np.nonzero(may & ~implied)):
-        a, b = int(ranked[first_place]), int(ranked[second_place])  # a precedes b in the reference order
+        # a precedes b in the reference order
+        a, b = int(ranked[first_place]), int(ranked[second_place])
         terms = _relation_terms(model, problem, layout, a, b, exact=positions_limited)
         if not terms:
             continue
@@ -215,17 +237,31 @@ def build_model(problem: LandingProblem, settings: MilpSettings = MilpSettings()
             _conditional_separation(model, layout, terms, a, b, earliest, latest, leader_is_a=True)
         elif b_only and not a_only:
             order = 0.0
-            _conditional_separation(model, layout, terms, a, b, earliest, latest, leader_is_a=False)
-        elif a_only and b_only:          # they can never be dependent
+            _conditional_separation(
+                model, layout, terms, a, b, earliest, latest, leader_is_a=False
+            )
+        elif a_only and b_only:  # they can never be dependent
             order = 1.0
             _conditional_separation(model, layout, terms, a, b, earliest, latest, leader_is_a=True)
-            _conditional_separation(model, layout, terms, a, b, earliest, latest, leader_is_a=False)
+            _conditional_separation(
+                model, layout, terms, a, b, earliest, latest, leader_is_a=False
+            )
         else:
             order = model.column(0.0, 0.0, 1.0, integer=True)
             layout.order.append((a, b, order))
             _ordered_separation(model, layout, terms, a, b, order, earliest, latest)
-        _pair_cost_cut(model, problem, layout, terms, a, b, earliest, latest,
-                       a_may_lead=not (b_only and not a_only) or fixed_order, b_may_lead=not fixed_order and not a_only)
+        _pair_cost_cut(
+            model,
+            problem,
+            layout,
+            terms,
+            a,
+            b,
+            earliest,
+            latest,
+            a_may_lead=not (b_only and not a_only) or fixed_order,
+            b_may_lead=not fixed_order and not a_only,
+        )
         if positions_limited:
             overtaken = _overtaken(model, order, terms)
             if isinstance(overtaken, float):
@@ -240,14 +276,25 @@ def build_model(problem: LandingProblem, settings: MilpSettings = MilpSettings()
         for i in range(n):
             low, high = -shift - displacement_constant[i], shift - displacement_constant[i]
             if displacement[i]:
-                model.row([c for c, _ in displacement[i]], [v for _, v in displacement[i]], low, high)
+                model.row(
+                    [c for c, _ in displacement[i]], [v for _, v in displacement[i]], low, high
+                )
             elif not low <= 0.0 <= high:
-                model.infeasible = f"{problem.names[i]} cannot keep within {shift} places of its reference position"
+                model.infeasible = (
+                    f"{problem.names[i]} cannot keep within {shift} places "
+                    "of its reference position"
+                )
     return model, layout, origin
 
 
-def _aircraft_columns(model: _Model, problem: LandingProblem, layout: _Layout, origin: float,
-                      earliest: np.ndarray, latest: np.ndarray) -> None:
+def _aircraft_columns(
+    model: _Model,
+    problem: LandingProblem,
+    layout: _Layout,
+    origin: float,
+    earliest: np.ndarray,
+    latest: np.ndarray,
+) -> None:
     """Time, earliness/lateness, window-piece and runway columns of every aircraft."""
     target = problem.target_times - origin
     for i in range(problem.size):
@@ -262,13 +309,18 @@ def _aircraft_columns(model: _Model, problem: LandingProblem, layout: _Layout, o
             earliness = model.column(early, 0.0, max(0.0, target[i] - earliest[i]))
             lateness = model.column(late, 0.0, max(0.0, latest[i] - target[i]))
             model.row([t, lateness, earliness], [1.0, -1.0, 1.0], target[i], target[i])
-            layout.cost_terms.append([(earliness, early), (lateness, late)] if early >= 0 else None)
+            layout.cost_terms.append(
+                [(earliness, early), (lateness, late)] if early >= 0 else None
+            )
         window = problem.windows[i]
         if len(window) == 1:
             layout.pieces.append(None)
             model.offset += problem.hold_cost * float(window.holds[0])
         else:
-            pieces = [model.column(problem.hold_cost * float(k), 0.0, 1.0, integer=True) for k in window.holds]
+            pieces = [
+                model.column(problem.hold_cost * float(k), 0.0, 1.0, integer=True)
+                for k in window.holds
+            ]
             layout.pieces.append(pieces)
             model.row(pieces, [1.0] * len(pieces), 1.0, 1.0)
             model.row([t] + pieces, [1.0] + [-(a - origin) for a in window.lower], 0.0, INF)
@@ -282,8 +334,9 @@ def _aircraft_columns(model: _Model, problem: LandingProblem, layout: _Layout, o
             model.row(list(choice.values()), [1.0] * len(choice), 1.0, 1.0)
 
 
-def _relation_terms(model: _Model, problem: LandingProblem, layout: _Layout, a: int, b: int,
-                    exact: bool) -> list[_Term]:
+def _relation_terms(
+    model: _Model, problem: LandingProblem, layout: _Layout, a: int, b: int, exact: bool
+) -> list[_Term]:
     """Indicators of how a and b may be dependent, with the separations each brings.
 
     One indicator per relation with its own separation: same runway (``separation``) and,
@@ -307,16 +360,22 @@ def _relation_terms(model: _Model, problem: LandingProblem, layout: _Layout, a: 
     return terms
 
 
-def _indicator(model: _Model, layout: _Layout, a: int, b: int, pairs: list[tuple[int, int]],
-               exact: bool) -> float | int:
-    """1.0 when both runways are fixed and related, else a column z over the runway pairs (see _relation_terms)."""
+def _indicator(
+    model: _Model, layout: _Layout, a: int, b: int, pairs: list[tuple[int, int]], exact: bool
+) -> float | int:
+    """1.0 when both runways are fixed and related, else a column z over the runway pairs (see
+    _relation_terms)."""
     if layout.runway[a] is None and layout.runway[b] is None:
-        return 1.0  # a fixed runway counts as y = 1, and a related pair of fixed runways is listed once
+        # a fixed runway counts as y = 1, and a related pair of fixed runways is listed once
+        return 1.0
     indicator = model.column(0.0, 0.0, 1.0)
     products = []
     for r, q in pairs:
-        terms = [layout.runway[aircraft][runway] for aircraft, runway in ((a, r), (b, q))
-                 if layout.runway[aircraft] is not None]
+        terms = [
+            layout.runway[aircraft][runway]
+            for aircraft, runway in ((a, r), (b, q))
+            if layout.runway[aircraft] is not None
+        ]
         fixed_ones = 2 - len(terms)
         if not exact:
             model.row([indicator] + terms, [1.0] + [-1.0] * len(terms), fixed_ones - 1.0, INF)
@@ -331,20 +390,32 @@ def _indicator(model: _Model, layout: _Layout, a: int, b: int, pairs: list[tuple
     return indicator
 
 
-def _cannot_lead(problem: LandingProblem, terms: list[_Term], leader: int, trailer: int, earliest: np.ndarray,
-                 latest: np.ndarray, lead: int) -> bool:
-    """Whether ``leader`` can never land first while dependent on ``trailer``: E_leader + sep > L_trailer
+def _cannot_lead(
+    problem: LandingProblem,
+    terms: list[_Term],
+    leader: int,
+    trailer: int,
+    earliest: np.ndarray,
+    latest: np.ndarray,
+    lead: int,
+) -> bool:
+    """Whether ``leader`` can never land first while dependent on ``trailer``: E_leader + sep >
+    L_trailer
     for every relation, or it can never land first at all (L_trailer < E_leader).
 
-    ``lead`` picks the separation of each term with ``leader`` in front (1: the first of (a, b), 2: the second).
+    ``lead`` picks the separation of each term with ``leader`` in front (1: the first of (a, b), 2:
+    the second).
     """
     if latest[trailer] < earliest[leader]:
         return True
     return all(earliest[leader] + term[lead] > latest[trailer] + 1e-9 for term in terms)
 
 
-def _move_indicators(terms: list[_Term], coefficients: list[float], columns: list[int], values: list[float]) -> float:
-    """For a row ``... >= sum_k coefficient_k z_k``: appends -coefficient z of the column indicators to
+def _move_indicators(
+    terms: list[_Term], coefficients: list[float], columns: list[int], values: list[float]
+) -> float:
+    """For a row ``... >= sum_k coefficient_k z_k``: appends -coefficient z of the column
+    indicators to
     the row's columns and values, and returns the right-hand side of the constant ones."""
     constant = 0.0
     for (indicator, *_), coefficient in zip(terms, coefficients):
@@ -356,9 +427,18 @@ def _move_indicators(terms: list[_Term], coefficients: list[float], columns: lis
     return constant
 
 
-def _conditional_separation(model: _Model, layout: _Layout, terms: list[_Term], a: int, b: int,
-                            earliest: np.ndarray, latest: np.ndarray, leader_is_a: bool) -> None:
-    """t_trail >= t_lead + sum (sep + M) z - M with M = max(0, L_lead - E_trail): binds only when dependent."""
+def _conditional_separation(
+    model: _Model,
+    layout: _Layout,
+    terms: list[_Term],
+    a: int,
+    b: int,
+    earliest: np.ndarray,
+    latest: np.ndarray,
+    leader_is_a: bool,
+) -> None:
+    """t_trail >= t_lead + sum (sep + M) z - M with M = max(0, L_lead - E_trail): binds only when
+    dependent."""
     leader, trailer, lead = (a, b, 1) if leader_is_a else (b, a, 2)
     slack = max(0.0, latest[leader] - earliest[trailer])
     if earliest[trailer] - latest[leader] >= max(term[lead] for term in terms):
@@ -368,8 +448,16 @@ def _conditional_separation(model: _Model, layout: _Layout, terms: list[_Term], 
     model.row(columns, values, rhs, INF)
 
 
-def _ordered_separation(model: _Model, layout: _Layout, terms: list[_Term], a: int, b: int, order: int,
-                        earliest: np.ndarray, latest: np.ndarray) -> None:
+def _ordered_separation(
+    model: _Model,
+    layout: _Layout,
+    terms: list[_Term],
+    a: int,
+    b: int,
+    order: int,
+    earliest: np.ndarray,
+    latest: np.ndarray,
+) -> None:
     """The pair of big-M rows of a free order d (1: a first), each M tightened from the windows."""
     for leader, trailer, lead in ((a, b, 1), (b, a, 2)):
         big_m = latest[leader] - earliest[trailer] + max(term[lead] for term in terms)
@@ -388,7 +476,8 @@ def _ordered_separation(model: _Model, layout: _Layout, terms: list[_Term], a: i
 
 
 def _spreading_cost(rates: list[tuple[float, float]], deficit: float) -> float:
-    """min sum r_k x_k subject to sum x_k >= deficit, 0 <= x_k <= capacity_k, for rates r_k >= 0 (inf if short)."""
+    """min sum r_k x_k subject to sum x_k >= deficit, 0 <= x_k <= capacity_k, for rates r_k >= 0
+    (inf if short)."""
     total = 0.0
     for rate, capacity in sorted(rates):
         step = min(deficit, capacity)
@@ -399,8 +488,18 @@ def _spreading_cost(rates: list[tuple[float, float]], deficit: float) -> float:
     return INF
 
 
-def _pair_cost_cut(model: _Model, problem: LandingProblem, layout: _Layout, terms: list[_Term], a: int, b: int,
-                   earliest: np.ndarray, latest: np.ndarray, a_may_lead: bool, b_may_lead: bool) -> None:
+def _pair_cost_cut(
+    model: _Model,
+    problem: LandingProblem,
+    layout: _Layout,
+    terms: list[_Term],
+    a: int,
+    b: int,
+    earliest: np.ndarray,
+    latest: np.ndarray,
+    a_may_lead: bool,
+    b_may_lead: bool,
+) -> None:
     """c_a + c_b >= P_ab * (a and b dependent), P_ab the least cost of the two aircraft alone.
 
     Valid because dropping the other aircraft from a schedule leaves a schedule of the
@@ -409,7 +508,12 @@ def _pair_cost_cut(model: _Model, problem: LandingProblem, layout: _Layout, term
     non-negative (earliness and lateness costs >= 0) and single-interval windows.
     """
     costs_a, costs_b = layout.cost_terms[a], layout.cost_terms[b]
-    if costs_a is None or costs_b is None or layout.pieces[a] is not None or layout.pieces[b] is not None:
+    if (
+        costs_a is None
+        or costs_b is None
+        or layout.pieces[a] is not None
+        or layout.pieces[b] is not None
+    ):
         return
     target_a, target_b = float(problem.target_times[a]), float(problem.target_times[b])
     window_a, window_b = problem.windows[a], problem.windows[b]
@@ -422,9 +526,16 @@ def _pair_cost_cut(model: _Model, problem: LandingProblem, layout: _Layout, term
         deficit = min(term[lead] for term in terms) - (target_t - target_l)
         if deficit <= 0:
             return
-        best = min(best, _spreading_cost([(float(problem.earliness_cost[leader]), target_l - window_l.earliest),
-                                          (float(problem.lateness_cost[trailer]), window_t.latest - target_t)],
-                                         deficit))
+        best = min(
+            best,
+            _spreading_cost(
+                [
+                    (float(problem.earliness_cost[leader]), target_l - window_l.earliest),
+                    (float(problem.lateness_cost[trailer]), window_t.latest - target_t),
+                ],
+                deficit,
+            ),
+        )
     if not np.isfinite(best) or best <= 0:
         return
     columns = [c for c, _ in costs_a + costs_b]
@@ -437,8 +548,11 @@ def _pair_cost_cut(model: _Model, problem: LandingProblem, layout: _Layout, term
 CLUSTER_CUT_SHARE = 0.1
 
 
-def _cluster_cuts(model: _Model, problem: LandingProblem, layout: _Layout, budget: float, largest: int = 2) -> None:
-    """sum_{i in W} c_i >= OPT(W) for runs W of R + 1 .. R + ``largest`` aircraft consecutive by target.
+def _cluster_cuts(
+    model: _Model, problem: LandingProblem, layout: _Layout, budget: float, largest: int = 2
+) -> None:
+    """sum_{i in W} c_i >= OPT(W) for runs W of R + 1 .. R + ``largest`` aircraft consecutive by
+    target.
 
     OPT(W), the least cost of W alone on all the runways, bounds what W costs in any
     schedule of everyone (dropping aircraft keeps a schedule valid). Made where every
@@ -449,25 +563,36 @@ def _cluster_cuts(model: _Model, problem: LandingProblem, layout: _Layout, budge
     deadline = _time.perf_counter() + budget
     runway_count = len(problem.runways)
     n = problem.size
-    if not problem.allowed_runways.all() or not np.array_equal(problem.runway_dependence, np.eye(runway_count)) \
-            or any(terms is None for terms in layout.cost_terms) or any(p is not None for p in layout.pieces):
+    if (
+        not problem.allowed_runways.all()
+        or not np.array_equal(problem.runway_dependence, np.eye(runway_count))
+        or any(terms is None for terms in layout.cost_terms)
+        or any(p is not None for p in layout.pieces)
+    ):
         return
     by_target = np.argsort(problem.target_times, kind="stable")
-    apart = np.abs(problem.target_times[:, None] - problem.target_times[None, :]) \
-        >= np.maximum(problem.separation, problem.separation.T)
+    apart = np.abs(problem.target_times[:, None] - problem.target_times[None, :]) >= np.maximum(
+        problem.separation, problem.separation.T
+    )
     for size in range(max(3, runway_count + 1), runway_count + 1 + largest):
         for start in range(0, n - size + 1):
-            members = [int(i) for i in by_target[start:start + size]]
+            members = [int(i) for i in by_target[start : start + size]]
             if apart[np.ix_(members, members)].sum() == size * (size - 1):
-                continue   # all on target on one runway is a schedule: OPT(W) = 0
-            sub = LandingProblem(tuple(problem.windows[i] for i in members), problem.target_times[members],
-                                 problem.separation[np.ix_(members, members)],
-                                 earliness_cost=problem.earliness_cost[members],
-                                 lateness_cost=problem.lateness_cost[members], runways=problem.runways)
+                continue  # all on target on one runway is a schedule: OPT(W) = 0
+            sub = LandingProblem(
+                tuple(problem.windows[i] for i in members),
+                problem.target_times[members],
+                problem.separation[np.ix_(members, members)],
+                earliness_cost=problem.earliness_cost[members],
+                lateness_cost=problem.lateness_cost[members],
+                runways=problem.runways,
+            )
             remaining = deadline - _time.perf_counter()
             if remaining <= 0:
                 return
-            alone = solve_milp(sub, MilpSettings(time_limit=min(1.0, remaining), cluster_cuts=False))
+            alone = solve_milp(
+                sub, MilpSettings(time_limit=min(1.0, remaining), cluster_cuts=False)
+            )
             bound = alone.cost if alone.optimal else alone.bound
             if not np.isfinite(bound) or bound <= 1e-9:
                 continue
@@ -485,7 +610,9 @@ def _interchangeable_runways(problem: LandingProblem) -> list[list[int]]:
     dependence = problem.runway_dependence
     by_column: dict[bytes, list[int]] = {}
     for r in range(runway_count):
-        by_column.setdefault(np.ascontiguousarray(problem.allowed_runways[:, r]).tobytes(), []).append(r)
+        by_column.setdefault(
+            np.ascontiguousarray(problem.allowed_runways[:, r]).tobytes(), []
+        ).append(r)
     groups = []
     for members in by_column.values():
         if len(members) < 2:
@@ -503,7 +630,8 @@ def _interchangeable_runways(problem: LandingProblem) -> list[list[int]]:
 
 
 def _break_runway_symmetry(model: _Model, problem: LandingProblem, layout: _Layout) -> None:
-    """Number each set of interchangeable runways in the order of their first aircraft (see the module docstring)."""
+    """Number each set of interchangeable runways in the order of their first aircraft (see the
+    module docstring)."""
     for group in _interchangeable_runways(problem):
         users = [a for a in problem.reference_order if problem.allowed_runways[a, group[0]]]
         if not users or layout.runway[users[0]] is None:
@@ -511,7 +639,7 @@ def _break_runway_symmetry(model: _Model, problem: LandingProblem, layout: _Layo
         for k, user in enumerate(users):
             for j in range(1, len(group)):
                 column = layout.runway[user][group[j]]
-                if k < j:    # fewer than j aircraft before: runway j cannot be open yet
+                if k < j:  # fewer than j aircraft before: runway j cannot be open yet
                     model.upper[column] = 0.0
                     continue
                 earlier = [layout.runway[u][group[j - 1]] for u in users[:k]]
@@ -519,7 +647,8 @@ def _break_runway_symmetry(model: _Model, problem: LandingProblem, layout: _Layo
 
 
 def symmetric_runway_labels(problem: LandingProblem, runway_indices: np.ndarray) -> np.ndarray:
-    """The same schedule with each interchangeable runway set numbered by first aircraft (as the MILP requires)."""
+    """The same schedule with each interchangeable runway set numbered by first aircraft (as the
+    MILP requires)."""
     relabelled = np.asarray(runway_indices, dtype=int).copy()
     for group in _interchangeable_runways(problem):
         users = [a for a in problem.reference_order if problem.allowed_runways[a, group[0]]]
@@ -551,17 +680,21 @@ def _overtaken(model: _Model, order: float | int, terms: list[_Term]) -> float |
         if constant == 0 and len(columns) == 1:
             return columns[0]
     overtaken = model.column(0.0, 0.0, 1.0)
-    if isinstance(order, float):   # b first: overtaken exactly when dependent
+    if isinstance(order, float):  # b first: overtaken exactly when dependent
         model.row([overtaken] + columns, [1.0] + [-1.0] * len(columns), constant, constant)
         return overtaken
     # o >= dep - d, o <= dep, o <= 1 - d
-    model.row([overtaken] + columns + [order], [1.0] + [-1.0] * len(columns) + [1.0], constant, INF)
+    model.row(
+        [overtaken] + columns + [order], [1.0] + [-1.0] * len(columns) + [1.0], constant, INF
+    )
     model.row([overtaken] + columns, [1.0] + [-1.0] * len(columns), -INF, constant)
     model.row([overtaken, order], [1.0, 1.0], -INF, 1.0)
     return overtaken
 
 
-def mip_start(problem: LandingProblem, layout: _Layout, start: LandingSchedule) -> tuple[np.ndarray, np.ndarray]:
+def mip_start(
+    problem: LandingProblem, layout: _Layout, start: LandingSchedule
+) -> tuple[np.ndarray, np.ndarray]:
     """The integer columns of a schedule: window pieces, runways (numbered as the symmetry breaking
     requires) and pair orders; HiGHS completes the continuous ones with an LP.
 
@@ -593,15 +726,21 @@ def mip_start(problem: LandingProblem, layout: _Layout, start: LandingSchedule) 
 def starting_schedule(problem: LandingProblem) -> LandingSchedule:
     """The MIP start: the exact first-come-first-served optimum where ``exact.solve_fixed_order``
     applies (FIXED order, non-decreasing costs, metric separation), else greedy insertion."""
-    if problem.order == LandingOrder.FIXED and problem.has_monotone_costs() and problem.separation_is_metric \
-            and not problem.has_distinct_cross_separation:
+    if (
+        problem.order == LandingOrder.FIXED
+        and problem.has_monotone_costs()
+        and problem.separation_is_metric
+        and not problem.has_distinct_cross_separation
+    ):
         start = solve_fixed_order(problem)
         if start.ok:
             return start
     return greedy_schedule(problem)
 
 
-def solve_milp(problem: LandingProblem, settings: MilpSettings = MilpSettings()) -> LandingSchedule:
+def solve_milp(
+    problem: LandingProblem, settings: MilpSettings = MilpSettings()
+) -> LandingSchedule:
     """Solve a LandingProblem with HiGHS, to optimality unless a limit stops it.
 
     Returns:
@@ -613,15 +752,26 @@ def solve_milp(problem: LandingProblem, settings: MilpSettings = MilpSettings())
     started = _time.perf_counter()
     n = problem.size
     if n == 0:
-        return LandingSchedule(SolveStatus.OPTIMAL, "", np.zeros(0), np.zeros(0, dtype=int), np.zeros(0, dtype=int),
-                               0.0, 0.0)
+        return LandingSchedule(
+            SolveStatus.OPTIMAL,
+            "",
+            np.zeros(0),
+            np.zeros(0, dtype=int),
+            np.zeros(0, dtype=int),
+            0.0,
+            0.0,
+        )
     model, layout, origin = build_model(problem, settings)
     if model.infeasible:
-        return LandingSchedule.failure(SolveStatus.INFEASIBLE, model.infeasible, n, _time.perf_counter() - started)
+        return LandingSchedule.failure(
+            SolveStatus.INFEASIBLE, model.infeasible, n, _time.perf_counter() - started
+        )
     highs = highspy.Highs()
     highs.setOptionValue("output_flag", False)
     highs.setOptionValue("mip_rel_gap", settings.mip_rel_gap)
-    highs.setOptionValue("time_limit", max(1e-3, settings.time_limit - (_time.perf_counter() - started)))
+    highs.setOptionValue(
+        "time_limit", max(1e-3, settings.time_limit - (_time.perf_counter() - started))
+    )
     highs.setOptionValue("primal_feasibility_tolerance", settings.feasibility_tolerance)
     highs.setOptionValue("mip_feasibility_tolerance", settings.feasibility_tolerance)
     highs.setOptionValue("threads", settings.threads)
@@ -636,17 +786,33 @@ def solve_milp(problem: LandingProblem, settings: MilpSettings = MilpSettings())
     status = highs.getModelStatus()
     info = highs.getInfo()
     elapsed = _time.perf_counter() - started
-    if status in (highspy.HighsModelStatus.kInfeasible, highspy.HighsModelStatus.kUnboundedOrInfeasible):
-        return LandingSchedule.failure(SolveStatus.INFEASIBLE, "HiGHS: the landing problem is infeasible", n, elapsed)
+    if status in (
+        highspy.HighsModelStatus.kInfeasible,
+        highspy.HighsModelStatus.kUnboundedOrInfeasible,
+    ):
+        return LandingSchedule.failure(
+            SolveStatus.INFEASIBLE, "HiGHS: the landing problem is infeasible", n, elapsed
+        )
     has_solution = info.primal_solution_status == 2  # kSolutionStatusFeasible
     if status != highspy.HighsModelStatus.kOptimal and not has_solution:
-        if start is not None and start.ok:   # stopped before it took the start in: the start is the best known
+        # stopped before it took the start in: the start is the best known
+        if start is not None and start.ok:
             bound = float(info.mip_dual_bound) if np.isfinite(info.mip_dual_bound) else -INF
-            return dataclasses.replace(start, status=SolveStatus.FEASIBLE, bound=min(bound, start.cost), gap=None,
-                                       message=f"HiGHS: {highs.modelStatusToString(status)} before a schedule of its "
-                                               "own; the starting schedule", solve_time=elapsed)
-        return LandingSchedule.failure(SolveStatus.FAILED, f"HiGHS: {highs.modelStatusToString(status)}, no schedule",
-                                       n, elapsed)
+            return dataclasses.replace(
+                start,
+                status=SolveStatus.FEASIBLE,
+                bound=min(bound, start.cost),
+                gap=None,
+                message=f"HiGHS: {highs.modelStatusToString(status)} before a schedule of its "
+                "own; the starting schedule",
+                solve_time=elapsed,
+            )
+        return LandingSchedule.failure(
+            SolveStatus.FAILED,
+            f"HiGHS: {highs.modelStatusToString(status)}, no schedule",
+            n,
+            elapsed,
+        )
     values = np.asarray(highs.getSolution().col_value)
     times = values[layout.time] + origin
     runways = np.empty(n, dtype=int)
@@ -661,14 +827,25 @@ def solve_milp(problem: LandingProblem, settings: MilpSettings = MilpSettings())
         fewest = window.holds_at(float(times[i]), tolerance=1e-6)
         if fewest is None:  # numerically just outside: take the piece HiGHS chose
             pieces = layout.pieces[i]
-            fewest = int(window.holds[0]) if pieces is None else int(window.holds[int(np.argmax(values[pieces]))])
+            fewest = (
+                int(window.holds[0])
+                if pieces is None
+                else int(window.holds[int(np.argmax(values[pieces]))])
+            )
         holds[i] = fewest
     cost = schedule_cost(problem, times, holds)
     elapsed = _time.perf_counter() - started
     if status == highspy.HighsModelStatus.kOptimal:
         return LandingSchedule(SolveStatus.OPTIMAL, "", times, runways, holds, cost, elapsed)
     bound = min(float(info.mip_dual_bound), cost)
-    return LandingSchedule(SolveStatus.FEASIBLE,
-                           f"HiGHS: {highs.modelStatusToString(status)}; best schedule found, "
-                           f"gap {100 * relative_gap(cost, bound):.2f} %", times, runways, holds, cost, elapsed,
-                           bound=bound)
+    return LandingSchedule(
+        SolveStatus.FEASIBLE,
+        f"HiGHS: {highs.modelStatusToString(status)}; best schedule found, "
+        f"gap {100 * relative_gap(cost, bound):.2f} %",
+        times,
+        runways,
+        holds,
+        cost,
+        elapsed,
+        bound=bound,
+    )

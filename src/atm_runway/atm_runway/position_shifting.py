@@ -34,31 +34,46 @@ import time as _time
 
 import numpy as np
 
-from .landing_problem import LandingOrder, LandingProblem, LandingSchedule, SolveStatus, schedule_cost
+from .landing_problem import (
+    LandingOrder,
+    LandingProblem,
+    LandingSchedule,
+    SolveStatus,
+    schedule_cost,
+)
 
 
 def _check_applicable(problem: LandingProblem) -> None:
     if problem.order != LandingOrder.SHIFTED:
         raise ValueError(f"position shifting needs order=SHIFTED (not {problem.order.name})")
     if not np.all(problem.runway_dependence):
-        raise ValueError("the position-shifting programme needs every runway dependent on every other "
-                         "(one landing sequence); milp.solve_milp solves the others")
+        raise ValueError(
+            "the position-shifting programme needs every runway dependent on every other "
+            "(one landing sequence); milp.solve_milp solves the others"
+        )
     if not problem.has_monotone_costs():
-        raise ValueError("the position-shifting programme needs costs non-decreasing in time "
-                         "(earliness cost <= 0 <= lateness cost)")
+        raise ValueError(
+            "the position-shifting programme needs costs non-decreasing in time "
+            "(earliness cost <= 0 <= lateness cost)"
+        )
     same, cross = problem.separation, problem.cross_separation
-    through_same = same[:, :, None] + same[None, :, :]     # [i, j, k] = S_ij + S_jk
-    through_cross = same[:, :, None] + cross[None, :, :]   # [i, j, k] = S_ij + C_jk
-    if np.any(same[:, None, :] > through_same + 1e-9) or \
-            (len(problem.runways) > 1 and np.any(cross[:, None, :] > through_cross + 1e-9)):
-        raise ValueError("the position-shifting programme needs S_ik <= S_ij + S_jk and C_ik <= S_ij + C_jk")
+    through_same = same[:, :, None] + same[None, :, :]  # [i, j, k] = S_ij + S_jk
+    through_cross = same[:, :, None] + cross[None, :, :]  # [i, j, k] = S_ij + C_jk
+    if np.any(same[:, None, :] > through_same + 1e-9) or (
+        len(problem.runways) > 1 and np.any(cross[:, None, :] > through_cross + 1e-9)
+    ):
+        raise ValueError(
+            "the position-shifting programme needs S_ik <= S_ij + S_jk and C_ik <= S_ij + C_jk"
+        )
 
 
 def solve_position_shifting(problem: LandingProblem) -> LandingSchedule:
-    """Optimal schedule under constrained position shifting (see the module docstring for when it is exact).
+    """Optimal schedule under constrained position shifting (see the module docstring for when it
+    is exact).
 
     Returns:
-        OPTIMAL with the schedule, or INFEASIBLE when no sequence within the shift fits the windows.
+        OPTIMAL with the schedule, or INFEASIBLE when no sequence within the shift fits the
+            windows.
 
     Raises:
         ValueError: outside the programme's limits.
@@ -67,24 +82,37 @@ def solve_position_shifting(problem: LandingProblem) -> LandingSchedule:
     started = _time.perf_counter()
     n, runway_count, shift = problem.size, len(problem.runways), int(problem.position_shift)
     if n == 0:
-        return LandingSchedule(SolveStatus.OPTIMAL, "", np.zeros(0), np.zeros(0, dtype=int), np.zeros(0, dtype=int),
-                               0.0, 0.0)
+        return LandingSchedule(
+            SolveStatus.OPTIMAL,
+            "",
+            np.zeros(0),
+            np.zeros(0, dtype=int),
+            np.zeros(0, dtype=int),
+            0.0,
+            0.0,
+        )
     reference = list(problem.reference_order)
     same, cross = problem.separation.tolist(), problem.cross_separation.tolist()
     allowed = [np.flatnonzero(problem.allowed_runways[a]).tolist() for a in range(n)]
-    # A label: (cost, lasts, times, history); lasts/times per runway (-1 / -inf when unused); history a linked tuple.
+    # A label: (cost, lasts, times, history); lasts/times per runway (-1 / -inf when unused);
+    # history a linked tuple.
     Label = tuple
     # Mask bit j: reference place p - k + j has landed; places before 0 count as landed.
-    stage: dict[int, list[Label]] = {(1 << shift) - 1: [(0.0, (-1,) * runway_count, (-np.inf,) * runway_count, None)]}
+    stage: dict[int, list[Label]] = {
+        (1 << shift) - 1: [(0.0, (-1,) * runway_count, (-np.inf,) * runway_count, None)]
+    }
     for place in range(n):
         following: dict[int, list[Label]] = {}
         base = place - shift
         for mask, labels in stage.items():
             if base >= 0 and not mask & 1:
-                waiting = [base]   # the aircraft at place - k can wait no longer
+                waiting = [base]  # the aircraft at place - k can wait no longer
             else:
-                waiting = [q for q in range(max(0, base), min(n, place + shift + 1))
-                           if q - base == 2 * shift or not mask >> (q - base) & 1]
+                waiting = [
+                    q
+                    for q in range(max(0, base), min(n, place + shift + 1))
+                    if q - base == 2 * shift or not mask >> (q - base) & 1
+                ]
             for q in waiting:
                 aircraft = reference[q]
                 window = problem.windows[aircraft]
@@ -101,28 +129,45 @@ def solve_position_shifting(problem: LandingProblem) -> LandingSchedule:
                         if landing is None:
                             continue
                         time, holds = landing
-                        new_lasts = lasts[:runway] + (aircraft,) + lasts[runway + 1:]
-                        new_times = times[:runway] + (time,) + times[runway + 1:]
-                        label = (cost + problem.aircraft_cost(aircraft, time, holds), new_lasts, new_times,
-                                 (aircraft, runway, time, holds, history))
+                        new_lasts = lasts[:runway] + (aircraft,) + lasts[runway + 1 :]
+                        new_times = times[:runway] + (time,) + times[runway + 1 :]
+                        label = (
+                            cost + problem.aircraft_cost(aircraft, time, holds),
+                            new_lasts,
+                            new_times,
+                            (aircraft, runway, time, holds, history),
+                        )
                         following.setdefault(next_mask, []).append(label)
         stage = {mask: _pareto(labels) for mask, labels in following.items()}
         if not stage:
-            return LandingSchedule.failure(SolveStatus.INFEASIBLE,
-                                           f"no sequence within {shift} places fits the windows (stuck at place "
-                                           f"{place})", n, _time.perf_counter() - started)
-    best = min((label for labels in stage.values() for label in labels), key=lambda label: label[0])
+            return LandingSchedule.failure(
+                SolveStatus.INFEASIBLE,
+                f"no sequence within {shift} places fits the windows (stuck at place {place})",
+                n,
+                _time.perf_counter() - started,
+            )
+    best = min(
+        (label for labels in stage.values() for label in labels), key=lambda label: label[0]
+    )
     times, runways, holds = np.full(n, np.nan), np.full(n, -1, dtype=int), np.zeros(n, dtype=int)
     history = best[3]
     while history is not None:
         aircraft, runway, time, held, history = history
         times[aircraft], runways[aircraft], holds[aircraft] = time, runway, held
-    return LandingSchedule(SolveStatus.OPTIMAL, "", times, runways, holds, schedule_cost(problem, times, holds),
-                           _time.perf_counter() - started)
+    return LandingSchedule(
+        SolveStatus.OPTIMAL,
+        "",
+        times,
+        runways,
+        holds,
+        schedule_cost(problem, times, holds),
+        _time.perf_counter() - started,
+    )
 
 
 def _pareto(labels: list[tuple]) -> list[tuple]:
-    """Labels no other one dominates: same last aircraft per runway, no later times, no higher cost."""
+    """Labels no other one dominates: same last aircraft per runway, no later times, no higher
+    cost."""
     kept: list[tuple] = []
     by_lasts: dict[tuple, list[tuple]] = {}
     for label in sorted(labels, key=lambda label: label[0]):

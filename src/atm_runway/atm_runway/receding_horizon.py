@@ -70,10 +70,11 @@ from __future__ import annotations
 import enum
 import math
 import time as _time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Sequence
 
 import numpy as np
+
 from atm_common.airspace import AirspaceGraph, ArrivalSpec, WakeCategory
 from atm_common.text import bounded
 from atm_common.wind import WindModel
@@ -100,7 +101,7 @@ class ScheduleStatus(enum.IntEnum):
     INFEASIBLE_ARRIVALS = 2
     SOLVER_FAILED = 3
     INVALID_INPUT = 4
-    FEASIBLE = 5                # a valid schedule, the best the solver found within its time limit
+    FEASIBLE = 5  # a valid schedule, the best the solver found within its time limit
 
 
 #: Outcomes with a schedule to fly.
@@ -108,7 +109,8 @@ SCHEDULED = (ScheduleStatus.OK, ScheduleStatus.FEASIBLE)
 
 
 class InvalidInput(ValueError):
-    """An input that cannot be planned on (non-finite value, edge off the graph, ...), with the reason."""
+    """An input that cannot be planned on (non-finite value, edge off the graph, ...), with the
+    reason."""
 
 
 # --------------------------------------------------------------------------- surveillance
@@ -210,7 +212,9 @@ class ArrivalTracker:
         absent_timeout: how long an arrival may be absent from the stream [s], >= 0.
     """
 
-    def __init__(self, graph: AirspaceGraph, holding_time: float, absent_timeout: float = ABSENT_TIMEOUT) -> None:
+    def __init__(
+        self, graph: AirspaceGraph, holding_time: float, absent_timeout: float = ABSENT_TIMEOUT
+    ) -> None:
         if not math.isfinite(absent_timeout) or absent_timeout < 0:
             raise ValueError(f"absent_timeout must be finite and >= 0, got {absent_timeout}")
         self.graph = graph
@@ -225,7 +229,9 @@ class ArrivalTracker:
     @property
     def absent(self) -> tuple[str, ...]:
         """Tracked arrivals the latest message did not list (kept until the timeout)."""
-        return tuple(c for c, t in self.tracks.items() if self.stamp is not None and t.time < self.stamp)
+        return tuple(
+            c for c, t in self.tracks.items() if self.stamp is not None and t.time < self.stamp
+        )
 
     def validate(self, stamp: float, observations: Sequence[ArrivalObservation]) -> None:
         """Raise InvalidInput naming the first arrival that cannot be planned on."""
@@ -237,33 +243,52 @@ class ArrivalTracker:
             if not obs.callsign or obs.callsign in seen:
                 raise InvalidInput(f"aircraft states: {name} is missing or listed twice")
             seen.add(obs.callsign)
-            for label, value in (("entry_time", obs.entry_time), ("edge_progress", obs.edge_progress),
-                                 ("true_airspeed", obs.speed), ("heading", obs.heading),
-                                 ("turn_rate", obs.turn_rate)):
+            for label, value in (
+                ("entry_time", obs.entry_time),
+                ("edge_progress", obs.edge_progress),
+                ("true_airspeed", obs.speed),
+                ("heading", obs.heading),
+                ("turn_rate", obs.turn_rate),
+            ):
                 if not math.isfinite(value):
-                    raise InvalidInput(f"aircraft states: {name} has a non-finite {label} ({value})")
+                    raise InvalidInput(
+                        f"aircraft states: {name} has a non-finite {label} ({value})"
+                    )
             if obs.wake_category not in {int(c) for c in WakeCategory}:
-                raise InvalidInput(f"aircraft states: {name} has unknown wake category {obs.wake_category}")
+                raise InvalidInput(
+                    f"aircraft states: {name} has unknown wake category {obs.wake_category}"
+                )
             edge = self.graph.edges.get((obs.edge_from, obs.edge_to))
             if edge is None:
-                raise InvalidInput(f"aircraft states: {name} flies {obs.edge_from!r}->{obs.edge_to!r}, "
-                                   "which is not an edge of the airspace graph")
+                raise InvalidInput(
+                    f"aircraft states: {name} flies {obs.edge_from!r}->{obs.edge_to!r}, "
+                    "which is not an edge of the airspace graph"
+                )
             if obs.landed:
                 continue
             if not -1e-6 <= obs.edge_progress <= edge.length + 1.0:
-                raise InvalidInput(f"aircraft states: {name} is {obs.edge_progress:.1f} m along an edge of "
-                                   f"{edge.length:.1f} m")
+                raise InvalidInput(
+                    f"aircraft states: {name} is {obs.edge_progress:.1f} m along an edge of "
+                    f"{edge.length:.1f} m"
+                )
             if obs.speed <= 0:
                 raise InvalidInput(f"aircraft states: {name} has airspeed {obs.speed:.2f} m/s")
-            if not obs.route_ahead or obs.route_ahead[0] != obs.edge_to \
-                    or not self.graph.is_route(list(obs.route_ahead)):
-                raise InvalidInput(f"aircraft states: {name}'s route {list(obs.route_ahead)} does not continue its "
-                                   f"edge to a runway node")
+            if (
+                not obs.route_ahead
+                or obs.route_ahead[0] != obs.edge_to
+                or not self.graph.is_route(list(obs.route_ahead))
+            ):
+                raise InvalidInput(
+                    f"aircraft states: {name}'s route {list(obs.route_ahead)} does not continue "
+                    "its "
+                    f"edge to a runway node"
+                )
             if obs.holding and obs.holds_remaining < 1:
                 raise InvalidInput(f"aircraft states: {name} is holding with no pattern remaining")
 
     def update(self, stamp: float, observations: Sequence[ArrivalObservation]) -> TrackerUpdate:
-        """Take one state message (all arrivals it lists); raises InvalidInput and changes nothing on bad data."""
+        """Take one state message (all arrivals it lists); raises InvalidInput and changes nothing
+        on bad data."""
         self.validate(stamp, observations)
         entered, landed = [], []
         listed = set()
@@ -284,8 +309,11 @@ class ArrivalTracker:
                 entered.append(obs.callsign)
             self._advance(track, obs, stamp)
         self.stamp = stamp if self.stamp is None else max(self.stamp, stamp)
-        vanished = [c for c, t in self.tracks.items()
-                    if c not in listed and self.stamp - t.time > self.absent_timeout]
+        vanished = [
+            c
+            for c, t in self.tracks.items()
+            if c not in listed and self.stamp - t.time > self.absent_timeout
+        ]
         for callsign in vanished:
             self.gone[callsign] = self.tracks.pop(callsign).time
         self.messages += 1
@@ -321,14 +349,25 @@ class ArrivalTracker:
         elapsed = ((outbound - obs.heading) % (2 * math.pi)) / rate
         remaining = (remaining_patterns - 1) * t_hp + (t_hp - elapsed if elapsed > 1e-6 else t_hp)
         track.node_times.setdefault(obs.edge_from, stamp - elapsed)
-        track.holds_flown[obs.edge_from] = max(track.holds_flown.get(obs.edge_from, 0), remaining_patterns)
+        track.holds_flown[obs.edge_from] = max(
+            track.holds_flown.get(obs.edge_from, 0), remaining_patterns
+        )
         return stamp + remaining
 
-    def copy(self) -> "ArrivalTracker":
+    def copy(self) -> ArrivalTracker:
         """An independent copy (a planning cycle works on one while new states keep arriving)."""
         other = ArrivalTracker(self.graph, self.holding_time, self.absent_timeout)
-        other.tracks = {c: ArrivalTrack(t.observation, t.time, dict(t.node_times), dict(t.holds_flown),
-                                        dict(t.edge_speeds), t.hold_end) for c, t in self.tracks.items()}
+        other.tracks = {
+            c: ArrivalTrack(
+                t.observation,
+                t.time,
+                dict(t.node_times),
+                dict(t.holds_flown),
+                dict(t.edge_speeds),
+                t.hold_end,
+            )
+            for c, t in self.tracks.items()
+        }
         other.landed, other.gone = dict(self.landed), dict(self.gone)
         other.stamp, other.messages = self.stamp, self.messages
         return other
@@ -340,7 +379,8 @@ class ArrivalTracker:
 # --------------------------------------------------------------------------- commands
 @dataclass(frozen=True)
 class ArrivalCommand:
-    """One instruction for the simulator (an atm_msgs/AircraftCommand of type SPEED, HOLD or RUNWAY).
+    """One instruction for the simulator (an atm_msgs/AircraftCommand of type SPEED, HOLD or
+    RUNWAY).
 
     Attributes:
         callsign: the aircraft.
@@ -391,7 +431,9 @@ class CommandLedger:
         if command.kind == "RUNWAY":
             self.runways[command.callsign] = command.runway
         elif command.kind == "HOLD":
-            self.holds[(command.callsign, command.node)] = command.holds if total_holds is None else total_holds
+            self.holds[(command.callsign, command.node)] = (
+                command.holds if total_holds is None else total_holds
+            )
         elif command.kind == "SPEED":
             self.speeds[(command.callsign, command.node)] = command.airspeed
 
@@ -421,11 +463,21 @@ class RecedingHorizonSettings:
 
     def __post_init__(self) -> None:
         if self.freeze_horizon < 0 or self.planning_horizon <= 0 or self.fixed_time_tolerance < 0:
-            raise ValueError("freeze_horizon and fixed_time_tolerance must be >= 0, planning_horizon > 0")
-        if self.stage2.runway_lanes != "designator" or self.stage2.runway_assignment not in ("optimal", "earliest"):
-            raise ValueError("the runway manager plans each runway as a lane, assignment 'optimal' or 'earliest'")
+            raise ValueError(
+                "freeze_horizon and fixed_time_tolerance must be >= 0, planning_horizon > 0"
+            )
+        if self.stage2.runway_lanes != "designator" or self.stage2.runway_assignment not in (
+            "optimal",
+            "earliest",
+        ):
+            raise ValueError(
+                "the runway manager plans each runway as a lane, assignment 'optimal' or "
+                "'earliest'"
+            )
         if self.stage2.position_shift is not None:
-            raise ValueError("the runway manager keeps first-come-first-served order (position_shift None)")
+            raise ValueError(
+                "the runway manager keeps first-come-first-served order (position_shift None)"
+            )
 
 
 @dataclass(frozen=True)
@@ -467,7 +519,8 @@ class RunwayPlan:
     """The result of one planning cycle.
 
     Attributes:
-        status, message: OK; FEASIBLE (the best schedule the solver found in its time limit); or what
+        status, message: OK; FEASIBLE (the best schedule the solver found in its time limit); or
+            what
             went wrong.
         time: planning time [s].
         current_configuration: runways in use for aircraft entering now.
@@ -510,7 +563,8 @@ class RunwayPlan:
 
     @property
     def ok(self) -> bool:
-        """A schedule to fly: OK (proven optimal for the switch chosen) or FEASIBLE (best within the time limit)."""
+        """A schedule to fly: OK (proven optimal for the switch chosen) or FEASIBLE (best within
+        the time limit)."""
         return self.status in SCHEDULED
 
 
@@ -553,7 +607,9 @@ class _Flight:
         return self.free_from > self.final_index
 
 
-def configuration_at(switches: Sequence[tuple[float, tuple[str, ...]]], time: float) -> tuple[str, ...]:
+def configuration_at(
+    switches: Sequence[tuple[float, tuple[str, ...]]], time: float
+) -> tuple[str, ...]:
     """The configuration for an aircraft entering at ``time``: the last switch at or before it."""
     chosen = switches[0][1]
     for switch_time, configuration in switches:
@@ -563,7 +619,8 @@ def configuration_at(switches: Sequence[tuple[float, tuple[str, ...]]], time: fl
 
 
 class RecedingHorizonPlanner:
-    """Stage 1 and Stage 2 of chapter 5, re-solved from the live traffic picture (see the module docstring).
+    """Stage 1 and Stage 2 of chapter 5, re-solved from the live traffic picture (see the module
+    docstring).
 
     Args:
         graph: the airspace graph.
@@ -575,20 +632,29 @@ class RecedingHorizonPlanner:
         settings: planning settings.
     """
 
-    def __init__(self, graph: AirspaceGraph, arrivals: Sequence[ArrivalSpec], initial_configuration: Sequence[str],
-                 candidate_configurations: Sequence[Sequence[str]], default_runway: str, airport: np.ndarray,
-                 settings: RecedingHorizonSettings = RecedingHorizonSettings()) -> None:
+    def __init__(
+        self,
+        graph: AirspaceGraph,
+        arrivals: Sequence[ArrivalSpec],
+        initial_configuration: Sequence[str],
+        candidate_configurations: Sequence[Sequence[str]],
+        default_runway: str,
+        airport: np.ndarray,
+        settings: RecedingHorizonSettings = RecedingHorizonSettings(),
+    ) -> None:
         self.graph = graph
         self.arrivals = tuple(sorted(arrivals, key=lambda a: a.entry_time))
         self.flight_plans = {a.callsign: a for a in self.arrivals}
         self.initial_configuration = tuple(initial_configuration)
         self.candidate_configurations = tuple(tuple(c) for c in candidate_configurations)
         for configuration in (self.initial_configuration, *self.candidate_configurations):
-            runway_nodes_of(graph, configuration)   # raises ValueError for a runway off the graph
+            runway_nodes_of(graph, configuration)  # raises ValueError for a runway off the graph
         self.airport = np.asarray(airport, dtype=float).reshape(2)
         self.settings = settings
         self.ledger = CommandLedger(default_runway)
-        self.switches: list[tuple[float, tuple[str, ...]]] = [(-math.inf, self.initial_configuration)]
+        self.switches: list[tuple[float, tuple[str, ...]]] = [
+            (-math.inf, self.initial_configuration)
+        ]
         self.committed_windows: dict[float, tuple[float, float]] = {}
         self.previous: dict[str, ScheduledFlight] = {}
         self.last_feasible: RunwayPlan | None = None
@@ -598,7 +664,8 @@ class RecedingHorizonPlanner:
 
     # ------------------------------------------------------------------ public
     def set_arrivals(self, arrivals: Sequence[ArrivalSpec]) -> bool:
-        """Replace the known flight plans (the whole set); whether anything the planner uses changed."""
+        """Replace the known flight plans (the whole set); whether anything the planner uses
+        changed."""
         arrivals = tuple(sorted(arrivals, key=lambda a: a.entry_time))
         changed = arrivals != self.arrivals
         self.arrivals = arrivals
@@ -606,7 +673,8 @@ class RecedingHorizonPlanner:
         return changed
 
     def plan(self, now: float, wind: WindModel, tracker: ArrivalTracker) -> RunwayPlan:
-        """One planning cycle at time ``now`` [s]; a feasible plan becomes the one later cycles freeze from.
+        """One planning cycle at time ``now`` [s]; a feasible plan becomes the one later cycles
+        freeze from.
 
         Never raises for bad instances: the status says what went wrong.
         """
@@ -614,22 +682,35 @@ class RecedingHorizonPlanner:
         try:
             plan = self._plan(now, wind, tracker, started)
         except PlanningError as error:
-            return RunwayPlan(error.status, error.message, now, self.configuration_in_use(now),
-                              solve_time=_time.perf_counter() - started)
+            return RunwayPlan(
+                error.status,
+                error.message,
+                now,
+                self.configuration_in_use(now),
+                solve_time=_time.perf_counter() - started,
+            )
         if plan.ok:
             self.previous = {f.callsign: f for f in plan.flights}
             self.last_feasible = plan
-            if plan.next_configuration and plan.switch_time is not None and not plan.switch_committed \
-                    and plan.switch_time <= now + self.settings.freeze_horizon:
+            if (
+                plan.next_configuration
+                and plan.switch_time is not None
+                and not plan.switch_committed
+                and plan.switch_time <= now + self.settings.freeze_horizon
+            ):
                 self.switches.append((plan.switch_time, plan.next_configuration))
-                self.committed_windows[plan.switch_time] = plan.switch_window or (plan.switch_time, plan.switch_time)
+                self.committed_windows[plan.switch_time] = plan.switch_window or (
+                    plan.switch_time,
+                    plan.switch_time,
+                )
         return plan
 
     def configuration_in_use(self, now: float) -> tuple[str, ...]:
         return configuration_at(self.switches, now)
 
     def commands_for(self, plan: RunwayPlan) -> list[ArrivalCommand]:
-        """The commands that bring every aircraft onto ``plan``'s non-frozen decisions; recorded as sent."""
+        """The commands that bring every aircraft onto ``plan``'s non-frozen decisions; recorded as
+        sent."""
         if not plan.ok:
             return []
         commands: list[ArrivalCommand] = []
@@ -645,8 +726,11 @@ class RecedingHorizonPlanner:
                 wanted, given = int(flight.holds[k]), self.ledger.holds_at(flight.callsign, node)
                 if wanted != given:
                     if k == 0 and not entered:
-                        if wanted > given:   # adds to the holds of an aircraft waiting at its entry fix
-                            command = ArrivalCommand(flight.callsign, "HOLD", node=node, holds=wanted - given)
+                        # adds to the holds of an aircraft waiting at its entry fix
+                        if wanted > given:
+                            command = ArrivalCommand(
+                                flight.callsign, "HOLD", node=node, holds=wanted - given
+                            )
                             self.ledger.record(command, total_holds=wanted)
                             commands.append(command)
                     else:
@@ -666,8 +750,11 @@ class RecedingHorizonPlanner:
         return commands
 
     # ------------------------------------------------------------------ Stage 1
-    def _stage1(self, now: float, wind: WindModel) -> tuple[tuple[str, ...], tuple[str, ...], list[float | None],
-                                                           tuple[float, float] | None, bool, str]:
+    def _stage1(
+        self, now: float, wind: WindModel
+    ) -> tuple[
+        tuple[str, ...], tuple[str, ...], list[float | None], tuple[float, float] | None, bool, str
+    ]:
         """(in use, next, candidate switch times, window, committed, note).
 
         Stage 1 looks for lambda from the time the configuration in use came into use (the
@@ -683,37 +770,68 @@ class RecedingHorizonPlanner:
         pending = [(t, c) for t, c in self.switches if t > now]
         if pending:
             switch_time, upcoming = pending[0]
-            return in_use, upcoming, [switch_time], self.committed_windows.get(switch_time), True, ""
+            return (
+                in_use,
+                upcoming,
+                [switch_time],
+                self.committed_windows.get(switch_time),
+                True,
+                "",
+            )
         if self.origin is None:
             self.origin = now
-        since = max([t for t, _ in self.switches if t <= now and math.isfinite(t)], default=self.origin)
+        since = max(
+            [t for t, _ in self.switches if t <= now and math.isfinite(t)], default=self.origin
+        )
         start = step * math.ceil(since / step - 1e-9)
         upcoming_grid = step * math.ceil(now / step - 1e-9)
         others = [c for c in self.candidate_configurations if c != in_use]
-        stage1 = plan_from_wind_model(wind, self.airport, in_use, others, start,
-                                      upcoming_grid + self.settings.planning_horizon, limits)
+        stage1 = plan_from_wind_model(
+            wind,
+            self.airport,
+            in_use,
+            others,
+            start,
+            upcoming_grid + self.settings.planning_horizon,
+            limits,
+        )
         if not stage1.feasible:
-            raise PlanningError(ScheduleStatus.NO_FEASIBLE_CONFIGURATION, f"Stage 1: {stage1.message}")
+            raise PlanningError(
+                ScheduleStatus.NO_FEASIBLE_CONFIGURATION, f"Stage 1: {stage1.message}"
+            )
         if not stage1.next:
             return in_use, (), [None], None, False, ""
         candidates = [float(t) for t in stage1.switch_times if t >= now - 1e-9]
         if candidates:
             return in_use, stage1.next, candidates, stage1.switch_window, False, ""
-        return in_use, stage1.next, [upcoming_grid], stage1.switch_window, False, \
-            f"switch overdue: the window closed at {stage1.switch_window[1]:.0f} s"
+        return (
+            in_use,
+            stage1.next,
+            [upcoming_grid],
+            stage1.switch_window,
+            False,
+            f"switch overdue: the window closed at {stage1.switch_window[1]:.0f} s",
+        )
 
     # ------------------------------------------------------------------ flights
     def _path(self, entry: str, configuration: tuple[str, ...]) -> tuple[str, ...]:
         key = (entry, configuration)
         if key not in self._paths:
-            found = [self.graph.shortest_route(entry, node) for node in runway_nodes_of(self.graph, configuration)]
+            found = [
+                self.graph.shortest_route(entry, node)
+                for node in runway_nodes_of(self.graph, configuration)
+            ]
             found = [p for p in found if p is not None]
             if not found:
-                raise PlanningError(ScheduleStatus.INVALID_INPUT,
-                                    f"no path from entry fix {entry} to the runways {list(configuration)}")
+                raise PlanningError(
+                    ScheduleStatus.INVALID_INPUT,
+                    f"no path from entry fix {entry} to the runways {list(configuration)}",
+                )
             path = tuple(min(found, key=self.graph.route_length))
             if len(path) < 2:
-                raise PlanningError(ScheduleStatus.INVALID_INPUT, f"entry fix {entry} is a runway node")
+                raise PlanningError(
+                    ScheduleStatus.INVALID_INPUT, f"entry fix {entry} is a runway node"
+                )
             self._paths[key] = path
         return self._paths[key]
 
@@ -722,28 +840,40 @@ class RecedingHorizonPlanner:
         if spec is not None:
             return spec
         assert flight is not None
-        return ArrivalSpec(callsign, WakeCategory(flight.wake_category), "", flight.entry_node, flight.entry_time)
+        return ArrivalSpec(
+            callsign, WakeCategory(flight.wake_category), "", flight.entry_node, flight.entry_time
+        )
 
-    def _routes(self, spec: ArrivalSpec,
-                configurations: Sequence[tuple[str, ...]]) -> tuple[tuple[str, ...], dict[tuple[str, ...], str]]:
+    def _routes(
+        self, spec: ArrivalSpec, configurations: Sequence[tuple[str, ...]]
+    ) -> tuple[tuple[str, ...], dict[tuple[str, ...], str]]:
         paths = {c: self._path(spec.entry_node, c) for c in configurations}
         shared = {p[:-1] for p in paths.values()}
         if len(shared) != 1:
-            raise PlanningError(ScheduleStatus.INVALID_INPUT,
-                                f"{spec.callsign}: the paths to the configurations must share all but the last edge "
-                                f"({sorted(paths.values())})")
+            raise PlanningError(
+                ScheduleStatus.INVALID_INPUT,
+                f"{spec.callsign}: the paths to the configurations must share all but the last "
+                "edge "
+                f"({sorted(paths.values())})",
+            )
         return shared.pop(), {c: p[-1] for c, p in paths.items()}
 
     def _frozen_decision(self, flight: _Flight, k: int, node: str, end: str) -> tuple[int, float]:
-        """(holds, speed) of a frozen, not yet started edge: the last plan's, else what the aircraft was told."""
+        """(holds, speed) of a frozen, not yet started edge: the last plan's, else what the
+        aircraft was told."""
         callsign = flight.spec.callsign
         previous = self.previous.get(callsign)
-        if previous is not None and k < len(previous.route) - 1 and previous.route[k] == node \
-                and previous.route[k + 1] == end:
+        if (
+            previous is not None
+            and k < len(previous.route) - 1
+            and previous.route[k] == node
+            and previous.route[k + 1] == end
+        ):
             return int(previous.holds[k]), float(previous.edge_speeds[k])
         speed = self.ledger.speed_at(callsign, node)
-        return self.ledger.holds_at(callsign, node), \
-            speed if speed is not None else nominal_speed(self.graph, flight.spec, node, end)
+        return self.ledger.holds_at(callsign, node), speed if speed is not None else nominal_speed(
+            self.graph, flight.spec, node, end
+        )
 
     def _frozen_runway(self, flight: _Flight, observed: str | None) -> str:
         previous = self.previous.get(flight.spec.callsign)
@@ -763,19 +893,25 @@ class RecedingHorizonPlanner:
                 runway = self._frozen_runway(flight, observed_runway)
                 end = self.graph.runway_node_of(runway)
                 if end is None or (node, end) not in self.graph.edges:
-                    raise PlanningError(ScheduleStatus.INVALID_INPUT,
-                                        f"{flight.spec.callsign}: frozen runway {runway} cannot be reached from {node}")
+                    raise PlanningError(
+                        ScheduleStatus.INVALID_INPUT,
+                        f"{flight.spec.callsign}: frozen runway {runway} cannot be reached from "
+                        f"{node}",
+                    )
                 flight.runway, flight.runway_node = runway, end
             else:
                 end = flight.shared[k + 1]
             holds, speed = self._frozen_decision(flight, k, node, end)
             flight.holds.append(holds)
             flight.speeds.append(speed)
-            flight.times.append(flight.times[k] + holds * t_hp + self.graph.edges[(node, end)].length / speed)
+            flight.times.append(
+                flight.times[k] + holds * t_hp + self.graph.edges[(node, end)].length / speed
+            )
             flight.free_from += 1
 
-    def _flights(self, now: float, tracker: ArrivalTracker,
-                 configurations: Sequence[tuple[str, ...]]) -> tuple[list[_Flight], list[str]]:
+    def _flights(
+        self, now: float, tracker: ArrivalTracker, configurations: Sequence[tuple[str, ...]]
+    ) -> tuple[list[_Flight], list[str]]:
         flights: list[_Flight] = []
         for track in tracker.tracks.values():
             flights.append(self._live_flight(now, track, configurations))
@@ -790,27 +926,48 @@ class RecedingHorizonPlanner:
                 missing.append(spec.callsign)
                 continue
             shared, nodes = self._routes(spec, configurations)
-            flight = _Flight(spec, shared, nodes, live=False, entered=False, times=[spec.entry_time], holds=[],
-                             speeds=[], free_from=0,
-                             min_entry_holds=self.ledger.entry_holds(spec.callsign, spec.entry_node))
+            flight = _Flight(
+                spec,
+                shared,
+                nodes,
+                live=False,
+                entered=False,
+                times=[spec.entry_time],
+                holds=[],
+                speeds=[],
+                free_from=0,
+                min_entry_holds=self.ledger.entry_holds(spec.callsign, spec.entry_node),
+            )
             self._extend_frozen(flight, now, None)
             flights.append(flight)
         return flights, missing
 
-    def _live_flight(self, now: float, track: ArrivalTrack, configurations: Sequence[tuple[str, ...]]) -> _Flight:
+    def _live_flight(
+        self, now: float, track: ArrivalTrack, configurations: Sequence[tuple[str, ...]]
+    ) -> _Flight:
         obs = track.observation
         spec = self.flight_plans.get(obs.callsign)
-        if spec is None:   # not in the scenario: plan it from the entry fix its edge comes from
-            entry = next((e for e in self.graph.entry_nodes
-                          if self.graph.shortest_route(e, obs.edge_from) is not None), obs.edge_from)
-            spec = ArrivalSpec(obs.callsign, WakeCategory(obs.wake_category), obs.icao_type, entry, obs.entry_time)
+        if spec is None:  # not in the scenario: plan it from the entry fix its edge comes from
+            entry = next(
+                (
+                    e
+                    for e in self.graph.entry_nodes
+                    if self.graph.shortest_route(e, obs.edge_from) is not None
+                ),
+                obs.edge_from,
+            )
+            spec = ArrivalSpec(
+                obs.callsign, WakeCategory(obs.wake_category), obs.icao_type, entry, obs.entry_time
+            )
         shared, nodes = self._routes(spec, configurations)
         actual_runway_node = obs.route_ahead[-1]
         path = shared + (actual_runway_node,)
         if obs.edge_from not in shared or path[shared.index(obs.edge_from) + 1] != obs.edge_to:
-            raise PlanningError(ScheduleStatus.INVALID_INPUT,
-                                f"{obs.callsign} flies {obs.edge_from}->{obs.edge_to}, off its arrival path "
-                                f"{list(path)}")
+            raise PlanningError(
+                ScheduleStatus.INVALID_INPUT,
+                f"{obs.callsign} flies {obs.edge_from}->{obs.edge_to}, off its arrival path "
+                f"{list(path)}",
+            )
         current = shared.index(obs.edge_from)
         times = [spec.entry_time]
         previous = self.previous.get(obs.callsign)
@@ -819,26 +976,47 @@ class RecedingHorizonPlanner:
             if estimate is None and previous is not None and shared[k] in previous.route:
                 estimate = previous.node_times[previous.route.index(shared[k])]
             times.append(float(estimate if estimate is not None else times[-1]))
-        holds = [int(track.holds_flown.get(shared[k], self.ledger.holds_at(obs.callsign, shared[k])))
-                 for k in range(current)]
-        speeds = [float(track.edge_speeds.get((path[k], path[k + 1]),
-                                              nominal_speed(self.graph, spec, path[k], path[k + 1])))
-                  for k in range(current)]
+        holds = [
+            int(track.holds_flown.get(shared[k], self.ledger.holds_at(obs.callsign, shared[k])))
+            for k in range(current)
+        ]
+        speeds = [
+            float(
+                track.edge_speeds.get(
+                    (path[k], path[k + 1]), nominal_speed(self.graph, spec, path[k], path[k + 1])
+                )
+            )
+            for k in range(current)
+        ]
         length = self.graph.edges[(obs.edge_from, obs.edge_to)].length
         if obs.holding and track.hold_end is not None:
-            leave, held = track.hold_end, int(track.holds_flown.get(obs.edge_from, obs.holds_remaining))
+            leave, held = (
+                track.hold_end,
+                int(track.holds_flown.get(obs.edge_from, obs.holds_remaining)),
+            )
         else:
             leave, held = track.time, int(track.holds_flown.get(obs.edge_from, 0))
         holds.append(held)
         speeds.append(float(obs.speed))
         times.append(leave + (length - obs.edge_progress) / obs.speed)
-        flight = _Flight(spec, shared, nodes, live=True, entered=True, times=times, holds=holds, speeds=speeds,
-                         free_from=current + 1)
+        flight = _Flight(
+            spec,
+            shared,
+            nodes,
+            live=True,
+            entered=True,
+            times=times,
+            holds=holds,
+            speeds=speeds,
+            free_from=current + 1,
+        )
         if current == len(shared) - 1:
             flight.runway, flight.runway_node = obs.runway, obs.edge_to
             if self.graph.runway_node_of(obs.runway) != obs.edge_to:
-                raise PlanningError(ScheduleStatus.INVALID_INPUT,
-                                    f"{obs.callsign}: runway {obs.runway} is not at its runway node {obs.edge_to}")
+                raise PlanningError(
+                    ScheduleStatus.INVALID_INPUT,
+                    f"{obs.callsign}: runway {obs.runway} is not at its runway node {obs.edge_to}",
+                )
         self._extend_frozen(flight, now, obs.runway)
         return flight
 
@@ -847,14 +1025,20 @@ class RecedingHorizonPlanner:
         """Crossing times of the end of edge k (free decision), from the time at its start."""
         control = self.settings.stage2.control
         start = flight.shared[k]
-        window = ArrivalTimeSet.after_edge(flight.times[k], self.graph.edges[(start, end)].length,
-                                           nominal_speed(self.graph, flight.spec, start, end), control)
+        window = ArrivalTimeSet.after_edge(
+            flight.times[k],
+            self.graph.edges[(start, end)].length,
+            nominal_speed(self.graph, flight.spec, start, end),
+            control,
+        )
         floor = flight.min_entry_holds if (k == 0 and not flight.entered) else 0
         if floor > 0:
             keep = window.holds >= floor
             if not keep.any():
-                raise PlanningError(ScheduleStatus.INFEASIBLE_ARRIVALS,
-                                    f"{flight.spec.callsign} was given {floor} holds at {start}, more than H")
+                raise PlanningError(
+                    ScheduleStatus.INFEASIBLE_ARRIVALS,
+                    f"{flight.spec.callsign} was given {floor} holds at {start}, more than H",
+                )
             window = ArrivalTimeSet(window.lower[keep], window.upper[keep], window.holds[keep])
         return window
 
@@ -865,14 +1049,20 @@ class RecedingHorizonPlanner:
         stage2 = self.settings.stage2
         if stage2.solver == "milp":
             return solve_milp(problem, stage2.milp)
-        if stage2.runway_assignment == "earliest" and problem.allowed_runways.sum(axis=1).max(initial=1) > 1:
+        if (
+            stage2.runway_assignment == "earliest"
+            and problem.allowed_runways.sum(axis=1).max(initial=1) > 1
+        ):
             allowed = np.zeros_like(problem.allowed_runways)
             allowed[np.arange(problem.size), first_come_first_served_runways(problem)] = True
             problem = _replace(problem, allowed_runways=allowed)
         return solve_fixed_order(problem)
 
-    def _solve_ordered(self, problem: LandingProblem, fixed: np.ndarray) -> tuple[LandingSchedule, str]:
-        """Solve a landing problem whose ``fixed`` aircraft cannot move; returns the schedule and a note.
+    def _solve_ordered(
+        self, problem: LandingProblem, fixed: np.ndarray
+    ) -> tuple[LandingSchedule, str]:
+        """Solve a landing problem whose ``fixed`` aircraft cannot move; returns the schedule and a
+        note.
 
         In order: first come first served by nominal time (the plans' own order); by expected
         time (aircraft deviated from their plans); and, when aircraft with fixed times are
@@ -884,8 +1074,12 @@ class RecedingHorizonPlanner:
         schedule = self._solve(problem)
         if schedule.ok or schedule.status != SolveStatus.INFEASIBLE or problem.size == 0:
             return schedule, ""
-        expected = np.array([w.earliest if fixed[i] else max(float(problem.target_times[i]), w.earliest)
-                             for i, w in enumerate(problem.windows)])
+        expected = np.array(
+            [
+                w.earliest if fixed[i] else max(float(problem.target_times[i]), w.earliest)
+                for i, w in enumerate(problem.windows)
+            ]
+        )
         by_expected = tuple(int(i) for i in np.argsort(expected, kind="stable"))
         retry = self._solve(_replace(problem, reference_order=by_expected))
         if retry.ok:
@@ -901,7 +1095,8 @@ class RecedingHorizonPlanner:
         return schedule, ""
 
     def _merge_levels(self, flights: list[_Flight]) -> list[str]:
-        """Problem 5.7 at every shared node after the entry fix, level by level; fills the free times.
+        """Problem 5.7 at every shared node after the entry fix, level by level; fills the free
+        times.
 
         Returns:
             Notes on degraded solves.
@@ -918,7 +1113,9 @@ class RecedingHorizonPlanner:
                 windows, targets, fixed = [], [], []
                 for flight in members:
                     if level <= flight.free_from:
-                        windows.append(self._fixed_window(flight.times[level], flight.holds[level - 1]))
+                        windows.append(
+                            self._fixed_window(flight.times[level], flight.holds[level - 1])
+                        )
                         fixed.append(True)
                     else:
                         windows.append(self._window(flight, level - 1, node))
@@ -926,18 +1123,28 @@ class RecedingHorizonPlanner:
                     targets.append(nominal_times(self.graph, flight.spec, flight.shared)[level])
                 count = len(members)
                 fixed_pair = np.logical_and.outer(fixed, fixed)
-                # Two aircraft whose crossings are both fixed cannot be spaced any more: a shortfall
+                # Two aircraft whose crossings are both fixed cannot be spaced any more: a
+                # shortfall
                 # between them is reported by the tracker's picture, not planned around.
                 spacing = np.where(fixed_pair, 0.0, np.full((count, count), stage2.merge_spacing))
-                problem = LandingProblem(tuple(windows), np.array(targets), spacing, hold_cost=stage2.hold_penalty,
-                                         earliness_cost=-1.0, order=LandingOrder.FIXED,
-                                         names=tuple(f.spec.callsign for f in members))
+                problem = LandingProblem(
+                    tuple(windows),
+                    np.array(targets),
+                    spacing,
+                    hold_cost=stage2.hold_penalty,
+                    earliness_cost=-1.0,
+                    order=LandingOrder.FIXED,
+                    names=tuple(f.spec.callsign for f in members),
+                )
                 schedule, note = self._solve_ordered(problem, np.array(fixed))
                 if note:
                     notes.append(f"Problem 5.7 at {node}: {note}")
                 if not schedule.ok:
-                    status = ScheduleStatus.INFEASIBLE_ARRIVALS if schedule.status == SolveStatus.INFEASIBLE \
+                    status = (
+                        ScheduleStatus.INFEASIBLE_ARRIVALS
+                        if schedule.status == SolveStatus.INFEASIBLE
                         else ScheduleStatus.SOLVER_FAILED
+                    )
                     raise PlanningError(status, f"Problem 5.7 at {node}: {schedule.message}")
                 for slot, flight in enumerate(members):
                     if not fixed[slot]:
@@ -945,9 +1152,14 @@ class RecedingHorizonPlanner:
                         flight.holds.append(int(schedule.holds[slot]))
         return notes
 
-    def _runway_problem(self, flights: list[_Flight], switches: Sequence[tuple[float, tuple[str, ...]]],
-                        lanes: tuple[str, ...]) -> tuple[LandingProblem, list[str], np.ndarray]:
-        """Problem 5.8 for one configuration sequence: the problem, each aircraft's runway node, fixed flags."""
+    def _runway_problem(
+        self,
+        flights: list[_Flight],
+        switches: Sequence[tuple[float, tuple[str, ...]]],
+        lanes: tuple[str, ...],
+    ) -> tuple[LandingProblem, list[str], np.ndarray]:
+        """Problem 5.8 for one configuration sequence: the problem, each aircraft's runway node,
+        fixed flags."""
         stage2 = self.settings.stage2
         lane_index = {lane: k for k, lane in enumerate(lanes)}
         windows, targets, nodes = [], [], []
@@ -972,25 +1184,43 @@ class RecedingHorizonPlanner:
         dependence = np.eye(len(lanes), dtype=bool)
         for first, second in stage2.dependent_runways:
             if first in lane_index and second in lane_index:
-                dependence[lane_index[first], lane_index[second]] = dependence[lane_index[second],
-                                                                               lane_index[first]] = True
+                dependence[lane_index[first], lane_index[second]] = dependence[
+                    lane_index[second], lane_index[first]
+                ] = True
         categories = np.array([int(f.spec.wake_category) for f in flights], dtype=int)
         problem = LandingProblem(
-            windows=tuple(windows), target_times=np.array(targets, dtype=float),
-            separation=separation_matrix(categories, np.asarray(stage2.separation_table, dtype=float)),
-            hold_cost=stage2.hold_penalty, runways=lanes, allowed_runways=allowed, runway_dependence=dependence,
-            earliness_cost=-1.0, order=LandingOrder.FIXED, names=tuple(f.spec.callsign for f in flights))
+            windows=tuple(windows),
+            target_times=np.array(targets, dtype=float),
+            separation=separation_matrix(
+                categories, np.asarray(stage2.separation_table, dtype=float)
+            ),
+            hold_cost=stage2.hold_penalty,
+            runways=lanes,
+            allowed_runways=allowed,
+            runway_dependence=dependence,
+            earliness_cost=-1.0,
+            order=LandingOrder.FIXED,
+            names=tuple(f.spec.callsign for f in flights),
+        )
         return problem, nodes, fixed
 
-    def _plan(self, now: float, wind: WindModel, tracker: ArrivalTracker, started: float) -> RunwayPlan:
+    def _plan(
+        self, now: float, wind: WindModel, tracker: ArrivalTracker, started: float
+    ) -> RunwayPlan:
         if not math.isfinite(now):
             raise PlanningError(ScheduleStatus.INVALID_INPUT, "the planning time is not finite")
         in_use, upcoming, candidates, window, committed, stage1_note = self._stage1(now, wind)
-        configurations = list(dict.fromkeys([c for _, c in self.switches] + ([upcoming] if upcoming else [])))
+        configurations = list(
+            dict.fromkeys([c for _, c in self.switches] + ([upcoming] if upcoming else []))
+        )
         flights, missing = self._flights(now, tracker, configurations)
         notes = ([stage1_note] if stage1_note else []) + self._merge_levels(flights)
-        lanes = tuple(dict.fromkeys([d for c in configurations for d in c]
-                                    + [f.runway for f in flights if f.frozen and f.runway]))
+        lanes = tuple(
+            dict.fromkeys(
+                [d for c in configurations for d in c]
+                + [f.runway for f in flights if f.frozen and f.runway]
+            )
+        )
         costs = np.full(len(candidates), np.inf)
         solved: dict[bytes, tuple[LandingProblem, LandingSchedule, list[str], str]] = {}
         best_index, best = -1, None
@@ -999,8 +1229,13 @@ class RecedingHorizonPlanner:
             switches = list(self.switches)
             if switch_time is not None and not committed:
                 switches.append((switch_time, upcoming))
-            partition = np.array([configurations.index(configuration_at(switches, f.spec.entry_time))
-                                  for f in flights], dtype=np.int16).tobytes()
+            partition = np.array(
+                [
+                    configurations.index(configuration_at(switches, f.spec.entry_time))
+                    for f in flights
+                ],
+                dtype=np.int16,
+            ).tobytes()
             if partition not in solved:
                 problem, nodes, fixed = self._runway_problem(flights, switches, lanes)
                 schedule, note = self._solve_ordered(problem, fixed)
@@ -1014,84 +1249,163 @@ class RecedingHorizonPlanner:
                 reasons.append(schedule.message)
         if best is None:
             failed = next(iter(solved.values()))[1].status if solved else SolveStatus.INFEASIBLE
-            status = ScheduleStatus.SOLVER_FAILED if failed == SolveStatus.FAILED \
+            status = (
+                ScheduleStatus.SOLVER_FAILED
+                if failed == SolveStatus.FAILED
                 else ScheduleStatus.INFEASIBLE_ARRIVALS
-            raise PlanningError(status, f"Problem 5.8: {reasons[0] if reasons else 'no switch time is feasible'}")
+            )
+            raise PlanningError(
+                status, f"Problem 5.8: {reasons[0] if reasons else 'no switch time is feasible'}"
+            )
         problem, schedule, nodes, note = best
         if note:
             notes.append(f"Problem 5.8: {note}")
         if not schedule.optimal:
-            notes.append(f"Problem 5.8: the best schedule within the time limit, not proven optimal "
-                         f"(gap {100.0 * schedule.gap:.1f} %)")
+            notes.append(
+                f"Problem 5.8: the best schedule within the time limit, not proven optimal "
+                f"(gap {100.0 * schedule.gap:.1f} %)"
+            )
         scheduled = self._scheduled(flights, problem, schedule, nodes, now)
         switch_time = candidates[best_index]
         total_holds = int(sum(sum(f.holds) for f in scheduled))
         total_delay = float(sum(f.delay for f in scheduled))
         cost = total_delay + self.settings.stage2.hold_penalty * total_holds
         return RunwayPlan(
-            status=ScheduleStatus.OK if schedule.optimal else ScheduleStatus.FEASIBLE, message="; ".join(notes),
-            time=now, current_configuration=in_use,
-            next_configuration=upcoming if switch_time is not None else (), switch_time=switch_time,
-            switch_window=window, switch_committed=committed,
+            status=ScheduleStatus.OK if schedule.optimal else ScheduleStatus.FEASIBLE,
+            message="; ".join(notes),
+            time=now,
+            current_configuration=in_use,
+            next_configuration=upcoming if switch_time is not None else (),
+            switch_time=switch_time,
+            switch_window=window,
+            switch_committed=committed,
             flights=tuple(sorted(scheduled, key=lambda f: (f.landing_time, f.callsign))),
-            switch_times=np.array([np.nan if t is None else t for t in candidates], dtype=float), switch_costs=costs,
-            cost=cost, cost_bound=cost - (schedule.cost - schedule.bound), optimality_gap=float(schedule.gap),
+            switch_times=np.array([np.nan if t is None else t for t in candidates], dtype=float),
+            switch_costs=costs,
+            cost=cost,
+            cost_bound=cost - (schedule.cost - schedule.bound),
+            optimality_gap=float(schedule.gap),
             total_delay=total_delay,
-            total_holds=total_holds, solve_time=_time.perf_counter() - started,
-            live_count=sum(f.live for f in flights), future_count=sum(not f.live for f in flights),
-            frozen_count=sum(f.frozen for f in flights), missing=tuple(missing))
+            total_holds=total_holds,
+            solve_time=_time.perf_counter() - started,
+            live_count=sum(f.live for f in flights),
+            future_count=sum(not f.live for f in flights),
+            frozen_count=sum(f.frozen for f in flights),
+            missing=tuple(missing),
+        )
 
-    def _scheduled(self, flights: list[_Flight], problem: LandingProblem, schedule: LandingSchedule,
-                   nodes: list[str], now: float) -> list[ScheduledFlight]:
+    def _scheduled(
+        self,
+        flights: list[_Flight],
+        problem: LandingProblem,
+        schedule: LandingSchedule,
+        nodes: list[str],
+        now: float,
+    ) -> list[ScheduledFlight]:
         t_hp = self.settings.stage2.control.holding_time
         result = []
         for i, flight in enumerate(flights):
             final = flight.final_index
             route = flight.shared + (nodes[i],)
-            times = list(flight.times[:final + 1]) + [float(schedule.landing_times[i])]
-            holds = list(flight.holds[:final]) + [flight.holds[final] if flight.frozen else int(schedule.holds[i]), 0]
-            speeds = list(flight.speeds[:min(flight.free_from, final + 1)])
+            times = list(flight.times[: final + 1]) + [float(schedule.landing_times[i])]
+            holds = list(flight.holds[:final]) + [
+                flight.holds[final] if flight.frozen else int(schedule.holds[i]),
+                0,
+            ]
+            speeds = list(flight.speeds[: min(flight.free_from, final + 1)])
             for k in range(len(speeds), final + 1):
-                speeds.append(edge_speed(self.graph.edges[(route[k], route[k + 1])].length, times[k], times[k + 1],
-                                         holds[k], t_hp))
-            runway = flight.runway if flight.frozen else problem.runways[int(schedule.runway_indices[i])]
+                speeds.append(
+                    edge_speed(
+                        self.graph.edges[(route[k], route[k + 1])].length,
+                        times[k],
+                        times[k + 1],
+                        holds[k],
+                        t_hp,
+                    )
+                )
+            runway = (
+                flight.runway
+                if flight.frozen
+                else problem.runways[int(schedule.runway_indices[i])]
+            )
             nominal = float(problem.target_times[i])
-            result.append(ScheduledFlight(
-                callsign=flight.spec.callsign, wake_category=int(flight.spec.wake_category),
-                entry_node=flight.spec.entry_node, entry_time=float(flight.spec.entry_time), route=route,
-                runway=str(runway), node_times=tuple(float(t) for t in times), holds=tuple(int(h) for h in holds),
-                edge_speeds=tuple(float(s) for s in speeds), landing_time=times[-1], nominal_landing_time=nominal,
-                delay=times[-1] - nominal, frozen=flight.frozen, live=flight.live,
-                free_from=min(flight.free_from, final + 1)))
+            result.append(
+                ScheduledFlight(
+                    callsign=flight.spec.callsign,
+                    wake_category=int(flight.spec.wake_category),
+                    entry_node=flight.spec.entry_node,
+                    entry_time=float(flight.spec.entry_time),
+                    route=route,
+                    runway=str(runway),
+                    node_times=tuple(float(t) for t in times),
+                    holds=tuple(int(h) for h in holds),
+                    edge_speeds=tuple(float(s) for s in speeds),
+                    landing_time=times[-1],
+                    nominal_landing_time=nominal,
+                    delay=times[-1] - nominal,
+                    frozen=flight.frozen,
+                    live=flight.live,
+                    free_from=min(flight.free_from, final + 1),
+                )
+            )
         return result
 
 
-def _shortfalls(problem: LandingProblem, schedule: LandingSchedule, fixed: np.ndarray, listed: int = 3) -> str:
+def _shortfalls(
+    problem: LandingProblem, schedule: LandingSchedule, fixed: np.ndarray, listed: int = 3
+) -> str:
     """Pairs of fixed aircraft landing closer than their separation on one runway, as a note."""
     pairs = []
     for lane in range(len(problem.runways)):
-        members = [i for i in np.argsort(schedule.landing_times, kind="stable") if schedule.runway_indices[i] == lane]
+        members = [
+            i
+            for i in np.argsort(schedule.landing_times, kind="stable")
+            if schedule.runway_indices[i] == lane
+        ]
         for leader, follower in zip(members[:-1], members[1:]):
             gap = schedule.landing_times[follower] - schedule.landing_times[leader]
             needed = problem.separation[leader, follower]
             if fixed[leader] and fixed[follower] and gap < needed - 1e-6:
-                pairs.append(f"{problem.names[leader]}/{problem.names[follower]} {needed - gap:.0f} s short")
-    shown = ", ".join(pairs[:listed]) + (f" and {len(pairs) - listed} more" if len(pairs) > listed else "")
-    return f"aircraft with fixed times are too close ({shown or 'at a merge fix'}); the others are planned around them"
+                pairs.append(
+                    f"{problem.names[leader]}/{problem.names[follower]} {needed - gap:.0f} s short"
+                )
+    shown = ", ".join(pairs[:listed]) + (
+        f" and {len(pairs) - listed} more" if len(pairs) > listed else ""
+    )
+    return (
+        f"aircraft with fixed times are too close ({shown or 'at a merge fix'}); "
+        "the others are planned around them"
+    )
 
 
 def _replace(problem: LandingProblem, **changes) -> LandingProblem:
     """A LandingProblem with some fields changed (re-validated)."""
-    fields = {name: getattr(problem, name) for name in (
-        "windows", "target_times", "separation", "earliness_cost", "lateness_cost", "hold_cost", "runways",
-        "allowed_runways", "runway_dependence", "cross_runway_separation", "order", "reference_order",
-        "position_shift", "names")}
+    fields = {
+        name: getattr(problem, name)
+        for name in (
+            "windows",
+            "target_times",
+            "separation",
+            "earliness_cost",
+            "lateness_cost",
+            "hold_cost",
+            "runways",
+            "allowed_runways",
+            "runway_dependence",
+            "cross_runway_separation",
+            "order",
+            "reference_order",
+            "position_shift",
+            "names",
+        )
+    }
     fields.update(changes)
     return LandingProblem(**fields)
 
 
 def parse_configurations(text: str) -> list[tuple[str, ...]]:
-    """Configurations written as "31L,31R;4L,4R" -> [("31L", "31R"), ("4L", "4R")] (empty text: [])."""
+    """Configurations written as "31L,31R;4L,4R" -> [("31L", "31R"), ("4L", "4R")] (empty text:
+    [])."""
     configurations = []
     for part in text.split(";"):
         designators = tuple(d.strip().upper() for d in part.split(",") if d.strip())
@@ -1100,12 +1414,14 @@ def parse_configurations(text: str) -> list[tuple[str, ...]]:
     return configurations
 
 
-def default_configurations(graph: AirspaceGraph, default_runway: str) -> tuple[tuple[str, ...],
-                                                                              list[tuple[str, ...]]]:
-    """Initial configuration = the runways of the default runway's node; candidates = each other runway node's."""
+def default_configurations(
+    graph: AirspaceGraph, default_runway: str
+) -> tuple[tuple[str, ...], list[tuple[str, ...]]]:
+    """Initial configuration = the runways of the default runway's node; candidates = each other
+    runway node's."""
     home = graph.runway_node_of(default_runway)
     if home is None:
         raise ValueError(f"default runway {default_runway} is not on the graph")
-    return tuple(graph.runways[home]), [tuple(designators) for node, designators in graph.runways.items()
-                                        if node != home]
-
+    return tuple(graph.runways[home]), [
+        tuple(designators) for node, designators in graph.runways.items() if node != home
+    ]

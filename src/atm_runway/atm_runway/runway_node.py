@@ -1,4 +1,5 @@
-"""ROS 2 node `runway_manager`: runway-configuration switching and arrival control in receding horizon.
+"""ROS 2 node `runway_manager`: runway-configuration switching and arrival control in receding
+horizon.
 
 Thin rclpy layer around ``receding_horizon.RecedingHorizonPlanner`` (thesis chapter 5):
 
@@ -10,7 +11,8 @@ Thin rclpy layer around ``receding_horizon.RecedingHorizonPlanner`` (thesis chap
   graph, runways, airport and holding time of a scenario file's ``arrivals`` section; its
   traffic is not read);
 * re-solves every ``replan_period`` of sim time and whenever an arrival enters, the flight
-  plans or the wind forecast change or an input turns valid or invalid: Stage 1 on the forecast (switch
+  plans or the wind forecast change or an input turns valid or invalid: Stage 1 on the forecast
+      (switch
   window), Stage 2 over the switch-time grid (exact algorithm, or HiGHS with
   ``solver:=milp``), in a worker thread so that the executor keeps taking messages; a
   trigger that arrives while a solve is pending or running joins it (coalesced);
@@ -47,20 +49,6 @@ from collections import deque
 
 import numpy as np
 import rclpy
-from atm_msgs.msg import (
-    AircraftCommand,
-    AircraftState,
-    AircraftStateArray,
-    FlightPlanArray,
-    RunwaySchedule,
-    ScheduledArrival,
-    WindField,
-)
-from atm_common.airspace import AirspaceGraph
-from atm_common.conversions import flight_plan_from_message, from_time, header, to_time, wind_from_message
-from atm_common.scenario import ScenarioError, default_scenario_path, load_terminal_area
-from atm_common.units import KNOT, format_clock
-from atm_common.wind import WindModel
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, Pose, Vector3
 from rcl_interfaces.msg import SetParametersResult
@@ -71,59 +59,124 @@ from rclpy.parameter import Parameter
 from std_msgs.msg import ColorRGBA, Header
 from visualization_msgs.msg import Marker, MarkerArray
 
+from atm_common.airspace import AirspaceGraph
+from atm_common.conversions import (
+    flight_plan_from_message,
+    from_time,
+    header,
+    to_time,
+    wind_from_message,
+)
+from atm_common.ros_common import (
+    COMMANDS,
+    LATCHED,
+    READY_KEY,
+    STALE_INPUT_AGE,
+    STREAM,
+    ThrottledWarnings,
+    on_clock_reset,
+    parameter_descriptor,
+    run_node,
+    stamp_age,
+)
+from atm_common.scenario import ScenarioError, default_scenario_path, load_terminal_area
+from atm_common.units import KNOT, format_clock
+from atm_common.wind import WindModel
+from atm_msgs.msg import (
+    AircraftCommand,
+    AircraftState,
+    AircraftStateArray,
+    FlightPlanArray,
+    RunwaySchedule,
+    ScheduledArrival,
+    WindField,
+)
+
 from .arrival_times import ArrivalControlSettings
 from .flight_plans import FlightPlanIntake, arrivals_from_flight_plans
 from .milp import MilpSettings
 from .receding_horizon import (
+    ABSENT_TIMEOUT,
+    SCHEDULED,
     ArrivalCommand,
     ArrivalObservation,
-    ABSENT_TIMEOUT,
     ArrivalTracker,
     InvalidInput,
     RecedingHorizonPlanner,
     RecedingHorizonSettings,
     RunwayPlan,
-    SCHEDULED,
     ScheduleStatus,
     default_configurations,
     parse_configurations,
 )
 from .schedule import Stage2Settings
 from .wind_feasibility import WindLimits
-from atm_common.ros_common import COMMANDS, LATCHED, READY_KEY, STALE_INPUT_AGE, STREAM, ThrottledWarnings, \
-    on_clock_reset, parameter_descriptor, run_node, stamp_age
 
-COMMAND_BATCH = 50              # commands published back to back before a pause
-COMMAND_PAUSE = 0.02            # wall seconds between batches, so the receiver's queue of 200 never overflows
-WARNING_PERIOD = 10.0           # wall seconds between repetitions of the same warning
-FORECAST_RESOLUTION = 1e-3      # [m/s] a forecast that moves the airport wind by less is the same forecast
+COMMAND_BATCH = 50  # commands published back to back before a pause
+# wall seconds between batches, so the receiver's queue of 200 never overflows
+COMMAND_PAUSE = 0.02
+WARNING_PERIOD = 10.0  # wall seconds between repetitions of the same warning
+# [m/s] a forecast that moves the airport wind by less is the same forecast
+FORECAST_RESOLUTION = 1e-3
 ARRIVAL_MODES = (AircraftState.HOLDING, AircraftState.APPROACH, AircraftState.LANDED)
 WAITING = "waiting for the wind forecast and aircraft states"
-COMMAND_TYPES = {"SPEED": AircraftCommand.SPEED, "HOLD": AircraftCommand.HOLD, "RUNWAY": AircraftCommand.RUNWAY}
-
-
+COMMAND_TYPES = {
+    "SPEED": AircraftCommand.SPEED,
+    "HOLD": AircraftCommand.HOLD,
+    "RUNWAY": AircraftCommand.RUNWAY,
+}
 
 
 #: Parameters that change the plan: name -> (default, description, low, high).
 PLANNING_PARAMETERS: dict[str, tuple[float | int, str, float, float]] = {
     "replan_period": (60.0, "Sim seconds between periodic re-solves [s]", 1.0, 86400.0),
-    "freeze_horizon": (180.0, "Decisions due within this many sim seconds stay fixed [s]", 0.0, 7200.0),
-    "planning_horizon": (7200.0, "Arrivals entering within this horizon are planned; Stage-1 horizon [s]",
-                         60.0, 86400.0),
-    "feasibility_level": (0.5, "lambda_w of Eq. 5.2: probability each runway's wind stays within its limits",
-                          0.01, 1.0),
-    "switch_window_half_width": (1800.0, "delta_w: the switch window is lambda -/+ this [s]", 0.0, 7200.0),
+    "freeze_horizon": (
+        180.0,
+        "Decisions due within this many sim seconds stay fixed [s]",
+        0.0,
+        7200.0,
+    ),
+    "planning_horizon": (
+        7200.0,
+        "Arrivals entering within this horizon are planned; Stage-1 horizon [s]",
+        60.0,
+        86400.0,
+    ),
+    "feasibility_level": (
+        0.5,
+        "lambda_w of Eq. 5.2: probability each runway's wind stays within its limits",
+        0.01,
+        1.0,
+    ),
+    "switch_window_half_width": (
+        1800.0,
+        "delta_w: the switch window is lambda -/+ this [s]",
+        0.0,
+        7200.0,
+    ),
     "max_crosswind": (20.0 * KNOT, "Crosswind limit [m/s] (20 kt)", 0.0, 100.0),
     "max_tailwind": (8.0 * KNOT, "Tailwind limit [m/s] (8 kt)", 0.0, 100.0),
     "speed_tolerance": (0.12, "Arrival speeds within nominal times (1 -/+ this)", 0.0, 0.3),
     "max_holds": (2, "H: most holding patterns per aircraft at one node", 0, 10),
     "merge_spacing": (120.0, "Spacing at the merge fixes, Problem 5.7 [s]", 0.0, 1800.0),
     "hold_penalty": (600.0, "w: cost of one holding pattern [s of delay]", 0.0, 36000.0),
-    "absent_timeout": (ABSENT_TIMEOUT, "An arrival absent from /aircraft_states this many sim seconds is done [s]",
-                       0.0, 3600.0),
-    "milp_time_limit": (10.0, "HiGHS time limit per landing problem when solver is milp [s]", 0.01, 3600.0),
+    "absent_timeout": (
+        ABSENT_TIMEOUT,
+        "An arrival absent from /aircraft_states this many sim seconds is done [s]",
+        0.0,
+        3600.0,
+    ),
+    "milp_time_limit": (
+        10.0,
+        "HiGHS time limit per landing problem when solver is milp [s]",
+        0.01,
+        3600.0,
+    ),
 }
-CHOICES = {"solver": ("exact", ("exact", "milp")), "runway_assignment": ("optimal", ("optimal", "earliest"))}
+CHOICES = {
+    "solver": ("exact", ("exact", "milp")),
+    "runway_assignment": ("optimal", ("optimal", "earliest")),
+}
 
 
 class RunwayManagerNode(Node):
@@ -131,32 +184,69 @@ class RunwayManagerNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__("runway_manager", **kwargs)
-        self.declare_parameter("terminal_area", "", parameter_descriptor(
-            "YAML file (or embedded scenario name) whose 'arrivals' section gives the terminal-area graph, runways, "
-            "airport and holding time; its traffic is not read (arrivals come from /flight_plans); "
-            "empty = the embedded default scenario's", read_only=True))
-        self.declare_parameter("initial_configuration", "", parameter_descriptor(
-            "Runways in use at the start, e.g. '22L,22R'; empty = the runway node of the scenario's default runway",
-            read_only=True))
-        self.declare_parameter("candidate_configurations", "", parameter_descriptor(
-            "Configurations that may follow, e.g. '31L,31R;4L,4R'; empty = every other runway node's runways",
-            read_only=True))
+        self.declare_parameter(
+            "terminal_area",
+            "",
+            parameter_descriptor(
+                "YAML file (or embedded scenario name) whose 'arrivals' section gives the "
+                "terminal-area graph, runways, "
+                "airport and holding time; its traffic is not read (arrivals come from "
+                "/flight_plans); "
+                "empty = the embedded default scenario's",
+                read_only=True,
+            ),
+        )
+        self.declare_parameter(
+            "initial_configuration",
+            "",
+            parameter_descriptor(
+                "Runways in use at the start, e.g. '22L,22R'; empty = the runway node of the "
+                "scenario's default runway",
+                read_only=True,
+            ),
+        )
+        self.declare_parameter(
+            "candidate_configurations",
+            "",
+            parameter_descriptor(
+                "Configurations that may follow, e.g. '31L,31R;4L,4R'; empty = every other runway "
+                "node's runways",
+                read_only=True,
+            ),
+        )
         for name, (default, description, low, high) in PLANNING_PARAMETERS.items():
-            self.declare_parameter(name, default, parameter_descriptor(description, low=low, high=high,
-                                                              integer=isinstance(default, int)))
+            self.declare_parameter(
+                name,
+                default,
+                parameter_descriptor(
+                    description, low=low, high=high, integer=isinstance(default, int)
+                ),
+            )
         for name, (default, options) in CHOICES.items():
-            self.declare_parameter(name, default, parameter_descriptor(f"One of {', '.join(options)}"))
-        self.declare_parameter("auto_command", False, parameter_descriptor(
-            "Send the planned speeds, holds and runways to /aircraft_commands"))
+            self.declare_parameter(
+                name, default, parameter_descriptor(f"One of {', '.join(options)}")
+            )
+        self.declare_parameter(
+            "auto_command",
+            False,
+            parameter_descriptor(
+                "Send the planned speeds, holds and runways to /aircraft_commands"
+            ),
+        )
 
         area_path = self.get_parameter("terminal_area").value or str(default_scenario_path())
-        self.terminal_area = load_terminal_area(area_path)     # ScenarioError handled in main()
+        self.terminal_area = load_terminal_area(area_path)  # ScenarioError handled in main()
         arrivals = self.terminal_area.arrivals
         self.frame_id = self.terminal_area.frame_id
         self.graph = arrivals.graph
         initial, candidates = default_configurations(self.graph, arrivals.default_runway)
-        initial = (parse_configurations(self.get_parameter("initial_configuration").value) or [initial])[0]
-        candidates = parse_configurations(self.get_parameter("candidate_configurations").value) or candidates
+        initial = (
+            parse_configurations(self.get_parameter("initial_configuration").value) or [initial]
+        )[0]
+        candidates = (
+            parse_configurations(self.get_parameter("candidate_configurations").value)
+            or candidates
+        )
         self._configurations = (initial, candidates)
         self.planner = self._new_planner((), self._settings())
         self.tracker = self._new_tracker()
@@ -176,7 +266,8 @@ class RunwayManagerNode(Node):
         self._wind: WindModel | None = None
         self._wind_used: WindModel | None = None
         self._wind_error = ""
-        self._bad_wind = ""             # an invalid forecast received since the last cycle (even if valid again since)
+        # an invalid forecast received since the last cycle (even if valid again since)
+        self._bad_wind = ""
         self._states_error = ""
         self._wind_messages = 0
         self._pending: list[str] = []
@@ -189,7 +280,8 @@ class RunwayManagerNode(Node):
         self._flight_plan_messages = 0
         self._stale_states = 0
         self._flight_plan_error = ""
-        self._epoch = 0                 # clock resets so far; a cycle started in an earlier epoch publishes nothing
+        # clock resets so far; a cycle started in an earlier epoch publishes nothing
+        self._epoch = 0
         self._reset_pending = False
         self._clock_resets = 0
         # Outputs (worker only).
@@ -204,63 +296,95 @@ class RunwayManagerNode(Node):
         self._warn = ThrottledWarnings(self.get_logger(), WARNING_PERIOD)
 
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        self._replan_timer = self.create_timer(float(self.get_parameter("replan_period").value),
-                                               lambda: self._request("periodic re-solve"))
-        self._worker = threading.Thread(target=self._work, name="runway_manager_solver", daemon=True)
+        self._replan_timer = self.create_timer(
+            float(self.get_parameter("replan_period").value),
+            lambda: self._request("periodic re-solve"),
+        )
+        self._worker = threading.Thread(
+            target=self._work, name="runway_manager_solver", daemon=True
+        )
         self._worker.start()
         self._clock_jump = on_clock_reset(self, self._on_clock_reset)
         # Diagnostics every wall second too (readiness must show before any /clock arrives).
-        self.create_timer(1.0, lambda: self._publish_diagnostics(self.get_clock().now().nanoseconds * 1e-9),
-                          clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.create_timer(
+            1.0,
+            lambda: self._publish_diagnostics(self.get_clock().now().nanoseconds * 1e-9),
+            clock=Clock(clock_type=ClockType.STEADY_TIME),
+        )
         self.get_logger().info(
-            f"terminal area of '{self.terminal_area.name}' ({area_path}): {len(self.graph.positions)} nodes, "
-            f"{len(self.graph.entry_nodes)} entry fixes; arrivals from /flight_plans; configuration {'/'.join(initial)}, candidates {', '.join('/'.join(c) for c in candidates) or 'none'}; "
+            f"terminal area of '{self.terminal_area.name}' ({area_path}): "
+            f"{len(self.graph.positions)} nodes, "
+            f"{len(self.graph.entry_nodes)} entry fixes; arrivals from /flight_plans; "
+            f"configuration {'/'.join(initial)}, candidates "
+            f"{', '.join('/'.join(c) for c in candidates) or 'none'}; "
             f"solver {self.get_parameter('solver').value}, re-solve every "
             f"{self.get_parameter('replan_period').value:g} s, freeze horizon "
             f"{self.get_parameter('freeze_horizon').value:g} s, auto_command "
-            f"{'on' if self.auto_command else 'off'}")
+            f"{'on' if self.auto_command else 'off'}"
+        )
         self._publish_failure(ScheduleStatus.INVALID_INPUT, WAITING, 0.0)
 
     def _new_planner(self, arrivals, settings: RecedingHorizonSettings) -> RecedingHorizonPlanner:
         initial, candidates = self._configurations
         area = self.terminal_area.arrivals
-        return RecedingHorizonPlanner(self.graph, arrivals, initial, candidates, area.default_runway, area.airport,
-                                      settings)
+        return RecedingHorizonPlanner(
+            self.graph, arrivals, initial, candidates, area.default_runway, area.airport, settings
+        )
 
     def _new_tracker(self) -> ArrivalTracker:
-        return ArrivalTracker(self.graph, self.terminal_area.arrivals.holding_time,
-                              float(self.get_parameter("absent_timeout").value))
+        return ArrivalTracker(
+            self.graph,
+            self.terminal_area.arrivals.holding_time,
+            float(self.get_parameter("absent_timeout").value),
+        )
 
     def _on_clock_reset(self, jump: float) -> None:
-        """The clock went back: forget the traffic, the switches and the commands; plan again from the next states."""
+        """The clock went back: forget the traffic, the switches and the commands; plan again from
+        the next states."""
         with self._wake:
             self.tracker = self._new_tracker()
             self._states_error = ""
             self._epoch += 1
             self._reset_pending = True
             self._clock_resets += 1
-        self.get_logger().warning(f"clock jumped back {-jump:.0f} s (a restarted simulator or a replayed recording): "
-                                  "traffic, committed switches and commands cleared")
+        self.get_logger().warning(
+            f"clock jumped back {-jump:.0f} s (a restarted simulator or a replayed recording): "
+            "traffic, committed switches and commands cleared"
+        )
         self._request("clock jumped back")
 
     # ------------------------------------------------------------------ parameters
     def _settings(self, overrides: dict | None = None) -> RecedingHorizonSettings:
         """Planner settings from the parameters (``overrides``: values about to be set)."""
-        values = {name: self.get_parameter(name).value for name in (*PLANNING_PARAMETERS, *CHOICES)}
+        values = {
+            name: self.get_parameter(name).value for name in (*PLANNING_PARAMETERS, *CHOICES)
+        }
         values.update(overrides or {})
         holding_time = self.terminal_area.arrivals.holding_time
         stage2 = Stage2Settings(
-            control=ArrivalControlSettings(speed_tolerance=float(values["speed_tolerance"]), holding_time=holding_time,
-                                           max_holds=int(values["max_holds"])),
-            merge_spacing=float(values["merge_spacing"]), hold_penalty=float(values["hold_penalty"]),
-            runway_assignment=str(values["runway_assignment"]), solver=str(values["solver"]),
-            milp=MilpSettings(time_limit=float(values["milp_time_limit"])))
-        limits = WindLimits(max_crosswind=float(values["max_crosswind"]), max_tailwind=float(values["max_tailwind"]),
-                            feasibility_level=float(values["feasibility_level"]),
-                            forecast_interval=float(values["switch_window_half_width"]))
-        return RecedingHorizonSettings(freeze_horizon=float(values["freeze_horizon"]),
-                                       planning_horizon=float(values["planning_horizon"]), wind_limits=limits,
-                                       stage2=stage2)
+            control=ArrivalControlSettings(
+                speed_tolerance=float(values["speed_tolerance"]),
+                holding_time=holding_time,
+                max_holds=int(values["max_holds"]),
+            ),
+            merge_spacing=float(values["merge_spacing"]),
+            hold_penalty=float(values["hold_penalty"]),
+            runway_assignment=str(values["runway_assignment"]),
+            solver=str(values["solver"]),
+            milp=MilpSettings(time_limit=float(values["milp_time_limit"])),
+        )
+        limits = WindLimits(
+            max_crosswind=float(values["max_crosswind"]),
+            max_tailwind=float(values["max_tailwind"]),
+            feasibility_level=float(values["feasibility_level"]),
+            forecast_interval=float(values["switch_window_half_width"]),
+        )
+        return RecedingHorizonSettings(
+            freeze_horizon=float(values["freeze_horizon"]),
+            planning_horizon=float(values["planning_horizon"]),
+            wind_limits=limits,
+            stage2=stage2,
+        )
 
     def _on_set_parameters(self, parameters: list[Parameter]) -> SetParametersResult:
         overrides = {}
@@ -268,16 +392,25 @@ class RunwayManagerNode(Node):
             name, value = parameter.name, parameter.value
             if name in PLANNING_PARAMETERS:
                 default, _, low, high = PLANNING_PARAMETERS[name]
-                if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
-                        or not low <= value <= high or (isinstance(default, int) and not isinstance(value, int)):
-                    return SetParametersResult(successful=False, reason=f"{name} must be a number in [{low}, {high}]")
+                if (
+                    isinstance(value, bool)
+                    or not isinstance(value, (int, float))
+                    or not math.isfinite(value)
+                    or not low <= value <= high
+                    or (isinstance(default, int) and not isinstance(value, int))
+                ):
+                    return SetParametersResult(
+                        successful=False, reason=f"{name} must be a number in [{low}, {high}]"
+                    )
                 if name in ("replan_period", "planning_horizon", "max_crosswind") and value <= 0:
                     return SetParametersResult(successful=False, reason=f"{name} must be positive")
                 overrides[name] = value
             elif name in CHOICES:
                 if value not in CHOICES[name][1]:
-                    return SetParametersResult(successful=False,
-                                               reason=f"{name} must be one of {', '.join(CHOICES[name][1])}")
+                    return SetParametersResult(
+                        successful=False,
+                        reason=f"{name} must be one of {', '.join(CHOICES[name][1])}",
+                    )
                 overrides[name] = value
         if not overrides and not any(p.name == "auto_command" for p in parameters):
             return SetParametersResult(successful=True)
@@ -294,8 +427,9 @@ class RunwayManagerNode(Node):
             elif parameter.name == "replan_period":
                 self._replan_timer.cancel()
                 self.destroy_timer(self._replan_timer)
-                self._replan_timer = self.create_timer(float(parameter.value),
-                                                       lambda: self._request("periodic re-solve"))
+                self._replan_timer = self.create_timer(
+                    float(parameter.value), lambda: self._request("periodic re-solve")
+                )
         if settings is not None:
             with self._lock:
                 self._pending_settings = settings
@@ -308,9 +442,15 @@ class RunwayManagerNode(Node):
         age = stamp_age(self, message.header.stamp)
         if age > STALE_INPUT_AGE:
             self._stale_states += 1
-            self._warn("stale states", f"aircraft states stamped {age:.0f} s behind the clock: stale (used)")
-        observations = [_observation(a) for a in message.aircraft
-                        if a.edge_from or a.edge_to or a.flight_mode in ARRIVAL_MODES]
+            self._warn(
+                "stale states",
+                f"aircraft states stamped {age:.0f} s behind the clock: stale (used)",
+            )
+        observations = [
+            _observation(a)
+            for a in message.aircraft
+            if a.edge_from or a.edge_to or a.flight_mode in ARRIVAL_MODES
+        ]
         reason, landed = "", ()
         with self._lock:
             try:
@@ -330,16 +470,20 @@ class RunwayManagerNode(Node):
                 self._states_error = ""
         if reason:
             self._request(reason)
-        elif landed:    # nothing to re-plan (a landing was planned), but the counts on /diagnostics change
+        # nothing to re-plan (a landing was planned), but the counts on /diagnostics change
+        elif landed:
             self._publish_diagnostics(stamp)
 
     def _on_flight_plans(self, message: FlightPlanArray) -> None:
-        """Accept the arrival plans that agree with the graph; keep the previous plan of a refused callsign."""
+        """Accept the arrival plans that agree with the graph; keep the previous plan of a refused
+        callsign."""
         if message.header.frame_id != self.frame_id:
             with self._lock:
                 self._flight_plan_messages += 1
-                self._flight_plan_error = (f"flight plans in frame {message.header.frame_id!r}, not "
-                                           f"{self.frame_id!r}: ignored")
+                self._flight_plan_error = (
+                    f"flight plans in frame {message.header.frame_id!r}, not "
+                    f"{self.frame_id!r}: ignored"
+                )
             self._warn("flight_plans", self._flight_plan_error)
             self._publish_diagnostics(self.get_clock().now().nanoseconds * 1e-9)
             return
@@ -351,14 +495,23 @@ class RunwayManagerNode(Node):
                 decoded.append((plan.callsign, str(error)))
         with self._lock:
             self._flight_plan_messages += 1
-            current = self._pending_arrivals if self._pending_arrivals is not None else self._intake.arrivals
-            intake = arrivals_from_flight_plans(decoded, self.graph, {a.callsign: a for a in current})
+            current = (
+                self._pending_arrivals
+                if self._pending_arrivals is not None
+                else self._intake.arrivals
+            )
+            intake = arrivals_from_flight_plans(
+                decoded, self.graph, {a.callsign: a for a in current}
+            )
             # A plan dropped because its aircraft entered, landed or left changes nothing to plan;
             # a new or changed plan, or one withdrawn before its aircraft was seen, does.
             new = set(intake.arrivals) - set(current)
             withdrawn = {a.callsign for a in current} - {a.callsign for a in intake.arrivals}
-            changed = bool(new) or any(not self.tracker.seen(c) for c in withdrawn) \
+            changed = (
+                bool(new)
+                or any(not self.tracker.seen(c) for c in withdrawn)
                 or self._flight_plan_messages == 1
+            )
             self._intake = intake
             self._flight_plan_error = intake.summary if intake.rejected else ""
             if intake.arrivals != current:
@@ -369,7 +522,8 @@ class RunwayManagerNode(Node):
         if changed:
             self.get_logger().info(f"/flight_plans: {intake.summary}")
             self._request("flight plans changed")
-        elif self._pending_arrivals is not None:      # taken up by the next solve, whatever triggers it
+        # taken up by the next solve, whatever triggers it
+        elif self._pending_arrivals is not None:
             self.get_logger().debug(f"/flight_plans: {intake.summary}")
 
     def _on_wind(self, message: WindField) -> None:
@@ -396,15 +550,20 @@ class RunwayManagerNode(Node):
             self._request(reason)
 
     def _forecast_changed(self, old: WindModel, new: WindModel, stamp: float) -> bool:
-        """Whether the forecast at the airport differs on the planning horizon (Stage 1's inputs)."""
+        """Whether the forecast at the airport differs on the planning horizon (Stage 1's
+        inputs)."""
         if abs(old.forecast_std - new.forecast_std) > 1e-9:
             return True
         horizon = self.planner.settings.planning_horizon
         step = self.planner.settings.wind_limits.time_step
         where = self.planner.airport.reshape(1, 2)
         for t in stamp + step * np.arange(int(horizon // step) + 1):
-            if np.max(np.abs(old.deterministic(where, float(t)) - new.deterministic(where, float(t)))) \
-                    > FORECAST_RESOLUTION:
+            if (
+                np.max(
+                    np.abs(old.deterministic(where, float(t)) - new.deterministic(where, float(t)))
+                )
+                > FORECAST_RESOLUTION
+            ):
                 return True
         return False
 
@@ -439,14 +598,21 @@ class RunwayManagerNode(Node):
                 epoch = self._epoch
             try:
                 if bad_wind and not wind_error:
-                    # Valid again before this cycle: the refusal is still reported, then planning goes on.
-                    self._publish_failure(ScheduleStatus.INVALID_INPUT, f"invalid {bad_wind} (valid again since)", 0.0)
+                    # Valid again before this cycle: the refusal is still reported, then planning
+                    # goes on.
+                    self._publish_failure(
+                        ScheduleStatus.INVALID_INPUT,
+                        f"invalid {bad_wind} (valid again since)",
+                        0.0,
+                    )
                 self._cycle(reasons, wind, wind_error, states_error, tracker, epoch)
             except Exception as error:  # noqa: BLE001 - the node must survive any one cycle
                 if self._stopping or not rclpy.ok(context=self.context):
                     return
                 self.get_logger().error(f"planning cycle failed: {type(error).__name__}: {error}")
-                self._publish_failure(ScheduleStatus.SOLVER_FAILED, f"{type(error).__name__}: {error}", 0.0)
+                self._publish_failure(
+                    ScheduleStatus.SOLVER_FAILED, f"{type(error).__name__}: {error}", 0.0
+                )
             finally:
                 with self._wake:
                     self._solving = False
@@ -455,8 +621,15 @@ class RunwayManagerNode(Node):
         clock = self.get_clock().now().nanoseconds * 1e-9
         return max(clock, tracker.stamp or 0.0)
 
-    def _cycle(self, reasons: list[str], wind: WindModel | None, wind_error: str, states_error: str,
-               tracker: ArrivalTracker, epoch: int) -> None:
+    def _cycle(
+        self,
+        reasons: list[str],
+        wind: WindModel | None,
+        wind_error: str,
+        states_error: str,
+        tracker: ArrivalTracker,
+        epoch: int,
+    ) -> None:
         self._last_trigger = reasons[-1]
         now = self._now(tracker)
         problem = wind_error or states_error
@@ -470,7 +643,8 @@ class RunwayManagerNode(Node):
         committed_before = len(self.planner.switches)
         plan = self.planner.plan(now, wind, tracker)
         if epoch != self._epoch:
-            return                      # the clock jumped back while this cycle planned: its plan is of the old run
+            # the clock jumped back while this cycle planned: its plan is of the old run
+            return
         self._solves += 1
         self._solve_times.append(plan.solve_time)
         self._last_plan = plan
@@ -485,17 +659,25 @@ class RunwayManagerNode(Node):
         changed = self._last_status[0] not in SCHEDULED
         self._last_status = (plan.status, plan.message)
         if plan.message:
-            self._warn("degraded", f"{format_clock(now)} schedule {message.schedule_id}: {plan.message}")
+            self._warn(
+                "degraded", f"{format_clock(now)} schedule {message.schedule_id}: {plan.message}"
+            )
         if changed:
-            self.get_logger().info(f"{format_clock(now)} schedule {message.schedule_id} feasible again: "
-                                   f"{len(plan.flights)} arrivals ({'; '.join(reasons)})")
+            self.get_logger().info(
+                f"{format_clock(now)} schedule {message.schedule_id} feasible again: "
+                f"{len(plan.flights)} arrivals ({'; '.join(reasons)})"
+            )
         if len(self.planner.switches) > committed_before:
             switch_time, configuration = self.planner.switches[-1]
-            self.get_logger().info(f"{format_clock(now)} switch to {'/'.join(configuration)} at "
-                                   f"{format_clock(switch_time)} committed (inside the freeze horizon)")
+            self.get_logger().info(
+                f"{format_clock(now)} switch to {'/'.join(configuration)} at "
+                f"{format_clock(switch_time)} committed (inside the freeze horizon)"
+            )
         sent = self._send_commands(plan) if self.auto_command else 0
         if sent:
-            self.get_logger().info(f"{format_clock(now)} schedule {message.schedule_id}: {sent} commands sent")
+            self.get_logger().info(
+                f"{format_clock(now)} schedule {message.schedule_id}: {sent} commands sent"
+            )
         self._publish_markers(plan)
         self._publish_diagnostics(now)
 
@@ -514,47 +696,87 @@ class RunwayManagerNode(Node):
     # ------------------------------------------------------------------ outputs
     def _schedule_message(self, plan: RunwayPlan) -> RunwaySchedule:
         self._schedule_id += 1
-        switch = plan.switch_time if plan.switch_time is not None and plan.next_configuration else 0.0
-        window = plan.switch_window if plan.next_configuration and plan.switch_window else (0.0, 0.0)
-        swept = [(float(t), float(c)) for t, c in zip(plan.switch_times, plan.switch_costs)
-                 if plan.next_configuration and math.isfinite(t)]
+        switch = (
+            plan.switch_time if plan.switch_time is not None and plan.next_configuration else 0.0
+        )
+        window = (
+            plan.switch_window if plan.next_configuration and plan.switch_window else (0.0, 0.0)
+        )
+        swept = [
+            (float(t), float(c))
+            for t, c in zip(plan.switch_times, plan.switch_costs)
+            if plan.next_configuration and math.isfinite(t)
+        ]
         return RunwaySchedule(
-            header=header(plan.time, self.frame_id), schedule_id=self._schedule_id, status=int(plan.status),
-            status_message=plan.message, stale=False, current_configuration=list(plan.current_configuration),
-            next_configuration=list(plan.next_configuration), switch_time=to_time(switch),
-            switch_window_start=to_time(window[0]), switch_window_end=to_time(window[1]),
-            arrivals=[ScheduledArrival(
-                callsign=f.callsign, wake_category=f.wake_category, runway=f.runway, route=list(f.route),
-                holds=[min(max(int(h), 0), 255) for h in f.holds], edge_speeds=[float(v) for v in f.edge_speeds],
-                landing_time=to_time(f.landing_time), nominal_landing_time=to_time(f.nominal_landing_time),
-                delay=float(f.delay), frozen=bool(f.frozen)) for f in plan.flights],
-            total_delay=float(plan.total_delay), total_holds=int(plan.total_holds), cost=float(plan.cost),
-            cost_bound=float(plan.cost_bound), optimality_gap=float(plan.optimality_gap),
-            candidate_switch_times=[to_time(t) for t, _ in swept], candidate_costs=[c for _, c in swept],
-            solve_time=float(plan.solve_time))
+            header=header(plan.time, self.frame_id),
+            schedule_id=self._schedule_id,
+            status=int(plan.status),
+            status_message=plan.message,
+            stale=False,
+            current_configuration=list(plan.current_configuration),
+            next_configuration=list(plan.next_configuration),
+            switch_time=to_time(switch),
+            switch_window_start=to_time(window[0]),
+            switch_window_end=to_time(window[1]),
+            arrivals=[
+                ScheduledArrival(
+                    callsign=f.callsign,
+                    wake_category=f.wake_category,
+                    runway=f.runway,
+                    route=list(f.route),
+                    holds=[min(max(int(h), 0), 255) for h in f.holds],
+                    edge_speeds=[float(v) for v in f.edge_speeds],
+                    landing_time=to_time(f.landing_time),
+                    nominal_landing_time=to_time(f.nominal_landing_time),
+                    delay=float(f.delay),
+                    frozen=bool(f.frozen),
+                )
+                for f in plan.flights
+            ],
+            total_delay=float(plan.total_delay),
+            total_holds=int(plan.total_holds),
+            cost=float(plan.cost),
+            cost_bound=float(plan.cost_bound),
+            optimality_gap=float(plan.optimality_gap),
+            candidate_switch_times=[to_time(t) for t, _ in swept],
+            candidate_costs=[c for _, c in swept],
+            solve_time=float(plan.solve_time),
+        )
 
     def _publish_failure(self, status: ScheduleStatus, reason: str, solve_time: float) -> None:
-        """Publish the last feasible schedule again, stale, with the status and reason (an empty one before any)."""
+        """Publish the last feasible schedule again, stale, with the status and reason (an empty
+        one before any)."""
         if self._last_feasible is not None:
             message = RunwaySchedule(
-                header=self._last_feasible.header, schedule_id=self._last_feasible.schedule_id,
+                header=self._last_feasible.header,
+                schedule_id=self._last_feasible.schedule_id,
                 current_configuration=list(self._last_feasible.current_configuration),
                 next_configuration=list(self._last_feasible.next_configuration),
                 switch_time=self._last_feasible.switch_time,
                 switch_window_start=self._last_feasible.switch_window_start,
-                switch_window_end=self._last_feasible.switch_window_end, arrivals=list(self._last_feasible.arrivals),
-                total_delay=self._last_feasible.total_delay, total_holds=self._last_feasible.total_holds,
-                cost=self._last_feasible.cost)
+                switch_window_end=self._last_feasible.switch_window_end,
+                arrivals=list(self._last_feasible.arrivals),
+                total_delay=self._last_feasible.total_delay,
+                total_holds=self._last_feasible.total_holds,
+                cost=self._last_feasible.cost,
+            )
         else:
             now = self.get_clock().now().nanoseconds * 1e-9
-            message = RunwaySchedule(header=header(now, self.frame_id), schedule_id=0,
-                                     current_configuration=list(self.planner.configuration_in_use(now)))
+            message = RunwaySchedule(
+                header=header(now, self.frame_id),
+                schedule_id=0,
+                current_configuration=list(self.planner.configuration_in_use(now)),
+            )
         message.status, message.status_message, message.stale = int(status), reason, True
         message.solve_time = float(solve_time)
         self.schedule_pub.publish(message)
         self._last_status = (status, reason)
         if reason != WAITING:
-            kept = f"keeping schedule {message.schedule_id}" if message.schedule_id else "no schedule yet"
+            kept = (
+                f"keeping schedule {message.schedule_id}"
+                if message.schedule_id
+                else "no schedule yet"
+            )
             self._warn("failure", f"{ScheduleStatus(status).name}: {reason}; {kept} (stale)")
         self._publish_diagnostics(self.get_clock().now().nanoseconds * 1e-9)
 
@@ -566,36 +788,56 @@ class RunwayManagerNode(Node):
         plan = self._last_plan
         times = list(self._solve_times)
         values = {
-            READY_KEY: "true",      # the terminal area is read: it plans as soon as states and wind come
-            "status": ScheduleStatus(status).name, "status_message": reason,
-            "schedule_id": str(self._schedule_id), "stale": str(status not in SCHEDULED).lower(),
-            "solves": str(self._solves), "coalesced_triggers": str(self._coalesced), "last_trigger": self._last_trigger,
-            "solve_time_last": f"{times[-1]:.4f}" if times else "", "solve_time_mean": f"{statistics.fmean(times):.4f}"
-            if times else "", "solve_time_max": f"{max(times):.4f}" if times else "",
+            # the terminal area is read: it plans as soon as states and wind come
+            READY_KEY: "true",
+            "status": ScheduleStatus(status).name,
+            "status_message": reason,
+            "schedule_id": str(self._schedule_id),
+            "stale": str(status not in SCHEDULED).lower(),
+            "solves": str(self._solves),
+            "coalesced_triggers": str(self._coalesced),
+            "last_trigger": self._last_trigger,
+            "solve_time_last": f"{times[-1]:.4f}" if times else "",
+            "solve_time_mean": f"{statistics.fmean(times):.4f}" if times else "",
+            "solve_time_max": f"{max(times):.4f}" if times else "",
             "arrivals_planned": str(len(plan.flights)) if plan and plan.ok else "0",
             "arrivals_live": str(plan.live_count) if plan and plan.ok else "0",
             "arrivals_future": str(plan.future_count) if plan and plan.ok else "0",
             "arrivals_frozen": str(plan.frozen_count) if plan and plan.ok else "0",
             "arrivals_missing": str(len(plan.missing)) if plan and plan.ok else "0",
             "arrivals_landed": str(len(self.tracker.landed)),
-            "arrivals_absent": str(len(self.tracker.absent)), "clock_resets": str(self._clock_resets),
+            "arrivals_absent": str(len(self.tracker.absent)),
+            "clock_resets": str(self._clock_resets),
             "configuration": "/".join(self.planner.configuration_in_use(now)),
             "next_configuration": "/".join(plan.next_configuration) if plan and plan.ok else "",
-            "switch_time": format_clock(plan.switch_time) if plan and plan.ok and plan.next_configuration else "",
+            "switch_time": format_clock(plan.switch_time)
+            if plan and plan.ok and plan.next_configuration
+            else "",
             "switch_committed": str(bool(plan and plan.ok and plan.switch_committed)).lower(),
-            "commands_sent": str(self._commands_sent), "auto_command": str(self.auto_command).lower(),
-            "state_messages": str(self.tracker.messages), "stale_state_messages": str(self._stale_states),
+            "commands_sent": str(self._commands_sent),
+            "auto_command": str(self.auto_command).lower(),
+            "state_messages": str(self.tracker.messages),
+            "stale_state_messages": str(self._stale_states),
             "wind_messages": str(self._wind_messages),
             "flight_plan_messages": str(self._flight_plan_messages),
             "flight_plans_accepted": str(len(self._intake.arrivals)),
-            "flight_plans_rejected": str(len(self._intake.rejected)), "flight_plan_problem": self._flight_plan_error,
+            "flight_plans_rejected": str(len(self._intake.rejected)),
+            "flight_plan_problem": self._flight_plan_error,
         }
-        level = DiagnosticStatus.OK if status == ScheduleStatus.OK and not reason else DiagnosticStatus.WARN
+        level = (
+            DiagnosticStatus.OK
+            if status == ScheduleStatus.OK and not reason
+            else DiagnosticStatus.WARN
+        )
         if self._last_feasible is None and status not in SCHEDULED:
             level = DiagnosticStatus.ERROR if reason != WAITING else DiagnosticStatus.WARN
-        diagnostic = DiagnosticStatus(level=level, name="atm_runway: runway_manager", hardware_id="atm_runway",
-                                      message=reason or ScheduleStatus(status).name,
-                                      values=[KeyValue(key=k, value=v) for k, v in values.items()])
+        diagnostic = DiagnosticStatus(
+            level=level,
+            name="atm_runway: runway_manager",
+            hardware_id="atm_runway",
+            message=reason or ScheduleStatus(status).name,
+            values=[KeyValue(key=k, value=v) for k, v in values.items()],
+        )
         self.diagnostics_pub.publish(DiagnosticArray(header=header(now, ""), status=[diagnostic]))
 
     def destroy_node(self) -> None:
@@ -609,29 +851,46 @@ class RunwayManagerNode(Node):
 
 def _observation(state: AircraftState) -> ArrivalObservation:
     return ArrivalObservation(
-        callsign=state.callsign, wake_category=int(state.wake_category), icao_type=state.icao_type,
-        entry_time=float(state.entry_time), edge_from=state.edge_from, edge_to=state.edge_to,
-        edge_progress=float(state.edge_progress), speed=float(state.true_airspeed), heading=float(state.heading),
-        turn_rate=float(state.turn_rate), holding=state.flight_mode == AircraftState.HOLDING,
-        holds_remaining=int(state.holds_remaining), route_ahead=tuple(state.route), runway=state.runway,
-        landed=state.flight_mode == AircraftState.LANDED)
+        callsign=state.callsign,
+        wake_category=int(state.wake_category),
+        icao_type=state.icao_type,
+        entry_time=float(state.entry_time),
+        edge_from=state.edge_from,
+        edge_to=state.edge_to,
+        edge_progress=float(state.edge_progress),
+        speed=float(state.true_airspeed),
+        heading=float(state.heading),
+        turn_rate=float(state.turn_rate),
+        holding=state.flight_mode == AircraftState.HOLDING,
+        holds_remaining=int(state.holds_remaining),
+        route_ahead=tuple(state.route),
+        runway=state.runway,
+        landed=state.flight_mode == AircraftState.LANDED,
+    )
 
 
 def _command_message(command: ArrivalCommand, stamp: Header) -> AircraftCommand:
-    return AircraftCommand(header=stamp, callsign=command.callsign, command_type=COMMAND_TYPES[command.kind],
-                           airspeed=float(command.airspeed), holds=int(command.holds), node=command.node,
-                           runway=command.runway)
+    return AircraftCommand(
+        header=stamp,
+        callsign=command.callsign,
+        command_type=COMMAND_TYPES[command.kind],
+        airspeed=float(command.airspeed),
+        holds=int(command.holds),
+        node=command.node,
+        runway=command.runway,
+    )
 
 
 _IN_USE = ColorRGBA(r=0.1, g=0.8, b=0.2, a=0.8)
 _NEXT = ColorRGBA(r=1.0, g=0.7, b=0.0, a=0.8)
 _IDLE = ColorRGBA(r=0.5, g=0.5, b=0.5, a=0.5)
 _WHITE = ColorRGBA(r=1.0, g=1.0, b=1.0, a=1.0)
-SEQUENCE_LENGTH = 6     # landings listed per runway
+SEQUENCE_LENGTH = 6  # landings listed per runway
 
 
 def runway_markers(graph: AirspaceGraph, plan: RunwayPlan, frame_id: str) -> MarkerArray:
-    """Runway nodes coloured by configuration (in use, next, idle) and each runway's next landings."""
+    """Runway nodes coloured by configuration (in use, next, idle) and each runway's next
+    landings."""
     stamp = header(plan.time, frame_id)
     markers = [Marker(header=stamp, action=Marker.DELETEALL)]
     for index, (node, designators) in enumerate(sorted(graph.runways.items())):
@@ -639,14 +898,26 @@ def runway_markers(graph: AirspaceGraph, plan: RunwayPlan, frame_id: str) -> Mar
         in_use = any(d in plan.current_configuration for d in designators)
         upcoming = any(d in plan.next_configuration for d in designators)
         colour = _IN_USE if in_use else (_NEXT if upcoming else _IDLE)
-        markers.append(Marker(header=stamp, ns="runway_configuration", id=index, type=Marker.CYLINDER,
-                              action=Marker.ADD, pose=Pose(position=Point(x=x, y=y, z=0.0)),
-                              scale=Vector3(x=3000.0, y=3000.0, z=200.0), color=colour))
+        markers.append(
+            Marker(
+                header=stamp,
+                ns="runway_configuration",
+                id=index,
+                type=Marker.CYLINDER,
+                action=Marker.ADD,
+                pose=Pose(position=Point(x=x, y=y, z=0.0)),
+                scale=Vector3(x=3000.0, y=3000.0, z=200.0),
+                color=colour,
+            )
+        )
         if in_use and upcoming:
             label = "in use"
         elif in_use:
-            label = "in use" + (f" until {format_clock(plan.switch_time)[:5]}" if plan.next_configuration
-                                and plan.switch_time is not None else "")
+            label = "in use" + (
+                f" until {format_clock(plan.switch_time)[:5]}"
+                if plan.next_configuration and plan.switch_time is not None
+                else ""
+            )
         elif upcoming and plan.switch_time is not None:
             label = f"from {format_clock(plan.switch_time)[:5]}"
         else:
@@ -655,18 +926,37 @@ def runway_markers(graph: AirspaceGraph, plan: RunwayPlan, frame_id: str) -> Mar
         for designator in designators:
             landings = [f for f in plan.flights if f.runway == designator][:SEQUENCE_LENGTH]
             if landings:
-                lines.append(f"{designator}: " + ", ".join(
-                    f"{f.callsign} {format_clock(f.landing_time)[:5]}{'*' if f.frozen else ''}" for f in landings))
-        markers.append(Marker(header=stamp, ns="landing_sequence", id=index, type=Marker.TEXT_VIEW_FACING,
-                              action=Marker.ADD, pose=Pose(position=Point(x=x, y=y + 4000.0, z=500.0)),
-                              scale=Vector3(x=0.0, y=0.0, z=1500.0), color=_WHITE, text="\n".join(lines)))
+                lines.append(
+                    f"{designator}: "
+                    + ", ".join(
+                        f"{f.callsign} {format_clock(f.landing_time)[:5]}{'*' if f.frozen else ''}"
+                        for f in landings
+                    )
+                )
+        markers.append(
+            Marker(
+                header=stamp,
+                ns="landing_sequence",
+                id=index,
+                type=Marker.TEXT_VIEW_FACING,
+                action=Marker.ADD,
+                pose=Pose(position=Point(x=x, y=y + 4000.0, z=500.0)),
+                scale=Vector3(x=0.0, y=0.0, z=1500.0),
+                color=_WHITE,
+                text="\n".join(lines),
+            )
+        )
     return MarkerArray(markers=markers)
 
 
 def main(args: list[str] | None = None) -> None:
     """Entry point of ``ros2 run atm_runway runway_manager``."""
-    run_node("runway_manager", RunwayManagerNode, args, startup_errors=(ScenarioError, ValueError, ParameterException))
-
+    run_node(
+        "runway_manager",
+        RunwayManagerNode,
+        args,
+        startup_errors=(ScenarioError, ValueError, ParameterException),
+    )
 
 
 if __name__ == "__main__":

@@ -54,10 +54,11 @@ from __future__ import annotations
 
 import dataclasses
 import time as _time
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
+
 from atm_common.airspace import LANDING_SPEED, AirspaceGraph, ArrivalSpec
 
 from .arrival_times import ArrivalControlSettings, ArrivalTimeSet, edge_speed
@@ -66,7 +67,8 @@ from .landing_problem import LandingOrder, LandingProblem, LandingSchedule, Solv
 from .milp import MilpSettings, solve_milp
 from .separation import RUNWAY_SEPARATION, separation_matrix
 
-#: Problems 5.7 and 5.8 minimise the signed deviation t - T_i: an early crossing earns (thesis section 5.3).
+#: Problems 5.7 and 5.8 minimise the signed deviation t - T_i: an early crossing earns (thesis
+#: section 5.3).
 THESIS_EARLINESS_COST = -1.0
 #: A landing later than nominal by more than this counts as delayed [s].
 DELAY_TOLERANCE = 1e-3
@@ -99,7 +101,9 @@ class Stage2Settings:
     control: ArrivalControlSettings = ArrivalControlSettings()
     merge_spacing: float = 120.0
     hold_penalty: float = 600.0
-    separation_table: tuple[tuple[float, ...], ...] = tuple(tuple(row) for row in RUNWAY_SEPARATION.tolist())
+    separation_table: tuple[tuple[float, ...], ...] = tuple(
+        tuple(row) for row in RUNWAY_SEPARATION.tolist()
+    )
     runway_lanes: str = "designator"
     runway_assignment: str = "optimal"
     dependent_runways: tuple[tuple[str, str], ...] = ()
@@ -154,14 +158,22 @@ def runway_nodes_of(graph: AirspaceGraph, configuration: Sequence[str]) -> tuple
     return tuple(nodes)
 
 
-def plan_routes(graph: AirspaceGraph, arrivals: Sequence[ArrivalSpec], initial: Sequence[str],
-                next_configuration: Sequence[str]) -> list[ArrivalRoute]:
-    """Stage 1 paths: shortest path from each entry fix to each configuration's nearest runway node.
+def plan_routes(
+    graph: AirspaceGraph,
+    arrivals: Sequence[ArrivalSpec],
+    initial: Sequence[str],
+    next_configuration: Sequence[str],
+) -> list[ArrivalRoute]:
+    """Stage 1 paths: shortest path from each entry fix to each configuration's nearest runway
+    node.
 
     Raises:
         ValueError: when a path is missing or the two paths part before their last edge.
     """
-    configurations = [runway_nodes_of(graph, initial), runway_nodes_of(graph, next_configuration or initial)]
+    configurations = [
+        runway_nodes_of(graph, initial),
+        runway_nodes_of(graph, next_configuration or initial),
+    ]
     routes = []
     for spec in arrivals:
         paths = []
@@ -169,17 +181,23 @@ def plan_routes(graph: AirspaceGraph, arrivals: Sequence[ArrivalSpec], initial: 
             found = [graph.shortest_route(spec.entry_node, node) for node in nodes]
             found = [p for p in found if p is not None]
             if not found:
-                raise ValueError(f"{spec.callsign}: no path from {spec.entry_node} to runways {nodes}")
+                raise ValueError(
+                    f"{spec.callsign}: no path from {spec.entry_node} to runways {nodes}"
+                )
             paths.append(tuple(min(found, key=graph.route_length)))
         if paths[0][:-1] != paths[1][:-1] or len(paths[0]) < 2:
-            raise ValueError(f"{spec.callsign}: the paths to the two configurations must share all but the last edge "
-                             f"({paths[0]} vs {paths[1]})")
+            raise ValueError(
+                f"{spec.callsign}: the paths to the two configurations must share all but the "
+                "last edge "
+                f"({paths[0]} vs {paths[1]})"
+            )
         routes.append(ArrivalRoute(spec, paths[0][:-1], (paths[0][-1], paths[1][-1])))
     return routes
 
 
 def nominal_speed(graph: AirspaceGraph, spec: ArrivalSpec, start: str, end: str) -> float:
-    """Nominal speed of an arrival on an edge: landing speed of its category times the edge's factor [m/s]."""
+    """Nominal speed of an arrival on an edge: landing speed of its category times the edge's
+    factor [m/s]."""
     return LANDING_SPEED[spec.wake_category] * graph.edges[(start, end)].speed_factor
 
 
@@ -187,7 +205,9 @@ def nominal_times(graph: AirspaceGraph, spec: ArrivalSpec, path: Sequence[str]) 
     """Nominal crossing time of every node of ``path``, shape (len(path),) [s]."""
     times = [spec.entry_time]
     for start, end in zip(path[:-1], path[1:]):
-        times.append(times[-1] + graph.edges[(start, end)].length / nominal_speed(graph, spec, start, end))
+        times.append(
+            times[-1] + graph.edges[(start, end)].length / nominal_speed(graph, spec, start, end)
+        )
     return np.array(times)
 
 
@@ -224,7 +244,9 @@ class MergeSchedule:
         return self.status in (SolveStatus.OPTIMAL, SolveStatus.FEASIBLE)
 
 
-def solve_merge_nodes(graph: AirspaceGraph, routes: Sequence[ArrivalRoute], settings: Stage2Settings) -> MergeSchedule:
+def solve_merge_nodes(
+    graph: AirspaceGraph, routes: Sequence[ArrivalRoute], settings: Stage2Settings
+) -> MergeSchedule:
     """Problem 5.7 at each fix of the shared paths, in path order (section 5.3)."""
     started = _time.perf_counter()
     node_times = [np.full(len(r.shared), np.nan) for r in routes]
@@ -246,25 +268,49 @@ def solve_merge_nodes(graph: AirspaceGraph, routes: Sequence[ArrivalRoute], sett
                 previous = route.shared[level - 1]
                 length = graph.edges[(previous, node)].length
                 speed = nominal_speed(graph, route.spec, previous, node)
-                windows.append(ArrivalTimeSet.after_edge(node_times[index][level - 1], length, speed, settings.control))
+                windows.append(
+                    ArrivalTimeSet.after_edge(
+                        node_times[index][level - 1], length, speed, settings.control
+                    )
+                )
                 targets.append(nominal_times(graph, route.spec, route.shared)[level])
                 names.append(route.spec.callsign)
-            problem = LandingProblem(tuple(windows), np.array(targets),
-                                     np.full((len(members), len(members)), settings.merge_spacing),
-                                     earliness_cost=THESIS_EARLINESS_COST, hold_cost=settings.hold_penalty,
-                                     order=LandingOrder.FIXED, names=tuple(names))
+            problem = LandingProblem(
+                tuple(windows),
+                np.array(targets),
+                np.full((len(members), len(members)), settings.merge_spacing),
+                earliness_cost=THESIS_EARLINESS_COST,
+                hold_cost=settings.hold_penalty,
+                order=LandingOrder.FIXED,
+                names=tuple(names),
+            )
             schedule = _solve(problem, settings)
             if not schedule.ok:
-                return MergeSchedule(schedule.status, f"Problem 5.7 at {node}: {schedule.message}", (), (),
-                                     float("inf"), _time.perf_counter() - started)
+                return MergeSchedule(
+                    schedule.status,
+                    f"Problem 5.7 at {node}: {schedule.message}",
+                    (),
+                    (),
+                    float("inf"),
+                    _time.perf_counter() - started,
+                )
             if not schedule.optimal:
-                status, messages = SolveStatus.FEASIBLE, messages + [f"Problem 5.7 at {node}: {schedule.message}"]
+                status, messages = (
+                    SolveStatus.FEASIBLE,
+                    messages + [f"Problem 5.7 at {node}: {schedule.message}"],
+                )
             total_cost += schedule.cost
             for slot, index in enumerate(members):
                 node_times[index][level] = schedule.landing_times[slot]
                 holds[index][level - 1] = schedule.holds[slot]
-    return MergeSchedule(status, "; ".join(messages), tuple(node_times), tuple(holds), total_cost,
-                         _time.perf_counter() - started)
+    return MergeSchedule(
+        status,
+        "; ".join(messages),
+        tuple(node_times),
+        tuple(holds),
+        total_cost,
+        _time.perf_counter() - started,
+    )
 
 
 @dataclass(frozen=True)
@@ -275,7 +321,8 @@ class ArrivalPlan:
         callsign, wake_category, entry_node: identification.
         configuration: 0 = initial configuration, 1 = next one.
         route: nodes from the entry fix to the runway node.
-        runway: landing runway designator (with "node" lanes: the node's designators joined by "/").
+        runway: landing runway designator (with "node" lanes: the node's designators joined by
+            "/").
         node_times: crossing time of each node of ``route`` [s]; the last is the landing time.
         holds: holding patterns at each node of ``route`` (last entry 0).
         edge_speeds: speed on each edge of ``route`` [m/s].
@@ -354,8 +401,12 @@ class SwitchResult:
         return int(np.sum(self.delays > DELAY_TOLERANCE))
 
 
-def _lanes(graph: AirspaceGraph, initial: Sequence[str], next_configuration: Sequence[str],
-           settings: Stage2Settings) -> tuple[tuple[str, ...], dict[str, tuple[int, ...]]]:
+def _lanes(
+    graph: AirspaceGraph,
+    initial: Sequence[str],
+    next_configuration: Sequence[str],
+    settings: Stage2Settings,
+) -> tuple[tuple[str, ...], dict[str, tuple[int, ...]]]:
     """Runway lanes and, per runway node, the lane indices an aircraft bound there may use."""
     designators = list(dict.fromkeys([*initial, *next_configuration]))
     if settings.runway_lanes == "node":
@@ -373,14 +424,20 @@ class _FinalEdges:
 
     lanes: tuple[str, ...]
     windows: tuple[tuple[ArrivalTimeSet, ArrivalTimeSet], ...]
-    targets: np.ndarray          # (n, 2) [s]
-    allowed: np.ndarray          # (n, 2, lanes) bool
-    separation: np.ndarray       # (n, n) [s]
-    dependence: np.ndarray       # (lanes, lanes) bool
+    targets: np.ndarray  # (n, 2) [s]
+    allowed: np.ndarray  # (n, 2, lanes) bool
+    separation: np.ndarray  # (n, n) [s]
+    dependence: np.ndarray  # (lanes, lanes) bool
 
 
-def _final_edges(graph: AirspaceGraph, routes: Sequence[ArrivalRoute], merge: MergeSchedule, initial: Sequence[str],
-                 next_configuration: Sequence[str], settings: Stage2Settings) -> _FinalEdges:
+def _final_edges(
+    graph: AirspaceGraph,
+    routes: Sequence[ArrivalRoute],
+    merge: MergeSchedule,
+    initial: Sequence[str],
+    next_configuration: Sequence[str],
+    settings: Stage2Settings,
+) -> _FinalEdges:
     lanes, lanes_of_node = _lanes(graph, initial, next_configuration, settings)
     count = len(routes)
     windows = []
@@ -390,9 +447,17 @@ def _final_edges(graph: AirspaceGraph, routes: Sequence[ArrivalRoute], merge: Me
         last = route.shared[-1]
         pair = []
         for configuration, node in enumerate(route.runway_nodes):
-            pair.append(ArrivalTimeSet.after_edge(float(merge.node_times[i][-1]), graph.edges[(last, node)].length,
-                                                  nominal_speed(graph, route.spec, last, node), settings.control))
-            targets[i, configuration] = nominal_times(graph, route.spec, route.path(configuration))[-1]
+            pair.append(
+                ArrivalTimeSet.after_edge(
+                    float(merge.node_times[i][-1]),
+                    graph.edges[(last, node)].length,
+                    nominal_speed(graph, route.spec, last, node),
+                    settings.control,
+                )
+            )
+            targets[i, configuration] = nominal_times(
+                graph, route.spec, route.path(configuration)
+            )[-1]
             allowed[i, configuration, list(lanes_of_node[node])] = True
         windows.append((pair[0], pair[1]))
     dependence = np.eye(len(lanes), dtype=bool)
@@ -405,8 +470,12 @@ def _final_edges(graph: AirspaceGraph, routes: Sequence[ArrivalRoute], merge: Me
     return _FinalEdges(lanes, tuple(windows), targets, allowed, separation, dependence)
 
 
-def _switch_problem(routes: Sequence[ArrivalRoute], edges: _FinalEdges, configuration: np.ndarray,
-                    settings: Stage2Settings) -> LandingProblem:
+def _switch_problem(
+    routes: Sequence[ArrivalRoute],
+    edges: _FinalEdges,
+    configuration: np.ndarray,
+    settings: Stage2Settings,
+) -> LandingProblem:
     count = len(routes)
     rows = np.arange(count)
     targets = edges.targets[rows, configuration]
@@ -420,30 +489,52 @@ def _switch_problem(routes: Sequence[ArrivalRoute], edges: _FinalEdges, configur
             allowed[i, options[dealt.get(options, 0) % len(options)]] = True
             dealt[options] = dealt.get(options, 0) + 1
     problem = LandingProblem(
-        windows=tuple(edges.windows[i][configuration[i]] for i in range(count)), target_times=targets,
-        separation=edges.separation, hold_cost=settings.hold_penalty, runways=edges.lanes, allowed_runways=allowed,
-        runway_dependence=edges.dependence, earliness_cost=THESIS_EARLINESS_COST, order=LandingOrder.FIXED,
-        reference_order=tuple(int(i) for i in order), names=tuple(r.spec.callsign for r in routes))
+        windows=tuple(edges.windows[i][configuration[i]] for i in range(count)),
+        target_times=targets,
+        separation=edges.separation,
+        hold_cost=settings.hold_penalty,
+        runways=edges.lanes,
+        allowed_runways=allowed,
+        runway_dependence=edges.dependence,
+        earliness_cost=THESIS_EARLINESS_COST,
+        order=LandingOrder.FIXED,
+        reference_order=tuple(int(i) for i in order),
+        names=tuple(r.spec.callsign for r in routes),
+    )
     if settings.runway_lanes == "designator" and settings.runway_assignment == "earliest":
         allowed = np.zeros_like(allowed)
         allowed[rows, first_come_first_served_runways(problem)] = True
     return LandingProblem(
-        windows=tuple(edges.windows[i][configuration[i]] for i in range(count)), target_times=targets,
-        separation=edges.separation, hold_cost=settings.hold_penalty, runways=edges.lanes, allowed_runways=allowed,
-        runway_dependence=edges.dependence, earliness_cost=THESIS_EARLINESS_COST,
+        windows=tuple(edges.windows[i][configuration[i]] for i in range(count)),
+        target_times=targets,
+        separation=edges.separation,
+        hold_cost=settings.hold_penalty,
+        runways=edges.lanes,
+        allowed_runways=allowed,
+        runway_dependence=edges.dependence,
+        earliness_cost=THESIS_EARLINESS_COST,
         order=LandingOrder.FIXED if settings.position_shift is None else LandingOrder.SHIFTED,
-        reference_order=tuple(int(i) for i in order), position_shift=settings.position_shift,
-        names=tuple(r.spec.callsign for r in routes))
+        reference_order=tuple(int(i) for i in order),
+        position_shift=settings.position_shift,
+        names=tuple(r.spec.callsign for r in routes),
+    )
 
 
 def configurations_at(routes: Sequence[ArrivalRoute], switch_time: float) -> np.ndarray:
-    """Configuration of each aircraft for switch time t_s: 0 if it enters before t_s, else 1, shape (n,)."""
+    """Configuration of each aircraft for switch time t_s: 0 if it enters before t_s, else 1, shape
+    (n,)."""
     return np.array([0 if r.spec.entry_time < switch_time else 1 for r in routes], dtype=int)
 
 
-def switch_problem(graph: AirspaceGraph, routes: Sequence[ArrivalRoute], merge: MergeSchedule, switch_time: float,
-                   initial: Sequence[str], next_configuration: Sequence[str],
-                   settings: Stage2Settings) -> tuple[LandingProblem, np.ndarray]:
+def switch_problem(
+    graph: AirspaceGraph,
+    routes: Sequence[ArrivalRoute],
+    merge: MergeSchedule,
+    switch_time: float,
+    initial: Sequence[str],
+    next_configuration: Sequence[str],
+    settings: Stage2Settings,
+) -> tuple[LandingProblem, np.ndarray]:
     """Problem 5.8 for switch time ``switch_time`` as a LandingProblem.
 
     Returns:
@@ -454,31 +545,61 @@ def switch_problem(graph: AirspaceGraph, routes: Sequence[ArrivalRoute], merge: 
     return _switch_problem(routes, edges, configuration, settings), configuration
 
 
-def _plans(graph: AirspaceGraph, routes: Sequence[ArrivalRoute], merge: MergeSchedule, configuration: np.ndarray,
-           problem: LandingProblem, schedule: LandingSchedule, settings: Stage2Settings) -> tuple[ArrivalPlan, ...]:
+def _plans(
+    graph: AirspaceGraph,
+    routes: Sequence[ArrivalRoute],
+    merge: MergeSchedule,
+    configuration: np.ndarray,
+    problem: LandingProblem,
+    schedule: LandingSchedule,
+    settings: Stage2Settings,
+) -> tuple[ArrivalPlan, ...]:
     plans = []
     holding_time = settings.control.holding_time
     for i, route in enumerate(routes):
         path = route.path(int(configuration[i]))
         times = np.append(merge.node_times[i], schedule.landing_times[i])
         holds = np.append(merge.holds[i][:-1], [schedule.holds[i], 0]).astype(int)
-        speeds = tuple(edge_speed(graph.edges[(a, b)].length, times[k], times[k + 1], int(holds[k]), holding_time)
-                       for k, (a, b) in enumerate(zip(path[:-1], path[1:])))
+        speeds = tuple(
+            edge_speed(
+                graph.edges[(a, b)].length, times[k], times[k + 1], int(holds[k]), holding_time
+            )
+            for k, (a, b) in enumerate(zip(path[:-1], path[1:]))
+        )
         lane = problem.runways[int(schedule.runway_indices[i])]
         runway = "/".join(graph.runways[lane]) if settings.runway_lanes == "node" else lane
         nominal = float(problem.target_times[i])
-        plans.append(ArrivalPlan(
-            callsign=route.spec.callsign, wake_category=int(route.spec.wake_category), entry_node=route.spec.entry_node,
-            configuration=int(configuration[i]), route=path, runway=runway, node_times=tuple(float(t) for t in times),
-            holds=tuple(int(h) for h in holds), edge_speeds=speeds,
-            nominal_edge_speeds=tuple(nominal_speed(graph, route.spec, a, b) for a, b in zip(path[:-1], path[1:])),
-            landing_time=float(times[-1]), nominal_landing_time=nominal, delay=float(times[-1] - nominal)))
+        plans.append(
+            ArrivalPlan(
+                callsign=route.spec.callsign,
+                wake_category=int(route.spec.wake_category),
+                entry_node=route.spec.entry_node,
+                configuration=int(configuration[i]),
+                route=path,
+                runway=runway,
+                node_times=tuple(float(t) for t in times),
+                holds=tuple(int(h) for h in holds),
+                edge_speeds=speeds,
+                nominal_edge_speeds=tuple(
+                    nominal_speed(graph, route.spec, a, b) for a, b in zip(path[:-1], path[1:])
+                ),
+                landing_time=float(times[-1]),
+                nominal_landing_time=nominal,
+                delay=float(times[-1] - nominal),
+            )
+        )
     return tuple(plans)
 
 
-def solve_switch_time(graph: AirspaceGraph, routes: Sequence[ArrivalRoute], merge: MergeSchedule, switch_time: float,
-                      initial: Sequence[str], next_configuration: Sequence[str],
-                      settings: Stage2Settings = Stage2Settings()) -> SwitchResult:
+def solve_switch_time(
+    graph: AirspaceGraph,
+    routes: Sequence[ArrivalRoute],
+    merge: MergeSchedule,
+    switch_time: float,
+    initial: Sequence[str],
+    next_configuration: Sequence[str],
+    settings: Stage2Settings = Stage2Settings(),
+) -> SwitchResult:
     """Problem 5.8 for one switch time: J(t_s) and every aircraft's plan."""
     if not merge.ok:
         return SwitchResult(switch_time, merge.status, merge.message, float("inf"), (), None, None)
@@ -486,16 +607,36 @@ def solve_switch_time(graph: AirspaceGraph, routes: Sequence[ArrivalRoute], merg
     return _solve_switch(graph, routes, merge, edges, switch_time, settings, with_plans=True)
 
 
-def _solve_switch(graph: AirspaceGraph, routes: Sequence[ArrivalRoute], merge: MergeSchedule, edges: _FinalEdges,
-                  switch_time: float, settings: Stage2Settings, with_plans: bool) -> SwitchResult:
+def _solve_switch(
+    graph: AirspaceGraph,
+    routes: Sequence[ArrivalRoute],
+    merge: MergeSchedule,
+    edges: _FinalEdges,
+    switch_time: float,
+    settings: Stage2Settings,
+    with_plans: bool,
+) -> SwitchResult:
     configuration = configurations_at(routes, switch_time)
     problem = _switch_problem(routes, edges, configuration, settings)
     schedule = _solve(problem, settings)
     if not schedule.ok:
-        return SwitchResult(switch_time, schedule.status, f"Problem 5.8: {schedule.message}", float("inf"), (),
-                            problem, schedule)
-    plans = _plans(graph, routes, merge, configuration, problem, schedule, settings) if with_plans else ()
-    return SwitchResult(switch_time, schedule.status, schedule.message, schedule.cost, plans, problem, schedule)
+        return SwitchResult(
+            switch_time,
+            schedule.status,
+            f"Problem 5.8: {schedule.message}",
+            float("inf"),
+            (),
+            problem,
+            schedule,
+        )
+    plans = (
+        _plans(graph, routes, merge, configuration, problem, schedule, settings)
+        if with_plans
+        else ()
+    )
+    return SwitchResult(
+        switch_time, schedule.status, schedule.message, schedule.cost, plans, problem, schedule
+    )
 
 
 @dataclass(frozen=True)
@@ -525,11 +666,18 @@ class SwitchSweep:
         return None if self.best is None else self.best.switch_time
 
 
-def sweep_switch_times(graph: AirspaceGraph, arrivals: Sequence[ArrivalSpec], initial: Sequence[str],
-                       next_configuration: Sequence[str], switch_times: np.ndarray,
-                       settings: Stage2Settings = Stage2Settings(), keep_results: bool = False,
-                       reuse_equal_partitions: bool = False) -> SwitchSweep:
-    """Stage 2 over a switch-time grid: Problem 5.7 once, Problem 5.8 per switch time, t_s* = argmin J.
+def sweep_switch_times(
+    graph: AirspaceGraph,
+    arrivals: Sequence[ArrivalSpec],
+    initial: Sequence[str],
+    next_configuration: Sequence[str],
+    switch_times: np.ndarray,
+    settings: Stage2Settings = Stage2Settings(),
+    keep_results: bool = False,
+    reuse_equal_partitions: bool = False,
+) -> SwitchSweep:
+    """Stage 2 over a switch-time grid: Problem 5.7 once, Problem 5.8 per switch time, t_s* =
+    argmin J.
 
     J(t_s) depends on t_s only through which aircraft enter before it, so switch times
     with the same partition have the same optimum; ``reuse_equal_partitions`` solves each
@@ -551,9 +699,17 @@ def sweep_switch_times(graph: AirspaceGraph, arrivals: Sequence[ArrivalSpec], in
     costs = np.full(switch_times.size, np.inf)
     solve_times = np.zeros(switch_times.size)
     if not merge.ok:
-        failed = tuple(SwitchResult(float(t), merge.status, merge.message, float("inf"), (), None, None)
-                       for t in switch_times) if keep_results else ()
-        return SwitchSweep(switch_times, costs, solve_times, merge, None, failed, _time.perf_counter() - started)
+        failed = (
+            tuple(
+                SwitchResult(float(t), merge.status, merge.message, float("inf"), (), None, None)
+                for t in switch_times
+            )
+            if keep_results
+            else ()
+        )
+        return SwitchSweep(
+            switch_times, costs, solve_times, merge, None, failed, _time.perf_counter() - started
+        )
     edges = _final_edges(graph, routes, merge, initial, next_configuration, settings)
     results = []
     solved: dict[bytes, SwitchResult] = {}
@@ -564,7 +720,9 @@ def sweep_switch_times(graph: AirspaceGraph, arrivals: Sequence[ArrivalSpec], in
         if reuse_equal_partitions and partition in solved:
             result = dataclasses.replace(solved[partition], switch_time=float(switch_time))
         else:
-            result = _solve_switch(graph, routes, merge, edges, float(switch_time), settings, with_plans=keep_results)
+            result = _solve_switch(
+                graph, routes, merge, edges, float(switch_time), settings, with_plans=keep_results
+            )
             solved[partition] = result
             solve_times[k] = result.schedule.solve_time if result.schedule is not None else 0.0
         costs[k] = result.cost
@@ -573,5 +731,15 @@ def sweep_switch_times(graph: AirspaceGraph, arrivals: Sequence[ArrivalSpec], in
         if result.ok and (best is None or result.cost < best.cost - 1e-9):
             best, best_index = result, k
     if best is not None and not best.plans:
-        best = _solve_switch(graph, routes, merge, edges, float(switch_times[best_index]), settings, with_plans=True)
-    return SwitchSweep(switch_times, costs, solve_times, merge, best, tuple(results), _time.perf_counter() - started)
+        best = _solve_switch(
+            graph, routes, merge, edges, float(switch_times[best_index]), settings, with_plans=True
+        )
+    return SwitchSweep(
+        switch_times,
+        costs,
+        solve_times,
+        merge,
+        best,
+        tuple(results),
+        _time.perf_counter() - started,
+    )

@@ -23,11 +23,17 @@ minute and nautical-mile tables are kept only as the published figures.
 from __future__ import annotations
 
 import numpy as np
+
 from atm_common.airspace import LANDING_SPEED, WakeCategory
 from atm_common.units import MINUTE, NAUTICAL_MILE
 
 #: Wake categories in table order (rows = leading, columns = trailing).
-CATEGORIES: tuple[WakeCategory, ...] = (WakeCategory.HEAVY, WakeCategory.B757, WakeCategory.LARGE, WakeCategory.SMALL)
+CATEGORIES: tuple[WakeCategory, ...] = (
+    WakeCategory.HEAVY,
+    WakeCategory.B757,
+    WakeCategory.LARGE,
+    WakeCategory.SMALL,
+)
 
 #: Table 5.1 as printed: runway separation [min], leading rows x trailing columns.
 TABLE_5_1_MINUTES = np.array(
@@ -73,7 +79,11 @@ def time_separation(distance: np.ndarray, trailing_speed: np.ndarray) -> np.ndar
     """
     distance = np.asarray(distance, dtype=float)
     trailing_speed = np.asarray(trailing_speed, dtype=float)
-    if distance.ndim != 2 or distance.shape[0] != distance.shape[1] or trailing_speed.shape != (distance.shape[1],):
+    if (
+        distance.ndim != 2
+        or distance.shape[0] != distance.shape[1]
+        or trailing_speed.shape != (distance.shape[1],)
+    ):
         raise ValueError("distance must be (k, k) and trailing_speed (k,)")
     if np.any(trailing_speed <= 0):
         raise ValueError("speeds must be positive")
@@ -81,11 +91,14 @@ def time_separation(distance: np.ndarray, trailing_speed: np.ndarray) -> np.ndar
 
 
 def distance_rule_separation() -> np.ndarray:
-    """Table 5.1 recomputed from ``WAKE_SEPARATION_NMI`` and the landing speeds, shape (4, 4) [s]."""
+    """Table 5.1 recomputed from ``WAKE_SEPARATION_NMI`` and the landing speeds, shape (4, 4)
+    [s]."""
     return time_separation(WAKE_SEPARATION_NMI * NAUTICAL_MILE, LANDING_SPEEDS)
 
 
-def separation_matrix(categories: np.ndarray | list[int], table: np.ndarray = RUNWAY_SEPARATION) -> np.ndarray:
+def separation_matrix(
+    categories: np.ndarray | list[int], table: np.ndarray = RUNWAY_SEPARATION
+) -> np.ndarray:
     """Pairwise separation between individual aircraft from a category table.
 
     Args:
@@ -136,8 +149,13 @@ def pairwise_triangle_inequality(separation: np.ndarray, tolerance: float = 1e-9
     if key not in _TRIANGLE_CACHE:
         if len(_TRIANGLE_CACHE) > 64:
             _TRIANGLE_CACHE.clear()
-        pair_class = row_classes(np.stack([row_classes(separation), row_classes(np.ascontiguousarray(separation.T))], axis=1))
+        pair_class = row_classes(
+            np.stack(
+                [row_classes(separation), row_classes(np.ascontiguousarray(separation.T))], axis=1
+            )
+        )
         _, representatives = np.unique(pair_class, return_index=True)
         _TRIANGLE_CACHE[key] = satisfies_triangle_inequality(
-            separation[np.ix_(representatives, representatives)], tolerance)
+            separation[np.ix_(representatives, representatives)], tolerance
+        )
     return _TRIANGLE_CACHE[key]

@@ -31,13 +31,14 @@ the scenario's wind directions are compass degrees of the same frame).
 from __future__ import annotations
 
 import re
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Callable, Sequence
 
 import numpy as np
+from scipy.stats import norm
+
 from atm_common.units import KNOT, compass_to_yaw
 from atm_common.wind import WindModel
-from scipy.stats import norm
 
 
 @dataclass(frozen=True)
@@ -61,7 +62,12 @@ class WindLimits:
     def __post_init__(self) -> None:
         if not 0.0 < self.feasibility_level <= 1.0:
             raise ValueError("feasibility_level (lambda_w) must be in (0, 1]")
-        if self.max_crosswind <= 0 or self.max_tailwind < 0 or self.forecast_interval < 0 or self.time_step <= 0:
+        if (
+            self.max_crosswind <= 0
+            or self.max_tailwind < 0
+            or self.forecast_interval < 0
+            or self.time_step <= 0
+        ):
             raise ValueError("wind limits, forecast interval and time step must be positive")
 
 
@@ -69,7 +75,8 @@ _DESIGNATOR = re.compile(r"^(\d{1,2})([LCR]?)$")
 
 
 def runway_heading_deg(designator: str) -> float:
-    """Compass landing direction of a runway designator [deg]: "22L" -> 220, "4R" -> 40, "36" -> 360."""
+    """Compass landing direction of a runway designator [deg]: "22L" -> 220, "4R" -> 40, "36" ->
+    360."""
     match = _DESIGNATOR.match(designator.strip().upper())
     if not match or not 1 <= int(match.group(1)) <= 36:
         raise ValueError(f"not a runway designator: {designator!r}")
@@ -115,8 +122,9 @@ class RunwayWindProbability:
     mean_tailwind: float
 
 
-def limit_probabilities(mean_wind: np.ndarray, wind_std: float, designator: str,
-                        limits: WindLimits = WindLimits()) -> RunwayWindProbability:
+def limit_probabilities(
+    mean_wind: np.ndarray, wind_std: float, designator: str, limits: WindLimits = WindLimits()
+) -> RunwayWindProbability:
     """p_cw and p_tw of one runway for a Gaussian wind forecast (see the module docstring).
 
     Args:
@@ -128,16 +136,26 @@ def limit_probabilities(mean_wind: np.ndarray, wind_std: float, designator: str,
     tail, cross = wind_components(np.asarray(mean_wind, dtype=float), designator)
     tail, cross = float(tail), float(cross)
     if wind_std <= 0:
-        return RunwayWindProbability(float(abs(cross) <= limits.max_crosswind), float(tail <= limits.max_tailwind),
-                                     cross, tail)
+        return RunwayWindProbability(
+            float(abs(cross) <= limits.max_crosswind),
+            float(tail <= limits.max_tailwind),
+            cross,
+            tail,
+        )
     p_tail = float(norm.cdf((limits.max_tailwind - tail) / wind_std))
-    p_cross = float(norm.cdf((limits.max_crosswind - cross) / wind_std)
-                    - norm.cdf((-limits.max_crosswind - cross) / wind_std))
+    p_cross = float(
+        norm.cdf((limits.max_crosswind - cross) / wind_std)
+        - norm.cdf((-limits.max_crosswind - cross) / wind_std)
+    )
     return RunwayWindProbability(p_cross, p_tail, cross, tail)
 
 
-def configuration_feasible(mean_wind: np.ndarray, wind_std: float, configuration: Sequence[str],
-                           limits: WindLimits = WindLimits()) -> bool:
+def configuration_feasible(
+    mean_wind: np.ndarray,
+    wind_std: float,
+    configuration: Sequence[str],
+    limits: WindLimits = WindLimits(),
+) -> bool:
     """Eq. 5.2: every runway of ``configuration`` has p_cw >= lambda_w and p_tw >= lambda_w."""
     for designator in configuration:
         p = limit_probabilities(mean_wind, wind_std, designator, limits)
@@ -175,9 +193,15 @@ class ConfigurationPlan:
     mean_winds: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
 
 
-def plan_configurations(mean_wind: Callable[[float], np.ndarray], wind_std: float, initial: Sequence[str],
-                        candidates: Sequence[Sequence[str]], start: float, end: float,
-                        limits: WindLimits = WindLimits()) -> ConfigurationPlan:
+def plan_configurations(
+    mean_wind: Callable[[float], np.ndarray],
+    wind_std: float,
+    initial: Sequence[str],
+    candidates: Sequence[Sequence[str]],
+    start: float,
+    end: float,
+    limits: WindLimits = WindLimits(),
+) -> ConfigurationPlan:
     """Stage 1 (section 5.3, "Mode sequence determination").
 
     Args:
@@ -208,8 +232,9 @@ def plan_configurations(mean_wind: Callable[[float], np.ndarray], wind_std: floa
         return ok
 
     def feasible_at(configuration: Sequence[str], time: float) -> bool:
-        return configuration_feasible(np.asarray(mean_wind(time), dtype=float).reshape(2), wind_std, configuration,
-                                      limits)
+        return configuration_feasible(
+            np.asarray(mean_wind(time), dtype=float).reshape(2), wind_std, configuration, limits
+        )
 
     common = dict(times=times, probabilities=probabilities, mean_winds=winds)
     initial_ok = feasible_on_grid(initial)
@@ -228,22 +253,49 @@ def plan_configurations(mean_wind: Callable[[float], np.ndarray], wind_std: floa
                 high = middle
         lam = high
     rounded = start + step * round((lam - start) / step)
-    window = (max(start, rounded - limits.forecast_interval), min(end, rounded + limits.forecast_interval))
-    switch_times = window[0] + step * np.arange(int(np.floor((window[1] - window[0]) / step + 1e-9)) + 1)
+    window = (
+        max(start, rounded - limits.forecast_interval),
+        min(end, rounded + limits.forecast_interval),
+    )
+    switch_times = window[0] + step * np.arange(
+        int(np.floor((window[1] - window[0]) / step + 1e-9)) + 1
+    )
     from_window = times >= window[0] - 1e-9
     viable = [tuple(c) for c in candidates if feasible_on_grid(c)[from_window].all()]
     if not viable:
-        return ConfigurationPlan(False, "no candidate configuration stays feasible (Eq. 5.2) after the switch window "
-                                 "opens", initial, (), lam, window, switch_times, **common)
+        return ConfigurationPlan(
+            False,
+            "no candidate configuration stays feasible (Eq. 5.2) after the switch window opens",
+            initial,
+            (),
+            lam,
+            window,
+            switch_times,
+            **common,
+        )
     best = max(viable, key=lambda c: (len(c), -viable.index(c)))
     return ConfigurationPlan(True, "", initial, best, lam, window, switch_times, **common)
 
 
-def plan_from_wind_model(wind: WindModel, position: np.ndarray, initial: Sequence[str],
-                         candidates: Sequence[Sequence[str]], start: float, end: float,
-                         limits: WindLimits = WindLimits()) -> ConfigurationPlan:
-    """Stage 1 on an ``atm_common.wind.WindModel``'s deterministic forecast at ``position`` (ENU, shape (2,) [m]),
+def plan_from_wind_model(
+    wind: WindModel,
+    position: np.ndarray,
+    initial: Sequence[str],
+    candidates: Sequence[Sequence[str]],
+    start: float,
+    end: float,
+    limits: WindLimits = WindLimits(),
+) -> ConfigurationPlan:
+    """Stage 1 on an ``atm_common.wind.WindModel``'s deterministic forecast at ``position`` (ENU,
+    shape (2,) [m]),
     with its ``forecast_std`` as the uncertainty."""
     where = np.asarray(position, dtype=float).reshape(1, 2)
-    return plan_configurations(lambda t: wind.deterministic(where, t)[0], wind.forecast_std, initial, candidates,
-                               start, end, limits)
+    return plan_configurations(
+        lambda t: wind.deterministic(where, t)[0],
+        wind.forecast_std,
+        initial,
+        candidates,
+        start,
+        end,
+        limits,
+    )

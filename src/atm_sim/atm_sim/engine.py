@@ -61,7 +61,7 @@ from atm_common.wind import sample_correlated_wind
 from .performance import FuelModel
 
 GLIDE_SLOPE = math.radians(3.0)
-FUEL_PERIOD = 60.0      # [s] fuel is burnt in steps of this length (mass changes slowly)
+FUEL_PERIOD = 60.0  # [s] fuel is burnt in steps of this length (mass changes slowly)
 #: [s] time constant of the cross-track loop: small cross-track errors decay as exp(-t / this).
 CROSS_TRACK_TIME_CONSTANT = 60.0
 #: [rad] largest intercept angle towards the leg.
@@ -84,7 +84,9 @@ class Disturbance(Protocol):
     equal ones) to every arm so that each flies through exactly the same disturbance.
     """
 
-    def sample(self, time: float, callsigns: list[str], positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def sample(
+        self, time: float, callsigns: list[str], positions: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Disturbance now for the en-route fleet.
 
         Args:
@@ -107,12 +109,13 @@ class Arrival:
     runway: str
     mass: float
     leg: int = 0
-    progress: float = 0.0                       # [m] along the current edge
-    speed: float = 0.0                          # [m/s] on the current edge
-    hold_remaining: float = 0.0                 # [s] of holding left at route[leg]
-    hold_elapsed: float = 0.0                   # [s] into the current holds
-    holds_at: dict[str, int] = field(default_factory=dict)      # node -> holding patterns to fly there
-    speed_at: dict[str, float] = field(default_factory=dict)    # node -> speed from that node on
+    progress: float = 0.0  # [m] along the current edge
+    speed: float = 0.0  # [m/s] on the current edge
+    hold_remaining: float = 0.0  # [s] of holding left at route[leg]
+    hold_elapsed: float = 0.0  # [s] into the current holds
+    # node -> holding patterns to fly there
+    holds_at: dict[str, int] = field(default_factory=dict)
+    speed_at: dict[str, float] = field(default_factory=dict)  # node -> speed from that node on
     node_times: dict[str, float] = field(default_factory=dict)  # node -> time it was crossed [s]
     landed_time: float | None = None
 
@@ -139,8 +142,13 @@ class Simulation:
             Disturbance) in place of the internal draws; None = drawn from ``seed``.
     """
 
-    def __init__(self, scenario: Scenario, seed: int = 0, physics_step: float = 1.0,
-                 disturbance: Disturbance | None = None) -> None:
+    def __init__(
+        self,
+        scenario: Scenario,
+        seed: int = 0,
+        physics_step: float = 1.0,
+        disturbance: Disturbance | None = None,
+    ) -> None:
         if not physics_step > 0:
             raise ValueError("physics_step must be positive")
         self.scenario = scenario
@@ -165,7 +173,7 @@ class Simulation:
         self.turn_rate = np.zeros(0)
         self.vertical_speed = np.zeros(0)
         self.mass = np.zeros(0)
-        self.target_heading = np.zeros(0)       # [rad] heading of a HEADING vector, NaN = none
+        self.target_heading = np.zeros(0)  # [rad] heading of a HEADING vector, NaN = none
         self.target_altitude = np.zeros(0)
         self.mode = np.zeros(0, dtype=int)
         self.stochastic_wind = np.zeros((0, 2))
@@ -178,12 +186,15 @@ class Simulation:
         self.leg_start = np.zeros((0, 2))
         self.leg_end = np.zeros((0, 2))
         self.next_waypoint = np.zeros(0, dtype=int)
-        self.route_size = np.zeros(0, dtype=int)        # waypoints in each plan's route
+        self.route_size = np.zeros(0, dtype=int)  # waypoints in each plan's route
         self.course_change = np.zeros(0)
         self.heading_captured = np.zeros(0, dtype=bool)
-        self._capturing = np.zeros(0, dtype=bool)       # the next step's turn reaches the commanded heading
+        # the next step's turn reaches the commanded heading
+        self._capturing = np.zeros(0, dtype=bool)
         # Flight plans of the en-route aircraft, active and pending, by callsign.
-        self._plans: dict[str, FlightPlan] = {spec.callsign: self._en_route_plan(spec) for spec in scenario.en_route}
+        self._plans: dict[str, FlightPlan] = {
+            spec.callsign: self._en_route_plan(spec) for spec in scenario.en_route
+        }
         self.flight_plan_version = 0
         self._wind_sample_index = -1
         self._fuel_index = -1
@@ -191,7 +202,8 @@ class Simulation:
         self._pending_arrivals = list(scenario.arrivals.aircraft) if scenario.arrivals else []
         # Arrivals not yet in the airspace that already received commands (known flight plans).
         self._announced: dict[str, Arrival] = {}
-        self._default_routes: dict[str, list[str]] = {}     # entry node -> shortest route to the default runway
+        # entry node -> shortest route to the default runway
+        self._default_routes: dict[str, list[str]] = {}
         self.arrivals: list[Arrival] = []
         # Weather.
         self.storms = StormTruth(list(scenario.weather.cells), self._rng)
@@ -234,19 +246,28 @@ class Simulation:
         if self._disturbance is not None:
             self.stochastic_wind, self.turn_noise = self._injected_disturbance()
             return
-        self.stochastic_wind = sample_correlated_wind(self.position[:, :2], wind.sigma, wind.beta, self._rng)
-        self.turn_noise = self.scenario.turn_rate_noise_std * self._rng.standard_normal(len(self.callsigns))
+        self.stochastic_wind = sample_correlated_wind(
+            self.position[:, :2], wind.sigma, wind.beta, self._rng
+        )
+        self.turn_noise = self.scenario.turn_rate_noise_std * self._rng.standard_normal(
+            len(self.callsigns)
+        )
 
     def _injected_disturbance(self) -> tuple[np.ndarray, np.ndarray]:
         """The injected disturbance now, checked: ((n, 2) [m/s], (n,) [rad/s]), finite."""
         n = len(self.callsigns)
-        wind, noise = self._disturbance.sample(self.time, list(self.callsigns), self.position[:, :2].copy())
+        wind, noise = self._disturbance.sample(
+            self.time, list(self.callsigns), self.position[:, :2].copy()
+        )
         wind = np.array(wind, dtype=float)
         noise = np.array(noise, dtype=float)
         if n == 0 and wind.size == 0:
             wind = wind.reshape(0, 2)
         if wind.shape != (n, 2) or noise.shape != (n,):
-            raise ValueError(f"disturbance returned wind {wind.shape} and turn noise {noise.shape} for {n} aircraft")
+            raise ValueError(
+                f"disturbance returned wind {wind.shape} and turn noise {noise.shape} for {n} "
+                "aircraft"
+            )
         if not (np.all(np.isfinite(wind)) and np.all(np.isfinite(noise))):
             raise ValueError("disturbance returned a non-finite value")
         return wind, noise
@@ -256,8 +277,14 @@ class Simulation:
         index = int(math.floor((self.time - self.scenario.start_time) / FUEL_PERIOD + 1e-9))
         if index != self._fuel_index:
             self._fuel_index = index
-            self.mass = self._fuel.burn(self.icao_types, self.mass, self.airspeed, self.position[:, 2],
-                                        self.vertical_speed, FUEL_PERIOD)
+            self.mass = self._fuel.burn(
+                self.icao_types,
+                self.mass,
+                self.airspeed,
+                self.position[:, 2],
+                self.vertical_speed,
+                FUEL_PERIOD,
+            )
 
     def _resample_rotation_if_due(self) -> None:
         """Redraw the cells' rotation every rotation period (Eq. 4.3).
@@ -281,9 +308,12 @@ class Simulation:
         return self.scenario.wind.deterministic(positions, self.time)
 
     def _ground_velocity(self, deterministic: np.ndarray | None = None) -> np.ndarray:
-        """Ground velocities (n, 2) [m/s]: air velocity plus deterministic wind (``deterministic`` (n, 2)
+        """Ground velocities (n, 2) [m/s]: air velocity plus deterministic wind (``deterministic``
+        (n, 2)
         [m/s] if already evaluated at the present positions) and stochastic wind."""
-        air = self.airspeed[:, None] * np.stack([np.cos(self.heading), np.sin(self.heading)], axis=1)
+        air = self.airspeed[:, None] * np.stack(
+            [np.cos(self.heading), np.sin(self.heading)], axis=1
+        )
         if len(self.callsigns) == 0:
             return air
         if deterministic is None:
@@ -291,7 +321,8 @@ class Simulation:
         return air + deterministic + self.stochastic_wind
 
     def _fly_en_route(self, dt: float) -> None:
-        """Fly one step at the turn rates set by ``_steer`` (or a TURN_RATE command), then sequence waypoints."""
+        """Fly one step at the turn rates set by ``_steer`` (or a TURN_RATE command), then sequence
+        waypoints."""
         if not self.callsigns:
             return
         envelope = self.scenario.envelope
@@ -299,22 +330,30 @@ class Simulation:
         self.vertical_speed[:] = 0.0
         if np.any(climbing):
             gap = self.target_altitude[climbing] - self.position[climbing, 2]
-            self.vertical_speed[climbing] = np.clip(gap / dt, -envelope.vertical_rate, envelope.vertical_rate)
+            self.vertical_speed[climbing] = np.clip(
+                gap / dt, -envelope.vertical_rate, envelope.vertical_rate
+            )
         wind = self.deterministic_wind(self.position[:, :2])
         self.position[:, :2] += dt * self._ground_velocity(wind)
         self.position[:, 2] += dt * self.vertical_speed
-        reached = np.flatnonzero(climbing)[np.abs(self.target_altitude[climbing] - self.position[climbing, 2]) < 1e-6]
+        reached = np.flatnonzero(climbing)[
+            np.abs(self.target_altitude[climbing] - self.position[climbing, 2]) < 1e-6
+        ]
         self.target_altitude[reached] = np.nan
         self.heading = wrap_angle(self.heading + dt * (self.turn_rate + self.turn_noise))
         self.heading_captured |= self._capturing & ~np.isnan(self.target_heading)
         lnav = np.flatnonzero(self.on_route)
         if lnav.size:
-            # The turn radius needs the ground speed only roughly: the wind at the start of the step will do.
-            along = _ground_speed_along(self._leg_directions(lnav), self.airspeed[lnav], wind[lnav])
+            # The turn radius needs the ground speed only roughly: the wind at the start of the
+            # step will do.
+            along = _ground_speed_along(
+                self._leg_directions(lnav), self.airspeed[lnav], wind[lnav]
+            )
             self._sequence_waypoints(lnav, along)
 
     def _steer(self, index: np.ndarray | None = None) -> None:
-        """Set the turn rates of the next step for the aircraft ``index`` (default: all) that steer a heading.
+        """Set the turn rates of the next step for the aircraft ``index`` (default: all) that steer
+        a heading.
 
         LNAV aircraft steer the heading of ``_lnav_heading``, HEADING vectors their target heading,
         both through the deadbeat heading loop (``_heading_loop``); open turns keep their rate.
@@ -329,8 +368,12 @@ class Simulation:
             wind = self.deterministic_wind(self.position[index[lnav], :2])
             commanded[lnav] = self._lnav_heading(index[lnav], wind)
         steering = ~np.isnan(commanded)
-        rate, arriving = _heading_loop(commanded[steering], self.heading[index[steering]],
-                                       self.scenario.envelope.standard_turn_rate, self.dt)
+        rate, arriving = _heading_loop(
+            commanded[steering],
+            self.heading[index[steering]],
+            self.scenario.envelope.standard_turn_rate,
+            self.dt,
+        )
         self.turn_rate[index[steering]] = rate
         self._capturing[index] = False
         self._capturing[index[steering]] = arriving
@@ -342,7 +385,8 @@ class Simulation:
         return leg / np.maximum(np.linalg.norm(leg, axis=1), 1e-9)[:, None]
 
     def _lnav_heading(self, index: np.ndarray, wind: np.ndarray) -> np.ndarray:
-        """Commanded headings [rad] (k,) of the LNAV aircraft ``index`` (k,) in deterministic wind (k, 2) [m/s].
+        """Commanded headings [rad] (k,) of the LNAV aircraft ``index`` (k,) in deterministic wind
+        (k, 2) [m/s].
 
         Commanded track = leg track - atan(xte / L), bounded to MAX_INTERCEPT, with
         L = ground speed along the leg x CROSS_TRACK_TIME_CONSTANT; commanded heading = that
@@ -350,17 +394,22 @@ class Simulation:
         """
         unit = self._leg_directions(index)
         offset = self.position[index, :2] - self.leg_start[index]
-        cross_track = unit[:, 0] * offset[:, 1] - unit[:, 1] * offset[:, 0]         # [m], left of the leg positive
+        # [m], left of the leg positive
+        cross_track = unit[:, 0] * offset[:, 1] - unit[:, 1] * offset[:, 0]
         airspeed = self.airspeed[index]
         along_speed = np.maximum(_ground_speed_along(unit, airspeed, wind), 1.0)
-        intercept = np.clip(np.arctan(cross_track / (along_speed * CROSS_TRACK_TIME_CONSTANT)),
-                            -MAX_INTERCEPT, MAX_INTERCEPT)
+        intercept = np.clip(
+            np.arctan(cross_track / (along_speed * CROSS_TRACK_TIME_CONSTANT)),
+            -MAX_INTERCEPT,
+            MAX_INTERCEPT,
+        )
         track = np.arctan2(unit[:, 1], unit[:, 0]) - intercept
         across_wind = -wind[:, 0] * np.sin(track) + wind[:, 1] * np.cos(track)
         return wrap_angle(track - np.arcsin(np.clip(across_wind / airspeed, -1.0, 1.0)))
 
     def _sequence_waypoints(self, index: np.ndarray, ground_speed: np.ndarray) -> None:
-        """Sequence the waypoints that the LNAV aircraft ``index`` (k,) have reached (fly-by, see module docstring).
+        """Sequence the waypoints that the LNAV aircraft ``index`` (k,) have reached (fly-by, see
+        module docstring).
 
         Args:
             index: the aircraft (k,).
@@ -368,15 +417,20 @@ class Simulation:
         """
         leg = self.leg_end[index] - self.leg_start[index]
         length = np.linalg.norm(leg, axis=1)
-        along = np.einsum("ij,ij->i", self.position[index, :2] - self.leg_start[index], leg) / np.maximum(length, 1e-9)
+        along = np.einsum(
+            "ij,ij->i", self.position[index, :2] - self.leg_start[index], leg
+        ) / np.maximum(length, 1e-9)
         turn = np.minimum(np.abs(self.course_change[index]), MAX_ANTICIPATED_TURN)
         anticipation = ground_speed / self.scenario.envelope.standard_turn_rate * np.tan(turn / 2)
-        due = (length - along <= anticipation) & (self.next_waypoint[index] < self.route_size[index])
+        due = (length - along <= anticipation) & (
+            self.next_waypoint[index] < self.route_size[index]
+        )
         for i in index[due]:
             self._advance_leg(int(i))
 
     def _advance_leg(self, i: int) -> None:
-        """Aircraft ``i`` passed the waypoint it flew to: fly the next leg, or hold the last one's track."""
+        """Aircraft ``i`` passed the waypoint it flew to: fly the next leg, or hold the last one's
+        track."""
         route = self._plans[self.callsigns[i]].route
         passed = int(self.next_waypoint[i])
         if passed + 1 < len(route):
@@ -406,15 +460,24 @@ class Simulation:
         self.course_change[i] = 0.0
         if to + 1 < len(route):
             after = route[to + 1][1][:2] - end
-            self.course_change[i] = wrap_angle(math.atan2(after[1], after[0])
-                                               - math.atan2(end[1] - start[1], end[0] - start[0]))
+            self.course_change[i] = wrap_angle(
+                math.atan2(after[1], after[0]) - math.atan2(end[1] - start[1], end[0] - start[0])
+            )
 
     def _refresh_modes(self) -> None:
         """Flight modes from the autopilot state (see the module docstring)."""
-        lateral = np.where(self.on_route, FlightMode.LATERAL_NAVIGATION,
-                           np.where(~np.isnan(self.target_heading) & self.heading_captured,
-                                    FlightMode.CONTROL_SPEED, FlightMode.CONTROL_HEADING))
-        self.mode = np.where(~np.isnan(self.target_altitude), FlightMode.CONTROL_ALTITUDE, lateral).astype(int)
+        lateral = np.where(
+            self.on_route,
+            FlightMode.LATERAL_NAVIGATION,
+            np.where(
+                ~np.isnan(self.target_heading) & self.heading_captured,
+                FlightMode.CONTROL_SPEED,
+                FlightMode.CONTROL_HEADING,
+            ),
+        )
+        self.mode = np.where(
+            ~np.isnan(self.target_altitude), FlightMode.CONTROL_ALTITUDE, lateral
+        ).astype(int)
 
     def _fly_arrivals(self, dt: float) -> None:
         graph = self.scenario.arrivals.graph if self.scenario.arrivals else None
@@ -439,8 +502,15 @@ class Simulation:
                 arrival.node_times[node] = crossing
                 if graph.is_runway(node) and arrival.leg + 2 == len(arrival.route):
                     arrival.landed_time = crossing
-                    self.landings.append(LandingRecord(arrival.spec.callsign, int(arrival.spec.wake_category),
-                                                       arrival.runway, crossing, arrival.spec.entry_time))
+                    self.landings.append(
+                        LandingRecord(
+                            arrival.spec.callsign,
+                            int(arrival.spec.wake_category),
+                            arrival.runway,
+                            crossing,
+                            arrival.spec.entry_time,
+                        )
+                    )
                     self.events.append(f"{arrival.spec.callsign} landed on {arrival.runway}")
                     self.flight_plan_version += 1
                     break
@@ -458,7 +528,9 @@ class Simulation:
         if holds:
             self.events.append(f"{arrival.spec.callsign} holding {holds}x at {node}")
         edge = graph.edges[(node, arrival.route[leg + 1])]
-        arrival.speed = arrival.speed_at.pop(node, LANDING_SPEED[arrival.spec.wake_category] * edge.speed_factor)
+        arrival.speed = arrival.speed_at.pop(
+            node, LANDING_SPEED[arrival.spec.wake_category] * edge.speed_factor
+        )
 
     def _spawn(self) -> None:
         joined = False
@@ -470,22 +542,30 @@ class Simulation:
         while self._pending_arrivals and self._pending_arrivals[0].entry_time <= self.time + 1e-9:
             spec = self._pending_arrivals.pop(0)
             arrival = self._announced.pop(spec.callsign, None) or self._new_arrival(spec)
-            # It crossed the entry fix at entry_time, possibly inside the last step: holds there first.
+            # It crossed the entry fix at entry_time, possibly inside the last step: holds there
+            # first.
             late = self.time - spec.entry_time
             held = min(late, arrival.hold_remaining)
             arrival.hold_remaining -= held
             arrival.hold_elapsed += held
             arrival.progress = arrival.speed * (late - held)
             self.arrivals.append(arrival)
-            self.events.append(f"{spec.callsign} ({WakeCategory(spec.wake_category).name}) entered at {spec.entry_node}")
+            self.events.append(
+                f"{spec.callsign} ({WakeCategory(spec.wake_category).name}) entered at "
+                f"{spec.entry_node}"
+            )
 
     def _new_arrival(self, spec: ArrivalSpec) -> Arrival:
-        """An arrival at its entry fix: default route and runway, nominal speed, holds not yet assigned."""
+        """An arrival at its entry fix: default route and runway, nominal speed, holds not yet
+        assigned."""
         specs = self.scenario.arrivals
         runway_node = specs.graph.runway_node_of(specs.default_runway)
-        arrival = Arrival(spec=spec, route=specs.graph.shortest_route(spec.entry_node, runway_node),
-                          runway=specs.default_runway,
-                          mass=self._fuel.initial_mass(spec.icao_type, spec.wake_category, landing=True))
+        arrival = Arrival(
+            spec=spec,
+            route=specs.graph.shortest_route(spec.entry_node, runway_node),
+            runway=specs.default_runway,
+            mass=self._fuel.initial_mass(spec.icao_type, spec.wake_category, landing=True),
+        )
         arrival.node_times[spec.entry_node] = spec.entry_time
         self._enter_node(arrival, 0, specs.holding_time)
         return arrival
@@ -499,7 +579,11 @@ class Simulation:
         self.airspeed = np.append(self.airspeed, spec.airspeed)
         self.turn_rate = np.append(self.turn_rate, 0.0)
         self.vertical_speed = np.append(self.vertical_speed, 0.0)
-        mass = spec.mass if spec.mass is not None else self._fuel.initial_mass(spec.icao_type, spec.wake_category)
+        mass = (
+            spec.mass
+            if spec.mass is not None
+            else self._fuel.initial_mass(spec.icao_type, spec.wake_category)
+        )
         self.mass = np.append(self.mass, mass)
         self.target_heading = np.append(self.target_heading, np.nan)
         self.target_altitude = np.append(self.target_altitude, np.nan)
@@ -516,11 +600,20 @@ class Simulation:
         self.events.append(f"{spec.callsign} ({spec.icao_type}) appeared")
 
     def _en_route_plan(self, spec: EnRouteSpec) -> FlightPlan:
-        """The flight plan of an en-route aircraft: its route, or the exit waypoint along its heading."""
-        route = spec.route or (exit_waypoint(spec.callsign, spec.position, spec.heading, self.scenario.domain),)
-        altitude = spec.requested_altitude if spec.requested_altitude is not None else float(spec.position[2])
+        """The flight plan of an en-route aircraft: its route, or the exit waypoint along its
+        heading."""
+        route = spec.route or (
+            exit_waypoint(spec.callsign, spec.position, spec.heading, self.scenario.domain),
+        )
+        altitude = (
+            spec.requested_altitude
+            if spec.requested_altitude is not None
+            else float(spec.position[2])
+        )
         speed = spec.requested_speed if spec.requested_speed is not None else spec.airspeed
-        return en_route_flight_plan(spec.callsign, spec.icao_type, spec.wake_category, route, altitude, speed)
+        return en_route_flight_plan(
+            spec.callsign, spec.icao_type, spec.wake_category, route, altitude, speed
+        )
 
     def _remove_departed(self) -> None:
         east_min, east_max, north_min, north_max = self.scenario.domain
@@ -537,9 +630,28 @@ class Simulation:
     def _keep_en_route(self, keep: np.ndarray) -> None:
         self.callsigns = [c for c, k in zip(self.callsigns, keep) if k]
         self.icao_types = [t for t, k in zip(self.icao_types, keep) if k]
-        for name in ("wake", "position", "heading", "airspeed", "turn_rate", "vertical_speed", "mass",
-                     "target_heading", "target_altitude", "mode", "stochastic_wind", "turn_noise", "on_route",
-                     "leg_start", "leg_end", "next_waypoint", "route_size", "course_change", "heading_captured", "_capturing"):
+        for name in (
+            "wake",
+            "position",
+            "heading",
+            "airspeed",
+            "turn_rate",
+            "vertical_speed",
+            "mass",
+            "target_heading",
+            "target_altitude",
+            "mode",
+            "stochastic_wind",
+            "turn_noise",
+            "on_route",
+            "leg_start",
+            "leg_end",
+            "next_waypoint",
+            "route_size",
+            "course_change",
+            "heading_captured",
+            "_capturing",
+        ):
             setattr(self, name, getattr(self, name)[keep])
 
     def remove_landed(self) -> list[Arrival]:
@@ -554,8 +666,9 @@ class Simulation:
         if command.callsign in self.callsigns:
             self._command_en_route(self.callsigns.index(command.callsign), command)
         else:
-            arrival = next((a for a in self.arrivals if a.spec.callsign == command.callsign), None) \
-                or self._announced_arrival(command.callsign)
+            arrival = next(
+                (a for a in self.arrivals if a.spec.callsign == command.callsign), None
+            ) or self._announced_arrival(command.callsign)
             if arrival is None:
                 raise CommandRejected(f"unknown callsign {command.callsign!r}")
             self._command_arrival(arrival, command)
@@ -579,7 +692,10 @@ class Simulation:
         if kind == CommandType.TURN_RATE:
             value = _finite(command.turn_rate, "turn_rate")
             if abs(value) > envelope.max_turn_rate + 1e-12:
-                raise CommandRejected(f"turn rate {value:.4f} rad/s exceeds the envelope's {envelope.max_turn_rate:.4f}")
+                raise CommandRejected(
+                    f"turn rate {value:.4f} rad/s exceeds the envelope's "
+                    f"{envelope.max_turn_rate:.4f}"
+                )
             self.turn_rate[index] = value
             self.target_heading[index] = np.nan
             self.on_route[index] = False
@@ -588,16 +704,21 @@ class Simulation:
             self.heading_captured[index] = False
             self.on_route[index] = False
         elif kind == CommandType.SPEED:
-            self.airspeed[index] = _within(command.airspeed, envelope.min_speed, envelope.max_speed, "airspeed", "m/s")
+            self.airspeed[index] = _within(
+                command.airspeed, envelope.min_speed, envelope.max_speed, "airspeed", "m/s"
+            )
         elif kind == CommandType.ALTITUDE:
-            self.target_altitude[index] = _within(command.altitude, envelope.min_altitude, envelope.max_altitude,
-                                                  "altitude", "m")
+            self.target_altitude[index] = _within(
+                command.altitude, envelope.min_altitude, envelope.max_altitude, "altitude", "m"
+            )
         elif kind == CommandType.RESUME_NAV:
             self._resume_navigation(index)
         elif kind == CommandType.ROUTE:
             self._reroute_en_route(index, command.route)
         else:
-            raise CommandRejected(f"command type {kind} does not apply to en-route aircraft {self.callsigns[index]}")
+            raise CommandRejected(
+                f"command type {kind} does not apply to en-route aircraft {self.callsigns[index]}"
+            )
         self._steer(np.array([index]))
 
     def _resume_navigation(self, index: int) -> None:
@@ -605,7 +726,9 @@ class Simulation:
         callsign = self.callsigns[index]
         route = self._plans[callsign].route
         if self.next_waypoint[index] >= len(route):
-            raise CommandRejected(f"{callsign} has no waypoint of its flight plan left to resume navigation to")
+            raise CommandRejected(
+                f"{callsign} has no waypoint of its flight plan left to resume navigation to"
+            )
         self._direct_to(index, int(self.next_waypoint[index]))
 
     def _direct_to(self, index: int, to: int) -> None:
@@ -622,11 +745,15 @@ class Simulation:
         names = tuple(str(n) for n in names)
         unknown = [n for n in names if n not in waypoints]
         if not names or unknown:
-            raise CommandRejected(f"route {list(names)} for {callsign} must name scenario waypoints"
-                                  + (f" (unknown: {', '.join(unknown)})" if unknown else ""))
+            raise CommandRejected(
+                f"route {list(names)} for {callsign} must name scenario waypoints"
+                + (f" (unknown: {', '.join(unknown)})" if unknown else "")
+            )
         plan = self._plans[callsign]
         passed = int(self.next_waypoint[index])
-        route = plan.route[:passed] + tuple((n, np.array([*waypoints[n], plan.requested_altitude])) for n in names)
+        route = plan.route[:passed] + tuple(
+            (n, np.array([*waypoints[n], plan.requested_altitude])) for n in names
+        )
         if [n for n, _ in route] != list(plan.route_names):
             self._plans[callsign] = replace(plan, route=route)
             self.route_size[index] = len(route)
@@ -644,19 +771,26 @@ class Simulation:
         graph = specs.graph
         envelope = self.scenario.envelope
         kind = command.command_type
-        ahead = arrival.route[arrival.leg + 1:]         # nodes not yet reached
-        at_node = arrival.hold_remaining > 0 or arrival.progress == 0.0   # still at route[leg]
+        ahead = arrival.route[arrival.leg + 1 :]  # nodes not yet reached
+        at_node = arrival.hold_remaining > 0 or arrival.progress == 0.0  # still at route[leg]
         if kind == CommandType.SPEED:
             value = _finite(command.airspeed, "airspeed")
             node = command.node or arrival.route[arrival.leg]
-            if command.node and (node not in ahead[:-1] and not (at_node and node == arrival.route[arrival.leg])):
-                raise CommandRejected(f"node {node!r} is not ahead of {arrival.spec.callsign} on its route")
+            if command.node and (
+                node not in ahead[:-1] and not (at_node and node == arrival.route[arrival.leg])
+            ):
+                raise CommandRejected(
+                    f"node {node!r} is not ahead of {arrival.spec.callsign} on its route"
+                )
             position = arrival.route.index(node, arrival.leg)
             edge = graph.edges[(node, arrival.route[position + 1])]
             nominal = LANDING_SPEED[arrival.spec.wake_category] * edge.speed_factor
             low, high = envelope.arrival_speed_range
             if not low * nominal <= value <= high * nominal:
-                raise CommandRejected(f"speed {value:.1f} m/s outside [{low * nominal:.1f}, {high * nominal:.1f}] on {node}->{edge.end}")
+                raise CommandRejected(
+                    f"speed {value:.1f} m/s outside [{low * nominal:.1f}, {high * nominal:.1f}] "
+                    f"on {node}->{edge.end}"
+                )
             if command.node and position > arrival.leg:
                 arrival.speed_at[node] = value
             else:
@@ -664,19 +798,30 @@ class Simulation:
         elif kind == CommandType.HOLD:
             holds = int(command.holds)
             if not 0 <= holds <= envelope.max_holds:
-                raise CommandRejected(f"{holds} holding patterns outside [0, {envelope.max_holds}]")
+                raise CommandRejected(
+                    f"{holds} holding patterns outside [0, {envelope.max_holds}]"
+                )
             node = command.node
             if at_node and node == arrival.route[arrival.leg]:
                 arrival.hold_remaining += holds * specs.holding_time
             elif node in ahead[:-1]:
                 arrival.holds_at[node] = holds
             else:
-                raise CommandRejected(f"node {node!r} is not a holding node ahead of {arrival.spec.callsign}")
+                raise CommandRejected(
+                    f"node {node!r} is not a holding node ahead of {arrival.spec.callsign}"
+                )
         elif kind == CommandType.ROUTE:
             route = [str(n) for n in command.route]
-            if not route or route[0] != arrival.route[arrival.leg + 1] or not graph.is_route(route):
-                raise CommandRejected(f"route {route} must start at the next node {arrival.route[arrival.leg + 1]!r} "
-                                      "and follow graph edges to a runway node")
+            if (
+                not route
+                or route[0] != arrival.route[arrival.leg + 1]
+                or not graph.is_route(route)
+            ):
+                raise CommandRejected(
+                    f"route {route} must start at the next node "
+                    f"{arrival.route[arrival.leg + 1]!r} "
+                    "and follow graph edges to a runway node"
+                )
             self._reroute(arrival, arrival.route[: arrival.leg + 1] + route)
             if arrival.runway not in graph.runways[route[-1]]:
                 arrival.runway = graph.runways[route[-1]][0]
@@ -687,15 +832,20 @@ class Simulation:
             if arrival.route[-1] != runway_node:
                 tail = graph.shortest_route(arrival.route[arrival.leg + 1], runway_node)
                 if tail is None:
-                    raise CommandRejected(f"no route from {arrival.route[arrival.leg + 1]} to runway {command.runway}")
+                    raise CommandRejected(
+                        f"no route from {arrival.route[arrival.leg + 1]} to runway "
+                        f"{command.runway}"
+                    )
                 self._reroute(arrival, arrival.route[: arrival.leg + 1] + tail)
             arrival.runway = command.runway
         else:
-            raise CommandRejected(f"command type {kind} does not apply to arrival {arrival.spec.callsign}")
+            raise CommandRejected(
+                f"command type {kind} does not apply to arrival {arrival.spec.callsign}"
+            )
 
     @staticmethod
     def _reroute(arrival: Arrival, route: list[str]) -> None:
-        kept = set(route[arrival.leg + 1:])
+        kept = set(route[arrival.leg + 1 :])
         arrival.route = route
         arrival.holds_at = {n: h for n, h in arrival.holds_at.items() if n in kept}
         arrival.speed_at = {n: s for n, s in arrival.speed_at.items() if n in kept}
@@ -709,17 +859,50 @@ class Simulation:
         """Every aircraft now, en-route first, then arrivals (landed ones included once)."""
         velocity = self._ground_velocity()
         columns = zip(
-            self.callsigns, self.wake.tolist(), self.icao_types, self.position.tolist(), self.airspeed.tolist(),
-            velocity.tolist(), self.vertical_speed.tolist(), self.heading.tolist(), self.turn_rate.tolist(),
-            np.arctan2(self.vertical_speed, self.airspeed).tolist(), self.mass.tolist(), self.mode.tolist(),
+            self.callsigns,
+            self.wake.tolist(),
+            self.icao_types,
+            self.position.tolist(),
+            self.airspeed.tolist(),
+            velocity.tolist(),
+            self.vertical_speed.tolist(),
+            self.heading.tolist(),
+            self.turn_rate.tolist(),
+            np.arctan2(self.vertical_speed, self.airspeed).tolist(),
+            self.mass.tolist(),
+            self.mode.tolist(),
             self.next_waypoint.tolist(),
         )
         snapshots = [
-            AircraftSnapshot(callsign, wake, icao_type, tuple(position), airspeed,
-                             (ground[0], ground[1], climb), heading, turn_rate, path_angle, mass, mode,
-                             route=self._plans[callsign].route_names[passed:])
-            for (callsign, wake, icao_type, position, airspeed, ground, climb, heading, turn_rate, path_angle,
-                 mass, mode, passed) in columns
+            AircraftSnapshot(
+                callsign,
+                wake,
+                icao_type,
+                tuple(position),
+                airspeed,
+                (ground[0], ground[1], climb),
+                heading,
+                turn_rate,
+                path_angle,
+                mass,
+                mode,
+                route=self._plans[callsign].route_names[passed:],
+            )
+            for (
+                callsign,
+                wake,
+                icao_type,
+                position,
+                airspeed,
+                ground,
+                climb,
+                heading,
+                turn_rate,
+                path_angle,
+                mass,
+                mode,
+                passed,
+            ) in columns
         ]
         snapshots.extend(self._arrival_snapshot(a) for a in self.arrivals)
         return snapshots
@@ -731,7 +914,7 @@ class Simulation:
         a, b = graph.positions[start], graph.positions[end]
         direction = (b - a) / np.linalg.norm(b - a)
         heading = math.atan2(direction[1], direction[0])
-        remaining = graph.route_length(arrival.route[arrival.leg:]) - arrival.progress
+        remaining = graph.route_length(arrival.route[arrival.leg :]) - arrival.progress
         altitude = min(specs.entry_altitude, remaining * math.tan(GLIDE_SLOPE))
         speed = arrival.speed
         if arrival.landed_time is not None:
@@ -751,17 +934,28 @@ class Simulation:
             velocity = speed * direction
             mode = FlightMode.APPROACH
         return AircraftSnapshot(
-            callsign=arrival.spec.callsign, wake_category=int(arrival.spec.wake_category),
+            callsign=arrival.spec.callsign,
+            wake_category=int(arrival.spec.wake_category),
             icao_type=arrival.spec.icao_type or REPRESENTATIVE_TYPE[arrival.spec.wake_category],
             position=(float(position[0]), float(position[1]), float(altitude)),
-            true_airspeed=float(speed), ground_velocity=(float(velocity[0]), float(velocity[1]), 0.0),
-            heading=float(heading), turn_rate=(-2 * math.pi / specs.holding_time) if mode == FlightMode.HOLDING else 0.0,
-            flight_path_angle=-GLIDE_SLOPE if altitude < specs.entry_altitude and mode == FlightMode.APPROACH else 0.0,
-            mass=arrival.mass, flight_mode=int(mode), edge_from=start, edge_to=end,
-            edge_progress=float(arrival.progress), route=tuple(arrival.route[arrival.leg + 1:]),
-            holds_remaining=int(math.ceil(arrival.hold_remaining / specs.holding_time - 1e-9)) if arrival.hold_remaining > 0
+            true_airspeed=float(speed),
+            ground_velocity=(float(velocity[0]), float(velocity[1]), 0.0),
+            heading=float(heading),
+            turn_rate=(-2 * math.pi / specs.holding_time) if mode == FlightMode.HOLDING else 0.0,
+            flight_path_angle=-GLIDE_SLOPE
+            if altitude < specs.entry_altitude and mode == FlightMode.APPROACH
+            else 0.0,
+            mass=arrival.mass,
+            flight_mode=int(mode),
+            edge_from=start,
+            edge_to=end,
+            edge_progress=float(arrival.progress),
+            route=tuple(arrival.route[arrival.leg + 1 :]),
+            holds_remaining=int(math.ceil(arrival.hold_remaining / specs.holding_time - 1e-9))
+            if arrival.hold_remaining > 0
             else arrival.holds_at.get(start, 0),
-            runway=arrival.runway, entry_time=arrival.spec.entry_time,
+            runway=arrival.runway,
+            entry_time=arrival.spec.entry_time,
         )
 
     def flight_plans(self) -> list[FlightPlan]:
@@ -781,17 +975,31 @@ class Simulation:
 
     def _arrival_plan(self, arrival: Arrival) -> FlightPlan:
         specs = self.scenario.arrivals
-        return arrival_flight_plan(arrival.spec, arrival.route, arrival.runway, specs.graph, specs.entry_altitude,
-                                   GLIDE_SLOPE)
+        return arrival_flight_plan(
+            arrival.spec,
+            arrival.route,
+            arrival.runway,
+            specs.graph,
+            specs.entry_altitude,
+            GLIDE_SLOPE,
+        )
 
     def _default_arrival_plan(self, spec: ArrivalSpec) -> FlightPlan:
-        """The plan of an arrival that has had no command yet: shortest route to the default runway."""
+        """The plan of an arrival that has had no command yet: shortest route to the default
+        runway."""
         specs = self.scenario.arrivals
         if spec.entry_node not in self._default_routes:
             self._default_routes[spec.entry_node] = specs.graph.shortest_route(
-                spec.entry_node, specs.graph.runway_node_of(specs.default_runway))
-        return arrival_flight_plan(spec, self._default_routes[spec.entry_node], specs.default_runway, specs.graph,
-                                   specs.entry_altitude, GLIDE_SLOPE)
+                spec.entry_node, specs.graph.runway_node_of(specs.default_runway)
+            )
+        return arrival_flight_plan(
+            spec,
+            self._default_routes[spec.entry_node],
+            specs.default_runway,
+            specs.graph,
+            specs.entry_altitude,
+            GLIDE_SLOPE,
+        )
 
     def true_cells(self) -> list[StormCell]:
         return self.storms.cells()
@@ -807,8 +1015,9 @@ class Simulation:
         return events
 
 
-def _heading_loop(commanded: np.ndarray, heading: np.ndarray, max_rate: float,
-                  dt: float) -> tuple[np.ndarray, np.ndarray]:
+def _heading_loop(
+    commanded: np.ndarray, heading: np.ndarray, max_rate: float, dt: float
+) -> tuple[np.ndarray, np.ndarray]:
     """Deadbeat heading loop limited to ``max_rate``.
 
     Args:
@@ -827,7 +1036,8 @@ def _heading_loop(commanded: np.ndarray, heading: np.ndarray, max_rate: float,
 
 
 def _ground_speed_along(unit: np.ndarray, airspeed: np.ndarray, wind: np.ndarray) -> np.ndarray:
-    """Ground speed [m/s] (k,) when tracking the directions ``unit`` (k, 2) at ``airspeed`` (k,) in ``wind`` (k, 2).
+    """Ground speed [m/s] (k,) when tracking the directions ``unit`` (k, 2) at ``airspeed`` (k,) in
+    ``wind`` (k, 2).
 
     Wind triangle: sqrt(s^2 - w_across^2) + w_along (0 where the crosswind exceeds the airspeed).
     """

@@ -39,7 +39,9 @@ class FuelModel:
 
                 self._properties[icao_type] = prop.aircraft(icao_type)
             except Exception:  # OpenAP raises plain exceptions for unknown types
-                _log.info("OpenAP has no data for %s; using fallback mass, no fuel burn", icao_type)
+                _log.info(
+                    "OpenAP has no data for %s; using fallback mass, no fuel burn", icao_type
+                )
                 self._properties[icao_type] = None
         return self._properties[icao_type]
 
@@ -63,13 +65,21 @@ class FuelModel:
             return FALLBACK_MASS[WakeCategory(wake)]
         return float(0.95 * props["mlw"] if landing and props.get("mlw") else 0.8 * props["mtow"])
 
-    def burn(self, icao_types: list[str], mass: np.ndarray, airspeed: np.ndarray, altitude: np.ndarray,
-             vertical_speed: np.ndarray, duration: float) -> np.ndarray:
+    def burn(
+        self,
+        icao_types: list[str],
+        mass: np.ndarray,
+        airspeed: np.ndarray,
+        altitude: np.ndarray,
+        vertical_speed: np.ndarray,
+        duration: float,
+    ) -> np.ndarray:
         """Masses after flying ``duration`` [s] at the given state.
 
         Args:
             icao_types: one type per aircraft.
-            mass: [kg], airspeed: true airspeed [m/s], altitude: [m], vertical_speed: [m/s]; shape (n,).
+            mass: [kg], airspeed: true airspeed [m/s], altitude: [m], vertical_speed: [m/s]; shape
+                (n,).
 
         Returns:
             New masses, shape (n,) [kg], never below the type's operating empty mass.
@@ -81,9 +91,17 @@ class FuelModel:
             if model is None:
                 continue
             members = types == icao_type
-            flow = np.asarray(model.enroute(mass=new_mass[members], tas=airspeed[members] / KNOT,
-                                            alt=np.maximum(altitude[members], 0.0) / FOOT,
-                                            vs=vertical_speed[members] / (FOOT / MINUTE)), dtype=float)
+            flow = np.asarray(
+                model.enroute(
+                    mass=new_mass[members],
+                    tas=airspeed[members] / KNOT,
+                    alt=np.maximum(altitude[members], 0.0) / FOOT,
+                    vs=vertical_speed[members] / (FOOT / MINUTE),
+                ),
+                dtype=float,
+            )
             empty = float(self._props(icao_type).get("oew") or 0.0)
-            new_mass[members] = np.maximum(new_mass[members] - np.nan_to_num(flow) * duration, empty)
+            new_mass[members] = np.maximum(
+                new_mass[members] - np.nan_to_num(flow) * duration, empty
+            )
         return new_mass

@@ -52,8 +52,9 @@ from atm_common.ros_common import LATCHED, STREAM, parameter_descriptor
 from atm_common.units import format_clock
 
 CLOCK_TOPIC = "/clock"
-CLOCK_PERIOD = 0.02         # wall seconds between /clock messages while waiting for the next message
-STREAM_DEPTH = 200          # publisher queue of non-latched topics: a burst of commands fits
+# wall seconds between /clock messages while waiting for the next message
+CLOCK_PERIOD = 0.02
+STREAM_DEPTH = 200  # publisher queue of non-latched topics: a burst of commands fits
 NANOSECONDS = 1_000_000_000
 
 
@@ -72,10 +73,15 @@ def playback_qos(connection: Connection) -> QoSProfile:
     offered = list(getattr(connection.ext, "offered_qos_profiles", []) or [])
     if offered and all(q.durability == QosDurability.TRANSIENT_LOCAL for q in offered):
         return LATCHED
-    best_effort = bool(offered) and all(q.reliability == QosReliability.BEST_EFFORT for q in offered)
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=STREAM_DEPTH,
-                      reliability=ReliabilityPolicy.BEST_EFFORT if best_effort else STREAM.reliability,
-                      durability=DurabilityPolicy.VOLATILE)
+    best_effort = bool(offered) and all(
+        q.reliability == QosReliability.BEST_EFFORT for q in offered
+    )
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=STREAM_DEPTH,
+        reliability=ReliabilityPolicy.BEST_EFFORT if best_effort else STREAM.reliability,
+        durability=DurabilityPolicy.VOLATILE,
+    )
 
 
 def message_class(msgtype: str):
@@ -85,7 +91,9 @@ def message_class(msgtype: str):
 
 
 def clock_message(nanoseconds: int) -> ClockMessage:
-    return ClockMessage(clock=Time(sec=nanoseconds // NANOSECONDS, nanosec=nanoseconds % NANOSECONDS))
+    return ClockMessage(
+        clock=Time(sec=nanoseconds // NANOSECONDS, nanosec=nanoseconds % NANOSECONDS)
+    )
 
 
 @dataclass
@@ -103,21 +111,52 @@ class PlayerNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__("player", **kwargs)
-        self.declare_parameter("bag", "", parameter_descriptor(
-            "rosbag2 folder (or .mcap file) to play", read_only=True))
-        self.declare_parameter("rate", 1.0, parameter_descriptor(
-            "Sim seconds per wall second; 0 = as fast as possible", read_only=True, low=0.0, high=1.0e6))
+        self.declare_parameter(
+            "bag",
+            "",
+            parameter_descriptor("rosbag2 folder (or .mcap file) to play", read_only=True),
+        )
+        self.declare_parameter(
+            "rate",
+            1.0,
+            parameter_descriptor(
+                "Sim seconds per wall second; 0 = as fast as possible",
+                read_only=True,
+                low=0.0,
+                high=1.0e6,
+            ),
+        )
         topics = parameter_descriptor(
-            "Topics to play: names or shell-style patterns, comma-separated or a string array; empty = all",
-            read_only=True)
+            "Topics to play: names or shell-style patterns, comma-separated or a string array; "
+            "empty = all",
+            read_only=True,
+        )
         topics.dynamic_typing = True
         self.declare_parameter("topics", "", topics)
-        self.declare_parameter("start_offset", 0.0, parameter_descriptor(
-            "Sim seconds after the bag's start to begin at [s]", read_only=True, low=0.0, high=1.0e9))
-        self.declare_parameter("loop", False, parameter_descriptor("Start again at the end", read_only=True))
-        self.declare_parameter("delay", 1.0, parameter_descriptor(
-            "Wall seconds between creating the publishers and the first message (discovery) [s]",
-            read_only=True, low=0.0, high=600.0))
+        self.declare_parameter(
+            "start_offset",
+            0.0,
+            parameter_descriptor(
+                "Sim seconds after the bag's start to begin at [s]",
+                read_only=True,
+                low=0.0,
+                high=1.0e9,
+            ),
+        )
+        self.declare_parameter(
+            "loop", False, parameter_descriptor("Start again at the end", read_only=True)
+        )
+        self.declare_parameter(
+            "delay",
+            1.0,
+            parameter_descriptor(
+                "Wall seconds between creating the publishers and the first message (discovery) "
+                "[s]",
+                read_only=True,
+                low=0.0,
+                high=600.0,
+            ),
+        )
         self.rate = float(self.get_parameter("rate").value)
         self.loop = bool(self.get_parameter("loop").value)
         self.delay = float(self.get_parameter("delay").value)
@@ -131,36 +170,51 @@ class PlayerNode(Node):
         except (ReaderError, OSError, ValueError, KeyError, struct.error) as error:
             raise BagError(f"cannot read bag {path}: {type(error).__name__}: {error}") from None
         self.path = path
-        self.start = self.reader.start_time + int(round(float(self.get_parameter("start_offset").value) * NANOSECONDS))
+        self.start = self.reader.start_time + int(
+            round(float(self.get_parameter("start_offset").value) * NANOSECONDS)
+        )
         if self.reader.message_count == 0:
             raise BagError(f"bag {path} holds no messages")
         if self.start >= self.reader.end_time:
-            raise BagError(f"start_offset {self.get_parameter('start_offset').value:g} s is past the bag's end "
-                           f"({self.reader.duration / NANOSECONDS:.1f} s)")
+            raise BagError(
+                f"start_offset {self.get_parameter('start_offset').value:g} s is past the bag's "
+                "end "
+                f"({self.reader.duration / NANOSECONDS:.1f} s)"
+            )
 
         self.clock_pub = self.create_publisher(ClockMessage, CLOCK_TOPIC, STREAM)
         self.played: dict[int, PlayedTopic] = {}
         for connection in self.reader.connections:
             if connection.topic == CLOCK_TOPIC:
                 continue
-            if topics and not any(fnmatch.fnmatchcase(connection.topic, pattern) for pattern in topics):
+            if topics and not any(
+                fnmatch.fnmatchcase(connection.topic, pattern) for pattern in topics
+            ):
                 continue
             try:
                 cls = message_class(connection.msgtype)
             except (ImportError, AttributeError, ValueError) as error:
-                self.get_logger().warning(f"{connection.topic} ({connection.msgtype}) not played: {error}")
+                self.get_logger().warning(
+                    f"{connection.topic} ({connection.msgtype}) not played: {error}"
+                )
                 continue
             qos = playback_qos(connection)
-            self.played[connection.id] = PlayedTopic(connection, self.create_publisher(cls, connection.topic, qos),
-                                                     qos.durability == DurabilityPolicy.TRANSIENT_LOCAL)
+            self.played[connection.id] = PlayedTopic(
+                connection,
+                self.create_publisher(cls, connection.topic, qos),
+                qos.durability == DurabilityPolicy.TRANSIENT_LOCAL,
+            )
         self._last_clock = -1
         latched = sorted({p.connection.topic for p in self.played.values() if p.latched})
         self.get_logger().info(
-            f"playing {path}: {sum(p.connection.msgcount for p in self.played.values())} messages on "
+            f"playing {path}: {sum(p.connection.msgcount for p in self.played.values())} messages "
+            "on "
             f"{len({p.connection.topic for p in self.played.values()})} topics, sim "
-            f"{format_clock(self.start / NANOSECONDS)} to {format_clock(self.reader.end_time / NANOSECONDS)}, "
+            f"{format_clock(self.start / NANOSECONDS)} to "
+            f"{format_clock(self.reader.end_time / NANOSECONDS)}, "
             f"{'as fast as possible' if self.rate == 0 else f'{self.rate:g}x real time'}"
-            f"{', looping' if self.loop else ''}; latched: {', '.join(latched) or 'none'}")
+            f"{', looping' if self.loop else ''}; latched: {', '.join(latched) or 'none'}"
+        )
 
     def _publish_clock(self, nanoseconds: int) -> None:
         if nanoseconds != self._last_clock:
@@ -168,7 +222,8 @@ class PlayerNode(Node):
             self._last_clock = nanoseconds
 
     def play(self, stopping: list) -> None:
-        """Play the bag (again and again with ``loop``) until its end or until ``stopping`` is not empty."""
+        """Play the bag (again and again with ``loop``) until its end or until ``stopping`` is not
+        empty."""
         waited_until = time.monotonic() + self.delay
         while not stopping and time.monotonic() < waited_until:
             time.sleep(CLOCK_PERIOD)
@@ -177,8 +232,11 @@ class PlayerNode(Node):
             wall = time.monotonic()
             sent = self._play_once(stopping)
             passes += 1
-            self.get_logger().info(f"{'stopped' if stopping else 'end of the bag'}: {sent} messages in "
-                                   f"{time.monotonic() - wall:.1f} s wall" + (f" (pass {passes})" if self.loop else ""))
+            self.get_logger().info(
+                f"{'stopped' if stopping else 'end of the bag'}: {sent} messages in "
+                f"{time.monotonic() - wall:.1f} s wall"
+                + (f" (pass {passes})" if self.loop else "")
+            )
             if not self.loop:
                 break
 
@@ -214,13 +272,19 @@ class PlayerNode(Node):
             sent += 1
         return sent
 
-    def _messages(self, connections: list[Connection], start: int | None = None, stop: int | None = None):
+    def _messages(
+        self, connections: list[Connection], start: int | None = None, stop: int | None = None
+    ):
         """The bag's messages in time order as bytes; a damaged file is a BagError."""
         try:
-            for connection, stamp, data in self.reader.messages(connections=connections, start=start, stop=stop):
+            for connection, stamp, data in self.reader.messages(
+                connections=connections, start=start, stop=stop
+            ):
                 yield connection, stamp, bytes(data)
         except (ReaderError, OSError, ValueError, KeyError, struct.error) as error:
-            raise BagError(f"bag {self.path} is damaged: {type(error).__name__}: {error}") from None
+            raise BagError(
+                f"bag {self.path} is damaged: {type(error).__name__}: {error}"
+            ) from None
 
     def destroy_node(self) -> None:
         reader = getattr(self, "reader", None)

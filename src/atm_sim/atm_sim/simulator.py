@@ -20,7 +20,6 @@ from __future__ import annotations
 import math
 import time
 
-from atm_msgs.msg import AircraftCommand, AircraftStateArray, FlightPlanArray, WeatherForecast, WindField
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
@@ -34,17 +33,29 @@ from atm_common import conversions
 from atm_common.aircraft import CommandType
 from atm_common.markers import scene_markers
 from atm_common.ros_common import COMMANDS, LATCHED, STREAM, parameter_descriptor, run_node
-from atm_common.scenario import ScenarioError, embedded_scenario_names, load_scenario, resolve_scenario
+from atm_common.scenario import (
+    ScenarioError,
+    embedded_scenario_names,
+    load_scenario,
+    resolve_scenario,
+)
 from atm_common.text import bounded
 from atm_common.units import format_clock
+from atm_msgs.msg import (
+    AircraftCommand,
+    AircraftStateArray,
+    FlightPlanArray,
+    WeatherForecast,
+    WindField,
+)
 
 from .engine import CommandRejected, Simulation
 
-TICK_PERIOD = 0.01          # wall seconds between pacing ticks
-TICK_BUDGET = 0.05          # most wall seconds of stepping per tick
-WIND_PERIOD = 60.0          # sim seconds between /wind messages
-MARKER_PERIOD = 1.0         # wall seconds between RViz marker updates (for people, not for nodes)
-HOLD_PERIOD = 1.0           # wall seconds between republications while held
+TICK_PERIOD = 0.01  # wall seconds between pacing ticks
+TICK_BUDGET = 0.05  # most wall seconds of stepping per tick
+WIND_PERIOD = 60.0  # sim seconds between /wind messages
+MARKER_PERIOD = 1.0  # wall seconds between RViz marker updates (for people, not for nodes)
+HOLD_PERIOD = 1.0  # wall seconds between republications while held
 
 
 class SimulatorNode(Node):
@@ -52,36 +63,101 @@ class SimulatorNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__("simulator", **kwargs)
-        self.declare_parameter("scenario", "", parameter_descriptor(
-            "Scenario YAML file, or the name of an embedded scenario "
-            f"({', '.join(embedded_scenario_names())}); empty = the embedded default scenario", read_only=True))
-        self.declare_parameter("seed", 0, parameter_descriptor("Random seed: same seed and commands, same run",
-                                                               read_only=True, low=0, high=2**31 - 1, integer=True))
-        self.declare_parameter("physics_step", 1.0, parameter_descriptor(
-            "Integration step [s of sim time]", read_only=True, low=0.01, high=60.0))
-        self.declare_parameter("publish_rate", 1.0, parameter_descriptor(
-            "Aircraft states per second of sim time [Hz]", low=0.01, high=100.0))
-        self.declare_parameter("real_time_factor", 1.0, parameter_descriptor(
-            "Sim seconds per wall second; 0 = as fast as possible", low=0.0, high=100000.0))
-        self.declare_parameter("duration", 0.0, parameter_descriptor(
-            "Sim seconds to run; 0 = the scenario's duration", read_only=True, low=0.0, high=1.0e7))
-        self.declare_parameter("stop_at_end", True, parameter_descriptor(
-            "Exit when the scenario ends (otherwise keep the last state published)", read_only=True))
-        self.declare_parameter("progress_period", 600.0, parameter_descriptor(
-            "Sim seconds between progress log lines", low=1.0, high=1.0e6))
-        self.declare_parameter("hold", False, parameter_descriptor(
-            "Stand still at the current sim time (clock and states republished each wall second); "
-            "set false to run"))
-        self.declare_parameter("hold_at", 0.0, parameter_descriptor(
-            "Sim time [s since midnight] not to step past: stand still there as with hold until it is moved "
-            "later; 0 = none", low=0.0, high=1.0e9))
+        self.declare_parameter(
+            "scenario",
+            "",
+            parameter_descriptor(
+                "Scenario YAML file, or the name of an embedded scenario "
+                f"({', '.join(embedded_scenario_names())}); empty = the embedded default scenario",
+                read_only=True,
+            ),
+        )
+        self.declare_parameter(
+            "seed",
+            0,
+            parameter_descriptor(
+                "Random seed: same seed and commands, same run",
+                read_only=True,
+                low=0,
+                high=2**31 - 1,
+                integer=True,
+            ),
+        )
+        self.declare_parameter(
+            "physics_step",
+            1.0,
+            parameter_descriptor(
+                "Integration step [s of sim time]", read_only=True, low=0.01, high=60.0
+            ),
+        )
+        self.declare_parameter(
+            "publish_rate",
+            1.0,
+            parameter_descriptor(
+                "Aircraft states per second of sim time [Hz]", low=0.01, high=100.0
+            ),
+        )
+        self.declare_parameter(
+            "real_time_factor",
+            1.0,
+            parameter_descriptor(
+                "Sim seconds per wall second; 0 = as fast as possible", low=0.0, high=100000.0
+            ),
+        )
+        self.declare_parameter(
+            "duration",
+            0.0,
+            parameter_descriptor(
+                "Sim seconds to run; 0 = the scenario's duration",
+                read_only=True,
+                low=0.0,
+                high=1.0e7,
+            ),
+        )
+        self.declare_parameter(
+            "stop_at_end",
+            True,
+            parameter_descriptor(
+                "Exit when the scenario ends (otherwise keep the last state published)",
+                read_only=True,
+            ),
+        )
+        self.declare_parameter(
+            "progress_period",
+            600.0,
+            parameter_descriptor("Sim seconds between progress log lines", low=1.0, high=1.0e6),
+        )
+        self.declare_parameter(
+            "hold",
+            False,
+            parameter_descriptor(
+                "Stand still at the current sim time (clock and states republished each wall "
+                "second); "
+                "set false to run"
+            ),
+        )
+        self.declare_parameter(
+            "hold_at",
+            0.0,
+            parameter_descriptor(
+                "Sim time [s since midnight] not to step past: stand still there as with hold "
+                "until it is moved "
+                "later; 0 = none",
+                low=0.0,
+                high=1.0e9,
+            ),
+        )
 
         scenario_path = str(resolve_scenario(self.get_parameter("scenario").value))
         seed = int(self.get_parameter("seed").value)
-        self.scenario = load_scenario(scenario_path, seed=seed)   # ScenarioError handled in main()
-        self.sim = Simulation(self.scenario, seed=seed, physics_step=float(self.get_parameter("physics_step").value))
+        self.scenario = load_scenario(scenario_path, seed=seed)  # ScenarioError handled in main()
+        self.sim = Simulation(
+            self.scenario, seed=seed, physics_step=float(self.get_parameter("physics_step").value)
+        )
         duration = float(self.get_parameter("duration").value)
-        self.end_time = self.scenario.start_time + (duration if duration > 0 else self.scenario.duration)
+        self.end_time = self.scenario.start_time + (
+            duration if duration > 0 else self.scenario.duration
+        )
         self.stop_at_end = bool(self.get_parameter("stop_at_end").value)
         self.publish_rate = float(self.get_parameter("publish_rate").value)
         self.real_time_factor = float(self.get_parameter("real_time_factor").value)
@@ -105,10 +181,15 @@ class SimulatorNode(Node):
 
         self.states = conversions.StateArrayBuilder(frame)
         self.forecast_id = 0
-        self._flight_plan_version = -1          # the version last published on /flight_plans
+        self._flight_plan_version = -1  # the version last published on /flight_plans
         self.done = False
-        self._next = {"states": self.sim.time, "wind": self.sim.time, "forecast": self.sim.time,
-                      "truth": self.sim.time, "progress": self.sim.time}
+        self._next = {
+            "states": self.sim.time,
+            "wind": self.sim.time,
+            "forecast": self.sim.time,
+            "truth": self.sim.time,
+            "progress": self.sim.time,
+        }
         self._last_rejection = ""
         self._last_progress = math.nan
         self._wall_start = time.monotonic()
@@ -117,13 +198,20 @@ class SimulatorNode(Node):
         self.create_timer(TICK_PERIOD, self._tick, clock=steady)
         self.create_timer(1.0, self._publish_diagnostics, clock=steady)
         self.create_timer(MARKER_PERIOD, self._publish_markers, clock=steady)
+        pace = (
+            "as fast as possible"
+            if self.real_time_factor == 0
+            else f"{self.real_time_factor:g}x real time"
+        )
         self.get_logger().info(
-            f"scenario '{self.scenario.name}' ({scenario_path}), seed {seed}: {len(self.scenario.en_route)} en-route, "
+            f"scenario '{self.scenario.name}' ({scenario_path}), seed {seed}: "
+            f"{len(self.scenario.en_route)} en-route, "
             f"{len(self.scenario.arrivals.aircraft) if self.scenario.arrivals else 0} arrivals, "
             f"{len(self.scenario.weather.cells)} storm cells; {format_clock(self.sim.time)} to "
             f"{format_clock(self.end_time)}, step {self.sim.dt:g} s, "
-            f"{'as fast as possible' if self.real_time_factor == 0 else f'{self.real_time_factor:g}x real time'}"
-            f"{'; held' if self.hold else ''}")
+            f"{pace}"
+            f"{'; held' if self.hold else ''}"
+        )
         self._publish_due()
 
     # ------------------------------------------------------------------ parameters
@@ -131,8 +219,14 @@ class SimulatorNode(Node):
         for parameter in parameters:
             if parameter.name in ("publish_rate", "real_time_factor", "progress_period"):
                 value = float(parameter.value)
-                if not math.isfinite(value) or value < 0 or (value == 0 and parameter.name != "real_time_factor"):
-                    return SetParametersResult(successful=False, reason=f"{parameter.name} must be positive")
+                if (
+                    not math.isfinite(value)
+                    or value < 0
+                    or (value == 0 and parameter.name != "real_time_factor")
+                ):
+                    return SetParametersResult(
+                        successful=False, reason=f"{parameter.name} must be positive"
+                    )
         for parameter in parameters:
             if parameter.name == "publish_rate":
                 self.publish_rate = float(parameter.value)
@@ -146,7 +240,9 @@ class SimulatorNode(Node):
             elif parameter.name == "hold" and bool(parameter.value) != self.hold:
                 self.hold = bool(parameter.value)
                 self._anchor()
-                self.get_logger().info(f"{format_clock(self.sim.time)} {'held' if self.hold else 'running'}")
+                self.get_logger().info(
+                    f"{format_clock(self.sim.time)} {'held' if self.hold else 'running'}"
+                )
         return SetParametersResult(successful=True)
 
     def _anchor(self) -> None:
@@ -170,18 +266,27 @@ class SimulatorNode(Node):
             target = self._anchor_sim + (started - self._anchor_wall) * self.real_time_factor
         else:
             target = math.inf
-        while self.sim.time + self.sim.dt <= target + 1e-9 and self.sim.time < self.end_time - 1e-9 \
-                and not self._at_hold_time() and self.context.ok():
+        while (
+            self.sim.time + self.sim.dt <= target + 1e-9
+            and self.sim.time < self.end_time - 1e-9
+            and not self._at_hold_time()
+            and self.context.ok()
+        ):
             self.sim.step()
             self.clock_pub.publish(ClockMessage(clock=conversions.to_time(self.sim.time)))
             self._publish_due()
             if time.monotonic() - started > TICK_BUDGET:
                 break
-        if self.real_time_factor > 0 and target - self.sim.time > 10 * self.sim.dt and not self._behind:
+        if (
+            self.real_time_factor > 0
+            and target - self.sim.time > 10 * self.sim.dt
+            and not self._behind
+        ):
             self._behind = True
             self.get_logger().warning(
                 f"falling behind the requested {self.real_time_factor:g}x real time "
-                f"({target - self.sim.time:.0f} sim s late)")
+                f"({target - self.sim.time:.0f} sim s late)"
+            )
         if self.sim.time >= self.end_time - 1e-9:
             self._finish()
 
@@ -205,14 +310,20 @@ class SimulatorNode(Node):
         if weather.cells and now >= self._next["forecast"] - 1e-9:
             self.forecast_id += 1
             times, cells = self.sim.forecast_cells()
-            self.forecast_pub.publish(conversions.weather_forecast(
-                times, cells, now, self.forecast_id, weather.forecast_step, self.frame_id))
+            self.forecast_pub.publish(
+                conversions.weather_forecast(
+                    times, cells, now, self.forecast_id, weather.forecast_step, self.frame_id
+                )
+            )
             self._next["forecast"] = now + weather.forecast_period
         if now >= self._next["truth"] - 1e-9:
             truth = self.sim.true_cells()
             if weather.cells:
-                self.truth_pub.publish(conversions.weather_forecast(
-                    [now], [truth], now, self.forecast_id, 0.0, self.frame_id))
+                self.truth_pub.publish(
+                    conversions.weather_forecast(
+                        [now], [truth], now, self.forecast_id, 0.0, self.frame_id
+                    )
+                )
             self._next["truth"] = now + weather.truth_period
         if now >= self._next["progress"] - 1e-9:
             self._log_progress()
@@ -223,8 +334,9 @@ class SimulatorNode(Node):
         if self.sim.flight_plan_version == self._flight_plan_version:
             return
         self._flight_plan_version = self.sim.flight_plan_version
-        self.flight_plans_pub.publish(conversions.flight_plan_array(self.sim.flight_plans(), self.sim.time,
-                                                                    self.frame_id))
+        self.flight_plans_pub.publish(
+            conversions.flight_plan_array(self.sim.flight_plans(), self.sim.time, self.frame_id)
+        )
 
     def _log_progress(self) -> None:
         self._last_progress = self.sim.time
@@ -232,9 +344,12 @@ class SimulatorNode(Node):
         wall = time.monotonic() - self._wall_start
         speed = (self.sim.time - self.scenario.start_time) / wall if wall > 0 else 0.0
         self.get_logger().info(
-            f"{format_clock(self.sim.time)} | en-route {len(self.sim.callsigns)} | arrivals {len(self.sim.arrivals)} "
-            f"(holding {holding}) | landed {len(self.sim.landings)} | commands {self.sim.commands_accepted} ok, "
-            f"{self.sim.commands_rejected} rejected | {speed:.0f}x real time")
+            f"{format_clock(self.sim.time)} | en-route {len(self.sim.callsigns)} | arrivals "
+            f"{len(self.sim.arrivals)} "
+            f"(holding {holding}) | landed {len(self.sim.landings)} | commands "
+            f"{self.sim.commands_accepted} ok, "
+            f"{self.sim.commands_rejected} rejected | {speed:.0f}x real time"
+        )
 
     def _finish(self) -> None:
         self.done = True
@@ -244,9 +359,11 @@ class SimulatorNode(Node):
             self._log_progress()
         self._publish_diagnostics()
         self.get_logger().info(
-            f"finished: simulated {simulated:.0f} s in {wall:.2f} s wall ({simulated / max(wall, 1e-9):.0f}x real time), "
+            f"finished: simulated {simulated:.0f} s in {wall:.2f} s wall "
+            f"({simulated / max(wall, 1e-9):.0f}x real time), "
             f"{len(self.sim.landings)} landings, {self.sim.commands_accepted} commands obeyed, "
-            f"{self.sim.commands_rejected} rejected")
+            f"{self.sim.commands_rejected} rejected"
+        )
 
     # ------------------------------------------------------------------ commands
     def _on_command(self, message: AircraftCommand) -> None:
@@ -256,18 +373,25 @@ class SimulatorNode(Node):
             self.sim.apply_command(conversions.command_from_message(message))
         except (CommandRejected, ValueError) as error:
             self.sim.reject()
-            self._last_rejection = bounded(f"{bounded(message.callsign, 32) or '<no callsign>'}: {error}")
-            self.get_logger().warning(f"{format_clock(self.sim.time)} command rejected, {self._last_rejection}")
+            self._last_rejection = bounded(
+                f"{bounded(message.callsign, 32) or '<no callsign>'}: {error}"
+            )
+            self.get_logger().warning(
+                f"{format_clock(self.sim.time)} command rejected, {self._last_rejection}"
+            )
             return
         self.get_logger().info(
-            f"{format_clock(self.sim.time)} {message.callsign}: {CommandType(message.command_type).name} obeyed")
+            f"{format_clock(self.sim.time)} {message.callsign}: "
+            f"{CommandType(message.command_type).name} obeyed"
+        )
         self._publish_flight_plans_if_changed()
 
     def _publish_markers(self) -> None:
         if self.markers_pub.get_subscription_count() == 0:
             return
-        self.markers_pub.publish(scene_markers(self.sim.snapshot(), self.sim.true_cells(), self.sim.time,
-                                               self.frame_id))
+        self.markers_pub.publish(
+            scene_markers(self.sim.snapshot(), self.sim.true_cells(), self.sim.time, self.frame_id)
+        )
 
     # ------------------------------------------------------------------ diagnostics
     def _publish_diagnostics(self) -> None:
@@ -276,21 +400,39 @@ class SimulatorNode(Node):
         level = DiagnosticStatus.WARN if self._behind else DiagnosticStatus.OK
         holding = sum(1 for a in self.sim.arrivals if a.hold_remaining > 0)
         values = {
-            "sim_time": f"{self.sim.time:.1f}", "clock": format_clock(self.sim.time),
-            "real_time_factor_target": f"{self.real_time_factor:g}", "real_time_factor_achieved": f"{achieved:.1f}",
-            "aircraft_en_route": str(len(self.sim.callsigns)), "arrivals_active": str(len(self.sim.arrivals)),
-            "arrivals_holding": str(holding), "landings": str(len(self.sim.landings)),
-            "commands_accepted": str(self.sim.commands_accepted), "commands_rejected": str(self.sim.commands_rejected),
-            "last_rejection": self._last_rejection, "forecast_id": str(self.forecast_id),
-            "finished": str(self.done).lower(), "held": str(self.hold or self._at_hold_time()).lower(),
+            "sim_time": f"{self.sim.time:.1f}",
+            "clock": format_clock(self.sim.time),
+            "real_time_factor_target": f"{self.real_time_factor:g}",
+            "real_time_factor_achieved": f"{achieved:.1f}",
+            "aircraft_en_route": str(len(self.sim.callsigns)),
+            "arrivals_active": str(len(self.sim.arrivals)),
+            "arrivals_holding": str(holding),
+            "landings": str(len(self.sim.landings)),
+            "commands_accepted": str(self.sim.commands_accepted),
+            "commands_rejected": str(self.sim.commands_rejected),
+            "last_rejection": self._last_rejection,
+            "forecast_id": str(self.forecast_id),
+            "finished": str(self.done).lower(),
+            "held": str(self.hold or self._at_hold_time()).lower(),
         }
         status = DiagnosticStatus(
-            level=level, name="atm_sim: simulator", hardware_id="atm_sim",
-            message="falling behind real time" if self._behind else (
-                "finished" if self.done else "held" if self.hold or self._at_hold_time() else "running"),
+            level=level,
+            name="atm_sim: simulator",
+            hardware_id="atm_sim",
+            message="falling behind real time"
+            if self._behind
+            else (
+                "finished"
+                if self.done
+                else "held"
+                if self.hold or self._at_hold_time()
+                else "running"
+            ),
             values=[KeyValue(key=k, value=v) for k, v in values.items()],
         )
-        self.diagnostics_pub.publish(DiagnosticArray(header=conversions.header(self.sim.time, ""), status=[status]))
+        self.diagnostics_pub.publish(
+            DiagnosticArray(header=conversions.header(self.sim.time, ""), status=[status])
+        )
 
 
 def main(args: list[str] | None = None) -> None:
@@ -298,9 +440,13 @@ def main(args: list[str] | None = None) -> None:
     # Multi-threaded BLAS slows the small per-sample Cholesky factorisations down by orders
     # of magnitude when the cores are shared with the other nodes of the graph.
     threadpool_limits(limits=1, user_api="blas")
-    run_node("simulator", SimulatorNode, args, finished=lambda node: node.done and node.stop_at_end,
-             startup_errors=(ScenarioError, ParameterException))
-
+    run_node(
+        "simulator",
+        SimulatorNode,
+        args,
+        finished=lambda node: node.done and node.stop_at_end,
+        startup_errors=(ScenarioError, ParameterException),
+    )
 
 
 if __name__ == "__main__":

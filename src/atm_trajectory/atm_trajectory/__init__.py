@@ -26,9 +26,23 @@ from .a320 import (
     CostWeights,
     FlightEnvelope,
 )
-from .algorithm import AlgorithmResult, AlgorithmSettings, IterationRecord, Stage1Outcome, solve, solve_stage1_feasible
+from .algorithm import (
+    AlgorithmResult,
+    AlgorithmSettings,
+    IterationRecord,
+    Stage1Outcome,
+    solve,
+    solve_stage1_feasible,
+)
 from .obstacles import EllipsoidObstacle, inflate
-from .planner import AircraftState, FeasibilityReport, Plan, PlannerSettings, PlanStatus, TrajectoryPlanner
+from .planner import (
+    AircraftState,
+    FeasibilityReport,
+    Plan,
+    PlannerSettings,
+    PlanStatus,
+    TrajectoryPlanner,
+)
 from .simulate import SimulationSettings, Trajectory, constraint_sensitivities, costates, simulate
 from .stage1 import Stage1Guess, Stage1Settings, Stage1Solution, Stage1Transcription, transcription
 from .stage2 import (
@@ -41,18 +55,64 @@ from .stage2 import (
     optimality_function,
 )
 from .switched import HybridControl, Mode, PiecewiseQuadratic, SwitchedSystem
-from .variations import InsertionDerivatives, SwitchTimeGradient, insertion_derivatives, switch_time_gradient
+from .variations import (
+    InsertionDerivatives,
+    SwitchTimeGradient,
+    insertion_derivatives,
+    switch_time_gradient,
+)
 from .wind import MAX_DEGREE, WindField
 
 __version__ = "0.1.0"
 
 __all__ = [
-    "CONTROL_ALTITUDE", "CONTROL_HEADING", "CONTROL_SPEED", "A320Model", "AircraftPerformance", "CostWeights",
-    "FlightEnvelope", "AlgorithmResult", "AlgorithmSettings", "IterationRecord", "Stage1Outcome", "solve", "solve_stage1_feasible",
-    "EllipsoidObstacle", "inflate", "AircraftState", "FeasibilityReport", "Plan", "PlannerSettings", "PlanStatus",
-    "TrajectoryPlanner", "SimulationSettings", "Trajectory", "constraint_sensitivities", "costates", "simulate",
-    "Stage1Guess", "Stage1Settings", "Stage1Solution", "Stage1Transcription", "transcription", "ArmijoResult",
-    "ArmijoSettings", "Insertion", "Stage2Result", "Stage2Settings", "armijo_insertion", "optimality_function",
-    "HybridControl", "Mode", "PiecewiseQuadratic", "SwitchedSystem", "InsertionDerivatives", "SwitchTimeGradient",
-    "insertion_derivatives", "switch_time_gradient", "MAX_DEGREE", "WindField", "__version__",
+    "CONTROL_ALTITUDE",
+    "CONTROL_HEADING",
+    "CONTROL_SPEED",
+    "A320Model",
+    "AircraftPerformance",
+    "CostWeights",
+    "FlightEnvelope",
+    "AlgorithmResult",
+    "AlgorithmSettings",
+    "IterationRecord",
+    "Stage1Outcome",
+    "solve",
+    "solve_stage1_feasible",
+    "EllipsoidObstacle",
+    "inflate",
+    "AircraftState",
+    "FeasibilityReport",
+    "Plan",
+    "PlannerSettings",
+    "PlanStatus",
+    "TrajectoryPlanner",
+    "SimulationSettings",
+    "Trajectory",
+    "constraint_sensitivities",
+    "costates",
+    "simulate",
+    "Stage1Guess",
+    "Stage1Settings",
+    "Stage1Solution",
+    "Stage1Transcription",
+    "transcription",
+    "ArmijoResult",
+    "ArmijoSettings",
+    "Insertion",
+    "Stage2Result",
+    "Stage2Settings",
+    "armijo_insertion",
+    "optimality_function",
+    "HybridControl",
+    "Mode",
+    "PiecewiseQuadratic",
+    "SwitchedSystem",
+    "InsertionDerivatives",
+    "SwitchTimeGradient",
+    "insertion_derivatives",
+    "switch_time_gradient",
+    "MAX_DEGREE",
+    "WindField",
+    "__version__",
 ]

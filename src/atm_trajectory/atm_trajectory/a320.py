@@ -35,13 +35,18 @@ from OpenAP's WRAP kinematic model.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import casadi as ca
 import numpy as np
 
-from .obstacles import N_OBSTACLE_PARAMETERS, EllipsoidObstacle, disabled_parameters, obstacle_constraint
+from .obstacles import (
+    N_OBSTACLE_PARAMETERS,
+    EllipsoidObstacle,
+    disabled_parameters,
+    obstacle_constraint,
+)
 from .switched import Mode, SwitchedSystem
 from .wind import N_WIND_PARAMETERS, WindField, wind_expression
 
@@ -66,7 +71,8 @@ class AircraftPerformance:
         vmo: maximum operating calibrated airspeed [m/s].
         ceiling: [m].
         cruise_mach: OpenAP's nominal cruise Mach.
-        max_climb_rate, max_descent_rate: WRAP's extreme constant-Mach climb / descent rates [m/s] (> 0).
+        max_climb_rate, max_descent_rate: WRAP's extreme constant-Mach climb / descent rates [m/s]
+            (> 0).
     """
 
     aircraft: str
@@ -92,9 +98,16 @@ class AircraftPerformance:
         polar = openap.Drag(aircraft).polar["clean"]
         wrap = openap.WRAP(aircraft)
         return cls(
-            aircraft=aircraft, engine=str(props["engine"]["default"]), wing_area=float(props["wing"]["area"]),
-            cd0=float(polar["cd0"]), k=float(polar["k"]), mtow=float(props["mtow"]), oew=float(props["oew"]),
-            mmo=float(props["mmo"]), vmo=float(props["vmo"]) * KNOT, ceiling=float(props["ceiling"]),
+            aircraft=aircraft,
+            engine=str(props["engine"]["default"]),
+            wing_area=float(props["wing"]["area"]),
+            cd0=float(polar["cd0"]),
+            k=float(polar["k"]),
+            mtow=float(props["mtow"]),
+            oew=float(props["oew"]),
+            mmo=float(props["mmo"]),
+            vmo=float(props["vmo"]) * KNOT,
+            ceiling=float(props["ceiling"]),
             cruise_mach=float(props["cruise"]["mach"]),
             max_climb_rate=float(wrap.climb_vs_conmach()["maximum"]),
             max_descent_rate=-float(wrap.descent_vs_conmach()["minimum"]),
@@ -146,14 +159,17 @@ class CostWeights:
     mass_unit: float = 10.0
 
     def vector(self) -> np.ndarray:
-        return np.array([self.distance, self.mass, self.time, self.distance_unit, self.mass_unit], dtype=float)
+        return np.array(
+            [self.distance, self.mass, self.time, self.distance_unit, self.mass_unit], dtype=float
+        )
 
 
 class ParameterLayout:
     """Slices of the A320 parameter vector p.
 
     [goal (3) | K_d, K_m, K_t, distance_unit, mass_unit | mass_reference | altitude (2D model)
-    | wind (33, WindField.parameter_vector) | obstacles (10 each, EllipsoidObstacle.parameter_vector)]
+    | wind (33, WindField.parameter_vector) | obstacles (10 each,
+    EllipsoidObstacle.parameter_vector)]
     """
 
     goal = slice(0, 3)
@@ -184,8 +200,14 @@ class A320Model:
         aircraft: ICAO type for OpenAP.
     """
 
-    def __init__(self, vertical: bool = False, max_obstacles: int = 4, performance: AircraftPerformance | None = None,
-                 envelope: FlightEnvelope = FlightEnvelope(), aircraft: str = "A320") -> None:
+    def __init__(
+        self,
+        vertical: bool = False,
+        max_obstacles: int = 4,
+        performance: AircraftPerformance | None = None,
+        envelope: FlightEnvelope = FlightEnvelope(),
+        aircraft: str = "A320",
+    ) -> None:
         import openap.casadi as openap_casadi
 
         self.vertical = bool(vertical)
@@ -196,7 +218,11 @@ class A320Model:
         self._thrust = openap_casadi.Thrust(self.performance.aircraft)
         self._fuel = openap_casadi.FuelFlow(self.performance.aircraft)
         self._aero = openap_casadi.aero
-        self.state_names = ("x", "y", "h", "V", "chi", "gamma", "m") if self.vertical else ("x", "y", "V", "chi", "m")
+        self.state_names = (
+            ("x", "y", "h", "V", "chi", "gamma", "m")
+            if self.vertical
+            else ("x", "y", "V", "chi", "m")
+        )
         self.input_names = ("T", "mu", "CL")[: 3 if self.vertical else 2]
         self.index = {name: i for i, name in enumerate(self.state_names)}
         self.system = self._build()
@@ -204,7 +230,11 @@ class A320Model:
     # ------------------------------------------------------------------ physics
     @property
     def max_altitude(self) -> float:
-        return self.envelope.max_altitude if self.envelope.max_altitude is not None else self.performance.ceiling
+        return (
+            self.envelope.max_altitude
+            if self.envelope.max_altitude is not None
+            else self.performance.ceiling
+        )
 
     def _unpack(self, x: ca.SX, p: ca.SX) -> dict:
         i = self.index
@@ -243,8 +273,11 @@ class A320Model:
     def _kinematics(self, s: dict, p: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
         w_east, w_north = wind_expression(s["x"], s["y"], p[self.layout.wind])
         V, chi, gamma = s["V"], s["chi"], s["gamma"]
-        return (V * ca.cos(gamma) * ca.cos(chi) + w_east, V * ca.cos(gamma) * ca.sin(chi) + w_north,
-                V * ca.sin(gamma))
+        return (
+            V * ca.cos(gamma) * ca.cos(chi) + w_east,
+            V * ca.cos(gamma) * ca.sin(chi) + w_north,
+            V * ca.sin(gamma),
+        )
 
     def _assemble(self, rates: dict) -> ca.SX:
         return ca.vertcat(*[rates[name] for name in self.state_names])
@@ -275,7 +308,9 @@ class A320Model:
             rates["V"] = (thrust - drag) / m - G0 * ca.sin(gamma)
             rates["gamma"] = (lift - m * G0 * ca.cos(gamma)) / (m * V)
         else:
-            raise ValueError(f"the {'3D' if self.vertical else '2D'} A320 model has no mode {label}")
+            raise ValueError(
+                f"the {'3D' if self.vertical else '2D'} A320 model has no mode {label}"
+            )
         rates["m"] = -self.fuel_flow(thrust)
         return self._assemble(rates), thrust
 
@@ -291,8 +326,16 @@ class A320Model:
         t_max, t_idle = self.max_thrust(V, h), self.idle_thrust(V, h)
         running = ca.Function("time_cost", [x, u, p], [p[self.layout.weights][2] + 0 * x[0]])
         modes = []
-        labels = (CONTROL_SPEED, CONTROL_HEADING, CONTROL_ALTITUDE) if self.vertical else (CONTROL_SPEED, CONTROL_HEADING)
-        names = {CONTROL_SPEED: "control speed", CONTROL_HEADING: "control heading", CONTROL_ALTITUDE: "control altitude"}
+        labels = (
+            (CONTROL_SPEED, CONTROL_HEADING, CONTROL_ALTITUDE)
+            if self.vertical
+            else (CONTROL_SPEED, CONTROL_HEADING)
+        )
+        names = {
+            CONTROL_SPEED: "control speed",
+            CONTROL_HEADING: "control heading",
+            CONTROL_ALTITUDE: "control altitude",
+        }
         nominal = np.zeros(m_in)
         for label in labels:
             f, thrust = self.mode_dynamics(label, x, u, p)
@@ -304,29 +347,58 @@ class A320Model:
                 box = (np.array([0.0]), np.array([3e5]))
             elif label == CONTROL_HEADING:
                 active = (1,)
-                bounds = ca.Function(f"a320_bounds{label}", [x, p], [ca.DM([-env.max_bank]) + 0 * x[0],
-                                                                    ca.DM([env.max_bank]) + 0 * x[0]])
+                bounds = ca.Function(
+                    f"a320_bounds{label}",
+                    [x, p],
+                    [ca.DM([-env.max_bank]) + 0 * x[0], ca.DM([env.max_bank]) + 0 * x[0]],
+                )
                 box = (np.array([-env.max_bank]), np.array([env.max_bank]))
-                constraints = ca.Function(f"a320_thrust{label}", [x, u, p],
-                                          [ca.vertcat(thrust - t_max, t_idle - thrust) / thrust_scale])
+                constraints = ca.Function(
+                    f"a320_thrust{label}",
+                    [x, u, p],
+                    [ca.vertcat(thrust - t_max, t_idle - thrust) / thrust_scale],
+                )
             else:
                 active = (0, 2)
                 weight_cl = self.lift_coefficient(s["m"] * G0, V, h)
-                bounds = ca.Function(f"a320_bounds{label}", [x, p],
-                                     [ca.vertcat(t_idle, env.load_factor[0] * weight_cl),
-                                      ca.vertcat(t_max, env.load_factor[1] * weight_cl)])
+                bounds = ca.Function(
+                    f"a320_bounds{label}",
+                    [x, p],
+                    [
+                        ca.vertcat(t_idle, env.load_factor[0] * weight_cl),
+                        ca.vertcat(t_max, env.load_factor[1] * weight_cl),
+                    ],
+                )
                 box = (np.array([0.0, 0.0]), np.array([3e5, 1.6]))
-            modes.append(Mode(label=label, name=names[label], dynamics=dynamics, running_cost=running,
-                              active_inputs=active, input_bounds=bounds, input_box=box, nominal_input=nominal,
-                              input_constraints=constraints))
+            modes.append(
+                Mode(
+                    label=label,
+                    name=names[label],
+                    dynamics=dynamics,
+                    running_cost=running,
+                    active_inputs=active,
+                    input_bounds=bounds,
+                    input_box=box,
+                    nominal_input=nominal,
+                    input_constraints=constraints,
+                )
+            )
         _, sound = self.atmosphere(h)
         vmo_tas = self._aero.cas2tas(perf.vmo, h)
-        h_list = [V / (perf.mmo * sound) - 1.0, V / vmo_tas - 1.0, 1.0 - V / (env.min_mach * sound)]
+        h_list = [
+            V / (perf.mmo * sound) - 1.0,
+            V / vmo_tas - 1.0,
+            1.0 - V / (env.min_mach * sound),
+        ]
         h_names = ["mach_max", "cas_max", "mach_min"]
         if self.vertical:
             climb = V * ca.sin(s["gamma"])
-            h_list += [(h - self.max_altitude) / 1000.0, (env.min_altitude - h) / 1000.0,
-                       climb / perf.max_climb_rate - 1.0, -climb / perf.max_descent_rate - 1.0]
+            h_list += [
+                (h - self.max_altitude) / 1000.0,
+                (env.min_altitude - h) / 1000.0,
+                climb / perf.max_climb_rate - 1.0,
+                -climb / perf.max_descent_rate - 1.0,
+            ]
             h_names += ["altitude_max", "altitude_min", "climb_rate", "descent_rate"]
         h_list.append((perf.oew - s["m"]) / perf.oew)
         h_names.append("mass_min")
@@ -337,23 +409,44 @@ class A320Model:
         state_constraints = ca.Function("a320_h", [x, p], [ca.vertcat(*h_list)])
         weights = p[self.layout.weights]
         goal = p[self.layout.goal]
-        miss = ca.vertcat(s["x"] - goal[0], s["y"] - goal[1]) if not self.vertical else position - goal
-        final = (weights[0] * ca.sumsqr(miss) / weights[3] ** 2
-                 - weights[1] * (s["m"] - p[self.layout.mass_reference]) / weights[4])
+        miss = (
+            ca.vertcat(s["x"] - goal[0], s["y"] - goal[1])
+            if not self.vertical
+            else position - goal
+        )
+        final = (
+            weights[0] * ca.sumsqr(miss) / weights[3] ** 2
+            - weights[1] * (s["m"] - p[self.layout.mass_reference]) / weights[4]
+        )
         final_cost = ca.Function("a320_g", [x, p], [final])
         scales = {"x": 1e5, "y": 1e5, "h": 1e3, "V": 10.0, "chi": 0.5, "gamma": 0.02, "m": 1e3}
         input_scales = {"T": thrust_scale, "mu": 0.2, "CL": 0.5}
         return SwitchedSystem(
-            state_names=self.state_names, input_names=self.input_names, modes=tuple(modes),
-            state_constraints=state_constraints, constraint_names=tuple(h_names), final_cost=final_cost,
-            n_parameters=npar, state_scale=np.array([scales[name] for name in self.state_names]),
-            input_scale=np.array([input_scales[name] for name in self.input_names]), time_scale=1000.0,
-            interior_constraints=tuple(i for i, name in enumerate(h_names) if name.startswith("obstacle")))
+            state_names=self.state_names,
+            input_names=self.input_names,
+            modes=tuple(modes),
+            state_constraints=state_constraints,
+            constraint_names=tuple(h_names),
+            final_cost=final_cost,
+            n_parameters=npar,
+            state_scale=np.array([scales[name] for name in self.state_names]),
+            input_scale=np.array([input_scales[name] for name in self.input_names]),
+            time_scale=1000.0,
+            interior_constraints=tuple(
+                i for i, name in enumerate(h_names) if name.startswith("obstacle")
+            ),
+        )
 
     # ------------------------------------------------------------------ data
-    def parameters(self, goal: Sequence[float], wind: WindField | None = None,
-                   obstacles: Sequence[EllipsoidObstacle] = (), weights: CostWeights = CostWeights(),
-                   mass_reference: float = 0.0, altitude: float = 11000.0) -> np.ndarray:
+    def parameters(
+        self,
+        goal: Sequence[float],
+        wind: WindField | None = None,
+        obstacles: Sequence[EllipsoidObstacle] = (),
+        weights: CostWeights = CostWeights(),
+        mass_reference: float = 0.0,
+        altitude: float = 11000.0,
+    ) -> np.ndarray:
         """The parameter vector p.
 
         Args:
@@ -365,7 +458,9 @@ class A320Model:
             altitude: flight altitude of the 2D model [m].
         """
         if len(obstacles) > self.max_obstacles:
-            raise ValueError(f"this model holds {self.max_obstacles} obstacles, got {len(obstacles)}")
+            raise ValueError(
+                f"this model holds {self.max_obstacles} obstacles, got {len(obstacles)}"
+            )
         goal = np.asarray(goal, dtype=float).reshape(-1)
         if goal.size == 2:
             goal = np.append(goal, altitude)
@@ -376,21 +471,39 @@ class A320Model:
         vector[self.layout.altitude] = altitude
         vector[self.layout.wind] = (wind or WindField.calm()).parameter_vector()
         for k in range(self.max_obstacles):
-            vector[self.layout.obstacle(k)] = obstacles[k].parameter_vector() if k < len(obstacles) \
-                else disabled_parameters()
+            vector[self.layout.obstacle(k)] = (
+                obstacles[k].parameter_vector() if k < len(obstacles) else disabled_parameters()
+            )
         return vector
 
-    def state(self, position: Sequence[float], airspeed: float, heading: float, mass: float,
-              flight_path_angle: float = 0.0) -> np.ndarray:
-        """State vector from (east, north[, altitude]) [m], V [m/s], chi [rad], m [kg], gamma [rad]."""
+    def state(
+        self,
+        position: Sequence[float],
+        airspeed: float,
+        heading: float,
+        mass: float,
+        flight_path_angle: float = 0.0,
+    ) -> np.ndarray:
+        """State vector from (east, north[, altitude]) [m], V [m/s], chi [rad], m [kg], gamma
+        [rad]."""
         position = np.asarray(position, dtype=float).reshape(-1)
-        values = {"x": position[0], "y": position[1], "V": airspeed, "chi": heading, "m": mass,
-                  "h": position[2] if position.size > 2 else 11000.0, "gamma": flight_path_angle}
+        values = {
+            "x": position[0],
+            "y": position[1],
+            "V": airspeed,
+            "chi": heading,
+            "m": mass,
+            "h": position[2] if position.size > 2 else 11000.0,
+            "gamma": flight_path_angle,
+        }
         return np.array([values[name] for name in self.state_names])
 
     def position(self, states: np.ndarray, parameters: np.ndarray) -> np.ndarray:
         """(east, north, altitude) of states (k, n) -> (k, 3) [m]."""
         states = np.atleast_2d(states)
-        altitude = states[:, self.index["h"]] if self.vertical else np.full(states.shape[0],
-                                                                             parameters[self.layout.altitude])
+        altitude = (
+            states[:, self.index["h"]]
+            if self.vertical
+            else np.full(states.shape[0], parameters[self.layout.altitude])
+        )
         return np.stack([states[:, self.index["x"]], states[:, self.index["y"]], altitude], axis=1)

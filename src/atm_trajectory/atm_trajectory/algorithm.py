@@ -170,7 +170,9 @@ def interval_violations(trajectory: Trajectory, node_times: np.ndarray) -> np.nd
     interior points carry the NLP's constraints.
     """
     intervals = node_times.size - 1
-    index = np.clip(np.searchsorted(node_times, trajectory.times[1:], side="left") - 1, 0, intervals - 1)
+    index = np.clip(
+        np.searchsorted(node_times, trajectory.times[1:], side="left") - 1, 0, intervals - 1
+    )
     worst = np.full((trajectory.constraints.shape[1], intervals), -np.inf)
     np.maximum.at(worst.T, index, trajectory.constraints[1:])
     return worst
@@ -200,9 +202,15 @@ class Stage1Outcome:
         return self.solution.success and self.trajectory.zeta <= tolerance
 
 
-def solve_stage1_feasible(system: SwitchedSystem, modes: tuple[int, ...], initial_state: np.ndarray,
-                          parameters: np.ndarray, settings: AlgorithmSettings, guess: Stage1Guess | None = None,
-                          warm_start: Stage1Solution | None = None) -> Stage1Outcome:
+def solve_stage1_feasible(
+    system: SwitchedSystem,
+    modes: tuple[int, ...],
+    initial_state: np.ndarray,
+    parameters: np.ndarray,
+    settings: AlgorithmSettings,
+    guess: Stage1Guess | None = None,
+    warm_start: Stage1Solution | None = None,
+) -> Stage1Outcome:
     """Stage 1 with local constraint back-off until the dense trajectory is feasible.
 
     Where the dense trajectory violates constraint j in interval k (or its neighbours), the
@@ -211,11 +219,17 @@ def solve_stage1_feasible(system: SwitchedSystem, modes: tuple[int, ...], initia
     """
     started = time.perf_counter()
     nlp = transcription(system, modes, settings.stage1)
-    kwargs = dict(final_time_bounds=settings.final_time_bounds, duration_bounds=settings.duration_bounds)
+    kwargs = dict(
+        final_time_bounds=settings.final_time_bounds, duration_bounds=settings.duration_bounds
+    )
     backoff = warm_start.backoff.copy() if warm_start is not None else None
-    solution = nlp.solve(initial_state, parameters, guess=guess, warm_start=warm_start, backoff=backoff, **kwargs)
+    solution = nlp.solve(
+        initial_state, parameters, guess=guess, warm_start=warm_start, backoff=backoff, **kwargs
+    )
     first_iterations = solution.iterations
-    trajectory = simulate(system, solution.control(), initial_state, parameters, settings.simulation)
+    trajectory = simulate(
+        system, solution.control(), initial_state, parameters, settings.simulation
+    )
     backoff = solution.backoff.copy()
     rounds = 0
     while solution.success and rounds < settings.backoff_rounds:
@@ -223,24 +237,49 @@ def solve_stage1_feasible(system: SwitchedSystem, modes: tuple[int, ...], initia
         violated = worst > settings.feasibility_tolerance
         if not np.any(violated):
             break
-        excess = np.where(violated, (1.0 + settings.backoff_margin) * worst + settings.backoff_floor, 0.0)
-        # Spread to the neighbouring intervals: the next solution tends to move the violation there.
+        excess = np.where(
+            violated, (1.0 + settings.backoff_margin) * worst + settings.backoff_floor, 0.0
+        )
+        # Spread to the neighbouring intervals: the next solution tends to move the violation
+        # there.
         spread = excess.copy()
         spread[:, 1:] = np.maximum(spread[:, 1:], excess[:, :-1])
         spread[:, :-1] = np.maximum(spread[:, :-1], excess[:, 1:])
         backoff = backoff + spread
-        _log.debug("back-off round %d: %s", rounds + 1,
-                   {system.constraint_names[i]: round(float(worst[i].max()), 6)
-                    for i in np.flatnonzero(violated.any(axis=1))})
-        solution = nlp.solve(initial_state, parameters, warm_start=solution, backoff=backoff, **kwargs)
-        trajectory = simulate(system, solution.control(), initial_state, parameters, settings.simulation)
+        _log.debug(
+            "back-off round %d: %s",
+            rounds + 1,
+            {
+                system.constraint_names[i]: round(float(worst[i].max()), 6)
+                for i in np.flatnonzero(violated.any(axis=1))
+            },
+        )
+        solution = nlp.solve(
+            initial_state, parameters, warm_start=solution, backoff=backoff, **kwargs
+        )
+        trajectory = simulate(
+            system, solution.control(), initial_state, parameters, settings.simulation
+        )
         rounds += 1
-    return Stage1Outcome(solution, trajectory, rounds, time.perf_counter() - started, first_iterations,
-                         warm_start is not None)
+    return Stage1Outcome(
+        solution,
+        trajectory,
+        rounds,
+        time.perf_counter() - started,
+        first_iterations,
+        warm_start is not None,
+    )
 
 
-def _stage1_seeds(system: SwitchedSystem, trajectory: Trajectory, insertion: Insertion, armijo: ArmijoResult,
-                  initial_state: np.ndarray, parameters: np.ndarray, settings: AlgorithmSettings) -> list[Trajectory]:
+def _stage1_seeds(
+    system: SwitchedSystem,
+    trajectory: Trajectory,
+    insertion: Insertion,
+    armijo: ArmijoResult,
+    initial_state: np.ndarray,
+    parameters: np.ndarray,
+    settings: AlgorithmSettings,
+) -> list[Trajectory]:
     """Starting trajectories for Stage 1 after an insertion (Step 2.c), best first.
 
     The Armijo duration is often a fraction of a second (t_f is fixed in Eq. 2.39, so a
@@ -251,33 +290,60 @@ def _stage1_seeds(system: SwitchedSystem, trajectory: Trajectory, insertion: Ins
     J(rho(lambda)), so Algorithm 2.1's descent is kept.
     """
     seeds = []
-    feasible = [step for step, _, zeta in armijo.trials
-                if zeta <= settings.armijo.feasibility_tolerance and step > armijo.step]
+    feasible = [
+        step
+        for step, _, zeta in armijo.trials
+        if zeta <= settings.armijo.feasibility_tolerance and step > armijo.step
+    ]
     if feasible:
-        control = trajectory.control.insert(insertion.mode, insertion.time, max(feasible), insertion.input)
+        control = trajectory.control.insert(
+            insertion.mode, insertion.time, max(feasible), insertion.input
+        )
         seeds.append(simulate(system, control, initial_state, parameters, settings.simulation))
     seeds.append(armijo.trajectory)
     return seeds
 
 
-def _record(iteration: int, outcome: Stage1Outcome, stage2: Stage2Result | None, insertion: Insertion | None,
-            step: float) -> IterationRecord:
+def _record(
+    iteration: int,
+    outcome: Stage1Outcome,
+    stage2: Stage2Result | None,
+    insertion: Insertion | None,
+    step: float,
+) -> IterationRecord:
     trajectory, solution = outcome.trajectory, outcome.solution
     control = trajectory.control
     return IterationRecord(
-        iteration=iteration, modes=control.modes, switch_times=control.switch_times, final_time=control.final_time,
-        cost=trajectory.cost, nlp_cost=solution.nlp_cost, zeta=trajectory.zeta,
-        theta=None if stage2 is None else stage2.theta, insertion=insertion, armijo_step=step,
-        stage1_time=outcome.time, stage2_time=0.0 if stage2 is None else stage2.solve_time,
-        stage1_status=solution.status, backoff_rounds=outcome.rounds, stage1_iterations=outcome.first_iterations,
-        warm_started=outcome.warm_started)
+        iteration=iteration,
+        modes=control.modes,
+        switch_times=control.switch_times,
+        final_time=control.final_time,
+        cost=trajectory.cost,
+        nlp_cost=solution.nlp_cost,
+        zeta=trajectory.zeta,
+        theta=None if stage2 is None else stage2.theta,
+        insertion=insertion,
+        armijo_step=step,
+        stage1_time=outcome.time,
+        stage2_time=0.0 if stage2 is None else stage2.solve_time,
+        stage1_status=solution.status,
+        backoff_rounds=outcome.rounds,
+        stage1_iterations=outcome.first_iterations,
+        warm_started=outcome.warm_started,
+    )
 
 
-def solve(system: SwitchedSystem, initial_state: np.ndarray, parameters: np.ndarray, modes: tuple[int, ...],
-          guess: Stage1Guess | None = None, warm_start: Stage1Solution | None = None,
-          settings: AlgorithmSettings = AlgorithmSettings(),
-          on_iteration: Callable[[IterationRecord], None] | None = None,
-          should_stop: Callable[[], bool] | None = None) -> AlgorithmResult:
+def solve(
+    system: SwitchedSystem,
+    initial_state: np.ndarray,
+    parameters: np.ndarray,
+    modes: tuple[int, ...],
+    guess: Stage1Guess | None = None,
+    warm_start: Stage1Solution | None = None,
+    settings: AlgorithmSettings = AlgorithmSettings(),
+    on_iteration: Callable[[IterationRecord], None] | None = None,
+    should_stop: Callable[[], bool] | None = None,
+) -> AlgorithmResult:
     """Run Algorithm 2.1 from the sequence ``modes``.
 
     Args:
@@ -300,40 +366,76 @@ def solve(system: SwitchedSystem, initial_state: np.ndarray, parameters: np.ndar
     records: list[IterationRecord] = []
     tolerance = settings.feasibility_tolerance
 
-    def finish(status: str, message: str, outcome: Stage1Outcome | None, theta: float | None) -> AlgorithmResult:
+    def finish(
+        status: str, message: str, outcome: Stage1Outcome | None, theta: float | None
+    ) -> AlgorithmResult:
         trajectory = None if outcome is None else outcome.trajectory
-        return AlgorithmResult(status=status, message=message,
-                               control=None if trajectory is None else trajectory.control, trajectory=trajectory,
-                               solution=None if outcome is None else outcome.solution, iterations=tuple(records),
-                               theta=theta, total_time=time.perf_counter() - started)
+        return AlgorithmResult(
+            status=status,
+            message=message,
+            control=None if trajectory is None else trajectory.control,
+            trajectory=trajectory,
+            solution=None if outcome is None else outcome.solution,
+            iterations=tuple(records),
+            theta=theta,
+            total_time=time.perf_counter() - started,
+        )
 
     def report(record: IterationRecord) -> None:
         records.append(record)
         if on_iteration is not None:
             on_iteration(record)
 
-    def stage1(sequence: tuple[int, ...], guess: Stage1Guess | None = None,
-               warm: Stage1Solution | None = None) -> Stage1Outcome:
-        outcome = solve_stage1_feasible(system, sequence, x0, parameters, settings, guess=guess, warm_start=warm)
+    def stage1(
+        sequence: tuple[int, ...],
+        guess: Stage1Guess | None = None,
+        warm: Stage1Solution | None = None,
+    ) -> Stage1Outcome:
+        outcome = solve_stage1_feasible(
+            system, sequence, x0, parameters, settings, guess=guess, warm_start=warm
+        )
         pruned = outcome.trajectory.control.pruned(settings.prune_duration)
-        if settings.resolve_pruned and outcome.solution.success and len(pruned.modes) < len(sequence):
+        if (
+            settings.resolve_pruned
+            and outcome.solution.success
+            and len(pruned.modes) < len(sequence)
+        ):
             short = simulate(system, pruned, x0, parameters, settings.simulation)
-            guess_short = transcription(system, pruned.modes, settings.stage1).guess_from_trajectory(short)
-            shorter = solve_stage1_feasible(system, pruned.modes, x0, parameters, settings, guess=guess_short)
+            guess_short = transcription(
+                system, pruned.modes, settings.stage1
+            ).guess_from_trajectory(short)
+            shorter = solve_stage1_feasible(
+                system, pruned.modes, x0, parameters, settings, guess=guess_short
+            )
             if shorter.feasible(tolerance):
-                return replace(shorter, rounds=outcome.rounds + shorter.rounds, time=outcome.time + shorter.time)
+                return replace(
+                    shorter,
+                    rounds=outcome.rounds + shorter.rounds,
+                    time=outcome.time + shorter.time,
+                )
         return outcome
 
     if warm_start is None and guess is None:
-        raise ValueError("Algorithm 2.1 needs a Stage-1 guess or a warm start for the initial sequence")
+        raise ValueError(
+            "Algorithm 2.1 needs a Stage-1 guess or a warm start for the initial sequence"
+        )
     current = stage1(tuple(modes), guess=guess, warm=warm_start)
     if not current.solution.success:
         report(_record(1, current, None, None, 0.0))
-        return finish(STAGE1_FAILED, f"Stage 1 failed on {tuple(modes)}: {current.solution.status}", None, None)
+        return finish(
+            STAGE1_FAILED,
+            f"Stage 1 failed on {tuple(modes)}: {current.solution.status}",
+            None,
+            None,
+        )
     if current.trajectory.zeta > tolerance:
         report(_record(1, current, None, None, 0.0))
-        return finish(INFEASIBLE, f"no feasible trajectory for {tuple(modes)} "
-                                  f"(zeta = {current.trajectory.zeta:.3g})", None, None)
+        return finish(
+            INFEASIBLE,
+            f"no feasible trajectory for {tuple(modes)} (zeta = {current.trajectory.zeta:.3g})",
+            None,
+            None,
+        )
     theta = None
     for iteration in range(1, settings.max_iterations + 2):
         if should_stop is not None and should_stop():
@@ -348,7 +450,10 @@ def solve(system: SwitchedSystem, initial_state: np.ndarray, parameters: np.ndar
         elif len(trajectory.control.pruned(settings.prune_duration).modes) >= settings.max_modes:
             done = (MAX_MODES, f"{settings.max_modes} modes reached (theta = {theta:.3g})")
         elif iteration > settings.max_iterations:
-            done = (MAX_ITERATIONS, f"{settings.max_iterations} insertions done (theta = {theta:.3g})")
+            done = (
+                MAX_ITERATIONS,
+                f"{settings.max_iterations} insertions done (theta = {theta:.3g})",
+            )
         if done is not None:
             report(_record(iteration, current, stage2, None, 0.0))
             return finish(done[0], done[1], current, theta)
@@ -356,13 +461,20 @@ def solve(system: SwitchedSystem, initial_state: np.ndarray, parameters: np.ndar
         for candidate in stage2.candidates:
             if candidate.theta > -settings.theta_tolerance:
                 break
-            attempt = armijo_insertion(system, trajectory, candidate, x0, settings.armijo, settings.simulation)
+            attempt = armijo_insertion(
+                system, trajectory, candidate, x0, settings.armijo, settings.simulation
+            )
             if attempt.control is not None:
                 armijo, chosen = attempt, candidate
                 break
         report(_record(iteration, current, stage2, chosen, 0.0 if armijo is None else armijo.step))
         if armijo is None:
-            return finish(NO_DESCENT, f"no insertion passed the Armijo test (theta = {theta:.3g})", current, theta)
+            return finish(
+                NO_DESCENT,
+                f"no insertion passed the Armijo test (theta = {theta:.3g})",
+                current,
+                theta,
+            )
         if should_stop is not None and should_stop():
             return finish(STOPPED, "stopped on request", current, theta)
         improved, last, spent = None, None, 0.0
@@ -370,12 +482,20 @@ def solve(system: SwitchedSystem, initial_state: np.ndarray, parameters: np.ndar
             nlp = transcription(system, seed.control.modes, settings.stage1)
             last = stage1(seed.control.modes, guess=nlp.guess_from_trajectory(seed))
             spent += last.time
-            if last.feasible(tolerance) and \
-                    last.trajectory.cost <= armijo.trajectory.cost + 1e-9 * abs(armijo.trajectory.cost):
+            if last.feasible(
+                tolerance
+            ) and last.trajectory.cost <= armijo.trajectory.cost + 1e-9 * abs(
+                armijo.trajectory.cost
+            ):
                 improved = replace(last, time=spent)
                 break
         if improved is None:
-            return finish(NO_DESCENT, f"Stage 1 on {armijo.control.modes} did not improve on the Armijo point "
-                                      f"({last.solution.status}); keeping {trajectory.control.modes}", current, theta)
+            return finish(
+                NO_DESCENT,
+                f"Stage 1 on {armijo.control.modes} did not improve on the Armijo point "
+                f"({last.solution.status}); keeping {trajectory.control.modes}",
+                current,
+                theta,
+            )
         current = improved
     return finish(MAX_ITERATIONS, "iteration limit", current, theta)

@@ -1,4 +1,5 @@
-"""The two case studies of thesis section 2.5, runnable: ``python -m atm_trajectory.cases --case 1``.
+"""The two case studies of thesis section 2.5, runnable: ``python -m atm_trajectory.cases --case
+1``.
 
 Case 1 (horizontal flight at 11,000 m, with wind): from (-3154, 5018) km to (-2754, 5018) km
 around a storm ellipse centred at (-3054, 5018) km with axes 42.2 x 14.4 km, starting from
@@ -91,8 +92,13 @@ def jet_stream(positions: np.ndarray) -> np.ndarray:
 def case1_wind() -> WindField:
     """The degree-4 fit of :func:`jet_stream` over the case-1 airspace."""
     domain = (START[0] - 100 * KM, GOAL[0] + 100 * KM, START[1] - 200 * KM, START[1] + 200 * KM)
-    return WindField.fit(jet_stream, domain, degree=4, origin=(0.5 * (START[0] + GOAL[0]), START[1]),
-                         length_scale=200 * KM)
+    return WindField.fit(
+        jet_stream,
+        domain,
+        degree=4,
+        origin=(0.5 * (START[0] + GOAL[0]), START[1]),
+        length_scale=200 * KM,
+    )
 
 
 def initial_state(altitude: float = CRUISE_ALTITUDE) -> AircraftState:
@@ -104,13 +110,19 @@ def initial_state(altitude: float = CRUISE_ALTITUDE) -> AircraftState:
     performance = AircraftPerformance.from_openap("A320")
 
     speed = INITIAL_MACH * float(openap_casadi.aero.vsound(altitude))
-    return AircraftState(np.array([START[0], START[1], altitude]), speed, 0.0,
-                         INITIAL_MASS_FRACTION * performance.mtow)
+    return AircraftState(
+        np.array([START[0], START[1], altitude]),
+        speed,
+        0.0,
+        INITIAL_MASS_FRACTION * performance.mtow,
+    )
 
 
-def case_study(number: int, scheme: str | None = None, samples_per_mode: int = 40,
-               min_altitude: float = FL360) -> CaseStudy:
-    """Case study 1 or 2 of section 2.5 (scheme default: Euler for 1, Hermite-Simpson for 2, as the thesis).
+def case_study(
+    number: int, scheme: str | None = None, samples_per_mode: int = 40, min_altitude: float = FL360
+) -> CaseStudy:
+    """Case study 1 or 2 of section 2.5 (scheme default: Euler for 1, Hermite-Simpson for 2, as the
+    thesis).
 
     Args:
         number: 1 or 2.
@@ -122,22 +134,52 @@ def case_study(number: int, scheme: str | None = None, samples_per_mode: int = 4
             model finds cheaper (below the tropopause MMO allows a higher TAS).
     """
     if number == 1:
-        obstacle = EllipsoidObstacle.ellipse((-3054.0 * KM, 5018.0 * KM), (21.1 * KM, 7.2 * KM), 0.0)
-        settings = PlannerSettings(vertical=False, scheme=scheme or "euler", samples_per_mode=samples_per_mode)
-        return CaseStudy(1, "obstacle avoidance in horizontal 2D flight", initial_state(),
-                         np.array([GOAL[0], GOAL[1], CRUISE_ALTITUDE]), (obstacle,), case1_wind(), settings,
-                         (ThesisIteration((2,), (1622.0,), 214.23, (1, 121.0)),
-                          ThesisIteration((2, 1, 2), (29.52, 379.68, 1504.2), 202.97)))
+        obstacle = EllipsoidObstacle.ellipse(
+            (-3054.0 * KM, 5018.0 * KM), (21.1 * KM, 7.2 * KM), 0.0
+        )
+        settings = PlannerSettings(
+            vertical=False, scheme=scheme or "euler", samples_per_mode=samples_per_mode
+        )
+        return CaseStudy(
+            1,
+            "obstacle avoidance in horizontal 2D flight",
+            initial_state(),
+            np.array([GOAL[0], GOAL[1], CRUISE_ALTITUDE]),
+            (obstacle,),
+            case1_wind(),
+            settings,
+            (
+                ThesisIteration((2,), (1622.0,), 214.23, (1, 121.0)),
+                ThesisIteration((2, 1, 2), (29.52, 379.68, 1504.2), 202.97),
+            ),
+        )
     if number == 2:
-        obstacle = EllipsoidObstacle.ellipse((-2854.0 * KM, 5018.0 * KM), (10.0 * KM, 10.0 * KM), 0.0,
-                                             altitude=11.0 * KM, vertical_semi_axis=50.0)
-        settings = PlannerSettings(vertical=True, scheme=scheme or "hermite_simpson",
-                                   samples_per_mode=samples_per_mode,
-                                   envelope=FlightEnvelope(max_altitude=11500.0, min_altitude=min_altitude))
-        return CaseStudy(2, "obstacle avoidance in variable altitude flight", initial_state(),
-                         np.array([GOAL[0], GOAL[1], CRUISE_ALTITUDE]), (obstacle,), None, settings,
-                         (ThesisIteration((2,), (1828.0,), 241.61, (3, 36.0)),
-                          ThesisIteration((3, 2), (1705.0, 1728.0), 227.09)))
+        obstacle = EllipsoidObstacle.ellipse(
+            (-2854.0 * KM, 5018.0 * KM),
+            (10.0 * KM, 10.0 * KM),
+            0.0,
+            altitude=11.0 * KM,
+            vertical_semi_axis=50.0,
+        )
+        settings = PlannerSettings(
+            vertical=True,
+            scheme=scheme or "hermite_simpson",
+            samples_per_mode=samples_per_mode,
+            envelope=FlightEnvelope(max_altitude=11500.0, min_altitude=min_altitude),
+        )
+        return CaseStudy(
+            2,
+            "obstacle avoidance in variable altitude flight",
+            initial_state(),
+            np.array([GOAL[0], GOAL[1], CRUISE_ALTITUDE]),
+            (obstacle,),
+            None,
+            settings,
+            (
+                ThesisIteration((2,), (1828.0,), 241.61, (3, 36.0)),
+                ThesisIteration((3, 2), (1705.0, 1728.0), 227.09),
+            ),
+        )
     raise ValueError(f"there are case studies 1 and 2, not {number}")
 
 
@@ -147,8 +189,11 @@ def run(case: CaseStudy, planner: TrajectoryPlanner | None = None, verbose: bool
 
     def progress(record) -> None:
         if verbose:
-            print(f"  iteration {record.iteration}: modes {record.modes}, cost {record.cost:.2f}, "
-                  f"theta {record.theta if record.theta is None else f'{record.theta:.4g}'}", flush=True)
+            print(
+                f"  iteration {record.iteration}: modes {record.modes}, cost {record.cost:.2f}, "
+                f"theta {record.theta if record.theta is None else f'{record.theta:.4g}'}",
+                flush=True,
+            )
 
     return planner.plan(case.initial, case.goal, case.wind, case.obstacles, on_iteration=progress)
 
@@ -159,51 +204,97 @@ def _times(values) -> str:
 
 def report(case: CaseStudy, plan: Plan) -> str:
     """Our iterations next to the thesis's table, plus feasibility facts."""
-    lines = [f"Case study {case.number}: {case.title}",
-             f"  scheme {case.settings.scheme}, N_s = {case.settings.samples_per_mode}, status {plan.status.name} "
-             f"({plan.algorithm_status}: {plan.message}), {plan.solve_time:.2f} s", "",
-             f"  {'':<12}{'ours: modes':<16}{'switch times, t_f [s]':<34}{'cost':>9}{'NLP cost':>10}   "
-             f"{'thesis: modes':<15}{'switch times, t_f [s]':<26}{'cost':>8}"]
+    lines = [
+        f"Case study {case.number}: {case.title}",
+        f"  scheme {case.settings.scheme}, N_s = {case.settings.samples_per_mode}, status "
+        f"{plan.status.name} "
+        f"({plan.algorithm_status}: {plan.message}), {plan.solve_time:.2f} s",
+        "",
+        f"  {'':<12}{'ours: modes':<16}{'switch times, t_f [s]':<34}{'cost':>9}{'NLP cost':>10}   "
+        f"{'thesis: modes':<15}{'switch times, t_f [s]':<26}{'cost':>8}",
+    ]
     for index, record in enumerate(plan.iterations):
         ours_modes = str(record.modes)
         ours_times = _times(list(record.switch_times) + [record.final_time])
         thesis = case.thesis[index] if index < len(case.thesis) else None
-        thesis_text = f"{str(thesis.modes):<15}{_times(thesis.switch_times):<26}{thesis.cost:>8.2f}" if thesis else ""
-        lines.append(f"  iteration {record.iteration:<2}{ours_modes:<16}{ours_times:<34}{record.cost:>9.2f}"
-                     f"{record.nlp_cost:>10.2f}   {thesis_text}")
+        thesis_text = (
+            f"{str(thesis.modes):<15}{_times(thesis.switch_times):<26}{thesis.cost:>8.2f}"
+            if thesis
+            else ""
+        )
+        lines.append(
+            f"  iteration {record.iteration:<2}{ours_modes:<16}{ours_times:<34}{record.cost:>9.2f}"
+            f"{record.nlp_cost:>10.2f}   {thesis_text}"
+        )
     for index, record in enumerate(plan.iterations):
         if record.insertion is None:
             continue
         thesis = case.thesis[index].inserted if index < len(case.thesis) else None
-        lines.append(f"  Stage 2 after iteration {record.iteration}: theta = {record.theta:.4g}, insert mode "
-                     f"{record.insertion.mode} at {record.insertion.time:.1f} s for lambda = {record.armijo_step:.3g} s"
-                     + (f"   (thesis: mode {thesis[0]} at {thesis[1]:.0f} s)" if thesis else ""))
+        lines.append(
+            f"  Stage 2 after iteration {record.iteration}: theta = {record.theta:.4g}, insert "
+            "mode "
+            f"{record.insertion.mode} at {record.insertion.time:.1f} s for lambda = "
+            f"{record.armijo_step:.3g} s"
+            + (f"   (thesis: mode {thesis[0]} at {thesis[1]:.0f} s)" if thesis else "")
+        )
     if plan.trajectory is not None:
         first, last = plan.iterations[0].cost, plan.cost
         thesis_first, thesis_last = case.thesis[0].cost, case.thesis[-1].cost
-        lines += ["", f"  cost change: ours {first:.2f} -> {last:.2f} ({100 * (last - first) / first:+.1f} %), "
-                      f"thesis {thesis_first:.2f} -> {thesis_last:.2f} "
-                      f"({100 * (thesis_last - thesis_first) / thesis_first:+.1f} %)",
-                  "  final cost terms: " + ", ".join(f"{k} {v:.2f}" for k, v in plan.cost_terms.items()),
-                  f"  final plan: modes {plan.mode_sequence} (zero-length modes dropped), theta = "
-                  f"{plan.theta if plan.theta is None else f'{plan.theta:.3g}'}"]
-        clear = min(float(np.min(obstacle.value(plan.dense_positions[1:]))) for obstacle in case.obstacles)
-        lines.append(f"  closest approach on the dense trajectory: (z-c)^T M (z-c) = {clear:.4f} (>= 1 is outside)")
+        lines += [
+            "",
+            f"  cost change: ours {first:.2f} -> {last:.2f} ({100 * (last - first) / first:+.1f} "
+            "%), "
+            f"thesis {thesis_first:.2f} -> {thesis_last:.2f} "
+            f"({100 * (thesis_last - thesis_first) / thesis_first:+.1f} %)",
+            "  final cost terms: " + ", ".join(f"{k} {v:.2f}" for k, v in plan.cost_terms.items()),
+            f"  final plan: modes {plan.mode_sequence} (zero-length modes dropped), theta = "
+            f"{plan.theta if plan.theta is None else f'{plan.theta:.3g}'}",
+        ]
+        clear = min(
+            float(np.min(obstacle.value(plan.dense_positions[1:]))) for obstacle in case.obstacles
+        )
+        lines.append(
+            f"  closest approach on the dense trajectory: (z-c)^T M (z-c) = {clear:.4f} (>= 1 is "
+            "outside)"
+        )
         if case.settings.vertical:
-            lines.append(f"  altitude range {plan.positions[:, 2].min():.0f} .. {plan.positions[:, 2].max():.0f} m")
+            lines.append(
+                f"  altitude range {plan.positions[:, 2].min():.0f} .. "
+                f"{plan.positions[:, 2].max():.0f} m"
+            )
     return "\n".join(lines)
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description="Run the case studies of thesis section 2.5 (Algorithm 2.1, A320).")
-    parser.add_argument("--case", type=int, choices=(1, 2), action="append",
-                        help="case study to run (repeatable; default both)")
-    parser.add_argument("--scheme", choices=("euler", "hermite_simpson"), default=None,
-                        help="Stage-1 transcription (default: the thesis's, Euler for 1, Simpson for 2)")
-    parser.add_argument("--samples", type=int, default=40, help="N_s, samples per mode (default 40)")
-    parser.add_argument("--min-altitude", type=float, default=FL360,
-                        help="floor of case 2's altitude block [m] (default FL360 = 10972.8: climb over the storm)")
-    parser.add_argument("--verbose", action="store_true", help="print each iteration as it finishes")
+    parser = argparse.ArgumentParser(
+        description="Run the case studies of thesis section 2.5 (Algorithm 2.1, A320)."
+    )
+    parser.add_argument(
+        "--case",
+        type=int,
+        choices=(1, 2),
+        action="append",
+        help="case study to run (repeatable; default both)",
+    )
+    parser.add_argument(
+        "--scheme",
+        choices=("euler", "hermite_simpson"),
+        default=None,
+        help="Stage-1 transcription (default: the thesis's, Euler for 1, Simpson for 2)",
+    )
+    parser.add_argument(
+        "--samples", type=int, default=40, help="N_s, samples per mode (default 40)"
+    )
+    parser.add_argument(
+        "--min-altitude",
+        type=float,
+        default=FL360,
+        help="floor of case 2's altitude block [m] (default FL360 = 10972.8: climb over the "
+        "storm)",
+    )
+    parser.add_argument(
+        "--verbose", action="store_true", help="print each iteration as it finishes"
+    )
     args = parser.parse_args(argv)
     status = 0
     for number in args.case or (1, 2):
@@ -211,7 +302,10 @@ def main(argv: list[str] | None = None) -> int:
         started = time.perf_counter()
         plan = run(case, verbose=args.verbose)
         print(report(case, plan))
-        print(f"  wall time including solver construction: {time.perf_counter() - started:.2f} s\n", flush=True)
+        print(
+            f"  wall time including solver construction: {time.perf_counter() - started:.2f} s\n",
+            flush=True,
+        )
         status |= 0 if plan.ok else 1
     return status
 

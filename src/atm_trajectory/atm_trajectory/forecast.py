@@ -23,8 +23,8 @@ Everything SI and ENU; times are absolute (the sim clock's seconds) [s].
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
 import math
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -64,15 +64,26 @@ class CellTrack:
         centers = np.asarray(self.centers, dtype=float).reshape(-1, 2)
         shapes = np.asarray(self.shape_matrices, dtype=float).reshape(-1, 2, 2)
         if times.size == 0 or centers.shape[0] != times.size or shapes.shape[0] != times.size:
-            raise ValueError(f"cell {self.cell_id}: times, centres and shapes must have one entry per valid time")
+            raise ValueError(
+                f"cell {self.cell_id}: times, centres and shapes must have one entry per valid "
+                "time"
+            )
         if np.any(np.diff(times) <= 0):
             raise ValueError(f"cell {self.cell_id}: valid times must increase")
         diffusion = np.asarray(self.diffusion, dtype=float).reshape(2, 2)
-        values = [times, centers, shapes, diffusion, [self.altitude, self.protected_radius, self.vertical_semi_axis]]
+        values = [
+            times,
+            centers,
+            shapes,
+            diffusion,
+            [self.altitude, self.protected_radius, self.vertical_semi_axis],
+        ]
         if not all(np.all(np.isfinite(v)) for v in values):
             raise ValueError(f"cell {self.cell_id}: non-finite forecast value")
         if self.protected_radius < 0 or self.vertical_semi_axis < 0:
-            raise ValueError(f"cell {self.cell_id}: protected radius and vertical semi-axis must be >= 0")
+            raise ValueError(
+                f"cell {self.cell_id}: protected radius and vertical semi-axis must be >= 0"
+            )
         object.__setattr__(self, "times", times)
         object.__setattr__(self, "centers", centers)
         object.__setattr__(self, "shape_matrices", shapes)
@@ -95,7 +106,8 @@ class CellTrack:
         return self.shape_matrices[int(np.argmin(np.abs(self.times - time)))]
 
     def wander(self, time: float) -> float:
-        """Standard deviation of the true centre about the forecast one along its widest axis at ``time`` [m]."""
+        """Standard deviation of the true centre about the forecast one along its widest axis at
+        ``time`` [m]."""
         spread = float(np.max(np.linalg.eigvalsh(self.diffusion)))
         return math.sqrt(max(spread, 0.0) * max(time - self.issue_time, 0.0))
 
@@ -103,8 +115,14 @@ class CellTrack:
         """The cell at ``time`` as a planner obstacle, inflated by its protected radius plus
         ``margin_sigmas`` standard deviations of the centre's wander."""
         radius = self.protected_radius + margin_sigmas * self.wander(time)
-        cell = _CellAt(self.cell_id, self.center_at(np.array([time]))[0], self.altitude, self.shape_at(time),
-                       radius, self.vertical_semi_axis)
+        cell = _CellAt(
+            self.cell_id,
+            self.center_at(np.array([time]))[0],
+            self.altitude,
+            self.shape_at(time),
+            radius,
+            self.vertical_semi_axis,
+        )
         return EllipsoidObstacle.from_storm_cell(cell)
 
 
@@ -127,8 +145,9 @@ def _interpolate(t: np.ndarray, times: np.ndarray, values: np.ndarray) -> np.nda
     return np.where(t < times[0], before, np.where(t > times[-1], after, inside))
 
 
-def cell_tracks(times: Sequence[float], snapshots: Sequence[Iterable[Any]],
-                issue_time: float | None = None) -> tuple[CellTrack, ...]:
+def cell_tracks(
+    times: Sequence[float], snapshots: Sequence[Iterable[Any]], issue_time: float | None = None
+) -> tuple[CellTrack, ...]:
     """Group a forecast's snapshots into one track per cell id.
 
     Args:
@@ -153,20 +172,31 @@ def cell_tracks(times: Sequence[float], snapshots: Sequence[Iterable[Any]],
     for cell_id in sorted(grouped):
         entries = grouped[cell_id]
         first = entries[0][1]
-        tracks.append(CellTrack(
-            cell_id=cell_id, times=np.array([t for t, _ in entries]),
-            centers=np.array([np.asarray(c.center, dtype=float)[:2] for _, c in entries]),
-            shape_matrices=np.array([np.asarray(c.shape_matrix, dtype=float).reshape(2, 2) for _, c in entries]),
-            altitude=float(first.altitude), protected_radius=float(first.protected_radius),
-            vertical_semi_axis=float(first.vertical_semi_axis),
-            diffusion=np.asarray(getattr(first, "diffusion", np.zeros((2, 2))), dtype=float).reshape(2, 2),
-            issue_time=float(times[0]) if issue_time is None else float(issue_time)))
+        tracks.append(
+            CellTrack(
+                cell_id=cell_id,
+                times=np.array([t for t, _ in entries]),
+                centers=np.array([np.asarray(c.center, dtype=float)[:2] for _, c in entries]),
+                shape_matrices=np.array(
+                    [np.asarray(c.shape_matrix, dtype=float).reshape(2, 2) for _, c in entries]
+                ),
+                altitude=float(first.altitude),
+                protected_radius=float(first.protected_radius),
+                vertical_semi_axis=float(first.vertical_semi_axis),
+                diffusion=np.asarray(
+                    getattr(first, "diffusion", np.zeros((2, 2))), dtype=float
+                ).reshape(2, 2),
+                issue_time=float(times[0]) if issue_time is None else float(issue_time),
+            )
+        )
     return tuple(tracks)
 
 
-def quadratic_forms(track: CellTrack, times: np.ndarray, positions: np.ndarray,
-                    margin_sigmas: float = 0.0) -> np.ndarray:
-    """(z(t) - c(t))^T M (z(t) - c(t)) of the inflated moving cell along a path, shape (k,); < 1 inside.
+def quadratic_forms(
+    track: CellTrack, times: np.ndarray, positions: np.ndarray, margin_sigmas: float = 0.0
+) -> np.ndarray:
+    """(z(t) - c(t))^T M (z(t) - c(t)) of the inflated moving cell along a path, shape (k,); < 1
+    inside.
 
     Args:
         track: the cell.
@@ -190,8 +220,13 @@ def quadratic_forms(track: CellTrack, times: np.ndarray, positions: np.ndarray,
     return values
 
 
-def encounter_obstacles(tracks: Sequence[CellTrack], times: np.ndarray, positions: np.ndarray,
-                        corridor: float, margin_sigmas: float = 0.0) -> tuple[EllipsoidObstacle, ...]:
+def encounter_obstacles(
+    tracks: Sequence[CellTrack],
+    times: np.ndarray,
+    positions: np.ndarray,
+    corridor: float,
+    margin_sigmas: float = 0.0,
+) -> tuple[EllipsoidObstacle, ...]:
     """Each relevant cell frozen at its encounter time with the path (see the module doc).
 
     Args:
@@ -237,8 +272,12 @@ class Clearance:
     first_violation: float | None
 
 
-def clearance(tracks: Sequence[CellTrack], times: np.ndarray, positions: np.ndarray,
-              margin_sigmas: float = 0.0) -> Clearance:
+def clearance(
+    tracks: Sequence[CellTrack],
+    times: np.ndarray,
+    positions: np.ndarray,
+    margin_sigmas: float = 0.0,
+) -> Clearance:
     """The time-consistent check of a path (absolute times (k,) [s], positions (k, 3) [m]) against
     the cells inflated by their protected radius (plus ``margin_sigmas`` of wander)."""
     smallest, closest, first = np.inf, -1, None
@@ -249,4 +288,6 @@ def clearance(tracks: Sequence[CellTrack], times: np.ndarray, positions: np.ndar
         inside = np.flatnonzero(q < 1.0)
         if inside.size and (first is None or times[inside[0]] < first):
             first = float(times[inside[0]])
-    return Clearance(clear=first is None, smallest_form=smallest, closest_cell=closest, first_violation=first)
+    return Clearance(
+        clear=first is None, smallest_form=smallest, closest_cell=closest, first_violation=first
+    )

@@ -87,8 +87,15 @@ class PlanFollower:
         settings: the follower's settings.
     """
 
-    def __init__(self, start_time: float, sample_times: np.ndarray, positions: np.ndarray, headings: np.ndarray,
-                 airspeeds: np.ndarray, settings: GuidanceSettings = GuidanceSettings()) -> None:
+    def __init__(
+        self,
+        start_time: float,
+        sample_times: np.ndarray,
+        positions: np.ndarray,
+        headings: np.ndarray,
+        airspeeds: np.ndarray,
+        settings: GuidanceSettings = GuidanceSettings(),
+    ) -> None:
         times = np.asarray(sample_times, dtype=float).reshape(-1)
         if times.size < 2 or np.any(np.diff(times) <= 0):
             raise ValueError("a plan to follow needs at least two samples at increasing times")
@@ -98,21 +105,26 @@ class PlanFollower:
         self.headings = np.unwrap(np.asarray(headings, dtype=float).reshape(-1))
         self.airspeeds = np.asarray(airspeeds, dtype=float).reshape(-1)
         self.settings = settings
-        self._last: dict[str, tuple[float, float]] = {}     # kind -> (value, time issued)
+        self._last: dict[str, tuple[float, float]] = {}  # kind -> (value, time issued)
 
     @property
     def end_time(self) -> float:
         return float(self.times[-1])
 
     def state_at(self, time: float) -> tuple[np.ndarray, float, float]:
-        """Planned (position (3,) [m], heading [rad], airspeed [m/s]) at an absolute time (clamped)."""
+        """Planned (position (3,) [m], heading [rad], airspeed [m/s]) at an absolute time
+        (clamped)."""
         t = float(np.clip(time, self.times[0], self.times[-1]))
         position = np.array([np.interp(t, self.times, self.positions[:, k]) for k in range(3)])
-        return position, wrap(float(np.interp(t, self.times, self.headings))), float(np.interp(t, self.times,
-                                                                                              self.airspeeds))
+        return (
+            position,
+            wrap(float(np.interp(t, self.times, self.headings))),
+            float(np.interp(t, self.times, self.airspeeds)),
+        )
 
     def locate(self, position: np.ndarray) -> TrackPosition:
-        """The nearest point of the planned ground track to ``position`` (east, north[, alt]) [m]."""
+        """The nearest point of the planned ground track to ``position`` (east, north[, alt])
+        [m]."""
         point = np.asarray(position, dtype=float).reshape(-1)[:2]
         a, b = self.positions[:-1, :2], self.positions[1:, :2]
         segment = b - a
@@ -124,9 +136,14 @@ class PlanFollower:
         direction = segment[index] / math.sqrt(length2[index])
         offset = point - nearest[index]
         cross_track = float(direction[0] * offset[1] - direction[1] * offset[0])
-        plan_time = float(self.times[index] + fraction[index] * (self.times[index + 1] - self.times[index]))
-        return TrackPosition(plan_time=plan_time, cross_track=cross_track,
-                             finished=index == len(segment) - 1 and fraction[index] >= 1.0)
+        plan_time = float(
+            self.times[index] + fraction[index] * (self.times[index + 1] - self.times[index])
+        )
+        return TrackPosition(
+            plan_time=plan_time,
+            cross_track=cross_track,
+            finished=index == len(segment) - 1 and fraction[index] >= 1.0,
+        )
 
     def instructions(self, now: float, position: np.ndarray, vertical: bool) -> list[Instruction]:
         """The instructions due now for an aircraft at ``position`` (east, north, altitude) [m].
@@ -146,21 +163,32 @@ class PlanFollower:
         track = self.locate(position)
         target_time = track.plan_time + settings.lookahead
         target, heading, airspeed = self.state_at(target_time)
-        correction = 0.0 if track.finished else -math.atan2(track.cross_track, settings.capture_distance)
+        correction = (
+            0.0 if track.finished else -math.atan2(track.cross_track, settings.capture_distance)
+        )
         correction = float(np.clip(correction, -settings.max_correction, settings.max_correction))
-        wanted = [(HEADING, wrap(heading + correction), settings.heading_deadband),
-                  (SPEED, airspeed, settings.speed_deadband)]
+        wanted = [
+            (HEADING, wrap(heading + correction), settings.heading_deadband),
+            (SPEED, airspeed, settings.speed_deadband),
+        ]
         if vertical:
             wanted.append((ALTITUDE, float(target[2]), settings.altitude_deadband))
         due = []
         for kind, value, deadband in wanted:
             last = self._last.get(kind)
-            change = abs(wrap(value - last[0])) if last and kind == HEADING else abs(value - last[0]) if last else math.inf
+            change = (
+                abs(wrap(value - last[0]))
+                if last and kind == HEADING
+                else abs(value - last[0])
+                if last
+                else math.inf
+            )
             if change > deadband or now - last[1] >= settings.refresh:
                 due.append(Instruction(kind, value))
                 self._last[kind] = (value, now)
         return due
 
     def adopt(self, previous: PlanFollower) -> None:
-        """Carry over the instructions ``previous`` issued (so a new plan only sends what changes)."""
+        """Carry over the instructions ``previous`` issued (so a new plan only sends what
+        changes)."""
         self._last = dict(previous._last)

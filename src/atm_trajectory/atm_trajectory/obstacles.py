@@ -36,7 +36,8 @@ class EllipsoidObstacle:
 
     Attributes:
         center: (east, north, altitude) [m].
-        shape_matrix: M, shape (3, 3), symmetric PSD [1/m^2]; zero third row/column = all altitudes.
+        shape_matrix: M, shape (3, 3), symmetric PSD [1/m^2]; zero third row/column = all
+            altitudes.
         identifier: the weather cell id, for reports.
     """
 
@@ -52,7 +53,9 @@ class EllipsoidObstacle:
         if shape.shape == (2, 2):
             shape = np.pad(shape, ((0, 1), (0, 1)))
         if center.shape != (3,) or shape.shape != (3, 3) or not np.all(np.isfinite(shape)):
-            raise ValueError("an obstacle needs a centre (3,) and a finite 3x3 (or 2x2) shape matrix")
+            raise ValueError(
+                "an obstacle needs a centre (3,) and a finite 3x3 (or 2x2) shape matrix"
+            )
         if not np.allclose(shape, shape.T) or np.min(np.linalg.eigvalsh(shape)) < -1e-18:
             raise ValueError("obstacle shape matrix must be symmetric positive semi-definite")
         if np.linalg.eigvalsh(shape[:2, :2]).min() <= 0:
@@ -65,8 +68,15 @@ class EllipsoidObstacle:
         return bool(np.all(self.shape_matrix[2] == 0.0))
 
     @classmethod
-    def ellipse(cls, center: tuple[float, float], semi_axes: tuple[float, float], orientation: float = 0.0,
-                altitude: float = 0.0, vertical_semi_axis: float = 0.0, identifier: int = 0) -> EllipsoidObstacle:
+    def ellipse(
+        cls,
+        center: tuple[float, float],
+        semi_axes: tuple[float, float],
+        orientation: float = 0.0,
+        altitude: float = 0.0,
+        vertical_semi_axis: float = 0.0,
+        identifier: int = 0,
+    ) -> EllipsoidObstacle:
         """An ellipse with semi-axes (a, b) [m], the first along ENU angle ``orientation`` [rad].
 
         ``vertical_semi_axis`` > 0 makes it an ellipsoid centred at ``altitude`` [m].
@@ -93,7 +103,11 @@ class EllipsoidObstacle:
         """
         center = cell.center
         if hasattr(center, "x"):
-            east, north, altitude = float(center.x), float(center.y), float(getattr(center, "z", 0.0))
+            east, north, altitude = (
+                float(center.x),
+                float(center.y),
+                float(getattr(center, "z", 0.0)),
+            )
         else:
             east, north = (float(v) for v in np.asarray(center, dtype=float).reshape(-1)[:2])
             altitude = float(getattr(cell, "altitude", 0.0))
@@ -107,7 +121,8 @@ class EllipsoidObstacle:
         return inflate(obstacle, float(getattr(cell, "protected_radius", 0.0)) + margin)
 
     def value(self, points: np.ndarray) -> np.ndarray:
-        """(z - c)^T M (z - c) at points (k, 3) or (k, 2) (altitude then ignored) -> (k,); < 1 inside."""
+        """(z - c)^T M (z - c) at points (k, 3) or (k, 2) (altitude then ignored) -> (k,); < 1
+        inside."""
         z = np.atleast_2d(np.asarray(points, dtype=float))
         if z.shape[1] == 2:
             z = np.concatenate([z, np.full((z.shape[0], 1), self.center[2])], axis=1)
@@ -121,10 +136,14 @@ class EllipsoidObstacle:
     def parameter_vector(self, enabled: bool = True) -> np.ndarray:
         """[centre (3), M_xx, M_xy, M_xh, M_yy, M_yh, M_hh, enabled], shape (10,)."""
         m = self.shape_matrix
-        return np.array([*self.center, m[0, 0], m[0, 1], m[0, 2], m[1, 1], m[1, 2], m[2, 2], float(enabled)])
+        return np.array(
+            [*self.center, m[0, 0], m[0, 1], m[0, 2], m[1, 1], m[1, 2], m[2, 2], float(enabled)]
+        )
 
 
-def inflate(obstacle: EllipsoidObstacle, horizontal_radius: float, vertical_radius: float = 0.0) -> EllipsoidObstacle:
+def inflate(
+    obstacle: EllipsoidObstacle, horizontal_radius: float, vertical_radius: float = 0.0
+) -> EllipsoidObstacle:
     """A conservative ellipsoid containing the obstacle plus a protected zone (see module doc).
 
     Args:
@@ -161,8 +180,14 @@ def obstacle_constraint(position: ca.SX, parameters: ca.SX) -> ca.SX:
     """
     d = position - parameters[0:3]
     mxx, mxy, mxh, myy, myh, mhh = (parameters[k] for k in range(3, 9))
-    quadratic = (mxx * d[0] ** 2 + 2 * mxy * d[0] * d[1] + 2 * mxh * d[0] * d[2]
-                 + myy * d[1] ** 2 + 2 * myh * d[1] * d[2] + mhh * d[2] ** 2)
+    quadratic = (
+        mxx * d[0] ** 2
+        + 2 * mxy * d[0] * d[1]
+        + 2 * mxh * d[0] * d[2]
+        + myy * d[1] ** 2
+        + 2 * myh * d[1] * d[2]
+        + mhh * d[2] ** 2
+    )
     enabled = parameters[9]
     return enabled * (1.0 - quadratic) - (1.0 - enabled)
 

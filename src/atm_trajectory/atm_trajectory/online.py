@@ -35,9 +35,10 @@ from .forecast import CellTrack, clearance, encounter_obstacles, quadratic_forms
 from .planner import AircraftState, Plan, PlannerSettings, PlanStatus, TrajectoryPlanner
 from .wind import WindField
 
-CHECK_ROUNDS = 2        # re-optimisations when the moving cells meet the plan elsewhere
-SLACK_FORM = 1.2        # the shaping cell counts as moved away when min q exceeds this (q = 1 on it)
-ROUTE_SAMPLES = 201     # points of the straight route that meets the cells first
+CHECK_ROUNDS = 2  # re-optimisations when the moving cells meet the plan elsewhere
+# the shaping cell counts as moved away when min q exceeds this (q = 1 on it)
+SLACK_FORM = 1.2
+ROUTE_SAMPLES = 201  # points of the straight route that meets the cells first
 
 PLAN, REPLAN, CHECK = "plan", "replan", "check"
 
@@ -129,9 +130,18 @@ def was_shaped_by_obstacle(plan: Plan) -> bool:
     return smallest < 1.05
 
 
-def replan_reason(planner: TrajectoryPlanner, plan: Plan, plan_start_time: float, tracks: Sequence[CellTrack],
-                  forecast_id: int, corridor: float, margin: float, threshold: float) -> tuple[str, str, bool]:
-    """(why ``plan`` must be replaced under the forecast ``tracks``, or ''; the check's figures; warm).
+def replan_reason(
+    planner: TrajectoryPlanner,
+    plan: Plan,
+    plan_start_time: float,
+    tracks: Sequence[CellTrack],
+    forecast_id: int,
+    corridor: float,
+    margin: float,
+    threshold: float,
+) -> tuple[str, str, bool]:
+    """(why ``plan`` must be replaced under the forecast ``tracks``, or ''; the check's figures;
+    warm).
 
     ``warm`` says whether the replacement should start from ``plan``: only when ``plan`` is
     still feasible and a cheaper insertion exists. A cell moved onto the plan (or away from
@@ -144,27 +154,42 @@ def replan_reason(planner: TrajectoryPlanner, plan: Plan, plan_start_time: float
     times, positions = plan_start_time + plan.dense_times, plan.dense_positions
     check = clearance(tracks, times, positions)
     if not check.clear:
-        return (f"forecast {forecast_id} puts cell {check.closest_cell} on it at t = {check.first_violation:.0f} s",
-                "", False)
+        return (
+            f"forecast {forecast_id} puts cell {check.closest_cell} on it at t = "
+            f"{check.first_violation:.0f} s",
+            "",
+            False,
+        )
     with_margin = clearance(tracks, times, positions, margin)
     if with_margin.smallest_form > SLACK_FORM and was_shaped_by_obstacle(plan):
-        return (f"forecast {forecast_id} moved the cells that shaped it clear "
-                f"(min form {with_margin.smallest_form:.2f})", "", False)
+        return (
+            f"forecast {forecast_id} moved the cells that shaped it clear "
+            f"(min form {with_margin.smallest_form:.2f})",
+            "",
+            False,
+        )
     obstacles = encounter_obstacles(tracks, times, positions, corridor, margin)
     report = planner.check(plan, obstacles, compute_theta=True)
     if report.theta is not None and report.theta < -threshold:
-        return f"theta {report.theta:.2f} under forecast {forecast_id}: a cheaper insertion exists", "", True
+        return (
+            f"theta {report.theta:.2f} under forecast {forecast_id}: a cheaper insertion exists",
+            "",
+            True,
+        )
     theta = report.theta if report.theta is not None else float("nan")
     return "", f"min form {check.smallest_form:.2f}, theta {theta:.3f}", True
 
 
 def route_obstacles(job: PlanningJob) -> tuple:
-    """The cells the straight route from the start to the goal meets (flown at the ground speed)."""
+    """The cells the straight route from the start to the goal meets (flown at the ground
+    speed)."""
     initial, goal = job.initial, np.asarray(job.goal, dtype=float)
     speed = max(job.ground_speed, 50.0)
     distance = float(np.hypot(*(goal[:2] - initial.position[:2])))
     fraction = np.linspace(0.0, 1.0, ROUTE_SAMPLES)
-    route = initial.position + fraction[:, None] * (np.append(goal[:2], initial.position[2]) - initial.position)
+    route = initial.position + fraction[:, None] * (
+        np.append(goal[:2], initial.position[2]) - initial.position
+    )
     times = job.start_time + fraction * distance / speed
     return encounter_obstacles(job.tracks, times, route, job.corridor, job.margin)
 
@@ -179,62 +204,112 @@ class OnlinePlanner:
     def __init__(self, settings: PlannerSettings) -> None:
         self.settings = settings
         self.planner = TrajectoryPlanner(settings)
-        self.plans: dict[str, tuple[Plan, tuple[float, ...]]] = {}    # callsign -> (last OK plan, its goal)
+        # callsign -> (last OK plan, its goal)
+        self.plans: dict[str, tuple[Plan, tuple[float, ...]]] = {}
 
     def warm_up(self, should_stop: Callable[[], bool] | None = None) -> Plan:
         """Build the solvers the first plans need by planning thesis case 1 (section 2.5) once."""
         from .cases import case_study
 
         case = case_study(1)
-        return self.planner.plan(case.initial, case.goal, case.wind, case.obstacles, should_stop=should_stop)
+        return self.planner.plan(
+            case.initial, case.goal, case.wind, case.obstacles, should_stop=should_stop
+        )
 
     def forget(self, callsign: str) -> None:
         self.plans.pop(callsign, None)
 
-    def run(self, job: PlanningJob, on_iteration: Callable[[IterationRecord], None] | None = None,
-            should_stop: Callable[[], bool] = lambda: False) -> JobOutcome:
+    def run(
+        self,
+        job: PlanningJob,
+        on_iteration: Callable[[IterationRecord], None] | None = None,
+        should_stop: Callable[[], bool] = lambda: False,
+    ) -> JobOutcome:
         """Do ``job``; a plan it makes becomes the callsign's last plan here."""
         started = time.perf_counter()
         held = self.plans.get(job.callsign)
         previous = held[0] if held is not None and held[1] == tuple(job.goal) else None
         reason, warm = "", job.kind != PLAN or job.warm
         if job.kind == CHECK and previous is not None:
-            reason, figures, warm = replan_reason(self.planner, previous, job.plan_start_time, job.tracks,
-                                                  job.forecast_id, job.corridor, job.margin,
-                                                  job.suboptimality_threshold)
+            reason, figures, warm = replan_reason(
+                self.planner,
+                previous,
+                job.plan_start_time,
+                job.tracks,
+                job.forecast_id,
+                job.corridor,
+                job.margin,
+                job.suboptimality_threshold,
+            )
             if not reason:
-                return JobOutcome(job.callsign, None, PlanStatus.OK, figures, time.perf_counter() - started)
+                return JobOutcome(
+                    job.callsign, None, PlanStatus.OK, figures, time.perf_counter() - started
+                )
         plan = self._plan(job, previous if warm else None, on_iteration, should_stop)
         solve_time = time.perf_counter() - started
         if plan.ok:
             self.plans[job.callsign] = (plan, tuple(job.goal))
         message = reason if plan.ok and reason else plan.message
-        return JobOutcome(job.callsign, transportable(plan), plan.status, message, solve_time,
-                          replanned=previous is not None, warm=warm and previous is not None)
+        return JobOutcome(
+            job.callsign,
+            transportable(plan),
+            plan.status,
+            message,
+            solve_time,
+            replanned=previous is not None,
+            warm=warm and previous is not None,
+        )
 
     def _plan(self, job: PlanningJob, previous: Plan | None, on_iteration, should_stop) -> Plan:
         planner = self.planner
-        planner.settings = replace(self.settings, max_iterations=job.max_iterations) if job.max_iterations \
+        planner.settings = (
+            replace(self.settings, max_iterations=job.max_iterations)
+            if job.max_iterations
             else self.settings
+        )
         try:
             goal, initial = np.asarray(job.goal, dtype=float), job.initial
             initial_modes = job.initial_modes or None
             obstacles = route_obstacles(job)
-            plan = planner.plan(initial, goal, job.wind, obstacles, previous=previous, initial_modes=initial_modes,
-                                on_iteration=on_iteration, should_stop=should_stop,
-                                elapsed=max(job.elapsed, 0.0) if previous is not None else 0.0)
+            plan = planner.plan(
+                initial,
+                goal,
+                job.wind,
+                obstacles,
+                previous=previous,
+                initial_modes=initial_modes,
+                on_iteration=on_iteration,
+                should_stop=should_stop,
+                elapsed=max(job.elapsed, 0.0) if previous is not None else 0.0,
+            )
             if previous is not None and not plan.ok and not should_stop():
-                plan = planner.plan(initial, goal, job.wind, obstacles, initial_modes=initial_modes,
-                                    on_iteration=on_iteration, should_stop=should_stop)
+                plan = planner.plan(
+                    initial,
+                    goal,
+                    job.wind,
+                    obstacles,
+                    initial_modes=initial_modes,
+                    on_iteration=on_iteration,
+                    should_stop=should_stop,
+                )
             for _ in range(CHECK_ROUNDS):
                 if not plan.ok or should_stop():
                     break
                 times = job.start_time + plan.dense_times
                 if clearance(job.tracks, times, plan.dense_positions, job.margin).clear:
                     break
-                obstacles = encounter_obstacles(job.tracks, times, plan.dense_positions, job.corridor, job.margin)
-                plan = planner.plan(initial, goal, job.wind, obstacles, previous=plan, on_iteration=on_iteration,
-                                    should_stop=should_stop)
+                obstacles = encounter_obstacles(
+                    job.tracks, times, plan.dense_positions, job.corridor, job.margin
+                )
+                plan = planner.plan(
+                    initial,
+                    goal,
+                    job.wind,
+                    obstacles,
+                    previous=plan,
+                    on_iteration=on_iteration,
+                    should_stop=should_stop,
+                )
         finally:
             planner.settings = self.settings
         if should_stop() and not plan.ok:
@@ -242,15 +317,28 @@ class OnlinePlanner:
         if plan.ok:
             check = clearance(job.tracks, job.start_time + plan.dense_times, plan.dense_positions)
             if not check.clear:
-                return replace(plan, status=PlanStatus.INFEASIBLE, message=(
-                    f"no plan found that clears cell {check.closest_cell} of forecast {job.forecast_id} at its time"))
+                return replace(
+                    plan,
+                    status=PlanStatus.INFEASIBLE,
+                    message=(
+                        f"no plan found that clears cell {check.closest_cell} of forecast "
+                        f"{job.forecast_id} at its time"
+                    ),
+                )
         return plan
 
 
-def route_goal(position: np.ndarray, ground_speed: float, now: float, route: Sequence[tuple[str, np.ndarray]],
-               tracks: Sequence[CellTrack], margin: float = 0.0,
-               samples_per_leg: int = 50) -> tuple[str, np.ndarray] | None:
-    """Where to plan a flight whose remaining route meets a forecast cell, or None if it meets none.
+def route_goal(
+    position: np.ndarray,
+    ground_speed: float,
+    now: float,
+    route: Sequence[tuple[str, np.ndarray]],
+    tracks: Sequence[CellTrack],
+    margin: float = 0.0,
+    samples_per_leg: int = 50,
+) -> tuple[str, np.ndarray] | None:
+    """Where to plan a flight whose remaining route meets a forecast cell, or None if it meets
+    none.
 
     The route is flown from ``position`` through the waypoints of ``route`` (the next one
     first) at ``ground_speed``; a point meets a cell when the cell, inflated by its protected

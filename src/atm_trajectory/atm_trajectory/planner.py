@@ -22,7 +22,15 @@ from enum import IntEnum
 import casadi as ca
 import numpy as np
 
-from .a320 import CONTROL_ALTITUDE, CONTROL_HEADING, CONTROL_SPEED, G0, A320Model, CostWeights, FlightEnvelope
+from .a320 import (
+    CONTROL_ALTITUDE,
+    CONTROL_HEADING,
+    CONTROL_SPEED,
+    G0,
+    A320Model,
+    CostWeights,
+    FlightEnvelope,
+)
 from .algorithm import (
     CONVERGED,
     INFEASIBLE,
@@ -122,10 +130,18 @@ class PlannerSettings:
 
     def algorithm(self) -> AlgorithmSettings:
         return AlgorithmSettings(
-            max_modes=self.max_modes, theta_tolerance=self.theta_tolerance, max_iterations=self.max_iterations,
-            stage1=Stage1Settings(scheme=self.scheme, samples_per_mode=self.samples_per_mode,
-                                  max_iter=self.solver_iterations),
-            stage2=self.stage2, armijo=self.armijo, simulation=SimulationSettings(max_step=self.dense_step))
+            max_modes=self.max_modes,
+            theta_tolerance=self.theta_tolerance,
+            max_iterations=self.max_iterations,
+            stage1=Stage1Settings(
+                scheme=self.scheme,
+                samples_per_mode=self.samples_per_mode,
+                max_iter=self.solver_iterations,
+            ),
+            stage2=self.stage2,
+            armijo=self.armijo,
+            simulation=SimulationSettings(max_step=self.dense_step),
+        )
 
 
 @dataclass(frozen=True)
@@ -213,13 +229,20 @@ class FeasibilityReport:
     final_miss: float
 
 
-_ALGORITHM_STATUS = {CONVERGED: PlanStatus.OK, MAX_MODES: PlanStatus.OK, MAX_ITERATIONS: PlanStatus.OK,
-                     NO_DESCENT: PlanStatus.OK, STAGE1_FAILED: PlanStatus.SOLVER_FAILED,
-                     INFEASIBLE: PlanStatus.INFEASIBLE, STOPPED: PlanStatus.PREEMPTED}
+_ALGORITHM_STATUS = {
+    CONVERGED: PlanStatus.OK,
+    MAX_MODES: PlanStatus.OK,
+    MAX_ITERATIONS: PlanStatus.OK,
+    NO_DESCENT: PlanStatus.OK,
+    STAGE1_FAILED: PlanStatus.SOLVER_FAILED,
+    INFEASIBLE: PlanStatus.INFEASIBLE,
+    STOPPED: PlanStatus.PREEMPTED,
+}
 
 
 def obstacle_slots(count: int) -> int:
-    """Obstacle slots of the model serving ``count`` obstacles (1, 2, 4, 8, ...): few solver variants."""
+    """Obstacle slots of the model serving ``count`` obstacles (1, 2, 4, 8, ...): few solver
+    variants."""
     slots = 1
     while slots < count:
         slots *= 2
@@ -237,15 +260,24 @@ class TrajectoryPlanner:
         """The (cached) A320 model with enough obstacle slots."""
         slots = obstacle_slots(n_obstacles)
         if slots not in self._models:
-            self._models[slots] = A320Model(vertical=self.settings.vertical, max_obstacles=slots,
-                                            envelope=self.settings.envelope, aircraft=self.settings.aircraft)
+            self._models[slots] = A320Model(
+                vertical=self.settings.vertical,
+                max_obstacles=slots,
+                envelope=self.settings.envelope,
+                aircraft=self.settings.aircraft,
+            )
         return self._models[slots]
 
     # ------------------------------------------------------------------ validation
     def _invalid(self, initial: AircraftState, goal: np.ndarray, model: A320Model) -> str | None:
         perf = model.performance
-        values = np.concatenate([initial.position, [initial.airspeed, initial.heading, initial.mass,
-                                                    initial.flight_path_angle], goal])
+        values = np.concatenate(
+            [
+                initial.position,
+                [initial.airspeed, initial.heading, initial.mass, initial.flight_path_angle],
+                goal,
+            ]
+        )
         if not np.all(np.isfinite(values)):
             return "non-finite ownship state or goal"
         if not perf.oew < initial.mass <= perf.mtow:
@@ -259,11 +291,18 @@ class TrajectoryPlanner:
         return None
 
     # ------------------------------------------------------------------ planning
-    def plan(self, initial: AircraftState, goal: Sequence[float], wind: WindField | None = None,
-             obstacles: Sequence[EllipsoidObstacle] = (), previous: Plan | None = None,
-             initial_modes: tuple[int, ...] | None = None,
-             on_iteration: Callable[[IterationRecord], None] | None = None,
-             should_stop: Callable[[], bool] | None = None, elapsed: float = 0.0) -> Plan:
+    def plan(
+        self,
+        initial: AircraftState,
+        goal: Sequence[float],
+        wind: WindField | None = None,
+        obstacles: Sequence[EllipsoidObstacle] = (),
+        previous: Plan | None = None,
+        initial_modes: tuple[int, ...] | None = None,
+        on_iteration: Callable[[IterationRecord], None] | None = None,
+        should_stop: Callable[[], bool] | None = None,
+        elapsed: float = 0.0,
+    ) -> Plan:
         """Plan from ``initial`` to ``goal`` around ``obstacles``.
 
         Args:
@@ -292,39 +331,86 @@ class TrajectoryPlanner:
         goal = np.asarray(goal, dtype=float).reshape(-1)
         if goal.size == 2:
             goal = np.append(goal, initial.position[2])
-        request = dict(initial_state=initial, goal=goal, obstacles=obstacles, wind=wind,
-                       model_key=(model.vertical, model.max_obstacles))
+        request = dict(
+            initial_state=initial,
+            goal=goal,
+            obstacles=obstacles,
+            wind=wind,
+            model_key=(model.vertical, model.max_obstacles),
+        )
         reason = self._invalid(initial, goal, model)
         if reason is not None:
-            return Plan(PlanStatus.INVALID_INPUT, reason, solve_time=time.perf_counter() - started, **request)
-        x0 = model.state(initial.position, initial.airspeed, initial.heading, initial.mass, initial.flight_path_angle)
-        params = model.parameters(goal, wind, obstacles, self.settings.weights, mass_reference=initial.mass,
-                                  altitude=initial.position[2])
-        inside = [k for k, obstacle in enumerate(obstacles) if obstacle.value(initial.position[None])[0] < 1.0]
+            return Plan(
+                PlanStatus.INVALID_INPUT,
+                reason,
+                solve_time=time.perf_counter() - started,
+                **request,
+            )
+        x0 = model.state(
+            initial.position,
+            initial.airspeed,
+            initial.heading,
+            initial.mass,
+            initial.flight_path_angle,
+        )
+        params = model.parameters(
+            goal,
+            wind,
+            obstacles,
+            self.settings.weights,
+            mass_reference=initial.mass,
+            altitude=initial.position[2],
+        )
+        inside = [
+            k
+            for k, obstacle in enumerate(obstacles)
+            if obstacle.value(initial.position[None])[0] < 1.0
+        ]
         if inside:
-            return Plan(PlanStatus.INFEASIBLE, f"the ownship is inside obstacle(s) {inside}",
-                        solve_time=time.perf_counter() - started, **request)
+            return Plan(
+                PlanStatus.INFEASIBLE,
+                f"the ownship is inside obstacle(s) {inside}",
+                solve_time=time.perf_counter() - started,
+                **request,
+            )
         settings = self.settings.algorithm()
         warm = None
-        if previous is not None and previous.warm_start is not None and previous.model_key == request["model_key"] \
-                and previous.warm_start.settings == settings.stage1:
-            modes = previous.warm_start.modes  # the NLP's sequence (may hold modes shrunk to zero length)
+        if (
+            previous is not None
+            and previous.warm_start is not None
+            and previous.model_key == request["model_key"]
+            and previous.warm_start.settings == settings.stage1
+        ):
+            # the NLP's sequence (may hold modes shrunk to zero length)
+            modes = previous.warm_start.modes
             warm, guess = previous.warm_start, None
             if elapsed > 0.0:
                 warm, shifted = None, self.shifted_guess(previous, elapsed)
                 if shifted is not None:
                     modes, guess = shifted
-            if warm is None and guess is None:    # the previous plan is flown to its end: start afresh
+            # the previous plan is flown to its end: start afresh
+            if warm is None and guess is None:
                 modes = tuple(initial_modes or self.settings.initial_modes)
                 guess = self.initial_guess(model, x0, params, goal, wind, obstacles, modes)
         else:
             modes = tuple(initial_modes or self.settings.initial_modes)
             guess = self.initial_guess(model, x0, params, goal, wind, obstacles, modes)
-        result = solve(model.system, x0, params, modes, guess=guess, warm_start=warm, settings=settings,
-                       on_iteration=on_iteration, should_stop=should_stop)
+        result = solve(
+            model.system,
+            x0,
+            params,
+            modes,
+            guess=guess,
+            warm_start=warm,
+            settings=settings,
+            on_iteration=on_iteration,
+            should_stop=should_stop,
+        )
         return self._plan_from(model, result, params, started, request)
 
-    def shifted_guess(self, plan: Plan, elapsed: float) -> tuple[tuple[int, ...], Stage1Guess] | None:
+    def shifted_guess(
+        self, plan: Plan, elapsed: float
+    ) -> tuple[tuple[int, ...], Stage1Guess] | None:
         """``plan``'s Stage-1 solution moved forward by ``elapsed`` seconds (receding horizon).
 
         The modes flown during ``elapsed`` lose that much duration, front first, and
@@ -344,7 +430,8 @@ class TrajectoryPlanner:
         old = warm.durations
         if elapsed >= float(np.sum(old)) - 1e-6:
             return None
-        cut = np.clip(elapsed - np.concatenate([[0.0], np.cumsum(old)[:-1]]), 0.0, old)   # flown part of each mode
+        # flown part of each mode
+        cut = np.clip(elapsed - np.concatenate([[0.0], np.cumsum(old)[:-1]]), 0.0, old)
         new = old - cut
         n_s = warm.settings.samples_per_mode
         fractions = np.arange(0, n_s + 1) / n_s
@@ -356,16 +443,23 @@ class TrajectoryPlanner:
         for i in kept:
             nodes = np.arange(i * n_s, (i + 1) * n_s + 1)
             read = bounds[i] + cut[i] + new[i] * fractions
-            block = np.stack([np.interp(read, warm.node_times[nodes], row) for row in warm.states[:, nodes]])
-            blocks.append(block if not blocks else block[:, 1:])     # modes share their boundary node
+            block = np.stack(
+                [np.interp(read, warm.node_times[nodes], row) for row in warm.states[:, nodes]]
+            )
+            # modes share their boundary node
+            blocks.append(block if not blocks else block[:, 1:])
             active = list(model.system.mode(warm.modes[i]).active_inputs)
             old_knots = bounds[i] + old[i] * knot_fractions
             read_knots = bounds[i] + cut[i] + new[i] * knot_fractions
-            inputs.append(np.stack([np.interp(read_knots, old_knots, row) for row in warm.inputs[i][active]]))
+            inputs.append(
+                np.stack([np.interp(read_knots, old_knots, row) for row in warm.inputs[i][active]])
+            )
         if not kept:
             return None
         modes = tuple(warm.modes[i] for i in kept)
-        return modes, Stage1Guess(durations=new[kept], states=np.concatenate(blocks, axis=1), inputs=tuple(inputs))
+        return modes, Stage1Guess(
+            durations=new[kept], states=np.concatenate(blocks, axis=1), inputs=tuple(inputs)
+        )
 
     def prepare_replan(self, plan: Plan) -> float:
         """Build the warm-start solver of ``plan``'s sequence now (so the next re-plan is fast).
@@ -381,18 +475,35 @@ class TrajectoryPlanner:
         nlp.solver(warm=True)
         return nlp.build_time - before
 
-    def _plan_from(self, model: A320Model, result: AlgorithmResult, params: np.ndarray, started: float,
-                   request: dict) -> Plan:
+    def _plan_from(
+        self,
+        model: A320Model,
+        result: AlgorithmResult,
+        params: np.ndarray,
+        started: float,
+        request: dict,
+    ) -> Plan:
         status = _ALGORITHM_STATUS.get(result.status, PlanStatus.SOLVER_FAILED)
         if result.trajectory is None:
-            return Plan(status if status != PlanStatus.OK else PlanStatus.SOLVER_FAILED, result.message,
-                        iterations=result.iterations, solve_time=time.perf_counter() - started,
-                        algorithm_status=result.status, **request)
+            return Plan(
+                status if status != PlanStatus.OK else PlanStatus.SOLVER_FAILED,
+                result.message,
+                iterations=result.iterations,
+                solve_time=time.perf_counter() - started,
+                algorithm_status=result.status,
+                **request,
+            )
         trajectory = result.trajectory
         # Modes Stage 1 shrank to nothing are not maneuvers (the trajectory is unchanged).
         control = trajectory.control.pruned(self.settings.algorithm().prune_duration)
-        times = np.unique(np.concatenate([np.arange(0.0, control.final_time, self.settings.sample_period),
-                                          control.boundaries]))
+        times = np.unique(
+            np.concatenate(
+                [
+                    np.arange(0.0, control.final_time, self.settings.sample_period),
+                    control.boundaries,
+                ]
+            )
+        )
         states = trajectory.state_at(times)
         index = model.index
         weights = self.settings.weights
@@ -402,30 +513,60 @@ class TrajectoryPlanner:
         miss = positions[-1] - goal
         if not model.vertical:
             miss = miss[:2]
-        terms = {"distance": float(weights.distance * np.sum(miss**2) / weights.distance_unit**2),
-                 "mass": float(-weights.mass * (final[index["m"]] - request["initial_state"].mass) / weights.mass_unit),
-                 "time": float(weights.time * control.final_time)}
+        terms = {
+            "distance": float(weights.distance * np.sum(miss**2) / weights.distance_unit**2),
+            "mass": float(
+                -weights.mass
+                * (final[index["m"]] - request["initial_state"].mass)
+                / weights.mass_unit
+            ),
+            "time": float(weights.time * control.final_time),
+        }
         distance_to_goal = float(np.linalg.norm(miss))
         if status == PlanStatus.OK and distance_to_goal > self.settings.goal_tolerance:
             status = PlanStatus.SOLVER_FAILED
-            result = replace(result, message=f"local minimum: the plan ends {distance_to_goal / 1000:.1f} km from "
-                                             f"the goal (tolerance {self.settings.goal_tolerance / 1000:.1f} km)")
+            result = replace(
+                result,
+                message=f"local minimum: the plan ends {distance_to_goal / 1000:.1f} km from "
+                f"the goal (tolerance {self.settings.goal_tolerance / 1000:.1f} km)",
+            )
         gamma = np.zeros(times.size)
         if model.vertical:  # level modes hold a frozen gamma state: their flight-path angle is 0
             climbing = np.array([control.mode_at(t) == CONTROL_ALTITUDE for t in times])
             gamma[climbing] = states[climbing, index["gamma"]]
         return Plan(
-            status=status, message=result.message, mode_sequence=control.modes, switch_times=control.switch_times,
-            final_time=control.final_time, sample_times=times, positions=positions, headings=states[:, index["chi"]],
-            airspeeds=states[:, index["V"]], masses=states[:, index["m"]], flight_path_angles=gamma,
-            cost=trajectory.cost, cost_terms=terms, theta=result.theta, iterations=result.iterations,
-            solve_time=time.perf_counter() - started, algorithm_status=result.status, trajectory=trajectory,
-            dense_times=trajectory.times.copy(), dense_positions=model.position(trajectory.states, params),
-            warm_start=result.solution, **request)
+            status=status,
+            message=result.message,
+            mode_sequence=control.modes,
+            switch_times=control.switch_times,
+            final_time=control.final_time,
+            sample_times=times,
+            positions=positions,
+            headings=states[:, index["chi"]],
+            airspeeds=states[:, index["V"]],
+            masses=states[:, index["m"]],
+            flight_path_angles=gamma,
+            cost=trajectory.cost,
+            cost_terms=terms,
+            theta=result.theta,
+            iterations=result.iterations,
+            solve_time=time.perf_counter() - started,
+            algorithm_status=result.status,
+            trajectory=trajectory,
+            dense_times=trajectory.times.copy(),
+            dense_positions=model.position(trajectory.states, params),
+            warm_start=result.solution,
+            **request,
+        )
 
     # ------------------------------------------------------------------ checking
-    def check(self, plan: Plan, obstacles: Sequence[EllipsoidObstacle], wind: WindField | None = None,
-              compute_theta: bool = False) -> FeasibilityReport:
+    def check(
+        self,
+        plan: Plan,
+        obstacles: Sequence[EllipsoidObstacle],
+        wind: WindField | None = None,
+        compute_theta: bool = False,
+    ) -> FeasibilityReport:
         """Re-check ``plan`` against new obstacles (and wind) on its dense trajectory.
 
         The plan's mode sequence, switch times and inputs are re-simulated (RK4, the
@@ -443,11 +584,28 @@ class TrajectoryPlanner:
         obstacles = tuple(obstacles)
         model = self.model(len(obstacles))
         initial = plan.initial_state
-        x0 = model.state(initial.position, initial.airspeed, initial.heading, initial.mass, initial.flight_path_angle)
-        params = model.parameters(plan.goal, wind if wind is not None else plan.wind, obstacles, self.settings.weights,
-                                  mass_reference=initial.mass, altitude=initial.position[2])
-        trajectory = simulate(model.system, plan.trajectory.control, x0, params,
-                              SimulationSettings(max_step=self.settings.dense_step))
+        x0 = model.state(
+            initial.position,
+            initial.airspeed,
+            initial.heading,
+            initial.mass,
+            initial.flight_path_angle,
+        )
+        params = model.parameters(
+            plan.goal,
+            wind if wind is not None else plan.wind,
+            obstacles,
+            self.settings.weights,
+            mass_reference=initial.mass,
+            altitude=initial.position[2],
+        )
+        trajectory = simulate(
+            model.system,
+            plan.trajectory.control,
+            x0,
+            params,
+            SimulationSettings(max_step=self.settings.dense_step),
+        )
         positions = model.position(trajectory.states, params)
         violations, worst = [], -np.inf
         for k, obstacle in enumerate(obstacles):
@@ -455,23 +613,45 @@ class TrajectoryPlanner:
             worst = max(worst, float(np.max(1.0 - q[1:]))) if q.size > 1 else worst
             inside = np.flatnonzero(q[1:] < 1.0) + 1
             if inside.size:
-                violations.append((k, obstacle.identifier, float(trajectory.times[inside[0]]), float(np.min(q))))
+                violations.append(
+                    (k, obstacle.identifier, float(trajectory.times[inside[0]]), float(np.min(q)))
+                )
         names = model.system.constraint_names
         envelope_rows = [i for i, name in enumerate(names) if not name.startswith("obstacle")]
-        envelope = float(np.max(trajectory.constraints[1:, envelope_rows])) if trajectory.constraints.shape[0] > 1 \
+        envelope = (
+            float(np.max(trajectory.constraints[1:, envelope_rows]))
+            if trajectory.constraints.shape[0] > 1
             else -np.inf
-        theta = optimality_function(model.system, trajectory, self.settings.stage2).theta if compute_theta else None
+        )
+        theta = (
+            optimality_function(model.system, trajectory, self.settings.stage2).theta
+            if compute_theta
+            else None
+        )
         miss = positions[-1] - np.asarray(plan.goal)
         if not model.vertical:
             miss = miss[:2]
-        return FeasibilityReport(feasible=not violations and envelope <= 1e-9, worst_obstacle_margin=worst,
-                                 violations=tuple(violations), envelope_violation=envelope, cost=trajectory.cost,
-                                 theta=theta, final_miss=float(np.linalg.norm(miss)))
+        return FeasibilityReport(
+            feasible=not violations and envelope <= 1e-9,
+            worst_obstacle_margin=worst,
+            violations=tuple(violations),
+            envelope_violation=envelope,
+            cost=trajectory.cost,
+            theta=theta,
+            final_miss=float(np.linalg.norm(miss)),
+        )
 
     # ------------------------------------------------------------------ initial guess
-    def initial_guess(self, model: A320Model, x0: np.ndarray, params: np.ndarray, goal: np.ndarray,
-                      wind: WindField | None, obstacles: Sequence[EllipsoidObstacle],
-                      modes: tuple[int, ...]) -> Stage1Guess:
+    def initial_guess(
+        self,
+        model: A320Model,
+        x0: np.ndarray,
+        params: np.ndarray,
+        goal: np.ndarray,
+        wind: WindField | None,
+        obstacles: Sequence[EllipsoidObstacle],
+        modes: tuple[int, ...],
+    ) -> Stage1Guess:
         """A Stage-1 guess: the straight path to the goal bent around the obstacles.
 
         The thesis initialises with the straight segment; a path through an obstacle's
@@ -490,7 +670,9 @@ class TrajectoryPlanner:
         normal = np.array([-e[1], e[0]])
         V0, m0 = x0[index["V"]], x0[index["m"]]
         samples = start + np.linspace(0.0, 1.0, 11)[:, None] * along
-        tail = float(np.mean((wind.velocity(samples) if wind is not None else np.zeros((11, 2))) @ e))
+        tail = float(
+            np.mean((wind.velocity(samples) if wind is not None else np.zeros((11, 2))) @ e)
+        )
         tf = distance / max(V0 + tail, 50.0)
         fraction = np.linspace(0.0, 1.0, M + 1)
         points = start + fraction[:, None] * along
@@ -498,7 +680,9 @@ class TrajectoryPlanner:
         for obstacle in obstacles:
             shape, centre = obstacle.shape_matrix, obstacle.center
             side = -1.0 if (centre[:2] - start) @ normal > 1e-6 * distance else 1.0
-            d = np.concatenate([points - centre[:2], np.full((M + 1, 1), altitude - centre[2])], axis=1)
+            d = np.concatenate(
+                [points - centre[:2], np.full((M + 1, 1), altitude - centre[2])], axis=1
+            )
             n3 = np.array([normal[0], normal[1], 0.0])
             a = n3 @ shape @ n3
             b = d @ shape @ n3
@@ -510,11 +694,21 @@ class TrajectoryPlanner:
             offsets = np.where(np.abs(push) > np.abs(offsets), push, offsets)
         points = points + offsets[:, None] * normal
         headings = np.arctan2(np.gradient(points[:, 1]), np.gradient(points[:, 0]))
-        headings[0] = x0[index["chi"]] if abs(np.angle(np.exp(1j * (headings[0] - x0[index["chi"]])))) < 0.5 \
+        headings[0] = (
+            x0[index["chi"]]
+            if abs(np.angle(np.exp(1j * (headings[0] - x0[index["chi"]])))) < 0.5
             else headings[0]
+        )
         fuel = 0.7 * tf  # about the A320's cruise fuel flow [kg/s]; only a guess
-        rows = {"x": points[:, 0], "y": points[:, 1], "h": np.full(M + 1, altitude), "V": np.full(M + 1, V0),
-                "chi": np.unwrap(headings), "gamma": np.zeros(M + 1), "m": m0 - fuel * fraction}
+        rows = {
+            "x": points[:, 0],
+            "y": points[:, 1],
+            "h": np.full(M + 1, altitude),
+            "V": np.full(M + 1, V0),
+            "chi": np.unwrap(headings),
+            "gamma": np.zeros(M + 1),
+            "m": m0 - fuel * fraction,
+        }
         states = np.stack([rows[name] for name in model.state_names])
         states[:, 0] = x0
         knots = self.settings.algorithm().stage1.knots_per_mode
@@ -523,7 +717,11 @@ class TrajectoryPlanner:
         inputs = []
         for q in modes:
             mode = model.system.mode(q)
-            values = {CONTROL_SPEED: [drag], CONTROL_HEADING: [0.0], CONTROL_ALTITUDE: [drag, weight_cl]}[q]
+            values = {
+                CONTROL_SPEED: [drag],
+                CONTROL_HEADING: [0.0],
+                CONTROL_ALTITUDE: [drag, weight_cl],
+            }[q]
             if len(values) != mode.n_active:
                 raise ValueError(f"no initial guess for the inputs of mode {q}")
             inputs.append(np.tile(np.array(values, dtype=float)[:, None], (1, knots)))

@@ -33,8 +33,9 @@ from .algorithm import IterationRecord
 from .online import JobOutcome, OnlinePlanner, PlanningJob
 from .planner import PlannerSettings, PlanStatus
 
-POLL_PERIOD = 0.05          # wall seconds between checks of a running job's stop flag
-EXIT_TIMEOUT = 2.0          # wall seconds the workers get to exit before they are terminated (they hold nothing)
+POLL_PERIOD = 0.05  # wall seconds between checks of a running job's stop flag
+# wall seconds the workers get to exit before they are terminated (they hold nothing)
+EXIT_TIMEOUT = 2.0
 
 
 @dataclass(eq=False)
@@ -65,7 +66,7 @@ def _worker_main(connection, settings: PlannerSettings, warm_up: bool) -> None:
     """A planning process: warm up, then run jobs until told to exit or the parent goes away."""
     from threadpoolctl import threadpool_limits
 
-    signal.signal(signal.SIGINT, signal.SIG_IGN)        # the parent stops its workers itself
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent stops its workers itself
     threadpool_limits(limits=1, user_api="blas")
     online = OnlinePlanner(settings)
     backlog: list[tuple] = []
@@ -85,8 +86,14 @@ def _worker_main(connection, settings: PlannerSettings, warm_up: bool) -> None:
         if warm_up:
             started = time.perf_counter()
             plan = online.warm_up(should_stop=lambda: connection.poll())
-            connection.send(("ready", time.perf_counter() - started, "".join(str(q) for q in plan.mode_sequence),
-                             float(plan.cost)))
+            connection.send(
+                (
+                    "ready",
+                    time.perf_counter() - started,
+                    "".join(str(q) for q in plan.mode_sequence),
+                    float(plan.cost),
+                )
+            )
         else:
             connection.send(("ready", 0.0, "", float("nan")))
         while True:
@@ -101,10 +108,18 @@ def _worker_main(connection, settings: PlannerSettings, warm_up: bool) -> None:
             stopped = False
             job: PlanningJob = message[1]
             try:
-                outcome = online.run(job, on_iteration=lambda record: connection.send(("iteration", record)),
-                                     should_stop=should_stop)
+                outcome = online.run(
+                    job,
+                    on_iteration=lambda record: connection.send(("iteration", record)),
+                    should_stop=should_stop,
+                )
             except Exception as error:  # noqa: BLE001 - one bad job must not end the worker
-                outcome = JobOutcome(job.callsign, None, PlanStatus.SOLVER_FAILED, f"{type(error).__name__}: {error}")
+                outcome = JobOutcome(
+                    job.callsign,
+                    None,
+                    PlanStatus.SOLVER_FAILED,
+                    f"{type(error).__name__}: {error}",
+                )
             connection.send(("done", outcome))
     except (EOFError, OSError, KeyboardInterrupt):
         return
@@ -113,11 +128,25 @@ def _worker_main(connection, settings: PlannerSettings, warm_up: bool) -> None:
 class _Worker:
     """The parent's end of one planning process."""
 
-    def __init__(self, context, index: int, settings: PlannerSettings, warm_up: bool,
-                 log: Callable[[str, str], None], closing: Callable[[], bool]) -> None:
-        self.context, self.index, self.settings, self.warm_up, self.log = context, index, settings, warm_up, log
+    def __init__(
+        self,
+        context,
+        index: int,
+        settings: PlannerSettings,
+        warm_up: bool,
+        log: Callable[[str, str], None],
+        closing: Callable[[], bool],
+    ) -> None:
+        self.context, self.index, self.settings, self.warm_up, self.log = (
+            context,
+            index,
+            settings,
+            warm_up,
+            log,
+        )
         self.closing = closing
-        self.sending = threading.Lock()         # the dispatch thread and forget() both write to the pipe
+        # the dispatch thread and forget() both write to the pipe
+        self.sending = threading.Lock()
         self.process = None
         self.connection = None
         self.ready = False
@@ -125,8 +154,12 @@ class _Worker:
 
     def start(self) -> None:
         parent, child = self.context.Pipe()
-        self.process = self.context.Process(target=_worker_main, args=(child, self.settings, self.warm_up),
-                                            name=f"trajectory_planner_worker_{self.index}", daemon=True)
+        self.process = self.context.Process(
+            target=_worker_main,
+            args=(child, self.settings, self.warm_up),
+            name=f"trajectory_planner_worker_{self.index}",
+            daemon=True,
+        )
         self.process.start()
         child.close()
         self.connection, self.ready = parent, False
@@ -135,8 +168,13 @@ class _Worker:
         if message[0] == "ready":
             self.ready = True
             _, seconds, modes, cost = message
-            self.log("info", f"worker {self.index} ready: solvers built on thesis case 1 in {seconds:.1f} s "
-                             f"(modes {modes or '-'}, cost {cost:.2f})" if self.warm_up else f"worker {self.index} ready")
+            self.log(
+                "info",
+                f"worker {self.index} ready: solvers built on thesis case 1 in {seconds:.1f} s "
+                f"(modes {modes or '-'}, cost {cost:.2f})"
+                if self.warm_up
+                else f"worker {self.index} ready",
+            )
 
     def poll_ready(self) -> None:
         """Read the warm-up report if it has arrived (idle worker)."""
@@ -144,10 +182,11 @@ class _Worker:
             while not self.ready and self.connection.poll():
                 self._note(self.connection.recv())
         except (EOFError, OSError):
-            pass                                # noticed by the next job
+            pass  # noticed by the next job
 
     def run(self, job: PlanningJob, ticket: Ticket) -> JobOutcome:
-        """Send ``job``, relay its progress and stop request, return its outcome (restart if the process died)."""
+        """Send ``job``, relay its progress and stop request, return its outcome (restart if the
+        process died)."""
         try:
             self.send(("job", job))
             stop_sent = False
@@ -169,13 +208,22 @@ class _Worker:
         except (EOFError, OSError, BrokenPipeError):
             code = self.process.exitcode
             if self.closing():
-                return JobOutcome(job.callsign, None, PlanStatus.PREEMPTED, "the planner is shutting down")
-            self.log("error", f"planning worker {self.index} died (exit code {code}) during the job for "
-                              f"{job.callsign}; restarting it")
+                return JobOutcome(
+                    job.callsign, None, PlanStatus.PREEMPTED, "the planner is shutting down"
+                )
+            self.log(
+                "error",
+                f"planning worker {self.index} died (exit code {code}) during the job for "
+                f"{job.callsign}; restarting it",
+            )
             self.close(timeout=1.0)
             self.start()
-            return JobOutcome(job.callsign, None, PlanStatus.SOLVER_FAILED,
-                              f"the planning process died (exit code {code})")
+            return JobOutcome(
+                job.callsign,
+                None,
+                PlanStatus.SOLVER_FAILED,
+                f"the planning process died (exit code {code})",
+            )
 
     def send(self, message: tuple) -> None:
         with self.sending:
@@ -188,7 +236,8 @@ class _Worker:
             pass
 
     def close(self, timeout: float = EXIT_TIMEOUT) -> None:
-        """Ask the process to exit; terminate it if it has not within ``timeout`` (a solve is not waited for)."""
+        """Ask the process to exit; terminate it if it has not within ``timeout`` (a solve is not
+        waited for)."""
         self.request_exit()
         self.process.join(timeout)
         if self.process.is_alive():
@@ -211,8 +260,13 @@ class PlannerPool:
         log: ``log(level, text)`` with level "info", "warning" or "error".
     """
 
-    def __init__(self, settings: PlannerSettings, workers: int = 2, warm_up: bool = True,
-                 log: Callable[[str, str], None] = lambda level, text: None) -> None:
+    def __init__(
+        self,
+        settings: PlannerSettings,
+        workers: int = 2,
+        warm_up: bool = True,
+        log: Callable[[str, str], None] = lambda level, text: None,
+    ) -> None:
         if workers < 1:
             raise ValueError(f"a pool needs at least one worker, not {workers}")
         self._log = log
@@ -222,9 +276,14 @@ class PlannerPool:
         self._pins: dict[str, int] = {}
         self._closing = False
         context = multiprocessing.get_context("spawn")
-        self._workers = [_Worker(context, k, settings, warm_up, log, lambda: self._closing) for k in range(workers)]
-        self._threads = [threading.Thread(target=self._serve, args=(k,), name=f"planner_pool_{k}", daemon=True)
-                         for k in range(workers)]
+        self._workers = [
+            _Worker(context, k, settings, warm_up, log, lambda: self._closing)
+            for k in range(workers)
+        ]
+        self._threads = [
+            threading.Thread(target=self._serve, args=(k,), name=f"planner_pool_{k}", daemon=True)
+            for k in range(workers)
+        ]
         for thread in self._threads:
             thread.start()
 
@@ -266,17 +325,23 @@ class PlannerPool:
                     self._condition.notify_all()
         for old in dropped:
             old.preempted = True
-            self._finish(old, JobOutcome(old.callsign, None, PlanStatus.PREEMPTED, "replaced by a newer request"))
+            self._finish(
+                old,
+                JobOutcome(
+                    old.callsign, None, PlanStatus.PREEMPTED, "replaced by a newer request"
+                ),
+            )
 
     def forget(self, callsign: str) -> None:
-        """Drop the callsign's plan from its worker (the aircraft has left); its next job may go to any worker."""
+        """Drop the callsign's plan from its worker (the aircraft has left); its next job may go to
+        any worker."""
         with self._condition:
             index = self._pins.pop(callsign, None)
         if index is not None:
             try:
                 self._workers[index].send(("forget", callsign))
             except (OSError, ValueError):
-                pass                            # a dead worker has forgotten everything
+                pass  # a dead worker has forgotten everything
 
     def _take(self, index: int) -> Ticket | None:
         busy = {t.callsign for t in self._running.values()}
@@ -302,8 +367,12 @@ class PlannerPool:
             try:
                 outcome = self._run(worker, ticket)
             except Exception as error:  # noqa: BLE001 - the pool must survive any one job
-                outcome = JobOutcome(ticket.callsign, None, PlanStatus.SOLVER_FAILED,
-                                     f"{type(error).__name__}: {error}")
+                outcome = JobOutcome(
+                    ticket.callsign,
+                    None,
+                    PlanStatus.SOLVER_FAILED,
+                    f"{type(error).__name__}: {error}",
+                )
             with self._condition:
                 del self._running[index]
                 if outcome is not None and outcome.message.startswith("the planning process died"):
@@ -313,23 +382,37 @@ class PlannerPool:
 
     def _run(self, worker: _Worker, ticket: Ticket) -> JobOutcome | None:
         if ticket.stop.is_set():
-            return JobOutcome(ticket.callsign, None, PlanStatus.PREEMPTED,
-                              "preempted by a newer goal" if ticket.preempted else "canceled")
+            return JobOutcome(
+                ticket.callsign,
+                None,
+                PlanStatus.PREEMPTED,
+                "preempted by a newer goal" if ticket.preempted else "canceled",
+            )
         job = ticket.prepare()
         if job is None or isinstance(job, JobOutcome):
             return job
         outcome = worker.run(job, ticket)
         if ticket.stop.is_set() and not outcome.planned:
-            return JobOutcome(ticket.callsign, None, PlanStatus.PREEMPTED,
-                              "preempted by a newer goal" if ticket.preempted else "canceled", outcome.solve_time)
+            return JobOutcome(
+                ticket.callsign,
+                None,
+                PlanStatus.PREEMPTED,
+                "preempted by a newer goal" if ticket.preempted else "canceled",
+                outcome.solve_time,
+            )
         return outcome
 
     def _finish(self, ticket: Ticket, outcome: JobOutcome | None) -> None:
         ticket.outcome = outcome
         try:
             ticket.on_done(outcome)
-        except Exception as error:  # noqa: BLE001 - a failing callback must not stop the dispatcher
-            self._log("error", f"handling the outcome for {ticket.callsign} failed: {type(error).__name__}: {error}")
+        # a failing callback must not stop the dispatcher
+        except Exception as error:  # noqa: BLE001
+            self._log(
+                "error",
+                f"handling the outcome for {ticket.callsign} failed: {type(error).__name__}: "
+                f"{error}",
+            )
         finally:
             ticket.done.set()
 
@@ -342,9 +425,12 @@ class PlannerPool:
                 running.stop.set()
             self._condition.notify_all()
         for ticket in queued:
-            ticket.outcome = JobOutcome(ticket.callsign, None, PlanStatus.PREEMPTED, "the planner is shutting down")
+            ticket.outcome = JobOutcome(
+                ticket.callsign, None, PlanStatus.PREEMPTED, "the planner is shutting down"
+            )
             ticket.done.set()
-        for worker in self._workers:                # all at once: a worker in a solve is not waited for
+        # all at once: a worker in a solve is not waited for
+        for worker in self._workers:
             worker.request_exit()
         deadline = time.monotonic() + EXIT_TIMEOUT
         for worker in self._workers:

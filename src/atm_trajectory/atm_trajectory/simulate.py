@@ -92,7 +92,10 @@ class Trajectory:
     def state_at(self, times: np.ndarray | float) -> np.ndarray:
         """States linearly interpolated at ``times`` (k,) -> (k, n)."""
         t = np.atleast_1d(np.asarray(times, dtype=float))
-        return np.stack([np.interp(t, self.times, self.states[:, i]) for i in range(self.states.shape[1])], axis=1)
+        return np.stack(
+            [np.interp(t, self.times, self.states[:, i]) for i in range(self.states.shape[1])],
+            axis=1,
+        )
 
 
 def _rk4_step(system: SwitchedSystem, label: int) -> ca.Function:
@@ -112,8 +115,11 @@ def _rk4_step(system: SwitchedSystem, label: int) -> ca.Function:
         x_next = x + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
         quad = h / 6.0 * (l1 + 2.0 * l2 + 2.0 * l3 + l4)
         step = ca.Function(f"rk4_mode{label}", [x, u0, uh, u1, h, p], [x_next, quad])
-        jac = ca.Function(f"rk4jac_mode{label}", [x, u0, uh, u1, h, p],
-                          [ca.reshape(ca.jacobian(x_next, x), n * n, 1), ca.gradient(quad, x)])
+        jac = ca.Function(
+            f"rk4jac_mode{label}",
+            [x, u0, uh, u1, h, p],
+            [ca.reshape(ca.jacobian(x_next, x), n * n, 1), ca.gradient(quad, x)],
+        )
         system.cache[key] = (step, jac)
     return system.cache[key][0]
 
@@ -142,7 +148,9 @@ def constraint_jacobian(system: SwitchedSystem) -> ca.Function:
     key = ("hjac",)
     if key not in system.cache:
         x, p = ca.SX.sym("x", system.n_states), ca.SX.sym("p", system.n_parameters)
-        system.cache[key] = ca.Function("hjac", [x, p], [ca.jacobian(system.state_constraints(x, p), x)])
+        system.cache[key] = ca.Function(
+            "hjac", [x, p], [ca.jacobian(system.state_constraints(x, p), x)]
+        )
     return system.cache[key]
 
 
@@ -170,16 +178,25 @@ def _substeps(control: HybridControl, max_step: float, min_substeps: int):
                     continue
                 count = max(min_substeps, int(math.ceil((b - a) / max_step - 1e-9)))
                 grid = np.arange(count + 1) / count
-                s = np.stack([grid[:-1], 0.5 * (grid[:-1] + grid[1:]), grid[1:]], axis=1)  # (count, 3)
+                # (count, 3)
+                s = np.stack([grid[:-1], 0.5 * (grid[:-1] + grid[1:]), grid[1:]], axis=1)
                 c0, c1, c2 = signal.coefficients[k]
-                values = c0[None, None] + c1[None, None] * s[..., None] + c2[None, None] * (s**2)[..., None]
+                values = (
+                    c0[None, None]
+                    + c1[None, None] * s[..., None]
+                    + c2[None, None] * (s**2)[..., None]
+                )
                 starts.append(a + (b - a) * grid[:-1])
                 lengths.append(np.full(count, (b - a) / count))
                 inputs.append(values)
         if starts:
-            per_segment.append((np.concatenate(starts), np.concatenate(lengths), np.concatenate(inputs)))
+            per_segment.append(
+                (np.concatenate(starts), np.concatenate(lengths), np.concatenate(inputs))
+            )
         else:
-            per_segment.append((np.zeros(0), np.zeros(0), np.zeros((0, 3, system_inputs(control)))))
+            per_segment.append(
+                (np.zeros(0), np.zeros(0), np.zeros((0, 3, system_inputs(control))))
+            )
     return per_segment
 
 
@@ -187,8 +204,13 @@ def system_inputs(control: HybridControl) -> int:
     return control.inputs[0].n_inputs
 
 
-def simulate(system: SwitchedSystem, control: HybridControl, initial_state: np.ndarray, parameters: np.ndarray,
-             settings: SimulationSettings = SimulationSettings()) -> Trajectory:
+def simulate(
+    system: SwitchedSystem,
+    control: HybridControl,
+    initial_state: np.ndarray,
+    parameters: np.ndarray,
+    settings: SimulationSettings = SimulationSettings(),
+) -> Trajectory:
     """Simulate xi = (sigma, s, mu) from ``initial_state`` (Eq. 2.1) and evaluate J and h.
 
     Args:
@@ -204,7 +226,10 @@ def simulate(system: SwitchedSystem, control: HybridControl, initial_state: np.n
     x0 = np.asarray(initial_state, dtype=float).reshape(-1)
     p = np.asarray(parameters, dtype=float).reshape(-1)
     if x0.shape != (system.n_states,) or p.shape != (system.n_parameters,):
-        raise ValueError(f"initial state needs shape ({system.n_states},) and parameters ({system.n_parameters},)")
+        raise ValueError(
+            f"initial state needs shape ({system.n_states},) and parameters "
+            f"({system.n_parameters},)"
+        )
     tf = control.final_time
     max_step = settings.max_step if settings.max_step is not None else max(tf, 1e-9) / 1000.0
     pieces = _substeps(control, max_step, settings.min_substeps)
@@ -216,8 +241,14 @@ def simulate(system: SwitchedSystem, control: HybridControl, initial_state: np.n
         count = starts.size
         if count:
             accumulate = _accumulated(system, control.modes[i], count)
-            xs, ls = accumulate(x, inputs[:, 0].T, inputs[:, 1].T, inputs[:, 2].T, lengths[None, :],
-                                np.repeat(p[:, None], count, axis=1))
+            xs, ls = accumulate(
+                x,
+                inputs[:, 0].T,
+                inputs[:, 1].T,
+                inputs[:, 2].T,
+                lengths[None, :],
+                np.repeat(p[:, None], count, axis=1),
+            )
             xs = np.asarray(xs).T
             states.extend(xs)
             times.extend(starts + lengths)
@@ -237,7 +268,10 @@ def simulate(system: SwitchedSystem, control: HybridControl, initial_state: np.n
     constraints = np.asarray(hmap(states_array.T, np.repeat(p[:, None], n_nodes, axis=1))).T
     m = system.n_inputs
     return Trajectory(
-        control=control, parameters=p, times=times_array, states=states_array,
+        control=control,
+        parameters=p,
+        times=times_array,
+        states=states_array,
         steps=np.concatenate(steps) if steps else np.zeros(0),
         stage_inputs=np.concatenate(stage_inputs) if stage_inputs else np.zeros((0, 3, m)),
         substep_mode=np.concatenate(modes) if modes else np.zeros(0, dtype=int),
@@ -248,7 +282,9 @@ def simulate(system: SwitchedSystem, control: HybridControl, initial_state: np.n
     )
 
 
-def step_jacobians(system: SwitchedSystem, trajectory: Trajectory) -> tuple[np.ndarray, np.ndarray]:
+def step_jacobians(
+    system: SwitchedSystem, trajectory: Trajectory
+) -> tuple[np.ndarray, np.ndarray]:
     """A_j = d x_{j+1} / d x_j, shape (J, n, n), and a_j = d(integral of l)/d x_j, shape (J, n)."""
     n = system.n_states
     J = trajectory.steps.size
@@ -259,16 +295,25 @@ def step_jacobians(system: SwitchedSystem, trajectory: Trajectory) -> tuple[np.n
         index = np.flatnonzero(trajectory.substep_mode == label)
         jac = _mapped(system, f"rk4jac{label}", _rk4_jacobian(system, int(label)), index.size)
         u = trajectory.stage_inputs[index]
-        flat, grad = jac(trajectory.states[index].T, u[:, 0].T, u[:, 1].T, u[:, 2].T, trajectory.steps[index][None, :],
-                         np.repeat(p[:, None], index.size, axis=1))
+        flat, grad = jac(
+            trajectory.states[index].T,
+            u[:, 0].T,
+            u[:, 1].T,
+            u[:, 2].T,
+            trajectory.steps[index][None, :],
+            np.repeat(p[:, None], index.size, axis=1),
+        )
         # casadi reshapes column-major: entry (r, c) of the n x n Jacobian is flat[r + n c].
         A[index] = np.asarray(flat).T.reshape(index.size, n, n).transpose(0, 2, 1)
         a[index] = np.asarray(grad).T
     return A, a
 
 
-def costates(system: SwitchedSystem, trajectory: Trajectory,
-             jacobians: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+def costates(
+    system: SwitchedSystem,
+    trajectory: Trajectory,
+    jacobians: tuple[np.ndarray, np.ndarray] | None = None,
+) -> np.ndarray:
     """Costate p at every node (Prop. 2.1 / Eq. 2.14), as the discrete adjoint of the RK4 grid.
 
     p_J = dg/dx(x(t_f))^T and p_j = A_j^T p_{j+1} + a_j, so p_j is the gradient of the
@@ -284,15 +329,22 @@ def costates(system: SwitchedSystem, trajectory: Trajectory,
     n = system.n_states
     J = trajectory.steps.size
     p = np.zeros((J + 1, n))
-    p[J] = np.asarray(final_cost_gradient(system)(trajectory.states[-1], trajectory.parameters)).reshape(-1)
+    p[J] = np.asarray(
+        final_cost_gradient(system)(trajectory.states[-1], trajectory.parameters)
+    ).reshape(-1)
     for j in range(J - 1, -1, -1):
         p[j] = A[j].T @ p[j + 1] + a[j]
     return p
 
 
-def constraint_sensitivities(system: SwitchedSystem, trajectory: Trajectory, points: list[tuple[int, int]],
-                             jacobians: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
-    """nu_a(t_j) = (dh_c/dx(x(t_a)) phi(t_a, t_j))^T for active points a = (constraint c, node j_a).
+def constraint_sensitivities(
+    system: SwitchedSystem,
+    trajectory: Trajectory,
+    points: list[tuple[int, int]],
+    jacobians: tuple[np.ndarray, np.ndarray] | None = None,
+) -> np.ndarray:
+    """nu_a(t_j) = (dh_c/dx(x(t_a)) phi(t_a, t_j))^T for active points a = (constraint c, node
+    j_a).
 
     The term of Eq. 2.37 for point a is nu_a(t_hat)^T Delta_eta f; nu_a is zero for
     nodes after j_a (an insertion after t_a does not move x(t_a)) and equals the
@@ -326,19 +378,33 @@ def constraint_sensitivities(system: SwitchedSystem, trajectory: Trajectory, poi
     return nu
 
 
-def evaluate_dynamics(system: SwitchedSystem, label: int, states: np.ndarray, inputs: np.ndarray,
-                      parameters: np.ndarray) -> np.ndarray:
+def evaluate_dynamics(
+    system: SwitchedSystem,
+    label: int,
+    states: np.ndarray,
+    inputs: np.ndarray,
+    parameters: np.ndarray,
+) -> np.ndarray:
     """f_q at many points: states (k, n), inputs (k, m) -> (k, n)."""
     states = np.atleast_2d(states)
     count = states.shape[0]
     f = _mapped(system, f"f{label}", system.mode(label).dynamics, count)
-    return np.asarray(f(states.T, np.atleast_2d(inputs).T, np.repeat(parameters[:, None], count, axis=1))).T
+    return np.asarray(
+        f(states.T, np.atleast_2d(inputs).T, np.repeat(parameters[:, None], count, axis=1))
+    ).T
 
 
-def evaluate_running_cost(system: SwitchedSystem, label: int, states: np.ndarray, inputs: np.ndarray,
-                          parameters: np.ndarray) -> np.ndarray:
+def evaluate_running_cost(
+    system: SwitchedSystem,
+    label: int,
+    states: np.ndarray,
+    inputs: np.ndarray,
+    parameters: np.ndarray,
+) -> np.ndarray:
     """l_q at many points: states (k, n), inputs (k, m) -> (k,)."""
     states = np.atleast_2d(states)
     count = states.shape[0]
     ell = _mapped(system, f"l{label}", system.mode(label).running_cost, count)
-    return np.asarray(ell(states.T, np.atleast_2d(inputs).T, np.repeat(parameters[:, None], count, axis=1))).reshape(-1)
+    return np.asarray(
+        ell(states.T, np.atleast_2d(inputs).T, np.repeat(parameters[:, None], count, axis=1))
+    ).reshape(-1)

@@ -17,7 +17,8 @@ with piecewise-linear inputs (u_m = (u_k + u_{k+1}) / 2). Free midpoint inputs l
 NLP chatter (the A320's thrust alternated 18 kN at nodes / 42 kN at midpoints to exploit
 the Simpson weights on the fuel flow), which the re-simulated trajectory does not bear out.
 
-The NLP is solved by IPOPT through CasADi's ``nlpsol``. Each interval is one SX function (expanded),
+The NLP is solved by IPOPT through CasADi's ``nlpsol``. Each interval is one SX function
+(expanded),
 mapped over the samples; the NLP's gradient, constraint Jacobian and Lagrangian Hessian are
 those functions' SX derivatives summed into the global sparse matrices
 (``Stage1Settings.derivatives = "structured"``): the same numbers as ``nlpsol`` with
@@ -95,7 +96,8 @@ class Stage1Settings:
 
     @property
     def knots_per_mode(self) -> int:
-        """Input samples per mode: N_s (Euler, left nodes, held) or N_s + 1 (Hermite-Simpson, nodes)."""
+        """Input samples per mode: N_s (Euler, left nodes, held) or N_s + 1 (Hermite-Simpson,
+        nodes)."""
         return self.samples_per_mode if self.scheme == "euler" else self.samples_per_mode + 1
 
 
@@ -134,7 +136,8 @@ class Stage1Solution:
         parameters: system parameter vector p used.
         initial_state: x(0), shape (n,).
         settings: the transcription settings.
-        defect_multipliers: NLP multipliers of the dynamics defects, shape (n, K N_s) (scaled rows).
+        defect_multipliers: NLP multipliers of the dynamics defects, shape (n, K N_s) (scaled
+            rows).
     """
 
     modes: tuple[int, ...]
@@ -162,7 +165,8 @@ class Stage1Solution:
         return np.concatenate([[0.0], np.cumsum(self.durations)])
 
     def control(self) -> HybridControl:
-        """The hybrid control xi this solution defines (ZOH or Hermite-Simpson quadratic inputs)."""
+        """The hybrid control xi this solution defines (ZOH or Hermite-Simpson quadratic
+        inputs)."""
         n_s = self.settings.samples_per_mode
         signals = []
         bounds = self.boundaries
@@ -189,7 +193,9 @@ class Stage1Solution:
 class Stage1Transcription:
     """The compiled NLP of Problem 2.2 for one system, mode sequence and settings."""
 
-    def __init__(self, system: SwitchedSystem, modes: tuple[int, ...], settings: Stage1Settings) -> None:
+    def __init__(
+        self, system: SwitchedSystem, modes: tuple[int, ...], settings: Stage1Settings
+    ) -> None:
         self.system = system
         self.modes = tuple(int(q) for q in modes)
         self.settings = settings
@@ -222,8 +228,12 @@ class Stage1Transcription:
         delta = sy.time_scale * d_s / st.samples_per_mode
         inputs = [mode.full_input(knot * iscale) for knot in knots]
         f, ell = mode.dynamics, mode.running_cost
-        interior_rows = list(range(nc)) if sy.interior_constraints is None else list(sy.interior_constraints)
-        sub = [(j + 1.0) / (st.constraint_subsamples + 1.0) for j in range(st.constraint_subsamples)]
+        interior_rows = (
+            list(range(nc)) if sy.interior_constraints is None else list(sy.interior_constraints)
+        )
+        sub = [
+            (j + 1.0) / (st.constraint_subsamples + 1.0) for j in range(st.constraint_subsamples)
+        ]
         inequalities = []
         if euler:
             (ua,) = inputs
@@ -255,8 +265,11 @@ class Stage1Transcription:
                 values = sy.state_constraints(x_inner, p) + backoff
                 inequalities.append(ca.vertcat(*[values[r] for r in interior_rows]))
         inequalities.append(sy.state_constraints(xb, p) + backoff)
-        return ca.Function(f"stage1_interval_mode{label}", [xa_s, xb_s, *knots, d_s, p, offset, backoff],
-                           [defect, ca.vertcat(*inequalities), quad])
+        return ca.Function(
+            f"stage1_interval_mode{label}",
+            [xa_s, xb_s, *knots, d_s, p, offset, backoff],
+            [defect, ca.vertcat(*inequalities), quad],
+        )
 
     def _input_constraints(self, mode, x: ca.SX, u: ca.SX, p: ca.SX) -> ca.SX:
         """U_q(x) as inequalities <= 0: bounds lower(x) <= u <= upper(x) and c_q(x, u) <= 0."""
@@ -279,8 +292,11 @@ class Stage1Transcription:
         p, offset = ca.SX.sym("p", sy.n_parameters), ca.SX.sym("x_offset", sy.n_states)
         iscale = ca.DM(sy.input_scale[list(mode.active_inputs)]) if mode.n_active else ca.DM(0, 1)
         x = offset + ca.DM(sy.state_scale) * x_s
-        return ca.Function(f"stage1_node_inputs_mode{label}", [x_s, u_s, p, offset],
-                           [self._input_constraints(mode, x, mode.full_input(u_s * iscale), p)])
+        return ca.Function(
+            f"stage1_node_inputs_mode{label}",
+            [x_s, u_s, p, offset],
+            [self._input_constraints(mode, x, mode.full_input(u_s * iscale), p)],
+        )
 
     def _build(self) -> None:
         sy, st = self.system, self.settings
@@ -300,16 +316,23 @@ class Stage1Transcription:
         running = 0
         functions = {q: self._interval_function(q) for q in set(self.modes)}
         self._functions = functions
-        self._mode_rows = []  # per mode: (first defect row, inequalities per interval, first last-node row)
+        # per mode: (first defect row, inequalities per interval, first last-node row)
+        self._mode_rows = []
         for i, q in enumerate(self.modes):
             mapped = functions[q].map(n_s)
-            xa = X_scaled[:, i * n_s:(i + 1) * n_s]
-            xb = X_scaled[:, i * n_s + 1:(i + 1) * n_s + 1]
+            xa = X_scaled[:, i * n_s : (i + 1) * n_s]
+            xb = X_scaled[:, i * n_s + 1 : (i + 1) * n_s + 1]
             U = U_scaled[i]
-            knot_args = [U] if euler else [U[:, 0:n_s], U[:, 1:n_s + 1]]
-            defects, inequalities, quads = mapped(xa, xb, *knot_args, ca.repmat(d_scaled[i], 1, n_s),
-                                                  ca.repmat(p, 1, n_s), ca.repmat(offset, 1, n_s),
-                                                  backoff[:, i * n_s:(i + 1) * n_s])
+            knot_args = [U] if euler else [U[:, 0:n_s], U[:, 1 : n_s + 1]]
+            defects, inequalities, quads = mapped(
+                xa,
+                xb,
+                *knot_args,
+                ca.repmat(d_scaled[i], 1, n_s),
+                ca.repmat(p, 1, n_s),
+                ca.repmat(offset, 1, n_s),
+                backoff[:, i * n_s : (i + 1) * n_s],
+            )
             first = sum(part.numel() for part in g)
             defect_rows.extend(first + n * k for k in range(n_s))
             last_row = first + defects.numel() + inequalities.numel()
@@ -320,7 +343,9 @@ class Stage1Transcription:
                 ubg.extend([0.0] * part.numel())
             running = running + ca.sum2(quads)
             if not euler:  # the input at the last node of the mode
-                last = self._node_input_function(q)(X_scaled[:, (i + 1) * n_s], U[:, n_s], p, offset)
+                last = self._node_input_function(q)(
+                    X_scaled[:, (i + 1) * n_s], U[:, n_s], p, offset
+                )
                 g.append(last)
                 lbg.extend([-ca.inf] * last.numel())
                 ubg.extend([0.0] * last.numel())
@@ -336,13 +361,20 @@ class Stage1Transcription:
             ubg.extend([0.0] * terminal.numel())
         objective = (running + sy.final_cost(X_final, p)) / st.cost_scale
         w = ca.veccat(d_scaled, X_scaled, *U_scaled)
-        self._nlp = {"x": w, "f": objective, "g": ca.vertcat(*g), "p": ca.vertcat(p, offset, ca.vec(backoff))}
+        self._nlp = {
+            "x": w,
+            "f": objective,
+            "g": ca.vertcat(*g),
+            "p": ca.vertcat(p, offset, ca.vec(backoff)),
+        }
         self._terminal_rows = (self._final_time_row + 1, sum(part.numel() for part in g))
         self._lbg, self._ubg = np.array(lbg, dtype=float), np.array(ubg, dtype=float)
         self._defect_rows = np.array(defect_rows)
         self._n_w = w.numel()
         self._layout = (K, n, M, [U.shape for U in U_scaled])
-        self._cost_function = ca.Function("stage1_cost", [w, self._nlp["p"]], [objective * st.cost_scale])
+        self._cost_function = ca.Function(
+            "stage1_cost", [w, self._nlp["p"]], [objective * st.cost_scale]
+        )
 
     @property
     def n_variables(self) -> int:
@@ -354,13 +386,27 @@ class Stage1Transcription:
 
     def _options(self, warm: bool) -> dict:
         st = self.settings
-        ipopt = {"tol": st.tol, "acceptable_tol": st.acceptable_tol, "max_iter": st.max_iter,
-                 "print_level": st.print_level, "sb": "yes", "mu_strategy": st.mu_strategy}
+        ipopt = {
+            "tol": st.tol,
+            "acceptable_tol": st.acceptable_tol,
+            "max_iter": st.max_iter,
+            "print_level": st.print_level,
+            "sb": "yes",
+            "mu_strategy": st.mu_strategy,
+        }
         if warm:
-            ipopt.update({"warm_start_init_point": "yes", "mu_init": st.warm_mu_init, "mu_strategy": st.warm_mu_strategy,
-                          "warm_start_bound_push": st.warm_push, "warm_start_bound_frac": st.warm_push,
-                          "warm_start_slack_bound_push": st.warm_push, "warm_start_slack_bound_frac": st.warm_push,
-                          "warm_start_mult_bound_push": st.warm_push})
+            ipopt.update(
+                {
+                    "warm_start_init_point": "yes",
+                    "mu_init": st.warm_mu_init,
+                    "mu_strategy": st.warm_mu_strategy,
+                    "warm_start_bound_push": st.warm_push,
+                    "warm_start_bound_frac": st.warm_push,
+                    "warm_start_slack_bound_push": st.warm_push,
+                    "warm_start_slack_bound_frac": st.warm_push,
+                    "warm_start_mult_bound_push": st.warm_push,
+                }
+            )
         options = {"expand": True, "print_time": False, "ipopt": ipopt}
         if self.settings.derivatives == "structured":
             options.update(self._structured_derivatives())
@@ -372,8 +418,13 @@ class Stage1Transcription:
         attribute = "_warm" if warm else "_cold"
         if getattr(self, attribute) is None:
             started = time.perf_counter()
-            setattr(self, attribute, ca.nlpsol(f"stage1_{'warm' if warm else 'cold'}", "ipopt", self._nlp,
-                                               self._options(warm)))
+            setattr(
+                self,
+                attribute,
+                ca.nlpsol(
+                    f"stage1_{'warm' if warm else 'cold'}", "ipopt", self._nlp, self._options(warm)
+                ),
+            )
             self.build_time += time.perf_counter() - started
         return getattr(self, attribute)
 
@@ -401,10 +452,13 @@ class Stage1Transcription:
             n_knots = 1 if euler else 2
             nz = 2 * n + n_knots * k_in + 1
             z, P = ca.SX.sym("z", nz), ca.SX.sym("P", shared + nc)
-            knots = [z[2 * n + j * k_in:2 * n + (j + 1) * k_in] for j in range(n_knots)]
-            defect, inequalities, quad = self._functions[q](z[:n], z[n:2 * n], *knots, z[nz - 1], P[:npar],
-                                                             P[npar:shared], P[shared:])
-            function = ca.Function(f"block_mode{q}", [z, P], [ca.vertcat(defect, inequalities), quad / st.cost_scale])
+            knots = [z[2 * n + j * k_in : 2 * n + (j + 1) * k_in] for j in range(n_knots)]
+            defect, inequalities, quad = self._functions[q](
+                z[:n], z[n : 2 * n], *knots, z[nz - 1], P[:npar], P[npar:shared], P[shared:]
+            )
+            function = ca.Function(
+                f"block_mode{q}", [z, P], [ca.vertcat(defect, inequalities), quad / st.cost_scale]
+            )
             first, r_in, last_row = self._mode_rows[i]
             variables, rows, own = [], [], []
             for k in range(n_s):
@@ -412,8 +466,10 @@ class Stage1Transcription:
                 knot_ids = [k] if euler else [k, k + 1]
                 u_ids = [u_start + k_in * j + c for j in knot_ids for c in range(k_in)]
                 variables.append(list(range(K + n * node, K + n * (node + 2))) + u_ids + [i])
-                rows.append(list(range(first + n * k, first + n * (k + 1)))
-                            + list(range(first + n * n_s + r_in * k, first + n * n_s + r_in * (k + 1))))
+                rows.append(
+                    list(range(first + n * k, first + n * (k + 1)))
+                    + list(range(first + n * n_s + r_in * k, first + n * n_s + r_in * (k + 1)))
+                )
                 own.append(list(range(shared + nc * node, shared + nc * (node + 1))))
             blocks.append((function, np.array(variables), np.array(rows), True, np.array(own)))
             if not euler:
@@ -422,25 +478,55 @@ class Stage1Transcription:
                 last = self._node_input_function(q)(z[:n], z[n:], P[:npar], P[npar:shared])
                 function = ca.Function(f"block_last{q}", [z, P], [last, ca.SX(0.0)])
                 node = (i + 1) * n_s
-                variables = [list(range(K + n * node, K + n * (node + 1)))
-                             + [u_start + k_in * n_s + c for c in range(k_in)]]
-                blocks.append((function, np.array(variables), np.arange(last_row, last_row + last.numel())[None, :],
-                               False, none))
+                variables = [
+                    list(range(K + n * node, K + n * (node + 1)))
+                    + [u_start + k_in * n_s + c for c in range(k_in)]
+                ]
+                blocks.append(
+                    (
+                        function,
+                        np.array(variables),
+                        np.arange(last_row, last_row + last.numel())[None, :],
+                        False,
+                        none,
+                    )
+                )
             u_start += k_in * st.knots_per_mode
         z, P = ca.SX.sym("z", n), ca.SX.sym("P", shared)
         x_final = P[npar:shared] + ca.DM(sy.state_scale) * z
-        terminal = sy.terminal_constraints(x_final, P[:npar]) if sy.terminal_constraints is not None else ca.SX(0, 1)
-        function = ca.Function("block_final", [z, P], [terminal, sy.final_cost(x_final, P[:npar]) / st.cost_scale])
+        terminal = (
+            sy.terminal_constraints(x_final, P[:npar])
+            if sy.terminal_constraints is not None
+            else ca.SX(0, 1)
+        )
+        function = ca.Function(
+            "block_final", [z, P], [terminal, sy.final_cost(x_final, P[:npar]) / st.cost_scale]
+        )
         first, last = self._terminal_rows
-        blocks.append((function, np.arange(K + n * M, K + n * (M + 1))[None, :],
-                       np.arange(first, last)[None, :] if last > first else None, True, none))
+        blocks.append(
+            (
+                function,
+                np.arange(K + n * M, K + n * (M + 1))[None, :],
+                np.arange(first, last)[None, :] if last > first else None,
+                True,
+                none,
+            )
+        )
         z, P = ca.SX.sym("z", K), ca.SX.sym("P", shared)
-        blocks.append((ca.Function("block_final_time", [z, P], [ca.sum1(z), ca.SX(0.0)]), np.arange(K)[None, :],
-                       np.array([[self._final_time_row]]), False, none))
+        blocks.append(
+            (
+                ca.Function("block_final_time", [z, P], [ca.sum1(z), ca.SX(0.0)]),
+                np.arange(K)[None, :],
+                np.array([[self._final_time_row]]),
+                False,
+                none,
+            )
+        )
         return blocks
 
     def _structured_derivatives(self) -> dict[str, ca.Function]:
-        """grad_f, jac_g and hess_lag assembled from per-block SX derivatives (see Stage1Settings)."""
+        """grad_f, jac_g and hess_lag assembled from per-block SX derivatives (see
+        Stage1Settings)."""
         w, P = self._nlp["x"], self._nlp["p"]
         n_w, n_g = self._n_w, self._lbg.size
         lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", n_g)
@@ -456,7 +542,9 @@ class Stage1Transcription:
             constraints, objective = (ca.cse(e) for e in function(z, Pl))
             P_blocks = ca.repmat(P[:shared], 1, N)
             if own.shape[1]:
-                P_blocks = ca.vertcat(P_blocks, ca.reshape(P[own.ravel().tolist()], own.shape[1], N))
+                P_blocks = ca.vertcat(
+                    P_blocks, ca.reshape(P[own.ravel().tolist()], own.shape[1], N)
+                )
             r = constraints.numel()
             lam = ca.SX.sym("lam", r)
             sigma = ca.SX.sym("sigma")
@@ -473,7 +561,9 @@ class Stage1Transcription:
                 jac_parts.append(ca.vec(jac.map(N)(Z, P_blocks)))
                 jac_rows.append(rows[:, local_rows].ravel())
                 jac_cols.append(variables[:, local_cols].ravel())
-            lagrangian = (ca.dot(lam, constraints) if r else 0) + (sigma * objective if has_objective else 0)
+            lagrangian = (ca.dot(lam, constraints) if r else 0) + (
+                sigma * objective if has_objective else 0
+            )
             hessian = ca.hessian(lagrangian, z)[0] if (r or has_objective) else ca.SX(nz, nz)
             h_rows, h_cols = np.array(hessian.sparsity().get_triplet())
             if h_rows.size:
@@ -491,21 +581,40 @@ class Stage1Transcription:
             rows, cols = np.concatenate(rows), np.concatenate(cols)
             keys = cols.astype(np.int64) * shape[0] + rows
             unique, position = np.unique(keys, return_inverse=True)
-            sparsity = ca.Sparsity.triplet(shape[0], shape[1], (unique % shape[0]).tolist(),
-                                           (unique // shape[0]).tolist())
-            scatter = ca.DM(ca.Sparsity.triplet(unique.size, rows.size, position.tolist(),
-                                                list(range(rows.size))), 1.0)
+            sparsity = ca.Sparsity.triplet(
+                shape[0], shape[1], (unique % shape[0]).tolist(), (unique // shape[0]).tolist()
+            )
+            scatter = ca.DM(
+                ca.Sparsity.triplet(
+                    unique.size, rows.size, position.tolist(), list(range(rows.size))
+                ),
+                1.0,
+            )
             return ca.MX(sparsity, ca.mtimes(scatter, ca.vertcat(*parts)))
 
-        grad = assemble(grad_parts, grad_index, [np.zeros(i.size, dtype=int) for i in grad_index], (n_w, 1))
+        grad = assemble(
+            grad_parts, grad_index, [np.zeros(i.size, dtype=int) for i in grad_index], (n_w, 1)
+        )
         jac = assemble(jac_parts, jac_rows, jac_cols, (n_g, n_w))
         hess = assemble(hess_parts, hess_rows, hess_cols, (n_w, n_w))
         return {
-            "grad_f": ca.Function("nlp_grad_f", [w, P], [self._nlp["f"], ca.densify(grad)], ["x", "p"],
-                                  ["f", "grad_f_x"]),
-            "jac_g": ca.Function("nlp_jac_g", [w, P], [self._nlp["g"], jac], ["x", "p"], ["g", "jac_g_x"]),
-            "hess_lag": ca.Function("nlp_hess_l", [w, P, lam_f, lam_g], [hess], ["x", "p", "lam_f", "lam_g"],
-                                    ["triu_hess_gamma_x_x"]),
+            "grad_f": ca.Function(
+                "nlp_grad_f",
+                [w, P],
+                [self._nlp["f"], ca.densify(grad)],
+                ["x", "p"],
+                ["f", "grad_f_x"],
+            ),
+            "jac_g": ca.Function(
+                "nlp_jac_g", [w, P], [self._nlp["g"], jac], ["x", "p"], ["g", "jac_g_x"]
+            ),
+            "hess_lag": ca.Function(
+                "nlp_hess_l",
+                [w, P, lam_f, lam_g],
+                [hess],
+                ["x", "p", "lam_f", "lam_g"],
+                ["triu_hess_gamma_x_x"],
+            ),
         }
 
     # ------------------------------------------------------------------ packing
@@ -515,45 +624,67 @@ class Stage1Transcription:
         K, n, M, shapes = self._layout
         if guess.states.shape != (n, M + 1) or guess.durations.shape != (K,):
             raise ValueError(f"guess needs durations ({K},) and states ({n}, {M + 1})")
-        parts = [np.asarray(guess.durations, dtype=float) / sy.time_scale,
-                 ((guess.states - initial_state[:, None]) / sy.state_scale[:, None]).reshape(-1, order="F")]
+        parts = [
+            np.asarray(guess.durations, dtype=float) / sy.time_scale,
+            ((guess.states - initial_state[:, None]) / sy.state_scale[:, None]).reshape(
+                -1, order="F"
+            ),
+        ]
         for i, q in enumerate(self.modes):
             mode = sy.mode(q)
             values = np.asarray(guess.inputs[i], dtype=float).reshape(shapes[i])
-            parts.append((values / sy.input_scale[list(mode.active_inputs)][:, None]).reshape(-1, order="F"))
+            parts.append(
+                (values / sy.input_scale[list(mode.active_inputs)][:, None]).reshape(-1, order="F")
+            )
         return np.concatenate(parts)
 
-    def unpack(self, w: np.ndarray, initial_state: np.ndarray) -> tuple[np.ndarray, np.ndarray, tuple[np.ndarray, ...]]:
+    def unpack(
+        self, w: np.ndarray, initial_state: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, tuple[np.ndarray, ...]]:
         """(durations (K,), states (n, M+1), full inputs per mode (m, knots))."""
         sy = self.system
         K, n, M, shapes = self._layout
         # IPOPT may return a duration a hair below its bound of 0 (bound relaxation).
         durations = np.maximum(w[:K] * sy.time_scale, 0.0)
         offset = K + n * (M + 1)
-        states = initial_state[:, None] + sy.state_scale[:, None] * w[K:offset].reshape((n, M + 1), order="F")
+        states = initial_state[:, None] + sy.state_scale[:, None] * w[K:offset].reshape(
+            (n, M + 1), order="F"
+        )
         inputs = []
         for i, q in enumerate(self.modes):
             mode = sy.mode(q)
             size = shapes[i][0] * shapes[i][1]
-            active = w[offset:offset + size].reshape(shapes[i], order="F") * \
-                sy.input_scale[list(mode.active_inputs)][:, None]
+            active = (
+                w[offset : offset + size].reshape(shapes[i], order="F")
+                * sy.input_scale[list(mode.active_inputs)][:, None]
+            )
             offset += size
             full = np.repeat(mode.nominal_input[:, None], shapes[i][1], axis=1)
             full[list(mode.active_inputs)] = active
             inputs.append(full)
         return durations, states, tuple(inputs)
 
-    def nlp_cost(self, guess: Stage1Guess, initial_state: np.ndarray, parameters: np.ndarray) -> float:
+    def nlp_cost(
+        self, guess: Stage1Guess, initial_state: np.ndarray, parameters: np.ndarray
+    ) -> float:
         """J of the transcribed problem at a guess (no solve)."""
         w = self.pack(guess, initial_state)
-        pv = np.concatenate([parameters, initial_state, np.zeros(self.system.n_constraints * self._layout[2])])
+        pv = np.concatenate(
+            [parameters, initial_state, np.zeros(self.system.n_constraints * self._layout[2])]
+        )
         return float(self._cost_function(w, pv))
 
     # ------------------------------------------------------------------ solve
-    def solve(self, initial_state: np.ndarray, parameters: np.ndarray, guess: Stage1Guess | None = None,
-              warm_start: Stage1Solution | None = None, backoff: np.ndarray | None = None,
-              final_time_bounds: tuple[float, float] = (0.0, np.inf),
-              duration_bounds: tuple[float, float] = (0.0, np.inf)) -> Stage1Solution:
+    def solve(
+        self,
+        initial_state: np.ndarray,
+        parameters: np.ndarray,
+        guess: Stage1Guess | None = None,
+        warm_start: Stage1Solution | None = None,
+        backoff: np.ndarray | None = None,
+        final_time_bounds: tuple[float, float] = (0.0, np.inf),
+        duration_bounds: tuple[float, float] = (0.0, np.inf),
+    ) -> Stage1Solution:
         """Solve Problem 2.2 from a guess or warm-started from a previous solution.
 
         Args:
@@ -574,37 +705,53 @@ class Stage1Transcription:
         K, n, M, _ = self._layout
         x0 = np.asarray(initial_state, dtype=float).reshape(-1)
         params = np.asarray(parameters, dtype=float).reshape(-1)
-        b = np.zeros((sy.n_constraints, M)) if backoff is None else \
-            np.broadcast_to(np.asarray(backoff, dtype=float).reshape(sy.n_constraints, -1), (sy.n_constraints, M))
+        b = (
+            np.zeros((sy.n_constraints, M))
+            if backoff is None
+            else np.broadcast_to(
+                np.asarray(backoff, dtype=float).reshape(sy.n_constraints, -1),
+                (sy.n_constraints, M),
+            )
+        )
         lbx = np.full(self._n_w, -np.inf)
         ubx = np.full(self._n_w, np.inf)
         lbx[:K] = duration_bounds[0] / sy.time_scale
         ubx[:K] = duration_bounds[1] / sy.time_scale
-        lbx[K:K + n] = 0.0  # X(0) = x0 (the offset)
-        ubx[K:K + n] = 0.0
+        lbx[K : K + n] = 0.0  # X(0) = x0 (the offset)
+        ubx[K : K + n] = 0.0
         offset = K + n * (M + 1)
-        for i, q in enumerate(self.modes):
+        for q in self.modes:
             mode = sy.mode(q)
             knots = self.settings.knots_per_mode
             iscale = sy.input_scale[list(mode.active_inputs)]
             lower, upper = mode.input_box
             size = mode.n_active * knots
-            lbx[offset:offset + size] = np.tile(lower / iscale, knots)
-            ubx[offset:offset + size] = np.tile(upper / iscale, knots)
+            lbx[offset : offset + size] = np.tile(lower / iscale, knots)
+            ubx[offset : offset + size] = np.tile(upper / iscale, knots)
             offset += size
         lbg, ubg = self._lbg.copy(), self._ubg.copy()
         lbg[self._final_time_row] = final_time_bounds[0] / sy.time_scale
         ubg[self._final_time_row] = final_time_bounds[1] / sy.time_scale
-        arguments = {"lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg,
-                     "p": np.concatenate([params, x0, b.reshape(-1, order="F")])}
+        arguments = {
+            "lbx": lbx,
+            "ubx": ubx,
+            "lbg": lbg,
+            "ubg": ubg,
+            "p": np.concatenate([params, x0, b.reshape(-1, order="F")]),
+        }
         warm = warm_start is not None
         if warm:
             if warm_start.primal.size != self._n_w or warm_start.lam_g.size != self._lbg.size:
                 raise ValueError("the warm start comes from a different transcription")
             w0 = warm_start.primal.copy()
-            # The offset is the initial state: re-express the previous states relative to the new x0.
-            w0[K:offset_states(K, n, M)] += np.tile((warm_start.initial_state - x0) / sy.state_scale, M + 1)
-            arguments.update(x0=np.clip(w0, lbx, ubx), lam_x0=warm_start.lam_x, lam_g0=warm_start.lam_g)
+            # The offset is the initial state: re-express the previous states relative to the new
+            # x0.
+            w0[K : offset_states(K, n, M)] += np.tile(
+                (warm_start.initial_state - x0) / sy.state_scale, M + 1
+            )
+            arguments.update(
+                x0=np.clip(w0, lbx, ubx), lam_x0=warm_start.lam_x, lam_g0=warm_start.lam_g
+            )
         else:
             if guess is None:
                 raise ValueError("a cold start needs a guess")
@@ -618,17 +765,34 @@ class Stage1Transcription:
         durations, states, inputs = self.unpack(w, x0)
         lam_g = np.asarray(result["lam_g"]).reshape(-1)
         bounds = np.concatenate([[0.0], np.cumsum(durations)])
-        fractions = np.arange(1, self.settings.samples_per_mode + 1) / self.settings.samples_per_mode
-        node_times = np.concatenate([[0.0]] + [bounds[i] + durations[i] * fractions for i in range(K)])
-        defects = np.stack([lam_g[row:row + n] for row in self._defect_rows], axis=1)
+        fractions = (
+            np.arange(1, self.settings.samples_per_mode + 1) / self.settings.samples_per_mode
+        )
+        node_times = np.concatenate(
+            [[0.0]] + [bounds[i] + durations[i] * fractions for i in range(K)]
+        )
+        defects = np.stack([lam_g[row : row + n] for row in self._defect_rows], axis=1)
         status = str(stats.get("return_status", "unknown"))
         return Stage1Solution(
-            modes=self.modes, durations=durations, node_times=node_times, states=states, inputs=inputs,
+            modes=self.modes,
+            durations=durations,
+            node_times=node_times,
+            states=states,
+            inputs=inputs,
             nlp_cost=float(result["f"]) * self.settings.cost_scale,
             success=bool(stats.get("success", False)) or status == "Solved_To_Acceptable_Level",
-            status=status, iterations=int(stats.get("iter_count", -1)), solve_time=elapsed, backoff=b.copy(),
-            primal=w, lam_x=np.asarray(result["lam_x"]).reshape(-1), lam_g=lam_g, parameters=params,
-            initial_state=x0, settings=self.settings, defect_multipliers=defects)
+            status=status,
+            iterations=int(stats.get("iter_count", -1)),
+            solve_time=elapsed,
+            backoff=b.copy(),
+            primal=w,
+            lam_x=np.asarray(result["lam_x"]).reshape(-1),
+            lam_g=lam_g,
+            parameters=params,
+            initial_state=x0,
+            settings=self.settings,
+            defect_multipliers=defects,
+        )
 
     # ------------------------------------------------------------------ guesses
     def guess_from_trajectory(self, trajectory: Trajectory) -> Stage1Guess:
@@ -649,18 +813,23 @@ class Stage1Transcription:
                 knot_times = lo + durations[i] * np.arange(n_s) / n_s
             else:
                 knot_times = lo + durations[i] * np.arange(knots) / n_s
-            values = control.inputs[i].evaluate(np.clip(knot_times, lo, control.boundaries[i + 1]), "right")
+            values = control.inputs[i].evaluate(
+                np.clip(knot_times, lo, control.boundaries[i + 1]), "right"
+            )
             inputs.append(values[:, list(mode.active_inputs)].T)
         # Interpolate within each segment so that nodes at a switch take the segment's own value.
         states = np.zeros((sy.n_states, len(node_times)))
         for i in range(len(self.modes)):
             first, last = trajectory.segment_nodes[i]
-            times = trajectory.times[first:last + 1]
-            values = trajectory.states[first:last + 1]
+            times = trajectory.times[first : last + 1]
+            values = trajectory.states[first : last + 1]
             nodes = np.arange(i * n_s, (i + 1) * n_s + 1)
             for c in range(sy.n_states):
-                states[c, nodes] = np.interp(np.array(node_times)[nodes], times, values[:, c]) if times.size > 1 \
+                states[c, nodes] = (
+                    np.interp(np.array(node_times)[nodes], times, values[:, c])
+                    if times.size > 1
                     else values[0, c]
+                )
         return Stage1Guess(durations=durations.copy(), states=states, inputs=tuple(inputs))
 
 
@@ -669,7 +838,9 @@ def offset_states(K: int, n: int, M: int) -> int:
     return K + n * (M + 1)
 
 
-def transcription(system: SwitchedSystem, modes: tuple[int, ...], settings: Stage1Settings) -> Stage1Transcription:
+def transcription(
+    system: SwitchedSystem, modes: tuple[int, ...], settings: Stage1Settings
+) -> Stage1Transcription:
     """The cached transcription of ``modes`` for ``system`` (built once, solvers built lazily)."""
     key = ("stage1", tuple(int(q) for q in modes), settings)
     if key not in system.cache:

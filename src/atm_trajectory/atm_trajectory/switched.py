@@ -57,8 +57,14 @@ class Mode:
     def __post_init__(self) -> None:
         object.__setattr__(self, "nominal_input", np.asarray(self.nominal_input, dtype=float))
         lower, upper = (np.asarray(b, dtype=float).reshape(-1) for b in self.input_box)
-        if lower.shape != (len(self.active_inputs),) or upper.shape != lower.shape or np.any(lower > upper):
-            raise ValueError(f"mode {self.label}: input_box must give lower <= upper for each active input")
+        if (
+            lower.shape != (len(self.active_inputs),)
+            or upper.shape != lower.shape
+            or np.any(lower > upper)
+        ):
+            raise ValueError(
+                f"mode {self.label}: input_box must give lower <= upper for each active input"
+            )
         object.__setattr__(self, "input_box", (lower, upper))
 
     @property
@@ -71,8 +77,10 @@ class Mode:
             u = self.nominal_input.copy()
             u[list(self.active_inputs)] = active_values
             return u
-        parts = [active_values[self.active_inputs.index(i)] if i in self.active_inputs else float(v)
-                 for i, v in enumerate(self.nominal_input)]
+        parts = [
+            active_values[self.active_inputs.index(i)] if i in self.active_inputs else float(v)
+            for i, v in enumerate(self.nominal_input)
+        ]
         return ca.vertcat(*parts)
 
 
@@ -122,7 +130,9 @@ class SwitchedSystem:
         object.__setattr__(self, "cache", {})
         object.__setattr__(self, "state_scale", np.asarray(self.state_scale, dtype=float))
         object.__setattr__(self, "input_scale", np.asarray(self.input_scale, dtype=float))
-        if self.state_scale.shape != (self.n_states,) or self.input_scale.shape != (self.n_inputs,):
+        if self.state_scale.shape != (self.n_states,) or self.input_scale.shape != (
+            self.n_inputs,
+        ):
             raise ValueError("state_scale and input_scale must have one entry per state / input")
         if len(self.constraint_names) != self.state_constraints.size1_out(0):
             raise ValueError("one constraint name per state constraint is needed")
@@ -176,9 +186,15 @@ class PiecewiseQuadratic:
     def __post_init__(self) -> None:
         breaks = np.asarray(self.breaks, dtype=float).reshape(-1)
         coefficients = np.asarray(self.coefficients, dtype=float)
-        if coefficients.ndim != 3 or coefficients.shape[1] != 3 or coefficients.shape[0] != breaks.size - 1:
-            raise ValueError(f"coefficients must have shape (P, 3, m) for P = len(breaks) - 1, "
-                             f"got {coefficients.shape} for {breaks.size} breaks")
+        if (
+            coefficients.ndim != 3
+            or coefficients.shape[1] != 3
+            or coefficients.shape[0] != breaks.size - 1
+        ):
+            raise ValueError(
+                f"coefficients must have shape (P, 3, m) for P = len(breaks) - 1, "
+                f"got {coefficients.shape} for {breaks.size} breaks"
+            )
         if breaks.size < 2 or np.any(np.diff(breaks) < 0):
             raise ValueError("breaks must be non-decreasing with at least two entries")
         object.__setattr__(self, "breaks", breaks)
@@ -221,12 +237,17 @@ class PiecewiseQuadratic:
         return cls(breaks, coefficients)
 
     @classmethod
-    def hermite_simpson(cls, breaks: np.ndarray, node_values: np.ndarray, mid_values: np.ndarray) -> PiecewiseQuadratic:
-        """The quadratic through the node (P+1, m), midpoint (P, m) and node values of each piece."""
+    def hermite_simpson(
+        cls, breaks: np.ndarray, node_values: np.ndarray, mid_values: np.ndarray
+    ) -> PiecewiseQuadratic:
+        """The quadratic through the node (P+1, m), midpoint (P, m) and node values of each
+        piece."""
         u0 = np.atleast_2d(np.asarray(node_values, dtype=float))[:-1]
         u1 = np.atleast_2d(np.asarray(node_values, dtype=float))[1:]
         um = np.atleast_2d(np.asarray(mid_values, dtype=float))
-        coefficients = np.stack([u0, -3.0 * u0 + 4.0 * um - u1, 2.0 * u0 - 4.0 * um + 2.0 * u1], axis=1)
+        coefficients = np.stack(
+            [u0, -3.0 * u0 + 4.0 * um - u1, 2.0 * u0 - 4.0 * um + 2.0 * u1], axis=1
+        )
         return cls(breaks, coefficients)
 
     def _piece(self, t: np.ndarray, side: str) -> np.ndarray:
@@ -243,7 +264,9 @@ class PiecewiseQuadratic:
         t = np.atleast_1d(np.asarray(times, dtype=float))
         piece = self._piece(t, side)
         lengths = self.breaks[piece + 1] - self.breaks[piece]
-        s = np.where(lengths > 0, (t - self.breaks[piece]) / np.where(lengths > 0, lengths, 1.0), 0.0)
+        s = np.where(
+            lengths > 0, (t - self.breaks[piece]) / np.where(lengths > 0, lengths, 1.0), 0.0
+        )
         c = self.coefficients[piece]
         return c[:, 0] + c[:, 1] * s[:, None] + c[:, 2] * (s**2)[:, None]
 
@@ -274,7 +297,9 @@ class PiecewiseQuadratic:
                 s0 = s1 = 0.0
             c0, c1, c2 = self.coefficients[k]
             ds = s1 - s0
-            coefficients.append(np.stack([c0 + c1 * s0 + c2 * s0**2, (c1 + 2.0 * c2 * s0) * ds, c2 * ds**2]))
+            coefficients.append(
+                np.stack([c0 + c1 * s0 + c2 * s0**2, (c1 + 2.0 * c2 * s0) * ds, c2 * ds**2])
+            )
             breaks.append(b)
             if b >= end:
                 break
@@ -285,8 +310,10 @@ class PiecewiseQuadratic:
 
     def concatenate(self, other: PiecewiseQuadratic) -> PiecewiseQuadratic:
         """This signal followed by ``other`` (which must start where this one ends)."""
-        return PiecewiseQuadratic(np.concatenate([self.breaks, other.breaks[1:]]),
-                                  np.concatenate([self.coefficients, other.coefficients]))
+        return PiecewiseQuadratic(
+            np.concatenate([self.breaks, other.breaks[1:]]),
+            np.concatenate([self.coefficients, other.coefficients]),
+        )
 
 
 @dataclass(frozen=True)
@@ -343,7 +370,8 @@ class HybridControl:
         return self.inputs[self.segment_at(time, side)](time, side)
 
     def with_switch_time(self, index: int, time: float) -> HybridControl:
-        """Move boundary ``index`` (1..K-1, i.e. switch s_index) to ``time`` keeping mu(t) (Prop. 2.1).
+        """Move boundary ``index`` (1..K-1, i.e. switch s_index) to ``time`` keeping mu(t) (Prop.
+        2.1).
 
         The segment that grows takes over the input of its neighbour on the interval it
         gains, so the input as a function of time is unchanged.
@@ -377,23 +405,37 @@ class HybridControl:
         start = min(max(time - 0.5 * duration, 0.0), tf - duration)
         return start, start + duration
 
-    def insert(self, mode: int, time: float, duration: float, input_value: np.ndarray) -> HybridControl:
+    def insert(
+        self, mode: int, time: float, duration: float, input_value: np.ndarray
+    ) -> HybridControl:
         """rho(lambda): insert ``mode`` with constant input ``input_value`` (m,) (section 2.4).
 
         Everything outside the insertion window keeps its mode and mu(t); t_f is unchanged.
         """
         start, end = self.insertion_window(time, duration)
         modes, boundaries, inputs = [], [0.0], []
-        pieces = [(q, self.boundaries[i], min(self.boundaries[i + 1], start), self.inputs[i])
-                  for i, q in enumerate(self.modes)]
-        pieces.append((int(mode), start, end, PiecewiseQuadratic.constant(np.asarray(input_value, dtype=float),
-                                                                          start, end)))
-        pieces += [(q, max(self.boundaries[i], end), self.boundaries[i + 1], self.inputs[i])
-                   for i, q in enumerate(self.modes)]
+        pieces = [
+            (q, self.boundaries[i], min(self.boundaries[i + 1], start), self.inputs[i])
+            for i, q in enumerate(self.modes)
+        ]
+        pieces.append(
+            (
+                int(mode),
+                start,
+                end,
+                PiecewiseQuadratic.constant(np.asarray(input_value, dtype=float), start, end),
+            )
+        )
+        pieces += [
+            (q, max(self.boundaries[i], end), self.boundaries[i + 1], self.inputs[i])
+            for i, q in enumerate(self.modes)
+        ]
         for q, lo, hi, signal in pieces:
             if hi > lo:  # segments of zero length carry no time
                 modes.append(q)
-                inputs.append(signal if (lo, hi) == (signal.start, signal.end) else signal.restrict(lo, hi))
+                inputs.append(
+                    signal if (lo, hi) == (signal.start, signal.end) else signal.restrict(lo, hi)
+                )
                 boundaries.append(hi)
         if not modes:  # a control of zero length
             return self
@@ -401,7 +443,11 @@ class HybridControl:
 
     def merged(self) -> HybridControl:
         """Neighbouring segments of the same mode joined into one."""
-        modes, boundaries, inputs = [self.modes[0]], [self.boundaries[0], self.boundaries[1]], [self.inputs[0]]
+        modes, boundaries, inputs = (
+            [self.modes[0]],
+            [self.boundaries[0], self.boundaries[1]],
+            [self.inputs[0]],
+        )
         for i in range(1, len(self.modes)):
             if self.modes[i] == modes[-1]:
                 inputs[-1] = inputs[-1].concatenate(self.inputs[i])
@@ -413,7 +459,8 @@ class HybridControl:
         return HybridControl(tuple(modes), np.array(boundaries), tuple(inputs))
 
     def pruned(self, min_duration: float) -> HybridControl:
-        """Segments shorter than ``min_duration`` [s] removed (their time given to a neighbour), merged.
+        """Segments shorter than ``min_duration`` [s] removed (their time given to a neighbour),
+        merged.
 
         The trajectory changes by O(min_duration); used to drop modes Stage 1 shrank to
         (almost) nothing, as the thesis's (2,3,2) -> (3,2) in case study 2.
@@ -430,6 +477,8 @@ class HybridControl:
             signal = self.inputs[i]
             # The kept segment absorbs the removed ones after it by extending its own input.
             modes.append(self.modes[i])
-            inputs.append(signal.restrict(lo, hi) if (lo, hi) != (signal.start, signal.end) else signal)
+            inputs.append(
+                signal.restrict(lo, hi) if (lo, hi) != (signal.start, signal.end) else signal
+            )
             boundaries.append(hi)
         return HybridControl(tuple(modes), np.array(boundaries), tuple(inputs)).merged()

@@ -15,8 +15,8 @@ from .simulate import (
     constraint_sensitivities,
     costates,
     evaluate_dynamics,
-    step_jacobians,
     evaluate_running_cost,
+    step_jacobians,
 )
 from .switched import SwitchedSystem
 
@@ -39,11 +39,13 @@ class SwitchTimeGradient:
         return self.forward
 
 
-def switch_time_gradient(system: SwitchedSystem, trajectory: Trajectory,
-                         costate: np.ndarray | None = None) -> SwitchTimeGradient:
+def switch_time_gradient(
+    system: SwitchedSystem, trajectory: Trajectory, costate: np.ndarray | None = None
+) -> SwitchTimeGradient:
     """Prop. 2.1: derivatives of J(s, mu) with respect to the switch times, mu(t) held fixed.
 
-    Delta f(s_i+-) = f_{sigma_{i-1}}(x(s_i), mu(s_i+-)) - f_{sigma_i}(x(s_i), mu(s_i+-)) (Eq. 2.13).
+    Delta f(s_i+-) = f_{sigma_{i-1}}(x(s_i), mu(s_i+-)) - f_{sigma_i}(x(s_i), mu(s_i+-)) (Eq.
+    2.13).
 
     Args:
         system: the switched system.
@@ -65,14 +67,22 @@ def switch_time_gradient(system: SwitchedSystem, trajectory: Trajectory,
         u_plus = control.inputs[i](s, "right")
         u_minus = control.inputs[i - 1](s, "left")
         p = p_nodes[node]
-        df_plus = evaluate_dynamics(system, before, x, u_plus, parameters)[0] - \
-            evaluate_dynamics(system, after, x, u_plus, parameters)[0]
-        dl_plus = evaluate_running_cost(system, before, x, u_plus, parameters)[0] - \
-            evaluate_running_cost(system, after, x, u_plus, parameters)[0]
-        df_minus = evaluate_dynamics(system, before, x, u_minus, parameters)[0] - \
-            evaluate_dynamics(system, after, x, u_minus, parameters)[0]
-        dl_minus = evaluate_running_cost(system, before, x, u_minus, parameters)[0] - \
-            evaluate_running_cost(system, after, x, u_minus, parameters)[0]
+        df_plus = (
+            evaluate_dynamics(system, before, x, u_plus, parameters)[0]
+            - evaluate_dynamics(system, after, x, u_plus, parameters)[0]
+        )
+        dl_plus = (
+            evaluate_running_cost(system, before, x, u_plus, parameters)[0]
+            - evaluate_running_cost(system, after, x, u_plus, parameters)[0]
+        )
+        df_minus = (
+            evaluate_dynamics(system, before, x, u_minus, parameters)[0]
+            - evaluate_dynamics(system, after, x, u_minus, parameters)[0]
+        )
+        dl_minus = (
+            evaluate_running_cost(system, before, x, u_minus, parameters)[0]
+            - evaluate_running_cost(system, after, x, u_minus, parameters)[0]
+        )
         forward.append(p @ df_plus + dl_plus)
         backward.append(-(p @ df_minus + dl_minus))
     return SwitchTimeGradient(np.array(forward), np.array(backward))
@@ -111,9 +121,15 @@ def interpolate_nodes(times: np.ndarray, values: np.ndarray, t: float) -> np.nda
     return (1.0 - w) * values[j] + w * values[j + 1]
 
 
-def insertion_derivatives(system: SwitchedSystem, trajectory: Trajectory, mode: int, time: float,
-                          input_value: np.ndarray, points: list[tuple[int, int]] = (),
-                          costate: np.ndarray | None = None) -> InsertionDerivatives:
+def insertion_derivatives(
+    system: SwitchedSystem,
+    trajectory: Trajectory,
+    mode: int,
+    time: float,
+    input_value: np.ndarray,
+    points: list[tuple[int, int]] = (),
+    costate: np.ndarray | None = None,
+) -> InsertionDerivatives:
     """Prop. 2.4 for one insertion, with the state and costate interpolated at t_hat.
 
     Args:
@@ -144,26 +160,34 @@ def insertion_derivatives(system: SwitchedSystem, trajectory: Trajectory, mode: 
     q_minus, q_plus = control.mode_at(t_eval, side_minus), control.mode_at(t_eval, side_plus)
     u_minus, u_plus = control.input_at(t_eval, side_minus), control.input_at(t_eval, side_plus)
     u_hat = np.asarray(input_value, dtype=float)
-    delta_f = (evaluate_dynamics(system, mode, x, u_hat, params)[0]
-               - 0.5 * evaluate_dynamics(system, q_minus, x, u_minus, params)[0]
-               - 0.5 * evaluate_dynamics(system, q_plus, x, u_plus, params)[0])
-    delta_l = float(evaluate_running_cost(system, mode, x, u_hat, params)[0]
-                    - 0.5 * evaluate_running_cost(system, q_minus, x, u_minus, params)[0]
-                    - 0.5 * evaluate_running_cost(system, q_plus, x, u_plus, params)[0])
+    delta_f = (
+        evaluate_dynamics(system, mode, x, u_hat, params)[0]
+        - 0.5 * evaluate_dynamics(system, q_minus, x, u_minus, params)[0]
+        - 0.5 * evaluate_dynamics(system, q_plus, x, u_plus, params)[0]
+    )
+    delta_l = float(
+        evaluate_running_cost(system, mode, x, u_hat, params)[0]
+        - 0.5 * evaluate_running_cost(system, q_minus, x, u_minus, params)[0]
+        - 0.5 * evaluate_running_cost(system, q_plus, x, u_plus, params)[0]
+    )
     points = list(points)
     terms = np.zeros(len(points))
     if points:
         nu = constraint_sensitivities(system, trajectory, points)
         for column, (_, node) in enumerate(points):
             if trajectory.times[node] > t_eval:
-                terms[column] = interpolate_nodes(trajectory.times, nu[:, :, column], t_eval) @ delta_f
+                terms[column] = (
+                    interpolate_nodes(trajectory.times, nu[:, :, column], t_eval) @ delta_f
+                )
     # grad_eta psi(t_f) = phi(t_f, t_hat) Delta_eta f (Prop. 2.4a), by forward propagation
     # through the RK4 step Jacobians from the node at (or just before) t_hat.
     variation = delta_f.copy()
     last = trajectory.times.size - 1
     if last > 0:
         A, _ = step_jacobians(system, trajectory)
-        start = int(np.clip(np.searchsorted(trajectory.times, t_eval, side="right") - 1, 0, last - 1))
+        start = int(
+            np.clip(np.searchsorted(trajectory.times, t_eval, side="right") - 1, 0, last - 1)
+        )
         span = trajectory.times[start + 1] - trajectory.times[start]
         w = 0.0 if span <= 0 else (t_eval - trajectory.times[start]) / span
 
@@ -174,5 +198,10 @@ def insertion_derivatives(system: SwitchedSystem, trajectory: Trajectory, mode: 
             return v
 
         variation = (1.0 - w) * propagate(start) + w * propagate(start + 1)
-    return InsertionDerivatives(delta_f=delta_f, delta_l=delta_l, cost=float(p @ delta_f + delta_l),
-                                constraint_terms=terms, state_variation_final=variation)
+    return InsertionDerivatives(
+        delta_f=delta_f,
+        delta_l=delta_l,
+        cost=float(p @ delta_f + delta_l),
+        constraint_terms=terms,
+        state_variation_final=variation,
+    )

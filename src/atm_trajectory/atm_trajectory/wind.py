@@ -25,7 +25,9 @@ def monomial_exponents(degree: int) -> np.ndarray:
     """Exponents (i, j) of u^i v^j in graded order, shape ((degree+1)(degree+2)/2, 2)."""
     if degree < 0:
         raise ValueError(f"polynomial degree must be >= 0, got {degree}")
-    return np.array([(total - j, j) for total in range(degree + 1) for j in range(total + 1)], dtype=int)
+    return np.array(
+        [(total - j, j) for total in range(degree + 1) for j in range(total + 1)], dtype=int
+    )
 
 
 def n_coefficients(degree: int) -> int:
@@ -60,7 +62,9 @@ class WindField:
         for name in ("east_coefficients", "north_coefficients"):
             values = np.asarray(getattr(self, name), dtype=float).reshape(-1)
             if values.shape != (expected,) or not np.all(np.isfinite(values)):
-                raise ValueError(f"{name} of a degree-{self.degree} wind needs {expected} finite coefficients")
+                raise ValueError(
+                    f"{name} of a degree-{self.degree} wind needs {expected} finite coefficients"
+                )
             object.__setattr__(self, name, values)
         object.__setattr__(self, "origin", (float(self.origin[0]), float(self.origin[1])))
 
@@ -71,15 +75,29 @@ class WindField:
 
     @classmethod
     def from_simulator(cls, wind_model: Any, time: float = 0.0) -> WindField:
-        """The deterministic part of an ``atm_common.wind.WindModel`` at ``time`` [s] (duck-typed)."""
+        """The deterministic part of an ``atm_common.wind.WindModel`` at ``time`` [s]
+        (duck-typed)."""
         polynomial = wind_model.polynomial_at(time)
-        return cls(tuple(wind_model.origin), float(wind_model.length_scale), int(polynomial.degree),
-                   np.asarray(polynomial.east_coefficients), np.asarray(polynomial.north_coefficients))
+        return cls(
+            tuple(wind_model.origin),
+            float(wind_model.length_scale),
+            int(polynomial.degree),
+            np.asarray(polynomial.east_coefficients),
+            np.asarray(polynomial.north_coefficients),
+        )
 
     @classmethod
-    def fit(cls, wind: Callable[[np.ndarray], np.ndarray], domain: tuple[float, float, float, float],
-            degree: int, origin: tuple[float, float], length_scale: float, samples: int = 25) -> WindField:
-        """Least-squares polynomial fit of a wind function over a box (how the thesis fitted RUC data).
+    def fit(
+        cls,
+        wind: Callable[[np.ndarray], np.ndarray],
+        domain: tuple[float, float, float, float],
+        degree: int,
+        origin: tuple[float, float],
+        length_scale: float,
+        samples: int = 25,
+    ) -> WindField:
+        """Least-squares polynomial fit of a wind function over a box (how the thesis fitted RUC
+        data).
 
         Args:
             wind: positions (k, 2) [m] -> wind (k, 2) [m/s].
@@ -88,7 +106,9 @@ class WindField:
             origin, length_scale: the normalisation [m].
             samples: grid points per axis.
         """
-        east, north = np.meshgrid(np.linspace(domain[0], domain[1], samples), np.linspace(domain[2], domain[3], samples))
+        east, north = np.meshgrid(
+            np.linspace(domain[0], domain[1], samples), np.linspace(domain[2], domain[3], samples)
+        )
         points = np.stack([east.ravel(), north.ravel()], axis=1)
         values = np.asarray(wind(points), dtype=float)
         basis = _monomials_numpy((points - np.asarray(origin)) / length_scale, degree)
@@ -100,20 +120,33 @@ class WindField:
         if degree < self.degree:
             raise ValueError("cannot pad to a lower degree")
         extra = n_coefficients(degree) - n_coefficients(self.degree)
-        return WindField(self.origin, self.length_scale, degree, np.concatenate([self.east_coefficients, np.zeros(extra)]),
-                         np.concatenate([self.north_coefficients, np.zeros(extra)]))
+        return WindField(
+            self.origin,
+            self.length_scale,
+            degree,
+            np.concatenate([self.east_coefficients, np.zeros(extra)]),
+            np.concatenate([self.north_coefficients, np.zeros(extra)]),
+        )
 
     def velocity(self, positions: np.ndarray) -> np.ndarray:
         """Wind at horizontal positions (k, 2) [m] -> (k, 2) [m/s] (east, north)."""
         points = np.atleast_2d(np.asarray(positions, dtype=float))[:, :2]
-        basis = _monomials_numpy((points - np.asarray(self.origin)) / self.length_scale, self.degree)
+        basis = _monomials_numpy(
+            (points - np.asarray(self.origin)) / self.length_scale, self.degree
+        )
         return np.stack([basis @ self.east_coefficients, basis @ self.north_coefficients], axis=1)
 
     def parameter_vector(self) -> np.ndarray:
         """[origin (2), length_scale, east (15), north (15)] at MAX_DEGREE, shape (33,)."""
         full = self.padded(MAX_DEGREE)
-        return np.concatenate([np.asarray(self.origin), [self.length_scale], full.east_coefficients,
-                               full.north_coefficients])
+        return np.concatenate(
+            [
+                np.asarray(self.origin),
+                [self.length_scale],
+                full.east_coefficients,
+                full.north_coefficients,
+            ]
+        )
 
 
 #: Length of WindField.parameter_vector().

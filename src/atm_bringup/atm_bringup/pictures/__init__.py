@@ -54,19 +54,53 @@ import sys
 from pathlib import Path
 
 from .common import KNOT, LOG, Recording, Tracks, clock, seconds
-from .conflicts import DEFAULT_TABLE, ConflictPair, ConflictsDrawing, conflict_pairs, render_conflicts
+from .conflicts import (
+    DEFAULT_TABLE,
+    ConflictPair,
+    ConflictsDrawing,
+    conflict_pairs,
+    render_conflicts,
+)
 from .runway import RunwayDrawing, render_runway
-from .trajectory import PlanDrawn, RingDrawn, TrajectoryDrawing, distinct_plans, ellipse_outline, render_trajectory
+from .trajectory import (
+    PlanDrawn,
+    RingDrawn,
+    TrajectoryDrawing,
+    distinct_plans,
+    ellipse_outline,
+    render_trajectory,
+)
 
 __all__ = [
-    "ConflictPair", "ConflictsDrawing", "PlanDrawn", "Recording", "RingDrawn", "RunwayDrawing", "Tracks",
-    "TrajectoryDrawing", "clock", "conflict_pairs", "distinct_plans", "draw", "ellipse_outline", "main", "render",
-    "render_conflicts", "render_runway", "render_trajectory", "seconds",
+    "ConflictPair",
+    "ConflictsDrawing",
+    "PlanDrawn",
+    "Recording",
+    "RingDrawn",
+    "RunwayDrawing",
+    "Tracks",
+    "TrajectoryDrawing",
+    "clock",
+    "conflict_pairs",
+    "distinct_plans",
+    "draw",
+    "ellipse_outline",
+    "main",
+    "render",
+    "render_conflicts",
+    "render_runway",
+    "render_trajectory",
+    "seconds",
 ]
 
 
-def draw(bag: Path, out_dir: Path, conflict_table: Path | None = None, alert_threshold: float | None = None,
-         closing_speed: float | None = None) -> dict[str, ConflictsDrawing | TrajectoryDrawing | RunwayDrawing]:
+def draw(
+    bag: Path,
+    out_dir: Path,
+    conflict_table: Path | None = None,
+    alert_threshold: float | None = None,
+    closing_speed: float | None = None,
+) -> dict[str, ConflictsDrawing | TrajectoryDrawing | RunwayDrawing]:
     """Write the pictures of a recording into ``out_dir``; what each drew, by file name.
 
     Args:
@@ -92,13 +126,19 @@ def draw(bag: Path, out_dir: Path, conflict_table: Path | None = None, alert_thr
         LOG.info("reading %s: %s", bag, ", ".join(sorted(recording.topics())) or "no messages")
         tracks = Tracks.from_recording(recording)
         for name, make in (
-                ("conflicts.png", lambda p: render_conflicts(recording, tracks, p, conflict_table, closing_speed,
-                                                             alert_threshold)),
-                ("trajectory.png", lambda p: render_trajectory(recording, tracks, p)),
-                ("runway.png", lambda p: render_runway(recording, p))):
+            (
+                "conflicts.png",
+                lambda p: render_conflicts(
+                    recording, tracks, p, conflict_table, closing_speed, alert_threshold
+                ),
+            ),
+            ("trajectory.png", lambda p: render_trajectory(recording, tracks, p)),
+            ("runway.png", lambda p: render_runway(recording, p)),
+        ):
             try:
                 result = make(out_dir / name)
-            except Exception as error:  # noqa: BLE001 -- one picture failing must not cost the others
+            # one picture failing must not cost the others
+            except Exception as error:  # noqa: BLE001
                 LOG.error("%s failed: %s: %s", name, type(error).__name__, error)
                 continue
             if result is not None:
@@ -108,29 +148,54 @@ def draw(bag: Path, out_dir: Path, conflict_table: Path | None = None, alert_thr
     return drawn
 
 
-def render(bag: Path, out_dir: Path, conflict_table: Path | None = None, alert_threshold: float | None = None,
-           closing_speed: float | None = None) -> list[Path]:
-    """The PNGs :func:`draw` writes, in the order conflicts, trajectory, runway (skipped ones left out)."""
-    return [drawing.path for drawing in draw(bag, out_dir, conflict_table, alert_threshold, closing_speed).values()]
+def render(
+    bag: Path,
+    out_dir: Path,
+    conflict_table: Path | None = None,
+    alert_threshold: float | None = None,
+    closing_speed: float | None = None,
+) -> list[Path]:
+    """The PNGs :func:`draw` writes, in the order conflicts, trajectory, runway (skipped ones left
+    out)."""
+    return [
+        drawing.path
+        for drawing in draw(bag, out_dir, conflict_table, alert_threshold, closing_speed).values()
+    ]
 
 
 def main(argv: list[str] | None = None) -> None:
     """Entry point of ``pictures BAG [--out DIR] ...``."""
     parser = argparse.ArgumentParser(prog="pictures", description=__doc__.splitlines()[0])
     parser.add_argument("bag", type=Path, help="rosbag2 folder or .mcap file")
-    parser.add_argument("--out", type=Path, help="folder for the PNGs (default: the folder holding the bag)")
-    parser.add_argument("--conflict-table", type=Path, help=f"conflict-probe table file (default: {DEFAULT_TABLE})")
-    parser.add_argument("--alert-threshold", type=float,
-                        help="reach_avoid's alert_threshold of the run: advised pairs above it are conflicts "
-                             "(default: the node's default)")
-    parser.add_argument("--closing-speed", type=float, help="closing speed of the conflict slice [kt] (default: "
-                                                            "the most dangerous pair's when it was most endangered)")
+    parser.add_argument(
+        "--out", type=Path, help="folder for the PNGs (default: the folder holding the bag)"
+    )
+    parser.add_argument(
+        "--conflict-table", type=Path, help=f"conflict-probe table file (default: {DEFAULT_TABLE})"
+    )
+    parser.add_argument(
+        "--alert-threshold",
+        type=float,
+        help="reach_avoid's alert_threshold of the run: advised pairs above it are conflicts "
+        "(default: the node's default)",
+    )
+    parser.add_argument(
+        "--closing-speed",
+        type=float,
+        help="closing speed of the conflict slice [kt] (default: "
+        "the most dangerous pair's when it was most endangered)",
+    )
     arguments = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="[pictures] %(message)s", stream=sys.stdout)
     out = arguments.out or arguments.bag.resolve().parent
     try:
-        written = render(arguments.bag, out, arguments.conflict_table, arguments.alert_threshold,
-                         None if arguments.closing_speed is None else arguments.closing_speed * KNOT)
+        written = render(
+            arguments.bag,
+            out,
+            arguments.conflict_table,
+            arguments.alert_threshold,
+            None if arguments.closing_speed is None else arguments.closing_speed * KNOT,
+        )
     except ValueError as error:
         LOG.error("%s", error)
         sys.exit(2)

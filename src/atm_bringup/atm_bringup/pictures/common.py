@@ -1,4 +1,5 @@
-"""What every picture of a recorded run shares: reading the bag, the aircraft tracks, figures and clock axes."""
+"""What every picture of a recorded run shares: reading the bag, the aircraft tracks, figures and
+clock axes."""
 
 from __future__ import annotations
 
@@ -15,7 +16,8 @@ LOG = logging.getLogger("atm_bringup.pictures")
 KM = 1000.0
 MINUTE = 60.0
 KNOT = 1852.0 / 3600.0
-EN_ROUTE_MODES = (1, 2, 3, 7)   # AircraftState CONTROL_SPEED, CONTROL_HEADING, CONTROL_ALTITUDE, LATERAL_NAVIGATION
+# AircraftState CONTROL_SPEED, CONTROL_HEADING, CONTROL_ALTITUDE, LATERAL_NAVIGATION
+EN_ROUTE_MODES = (1, 2, 3, 7)
 DPI = 110
 
 
@@ -31,7 +33,8 @@ def clock(time: float) -> str:
 
 
 def figure(width: float, height: float, layout: str | None = "constrained"):
-    """A matplotlib figure on the Agg canvas (width, height [in]): no pyplot state, no display needed."""
+    """A matplotlib figure on the Agg canvas (width, height [in]): no pyplot state, no display
+    needed."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -45,7 +48,10 @@ def clock_axis(axis, low: float, high: float) -> None:
     from matplotlib.ticker import FuncFormatter, MultipleLocator
 
     span = max(high - low, MINUTE)
-    step = next((m for m in (1, 2, 5, 10, 15, 30, 60, 120, 240) if span / (m * MINUTE) <= 10), 480) * MINUTE
+    step = (
+        next((m for m in (1, 2, 5, 10, 15, 30, 60, 120, 240) if span / (m * MINUTE) <= 10), 480)
+        * MINUTE
+    )
     axis.set_major_locator(MultipleLocator(step))
     axis.set_major_formatter(FuncFormatter(lambda value, _: clock(value)))
 
@@ -76,12 +82,22 @@ class Recording:
             if connection.msgtype in self.typestore.fielddefs:
                 continue
             try:
-                types = get_types_from_msg(connection.msgdef.data, connection.msgtype) if connection.msgdef.data \
+                types = (
+                    get_types_from_msg(connection.msgdef.data, connection.msgtype)
+                    if connection.msgdef.data
                     else {connection.msgtype: fallback.fielddefs[connection.msgtype]}
-                self.typestore.register({k: v for k, v in types.items() if k not in self.typestore.fielddefs})
-            except Exception as error:  # noqa: BLE001 -- an undecodable topic is left out, not fatal
-                LOG.info("%s (%s): no usable message definition (%s); topic ignored", connection.topic,
-                         connection.msgtype, error)
+                )
+                self.typestore.register(
+                    {k: v for k, v in types.items() if k not in self.typestore.fielddefs}
+                )
+            # an undecodable topic is left out, not fatal
+            except Exception as error:  # noqa: BLE001
+                LOG.info(
+                    "%s (%s): no usable message definition (%s); topic ignored",
+                    connection.topic,
+                    connection.msgtype,
+                    error,
+                )
         self._cache: dict[str, list[tuple[float, Any]]] = {}
 
     def topics(self) -> set[str]:
@@ -89,17 +105,32 @@ class Recording:
         return {c.topic for c in self.reader.connections if c.msgcount > 0}
 
     def messages(self, topic: str) -> list[tuple[float, Any]]:
-        """(bag timestamp [s], message) of ``topic`` in time order; [] when absent or undecodable."""
+        """(bag timestamp [s], message) of ``topic`` in time order; [] when absent or
+        undecodable."""
         if topic not in self._cache:
-            connections = [c for c in self.reader.connections
-                           if c.topic == topic and c.msgtype in self.typestore.fielddefs]
+            connections = [
+                c
+                for c in self.reader.connections
+                if c.topic == topic and c.msgtype in self.typestore.fielddefs
+            ]
             decoded = []
             if connections:
                 for connection, stamp, data in self.reader.messages(connections=connections):
                     try:
-                        decoded.append((stamp * 1e-9, self.typestore.deserialize_cdr(data, connection.msgtype)))
-                    except Exception as error:  # noqa: BLE001 -- one damaged message does not spoil a picture
-                        LOG.info("%s: a message at %.1f s does not decode (%s); skipped", topic, stamp * 1e-9, error)
+                        decoded.append(
+                            (
+                                stamp * 1e-9,
+                                self.typestore.deserialize_cdr(data, connection.msgtype),
+                            )
+                        )
+                    # one damaged message does not spoil a picture
+                    except Exception as error:  # noqa: BLE001
+                        LOG.info(
+                            "%s: a message at %.1f s does not decode (%s); skipped",
+                            topic,
+                            stamp * 1e-9,
+                            error,
+                        )
             self._cache[topic] = decoded
         return self._cache[topic]
 
@@ -121,14 +152,23 @@ class Tracks:
     states: dict[str, np.ndarray]
 
     @classmethod
-    def from_recording(cls, recording: Recording) -> "Tracks":
+    def from_recording(cls, recording: Recording) -> Tracks:
         rows: dict[str, list[tuple]] = defaultdict(list)
         for _, message in recording.messages("/aircraft_states"):
             stamp = seconds(message.header.stamp)
             for aircraft in message.aircraft:
                 p = aircraft.position
-                rows[aircraft.callsign].append((stamp, p.x, p.y, p.z, aircraft.heading, aircraft.flight_mode,
-                                                aircraft.true_airspeed))
+                rows[aircraft.callsign].append(
+                    (
+                        stamp,
+                        p.x,
+                        p.y,
+                        p.z,
+                        aircraft.heading,
+                        aircraft.flight_mode,
+                        aircraft.true_airspeed,
+                    )
+                )
         times, states = {}, {}
         for callsign, values in rows.items():
             array = np.array(values, dtype=float)

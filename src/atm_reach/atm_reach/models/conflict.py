@@ -16,7 +16,8 @@ Eq. 3.30: ``(w1, w2) ~ N(0, 2 s_w^2 (1 - h(|x|)) I)`` with ``h(r) = exp(-beta r)
 Noise readings (the thesis is ambiguous about both; the defaults match ``atm_sim``):
 
 * ``sigma = 0.73`` is read as a per-axis wind-*velocity* standard deviation [km/min]
-  held over one step, so ``s_w = dt sigma`` = 73 m (``atm_common.wind.relative_displacement_covariance``:
+  held over one step, so ``s_w = dt sigma`` = 73 m
+      (``atm_common.wind.relative_displacement_covariance``:
   ``2 (dt sigma)^2 (1 - h) I``). The other reading, ``sigma dB`` as a Brownian motion with
   ``sigma`` in km/sqrt(min), gives ``s_w = sigma sqrt(dt)`` = 231 m per step, 3.2x wider.
 * ``sigma_a = 0.26`` is read as a turn-rate standard deviation [rad/min], so
@@ -45,14 +46,21 @@ effect near the conflict boundary (see the benchmark's grid-refinement study).
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass, replace
-from typing import Callable
 
 import numpy as np
 
 from ..dp import DPResult, complementary_reach
 from ..grid import Axis, Grid
-from ..kernels import Integration, axis_window, circulant, circulant_tail, identity_window, product_csr
+from ..kernels import (
+    Integration,
+    axis_window,
+    circulant,
+    circulant_tail,
+    identity_window,
+    product_csr,
+)
 
 KM = 1000.0
 MINUTE = 60.0
@@ -123,21 +131,34 @@ class ConflictParameters:
         Integration(self.heading_integration)
         if self.time_step <= 0 or self.horizon_steps < 0 or self.protected_radius <= 0:
             raise ValueError("time_step and protected_radius must be positive, horizon_steps >= 0")
-        if self.wind_displacement_std < 0 or self.heading_noise_std < 0 or self.correlation_decay < 0:
+        if (
+            self.wind_displacement_std < 0
+            or self.heading_noise_std < 0
+            or self.correlation_decay < 0
+        ):
             raise ValueError("noise scales and the correlation decay must be non-negative")
         if not 0.0 <= self.exit_value <= 1.0:
             raise ValueError(f"exit_value must lie in [0, 1], got {self.exit_value}")
         if len(self.shape) != 3 or min(self.shape) < 2:
             raise ValueError(f"shape must be three axis sizes >= 2, got {self.shape}")
         if self.window == 0:
-            object.__setattr__(self, "window", 3 if Integration(self.integration) is Integration.CELL else 4)
+            object.__setattr__(
+                self, "window", 3 if Integration(self.integration) is Integration.CELL else 4
+            )
         if self.window < 2:
             raise ValueError("the position kernel window needs at least 2 nodes")
 
     @classmethod
-    def thesis(cls, sigma: float = 0.73, sigma_a: float = 0.26, sigma_reading: str = "held_velocity",
-               sigma_a_reading: str = "turn_rate_std", **overrides) -> "ConflictParameters":
-        """Section 3.4's parameters, with sigma [km/min or km/sqrt(min)] and sigma_a read as stated.
+    def thesis(
+        cls,
+        sigma: float = 0.73,
+        sigma_a: float = 0.26,
+        sigma_reading: str = "held_velocity",
+        sigma_a_reading: str = "turn_rate_std",
+        **overrides,
+    ) -> ConflictParameters:
+        """Section 3.4's parameters, with sigma [km/min or km/sqrt(min)] and sigma_a read as
+        stated.
 
         Args:
             sigma: the thesis's wind sigma (0.73).
@@ -153,25 +174,41 @@ class ConflictParameters:
         dt_min = overrides.get("time_step", cls.time_step) / MINUTE
         wind = sigma * KM * (dt_min if sigma_reading == "held_velocity" else np.sqrt(dt_min))
         heading = sigma_a * dt_min if sigma_a_reading == "turn_rate_std" else sigma_a
-        fields = dict(wind_displacement_std=float(wind), heading_noise_std=float(heading),
-                      sigma_reading=sigma_reading, sigma_a_reading=sigma_a_reading)
+        fields = dict(
+            wind_displacement_std=float(wind),
+            heading_noise_std=float(heading),
+            sigma_reading=sigma_reading,
+            sigma_a_reading=sigma_a_reading,
+        )
         fields.update(overrides)
         return cls(**fields)
 
-    def small(self) -> "ConflictParameters":
-        """A reduced variant for tests: 1.2 min horizon on [-7, 13] x [-7, 7] km at the thesis's resolution."""
-        return replace(self, horizon_steps=12, x1_bounds=(-7.0 * KM, 13.0 * KM), x2_bounds=(-7.0 * KM, 7.0 * KM),
-                       shape=(67, 47, 65))
+    def small(self) -> ConflictParameters:
+        """A reduced variant for tests: 1.2 min horizon on [-7, 13] x [-7, 7] km at the thesis's
+        resolution."""
+        return replace(
+            self,
+            horizon_steps=12,
+            x1_bounds=(-7.0 * KM, 13.0 * KM),
+            x2_bounds=(-7.0 * KM, 7.0 * KM),
+            shape=(67, 47, 65),
+        )
 
-    def deterministic(self) -> "ConflictParameters":
+    def deterministic(self) -> ConflictParameters:
         """The noise-free limit (Fig. 3.4(b)), CELL-integrated on every axis.
 
         Without noise the CELL kernel moves each node to the node nearest its successor,
         a deterministic game on the nodes whose values are 0 or 1 (the deterministic
         reachable set); a LINEAR heading would split the mass between two headings.
         """
-        return replace(self, wind_displacement_std=0.0, heading_noise_std=0.0, integration="cell",
-                       heading_integration="cell", window=3)
+        return replace(
+            self,
+            wind_displacement_std=0.0,
+            heading_noise_std=0.0,
+            integration="cell",
+            heading_integration="cell",
+            window=3,
+        )
 
     def to_dict(self) -> dict:
         data = asdict(self)
@@ -181,7 +218,7 @@ class ConflictParameters:
         return data
 
     @classmethod
-    def from_dict(cls, data: dict) -> "ConflictParameters":
+    def from_dict(cls, data: dict) -> ConflictParameters:
         return cls(**data)
 
     @property
@@ -193,13 +230,21 @@ class ConflictParameters:
 def conflict_grid(parameters: ConflictParameters) -> Grid:
     """The (x1 [m], x2 [m], x3 [rad]) grid; x3 periodic on [0, 2 pi)."""
     n1, n2, n3 = parameters.shape
-    return Grid((Axis(*parameters.x1_bounds, n1, name="x1", unit="m"),
-                 Axis(*parameters.x2_bounds, n2, name="x2", unit="m"),
-                 Axis(0.0, 2.0 * np.pi, n3, periodic=True, name="x3", unit="rad")))
+    return Grid(
+        (
+            Axis(*parameters.x1_bounds, n1, name="x1", unit="m"),
+            Axis(*parameters.x2_bounds, n2, name="x2", unit="m"),
+            Axis(0.0, 2.0 * np.pi, n3, periodic=True, name="x3", unit="rad"),
+        )
+    )
 
 
-def relative_step(states: np.ndarray, own_turn: np.ndarray | float, intruder_turn: np.ndarray | float,
-                  parameters: ConflictParameters) -> np.ndarray:
+def relative_step(
+    states: np.ndarray,
+    own_turn: np.ndarray | float,
+    intruder_turn: np.ndarray | float,
+    parameters: ConflictParameters,
+) -> np.ndarray:
     """The deterministic part ``f(x, a, d)`` of Eq. 3.29.
 
     Args:
@@ -212,15 +257,25 @@ def relative_step(states: np.ndarray, own_turn: np.ndarray | float, intruder_tur
     """
     dt = parameters.time_step
     x1, x2, x3 = states[..., 0], states[..., 1], states[..., 2]
-    return np.stack([x1 + dt * (-parameters.own_speed + parameters.intruder_speed * np.cos(x3) + own_turn * x2),
-                     x2 + dt * (parameters.intruder_speed * np.sin(x3) - own_turn * x1),
-                     x3 + dt * (intruder_turn - own_turn)], axis=-1)
+    return np.stack(
+        [
+            x1
+            + dt
+            * (-parameters.own_speed + parameters.intruder_speed * np.cos(x3) + own_turn * x2),
+            x2 + dt * (parameters.intruder_speed * np.sin(x3) - own_turn * x1),
+            x3 + dt * (intruder_turn - own_turn),
+        ],
+        axis=-1,
+    )
 
 
 def position_noise_std(states: np.ndarray, parameters: ConflictParameters) -> np.ndarray:
-    """Per-axis std of the relative wind displacement, Eq. 3.30: ``s_w sqrt(2 (1 - exp(-beta |x|)))`` [m]."""
+    """Per-axis std of the relative wind displacement, Eq. 3.30: ``s_w sqrt(2 (1 - exp(-beta
+    |x|)))`` [m]."""
     distance = np.hypot(states[..., 0], states[..., 1])
-    return parameters.wind_displacement_std * np.sqrt(2.0 * (1.0 - np.exp(-parameters.correlation_decay * distance)))
+    return parameters.wind_displacement_std * np.sqrt(
+        2.0 * (1.0 - np.exp(-parameters.correlation_decay * distance))
+    )
 
 
 def unsafe_set(grid: Grid, parameters: ConflictParameters) -> np.ndarray:
@@ -267,7 +322,9 @@ class ConflictOperator:
         axis1, axis2, axis3 = self.grid.axes
         n1, n2, n3 = self.grid.shape
         # Heading factor, one circulant per distinct d - a.
-        steps = np.round((actions[None, :] - actions[:, None]) / max(parameters.turn_rate, 1e-300)).astype(int)
+        steps = np.round(
+            (actions[None, :] - actions[:, None]) / max(parameters.turn_rate, 1e-300)
+        ).astype(int)
         self._delta_index = np.empty((self.n_control, self.n_disturbance), dtype=int)
         distinct = sorted(set(steps.ravel().tolist()))
         self._heading_kernels = []
@@ -275,13 +332,16 @@ class ConflictOperator:
         for delta in distinct:
             shift = parameters.time_step * delta * parameters.turn_rate
             kernel = circulant(axis3, shift, parameters.heading_noise_std, heading_integration)
-            heading_tail = max(heading_tail, circulant_tail(axis3, shift, parameters.heading_noise_std,
-                                                            heading_integration))
+            heading_tail = max(
+                heading_tail,
+                circulant_tail(axis3, shift, parameters.heading_noise_std, heading_integration),
+            )
             self._heading_kernels.append(np.ascontiguousarray(kernel.T.astype(np.float32)))
         for a in range(self.n_control):
             for d in range(self.n_disturbance):
                 self._delta_index[a, d] = distinct.index(steps[a, d])
-        # Mirror: node (i, j, k) <-> (i, n2 - 1 - j, -k mod n3); actions 0, right, left -> 0, left, right.
+        # Mirror: node (i, j, k) <-> (i, n2 - 1 - j, -k mod n3); actions 0, right, left -> 0, left,
+        # right.
         self._mirror_heading = np.mod(-np.arange(n3), n3)
         self._mirror_action = np.array([0, 2, 1])
         self.symmetric = bool(np.isclose(axis2.lo, -axis2.hi) and axis3.lo == 0.0)
@@ -294,8 +354,8 @@ class ConflictOperator:
         mirror_flat = ((i * n2 + (n2 - 1 - j)) * n3 + self._mirror_heading[k]).ravel()
         images = mirror_flat[self._rows]
         moved = images != self._rows
-        self._image_source = np.flatnonzero(moved)      # positions in the canonical rows ...
-        self._image_target = images[moved]              # ... and the flat nodes they mirror to
+        self._image_source = np.flatnonzero(moved)  # positions in the canonical rows ...
+        self._image_target = images[moved]  # ... and the flat nodes they mirror to
         # Position factor, one sparse matrix per own action, canonical rows only.
         states = self.grid.states().reshape(-1, 3)[self._rows]
         std = position_noise_std(states, parameters)
@@ -305,17 +365,24 @@ class ConflictOperator:
         exit_probability = []
         for a in actions:
             mean = relative_step(states, a, 0.0, parameters)
-            w1 = axis_window(axis1.coordinate(mean[:, 0]), std / axis1.spacing, parameters.window, integration)
-            w2 = axis_window(axis2.coordinate(mean[:, 1]), std / axis2.spacing, parameters.window, integration)
+            w1 = axis_window(
+                axis1.coordinate(mean[:, 0]), std / axis1.spacing, parameters.window, integration
+            )
+            w2 = axis_window(
+                axis2.coordinate(mean[:, 1]), std / axis2.spacing, parameters.window, integration
+            )
             position_tail = max(position_tail, float(np.max(w1.tail + w2.tail)))
-            matrix = product_csr(self.grid, [w1, w2, identity_window(heading_index)], dtype=np.float32)
+            matrix = product_csr(
+                self.grid, [w1, w2, identity_window(heading_index)], dtype=np.float32
+            )
             exit_probability.append(float(np.asarray(matrix[:, -1].sum()) / len(self._rows)))
             self._position.append(matrix)
         self._buffers = [np.empty(self.grid.size + 1, dtype=np.float32) for _ in distinct]
         self._mirror_buffers = [np.empty(self.grid.size + 1, dtype=np.float32) for _ in distinct]
         self._diagnostics = {
             "operator": "conflict (heading circulant x position CSR, mirror-symmetric half)"
-                        if self.symmetric else "conflict (heading circulant x position CSR)",
+            if self.symmetric
+            else "conflict (heading circulant x position CSR)",
             "nnz": int(sum(m.nnz for m in self._position)),
             "rows": int(len(self._rows)),
             "max_tail_mass_per_step": float(position_tail + heading_tail),
@@ -349,7 +416,9 @@ class ConflictOperator:
         values = np.asarray(values, dtype=np.float32)
         size = self.grid.size
         self._convolve(values, self._buffers, exit_value)
-        canonical = np.empty((self.n_control, self.n_disturbance, len(self._rows)), dtype=np.float32)
+        canonical = np.empty(
+            (self.n_control, self.n_disturbance, len(self._rows)), dtype=np.float32
+        )
         for a, matrix in enumerate(self._position):
             for d in range(self.n_disturbance):
                 canonical[a, d] = matrix @ self._buffers[self._delta_index[a, d]]
@@ -365,31 +434,39 @@ class ConflictOperator:
         for a in range(self.n_control):
             for d in range(self.n_disturbance):
                 ma, md = self._mirror_action[a], self._mirror_action[d]
-                result[a, d, self._image_target] = self._position[ma][self._image_source] @ \
-                    self._mirror_buffers[self._delta_index[ma, md]]
+                result[a, d, self._image_target] = (
+                    self._position[ma][self._image_source]
+                    @ self._mirror_buffers[self._delta_index[ma, md]]
+                )
         return result.reshape(shape)
 
     def _unfold(self, canonical: np.ndarray) -> np.ndarray:
-        """Full ``H`` from the canonical rows when J is symmetric: ``H(M x, a, d) = H(x, M a, M d)``."""
+        """Full ``H`` from the canonical rows when J is symmetric: ``H(M x, a, d) = H(x, M a, M
+        d)``."""
         n1, n2, n3 = self.grid.shape
         half, middle = n2 // 2, n2 % 2 == 1
         per_i = canonical.reshape(self.n_control, self.n_disturbance, n1, -1)
-        lower = per_i[..., :half * n3].reshape(self.n_control, self.n_disturbance, n1, half, n3)
+        lower = per_i[..., : half * n3].reshape(self.n_control, self.n_disturbance, n1, half, n3)
         result = np.empty((self.n_control, self.n_disturbance) + self.grid.shape, dtype=np.float32)
         result[:, :, :, :half, :] = lower
         # The mirror of heading k is -k mod n3: node 0 stays, 1..n3-1 reverse. Slices, no gathers.
         for a in range(self.n_control):
             for d in range(self.n_disturbance):
                 source = lower[self._mirror_action[a], self._mirror_action[d], :, ::-1, :]
-                target = result[a, d, :, n2 - half:, :]
+                target = result[a, d, :, n2 - half :, :]
                 target[..., 0] = source[..., 0]
                 target[..., 1:] = source[..., :0:-1]
         if middle:
-            kept = np.flatnonzero(np.arange(n3) <= self._mirror_heading)       # k of the middle row's canonical rows
-            row = per_i[..., half * n3:]                                       # (nA, nD, n1, len(kept))
+            # k of the middle row's canonical rows
+            kept = np.flatnonzero(np.arange(n3) <= self._mirror_heading)
+            # (nA, nD, n1, len(kept))
+            row = per_i[..., half * n3 :]
             result[:, :, :, half, kept] = row
-            result[:, :, :, half, self._mirror_heading[kept]] = row[self._mirror_action][:, self._mirror_action]
-            # self-mirror nodes (k = mirror(k)) keep their own value: written last above only if unchanged
+            result[:, :, :, half, self._mirror_heading[kept]] = row[self._mirror_action][
+                :, self._mirror_action
+            ]
+            # self-mirror nodes (k = mirror(k)) keep their own value: written last above only if
+            # unchanged
             fixed = kept[self._mirror_heading[kept] == kept]
             result[:, :, :, half, fixed] = row[..., np.searchsorted(kept, fixed)]
         return result
@@ -417,19 +494,30 @@ class ConflictSolution:
     operator_diagnostics: dict
 
 
-def solve_conflict(parameters: ConflictParameters, progress: Callable[[int], None] | None = None) -> ConflictSolution:
+def solve_conflict(
+    parameters: ConflictParameters, progress: Callable[[int], None] | None = None
+) -> ConflictSolution:
     """Build the kernel and run the DP of Model 1 (or Model 2 if ``parameters.cooperative``)."""
     operator = ConflictOperator(parameters)
     safe = ~unsafe_set(operator.grid, parameters)
-    result = complementary_reach(operator, safe, parameters.horizon_steps, cooperative=parameters.cooperative,
-                                 progress=progress)
+    result = complementary_reach(
+        operator,
+        safe,
+        parameters.horizon_steps,
+        cooperative=parameters.cooperative,
+        progress=progress,
+    )
     return ConflictSolution(parameters, operator.grid, result, operator.diagnostics())
 
 
-def simulate_closed_loop(parameters: ConflictParameters, initial_states: np.ndarray,
-                         own_policy: Callable[[np.ndarray, int], np.ndarray],
-                         intruder_policy: Callable[[np.ndarray, np.ndarray, int, np.ndarray], np.ndarray],
-                         rng: np.random.Generator, grid: Grid | None = None) -> np.ndarray:
+def simulate_closed_loop(
+    parameters: ConflictParameters,
+    initial_states: np.ndarray,
+    own_policy: Callable[[np.ndarray, int], np.ndarray],
+    intruder_policy: Callable[[np.ndarray, np.ndarray, int, np.ndarray], np.ndarray],
+    rng: np.random.Generator,
+    grid: Grid | None = None,
+) -> np.ndarray:
     """Monte Carlo of the continuous game Eq. 3.29-3.30 under given policies.
 
     Each step, for the trajectories still running (indices ``live`` into
@@ -467,7 +555,9 @@ def simulate_closed_loop(parameters: ConflictParameters, initial_states: np.ndar
         nxt = relative_step(x, actions[a], actions[d], parameters)
         nxt[:, 0] += std * rng.standard_normal(len(live))
         nxt[:, 1] += std * rng.standard_normal(len(live))
-        nxt[:, 2] = np.mod(nxt[:, 2] + parameters.heading_noise_std * rng.standard_normal(len(live)), 2.0 * np.pi)
+        nxt[:, 2] = np.mod(
+            nxt[:, 2] + parameters.heading_noise_std * rng.standard_normal(len(live)), 2.0 * np.pi
+        )
         state[live] = nxt
         hit = inside(nxt)
         outcome[live[hit]] = 1.0

@@ -1,4 +1,5 @@
-"""Example 3.1 / 3.2 of the thesis: a two-mode hybrid game with uniform noise, solved in closed form.
+"""Example 3.1 / 3.2 of the thesis: a two-mode hybrid game with uniform noise, solved in closed
+form.
 
 Modes ``q1, q2``; ``v' = 2 v + a + d + eta`` in q1 and ``v' = v / 2 + a + d + eta`` in q2
 (Eq. 3.2), ``eta ~ U(-1, 1)``, ``a, d in [-1, 1]``; the mode dwells with probability
@@ -20,19 +21,26 @@ import numpy as np
 
 from ..dp import DPResult, maxmin_reach_avoid
 from ..grid import Axis, Grid
-from ..kernels import Integration, MatrixOperator, Noise, axis_window, categorical_window, product_csr
+from ..kernels import (
+    Integration,
+    MatrixOperator,
+    Noise,
+    axis_window,
+    categorical_window,
+    product_csr,
+)
 
 
 @dataclass(frozen=True)
 class Example32Parameters:
     """Attributes:
-        dwell: (p1, p2), probabilities of staying in q1 and q2 (the thesis leaves them
-            open; with N = 1 and the same target in both modes they do not matter).
-        noise_half_width: of the uniform noise (1).
-        action_step: discretisation of [-1, 1] for both players.
-        cell: grid spacing in v; nodes at odd multiples of cell / 2 in [-2.5, 2.5].
-        horizon_steps: N (1).
-        target, safe: half-widths of K and K' (1/4, 2).
+    dwell: (p1, p2), probabilities of staying in q1 and q2 (the thesis leaves them
+        open; with N = 1 and the same target in both modes they do not matter).
+    noise_half_width: of the uniform noise (1).
+    action_step: discretisation of [-1, 1] for both players.
+    cell: grid spacing in v; nodes at odd multiples of cell / 2 in [-2.5, 2.5].
+    horizon_steps: N (1).
+    target, safe: half-widths of K and K' (1/4, 2).
     """
 
     dwell: tuple[float, float] = (0.8, 0.7)
@@ -77,8 +85,13 @@ def example_operator(parameters: Example32Parameters) -> MatrixOperator:
         row = []
         for d in parameters.actions:
             mean = gain * v + a + d
-            window = axis_window(axis.coordinate(mean), parameters.noise_half_width / axis.spacing, width,
-                                 Integration.CELL, Noise.UNIFORM)
+            window = axis_window(
+                axis.coordinate(mean),
+                parameters.noise_half_width / axis.spacing,
+                width,
+                Integration.CELL,
+                Noise.UNIFORM,
+            )
             row.append(product_csr(grid, [mode_window, window], dtype=np.float64))
         matrices.append(row)
     return MatrixOperator(grid, matrices, exit_value=0.0, dtype=np.float64)
@@ -95,4 +108,6 @@ def solve_example(parameters: Example32Parameters) -> tuple[Grid, DPResult]:
     """The maxmin reach-avoid probability and policies of Example 3.2 (Eq. 3.7, N steps)."""
     operator = example_operator(parameters)
     target, safe = example_sets(parameters)
-    return operator.grid, maxmin_reach_avoid(operator, target, safe, parameters.horizon_steps, dtype=np.float64)
+    return operator.grid, maxmin_reach_avoid(
+        operator, target, safe, parameters.horizon_steps, dtype=np.float64
+    )

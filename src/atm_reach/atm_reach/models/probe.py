@@ -52,9 +52,9 @@ from __future__ import annotations
 import math
 import os
 import time
+from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, replace
-from typing import Callable
 
 import numpy as np
 import scipy.sparse as sp
@@ -64,7 +64,8 @@ from ..kernels import Integration, axis_window, product_csr
 
 KNOT = 1852.0 / 3600.0
 NAUTICAL_MILE = 1852.0
-#: How far ahead a closest approach is judged on its whole pass by default [s] (see ProbeLookup.probability).
+#: How far ahead a closest approach is judged on its whole pass by default [s] (see
+#: ProbeLookup.probability).
 PASS_WINDOW = 1200.0
 
 
@@ -105,22 +106,39 @@ class ProbeParameters:
     wind_sigma: float = 0.73 * 1000.0 / 60.0
     wind_sample_period: float = 6.0
     correlation_decay: float = 0.1 / 1000.0
-    heading_changes: tuple[float, ...] = tuple(math.radians(sign * d) for d in (
-        0, 2, 4, 6, 8, 10, 12, 15, 20, 25, 30, 40, 50, 60, 75, 90) for sign in ((1,) if d == 0 else (1, -1)))
+    heading_changes: tuple[float, ...] = tuple(
+        math.radians(sign * d)
+        for d in (0, 2, 4, 6, 8, 10, 12, 15, 20, 25, 30, 40, 50, 60, 75, 90)
+        for sign in ((1,) if d == 0 else (1, -1))
+    )
     turn_rate: float = math.radians(1.5)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "speed_range", tuple(float(v) for v in self.speed_range))
         object.__setattr__(self, "heading_changes", tuple(float(v) for v in self.heading_changes))
-        positive = ("protected_radius", "horizon", "closing_speed_step", "cell", "w_cell", "max_step_length",
-                    "max_time_step", "wind_sample_period", "turn_rate")
+        positive = (
+            "protected_radius",
+            "horizon",
+            "closing_speed_step",
+            "cell",
+            "w_cell",
+            "max_step_length",
+            "max_time_step",
+            "wind_sample_period",
+            "turn_rate",
+        )
         for name in positive:
             if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0):
                 raise ValueError(f"{name} must be positive and finite, got {getattr(self, name)}")
         low, high = self.speed_range
         if not 0 < low < high:
             raise ValueError(f"speed_range must be 0 < low < high, got {self.speed_range}")
-        if self.wind_sigma < 0 or self.correlation_decay < 0 or self.u_behind < 0 or self.w_margin < 0:
+        if (
+            self.wind_sigma < 0
+            or self.correlation_decay < 0
+            or self.u_behind < 0
+            or self.w_margin < 0
+        ):
             raise ValueError("noise scales and margins must be non-negative")
         if not self.heading_changes or self.heading_changes[0] != 0.0:
             raise ValueError("heading_changes must start with 0 (keep the heading)")
@@ -128,14 +146,20 @@ class ProbeParameters:
             raise ValueError("max_step_length must be at least one cell")
 
     @classmethod
-    def thesis_radius(cls) -> "ProbeParameters":
+    def thesis_radius(cls) -> ProbeParameters:
         """The same probe for the thesis's 5 km radius and speeds from 100 kt."""
         return cls(protected_radius=5000.0, speed_range=(100.0 * KNOT, 520.0 * KNOT))
 
-    def small(self) -> "ProbeParameters":
-        """A coarser variant for tests (seconds to build): speeds 400-500 kt, 1 km x 100 m cells, 20 m/s in c."""
-        return replace(self, speed_range=(400.0 * KNOT, 500.0 * KNOT), cell=1000.0, w_cell=100.0,
-                       closing_speed_step=20.0)
+    def small(self) -> ProbeParameters:
+        """A coarser variant for tests (seconds to build): speeds 400-500 kt, 1 km x 100 m cells,
+        20 m/s in c."""
+        return replace(
+            self,
+            speed_range=(400.0 * KNOT, 500.0 * KNOT),
+            cell=1000.0,
+            w_cell=100.0,
+            closing_speed_step=20.0,
+        )
 
     @property
     def max_closing_speed(self) -> float:
@@ -143,8 +167,13 @@ class ProbeParameters:
 
     @property
     def u_bounds(self) -> tuple[float, float]:
-        """First and last u node [m]: behind the closest approach, and the farthest pass the horizon can reach."""
-        reach = self.max_closing_speed * (self.horizon + self.max_time_step) + self.protected_radius + 2 * self.cell
+        """First and last u node [m]: behind the closest approach, and the farthest pass the
+        horizon can reach."""
+        reach = (
+            self.max_closing_speed * (self.horizon + self.max_time_step)
+            + self.protected_radius
+            + 2 * self.cell
+        )
         return -(self.protected_radius + self.u_behind), reach
 
     @property
@@ -158,7 +187,7 @@ class ProbeParameters:
         return data
 
     @classmethod
-    def from_dict(cls, data: dict) -> "ProbeParameters":
+    def from_dict(cls, data: dict) -> ProbeParameters:
         return cls(**data)
 
 
@@ -166,12 +195,17 @@ def probe_grid(parameters: ProbeParameters) -> Grid:
     """The (u [m], w [m], c [m/s]) grid."""
     u_lo, u_hi = parameters.u_bounds
     n_u = int(math.ceil((u_hi - u_lo) / parameters.cell)) + 1
-    n_w = 2 * int(math.ceil(parameters.w_bound / parameters.w_cell)) + 1       # odd: w = 0 is a node
+    # odd: w = 0 is a node
+    n_w = 2 * int(math.ceil(parameters.w_bound / parameters.w_cell)) + 1
     n_c = int(math.ceil(parameters.max_closing_speed / parameters.closing_speed_step)) + 1
     w_hi = (n_w - 1) / 2 * parameters.w_cell
-    return Grid((Axis(u_lo, u_lo + (n_u - 1) * parameters.cell, n_u, name="u", unit="m"),
-                 Axis(-w_hi, w_hi, n_w, name="w", unit="m"),
-                 Axis(0.0, (n_c - 1) * parameters.closing_speed_step, n_c, name="c", unit="m/s")))
+    return Grid(
+        (
+            Axis(u_lo, u_lo + (n_u - 1) * parameters.cell, n_u, name="u", unit="m"),
+            Axis(-w_hi, w_hi, n_w, name="w", unit="m"),
+            Axis(0.0, (n_c - 1) * parameters.closing_speed_step, n_c, name="c", unit="m/s"),
+        )
+    )
 
 
 @dataclass(frozen=True)
@@ -205,9 +239,12 @@ def slice_schedule(closing_speed: float, parameters: ProbeParameters) -> SliceSc
     return SliceSchedule(float(closing_speed), float(dt), steps, shift)
 
 
-def step_noise_std(distance: np.ndarray, time_step: float, parameters: ProbeParameters) -> np.ndarray:
-    """Per-axis std [m] of the relative wind displacement over one step at separation ``distance`` [m]."""
-    rate = parameters.wind_sigma ** 2 * parameters.wind_sample_period
+def step_noise_std(
+    distance: np.ndarray, time_step: float, parameters: ProbeParameters
+) -> np.ndarray:
+    """Per-axis std [m] of the relative wind displacement over one step at separation ``distance``
+    [m]."""
+    rate = parameters.wind_sigma**2 * parameters.wind_sample_period
     correlation = 2.0 * (1.0 - np.exp(-parameters.correlation_decay * np.asarray(distance)))
     return np.sqrt(rate * time_step * correlation)
 
@@ -218,8 +255,11 @@ def window_width(std_cells: float, integration: Integration) -> int:
     return max(3, 2 * half + 1) if integration is Integration.CELL else max(4, 2 * half + 2)
 
 
-def slice_matrix(grid: Grid, schedule: SliceSchedule, parameters: ProbeParameters) -> tuple[sp.csr_matrix, float]:
-    """Transition matrix of one slice on the half plane ``w >= 0``, exit state last; and its largest lumped tail.
+def slice_matrix(
+    grid: Grid, schedule: SliceSchedule, parameters: ProbeParameters
+) -> tuple[sp.csr_matrix, float]:
+    """Transition matrix of one slice on the half plane ``w >= 0``, exit state last; and its
+    largest lumped tail.
 
     The problem is symmetric under ``w -> -w`` (the noise is isotropic, the disc centred),
     so the values are too: rows are the nodes with ``w >= 0`` and a transition to a node
@@ -234,10 +274,18 @@ def slice_matrix(grid: Grid, schedule: SliceSchedule, parameters: ProbeParameter
     w = np.tile(axis_w.points[middle:], n_u)
     std = step_noise_std(np.hypot(u, w), schedule.time_step, parameters)
     top = float(std.max(initial=0.0))
-    u_window = axis_window(axis_u.coordinate(u) - schedule.shift_cells, std / axis_u.spacing,
-                           window_width(top / axis_u.spacing, Integration.LINEAR), Integration.LINEAR)
-    w_window = axis_window(axis_w.coordinate(w), std / axis_w.spacing,
-                           window_width(top / axis_w.spacing, Integration.CELL), Integration.CELL)
+    u_window = axis_window(
+        axis_u.coordinate(u) - schedule.shift_cells,
+        std / axis_u.spacing,
+        window_width(top / axis_u.spacing, Integration.LINEAR),
+        Integration.LINEAR,
+    )
+    w_window = axis_window(
+        axis_w.coordinate(w),
+        std / axis_w.spacing,
+        window_width(top / axis_w.spacing, Integration.CELL),
+        Integration.CELL,
+    )
     tail = float(np.max(u_window.tail + w_window.tail))
     full = product_csr(plane, [u_window, w_window], dtype=np.float32)
     # Column of full-plane node (i, j) -> half-plane node (i, |j - middle|); exit -> exit.
@@ -246,13 +294,16 @@ def slice_matrix(grid: Grid, schedule: SliceSchedule, parameters: ProbeParameter
     i, j = np.divmod(np.where(exit_column, 0, column), n_w)
     half_index = i * (n_w - middle) + np.abs(j - middle)
     half_index[exit_column] = n_u * (n_w - middle)
-    matrix = sp.csr_matrix((full.data, half_index.astype(full.indices.dtype), full.indptr),
-                           shape=(full.shape[0], n_u * (n_w - middle) + 1))
+    matrix = sp.csr_matrix(
+        (full.data, half_index.astype(full.indices.dtype), full.indptr),
+        shape=(full.shape[0], n_u * (n_w - middle) + 1),
+    )
     return matrix, tail
 
 
 def solve_slice(args: tuple[Grid, float, ProbeParameters]) -> tuple[np.ndarray, dict]:
-    """Collision probability within the horizon on one slice, shape (n_u, n_w) float32, and its facts.
+    """Collision probability within the horizon on one slice, shape (n_u, n_w) float32, and its
+    facts.
 
     The recursion of Eq. 3.24 with one action: ``V_0 = 1_unsafe``,
     ``V_{k+1} = 1_unsafe + 1_safe * E[V_k(x')]``, exit value 0.
@@ -268,18 +319,30 @@ def solve_slice(args: tuple[Grid, float, ProbeParameters]) -> tuple[np.ndarray, 
     w = grid.axes[1].points[None, middle:]
     unsafe = (np.hypot(u, w) < parameters.protected_radius).ravel()
     safe = (~unsafe).astype(np.float32)
-    value = np.zeros(unsafe.size + 1, dtype=np.float32)       # last entry: the exit state (value 0)
+    # last entry: the exit state (value 0)
+    value = np.zeros(unsafe.size + 1, dtype=np.float32)
     value[:-1] = unsafe
     for _ in range(schedule.steps):
         expectation = matrix @ value
         np.multiply(expectation, safe, out=value[:-1])
         value[:-1] += unsafe
-        np.minimum(value, 1.0, out=value)        # float32 sums of weights may exceed 1 by an ulp
+        np.minimum(value, 1.0, out=value)  # float32 sums of weights may exceed 1 by an ulp
     half = value[:-1].reshape(grid.shape[0], n_w - middle)
-    plane = np.concatenate([half[:, :0:-1], half], axis=1) if n_w % 2 else np.concatenate([half[:, ::-1], half], axis=1)
-    facts = {"closing_speed": closing_speed, "time_step": schedule.time_step, "steps": schedule.steps,
-             "shift_cells": schedule.shift_cells, "max_tail_mass_per_step": tail, "nnz": int(matrix.nnz),
-             "kernel_s": kernel_s, "solve_s": time.perf_counter() - started}
+    plane = (
+        np.concatenate([half[:, :0:-1], half], axis=1)
+        if n_w % 2
+        else np.concatenate([half[:, ::-1], half], axis=1)
+    )
+    facts = {
+        "closing_speed": closing_speed,
+        "time_step": schedule.time_step,
+        "steps": schedule.steps,
+        "shift_cells": schedule.shift_cells,
+        "max_tail_mass_per_step": tail,
+        "nnz": int(matrix.nnz),
+        "kernel_s": kernel_s,
+        "solve_s": time.perf_counter() - started,
+    }
     return plane.astype(np.float32), facts
 
 
@@ -302,9 +365,13 @@ class ProbeSolution:
     solve_seconds: float
 
 
-def solve_probe(parameters: ProbeParameters, progress: Callable[[int], None] | None = None,
-                workers: int | None = None) -> ProbeSolution:
-    """Solve every closing-speed slice (in ``workers`` processes; default: the machine's cores, at most 4)."""
+def solve_probe(
+    parameters: ProbeParameters,
+    progress: Callable[[int], None] | None = None,
+    workers: int | None = None,
+) -> ProbeSolution:
+    """Solve every closing-speed slice (in ``workers`` processes; default: the machine's cores, at
+    most 4)."""
     started = time.perf_counter()
     grid = probe_grid(parameters)
     speeds = grid.axes[2].points
@@ -331,7 +398,8 @@ def solve_probe(parameters: ProbeParameters, progress: Callable[[int], None] | N
     return ProbeSolution(parameters, grid, values, slices, time.perf_counter() - started)
 
 
-# ---------------------------------------------------------------------------------- pairs and actions
+# ---------------------------------------------------------------------------------- pairs and
+# actions
 def probe_coordinates(relative_position: np.ndarray, relative_velocity: np.ndarray) -> np.ndarray:
     """(u, w, c) of pairs from relative positions and velocities.
 
@@ -356,19 +424,30 @@ def probe_coordinates(relative_position: np.ndarray, relative_velocity: np.ndarr
     return np.stack([u, w, c], axis=-1)
 
 
-def closest_approach(relative_position: np.ndarray, relative_velocity: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Straight-line closest approach: (time to it [s], negative once passed; distance at it [m])."""
+def closest_approach(
+    relative_position: np.ndarray, relative_velocity: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Straight-line closest approach: (time to it [s], negative once passed; distance at it
+    [m])."""
     state = probe_coordinates(relative_position, relative_velocity)
     u, w, c = state[..., 0], state[..., 1], state[..., 2]
     moving = c > 1e-9
     time_to = np.where(moving, u / np.where(moving, c, 1.0), 0.0)
-    distance = np.where(moving, np.abs(w), np.hypot(relative_position[..., 0], relative_position[..., 1]))
+    distance = np.where(
+        moving, np.abs(w), np.hypot(relative_position[..., 0], relative_position[..., 1])
+    )
     return time_to, distance
 
 
-def turned(position: np.ndarray, heading: np.ndarray, speed: np.ndarray, change: np.ndarray,
-           turn_rate: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Where a heading change flown at ``turn_rate`` ends: (position (..., 2), heading (...), duration (...)).
+def turned(
+    position: np.ndarray,
+    heading: np.ndarray,
+    speed: np.ndarray,
+    change: np.ndarray,
+    turn_rate: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Where a heading change flown at ``turn_rate`` ends: (position (..., 2), heading (...),
+    duration (...)).
 
     Broadcasts ``position`` (..., 2) with ``heading``, ``speed`` and ``change`` (...): a
     coordinated turn of radius ``speed / turn_rate`` through ``change`` [rad].
@@ -403,7 +482,9 @@ class ProbeLookup:
 
     def __init__(self, grid: Grid, values: np.ndarray, parameters: ProbeParameters) -> None:
         if grid.ndim != 3 or tuple(values.shape) != grid.shape:
-            raise ValueError(f"a probe table needs values on a 3-D grid, got {values.shape} on {grid.shape}")
+            raise ValueError(
+                f"a probe table needs values on a 3-D grid, got {values.shape} on {grid.shape}"
+            )
         self.grid = grid
         self.values = np.ascontiguousarray(values, dtype=np.float32)
         self.parameters = parameters
@@ -416,9 +497,11 @@ class ProbeLookup:
         self._shape = np.array(grid.shape)
         self._strides = np.array([grid.shape[1] * grid.shape[2], grid.shape[2], 1])
 
-    def probability(self, states: np.ndarray, whole_pass: bool = False,
-                    pass_window: float = PASS_WINDOW) -> np.ndarray:
-        """Collision probability at (u, w, c) states (..., 3), trilinear; 0 outside the (u, w) window.
+    def probability(
+        self, states: np.ndarray, whole_pass: bool = False, pass_window: float = PASS_WINDOW
+    ) -> np.ndarray:
+        """Collision probability at (u, w, c) states (..., 3), trilinear; 0 outside the (u, w)
+        window.
 
         NaN where c exceeds the table's closing speeds or the state is not finite.
 
@@ -439,11 +522,15 @@ class ProbeLookup:
             within = self.probability(flat)
             ahead = flat.copy()
             coming = (ahead[:, 0] > 0.0) & (ahead[:, 0] <= pass_window * ahead[:, 2])
-            ahead[:, 0] = np.where(coming, 0.5 * self.parameters.horizon * ahead[:, 2], ahead[:, 0])
+            ahead[:, 0] = np.where(
+                coming, 0.5 * self.parameters.horizon * ahead[:, 2], ahead[:, 0]
+            )
             return np.fmax(within, self.probability(ahead)).reshape(states.shape[:-1])
         result = np.zeros(len(flat))
         finite = np.all(np.isfinite(flat), axis=1)
-        inside = finite & np.all((flat[:, :2] >= self._lo[:2]) & (flat[:, :2] <= self._hi[:2]), axis=1)
+        inside = finite & np.all(
+            (flat[:, :2] >= self._lo[:2]) & (flat[:, :2] <= self._hi[:2]), axis=1
+        )
         speed_ok = finite & (flat[:, 2] >= 0) & (flat[:, 2] <= self._hi[2] + 1e-9)
         rows = np.flatnonzero(inside & speed_ok)
         if rows.size:
@@ -454,25 +541,40 @@ class ProbeLookup:
             su, sw = self._strides[0], self._strides[1]
             fu, fw, fc = fraction[:, 0], fraction[:, 1], fraction[:, 2]
             values = self._flat
-            # Trilinear: interpolate along c on the four (u, w) corners, then along w, then along u.
-            corner = [values[base + offset] * (1.0 - fc) + values[base + offset + 1] * fc
-                      for offset in (0, sw, su, su + sw)]
+            # Trilinear: interpolate along c on the four (u, w) corners, then along w, then along
+            # u.
+            corner = [
+                values[base + offset] * (1.0 - fc) + values[base + offset + 1] * fc
+                for offset in (0, sw, su, su + sw)
+            ]
             low_u = corner[0] * (1.0 - fw) + corner[1] * fw
             high_u = corner[2] * (1.0 - fw) + corner[3] * fw
             result[rows] = low_u * (1.0 - fu) + high_u * fu
         result[~(finite & speed_ok)] = np.nan
         return result.reshape(states.shape[:-1])
 
-    def pair_probability(self, own_position: np.ndarray, own_velocity: np.ndarray, intruder_position: np.ndarray,
-                         intruder_velocity: np.ndarray) -> np.ndarray:
+    def pair_probability(
+        self,
+        own_position: np.ndarray,
+        own_velocity: np.ndarray,
+        intruder_position: np.ndarray,
+        intruder_velocity: np.ndarray,
+    ) -> np.ndarray:
         """Collision probability of pairs keeping their velocities; arrays (..., 2) -> (...)."""
         relative = np.asarray(intruder_position, float) - np.asarray(own_position, float)
         closing = np.asarray(intruder_velocity, float) - np.asarray(own_velocity, float)
         return self.probability(probe_coordinates(relative, closing))
 
-    def action_values(self, own_position: np.ndarray, own_heading: np.ndarray, own_speed: np.ndarray,
-                      intruder_position: np.ndarray, intruder_velocity: np.ndarray,
-                      heading_changes: np.ndarray | None = None, whole_pass: bool = True) -> np.ndarray:
+    def action_values(
+        self,
+        own_position: np.ndarray,
+        own_heading: np.ndarray,
+        own_speed: np.ndarray,
+        intruder_position: np.ndarray,
+        intruder_velocity: np.ndarray,
+        heading_changes: np.ndarray | None = None,
+        whole_pass: bool = True,
+    ) -> np.ndarray:
         """Q(x, delta) of every heading change for m pairs, shape (m, k).
 
         The own ship (position (m, 2), heading (m,), speed (m,)) turns through each change at
@@ -484,20 +586,27 @@ class ProbeLookup:
             heading_changes: (k,) [rad]; default the table's actions.
             whole_pass: see :meth:`probability` (a manoeuvre must clear the whole pass).
         """
-        changes = self.heading_changes if heading_changes is None else np.asarray(heading_changes, float)
+        changes = (
+            self.heading_changes if heading_changes is None else np.asarray(heading_changes, float)
+        )
         own_position = np.asarray(own_position, float)[:, None, :]
         intruder_position = np.asarray(intruder_position, float)[:, None, :]
         intruder_velocity = np.asarray(intruder_velocity, float)[:, None, :]
         own_heading = np.asarray(own_heading, float)[:, None]
         own_speed = np.asarray(own_speed, float)[:, None]
-        end, heading, duration = turned(own_position, own_heading, own_speed, changes[None, :],
-                                        self.parameters.turn_rate)
+        end, heading, duration = turned(
+            own_position, own_heading, own_speed, changes[None, :], self.parameters.turn_rate
+        )
         intruder_then = intruder_position + intruder_velocity * duration[..., None]
-        return self.probability(probe_coordinates(intruder_then - end,
-                                                  intruder_velocity - velocity(heading, own_speed)), whole_pass)
+        return self.probability(
+            probe_coordinates(
+                intruder_then - end, intruder_velocity - velocity(heading, own_speed)
+            ),
+            whole_pass,
+        )
 
     @classmethod
-    def from_table(cls, table) -> "ProbeLookup":
+    def from_table(cls, table) -> ProbeLookup:
         """The lookup of a loaded probe table file (:class:`~atm_reach.tables.ReachTable`)."""
         if table.grid.ndim != 3 or table.values.shape[0] < 2:
             raise ValueError(f"table {table.problem!r} is not a conflict-probe table")

@@ -21,8 +21,8 @@ domain [-1.22, 1.22] x [-1.025, 1.025] (half a cell more than the thesis's sets)
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
-from typing import Callable
 
 import numpy as np
 
@@ -36,15 +36,15 @@ GRAVITY = 9.81
 @dataclass(frozen=True)
 class QuadrotorParameters:
     """Attributes:
-        time_step: dt [s].
-        noise: sigma (eta_i std = sigma dt).
-        pitch_bound, pitch_step: [rad].
-        acceleration_bound, acceleration_step: of the ground vehicle [m/s^2].
-        target: half-widths of K (position [m], velocity [m/s]).
-        safe: half-widths of K'.
-        shape: grid nodes (61, 41).
-        tolerance: sup-norm stopping criterion (1e-8).
-        integration, window: kernel scheme and window width per axis.
+    time_step: dt [s].
+    noise: sigma (eta_i std = sigma dt).
+    pitch_bound, pitch_step: [rad].
+    acceleration_bound, acceleration_step: of the ground vehicle [m/s^2].
+    target: half-widths of K (position [m], velocity [m/s]).
+    safe: half-widths of K'.
+    shape: grid nodes (61, 41).
+    tolerance: sup-norm stopping criterion (1e-8).
+    integration, window: kernel scheme and window width per axis.
     """
 
     time_step: float = 0.1
@@ -62,7 +62,11 @@ class QuadrotorParameters:
 
     def to_dict(self) -> dict:
         data = asdict(self)
-        data["target"], data["safe"], data["shape"] = list(self.target), list(self.safe), list(self.shape)
+        data["target"], data["safe"], data["shape"] = (
+            list(self.target),
+            list(self.safe),
+            list(self.shape),
+        )
         return data
 
     @property
@@ -78,15 +82,23 @@ class QuadrotorParameters:
 
 def quadrotor_grid(parameters: QuadrotorParameters) -> Grid:
     (p, v), (n1, n2) = parameters.safe, parameters.shape
-    return Grid((Axis(-p, p, n1, name="position", unit="m"), Axis(-v, v, n2, name="velocity", unit="m/s")))
+    return Grid(
+        (Axis(-p, p, n1, name="position", unit="m"), Axis(-v, v, n2, name="velocity", unit="m/s"))
+    )
 
 
-def quadrotor_step(states: np.ndarray, pitch: np.ndarray | float, acceleration: np.ndarray | float,
-                   parameters: QuadrotorParameters) -> np.ndarray:
+def quadrotor_step(
+    states: np.ndarray,
+    pitch: np.ndarray | float,
+    acceleration: np.ndarray | float,
+    parameters: QuadrotorParameters,
+) -> np.ndarray:
     """Deterministic part of the dynamics; states (..., 2) -> (..., 2)."""
     dt = parameters.time_step
     u = GRAVITY * np.sin(pitch) + acceleration
-    return np.stack([states[..., 0] + dt * states[..., 1] + 0.5 * dt**2 * u, states[..., 1] + dt * u], axis=-1)
+    return np.stack(
+        [states[..., 0] + dt * states[..., 1] + 0.5 * dt**2 * u, states[..., 1] + dt * u], axis=-1
+    )
 
 
 def quadrotor_operator(parameters: QuadrotorParameters) -> MatrixOperator:
@@ -101,8 +113,12 @@ def quadrotor_operator(parameters: QuadrotorParameters) -> MatrixOperator:
         row = []
         for acceleration in parameters.acceleration_actions:
             mean = quadrotor_step(states, pitch, acceleration, parameters)
-            w1 = axis_window(axis1.coordinate(mean[:, 0]), std / axis1.spacing, parameters.window, integration)
-            w2 = axis_window(axis2.coordinate(mean[:, 1]), std / axis2.spacing, parameters.window, integration)
+            w1 = axis_window(
+                axis1.coordinate(mean[:, 0]), std / axis1.spacing, parameters.window, integration
+            )
+            w2 = axis_window(
+                axis2.coordinate(mean[:, 1]), std / axis2.spacing, parameters.window, integration
+            )
             tail = max(tail, float(np.max(w1.tail + w2.tail)))
             row.append(product_csr(grid, [w1, w2], dtype=np.float64))
         matrices.append(row)
@@ -113,16 +129,27 @@ def quadrotor_sets(parameters: QuadrotorParameters) -> tuple[np.ndarray, np.ndar
     """(target K, safe K') on the nodes; K' is the whole grid."""
     states = quadrotor_grid(parameters).states()
     tol = 1e-9
-    target = (np.abs(states[..., 0]) <= parameters.target[0] + tol) & \
-        (np.abs(states[..., 1]) <= parameters.target[1] + tol)
+    target = (np.abs(states[..., 0]) <= parameters.target[0] + tol) & (
+        np.abs(states[..., 1]) <= parameters.target[1] + tol
+    )
     return target, np.ones(target.shape, dtype=bool)
 
 
-def solve_quadrotor(parameters: QuadrotorParameters, max_iterations: int = 5000,
-                    progress: Callable[[int], None] | None = None) -> tuple[MatrixOperator, DPResult]:
+def solve_quadrotor(
+    parameters: QuadrotorParameters,
+    max_iterations: int = 5000,
+    progress: Callable[[int], None] | None = None,
+) -> tuple[MatrixOperator, DPResult]:
     """Iterate Eq. 3.7 to the stationary maxmin reach-avoid value (section 4.3)."""
     operator = quadrotor_operator(parameters)
     target, safe = quadrotor_sets(parameters)
-    result = infinite_horizon(operator, target, safe, MAXMIN, tolerance=parameters.tolerance,
-                              max_iterations=max_iterations, progress=progress)
+    result = infinite_horizon(
+        operator,
+        target,
+        safe,
+        MAXMIN,
+        tolerance=parameters.tolerance,
+        max_iterations=max_iterations,
+        progress=progress,
+    )
     return operator, result

@@ -41,8 +41,8 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field, replace
-from typing import Callable, Sequence
 
 import numpy as np
 from scipy import ndimage
@@ -89,43 +89,72 @@ class CellForecast:
         object.__setattr__(self, "lead_times", lead)
         object.__setattr__(self, "centers", centers)
         object.__setattr__(self, "shape_matrices", shapes)
-        object.__setattr__(self, "diffusion", np.asarray(self.diffusion, dtype=float).reshape(2, 2))
+        object.__setattr__(
+            self, "diffusion", np.asarray(self.diffusion, dtype=float).reshape(2, 2)
+        )
 
     @classmethod
-    def from_storm_cells(cls, forecast: Sequence[Sequence], lead_times: Sequence[float], index: int) -> "CellForecast":
-        """From ``atm_common.weather.StormTruth.forecast(lead_times)`` (a list per lead time of StormCell)."""
+    def from_storm_cells(
+        cls, forecast: Sequence[Sequence], lead_times: Sequence[float], index: int
+    ) -> CellForecast:
+        """From ``atm_common.weather.StormTruth.forecast(lead_times)`` (a list per lead time of
+        StormCell)."""
         cells = [step[index] for step in forecast]
         first = cells[0]
-        return cls(np.asarray(lead_times, dtype=float), np.array([c.center for c in cells]),
-                   np.array([c.shape_matrix for c in cells]), first.diffusion, first.rotation_bound,
-                   first.protected_radius, first.cell_id)
+        return cls(
+            np.asarray(lead_times, dtype=float),
+            np.array([c.center for c in cells]),
+            np.array([c.shape_matrix for c in cells]),
+            first.diffusion,
+            first.rotation_bound,
+            first.protected_radius,
+            first.cell_id,
+        )
 
     def at(self, time_s: float) -> tuple[np.ndarray, np.ndarray]:
-        """Nominal centre [m] and shape matrix [1/m^2] at lead time ``time_s`` (linear; held after the last)."""
+        """Nominal centre [m] and shape matrix [1/m^2] at lead time ``time_s`` (linear; held after
+        the last)."""
         if len(self.lead_times) == 1:
             return self.centers[0] + 0.0, self.shape_matrices[0] + 0.0
-        center = np.array([np.interp(time_s, self.lead_times, self.centers[:, i], right=np.nan) for i in range(2)])
+        center = np.array(
+            [
+                np.interp(time_s, self.lead_times, self.centers[:, i], right=np.nan)
+                for i in range(2)
+            ]
+        )
         if np.any(np.isnan(center)):  # beyond the last forecast: keep the last drift
-            drift = (self.centers[-1] - self.centers[-2]) / (self.lead_times[-1] - self.lead_times[-2])
+            drift = (self.centers[-1] - self.centers[-2]) / (
+                self.lead_times[-1] - self.lead_times[-2]
+            )
             center = self.centers[-1] + drift * (time_s - self.lead_times[-1])
         t = np.clip(time_s, self.lead_times[0], self.lead_times[-1])
-        shape = np.array([[np.interp(t, self.lead_times, self.shape_matrices[:, i, j]) for j in range(2)]
-                          for i in range(2)])
+        shape = np.array(
+            [
+                [np.interp(t, self.lead_times, self.shape_matrices[:, i, j]) for j in range(2)]
+                for i in range(2)
+            ]
+        )
         return center, shape
 
     def to_dict(self) -> dict:
-        return {"lead_times": self.lead_times.tolist(), "centers": self.centers.tolist(),
-                "shape_matrices": self.shape_matrices.tolist(), "diffusion": self.diffusion.tolist(),
-                "rotation_bound": float(self.rotation_bound), "protected_radius": float(self.protected_radius),
-                "cell_id": int(self.cell_id)}
+        return {
+            "lead_times": self.lead_times.tolist(),
+            "centers": self.centers.tolist(),
+            "shape_matrices": self.shape_matrices.tolist(),
+            "diffusion": self.diffusion.tolist(),
+            "rotation_bound": float(self.rotation_bound),
+            "protected_radius": float(self.protected_radius),
+            "cell_id": int(self.cell_id),
+        }
 
     @classmethod
-    def from_dict(cls, data: dict) -> "CellForecast":
+    def from_dict(cls, data: dict) -> CellForecast:
         return cls(**data)
 
 
 def thesis_cell(drift_per: str = "minute") -> CellForecast:
-    """The forecast cell of Example 4.1 / Fig. 4.3: m = (3675, 775) km, M = diag(0.0028, 0.0278) km^-2,
+    """The forecast cell of Example 4.1 / Fig. 4.3: m = (3675, 775) km, M = diag(0.0028, 0.0278)
+    km^-2,
     b = (7.1, 6.4) km, Sigma_eta = I km^2 per minute, a = pi / 6, protected radius 8 km.
 
     Args:
@@ -140,8 +169,14 @@ def thesis_cell(drift_per: str = "minute") -> CellForecast:
     lead = np.arange(0.0, 31.0, 5.0) * MINUTE
     center = np.array([3675.0, 775.0]) * KM
     shape = np.diag([0.0028, 0.0278]) / KM**2
-    return CellForecast(lead, center + lead[:, None] * drift, np.repeat(shape[None], len(lead), axis=0),
-                        np.eye(2) * KM**2 / MINUTE, np.pi / 6.0, 8.0 * KM)
+    return CellForecast(
+        lead,
+        center + lead[:, None] * drift,
+        np.repeat(shape[None], len(lead), axis=0),
+        np.eye(2) * KM**2 / MINUTE,
+        np.pi / 6.0,
+        8.0 * KM,
+    )
 
 
 @dataclass(frozen=True)
@@ -186,9 +221,16 @@ class PlanarOperator:
         integration, window: kernel scheme and position window width.
     """
 
-    def __init__(self, grid: Grid, aircraft: AircraftParameters, drift: np.ndarray = np.zeros(2),
-                 position_noise_std: float | None = None, exit_value: float = 0.0,
-                 integration: str = "linear", window: int = 8) -> None:
+    def __init__(
+        self,
+        grid: Grid,
+        aircraft: AircraftParameters,
+        drift: tuple[float, float] | np.ndarray = (0.0, 0.0),
+        position_noise_std: float | None = None,
+        exit_value: float = 0.0,
+        integration: str = "linear",
+        window: int = 8,
+    ) -> None:
         started = time.perf_counter()
         self.grid = grid
         self.exit_value = float(exit_value)
@@ -198,49 +240,76 @@ class PlanarOperator:
         axis1, axis2, axis3 = grid.axes
         std = aircraft.position_noise_std if position_noise_std is None else position_noise_std
         headings = axis3.points
-        self._kernels = [np.ascontiguousarray(circulant(axis3, aircraft.time_step * a, aircraft.heading_noise_std,
-                                                        integration).astype(np.float32))
-                         for a in aircraft.actions]
-        heading_tail = max(circulant_tail(axis3, aircraft.time_step * a, aircraft.heading_noise_std, integration)
-                           for a in aircraft.actions)
+        self._kernels = [
+            np.ascontiguousarray(
+                circulant(
+                    axis3, aircraft.time_step * a, aircraft.heading_noise_std, integration
+                ).astype(np.float32)
+            )
+            for a in aircraft.actions
+        ]
+        heading_tail = max(
+            circulant_tail(axis3, aircraft.time_step * a, aircraft.heading_noise_std, integration)
+            for a in aircraft.actions
+        )
         step1 = aircraft.time_step * aircraft.speed * np.cos(headings) + drift[0]
         step2 = aircraft.time_step * aircraft.speed * np.sin(headings) + drift[1]
-        self._w1 = axis_window(step1 / axis1.spacing, np.full(axis3.n, std / axis1.spacing), window, integration)
-        self._w2 = axis_window(step2 / axis2.spacing, np.full(axis3.n, std / axis2.spacing), window, integration)
-        self._pad = int(max(np.abs(self._w1.start).max(), np.abs(self._w1.start + window).max(),
-                            np.abs(self._w2.start).max(), np.abs(self._w2.start + window).max())) + 1
+        self._w1 = axis_window(
+            step1 / axis1.spacing, np.full(axis3.n, std / axis1.spacing), window, integration
+        )
+        self._w2 = axis_window(
+            step2 / axis2.spacing, np.full(axis3.n, std / axis2.spacing), window, integration
+        )
+        self._pad = (
+            int(
+                max(
+                    np.abs(self._w1.start).max(),
+                    np.abs(self._w1.start + window).max(),
+                    np.abs(self._w2.start).max(),
+                    np.abs(self._w2.start + window).max(),
+                )
+            )
+            + 1
+        )
         self._diagnostics = {
             "operator": "planar (heading circulant x separable position stencils)",
-            "max_tail_mass_per_step": float(self._w1.tail.max() + self._w2.tail.max() + heading_tail),
+            "max_tail_mass_per_step": float(
+                self._w1.tail.max() + self._w2.tail.max() + heading_tail
+            ),
             "kernel_build_s": time.perf_counter() - started,
             "dtype": "float32",
         }
 
     def expectations(self, values: np.ndarray, exit_value: float | None = None) -> np.ndarray:
-        """``H(x, a, values)``, shape (3, 1, n1, n2, n3) float32 (exit_value defaults to the operator's)."""
+        """``H(x, a, values)``, shape (3, 1, n1, n2, n3) float32 (exit_value defaults to the
+        operator's)."""
         exit_value = self.exit_value if exit_value is None else float(exit_value)
         n1, n2, n3 = self.grid.shape
         pad = self._pad
-        heading_major = np.ascontiguousarray(np.moveaxis(np.asarray(values, dtype=np.float32), 2, 0)).reshape(n3, -1)
+        heading_major = np.ascontiguousarray(
+            np.moveaxis(np.asarray(values, dtype=np.float32), 2, 0)
+        ).reshape(n3, -1)
         result = np.empty((self.n_control, 1, n1, n2, n3), dtype=np.float32)
         padded = np.full((n3, n1 + 2 * pad, n2 + 2 * pad), exit_value, dtype=np.float32)
         along1 = np.empty((n3, n1, n2 + 2 * pad), dtype=np.float32)
         out = np.empty((n3, n1, n2), dtype=np.float32)
         for a, kernel in enumerate(self._kernels):
-            padded[:, pad:pad + n1, pad:pad + n2] = (kernel @ heading_major).reshape(n3, n1, n2)
+            padded[:, pad : pad + n1, pad : pad + n2] = (kernel @ heading_major).reshape(
+                n3, n1, n2
+            )
             for k in range(n3):
                 slab, target = padded[k], along1[k]
                 start = pad + int(self._w1.start[k])
                 target[...] = 0.0
                 for t, w in enumerate(self._w1.weights[k]):
                     if w:
-                        target += np.float32(w) * slab[start + t:start + t + n1]
+                        target += np.float32(w) * slab[start + t : start + t + n1]
                 start = pad + int(self._w2.start[k])
                 row, final = along1[k], out[k]
                 final[...] = 0.0
                 for t, w in enumerate(self._w2.weights[k]):
                     if w:
-                        final += np.float32(w) * row[:, start + t:start + t + n2]
+                        final += np.float32(w) * row[:, start + t : start + t + n2]
             result[a, 0] = np.moveaxis(out, 0, 2)
         return result
 
@@ -256,8 +325,9 @@ def _ellipse_boundary(shape_matrix: np.ndarray, n: int = 4096) -> np.ndarray:
     return unit @ eigenvectors.T
 
 
-def dilated_ellipse_contains(points: np.ndarray, center: np.ndarray, shape_matrix: np.ndarray,
-                             radius: float) -> np.ndarray:
+def dilated_ellipse_contains(
+    points: np.ndarray, center: np.ndarray, shape_matrix: np.ndarray, radius: float
+) -> np.ndarray:
     """Whether points lie in ``E(center, M) + disk(radius)`` (distance to the ellipse <= radius).
 
     Args:
@@ -287,8 +357,15 @@ class _ShapeAverage:
     average: np.ndarray
 
 
-def _rotation_average(shape_matrix: np.ndarray, radius: float, rotation_bound: float, n_samples: int,
-                      rng: np.random.Generator, spacing: float, margin: float) -> _ShapeAverage:
+def _rotation_average(
+    shape_matrix: np.ndarray,
+    radius: float,
+    rotation_bound: float,
+    n_samples: int,
+    rng: np.random.Generator,
+    spacing: float,
+    margin: float,
+) -> _ShapeAverage:
     """Monte Carlo average over theta ~ U[-a, a] (stratified) of 1[z in R(theta) (E + D)].
 
     The dilated ellipse is rasterised once at ``spacing / 4`` by a Euclidean distance
@@ -300,7 +377,9 @@ def _rotation_average(shape_matrix: np.ndarray, radius: float, rotation_bound: f
     n_fine = int(np.ceil(reach / fine)) + 2
     axis_fine = np.arange(-n_fine, n_fine + 1) * fine
     fx, fy = np.meshgrid(axis_fine, axis_fine, indexing="ij")
-    quad = shape_matrix[0, 0] * fx**2 + 2 * shape_matrix[0, 1] * fx * fy + shape_matrix[1, 1] * fy**2
+    quad = (
+        shape_matrix[0, 0] * fx**2 + 2 * shape_matrix[0, 1] * fx * fy + shape_matrix[1, 1] * fy**2
+    )
     distance = ndimage.distance_transform_edt(quad > 1.0, sampling=fine)
     body = distance <= radius
     half_extent = reach + margin
@@ -326,20 +405,31 @@ def _rotation_average(shape_matrix: np.ndarray, radius: float, rotation_bound: f
 
 
 def _gaussian_blur(image: np.ndarray, covariance: np.ndarray, spacing: float) -> np.ndarray:
-    """Convolution with N(0, covariance) on a raster (FFT; the raster must hold the blur's support)."""
+    """Convolution with N(0, covariance) on a raster (FFT; the raster must hold the blur's
+    support)."""
     if not np.any(covariance):
         return image
     n0, n1 = image.shape
     f0 = np.fft.fftfreq(n0, d=spacing) * 2.0 * np.pi
     f1 = np.fft.rfftfreq(n1, d=spacing) * 2.0 * np.pi
     w0, w1 = np.meshgrid(f0, f1, indexing="ij")
-    transfer = np.exp(-0.5 * (covariance[0, 0] * w0**2 + 2 * covariance[0, 1] * w0 * w1 + covariance[1, 1] * w1**2))
+    transfer = np.exp(
+        -0.5
+        * (covariance[0, 0] * w0**2 + 2 * covariance[0, 1] * w0 * w1 + covariance[1, 1] * w1**2)
+    )
     return np.fft.irfft2(np.fft.rfft2(image) * transfer, s=image.shape)
 
 
-def covering_functions(cells: Sequence[CellForecast], x1: np.ndarray, x2: np.ndarray, time_step: float,
-                       n_steps: int, n_rotation_samples: int = 256, seed: int = 0,
-                       raster_spacing: float = 250.0) -> np.ndarray:
+def covering_functions(
+    cells: Sequence[CellForecast],
+    x1: np.ndarray,
+    x2: np.ndarray,
+    time_step: float,
+    n_steps: int,
+    n_rotation_samples: int = 256,
+    seed: int = 0,
+    raster_spacing: float = 250.0,
+) -> np.ndarray:
     """Covering functions ``p_Xi_k(x) = P(x in no-fly set at step k)`` on a planar grid.
 
     Args:
@@ -367,13 +457,27 @@ def covering_functions(cells: Sequence[CellForecast], x1: np.ndarray, x2: np.nda
             center, shape = cell.at(k * time_step)
             key = np.round(shape, 18).tobytes()
             if key not in cache:
-                cache[key] = _rotation_average(shape, cell.protected_radius, cell.rotation_bound, n_rotation_samples,
-                                               rng, raster_spacing, 5.0 * max_std + 2 * raster_spacing)
+                cache[key] = _rotation_average(
+                    shape,
+                    cell.protected_radius,
+                    cell.rotation_bound,
+                    n_rotation_samples,
+                    rng,
+                    raster_spacing,
+                    5.0 * max_std + 2 * raster_spacing,
+                )
             average = cache[key]
-            blurred = _gaussian_blur(average.average, cell.diffusion * k * time_step, average.spacing)
+            blurred = _gaussian_blur(
+                average.average, cell.diffusion * k * time_step, average.spacing
+            )
             coordinates = (points - center + average.half_extent) / average.spacing
-            p = ndimage.map_coordinates(blurred, [coordinates[..., 0], coordinates[..., 1]], order=1,
-                                        mode="constant", cval=0.0)
+            p = ndimage.map_coordinates(
+                blurred,
+                [coordinates[..., 0], coordinates[..., 1]],
+                order=1,
+                mode="constant",
+                cval=0.0,
+            )
             free[k] *= 1.0 - np.clip(p, 0.0, 1.0)
     return 1.0 - free
 
@@ -411,7 +515,7 @@ class CaseStudy1Parameters:
         return _listify(data)
 
     @classmethod
-    def from_dict(cls, data: dict) -> "CaseStudy1Parameters":
+    def from_dict(cls, data: dict) -> CaseStudy1Parameters:
         data = dict(data)
         data["aircraft"] = AircraftParameters(**data["aircraft"])
         return cls(**{k: _tuplify(v) if k != "aircraft" else v for k, v in data.items()})
@@ -457,23 +561,43 @@ class CaseStudy2Parameters:
         the grid at least 3 nodes per axis and at most ``MAX_GRID_NODES`` nodes in all (the
         value function, its next step and the kernels hold several float64 arrays of that size).
         """
+
         def ordered(name: str, values: tuple) -> tuple[float, ...]:
             values = tuple(float(v) for v in values)
             if len(values) != 4 or not all(math.isfinite(v) for v in values):
-                raise ValueError(f"{name} must be 4 finite numbers [east_min, east_max, north_min, north_max] [m], "
-                                 f"got {list(values)}")
+                raise ValueError(
+                    f"{name} must be 4 finite numbers [east_min, east_max, north_min, north_max] "
+                    "[m], "
+                    f"got {list(values)}"
+                )
             if not (values[0] < values[1] and values[2] < values[3]):
-                raise ValueError(f"{name} {list(values)} is not ordered (east_min < east_max, north_min < north_max)")
+                raise ValueError(
+                    f"{name} {list(values)} is not ordered (east_min < east_max, north_min < "
+                    "north_max)"
+                )
             return values
 
         box, target = ordered("weather_box", self.box), ordered("weather_target", self.target)
-        if not (box[0] <= target[0] and target[1] <= box[1] and box[2] <= target[2] and target[3] <= box[3]):
-            raise ValueError(f"weather_target {list(target)} is not inside weather_box {list(box)}")
+        if not (
+            box[0] <= target[0]
+            and target[1] <= box[1]
+            and box[2] <= target[2]
+            and target[3] <= box[3]
+        ):
+            raise ValueError(
+                f"weather_target {list(target)} is not inside weather_box {list(box)}"
+            )
         if len(self.shape) != 3 or any(int(n) != n or n < 3 for n in self.shape):
-            raise ValueError(f"weather_shape must be 3 integers >= 3 (east, north, heading), got {list(self.shape)}")
+            raise ValueError(
+                "weather_shape must be 3 integers >= 3 (east, north, heading), got "
+                f"{list(self.shape)}"
+            )
         nodes = math.prod(int(n) for n in self.shape)
         if nodes > MAX_GRID_NODES:
-            raise ValueError(f"weather_shape {list(self.shape)} has {nodes:,} nodes, more than {MAX_GRID_NODES:,}")
+            raise ValueError(
+                f"weather_shape {list(self.shape)} has {nodes:,} nodes, more than "
+                f"{MAX_GRID_NODES:,}"
+            )
 
     def to_dict(self) -> dict:
         data = {k: v for k, v in asdict(self).items() if k != "cells"}
@@ -481,11 +605,13 @@ class CaseStudy2Parameters:
         return _listify(data)
 
     @classmethod
-    def from_dict(cls, data: dict) -> "CaseStudy2Parameters":
+    def from_dict(cls, data: dict) -> CaseStudy2Parameters:
         data = dict(data)
         data["aircraft"] = AircraftParameters(**data["aircraft"])
         data["cells"] = tuple(CellForecast.from_dict(cell) for cell in data["cells"])
-        return cls(**{k: _tuplify(v) if k not in ("aircraft", "cells") else v for k, v in data.items()})
+        return cls(
+            **{k: _tuplify(v) if k not in ("aircraft", "cells") else v for k, v in data.items()}
+        )
 
 
 def _listify(value):
@@ -504,9 +630,16 @@ def _tuplify(value):
     return value
 
 
-def _planar_grid(x1: tuple[float, float], x2: tuple[float, float], shape: tuple[int, int, int]) -> Grid:
-    return Grid((Axis(x1[0], x1[1], shape[0], name="x1", unit="m"), Axis(x2[0], x2[1], shape[1], name="x2", unit="m"),
-                 Axis(-np.pi, np.pi, shape[2], periodic=True, name="x3", unit="rad")))
+def _planar_grid(
+    x1: tuple[float, float], x2: tuple[float, float], shape: tuple[int, int, int]
+) -> Grid:
+    return Grid(
+        (
+            Axis(x1[0], x1[1], shape[0], name="x1", unit="m"),
+            Axis(x2[0], x2[1], shape[1], name="x2", unit="m"),
+            Axis(-np.pi, np.pi, shape[2], periodic=True, name="x3", unit="rad"),
+        )
+    )
 
 
 @dataclass
@@ -520,62 +653,100 @@ class WeatherSolution:
     timings: dict = field(default_factory=dict)
 
 
-def case_study_1_sets(grid: Grid, parameters: CaseStudy1Parameters) -> tuple[np.ndarray, np.ndarray]:
+def case_study_1_sets(
+    grid: Grid, parameters: CaseStudy1Parameters
+) -> tuple[np.ndarray, np.ndarray]:
     """(target K = K1 \\ K2, safe K' = K1 \\ E) on the grid's nodes, shape grid.shape (bool)."""
     states = grid.states()
     x1, x2 = states[..., 0], states[..., 1]
     lo1, hi1, lo2, hi2 = parameters.k2
     in_k2 = (x1 >= lo1) & (x1 <= hi1) & (x2 >= lo2) & (x2 <= hi2)
-    planar = np.stack([grid.points(0)[:, None].repeat(grid.shape[1], 1),
-                       grid.points(1)[None, :].repeat(grid.shape[0], 0)], axis=-1)
-    storm = dilated_ellipse_contains(planar, np.zeros(2), np.asarray(parameters.shape_matrix),
-                                     parameters.protected_radius)
+    planar = np.stack(
+        [
+            grid.points(0)[:, None].repeat(grid.shape[1], 1),
+            grid.points(1)[None, :].repeat(grid.shape[0], 0),
+        ],
+        axis=-1,
+    )
+    storm = dilated_ellipse_contains(
+        planar, np.zeros(2), np.asarray(parameters.shape_matrix), parameters.protected_radius
+    )
     storm = np.broadcast_to(storm[..., None], grid.shape)
     target = ~in_k2
     safe = ~storm
     return target & safe, safe
 
 
-def solve_case_study_1(parameters: CaseStudy1Parameters,
-                       progress: Callable[[int], None] | None = None) -> WeatherSolution:
+def solve_case_study_1(
+    parameters: CaseStudy1Parameters, progress: Callable[[int], None] | None = None
+) -> WeatherSolution:
     """Reach-avoid on the relative state (Theorem 3.1 with a single player)."""
     k1 = parameters.k1
     grid = _planar_grid((k1[0], k1[1]), (k1[2], k1[3]), parameters.shape)
     aircraft = parameters.aircraft
     total_std = float(np.hypot(aircraft.position_noise_std, parameters.center_noise_std))
-    operator = PlanarOperator(grid, aircraft, drift=-np.asarray(parameters.drift) * aircraft.time_step,
-                              position_noise_std=total_std, exit_value=0.0, integration=parameters.integration,
-                              window=parameters.window)
+    operator = PlanarOperator(
+        grid,
+        aircraft,
+        drift=-np.asarray(parameters.drift) * aircraft.time_step,
+        position_noise_std=total_std,
+        exit_value=0.0,
+        integration=parameters.integration,
+        window=parameters.window,
+    )
     target, safe = case_study_1_sets(grid, parameters)
-    result = maxmin_reach_avoid(operator, target, safe, parameters.horizon_steps, progress=progress)
+    result = maxmin_reach_avoid(
+        operator, target, safe, parameters.horizon_steps, progress=progress
+    )
     return WeatherSolution(grid, result, operator.diagnostics())
 
 
-def solve_case_study_2(parameters: CaseStudy2Parameters,
-                       progress: Callable[[int], None] | None = None) -> WeatherSolution:
+def solve_case_study_2(
+    parameters: CaseStudy2Parameters, progress: Callable[[int], None] | None = None
+) -> WeatherSolution:
     """Covering functions by Monte Carlo, then Theorem 4.1's recursion (Eq. 4.10)."""
     started = time.perf_counter()
     box = parameters.box
     grid = _planar_grid((box[0], box[1]), (box[2], box[3]), parameters.shape)
     aircraft = parameters.aircraft
-    covering = covering_functions(parameters.cells, grid.points(0), grid.points(1), aircraft.time_step,
-                                  parameters.horizon_steps, parameters.n_rotation_samples, parameters.seed,
-                                  parameters.raster_spacing)
+    covering = covering_functions(
+        parameters.cells,
+        grid.points(0),
+        grid.points(1),
+        aircraft.time_step,
+        parameters.horizon_steps,
+        parameters.n_rotation_samples,
+        parameters.seed,
+        parameters.raster_spacing,
+    )
     covering_s = time.perf_counter() - started
-    operator = PlanarOperator(grid, aircraft, exit_value=0.0, integration=parameters.integration,
-                              window=parameters.window)
+    operator = PlanarOperator(
+        grid,
+        aircraft,
+        exit_value=0.0,
+        integration=parameters.integration,
+        window=parameters.window,
+    )
     x1, x2 = grid.points(0)[:, None], grid.points(1)[None, :]
     lo1, hi1, lo2, hi2 = parameters.target
     in_target = ((x1 >= lo1) & (x1 <= hi1) & (x2 >= lo2) & (x2 <= hi2)).astype(float)
     free = 1.0 - covering
     target_cover = (in_target * free)[..., None]
     safe_cover = free[..., None]
-    result = stochastic_set_reach_avoid(operator, target_cover, safe_cover, parameters.horizon_steps,
-                                        progress=progress)
-    return WeatherSolution(grid, result, operator.diagnostics(), covering,
-                           {"covering_s": covering_s, "total_s": time.perf_counter() - started})
+    result = stochastic_set_reach_avoid(
+        operator, target_cover, safe_cover, parameters.horizon_steps, progress=progress
+    )
+    return WeatherSolution(
+        grid,
+        result,
+        operator.diagnostics(),
+        covering,
+        {"covering_s": covering_s, "total_s": time.perf_counter() - started},
+    )
 
 
-def with_cells(parameters: CaseStudy2Parameters, cells: Sequence[CellForecast]) -> CaseStudy2Parameters:
+def with_cells(
+    parameters: CaseStudy2Parameters, cells: Sequence[CellForecast]
+) -> CaseStudy2Parameters:
     """Case study 2 with a new forecast (what the node does on every forecast)."""
     return replace(parameters, cells=tuple(cells))
