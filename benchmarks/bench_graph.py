@@ -20,8 +20,7 @@ ready) on the embedded default scenario and measures:
 Usage (``make bench`` runs it with the defaults)::
 
     scripts/with_env.sh python benchmarks/bench_graph.py --out benchmarks/results/bench_graph.json
-        \\
-        [--duration 2400] [--real-time-factor 30]
+        \\ [--duration 2400] [--real-time-factor 30]
 """
 
 from __future__ import annotations

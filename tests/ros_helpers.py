@@ -87,8 +87,7 @@ class NodeProcess:
 
     def wait_for_output(self, text: str, timeout: float) -> None:
         """Wait until ``text`` is in the node's output; AssertionError with the output's tail if
-        the
-        node exits first or ``timeout`` s pass."""
+        the node exits first or ``timeout`` s pass."""
         deadline = time.monotonic() + timeout
         while text not in self.output():
             assert self.running(), f"{self.log_path.name} exited early:\n{self.output()[-3000:]}"

@@ -1,6 +1,5 @@
 """Pictures from a bag: written here with rosbags from messages of known geometry, rendered,
-checked
-against what the drawing functions say they drew, the recording and the run summary.
+checked against what the drawing functions say they drew, the recording and the run summary.
 
 The bag holds a right-angle crossing whose aircraft meet at t = 150 s (so the pair's
 conflict-probe coordinates are known in closed form: closing speed c = v sqrt 2, miss
@@ -91,9 +90,8 @@ def aircraft(callsign: str, x: float, y: float, heading: float) -> AircraftState
 
 
 def crossing(t: float) -> list[AircraftState]:
-    """OWN1 flies east, INT1 north, both reach (-387.5 km, 0) at MEET; FAR1 and FAR2 fly west side
-    by side
-    3 km apart, 200 km away."""
+    """OWN1 flies east, INT1 north, both reach (-387.5 km, 0) at MEET; FAR1 and FAR2 fly west
+    side by side 3 km apart, 200 km away."""
     return [
         aircraft("OWN1", -400_000.0 + SPEED * t, 0.0, 0.0),
         aircraft("INT1", -400_000.0 + SPEED * MEET, SPEED * (t - MEET), math.pi / 2),
@@ -191,9 +189,8 @@ def schedule_message(
 
 @functools.lru_cache(maxsize=1)
 def schedules() -> tuple[RunwaySchedule, ...]:
-    """Re-solves at 10:00 (the whole window), 10:20:30 (the grid times not past) and 10:20:45 (the
-    switch
-    committed: one candidate), and a stale one after them."""
+    """Re-solves at 10:00 (the whole window), 10:20:30 (the grid times not past) and 10:20:45
+    (the switch committed: one candidate), and a stale one after them."""
     plan, sweep = switch_sweep()
     times = list(sweep.switch_times)
     late = [k for k, t in enumerate(times) if t >= START + 21 * 60.0]
@@ -401,9 +398,8 @@ def to_rosbags(message, msgtype: str, typestore):
 def write_bag(
     path: Path, topics=ALL_TOPICS, recorded: list[tuple[str, float, object]] | None = None
 ) -> Path:
-    """A rosbag2 MCAP bag of the chosen topics (of ``recorded``, default the module's recording),
-    definitions
-    from the installed interfaces."""
+    """A rosbag2 MCAP bag of the chosen topics (of ``recorded``, default the module's
+    recording), definitions from the installed interfaces."""
     types = MessageTypes()
     with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
         connections = {}
@@ -468,8 +464,8 @@ def test_render_writes_the_three_pictures(bag, table, tmp_path, caplog):
 
 def test_conflict_pair_follows_the_crossing_geometry(bag):
     """INT1 from OWN1: c = v sqrt 2, w = 0, u = c (MEET - t); closest (distance 0) at MEET; the
-    slice is
-    taken at the first resolution advisory (t = 60 s), the peak probability is the highest advised.
+    slice is taken at the first resolution advisory (t = 60 s), the peak probability is the highest
+    advised.
     """
     recording = Recording(bag)
     try:
@@ -519,9 +515,8 @@ def test_pairs_come_from_the_distances_without_advisories(tmp_path):
 
 def test_runway_picture_draws_the_costs_of_the_resolve_that_chose_the_switch(bag, tmp_path):
     """J(t_s) is the schedule's own: the latest feasible re-solve that weighed more than one switch
-    time; its
-    choice (starred) is the cheapest it weighed; the schedule drawn and its marked switch are the
-    latest feasible."""
+    time; its choice (starred) is the cheapest it weighed; the schedule drawn and its marked
+    switch are the latest feasible."""
     drawn = draw(bag, tmp_path / "runway", conflict_table=tmp_path / "none.atmr")["runway.png"]
     published = schedules()
     # the committed re-solve; the one at 10:20:30 before it
@@ -584,9 +579,8 @@ def test_trajectory_picture_names_each_plans_forecast_and_passes_the_cell(bag, t
 
 
 def test_pictures_agree_with_the_run_summary(bag, tmp_path):
-    """The run summary (what the demo writes to summary.json), built from the same messages: every
-    conflict
-    in it is drawn, and runway.png marks its switch time."""
+    """The run summary (what the demo writes to summary.json), built from the same messages:
+    every conflict in it is drawn, and runway.png marks its switch time."""
     summary = GraphSummary(alert_threshold=0.15)
     recording = Recording(bag)
     try:

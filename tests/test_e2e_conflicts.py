@@ -351,9 +351,8 @@ def fly(seed: int, auto_resolve: bool, table: Path, logs: Path) -> Run:
 
 
 def test_auto_resolve_keeps_every_pair_separated(probe_table, tmp_path):
-    """With auto_resolve every encounter of every seed stays at least Rc apart, by one vector and
-    one resume
-    per aircraft at most, and every aircraft ends on its route."""
+    """With auto_resolve every encounter of every seed stays at least Rc apart, by one vector
+    and one resume per aircraft at most, and every aircraft ends on its route."""
     for seed in SEEDS:
         run = fly(seed, True, probe_table, tmp_path)
         assert run.simulator_exit == 0 and run.reach_exit == 0, (
@@ -389,8 +388,7 @@ def test_auto_resolve_keeps_every_pair_separated(probe_table, tmp_path):
 
 def test_without_resolution_pairs_lose_separation(probe_table, tmp_path):
     """With auto_resolve off, the same seeds have pairs closer than Rc; the node gave them a
-    resolution
-    advisory before they were."""
+    resolution advisory before they were."""
     lost = []
     for seed in SEEDS:
         run = fly(seed, False, probe_table, tmp_path)

@@ -480,9 +480,9 @@ def test_every_arrival_keeps_a_valid_instruction(run):
 
 
 def test_no_en_route_aircraft_keeps_a_vector_without_advice(run):
-    """Off its route an aircraft flies a vector reach_avoid gave and has not ended; the restarted
-    node takes
-    over the vectors it finds and resumes them; every en-route aircraft ends on its route."""
+    """Off its route an aircraft flies a vector reach_avoid gave and has not ended; the
+    restarted node takes over the vectors it finds and resumes them; every en-route aircraft
+    ends on its route."""
     en_route = {
         a.callsign
         for m in run["/aircraft_states"]

@@ -237,8 +237,8 @@ def test_a_policy_table_of_another_problem_is_refused_as_the_game_table(
 
 def test_weather_table_rebuilt_for_each_forecast(tmp_path, small_probe_table):
     """A forecast triggers a weather-table build in the background; queries name the forecast it
-    belongs to,
-    and a position inside the storm has a lower success probability than one far from it."""
+    belongs to, and a position inside the storm has a lower success probability than one far
+    from it."""
     import numpy as np
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 

@@ -53,9 +53,8 @@ def brute_force_pairs(
     vertical_separation: float,
 ) -> tuple[np.ndarray, np.ndarray]:
     """The definition, on the full n x n distance matrices: every ordered pair, own != intruder,
-    closer
-    than ``horizontal_range`` horizontally and than ``vertical_separation`` vertically, by (own,
-    intruder)."""
+    closer than ``horizontal_range`` horizontally and than ``vertical_separation`` vertically,
+    by (own, intruder)."""
     positions = np.asarray(positions, dtype=float).reshape(-1, 2)
     altitudes = np.asarray(altitudes, dtype=float).reshape(-1)
     with np.errstate(invalid="ignore"):  # inf - inf: NaN, in no pair
@@ -67,9 +66,9 @@ def brute_force_pairs(
 
 
 def scenes():
-    """(name, positions [m], altitudes [m]) of random traffic, co-located and repeated positions, a
-    lattice
-    (distances equal to the range), a stack, non-finite states, and n = 0, 1."""
+    """(name, positions [m], altitudes [m]) of random traffic, co-located and repeated
+    positions, a lattice (distances equal to the range), a stack, non-finite states, and n = 0,
+    1."""
     rng = np.random.default_rng(13)
     yield "none", np.zeros((0, 2)), np.zeros(0)
     yield "one", np.zeros((1, 2)), np.full(1, 10_000.0)

@@ -1,6 +1,5 @@
-"""The position-shifting dynamic programme against enumeration of every sequence within the shift
-and
-every runway assignment, and against the MILP."""
+"""The position-shifting dynamic programme against enumeration of every sequence within the
+shift and every runway assignment, and against the MILP."""
 
 from __future__ import annotations
 

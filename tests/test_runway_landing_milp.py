@@ -1,6 +1,5 @@
-"""The landing-problem API (explicit order, costs, cross-runway separation, FEASIBLE on time-outs)
-and
-the MILP and greedy schedule against exhaustive oracles."""
+"""The landing-problem API (explicit order, costs, cross-runway separation, FEASIBLE on
+time-outs) and the MILP and greedy schedule against exhaustive oracles."""
 
 from __future__ import annotations
 
@@ -34,8 +33,7 @@ from test_runway_exact_milp import check_schedule  # noqa: E402
 
 def independent_check(problem: LandingProblem, schedule: LandingSchedule) -> float:
     """Asserts that the schedule is valid (windows, holds, runways, separation by runway pair,
-    order
-    rule) and returns its cost recomputed from the definitions."""
+    order rule) and returns its cost recomputed from the definitions."""
     return check_schedule(problem, schedule.landing_times, schedule.runway_indices, schedule.holds)
 
 

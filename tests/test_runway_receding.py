@@ -442,9 +442,9 @@ def test_a_refusal_does_not_echo_a_huge_callsign():
 def test_a_milp_time_out_is_flown_as_feasible_with_its_bound_and_gap():
     """The default scenario's 85 JFK arrivals with 10 ms per Problem 5.8 MILP: every switch time's
     solve stops at
-    its limit with the schedule it started from; the plan is FEASIBLE (not OK), says so, carries a
-    bound below
-    its cost, plans every arrival, and costs no less than the exact algorithm's plan."""
+    its limit with the schedule it started from; the plan is FEASIBLE (not OK), says so, carries
+    a bound below its cost, plans every arrival, and costs no less than the exact algorithm's
+    plan."""
     from atm_common.scenario import default_scenario_path
     from atm_runway import MilpSettings
 

@@ -249,8 +249,7 @@ def test_heading_change_mean_and_variance(one_step_samples):
 def test_wind_is_held_over_the_sample_period():
     """With physics step dt/3, the wind drawn at a sample boundary is held for three steps: the
     displacement over one sample period has variance (dt sigma)^2 (not 3 (dt/3 sigma)^2) per
-    component,
-    and the heading change variance is (dt sigma_a)^2. chi2 bounds, 3 tests."""
+    component, and the heading change variance is (dt sigma_a)^2. chi2 bounds, 3 tests."""
     doc = base_document(
         en_route=[aircraft(f"A{k}", 200.0 * k, 0.0, 90.0, 300.0) for k in range(40)]
     )
@@ -474,8 +473,7 @@ def step_to(sim, time):
 @pytest.mark.parametrize("wake", ["HEAVY", "B757", "LARGE", "SMALL"])
 def test_arrival_lands_at_entry_time_plus_edge_times(wake):
     """An arrival lands at entry_time + sum(length / (landing speed x speed factor)) along the
-    shortest
-    route, node-crossing times interpolated inside a 7 s physics step (to 1e-6 s)."""
+    shortest route, node-crossing times interpolated inside a 7 s physics step (to 1e-6 s)."""
     sim = arrival_sim(wake)
     entry = 20 * 3600 + 3.0
     landing = run_until_landed(sim)

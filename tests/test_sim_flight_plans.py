@@ -133,9 +133,9 @@ def by_callsign(plans):
 
 
 def test_plans_cover_every_aircraft_before_it_appears():
-    """At the start the plans list the flying and the pending en-route aircraft and every arrival
-    still to
-    enter, with the file's route, level, speed, entry fix, entry time and runway."""
+    """At the start the plans list the flying and the pending en-route aircraft and every
+    arrival still to enter, with the file's route, level, speed, entry fix, entry time and
+    runway."""
     sim = simulation()
     plans = by_callsign(sim.flight_plans())
     assert list(plans) == ["RTE1", "LATE2", "ARR1", "ARR2", "ARR3"]
@@ -184,9 +184,8 @@ def test_plans_cover_every_aircraft_before_it_appears():
 
 
 def test_spawning_does_not_change_plans_but_leaving_and_landing_do():
-    """The version stays while aircraft appear and enter; it changes when an arrival lands and when
-    an
-    en-route aircraft leaves the domain, whose plans are then gone."""
+    """The version stays while aircraft appear and enter; it changes when an arrival lands and
+    when an en-route aircraft leaves the domain, whose plans are then gone."""
     sim = simulation()
     version = sim.flight_plan_version
     while sim.time < 36300.0 + 1.0:  # RTE1 flying, ARR1 and ARR2 entered
@@ -300,9 +299,8 @@ def test_flight_plan_message_round_trip():
     ],
 )
 def test_invalid_flight_plan_messages_are_refused(damage, fragment):
-    """NaN positions, non-finite values, duplicate callsigns, unknown kinds or categories and empty
-    names
-    are ValueErrors naming the problem."""
+    """NaN positions, non-finite values, duplicate callsigns, unknown kinds or categories and
+    empty names are ValueErrors naming the problem."""
     message = flight_plan_array(simulation().flight_plans(), 36000.0, "map")
     damage(message)
     with pytest.raises(ValueError, match=fragment):

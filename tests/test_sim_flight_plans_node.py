@@ -138,8 +138,8 @@ def simulator(tmp_path_factory):
 
 def test_plans_arrive_before_the_aircraft(simulator):
     """The first /flight_plans, stamped at the start, holds all four plans: the en-route ones
-    (appearing at
-    10:01) with their waypoints, the arrivals (entering at 10:02 and 10:03) with entry fix, time
+    (appearing at 10:01) with their waypoints, the arrivals (entering at 10:02 and 10:03) with
+    entry fix, time
     and runway."""
     listener, _, _ = simulator
     first = listener.received("/flight_plans")[0]

@@ -149,9 +149,8 @@ def noisy_fleet():
 
 def test_cross_track_error_matches_the_closed_loop_model(noisy_fleet):
     """Under the thesis's gusts and turn noise the cross-track error stays centred with the
-    stationary
-    standard deviation of the linearised loop (about 165 m here), within 12 %, and is never beyond
-    6 of them."""
+    stationary standard deviation of the linearised loop (about 165 m here), within 12 %, and is
+    never beyond 6 of them."""
     _, xte, _ = noisy_fleet
     expected = stationary_cross_track_std(SPEED_KT * KT)
     assert 100.0 < expected < 300.0
@@ -162,9 +161,8 @@ def test_cross_track_error_matches_the_closed_loop_model(noisy_fleet):
 
 def test_heading_deviation_matches_the_closed_loop_model(noisy_fleet):
     """The heading stays within a degree or so of the wind-corrected leg heading: its deviation has
-    the
-    standard deviation sqrt((std xte / (v_g tau))^2 + (dt sigma_a)^2) (about 0.7 deg) within 15 %,
-    over the
+    the standard deviation sqrt((std xte / (v_g tau))^2 + (dt sigma_a)^2) (about 0.7 deg) within 15
+    %, over the
     whole run and across the fleet at 10 minutes."""
     times, xte, deviation = noisy_fleet
     ground_speed = SPEED_KT * KT + wind_vector(20.0)[0]
@@ -181,8 +179,7 @@ def test_heading_deviation_matches_the_closed_loop_model(noisy_fleet):
 # --------------------------------------------------------------------------- noise-free routes
 def zigzag(turns_deg, leg_km=150.0):
     """Waypoints P0..Pk every ``leg_km`` from (0, 0), eastbound first, turning by ``turns_deg``
-    (left
-    positive) at P0..P(k-1): returns (waypoints, names, positions (k+1, 2) [m])."""
+    (left positive) at P0..P(k-1): returns (waypoints, names, positions (k+1, 2) [m])."""
     course, position, waypoints = 0.0, np.zeros(2), {}
     for index, turn in enumerate([0.0, *turns_deg]):
         course += math.radians(turn)
@@ -195,9 +192,8 @@ def zigzag(turns_deg, leg_km=150.0):
 @pytest.mark.parametrize("wind_kt", [0.0, 20.0])
 def test_noise_free_aircraft_passes_every_waypoint(wind_kt):
     """Without noise an LNAV aircraft passes each fly-by waypoint no farther than the standard-rate
-    arc's
-    R (sec(dchi/2) - 1) (+150 m; R at the highest ground speed), the waypoints after straight legs
-    and the
+    arc's R (sec(dchi/2) - 1) (+150 m; R at the highest ground speed), the waypoints after straight
+    legs and the
     last one within 150 m; it sequences them in order, then holds the last leg's track to the
     boundary."""
     turns = [0.0, 30.0, -60.0, 90.0, 10.0, 0.0]
@@ -247,8 +243,8 @@ def test_noise_free_aircraft_passes_every_waypoint(wind_kt):
 
 def test_straight_route_is_flown_exactly_in_wind():
     """Waypoints on one straight line in a crosswind: once the wind correction is set (the aircraft
-    starts on
-    course with no correction, drifting a metre or two), the track is held exactly (cross-track < 5
+    starts on course with no correction, drifting a metre or two), the track is held exactly
+    (cross-track < 5
     cm)."""
     waypoints = {"A": [100, 50], "B": [200, 100], "C": [300, 150]}
     doc = document(
@@ -277,9 +273,8 @@ def test_straight_route_is_flown_exactly_in_wind():
 # --------------------------------------------------------------------------- vectors and
 # RESUME_NAV
 class KnownDisturbance:
-    """Injected disturbance: zero gusts, turn-rate noise N(0, sigma_a) per aircraft and sample from
-    its own
-    generator; remembers every call."""
+    """Injected disturbance: zero gusts, turn-rate noise N(0, sigma_a) per aircraft and sample
+    from its own generator; remembers every call."""
 
     def __init__(self, seed=0, turn_noise=TURN_NOISE, wind=(0.0, 0.0)):
         self.rng = np.random.default_rng(seed)
@@ -312,9 +307,8 @@ def one_aircraft(route=("FAR",), heading_deg=90.0, waypoints=None, **kwargs):
 
 def test_heading_vector_holds_its_heading_against_the_turn_noise():
     """After HEADING h the aircraft leaves LNAV, turns at the standard rate, then holds h: with the
-    noise known
-    (injected), its heading after each step is h + dt nu exactly, while an open TURN_RATE 0
-    aircraft's heading
+    noise known (injected), its heading after each step is h + dt nu exactly, while an open
+    TURN_RATE 0 aircraft's heading
     is the random walk h0 + dt sum(nu)."""
     disturbance = KnownDisturbance(seed=3)
     doc = document(
@@ -357,9 +351,8 @@ def test_heading_vector_holds_its_heading_against_the_turn_noise():
 
 def test_resume_nav_flies_direct_to_the_next_waypoint():
     """RESUME_NAV after a vector: LNAV again on a new leg from the present position to the next
-    waypoint,
-    which the (noise-free) aircraft then passes no farther than the fly-by arc's R (sec(dchi/2) -
-    1) + 150 m
+    waypoint, which the (noise-free) aircraft then passes no farther than the fly-by arc's R
+    (sec(dchi/2) - 1) + 150 m
     for the course change dchi there; the route is unchanged and shown in the snapshot."""
     sim = simulation(one_aircraft(route=("NEAR", "FAR"), heading_deg=45.0))
     sim.apply_command(Command("V", CommandType.HEADING, heading=math.radians(-60.0)))
@@ -403,8 +396,7 @@ def _state(sim):
 
 def test_resume_nav_rejected_without_a_waypoint_left_or_for_an_arrival():
     """RESUME_NAV for an aircraft that passed its last waypoint, or for an arrival, raises
-    CommandRejected
-    with the reason and changes nothing."""
+    CommandRejected with the reason and changes nothing."""
     doc = one_aircraft(route=("NEAR",), heading_deg=45.0)
     doc["arrivals"] = {
         "default_runway": "09",
@@ -434,8 +426,7 @@ def test_resume_nav_rejected_without_a_waypoint_left_or_for_an_arrival():
 
 def test_turn_rate_leaves_lnav_and_keeps_the_route():
     """TURN_RATE is an open turn at that rate (heading grows by dt r per step without noise) and
-    leaves LNAV;
-    the snapshot keeps the waypoints still to fly, and RESUME_NAV returns to them."""
+    leaves LNAV; the snapshot keeps the waypoints still to fly, and RESUME_NAV returns to them."""
     sim = simulation(one_aircraft())
     sim.apply_command(Command("V", CommandType.TURN_RATE, turn_rate=0.01))
     start = sim.heading[0]
@@ -454,8 +445,8 @@ def test_turn_rate_leaves_lnav_and_keeps_the_route():
 
 def test_route_command_replans_an_en_route_aircraft():
     """ROUTE with scenario waypoints replaces the waypoints still to fly (direct to the first,
-    LNAV) and
-    changes the flight plan and its version; unknown names are rejected without effect."""
+    LNAV) and changes the flight plan and its version; unknown names are rejected without
+    effect."""
     sim = simulation(one_aircraft(route=("FAR",)))
     version = sim.flight_plan_version
     sim.apply_command(Command("V", CommandType.ROUTE, route=("NEAR", "FAR")))
@@ -477,9 +468,8 @@ def test_route_command_replans_an_en_route_aircraft():
 # --------------------------------------------------------------------------- injected disturbance
 def test_injected_disturbance_replaces_the_internal_draws():
     """With a disturbance, its wind and noise are the ones flown: it is called at every sample
-    boundary and
-    when aircraft join, with the fleet's callsigns and positions, and two seeds give the same
-    en-route
+    boundary and when aircraft join, with the fleet's callsigns and positions, and two seeds give
+    the same en-route
     flight (the seed then only drives the weather); a wrong shape is a ValueError."""
     waypoints = {"FAR": [3000, 0], "FAR2": [3000, 300]}
     doc = document(

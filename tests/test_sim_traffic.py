@@ -71,8 +71,8 @@ def test_entry_fixes_uniform_chi_square(big_sample):
 
 def test_counts_per_interval_exact_and_times_uniform(big_sample):
     """Exactly counts[i] arrivals fall in interval i, all inside [start, start + 8 x 900 s), sorted
-    by time,
-    and positions within an interval are U[0, 1) (KS, p > 1e-3). Callsigns numbered in time order.
+    by time, and positions within an interval are U[0, 1) (KS, p > 1e-3). Callsigns numbered in
+    time order.
     """
     counts, specs = big_sample
     times = np.array([s.entry_time for s in specs])
@@ -111,8 +111,7 @@ def default_document():
 
 def test_default_scenario_arrivals():
     """default_scenario() has the 85 arrivals of section 5.4 between 20:00 and 22:00 from v1-v3,
-    sorted,
-    the same for the same seed and different for another seed."""
+    sorted, the same for the same seed and different for another seed."""
     s = scenario.default_scenario(seed=0)
     arrivals = s.arrivals.aircraft
     assert len(arrivals) == 85
@@ -154,9 +153,8 @@ DESIGNED_PAIRS = {
 
 
 def test_default_scenario_flies_jets_on_routes():
-    """Every en-route aircraft of the default flies 420-490 kt true airspeed at FL290-FL390 along a
-    route
-    of at least three named waypoints of the file's waypoint mapping."""
+    """Every en-route aircraft of the default flies 420-490 kt true airspeed at FL290-FL390
+    along a route of at least three named waypoints of the file's waypoint mapping."""
     doc = default_document()
     assert len(doc["en_route"]) == 9
     for aircraft in doc["en_route"]:
@@ -177,8 +175,8 @@ def wind_triangle_ground_speed(airspeed, course_deg, wind_kt):
 
 def time_to_fix(doc, aircraft, fix):
     """Sim time [s] the aircraft reaches waypoint ``fix`` flying its route's legs at the
-    wind-triangle ground
-    speed of the YAML wind (hand interpolation, 1 s steps), legs straight (no course change before
+    wind-triangle ground speed of the YAML wind (hand interpolation, 1 s steps), legs straight (no
+    course change before
     ``fix``)."""
     points = [np.array(aircraft["position_km"], dtype=float)]
     for name in aircraft["route"]:
@@ -200,9 +198,8 @@ def time_to_fix(doc, aircraft, fix):
 
 def test_default_scenario_conflicts_meet_at_their_fix(quiet_default_tracks):
     """The three designed same-level pairs fly to a common fix on straight legs and reach it at the
-    same time
-    10-20 min after they appear (wind-triangle prediction from the YAML, independent of the
-    engine); in the
+    same time 10-20 min after they appear (wind-triangle prediction from the YAML, independent of
+    the engine); in the
     noise-free simulation they come closer than 5 km (less than the 5 nmi separation) at that time.
     """
     doc, tracks = quiet_default_tracks
@@ -223,9 +220,9 @@ def test_default_scenario_conflicts_meet_at_their_fix(quiet_default_tracks):
 
 
 def test_default_scenario_other_traffic_stays_separated(quiet_default_tracks):
-    """Apart from the designed pairs, no two en-route aircraft at the same level come within 5 nmi
-    in the
-    noise-free run; FDX707 shares a conflicting pair's level (FL310) and stays clear of it."""
+    """Apart from the designed pairs, no two en-route aircraft at the same level come within 5
+    nmi in the noise-free run; FDX707 shares a conflicting pair's level (FL310) and stays clear
+    of it."""
     doc, tracks = quiet_default_tracks
     names = sorted(tracks)
     levels = {c: tracks[c][min(tracks[c])][2] for c in names}
@@ -248,9 +245,8 @@ def test_default_scenario_other_traffic_stays_separated(quiet_default_tracks):
 
 def test_thesis_conflicts_scenario_keeps_the_162_kt_encounters():
     """The embedded scenario ``thesis_conflicts`` holds the thesis's encounters: eight aircraft at
-    5 km/min
-    (162 kt) or the two clear ones, AFR001 as in the default, no arrivals; its three same-level
-    pairs come
+    5 km/min (162 kt) or the two clear ones, AFR001 as in the default, no arrivals; its three
+    same-level pairs come
     closer than the thesis's 5 km in the noise-free run (each aircraft holding its initial track).
     """
     s = scenario.load_scenario("thesis_conflicts")
@@ -283,8 +279,7 @@ def test_thesis_conflicts_scenario_keeps_the_162_kt_encounters():
 
 def test_embedded_scenarios_by_name(tmp_path, monkeypatch):
     """load_scenario takes an embedded scenario's name or a path; an existing file of that name
-    wins;
-    an unknown name is a ScenarioError listing the embedded ones."""
+    wins; an unknown name is a ScenarioError listing the embedded ones."""
     assert {"default", "thesis_conflicts"} <= set(scenario.embedded_scenario_names())
     by_name, default = scenario.load_scenario("default"), scenario.default_scenario()
     assert [a.callsign for a in by_name.en_route] == [a.callsign for a in default.en_route]
@@ -326,8 +321,7 @@ def small_document(en_route, waypoints=None):
 )
 def test_aircraft_without_route_gets_an_exit_waypoint(start_km, heading_deg, exit_km):
     """Without a route, the flight plan is one waypoint <CALLSIGN>X where the initial heading meets
-    the
-    domain boundary (straight-line geometry by hand); requested level and speed default to the
+    the domain boundary (straight-line geometry by hand); requested level and speed default to the
     initial ones."""
     s = scenario.parse_scenario(
         small_document(
@@ -351,8 +345,8 @@ def test_aircraft_without_route_gets_an_exit_waypoint(start_km, heading_deg, exi
 
 def test_route_over_named_waypoints():
     """A route's names resolve to the mapping's positions in flying order; without heading_deg the
-    aircraft
-    starts on course to its first waypoint; requested level and speed are converted from ft and kt.
+    aircraft starts on course to its first waypoint; requested level and speed are converted from
+    ft and kt.
     """
     waypoints = {"ALPHA": [30, 40], "BRAVO": [60, 0], 123: [-20, -20]}
     s = scenario.parse_scenario(
@@ -398,10 +392,9 @@ def test_every_shipped_scenario_still_loads():
 
 def test_storm_cell_blocks_afr001(quiet_default_tracks):
     """AFR001, flying straight, enters cell 1's protected region: the nominal ellipse (YAML centre
-    drifting
-    with drift_kt, no rotation) inflated by protected_radius_km, i.e. its distance to the ellipse
-    (computed
-    from a dense boundary sampling) falls below the protected radius while at the cell's altitude.
+    drifting with drift_kt, no rotation) inflated by protected_radius_km, i.e. its distance to the
+    ellipse (computed from a dense boundary sampling) falls below the protected radius while at the
+    cell's altitude.
     """
     doc, tracks = quiet_default_tracks
     cell = doc["weather"]["cells"][0]
@@ -461,9 +454,8 @@ def tail_and_cross(wind_kt, landing_compass):
 
 def test_runway_winds_force_a_configuration_switch():
     """Runways 22L/R (landing 220 deg): tailwind < 8 kt at 20:00, > 8 kt by 21:10; 31L/R (310 deg):
-    tailwind
-    < 8 kt and crosswind < 20 kt every minute of 20:00-22:00 (thesis section 5.4 thresholds). The
-    scenario's
+    tailwind < 8 kt and crosswind < 20 kt every minute of 20:00-22:00 (thesis section 5.4
+    thresholds). The scenario's
     wind model at the airport agrees with the hand interpolation of the YAML keyframes."""
     doc = default_document()
     s = scenario.parse_scenario(doc)

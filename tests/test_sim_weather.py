@@ -128,9 +128,8 @@ def test_zero_diffusion_is_deterministic():
 
 def test_rotation_angle_uniform_and_shape_rotated():
     """resample_rotation draws theta ~ U[-a, a] (KS test, p > 1e-3, pooled over 5 redraws of 1000
-    cells)
-    and the true shape is R(theta) M R(theta)^T: same eigenvalues as M, rotated major-axis tip on
-    the boundary."""
+    cells) and the true shape is R(theta) M R(theta)^T: same eigenvalues as M, rotated
+    major-axis tip on the boundary."""
     a = math.pi / 6
     n = 1000
     truth = StormTruth(
@@ -282,9 +281,8 @@ def test_scenario_cell_units():
 
 
 def test_engine_redraws_rotation_every_rotation_period():
-    """In a Simulation (10 s steps, 1 min rotation period) the true cell's angle changes only when
-    the
-    clock crosses a whole minute, and forecasts are issued for now + 0, 5, ..., 30 min."""
+    """In a Simulation (10 s steps, 1 min rotation period) the true cell's angle changes only
+    when the clock crosses a whole minute, and forecasts are issued for now + 0, 5, ..., 30 min."""
     doc = {
         "duration_min": 10,
         "start_time": "20:00",

@@ -165,13 +165,12 @@ def test_spatial_correlation_closed_form():
 
 def test_sample_covariance_matches_exponential_model():
     """Joint sample covariance of 40000 draws at 6 positions equals sigma^2 exp(-beta d) per
-    component,
-    with east and north independent.
+    component, with east and north independent.
 
     Tolerance: the mean is known (zero), so S_hat = X^T X / N; for Gaussian data each entry has
     standard error sqrt((S_ii S_jj + S_ij^2) / N) under the model. All 78 distinct entries (21
-    east-east,
-    21 north-north, 36 east-north) must have |z| below the two-sided Bonferroni threshold for a
+    east-east, 21 north-north, 36 east-north) must have |z| below the two-sided Bonferroni
+    threshold for a
     family-wise alpha of 1e-3 (|z| < 4.43).
     """
     n_draws = 40_000
@@ -223,9 +222,8 @@ def test_relative_wind_variance_matches_eq_3_30():
 
 def test_coincident_positions_sample_perfectly_correlated():
     """Coincident aircraft (singular correlation) still sample: identical wind at identical
-    positions,
-    each component with variance sigma^2 (chi-square bound, alpha 1e-3), and the distinct third
-    position keeps its model correlation exp(-beta d)."""
+    positions, each component with variance sigma^2 (chi-square bound, alpha 1e-3), and the
+    distinct third position keeps its model correlation exp(-beta d)."""
     positions = np.array([[1000.0, 2000.0], [1000.0, 2000.0], [1000.0, 2000.0], [4000.0, 6000.0]])
     with pytest.raises(np.linalg.LinAlgError):  # the case really is the singular one
         np.linalg.cholesky(

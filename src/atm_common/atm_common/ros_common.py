@@ -1,6 +1,6 @@
 """What every node of the graph shares: QoS profiles, parameter descriptors, throttled warnings,
-input age,
-the clock jumping back (a restarted simulator, a looping recording), and the process around a node
+input age, the clock jumping back (a restarted simulator, a looping recording), and the process
+around a node
 (``run_node``)."""
 
 from __future__ import annotations

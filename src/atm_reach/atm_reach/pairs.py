@@ -112,8 +112,8 @@ def candidate_pairs(
 
 def _count_in_range(tree_a: cKDTree, tree_b: cKDTree, same: bool, horizontal_range: float) -> int:
     """Pairs of an aircraft of block a and one of block b closer than ``horizontal_range``
-    horizontally
-    (``same``: a is b, each unordered pair once); exact as the distances NumPy computes."""
+    horizontally (``same``: a is b, each unordered pair once); exact as the distances NumPy
+    computes."""
     low, high = tree_a.count_neighbors(
         tree_b, [horizontal_range * (1.0 - _SHELL), horizontal_range * (1.0 + _SHELL)]
     )

@@ -1,9 +1,8 @@
 """The problems that ship as configurations, and how each becomes a
 :class:`~atm_reach.tables.ReachTable`.
 
-=========================  =================================================================
-name                       problem
-=========================  =================================================================
+=========================  ================================================================= name
+problem ========================= =================================================================
 ``conflict``               section 3.4 Model 1: minmax collision probability (Eq. 3.24)
 ``conflict-cooperative``   section 3.4 Model 2: minmin collision probability (maxmax safety)
 ``conflict-deterministic`` the noise-free limit of Model 1 (Fig. 3.4(b))

@@ -575,13 +575,11 @@ class ReachAvoidNode(Node):
 
     def _catch_up(self) -> None:
         """Evaluate the newest states once more if a timer tick fell due since the last tick and
-        newer states
-        have come (on the ticks worker, after a tick and after decoding).
+        newer states have come (on the ticks worker, after a tick and after decoding).
 
         Late ticks are coalesced into one on the newest states, never lost: a simulation that
-        stands
-        still (``hold``, ``hold_at``) fires no further timer ticks, yet the states it stopped at
-        get
+        stands still (``hold``, ``hold_at``) fires no further timer ticks, yet the states it
+        stopped at get
         evaluated. A tick due while nothing newer has come waits for the next decoded states.
         """
         while True:

@@ -213,9 +213,8 @@ class Vector:
 
 @dataclass(frozen=True)
 class TickResult:
-    """One tick: the advice of every evaluated pair, the commands to send, the pairs evaluated and
-    the
-    pairs in range left out (beyond ``max_pairs``), ordered pairs both."""
+    """One tick: the advice of every evaluated pair, the commands to send, the pairs evaluated
+    and the pairs in range left out (beyond ``max_pairs``), ordered pairs both."""
 
     advice: list[PairAdvice]
     commands: list[ResolutionCommand]
@@ -300,9 +299,8 @@ class Resolver:
         )
 
     def _intent(self, traffic: Traffic) -> np.ndarray:
-        """The heading each aircraft is predicted to fly: its vector if it has one, else the course
-        to its
-        next waypoint (its navigation), else its present heading."""
+        """The heading each aircraft is predicted to fly: its vector if it has one, else the
+        course to its next waypoint (its navigation), else its present heading."""
         known = np.all(np.isfinite(traffic.next_waypoint), axis=1)
         intent = np.where(
             known,
@@ -483,8 +481,7 @@ class Resolver:
         base_heading: float,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Q (whole pass) and post-manoeuvre signed miss distance, shape (m intruders, k actions),
-        for
-        changes from ``base_heading`` (intruders on their intents, turns modelled as in
+        for changes from ``base_heading`` (intruders on their intents, turns modelled as in
         :meth:`_states`)."""
         m = len(intruders)
         headings = np.broadcast_to(base_heading + self.changes, (m, len(self.changes)))

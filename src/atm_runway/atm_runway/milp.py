@@ -400,8 +400,7 @@ def _cannot_lead(
     lead: int,
 ) -> bool:
     """Whether ``leader`` can never land first while dependent on ``trailer``: E_leader + sep >
-    L_trailer
-    for every relation, or it can never land first at all (L_trailer < E_leader).
+    L_trailer for every relation, or it can never land first at all (L_trailer < E_leader).
 
     ``lead`` picks the separation of each term with ``leader`` in front (1: the first of (a, b), 2:
     the second).
@@ -415,8 +414,8 @@ def _move_indicators(
     terms: list[_Term], coefficients: list[float], columns: list[int], values: list[float]
 ) -> float:
     """For a row ``... >= sum_k coefficient_k z_k``: appends -coefficient z of the column
-    indicators to
-    the row's columns and values, and returns the right-hand side of the constant ones."""
+    indicators to the row's columns and values, and returns the right-hand side of the constant
+    ones."""
     constant = 0.0
     for (indicator, *_), coefficient in zip(terms, coefficients):
         if isinstance(indicator, float):

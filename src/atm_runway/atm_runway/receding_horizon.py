@@ -520,8 +520,7 @@ class RunwayPlan:
 
     Attributes:
         status, message: OK; FEASIBLE (the best schedule the solver found in its time limit); or
-            what
-            went wrong.
+            what went wrong.
         time: planning time [s].
         current_configuration: runways in use for aircraft entering now.
         next_configuration: runways after the planned switch, () when none is planned.

@@ -11,9 +11,8 @@ Thin rclpy layer around ``receding_horizon.RecedingHorizonPlanner`` (thesis chap
   graph, runways, airport and holding time of a scenario file's ``arrivals`` section; its
   traffic is not read);
 * re-solves every ``replan_period`` of sim time and whenever an arrival enters, the flight
-  plans or the wind forecast change or an input turns valid or invalid: Stage 1 on the forecast
-      (switch
-  window), Stage 2 over the switch-time grid (exact algorithm, or HiGHS with
+  plans or the wind forecast change or an input turns valid or invalid: Stage 1 on the
+  forecast (switch window), Stage 2 over the switch-time grid (exact algorithm, or HiGHS with
   ``solver:=milp``), in a worker thread so that the executor keeps taking messages; a
   trigger that arrives while a solve is pending or running joins it (coalesced);
 * publishes ``/runway/schedule`` (atm_msgs/RunwaySchedule, latched), ``/runway/markers``

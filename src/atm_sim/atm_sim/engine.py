@@ -308,9 +308,9 @@ class Simulation:
         return self.scenario.wind.deterministic(positions, self.time)
 
     def _ground_velocity(self, deterministic: np.ndarray | None = None) -> np.ndarray:
-        """Ground velocities (n, 2) [m/s]: air velocity plus deterministic wind (``deterministic``
-        (n, 2)
-        [m/s] if already evaluated at the present positions) and stochastic wind."""
+        """Ground velocities (n, 2) [m/s]: air velocity plus deterministic wind
+        (``deterministic`` (n, 2) [m/s] if already evaluated at the present positions) and
+        stochastic wind."""
         air = self.airspeed[:, None] * np.stack(
             [np.cos(self.heading), np.sin(self.heading)], axis=1
         )

@@ -4,9 +4,8 @@ Publishes ``/clock`` every physics step, ``/aircraft_states`` at ``publish_rate`
 sim time), ``/wind``, ``/weather/forecast`` and ``/weather/truth`` (latched),
 ``/flight_plans`` (latched: the plans of every aircraft still to fly, at start and again
 whenever one changes), ``/sim/markers`` for RViz and ``/diagnostics``; subscribes to
-``/aircraft_commands``.
-The node paces itself on the wall clock (steady time), never on ``/clock``. With the
-parameter ``hold`` true the simulation stands still at its current time and republishes
+``/aircraft_commands``. The node paces itself on the wall clock (steady time), never on ``/clock``.
+With the parameter ``hold`` true the simulation stands still at its current time and republishes
 ``/clock`` and ``/aircraft_states`` once per wall second (so that nodes that join late see
 the traffic); setting it false at run time starts or resumes the run. With ``hold_at`` a
 sim time T, the run stands still the same way once the next step would pass T, until

@@ -18,9 +18,8 @@ NLP chatter (the A320's thrust alternated 18 kN at nodes / 42 kN at midpoints to
 the Simpson weights on the fuel flow), which the re-simulated trajectory does not bear out.
 
 The NLP is solved by IPOPT through CasADi's ``nlpsol``. Each interval is one SX function
-(expanded),
-mapped over the samples; the NLP's gradient, constraint Jacobian and Lagrangian Hessian are
-those functions' SX derivatives summed into the global sparse matrices
+(expanded), mapped over the samples; the NLP's gradient, constraint Jacobian and Lagrangian Hessian
+are those functions' SX derivatives summed into the global sparse matrices
 (``Stage1Settings.derivatives = "structured"``): the same numbers as ``nlpsol`` with
 ``expand=True`` deriving the whole NLP ("casadi", also available), built in 0.1-1 s instead
 of 2-17 s here. All problem data (system parameters, initial state, constraint back-offs)

@@ -551,8 +551,7 @@ class TrajectoryPlannerNode(Node):
 
     def _on_clock_reset(self, jump: float) -> None:
         """The clock went back: every plan, state, goal and automatic request is of the old run;
-        the standing
-        request (parameters) is planned again from the new states."""
+        the standing request (parameters) is planned again from the new states."""
         with self._lock:
             self._epoch += 1
             self._counts["clock_resets"] += 1

@@ -107,8 +107,7 @@ def conflict_pairs(
     recording: Recording, tracks: Tracks, alert_threshold: float | None = None
 ) -> list[ConflictPair]:
     """The pairs to draw (module docstring): every conflict, most dangerous first, then other
-    advised pairs
-    up to ``MAX_PAIRS`` in all; without advisories, the closest pairs.
+    advised pairs up to ``MAX_PAIRS`` in all; without advisories, the closest pairs.
 
     Args:
         alert_threshold: probability above which an advised pair is a conflict; None =

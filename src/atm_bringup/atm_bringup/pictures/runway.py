@@ -1,6 +1,5 @@
-"""``runway.png``: the runway manager's schedule, the cost of each candidate switch time, and the
-switch
-time chosen at each re-solve."""
+"""``runway.png``: the runway manager's schedule, the cost of each candidate switch time, and
+the switch time chosen at each re-solve."""
 
 from __future__ import annotations
 

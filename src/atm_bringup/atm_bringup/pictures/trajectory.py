@@ -194,9 +194,8 @@ def _cell_track(
     forecast: Any, cell_id: int, times: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A forecast cell at ``times`` (T,) [s]: centres (T, 2) [m], interpolated linearly between the
-    snapshots
-    that hold the cell (held constant outside them), and the shape matrices (T, 2, 2) and protected
-    radii (T,)
+    snapshots that hold the cell (held constant outside them), and the shape matrices (T, 2, 2) and
+    protected radii (T,)
     [m] of the snapshot nearest each time."""
     samples = [
         (seconds(snapshot.valid_time), center, shape, radius)
@@ -219,8 +218,7 @@ def _cell_track(
 
 def closest_passes(plan: Any, forecast: Any) -> list[RingDrawn]:
     """Each cell of ``forecast`` at the sample time of ``plan`` where the plan is deepest in (or
-    least far
-    from) the cell in the cell's own metric sqrt((x - c)^T M (x - c))."""
+    least far from) the cell in the cell's own metric sqrt((x - c)^T M (x - c))."""
     start = seconds(plan.header.stamp)
     times = start + np.asarray(plan.sample_times, dtype=float)
     xy = np.array([[p.x, p.y] for p in plan.positions])

@@ -154,8 +154,7 @@ class CellForecast:
 
 def thesis_cell(drift_per: str = "minute") -> CellForecast:
     """The forecast cell of Example 4.1 / Fig. 4.3: m = (3675, 775) km, M = diag(0.0028, 0.0278)
-    km^-2,
-    b = (7.1, 6.4) km, Sigma_eta = I km^2 per minute, a = pi / 6, protected radius 8 km.
+    km^-2, b = (7.1, 6.4) km, Sigma_eta = I km^2 per minute, a = pi / 6, protected radius 8 km.
 
     Args:
         drift_per: ``"minute"`` reads b as km per minute (the thesis's definition of b_t,
