@@ -40,3 +40,20 @@ def small_probe_table(tmp_path_factory):
     path = tmp_path_factory.mktemp("probe") / "probe-small.atmr"
     save_table(build_table("probe", ProbeParameters().small().to_dict()), path)
     return path
+
+
+TIERS = ("unit", "node", "e2e")
+
+
+def pytest_collection_modifyitems(config, items):
+    """Every test belongs to exactly one tier (``pytestmark = pytest.mark.<tier>`` per module)."""
+    untiered = [
+        item.nodeid
+        for item in items
+        if sum(item.get_closest_marker(tier) is not None for tier in TIERS) != 1
+    ]
+    if untiered:
+        raise pytest.UsageError(
+            f"tests without exactly one of the markers {', '.join(TIERS)}: "
+            + ", ".join(untiered[:10])
+        )

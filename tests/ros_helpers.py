@@ -53,12 +53,18 @@ class NodeProcess:
     """A node in its own process group, its output in a log file; stopped with SIGINT."""
 
     def __init__(
-        self, package: str, name: str, parameters: dict[str, Any], log_path: Path
+        self,
+        package: str,
+        name: str,
+        parameters: dict[str, Any],
+        log_path: Path,
+        arguments: tuple[str, ...] = (),
     ) -> None:
+        """``arguments``: more ROS arguments after the parameters (e.g. ``-r __ns:=/east``)."""
         self.log_path = log_path
         self._log = open(log_path, "w")
         self.process = subprocess.Popen(
-            [str(executable(package, name)), *ros_args(parameters)],
+            [str(executable(package, name)), *ros_args(parameters), *arguments],
             stdout=self._log,
             stderr=subprocess.STDOUT,
             start_new_session=True,

@@ -30,6 +30,8 @@ from ros_helpers import Listener, call_service, executable
 
 from atm_common.scenario import default_scenario_path
 
+pytestmark = pytest.mark.e2e
+
 SHARE = Path(get_package_share_directory("atm_bringup"))
 LAUNCH = SHARE / "launch"
 PARAMS = SHARE / "config" / "atm_params.yaml"

@@ -24,6 +24,8 @@ from atm_msgs.msg import (
     TrajectoryPlan,
 )
 
+pytestmark = pytest.mark.unit
+
 SPEED = 83.3  # [m/s]
 
 

@@ -49,6 +49,8 @@ from atm_msgs.msg import (
     WeatherSnapshot,
 )
 
+pytestmark = pytest.mark.unit
+
 START = 10 * 3600.0  # 10:00 [s]
 SPEED = 5000.0 / 60.0  # 5 km/min [m/s]
 MEET = 150.0  # [s] after START the two aircraft are at the same place

@@ -22,6 +22,8 @@ from ros_helpers import NodeProcess, executable
 
 from atm_bringup.readiness import ReadinessWatch, status_node
 
+pytestmark = pytest.mark.e2e
+
 DATA = Path(__file__).parent / "data"
 
 

@@ -26,6 +26,8 @@ from atm_common.conversions import from_time as seconds
 from atm_common.ros_common import LATCHED
 from atm_msgs.msg import AircraftStateArray, WeatherForecast
 
+pytestmark = pytest.mark.node
+
 SCENARIO = Path(__file__).parent / "data" / "small_scenario.yaml"
 START = 10 * 3600.0  # 10:00, the scenario's start [s]
 REAL_TIME_FACTOR = 20.0

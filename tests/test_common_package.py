@@ -18,6 +18,8 @@ import xml.etree.ElementTree as ElementTree
 
 import pytest
 
+pytestmark = pytest.mark.unit
+
 REPO = pathlib.Path(__file__).resolve().parents[1]
 DECISION_PACKAGES = ("atm_reach", "atm_runway", "atm_trajectory")
 

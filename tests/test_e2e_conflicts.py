@@ -55,6 +55,8 @@ from atm_reach.models.probe import KNOT, ProbeParameters
 from atm_reach.problems import build_table
 from atm_reach.tables import save_table
 
+pytestmark = pytest.mark.e2e
+
 SCENARIO = Path(__file__).parent / "data" / "e2e_conflicts.yaml"
 SEEDS = (1, 2)
 #: The probe at the thesis's radius (5 km), for the scenario's 162 kt: 100-200 kt keeps the build

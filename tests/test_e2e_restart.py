@@ -65,6 +65,8 @@ from atm_reach.problems import build_table
 from atm_reach.tables import save_table
 from atm_runway.separation import RUNWAY_SEPARATION
 
+pytestmark = pytest.mark.e2e
+
 SCENARIO = Path(__file__).parent / "data" / "e2e_restart.yaml"
 SEED = 2
 START = 20 * 3600.0

@@ -31,6 +31,8 @@ from atm_common.scenario import load_scenario
 from atm_msgs.msg import AircraftCommand, AircraftState, AircraftStateArray, RunwaySchedule
 from atm_runway.separation import RUNWAY_SEPARATION
 
+pytestmark = pytest.mark.e2e
+
 SCENARIO = Path(__file__).parent / "data" / "e2e_runway.yaml"
 SEED = 1
 REAL_TIME_FACTOR = 60.0

@@ -34,6 +34,8 @@ from atm_common.conversions import from_time as seconds
 from atm_msgs.msg import AircraftStateArray, TrajectoryPlan, WeatherForecast
 from atm_msgs.srv import QueryPolicy
 
+pytestmark = pytest.mark.e2e
+
 SCENARIO = Path(__file__).parent / "data" / "storm_avoidance.yaml"
 SEEDS = (0, 1, 2)
 REAL_TIME_FACTOR = 20.0

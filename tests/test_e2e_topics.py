@@ -75,6 +75,8 @@ from atm_reach.tables import save_table
 from atm_runway.separation import RUNWAY_SEPARATION
 from atm_trajectory.planner import PlannerSettings
 
+pytestmark = pytest.mark.e2e
+
 SCENARIO = Path(__file__).parent / "data" / "e2e_restart.yaml"
 SEED = 0
 START = 20 * 3600.0

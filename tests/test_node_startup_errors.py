@@ -13,6 +13,8 @@ import subprocess
 import pytest
 from ros_helpers import executable, ros_args
 
+pytestmark = pytest.mark.unit
+
 CASES = [
     ("atm_sim", "simulator", {"real_time_factor": -3.0}, "real_time_factor"),
     ("atm_reach", "reach_avoid", {"tick_period": 0.0}, "tick_period"),

@@ -28,6 +28,8 @@ from atm_reach.builder import BuildCancelled, BuildError, TableBuilder
 from atm_reach.problems import PROBLEMS
 from atm_reach.tables import load_table
 
+pytestmark = pytest.mark.unit
+
 
 def alive(pid: int | None) -> bool:
     """Whether process ``pid`` runs (a zombie does not)."""

@@ -26,6 +26,8 @@ from atm_common.conversions import header
 from atm_common.ros_common import COMMANDS, LATCHED
 from atm_msgs.msg import AircraftCommand, AircraftState, AircraftStateArray, ConflictAdvisoryArray
 
+pytestmark = pytest.mark.node
+
 REACH_STATUS = "atm_reach: reach_avoid"
 
 START = 1000.0  # sim time of the first run [s]

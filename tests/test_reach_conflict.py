@@ -28,6 +28,8 @@ from atm_reach.models.conflict import (
     unsafe_set,
 )
 
+pytestmark = pytest.mark.unit
+
 KM = 1000.0
 
 

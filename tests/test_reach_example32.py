@@ -18,6 +18,8 @@ import pytest
 
 from atm_reach.models.example32 import Example32Parameters, solve_example
 
+pytestmark = pytest.mark.unit
+
 
 def closed_form_h(mean: np.ndarray) -> np.ndarray:
     """Eq. 3.21: probability that mean + U(-1, 1) lands in [-1/4, 1/4]."""

@@ -29,6 +29,8 @@ from atm_reach.kernels import (
     product_csr,
 )
 
+pytestmark = pytest.mark.unit
+
 DRIFT = np.array([0.37, -0.21])
 
 

@@ -37,6 +37,8 @@ from atm_reach.models.conflict import ConflictParameters, simulate_closed_loop
 from atm_reach.problems import PROBLEMS
 from atm_reach.query import PolicyLookup
 
+pytestmark = pytest.mark.unit
+
 TOLERANCE = 0.06
 N_STATES = 24
 N_RUNS = 1500

@@ -33,6 +33,8 @@ from atm_msgs.msg import (
 from atm_msgs.srv import QueryPolicy
 from atm_reach.models.probe import KNOT, ProbeParameters
 
+pytestmark = pytest.mark.node
+
 REACH_STATUS = "atm_reach: reach_avoid"
 
 RADIUS = ProbeParameters().small().protected_radius

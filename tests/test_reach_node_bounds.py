@@ -24,6 +24,8 @@ from atm_msgs.msg import AircraftState, AircraftStateArray, ConflictAdvisoryArra
 from atm_reach.reach_node import MAX_AIRCRAFT
 from atm_reach.resolution import ResolutionSettings
 
+pytestmark = pytest.mark.node
+
 REACH_STATUS = "atm_reach: reach_avoid"
 
 CROWD = 1000

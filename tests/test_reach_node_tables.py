@@ -21,6 +21,8 @@ from atm_reach.models.probe import ProbeParameters
 from atm_reach.problems import PROBLEMS
 from atm_reach.tables import load_table, save_table
 
+pytestmark = pytest.mark.node
+
 # [m/s] inside the probe tables' speeds (400-500 kt small, 250-520 kt full)
 SPEED = 450 * 1852.0 / 3600.0
 #: Head-on, 80 km apart, 1 km offset: the straight-line miss (1 km) is far inside Rc = 5 nmi.

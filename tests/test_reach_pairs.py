@@ -9,6 +9,8 @@ import pytest
 
 from atm_reach.pairs import BLOCK_SIZE, candidate_pairs, closest_pairs, relative_states
 
+pytestmark = pytest.mark.unit
+
 
 def test_relative_state_of_known_geometry():
     """Own ship heading north at the origin; intruder 3 km east heading west -> 3 km to the right,

@@ -22,6 +22,8 @@ from atm_reach.models.probe import (
 from atm_reach.problems import build_table
 from atm_reach.tables import TableCorruptedError
 
+pytestmark = pytest.mark.unit
+
 PARAMETERS = ProbeParameters().small()
 
 

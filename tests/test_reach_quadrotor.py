@@ -25,6 +25,8 @@ from atm_reach.models.quadrotor import (
     solve_quadrotor,
 )
 
+pytestmark = pytest.mark.unit
+
 
 @pytest.fixture(scope="module")
 def solved():

@@ -22,6 +22,8 @@ from atm_reach.problems import PROBLEMS
 from atm_reach.query import PolicyLookup
 from atm_reach.tables import ReachTable
 
+pytestmark = pytest.mark.unit
+
 
 def synthetic_table(
     grid: Grid, axis_integration: list[str], n_steps: int, stationary: bool, seed: int

@@ -20,6 +20,8 @@ from atm_reach.resolution import (
     wrap,
 )
 
+pytestmark = pytest.mark.unit
+
 
 def run(
     resolver: Resolver,

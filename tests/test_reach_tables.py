@@ -30,6 +30,8 @@ from atm_reach.tables import (
     save_table,
 )
 
+pytestmark = pytest.mark.unit
+
 HEADER = struct.Struct("<8sIQ32s")
 
 

@@ -36,6 +36,8 @@ from atm_reach.models.weather import (
 from atm_reach.problems import PROBLEMS
 from atm_reach.query import PolicyLookup
 
+pytestmark = pytest.mark.unit
+
 KM, MINUTE = 1000.0, 60.0
 
 

@@ -32,6 +32,8 @@ from atm_reach.weather_advice import (
     table_requests,
 )
 
+pytestmark = pytest.mark.unit
+
 KM = 1000.0
 SPEED = 230.0  # [m/s], 447 kt
 

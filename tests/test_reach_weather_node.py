@@ -35,6 +35,8 @@ from atm_msgs.msg import (
 )
 from atm_reach.models.weather import dilated_ellipse_contains
 
+pytestmark = pytest.mark.node
+
 KM = 1000.0
 START = 20 * 3600.0
 RECORD = QoSProfile(

@@ -21,6 +21,8 @@ from atm_runway import (
     solve_milp,
 )
 
+pytestmark = pytest.mark.unit
+
 TABLE = (
     np.array(
         [

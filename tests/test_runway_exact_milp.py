@@ -21,6 +21,8 @@ from atm_runway import (
     solve_milp,
 )
 
+pytestmark = pytest.mark.unit
+
 TABLE_MINUTES = np.array(
     [
         [1.60, 2.31, 2.31, 4.00],

@@ -20,6 +20,8 @@ from atm_common.scenario import ScenarioError, load_scenario, load_terminal_area
 from atm_msgs.msg import FlightPlanArray
 from atm_runway.flight_plans import arrivals_from_flight_plans, check_arrival_plan
 
+pytestmark = pytest.mark.unit
+
 SCENARIO = Path(__file__).parent / "data" / "runway_switch_scenario.yaml"
 SEED = 4
 

@@ -14,6 +14,8 @@ from test_runway_landing_milp import dependent_runways_problem, earliest_in_glob
 
 from atm_runway import LandingOrder, solve_milp, solve_position_shifting
 
+pytestmark = pytest.mark.unit
+
 
 @pytest.mark.parametrize("shift", [0, 1, 2, 3])
 @pytest.mark.parametrize("seed", range(3))

@@ -25,6 +25,8 @@ from atm_runway import (
     solve_milp,
 )
 
+pytestmark = pytest.mark.unit
+
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / "benchmarks"))
 
 from _landing_instances import brute_force_cost, generate_instance  # noqa: E402

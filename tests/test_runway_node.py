@@ -30,6 +30,8 @@ from atm_msgs.msg import (
     WindField,
 )
 
+pytestmark = pytest.mark.node
+
 SCENARIO = Path(__file__).parent / "data" / "runway_switch_scenario.yaml"
 SEED = 4
 REAL_TIME_FACTOR = 60.0

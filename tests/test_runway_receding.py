@@ -30,6 +30,8 @@ from atm_runway.receding_horizon import (
 )
 from atm_sim.engine import CommandRejected, Simulation
 
+pytestmark = pytest.mark.unit
+
 DATA = Path(__file__).parent / "data"
 SWITCH_SCENARIO = DATA / "runway_switch_scenario.yaml"
 SEED = 4

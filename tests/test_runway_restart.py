@@ -21,6 +21,8 @@ from atm_common.conversions import from_time as seconds
 from atm_common.scenario import load_scenario
 from atm_msgs.msg import AircraftCommand, AircraftState, AircraftStateArray, RunwaySchedule
 
+pytestmark = pytest.mark.node
+
 SCENARIO = Path(__file__).parent / "data" / "runway_switch_scenario.yaml"
 SEED = 4
 HISTORY = QoSProfile(

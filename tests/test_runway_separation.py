@@ -18,6 +18,8 @@ from atm_runway import (
     time_separation,
 )
 
+pytestmark = pytest.mark.unit
+
 # The thesis's Table 5.1, typed in again here (minutes, leading rows x trailing columns).
 PRINTED = [
     [1.60, 2.31, 2.31, 4.00],

@@ -24,6 +24,8 @@ from atm_runway import (
     switch_problem,
 )
 
+pytestmark = pytest.mark.unit
+
 KT = 1852.0 / 3600.0
 TABLE_MINUTES = np.array(
     [

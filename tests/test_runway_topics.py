@@ -36,6 +36,8 @@ from atm_msgs.msg import (
     Waypoint,
 )
 
+pytestmark = pytest.mark.node
+
 SCENARIO = Path(__file__).parent / "data" / "runway_switch_scenario.yaml"
 START = 10 * 3600.0
 FOOT, KNOT = 0.3048, 1852.0 / 3600.0

@@ -19,6 +19,8 @@ from atm_runway import (
     wind_components,
 )
 
+pytestmark = pytest.mark.unit
+
 KT = 1852.0 / 3600.0
 
 

@@ -21,6 +21,8 @@ from atm_common.conversions import (
 from atm_common.scenario import default_scenario
 from atm_sim import Simulation
 
+pytestmark = pytest.mark.unit
+
 
 def test_time_round_trip_and_carry():
     """Seconds survive the Time conversion to the nanosecond, including values that round up."""

@@ -27,6 +27,8 @@ from atm_common.aircraft import Command, CommandType, FlightMode
 from atm_sim import engine
 from atm_sim.engine import CommandRejected, Simulation
 
+pytestmark = pytest.mark.unit
+
 KT = 1852.0 / 3600.0  # [m/s]
 FT = 0.3048  # [m]
 SIGMA = 0.73 * 1000.0 / 60.0  # 0.73 km/min [m/s]

@@ -20,6 +20,8 @@ from atm_common.conversions import flight_plan_array, flight_plans_from_message,
 from atm_common.flight_plan import FlightKind, FlightPlan
 from atm_sim.engine import CommandRejected, Simulation
 
+pytestmark = pytest.mark.unit
+
 KT = 1852.0 / 3600.0
 FT = 0.3048
 NODES_KM = {"E1": [-60, 0], "E2": [0, 60], "M": [-20, 10], "RA": [0, 0], "RB": [2, -4]}

@@ -24,6 +24,8 @@ from atm_msgs.msg import (
     FlightPlanArray,
 )
 
+pytestmark = pytest.mark.node
+
 START = 10 * 3600.0
 HISTORY = QoSProfile(
     depth=50, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL

@@ -4,10 +4,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import pytest
 from ros_helpers import Listener, NodeProcess, set_parameters
 from rosgraph_msgs.msg import Clock
 
 from atm_msgs.msg import AircraftStateArray
+
+pytestmark = pytest.mark.node
 
 SCENARIO = Path(__file__).parent / "data" / "small_scenario.yaml"
 START = 10 * 3600.0  # 10:00 in the scenario

@@ -27,6 +27,8 @@ from atm_common.aircraft import Command, CommandType, FlightMode
 from atm_sim import engine
 from atm_sim.engine import CROSS_TRACK_TIME_CONSTANT, CommandRejected, Simulation
 
+pytestmark = pytest.mark.unit
+
 KT = 1852.0 / 3600.0
 SIGMA = 0.73 * 1000.0 / 60.0  # [m/s] the thesis's stochastic wind, per component
 TURN_NOISE = 0.26 / 60.0  # [rad/s] the thesis's turn-rate noise

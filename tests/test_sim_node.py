@@ -20,6 +20,8 @@ from atm_msgs.msg import (
     WindField,
 )
 
+pytestmark = pytest.mark.node
+
 SCENARIO = Path(__file__).parent / "data" / "small_scenario.yaml"
 START = 10 * 3600.0  # 10:00 in the scenario
 LANDING_SPEED_LARGE = 130 * 1852 / 3600  # [m/s]

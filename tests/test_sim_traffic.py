@@ -18,6 +18,8 @@ from atm_common import airspace, scenario, units
 from atm_common.airspace import WakeCategory, generate_arrivals
 from atm_sim.engine import Simulation
 
+pytestmark = pytest.mark.unit
+
 KT = 1852.0 / 3600.0
 FT = 0.3048
 THESIS_TYPE_P = {"HEAVY": 0.390, "B757": 0.066, "LARGE": 0.179, "SMALL": 0.365}

@@ -23,6 +23,8 @@ from atm_common import scenario
 from atm_common.weather import StormCell, StormTruth, ellipse_shape_matrix, rotation
 from atm_sim.engine import Simulation
 
+pytestmark = pytest.mark.unit
+
 KT = 1852.0 / 3600.0
 
 

@@ -15,6 +15,8 @@ from scipy import stats
 
 from atm_common import wind
 
+pytestmark = pytest.mark.unit
+
 
 # --------------------------------------------------------------------------- polynomial field
 def test_monomial_exponents_graded_order():

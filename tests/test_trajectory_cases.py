@@ -19,6 +19,8 @@ from atm_trajectory.obstacles import EllipsoidObstacle
 from atm_trajectory.planner import AircraftState, PlanStatus, TrajectoryPlanner
 from atm_trajectory.stage1 import transcription
 
+pytestmark = pytest.mark.unit
+
 KM = 1000.0
 MMO = openap.prop.aircraft("A320")["mmo"]
 OEW = openap.prop.aircraft("A320")["oew"]

@@ -18,6 +18,8 @@ from atm_trajectory.simulate import SimulationSettings, simulate
 from atm_trajectory.switched import HybridControl, Mode, PiecewiseQuadratic, SwitchedSystem
 from atm_trajectory.variations import insertion_derivatives, switch_time_gradient
 
+pytestmark = pytest.mark.unit
+
 FINAL_TIME = 3.0
 X0 = np.array([1.0, 0.0])
 PARAMETERS = np.array([0.3, -0.2])  # the final cost's target

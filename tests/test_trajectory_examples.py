@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import casadi as ca
 import numpy as np
+import pytest
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq, minimize_scalar
 
@@ -16,6 +17,8 @@ from atm_trajectory.simulate import SimulationSettings, simulate
 from atm_trajectory.stage1 import Stage1Guess, Stage1Settings, transcription
 from atm_trajectory.switched import Mode, SwitchedSystem
 from atm_trajectory.variations import switch_time_gradient
+
+pytestmark = pytest.mark.unit
 
 # ---------------------------------------------------------------- Example 2.2
 A1 = np.array([[-0.5, 2.0], [-2.0, -0.5]])

@@ -47,6 +47,8 @@ from atm_msgs.msg import (
     TrajectoryPlanArray,
 )
 
+pytestmark = pytest.mark.node
+
 SIM_RATE = 2.0
 NORTH = {"AFR100": 0.0, "AFR101": 60 * KM, "AFR102": 120 * KM}
 START_EAST = -400 * KM

@@ -12,6 +12,8 @@ from atm_trajectory.obstacles import EllipsoidObstacle, inflate
 from atm_trajectory.switched import HybridControl, PiecewiseQuadratic
 from atm_trajectory.wind import WindField, wind_expression
 
+pytestmark = pytest.mark.unit
+
 KT, FT = 0.514444, 0.3048
 
 

@@ -35,6 +35,8 @@ from atm_common.weather import StormCell, ellipse_shape_matrix
 from atm_msgs.action import PlanTrajectory
 from atm_msgs.msg import AircraftState, AircraftStateArray, TrajectoryPlan, WeatherForecast
 
+pytestmark = pytest.mark.node
+
 KM = 1000.0
 START_TIME = 72000.0  # 20:00 of sim time [s]
 ALTITUDE = 10972.8  # FL360 [m]

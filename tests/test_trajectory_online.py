@@ -22,6 +22,8 @@ from atm_trajectory.forecast import (
 )
 from atm_trajectory.guidance import ALTITUDE, HEADING, SPEED, GuidanceSettings, PlanFollower
 
+pytestmark = pytest.mark.unit
+
 KM = 1000.0
 SEMI_AXES = (21.1 * KM, 7.2 * KM)
 

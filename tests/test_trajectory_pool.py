@@ -20,6 +20,8 @@ from atm_trajectory.online import CHECK, PLAN, REPLAN, OnlinePlanner, PlanningJo
 from atm_trajectory.planner import AircraftState, PlannerSettings, PlanStatus
 from atm_trajectory.pool import PlannerPool, Ticket
 
+pytestmark = pytest.mark.unit
+
 KM = 1000.0
 SPEED = 218.0
 SETTINGS = PlannerSettings(samples_per_mode=20, max_iterations=2, solver_iterations=300)

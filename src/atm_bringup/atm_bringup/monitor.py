@@ -365,14 +365,14 @@ class Monitor:
         rclpy.init(context=self.context)
         self.node = Node("demo_monitor", context=self.context)
         self.node.create_subscription(
-            AircraftStateArray, "/aircraft_states", summary.on_states, stream
+            AircraftStateArray, "aircraft_states", summary.on_states, stream
         )
         self.node.create_subscription(
-            ConflictAdvisoryArray, "/conflict_advisories", summary.on_advisories, latched
+            ConflictAdvisoryArray, "conflict_advisories", summary.on_advisories, latched
         )
-        self.node.create_subscription(TrajectoryPlan, "/trajectory/plan", summary.on_plan, latched)
+        self.node.create_subscription(TrajectoryPlan, "trajectory/plan", summary.on_plan, latched)
         self.node.create_subscription(
-            RunwaySchedule, "/runway/schedule", summary.on_schedule, latched
+            RunwaySchedule, "runway/schedule", summary.on_schedule, latched
         )
         self.readiness = ReadinessWatch()
         self.node.create_subscription(

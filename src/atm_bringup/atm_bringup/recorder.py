@@ -59,7 +59,7 @@ from pathlib import Path
 
 import rclpy
 from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -77,9 +77,8 @@ from rosbags.interfaces import (
 )
 from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
-from std_msgs.msg import Header
 
-from atm_common.ros_common import READY_KEY, parameter_descriptor
+from atm_common.ros_common import READY_KEY, node_diagnostics, parameter_descriptor
 
 DISCOVERY_PERIOD = 0.5  # wall seconds between topic discoveries
 FLUSH_PERIOD = 2.0  # wall seconds between flushes of the pending MCAP chunk to disk
@@ -327,15 +326,9 @@ class RecorderNode(Node):
             "messages": str(sum(t.count for t in self.recorded.values())),
             "path": str(self.path),
         }
-        status = DiagnosticStatus(
-            level=DiagnosticStatus.OK,
-            name="atm_bringup: recorder",
-            hardware_id="atm_bringup",
-            message="recording",
-            values=[KeyValue(key=k, value=v) for k, v in values.items()],
-        )
+        stamp = self.get_clock().now().to_msg()
         self._diagnostics.publish(
-            DiagnosticArray(header=Header(stamp=self.get_clock().now().to_msg()), status=[status])
+            node_diagnostics(self, "atm_bringup", DiagnosticStatus.OK, "recording", values, stamp)
         )
 
     # ------------------------------------------------------------------ discovery

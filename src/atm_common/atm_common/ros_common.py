@@ -1,7 +1,6 @@
 """What every node of the graph shares: QoS profiles, parameter descriptors, throttled warnings,
-input age, the clock jumping back (a restarted simulator, a looping recording), and the process
-around a node
-(``run_node``)."""
+input age, the clock jumping back (a restarted simulator, a looping recording), the node's
+status on /diagnostics (``node_diagnostics``), and the process around a node (``run_node``)."""
 
 from __future__ import annotations
 
@@ -9,9 +8,10 @@ import math
 import signal
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.clock import JumpHandle, JumpThreshold, TimeJump
 from rclpy.duration import Duration
@@ -32,6 +32,38 @@ COMMANDS = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE)
 #: Key of a node's /diagnostics status that says whether it serves ("true") or is still starting
 #: ("false").
 READY_KEY = "ready"
+
+
+def status_name(node) -> str:
+    """The node as /diagnostics names it: its fully qualified name without the leading "/"
+    ("reach_avoid" in the root namespace, "east/reach_avoid" in namespace /east)."""
+    return node.get_fully_qualified_name().lstrip("/")
+
+
+def node_diagnostics(
+    node, package: str, level: int, message: str, values: Mapping[str, str], stamp
+) -> DiagnosticArray:
+    """The one status a node of the graph publishes on /diagnostics.
+
+    Args:
+        node: the node (its fully qualified name names the status: ``"<package>: <name>"``).
+        package: the node's package (also the status's hardware_id).
+        level: ``DiagnosticStatus.OK``, ``WARN`` or ``ERROR``.
+        message: one line on the node's state.
+        values: key -> text; a node that serves includes ``READY_KEY``.
+        stamp: the header's stamp (builtin_interfaces/Time).
+    """
+    status = DiagnosticStatus(
+        level=level,
+        name=f"{package}: {status_name(node)}",
+        hardware_id=package,
+        message=message,
+        values=[KeyValue(key=key, value=value) for key, value in values.items()],
+    )
+    array = DiagnosticArray(status=[status])
+    array.header.stamp = stamp
+    return array
+
 
 #: [s] an input stamped further behind the node's clock than this is stale: it is used, flagged and
 #: counted.

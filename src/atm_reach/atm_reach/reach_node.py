@@ -66,7 +66,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Point, Vector3
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
@@ -83,6 +83,7 @@ from atm_common.ros_common import (
     READY_KEY,
     STALE_INPUT_AGE,
     STREAM,
+    node_diagnostics,
     on_clock_reset,
     parameter_descriptor,
     run_node,
@@ -420,17 +421,17 @@ class ReachAvoidNode(Node):
         }
 
         self._stats["clock_resets"] = 0
-        self.create_service(QueryPolicy, "/reach/query_policy", self._on_query)
+        self.create_service(QueryPolicy, "reach/query_policy", self._on_query)
         self.create_subscription(
-            AircraftStateArray, "/aircraft_states", self._on_states, STREAM, raw=True
+            AircraftStateArray, "aircraft_states", self._on_states, STREAM, raw=True
         )
-        self.create_subscription(FlightPlanArray, "/flight_plans", self._on_flight_plans, LATCHED)
-        self.create_subscription(WeatherForecast, "/weather/forecast", self._on_forecast, LATCHED)
+        self.create_subscription(FlightPlanArray, "flight_plans", self._on_flight_plans, LATCHED)
+        self.create_subscription(WeatherForecast, "weather/forecast", self._on_forecast, LATCHED)
         self.advisories_pub = self.create_publisher(
-            ConflictAdvisoryArray, "/conflict_advisories", LATCHED
+            ConflictAdvisoryArray, "conflict_advisories", LATCHED
         )
-        self.markers_pub = self.create_publisher(MarkerArray, "/reach/markers", LATCHED)
-        self.commands_pub = self.create_publisher(AircraftCommand, "/aircraft_commands", COMMANDS)
+        self.markers_pub = self.create_publisher(MarkerArray, "reach/markers", LATCHED)
+        self.commands_pub = self.create_publisher(AircraftCommand, "aircraft_commands", COMMANDS)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", STREAM)
         self._tick_timer = self.create_timer(
             float(self.get_parameter("tick_period").value), self._on_tick_timer
@@ -1251,15 +1252,11 @@ class ReachAvoidNode(Node):
             values[f"table_{name}"] = served.table_id
         conflict_loaded = "conflict" in tables
         values[READY_KEY] = str(conflict_loaded).lower()
-        status = DiagnosticStatus(
-            level=DiagnosticStatus.OK if conflict_loaded else DiagnosticStatus.WARN,
-            name="atm_reach: reach_avoid",
-            hardware_id="atm_reach",
-            message="serving" if conflict_loaded else "no conflict table yet",
-            values=[KeyValue(key=k, value=v) for k, v in values.items()],
-        )
+        level = DiagnosticStatus.OK if conflict_loaded else DiagnosticStatus.WARN
+        message = "serving" if conflict_loaded else "no conflict table yet"
+        stamp = self.get_clock().now().to_msg()
         self.diagnostics_pub.publish(
-            DiagnosticArray(header=Header(stamp=self.get_clock().now().to_msg()), status=[status])
+            node_diagnostics(self, "atm_reach", level, message, values, stamp)
         )
 
     def destroy_node(self) -> None:

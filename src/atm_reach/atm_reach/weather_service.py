@@ -116,7 +116,7 @@ class WeatherAdviser:
         self._routes = routes
         self._modes = en_route_modes
         self.publisher = node.create_publisher(
-            WeatherAdvisoryArray, "/weather_advisories", latched_qos
+            WeatherAdvisoryArray, "weather_advisories", latched_qos
         )
         self._lock = threading.Lock()
         self._forecast: Forecast | None = None

@@ -48,7 +48,7 @@ from collections import deque
 
 import numpy as np
 import rclpy
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Point, Pose, Vector3
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
@@ -73,6 +73,7 @@ from atm_common.ros_common import (
     STALE_INPUT_AGE,
     STREAM,
     ThrottledWarnings,
+    node_diagnostics,
     on_clock_reset,
     parameter_descriptor,
     run_node,
@@ -251,13 +252,13 @@ class RunwayManagerNode(Node):
         self.tracker = self._new_tracker()
         self.auto_command = bool(self.get_parameter("auto_command").value)
 
-        self.schedule_pub = self.create_publisher(RunwaySchedule, "/runway/schedule", LATCHED)
-        self.markers_pub = self.create_publisher(MarkerArray, "/runway/markers", LATCHED)
+        self.schedule_pub = self.create_publisher(RunwaySchedule, "runway/schedule", LATCHED)
+        self.markers_pub = self.create_publisher(MarkerArray, "runway/markers", LATCHED)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", STREAM)
-        self.commands_pub = self.create_publisher(AircraftCommand, "/aircraft_commands", COMMANDS)
-        self.create_subscription(AircraftStateArray, "/aircraft_states", self._on_states, STREAM)
-        self.create_subscription(WindField, "/wind", self._on_wind, LATCHED)
-        self.create_subscription(FlightPlanArray, "/flight_plans", self._on_flight_plans, LATCHED)
+        self.commands_pub = self.create_publisher(AircraftCommand, "aircraft_commands", COMMANDS)
+        self.create_subscription(AircraftStateArray, "aircraft_states", self._on_states, STREAM)
+        self.create_subscription(WindField, "wind", self._on_wind, LATCHED)
+        self.create_subscription(FlightPlanArray, "flight_plans", self._on_flight_plans, LATCHED)
 
         # Inputs, shared between the executor's callbacks and the worker (under _lock).
         self._lock = threading.Lock()
@@ -830,14 +831,10 @@ class RunwayManagerNode(Node):
         )
         if self._last_feasible is None and status not in SCHEDULED:
             level = DiagnosticStatus.ERROR if reason != WAITING else DiagnosticStatus.WARN
-        diagnostic = DiagnosticStatus(
-            level=level,
-            name="atm_runway: runway_manager",
-            hardware_id="atm_runway",
-            message=reason or ScheduleStatus(status).name,
-            values=[KeyValue(key=k, value=v) for k, v in values.items()],
+        message = reason or ScheduleStatus(status).name
+        self.diagnostics_pub.publish(
+            node_diagnostics(self, "atm_runway", level, message, values, to_time(now))
         )
-        self.diagnostics_pub.publish(DiagnosticArray(header=header(now, ""), status=[diagnostic]))
 
     def destroy_node(self) -> None:
         with self._wake:

@@ -19,7 +19,7 @@ from __future__ import annotations
 import math
 import time
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
@@ -31,7 +31,14 @@ from visualization_msgs.msg import MarkerArray
 from atm_common import conversions
 from atm_common.aircraft import CommandType
 from atm_common.markers import scene_markers
-from atm_common.ros_common import COMMANDS, LATCHED, STREAM, parameter_descriptor, run_node
+from atm_common.ros_common import (
+    COMMANDS,
+    LATCHED,
+    STREAM,
+    node_diagnostics,
+    parameter_descriptor,
+    run_node,
+)
 from atm_common.scenario import (
     ScenarioError,
     embedded_scenario_names,
@@ -169,14 +176,14 @@ class SimulatorNode(Node):
         frame = self.scenario.frame_id
         self.frame_id = frame
         self.clock_pub = self.create_publisher(ClockMessage, "/clock", STREAM)
-        self.states_pub = self.create_publisher(AircraftStateArray, "/aircraft_states", STREAM)
-        self.wind_pub = self.create_publisher(WindField, "/wind", LATCHED)
-        self.forecast_pub = self.create_publisher(WeatherForecast, "/weather/forecast", LATCHED)
-        self.truth_pub = self.create_publisher(WeatherForecast, "/weather/truth", LATCHED)
-        self.flight_plans_pub = self.create_publisher(FlightPlanArray, "/flight_plans", LATCHED)
-        self.markers_pub = self.create_publisher(MarkerArray, "/sim/markers", LATCHED)
+        self.states_pub = self.create_publisher(AircraftStateArray, "aircraft_states", STREAM)
+        self.wind_pub = self.create_publisher(WindField, "wind", LATCHED)
+        self.forecast_pub = self.create_publisher(WeatherForecast, "weather/forecast", LATCHED)
+        self.truth_pub = self.create_publisher(WeatherForecast, "weather/truth", LATCHED)
+        self.flight_plans_pub = self.create_publisher(FlightPlanArray, "flight_plans", LATCHED)
+        self.markers_pub = self.create_publisher(MarkerArray, "sim/markers", LATCHED)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", STREAM)
-        self.create_subscription(AircraftCommand, "/aircraft_commands", self._on_command, COMMANDS)
+        self.create_subscription(AircraftCommand, "aircraft_commands", self._on_command, COMMANDS)
 
         self.states = conversions.StateArrayBuilder(frame)
         self.forecast_id = 0
@@ -414,23 +421,17 @@ class SimulatorNode(Node):
             "finished": str(self.done).lower(),
             "held": str(self.hold or self._at_hold_time()).lower(),
         }
-        status = DiagnosticStatus(
-            level=level,
-            name="atm_sim: simulator",
-            hardware_id="atm_sim",
-            message="falling behind real time"
-            if self._behind
-            else (
-                "finished"
-                if self.done
-                else "held"
-                if self.hold or self._at_hold_time()
-                else "running"
-            ),
-            values=[KeyValue(key=k, value=v) for k, v in values.items()],
-        )
+        if self._behind:
+            message = "falling behind real time"
+        elif self.done:
+            message = "finished"
+        elif self.hold or self._at_hold_time():
+            message = "held"
+        else:
+            message = "running"
+        stamp = conversions.to_time(self.sim.time)
         self.diagnostics_pub.publish(
-            DiagnosticArray(header=conversions.header(self.sim.time, ""), status=[status])
+            node_diagnostics(self, "atm_sim", level, message, values, stamp)
         )
 
 

@@ -52,7 +52,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 from action_msgs.msg import GoalStatus
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Point, Pose, PoseStamped, Vector3
 from nav_msgs.msg import Path
 from rcl_interfaces.msg import SetParametersResult
@@ -70,6 +70,7 @@ from atm_common.conversions import (
     forecast_from_message,
     from_time,
     header,
+    to_time,
     wind_from_message,
 )
 from atm_common.flight_plan import FlightKind
@@ -81,6 +82,7 @@ from atm_common.ros_common import (
     STALE_INPUT_AGE,
     STREAM,
     ThrottledWarnings,
+    node_diagnostics,
     on_clock_reset,
     parameter_descriptor,
     run_node,
@@ -451,12 +453,12 @@ class TrajectoryPlannerNode(Node):
         )
         self.frame_id = str(self.get_parameter("frame_id").value)
 
-        self.plan_pub = self.create_publisher(TrajectoryPlan, "/trajectory/plan", LATCHED)
-        self.plans_pub = self.create_publisher(TrajectoryPlanArray, "/trajectory/plans", LATCHED)
-        self.path_pub = self.create_publisher(Path, "/trajectory/path", LATCHED)
-        self.markers_pub = self.create_publisher(MarkerArray, "/trajectory/markers", LATCHED)
+        self.plan_pub = self.create_publisher(TrajectoryPlan, "trajectory/plan", LATCHED)
+        self.plans_pub = self.create_publisher(TrajectoryPlanArray, "trajectory/plans", LATCHED)
+        self.path_pub = self.create_publisher(Path, "trajectory/path", LATCHED)
+        self.markers_pub = self.create_publisher(MarkerArray, "trajectory/markers", LATCHED)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, "/diagnostics", STREAM)
-        self.commands_pub = self.create_publisher(AircraftCommand, "/aircraft_commands", COMMANDS)
+        self.commands_pub = self.create_publisher(AircraftCommand, "aircraft_commands", COMMANDS)
 
         # Inputs (callbacks), flights and counters, under _lock; the pool's threads call back in.
         self._lock = threading.RLock()
@@ -505,19 +507,19 @@ class TrajectoryPlannerNode(Node):
 
         inputs = self._inputs = MutuallyExclusiveCallbackGroup()
         self.create_subscription(
-            AircraftStateArray, "/aircraft_states", self._on_states, STREAM, callback_group=inputs
+            AircraftStateArray, "aircraft_states", self._on_states, STREAM, callback_group=inputs
         )
-        self.create_subscription(WindField, "/wind", self._on_wind, LATCHED, callback_group=inputs)
+        self.create_subscription(WindField, "wind", self._on_wind, LATCHED, callback_group=inputs)
         self.create_subscription(
-            WeatherForecast, "/weather/forecast", self._on_forecast, LATCHED, callback_group=inputs
+            WeatherForecast, "weather/forecast", self._on_forecast, LATCHED, callback_group=inputs
         )
         self.create_subscription(
-            FlightPlanArray, "/flight_plans", self._on_flight_plans, LATCHED, callback_group=inputs
+            FlightPlanArray, "flight_plans", self._on_flight_plans, LATCHED, callback_group=inputs
         )
         self._action = ActionServer(
             self,
             PlanTrajectory,
-            "/trajectory/plan_trajectory",
+            "trajectory/plan_trajectory",
             execute_callback=self._execute,
             goal_callback=lambda goal: GoalResponse.ACCEPT,
             cancel_callback=lambda handle: CancelResponse.ACCEPT,
@@ -1425,19 +1427,10 @@ class TrajectoryPlannerNode(Node):
             "auto_command": str(bool(self.get_parameter("auto_command").value)).lower(),
         }
         level = DiagnosticStatus.OK if status == PlanStatus.OK else DiagnosticStatus.WARN
+        message = reason or status.name
+        stamp = to_time(self._now())
         self.diagnostics_pub.publish(
-            DiagnosticArray(
-                header=header(self._now(), ""),
-                status=[
-                    DiagnosticStatus(
-                        level=level,
-                        name="atm_trajectory: trajectory_planner",
-                        hardware_id="atm_trajectory",
-                        message=reason or status.name,
-                        values=[KeyValue(key=k, value=v) for k, v in values.items()],
-                    )
-                ],
-            )
+            node_diagnostics(self, "atm_trajectory", level, message, values, stamp)
         )
 
     def destroy_node(self) -> None:
