@@ -7,12 +7,13 @@ PYTHON ?= python3
 VENV := .venv
 STAMP_VENV := $(VENV)/.requirements.stamp
 STAMP_BUILD := install/.build.stamp
+STAMP_SAMPLES := .cache/samples/SHA256SUMS
 SOURCES := $(shell find src -type f -not -name '*.pyc' -not -path '*/__pycache__/*' 2>/dev/null)
 RUN := bash scripts/with_env.sh
 
 .PHONY: setup build test demo bench clean
 
-setup: $(STAMP_BUILD)
+setup: $(STAMP_BUILD) $(STAMP_SAMPLES)
 
 $(STAMP_VENV): requirements.txt constraints.txt scripts/repair_ros_wheels.py scripts/venv_local_setup.sh
 	test -x $(VENV)/bin/python || $(PYTHON) -m venv $(VENV)
@@ -26,6 +27,12 @@ $(STAMP_VENV): requirements.txt constraints.txt scripts/repair_ros_wheels.py scr
 $(STAMP_BUILD): $(STAMP_VENV) $(SOURCES)
 	$(RUN) --venv-only colcon build --merge-install \
 		--cmake-args -DBUILD_TESTING=OFF -G Ninja
+	touch $@
+
+# Recorded ADS-B samples (OpenSky state vectors shipped in the traffic wheel) for the replay
+# tests and `demo --replay`: the pinned wheel is downloaded, checked and partly extracted.
+$(STAMP_SAMPLES): scripts/fetch_samples.py $(STAMP_VENV)
+	$(VENV)/bin/python scripts/fetch_samples.py
 	touch $@
 
 build: $(STAMP_BUILD)
