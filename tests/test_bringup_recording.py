@@ -76,7 +76,12 @@ def recording(tmp_path_factory):
         )
         for topic in ("/clock", "/aircraft_states", "/weather/forecast", "/wind"):
             recorder.wait_for_output(f"recording {topic} (", 30)
-        time.sleep(4.0)
+        recording_from = seconds(listener.received("/clock")[-1].clock)
+        listener.wait_for(
+            lambda: seconds(listener.received("/clock")[-1].clock) > recording_from + 20.0,
+            60,
+            "20 s of sim time recorded",
+        )
         code = recorder.stop()
         log = recorder.log_path.read_text()
     finally:
@@ -239,11 +244,8 @@ def test_messages_before_the_first_clock_get_its_time(tmp_path):
             },
             tmp_path / "simulator.log",
         )
-        deadline = time.monotonic() + 45
-        while simulator.running() and time.monotonic() < deadline:
-            time.sleep(0.2)
-        assert not simulator.running(), "the simulator must stop at the end of its 60 s"
-        time.sleep(1.0)
+        # the simulator stops at the end of its 60 s
+        assert simulator.process.wait(timeout=300.0) == 0, simulator.output()[-3000:]
     finally:
         code = recorder.stop()
         if simulator is not None:

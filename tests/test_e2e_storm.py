@@ -20,7 +20,6 @@ the three seeds when this was written; the test asks for at least one).
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import numpy as np
@@ -160,7 +159,15 @@ def run_once(seed: int, logs: Path, with_reach: bool, conflict_table: Path | Non
         set_parameters(listener, "simulator", hold=False)
         simulator.process.wait(timeout=960.0 / REAL_TIME_FACTOR + 120.0)
         assert simulator.process.returncode == 0, simulator.output()[-3000:]
-        time.sleep(1.0)
+        # the states of the scenario's last second are on their way to the listener
+        listener.wait_for(
+            lambda: (
+                seconds(listener.received("/aircraft_states")[-1].header.stamp)
+                >= START_TIME + 16 * 60.0 - 1.0
+            ),
+            60.0,
+            "the states of the scenario's end",
+        )
     finally:
         for process in (simulator, reach, planner):
             if process is not None:

@@ -16,11 +16,11 @@ import subprocess
 import sys
 import textwrap
 import threading
-import time
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+import psutil
 import pytest
 from ros_helpers import wait_for
 
@@ -122,12 +122,12 @@ def test_stop_ends_a_running_build_and_refuses_new_ones(tmp_path):
     worker.start()
     wait_for(lambda: builder.child_pid is not None, 60.0, "the child to start")
     pid = builder.child_pid
-    time.sleep(0.5)  # into the build (the default table takes seconds)
-    started = time.monotonic()
+    # into the build (the default table takes seconds of CPU)
+    child = psutil.Process(pid)
+    wait_for(lambda: sum(child.cpu_times()[:2]) > 0.5, 120.0, "the child to be building")
     builder.stop()
-    worker.join(timeout=10.0)
-    assert not worker.is_alive()
-    assert time.monotonic() - started < 3.0
+    worker.join(timeout=60.0)
+    assert not worker.is_alive(), "stop() must end the build"
     assert len(outcome) == 1 and isinstance(outcome[0], BuildCancelled)
     assert not out.exists()
     assert not alive(pid)

@@ -9,7 +9,6 @@ their own - Table 5.1 typed in here, the scenario's flight plans, the flown land
 from __future__ import annotations
 
 import math
-import time
 from pathlib import Path
 
 import numpy as np
@@ -129,7 +128,10 @@ def run(tmp_path_factory):
             "a feasible schedule",
         )
         listener.wait_for(lambda: listener.received("/wind"), 10, "the simulator's wind")
-        time.sleep(1.0)
+        # the injected wind must reach runway_manager: its subscription (beside the listener's)
+        listener.wait_for(
+            lambda: bad_wind.get_subscription_count() >= 2, 30, "runway_manager on /wind"
+        )
         corrupted = listener.received("/wind")[-1]
         corrupted.forecast_std = math.nan
         injected_after = len(schedules())
