@@ -14,14 +14,24 @@ ROS node that runs it in receding horizon is a thin layer on top.
   sequence).
 * ``schedule``: Stage 2 - Problem 5.7 at the merge fixes, Problem 5.8 per switch time, the sweep.
 * ``jfk``: the JFK case study of section 5.4 and its sensitivity study.
-* ``receding_horizon``: Stage 1 and 2 re-solved from live traffic (fixed times of passed
-  nodes, a freeze horizon, committed switches, the commands that follow) - the core of
-  the ``runway_manager`` node (``runway_node``, the only module that imports rclpy).
+* ``receding_horizon``: Stage 1 and 2 re-solved from live traffic (committed switches, one
+  planning cycle) - the core of the ``runway_manager`` node (``runway_node``, the only
+  module that imports rclpy), on top of:
+
+  * ``tracker``: the live arrivals from the state stream (crossing times, hold ends);
+  * ``planned_flights``: who is planned, the freeze horizon and the times it fixes;
+  * ``ordered_solve``: landing problems in first-come-first-served order, with fallbacks;
+  * ``commands``: what every aircraft was told and the commands a plan needs;
+  * ``horizon_settings``, ``runway_plan``, ``status``, ``configurations``: the settings, a
+    cycle's result, its status and errors, runway configurations.
 """
 
 from .arrival_times import ArrivalControlSettings, ArrivalTimeSet, edge_speed
+from .commands import ArrivalCommand, CommandLedger
+from .configurations import default_configurations, parse_configurations
 from .exact import earliest_schedule, first_come_first_served_runways, solve_fixed_order
 from .greedy import greedy_schedule
+from .horizon_settings import RecedingHorizonSettings
 from .jfk import (
     THESIS_FIGURES,
     JfkCase,
@@ -43,20 +53,8 @@ from .landing_problem import (
 )
 from .milp import MilpSettings, build_model, solve_milp
 from .position_shifting import solve_position_shifting
-from .receding_horizon import (
-    ArrivalCommand,
-    ArrivalObservation,
-    ArrivalTracker,
-    CommandLedger,
-    InvalidInput,
-    RecedingHorizonPlanner,
-    RecedingHorizonSettings,
-    RunwayPlan,
-    ScheduledFlight,
-    ScheduleStatus,
-    default_configurations,
-    parse_configurations,
-)
+from .receding_horizon import RecedingHorizonPlanner
+from .runway_plan import RunwayPlan, ScheduledFlight
 from .schedule import (
     ArrivalPlan,
     ArrivalRoute,
@@ -84,6 +82,8 @@ from .separation import (
     separation_matrix,
     time_separation,
 )
+from .status import InvalidInput, ScheduleStatus
+from .tracker import ArrivalObservation, ArrivalTracker
 from .wind_feasibility import (
     ConfigurationPlan,
     RunwayWindProbability,
