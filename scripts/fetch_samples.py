@@ -58,7 +58,11 @@ def up_to_date(cache: Path) -> bool:
     manifest = cache / "SHA256SUMS"
     if not manifest.is_file():
         return False
-    expected = dict(reversed(line.split()) for line in manifest.read_text().splitlines() if line)
+    expected: dict[str, str] = {}
+    for line in manifest.read_text().splitlines():
+        if line.strip():
+            digest, name = line.split()
+            expected[name] = digest
     return all(
         (cache / Path(name).name).is_file()
         and expected.get(Path(name).name) == sha256((cache / Path(name).name).read_bytes())

@@ -25,6 +25,7 @@ setup(
         "console_scripts": [
             "simulator = atm_sim.simulator:main",
             "player = atm_sim.player:main",
+            "surveillance_replay = atm_sim.surveillance_replay:main",
         ],
     },
 )
