@@ -9,6 +9,7 @@ import signal
 import threading
 import time
 from collections.abc import Callable, Mapping
+from typing import TypeVar
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -17,6 +18,7 @@ from rclpy.clock import JumpHandle, JumpThreshold, TimeJump
 from rclpy.duration import Duration
 from rclpy.exceptions import ParameterException
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 #: Data a late joiner must get (tables, the latest forecast, plan or schedule).
@@ -65,6 +67,68 @@ def node_diagnostics(
     return array
 
 
+class CoalescingWorker:
+    """One worker thread that runs ``job`` on request, one run at a time, off the executor.
+
+    Requests made while a run is pending join it; a request made while a run is under way
+    queues one more run after it. ``job`` gets the reasons of every request it serves, in
+    order. An exception escaping ``job`` goes to ``on_error`` and the worker goes on.
+    """
+
+    def __init__(
+        self,
+        name: str,
+        job: Callable[[list[str]], None],
+        on_error: Callable[[Exception], None],
+    ) -> None:
+        self._job = job
+        self._on_error = on_error
+        self._condition = threading.Condition()
+        self._reasons: list[str] = []
+        self._busy = False
+        self._stopping = False
+        #: requests that joined a pending or running one
+        self.coalesced = 0
+        self._thread = threading.Thread(target=self._loop, name=name, daemon=True)
+        self._thread.start()
+
+    @property
+    def stopping(self) -> bool:
+        return self._stopping
+
+    def request(self, reason: str) -> None:
+        """Ask for a run (joins one already pending or running)."""
+        with self._condition:
+            if self._reasons or self._busy:
+                self.coalesced += 1
+            self._reasons.append(reason)
+            self._condition.notify()
+
+    def stop(self, timeout: float = 10.0) -> None:
+        """No further runs; wait up to ``timeout`` s for the one under way."""
+        with self._condition:
+            self._stopping = True
+            self._condition.notify_all()
+        if self._thread.is_alive() and threading.current_thread() is not self._thread:
+            self._thread.join(timeout=timeout)
+
+    def _loop(self) -> None:
+        while True:
+            with self._condition:
+                self._condition.wait_for(lambda: bool(self._reasons) or self._stopping)
+                if self._stopping:
+                    return
+                reasons, self._reasons = self._reasons, []
+                self._busy = True
+            try:
+                self._job(reasons)
+            except Exception as error:  # noqa: BLE001 - reported; the worker serves on
+                self._on_error(error)
+            finally:
+                with self._condition:
+                    self._busy = False
+
+
 #: [s] an input stamped further behind the node's clock than this is stale: it is used, flagged and
 #: counted.
 STALE_INPUT_AGE = 60.0
@@ -111,7 +175,9 @@ def parameter_descriptor(
     """A ParameterDescriptor with a description and, given ``low``/``high``, a range (integer or
     float)."""
     descriptor = ParameterDescriptor(description=description, read_only=read_only)
-    if low is not None and integer:
+    if low is not None and high is None:
+        raise ValueError(f"parameter {description!r}: a range needs both low and high")
+    if low is not None and high is not None and integer:
         descriptor.integer_range = [IntegerRange(from_value=int(low), to_value=int(high), step=1)]
     elif low is not None:
         descriptor.floating_point_range = [
@@ -137,13 +203,16 @@ class ThrottledWarnings:
             self._last[key] = (text, now)
 
 
+NodeT = TypeVar("NodeT", bound=Node)
+
+
 def run_node(
     name: str,
-    make_node: Callable[[], object],
+    make_node: Callable[[], NodeT],
     args: list[str] | None = None,
     *,
     make_executor: Callable[[], Executor] = SingleThreadedExecutor,
-    finished: Callable[[object], bool] | None = None,
+    finished: Callable[[NodeT], bool] | None = None,
     startup_errors: tuple[type[BaseException], ...] = (ValueError, ParameterException),
 ) -> None:
     """The process of one node: start it, spin it until shutdown, stop it cleanly.
@@ -164,7 +233,7 @@ def run_node(
         startup_errors: exceptions of ``make_node`` that are start-up errors.
     """
     rclpy.init(args=args)
-    node = None
+    node: NodeT | None = None
     executor = make_executor()
     try:
         try:

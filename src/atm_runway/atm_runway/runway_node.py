@@ -72,6 +72,7 @@ from atm_common.ros_common import (
     READY_KEY,
     STALE_INPUT_AGE,
     STREAM,
+    CoalescingWorker,
     ThrottledWarnings,
     node_diagnostics,
     on_clock_reset,
@@ -262,7 +263,6 @@ class RunwayManagerNode(Node):
 
         # Inputs, shared between the executor's callbacks and the worker (under _lock).
         self._lock = threading.Lock()
-        self._wake = threading.Condition(self._lock)
         self._wind: WindModel | None = None
         self._wind_used: WindModel | None = None
         self._wind_error = ""
@@ -270,10 +270,7 @@ class RunwayManagerNode(Node):
         self._bad_wind = ""
         self._states_error = ""
         self._wind_messages = 0
-        self._pending: list[str] = []
-        self._solving = False
         self._stopping = False
-        self._coalesced = 0
         self._pending_settings: RecedingHorizonSettings | None = None
         self._pending_arrivals: tuple | None = None
         self._intake = FlightPlanIntake(())
@@ -300,10 +297,7 @@ class RunwayManagerNode(Node):
             float(self.get_parameter("replan_period").value),
             lambda: self._request("periodic re-solve"),
         )
-        self._worker = threading.Thread(
-            target=self._work, name="runway_manager_solver", daemon=True
-        )
-        self._worker.start()
+        self._solver = CoalescingWorker("runway_manager_solver", self._solve, self._solve_failed)
         self._clock_jump = on_clock_reset(self, self._on_clock_reset)
         # Diagnostics every wall second too (readiness must show before any /clock arrives).
         self.create_timer(
@@ -341,7 +335,7 @@ class RunwayManagerNode(Node):
     def _on_clock_reset(self, jump: float) -> None:
         """The clock went back: forget the traffic, the switches and the commands; plan again from
         the next states."""
-        with self._wake:
+        with self._lock:
             self.tracker = self._new_tracker()
             self._states_error = ""
             self._epoch += 1
@@ -570,52 +564,38 @@ class RunwayManagerNode(Node):
     # ------------------------------------------------------------------ solving
     def _request(self, reason: str) -> None:
         """Ask the worker for a solve; joins one already pending or running."""
-        with self._wake:
-            if self._pending or self._solving:
-                self._coalesced += 1
-            self._pending.append(reason)
-            self._wake.notify()
+        self._solver.request(reason)
 
-    def _work(self) -> None:
-        while True:
-            with self._wake:
-                self._wake.wait_for(lambda: self._pending or self._stopping)
-                if self._stopping:
-                    return
-                reasons, self._pending = self._pending, []
-                self._solving = True
-                if self._reset_pending:
-                    self.planner = self._new_planner(self.planner.arrivals, self.planner.settings)
-                    self._last_plan, self._last_feasible, self._reset_pending = None, None, False
-                if self._pending_settings is not None:
-                    self.planner.settings, self._pending_settings = self._pending_settings, None
-                if self._pending_arrivals is not None:
-                    self.planner.set_arrivals(self._pending_arrivals)
-                    self._pending_arrivals = None
-                wind, wind_error, states_error = self._wind, self._wind_error, self._states_error
-                bad_wind, self._bad_wind = self._bad_wind, ""
-                tracker = self.tracker.copy()
-                epoch = self._epoch
-            try:
-                if bad_wind and not wind_error:
-                    # Valid again before this cycle: the refusal is still reported, then planning
-                    # goes on.
-                    self._publish_failure(
-                        ScheduleStatus.INVALID_INPUT,
-                        f"invalid {bad_wind} (valid again since)",
-                        0.0,
-                    )
-                self._cycle(reasons, wind, wind_error, states_error, tracker, epoch)
-            except Exception as error:  # noqa: BLE001 - the node must survive any one cycle
-                if self._stopping or not rclpy.ok(context=self.context):
-                    return
-                self.get_logger().error(f"planning cycle failed: {type(error).__name__}: {error}")
-                self._publish_failure(
-                    ScheduleStatus.SOLVER_FAILED, f"{type(error).__name__}: {error}", 0.0
-                )
-            finally:
-                with self._wake:
-                    self._solving = False
+    def _solve(self, reasons: list[str]) -> None:
+        """One planning cycle on the worker thread, for ``reasons``."""
+        with self._lock:
+            if self._reset_pending:
+                self.planner = self._new_planner(self.planner.arrivals, self.planner.settings)
+                self._last_plan, self._last_feasible, self._reset_pending = None, None, False
+            if self._pending_settings is not None:
+                self.planner.settings, self._pending_settings = self._pending_settings, None
+            if self._pending_arrivals is not None:
+                self.planner.set_arrivals(self._pending_arrivals)
+                self._pending_arrivals = None
+            wind, wind_error, states_error = self._wind, self._wind_error, self._states_error
+            bad_wind, self._bad_wind = self._bad_wind, ""
+            tracker = self.tracker.copy()
+            epoch = self._epoch
+        if bad_wind and not wind_error:
+            # Valid again before this cycle: the refusal is still reported, then planning goes on.
+            self._publish_failure(
+                ScheduleStatus.INVALID_INPUT, f"invalid {bad_wind} (valid again since)", 0.0
+            )
+        self._cycle(reasons, wind, wind_error, states_error, tracker, epoch)
+
+    def _solve_failed(self, error: Exception) -> None:
+        """A planning cycle raised: say so and keep the last good schedule (the node goes on)."""
+        if self._stopping or not rclpy.ok(context=self.context):
+            return
+        self.get_logger().error(f"planning cycle failed: {type(error).__name__}: {error}")
+        self._publish_failure(
+            ScheduleStatus.SOLVER_FAILED, f"{type(error).__name__}: {error}", 0.0
+        )
 
     def _now(self, tracker: ArrivalTracker) -> float:
         clock = self.get_clock().now().nanoseconds * 1e-9
@@ -795,7 +775,7 @@ class RunwayManagerNode(Node):
             "schedule_id": str(self._schedule_id),
             "stale": str(status not in SCHEDULED).lower(),
             "solves": str(self._solves),
-            "coalesced_triggers": str(self._coalesced),
+            "coalesced_triggers": str(self._solver.coalesced),
             "last_trigger": self._last_trigger,
             "solve_time_last": f"{times[-1]:.4f}" if times else "",
             "solve_time_mean": f"{statistics.fmean(times):.4f}" if times else "",
@@ -837,11 +817,8 @@ class RunwayManagerNode(Node):
         )
 
     def destroy_node(self) -> None:
-        with self._wake:
-            self._stopping = True
-            self._wake.notify_all()
-        if self._worker.is_alive() and threading.current_thread() is not self._worker:
-            self._worker.join(timeout=10.0)
+        self._stopping = True
+        self._solver.stop()
         super().destroy_node()
 
 
