@@ -441,12 +441,13 @@ def _parse_arrivals(section: dict, rng: np.random.Generator) -> ArrivalSpecs:
             )
         )
     default_runway = str(section.get("default_runway", ""))
-    if graph.runway_node_of(default_runway) is None:
+    runway_node = graph.runway_node_of(default_runway)
+    if runway_node is None:
         raise ScenarioError(
             f"{where}: default_runway {default_runway!r} is not a runway of the graph"
         )
     for spec in aircraft:
-        if graph.shortest_route(spec.entry_node, graph.runway_node_of(default_runway)) is None:
+        if graph.shortest_route(spec.entry_node, runway_node) is None:
             raise ScenarioError(
                 f"{where}: no route from {spec.entry_node} to runway {default_runway}"
             )
@@ -492,7 +493,7 @@ def _parse_route(
         raise ScenarioError(
             f"{where}: 'route' must be a non-empty list of waypoint names, got {names!r}"
         )
-    route = []
+    route: list[tuple[str, np.ndarray]] = []
     for index, value in enumerate(names):
         name = "" if value is None else str(value).strip()
         if not name:
@@ -605,7 +606,8 @@ def parse_scenario(document: dict, seed: int = 0, source: str = "") -> Scenario:
         _vector(document, "domain_km", 4, where="scenario", default=[-1000, 1000, -1000, 1000])
         * KILOMETRE
     )
-    domain = tuple(float(v) for v in domain_values)
+    east_min, east_max, north_min, north_max = (float(v) for v in domain_values)
+    domain = (east_min, east_max, north_min, north_max)
     if not (domain[0] < domain[1] and domain[2] < domain[3]):
         raise ScenarioError(
             "domain_km must be [east_min, east_max, north_min, north_max] with min < max"
@@ -618,9 +620,9 @@ def parse_scenario(document: dict, seed: int = 0, source: str = "") -> Scenario:
         start_time=start_time,
         duration=_number(document, "duration_min", where="scenario") * MINUTE,
         frame_id=str(document.get("frame_id", "map")),
-        domain=domain,  # type: ignore[arg-type]
+        domain=domain,
         envelope=_parse_envelope(document.get("envelope") or {}),
-        wind=_parse_wind(document.get("wind") or {}, start_time, domain),  # type: ignore[arg-type]
+        wind=_parse_wind(document.get("wind") or {}, start_time, domain),
         turn_rate_noise_std=_number(
             document.get("actuator_noise") or {},
             "turn_rate_std_rad_per_min",
@@ -628,8 +630,7 @@ def parse_scenario(document: dict, seed: int = 0, source: str = "") -> Scenario:
             where="actuator_noise",
         )
         / MINUTE,
-        # ignore[arg-type]
-        en_route=_parse_en_route(document.get("en_route") or [], start_time, waypoints, domain),  # type:
+        en_route=_parse_en_route(document.get("en_route") or [], start_time, waypoints, domain),
         weather=_parse_weather(document.get("weather") or {}),
         arrivals=_parse_arrivals(arrivals_section, rng) if arrivals_section else None,
         waypoints=waypoints,

@@ -100,7 +100,9 @@ class FuelModel:
                 ),
                 dtype=float,
             )
-            empty = float(self._props(icao_type).get("oew") or 0.0)
+            props = self._props(icao_type)
+            assert props is not None  # a type has a fuel-flow model only if it has properties
+            empty = float(props.get("oew") or 0.0)
             new_mass[members] = np.maximum(
                 new_mass[members] - np.nan_to_num(flow) * duration, empty
             )

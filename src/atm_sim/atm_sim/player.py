@@ -42,6 +42,7 @@ import rclpy
 from builtin_interfaces.msg import Time
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from rosbags.interfaces import Connection, QosDurability, QosReliability
@@ -101,7 +102,7 @@ class PlayedTopic:
     """A recorded connection and the publisher that plays it."""
 
     connection: Connection
-    publisher: object
+    publisher: Publisher
     latched: bool
     count: int = 0
 
