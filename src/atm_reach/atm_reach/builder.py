@@ -27,7 +27,7 @@ import sys
 import tempfile
 import threading
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 from .tables import ReachTable, load_table
 
@@ -58,7 +58,7 @@ class TableBuilder:
     def __init__(self) -> None:
         self._lock = threading.Lock()
         self._process: subprocess.Popen | None = None
-        self._errors = None  # the child's standard error (a temporary file)
+        self._errors: IO[bytes] | None = None  # the child's standard error (a temporary file)
         self._stopped = False
 
     @property
@@ -83,10 +83,13 @@ class TableBuilder:
         return self._process
 
     def _quoted_errors(self) -> str:
+        errors = self._errors
+        if errors is None:
+            return "no output"
         try:
-            self._errors.seek(0)
-            text = self._errors.read().decode("utf-8", "replace")
-        except (OSError, ValueError, AttributeError):
+            errors.seek(0)
+            text = errors.read().decode("utf-8", "replace")
+        except (OSError, ValueError):
             return "no output"
         return " | ".join(text.strip().splitlines()[-QUOTED_LINES:]) or "no output"
 
@@ -116,6 +119,7 @@ class TableBuilder:
                     if self._stopped:
                         raise BuildCancelled(f"{problem} build cancelled")
                     process = self._child()
+                assert process.stdin is not None and process.stdout is not None  # pipes
                 try:
                     process.stdin.write(request.encode("utf-8"))
                     process.stdin.flush()
@@ -148,6 +152,7 @@ class TableBuilder:
             process = self._process
         if process is None:
             return
+        assert process.stdin is not None  # a pipe (see _child)
         try:
             process.stdin.close()
         except OSError:

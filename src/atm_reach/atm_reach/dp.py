@@ -38,6 +38,7 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
+import numpy.typing as npt
 
 from .kernels import TransitionOperator
 
@@ -171,7 +172,11 @@ class DPResult:
 
 
 def _as_schedule(
-    array: np.ndarray | float, horizon: int, shape: tuple[int, ...], name: str, dtype: type
+    array: np.ndarray | float,
+    horizon: int,
+    shape: tuple[int, ...],
+    name: str,
+    dtype: npt.DTypeLike,
 ) -> Callable[[int], np.ndarray]:
     """A function k -> array of ``shape``, from a constant, an array or a (N + 1, ...) stack."""
     array = np.asarray(array)
@@ -210,7 +215,7 @@ def solve(
     terminal: np.ndarray,
     horizon: int,
     objective: Objective,
-    dtype: type = np.float32,
+    dtype: npt.DTypeLike = np.float32,
     progress: Callable[[int], None] | None = None,
     exit_value: float | None = None,
 ) -> DPResult:
@@ -385,7 +390,7 @@ def infinite_horizon(
     objective: Objective = MAXMIN,
     tolerance: float = 1e-8,
     max_iterations: int = 10_000,
-    dtype: type = np.float64,
+    dtype: npt.DTypeLike = np.float64,
     progress: Callable[[int], None] | None = None,
 ) -> DPResult:
     """Infinite-horizon reach-avoid value by iterating T from ``1_K`` (section 4.3, Eq. 4.20-4.21).
@@ -399,6 +404,8 @@ def infinite_horizon(
         shape (1, ...); ``iterations``; ``sup_norm_changes`` for every iteration;
         ``converged`` False if ``max_iterations`` ran out first.
     """
+    if max_iterations < 1:
+        raise ValueError(f"max_iterations must be >= 1, got {max_iterations}")
     target, safe = _indicators(target, safe)
     continuation = (safe & ~target).astype(dtype)
     reward = target.astype(dtype)
@@ -423,6 +430,7 @@ def infinite_horizon(
             if change <= tolerance:
                 converged = True
                 break
+    assert control is not None and adversary is not None  # max_iterations >= 1 steps ran
     undecided = np.broadcast_to(continuation <= 0, shape)
     control[..., undecided] = -1
     adversary[..., undecided] = -1

@@ -49,6 +49,7 @@ from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
+import numpy.typing as npt
 import scipy.sparse as sp
 from scipy.special import ndtr
 
@@ -134,7 +135,7 @@ def window_start(u: np.ndarray, width: int) -> np.ndarray:
 
 def axis_window(
     u: np.ndarray,
-    scale: np.ndarray,
+    scale: np.ndarray | float,
     width: int,
     integration: Integration = Integration.LINEAR,
     noise: Noise = Noise.GAUSSIAN,
@@ -220,7 +221,7 @@ def window_indices(axis: Axis, window: AxisWindow) -> tuple[np.ndarray, np.ndarr
 
 
 def product_csr(
-    grid: Grid, windows: Sequence[AxisWindow], dtype: type = np.float32
+    grid: Grid, windows: Sequence[AxisWindow], dtype: npt.DTypeLike = np.float32
 ) -> sp.csr_matrix:
     """Sparse transition matrix of a product kernel, with the exit state as last column.
 
@@ -374,7 +375,7 @@ class MatrixOperator:
         grid: Grid,
         matrices: Sequence[Sequence[sp.csr_matrix]],
         exit_value: float,
-        dtype: type = np.float64,
+        dtype: npt.DTypeLike = np.float64,
         tail_mass: float = 0.0,
     ) -> None:
         self.grid = grid

@@ -165,7 +165,7 @@ class PolicyLookup:
         return self.table.n_steps
 
     def _slices(
-        self, steps_to_go: np.ndarray, m: int
+        self, steps_to_go: np.ndarray | int, m: int
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(value slice, policy slice, covered) per query."""
         steps = np.broadcast_to(np.asarray(steps_to_go), (m,))

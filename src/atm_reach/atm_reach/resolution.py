@@ -371,7 +371,7 @@ class Resolver:
         deciding = np.flatnonzero(
             (worst > min(settings.target, settings.alert_on)) | (vectored & covered & finite)
         )
-        by_own = {i: [] for i in deciding.tolist()}
+        by_own: dict[int, list[int]] = {i: [] for i in deciding.tolist()}
         for row in np.flatnonzero(ok & np.isin(own, deciding)).tolist():
             by_own[int(own[row])].append(row)
         for i in sorted(by_own, key=lambda k: (-worst[k], traffic.callsigns[k])):
@@ -683,7 +683,7 @@ class Resolver:
     def _drop_vectors_of(self, traffic: Traffic, uncovered: np.ndarray) -> list[ResolutionCommand]:
         """Resume aircraft of ours whose speed left the table: no advice for them any more."""
         commands = []
-        for index in np.flatnonzero(uncovered):
+        for index in np.flatnonzero(uncovered).tolist():
             callsign = traffic.callsigns[index]
             if self.vectors.pop(callsign, None) is not None:
                 commands.append(

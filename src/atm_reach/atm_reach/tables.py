@@ -178,7 +178,7 @@ def content_hash(document: dict[str, Any], arrays: dict[str, np.ndarray]) -> str
         digest.update(name.encode())
         digest.update(array.dtype.str.encode())
         digest.update(repr(tuple(array.shape)).encode())
-        digest.update(memoryview(array).cast("B"))
+        digest.update(array.data.cast("B"))
     return digest.hexdigest()
 
 
@@ -192,7 +192,8 @@ def save_table(table: ReachTable, path: str | os.PathLike) -> str:
     document = table.document()
     document["content_hash"] = content_hash(document, arrays)
     buffer = io.BytesIO()
-    np.savez(buffer, metadata=np.frombuffer(_canonical(document), dtype=np.uint8), **arrays)
+    metadata = np.frombuffer(_canonical(document), dtype=np.uint8)
+    np.savez(buffer, metadata=metadata, allow_pickle=True, **arrays)
     payload = buffer.getvalue()
     header = _HEADER.pack(MAGIC, FORMAT_VERSION, len(payload), hashlib.sha256(payload).digest())
     path = Path(path)

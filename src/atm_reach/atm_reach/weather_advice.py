@@ -104,7 +104,7 @@ class AdviceSettings:
         edges = self.speed_classes
         if not (math.isfinite(speed) and edges[0] <= speed <= edges[-1]):
             return -1
-        return int(min(np.searchsorted(edges, speed, side="right") - 1, len(edges) - 2))
+        return min(int(np.searchsorted(edges, speed, side="right")) - 1, len(edges) - 2)
 
     def class_speed(self, index: int) -> float:
         return 0.5 * (self.speed_classes[index] + self.speed_classes[index + 1])

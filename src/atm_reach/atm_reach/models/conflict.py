@@ -48,6 +48,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, replace
+from typing import Any
 
 import numpy as np
 
@@ -174,7 +175,7 @@ class ConflictParameters:
         dt_min = overrides.get("time_step", cls.time_step) / MINUTE
         wind = sigma * KM * (dt_min if sigma_reading == "held_velocity" else np.sqrt(dt_min))
         heading = sigma_a * dt_min if sigma_a_reading == "turn_rate_std" else sigma_a
-        fields = dict(
+        fields: dict[str, Any] = dict(
             wind_displacement_std=float(wind),
             heading_noise_std=float(heading),
             sigma_reading=sigma_reading,

@@ -52,7 +52,7 @@ from __future__ import annotations
 import math
 import os
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, replace
 
@@ -381,6 +381,7 @@ def solve_probe(
     jobs = [(grid, float(c), parameters) for c in speeds]
     # Fast slices take the most steps: start them first so that the pool ends together.
     order = sorted(range(len(speeds)), key=lambda i: -speeds[i])
+    results: Iterator[tuple[np.ndarray, dict]]
     if workers == 1:
         results = (solve_slice(jobs[i]) for i in order)
     else:
