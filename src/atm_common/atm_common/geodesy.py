@@ -277,15 +277,16 @@ class LocalTangentPlane:
 def equirectangular(
     origin: LocalTangentPlane, latitude_deg: np.ndarray, longitude_deg: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """The equirectangular approximation of the map's (x, y) on a sphere of the origin's N [m].
+    """The equirectangular approximation of the map's (x, y) [m]: x = (N + h0) cos(lat0) dlon,
+    y = (M + h0) dlat with the origin's radii of curvature.
 
-    Only for comparison: it is what a flat-Earth shortcut would give, and its error grows with
-    the distance from the origin (see the tests).
+    Only for comparison: it is the flat-Earth shortcut the graph does not take; exact to first
+    order at the origin, its error grows with the square of the distance (see the tests).
     """
-    _, prime_vertical = radii_of_curvature(np.array(origin.latitude_deg))
-    radius = float(prime_vertical) + origin.height
-    lat = np.radians(np.asarray(latitude_deg, dtype=float))
-    lon = np.radians(np.asarray(longitude_deg, dtype=float))
+    meridian, prime_vertical = radii_of_curvature(np.array(origin.latitude_deg))
+    lat = np.radians(np.atleast_1d(np.asarray(latitude_deg, dtype=float)))
+    lon = np.radians(np.atleast_1d(np.asarray(longitude_deg, dtype=float)))
     lat0, lon0 = math.radians(origin.latitude_deg), math.radians(origin.longitude_deg)
     delta_lon = (lon - lon0 + math.pi) % (2.0 * math.pi) - math.pi
-    return radius * math.cos(lat0) * delta_lon, radius * (lat - lat0)
+    east = (float(prime_vertical) + origin.height) * math.cos(lat0) * delta_lon
+    return east, (float(meridian) + origin.height) * (lat - lat0)
