@@ -460,7 +460,8 @@ def _numeric(values) -> np.ndarray:
             values = pc.cast(values, pa.int8())
         if pa.types.is_integer(values.type) or pa.types.is_floating(values.type):
             return np.asarray(
-                pc.cast(values, pa.float64()).to_numpy(zero_copy_only=False), dtype=float
+                pc.cast(values, pa.float64(), safe=False).to_numpy(zero_copy_only=False),
+                dtype=float,
             )
         values = values.to_pylist()
     try:
@@ -492,13 +493,14 @@ def _timestamps(values, unit: float) -> tuple[np.ndarray, float]:
         import pyarrow.compute as pc
 
         if pa.types.is_timestamp(values.type):
-            nanoseconds = pc.cast(
-                pc.cast(values, pa.timestamp("ns", tz=values.type.tz)), pa.int64()
+            nanoseconds = pc.cast(values, pa.timestamp("ns", tz=values.type.tz)).cast(pa.int64())
+            null = np.asarray(nanoseconds.is_null().to_numpy(zero_copy_only=False), dtype=bool)
+            whole = np.asarray(
+                pc.fill_null(nanoseconds, 0).to_numpy(zero_copy_only=False), dtype=np.int64
             )
-            seconds = np.asarray(
-                pc.cast(nanoseconds, pa.float64()).to_numpy(zero_copy_only=False), dtype=float
-            )
-            return seconds * 1e-9, 0.0
+            seconds = (whole // 1_000_000_000).astype(float) + (whole % 1_000_000_000) * 1e-9
+            seconds[null] = np.nan
+            return seconds, 0.0
         if pa.types.is_string(values.type) or pa.types.is_large_string(values.type):
             return _iso_times(values.to_pylist()), 0.0
     if not _is_arrow(values) and any(isinstance(v, str) for v in values[:100]):
