@@ -448,6 +448,7 @@ def check_png(path: Path) -> None:
     assert float(np.std(image[..., :3])) > 0.05, f"{path.name} looks blank"
 
 
+@pytest.mark.slow
 def test_render_writes_the_three_pictures(bag, table, tmp_path, caplog):
     caplog.set_level(logging.INFO, logger="atm_bringup.pictures")
     written = render(bag, tmp_path / "out", conflict_table=table)
@@ -464,6 +465,7 @@ def test_render_writes_the_three_pictures(bag, table, tmp_path, caplog):
         check_png(path)
 
 
+@pytest.mark.slow
 def test_conflict_pair_follows_the_crossing_geometry(bag):
     """INT1 from OWN1: c = v sqrt 2, w = 0, u = c (MEET - t); closest (distance 0) at MEET; the
     slice is taken at the first resolution advisory (t = 60 s), the peak probability is the highest
@@ -515,6 +517,7 @@ def test_pairs_come_from_the_distances_without_advisories(tmp_path):
     np.testing.assert_allclose(pairs[0].probe[:, 1], 0.0, atol=1e-6)
 
 
+@pytest.mark.slow
 def test_runway_picture_draws_the_costs_of_the_resolve_that_chose_the_switch(bag, tmp_path):
     """J(t_s) is the schedule's own: the latest feasible re-solve that weighed more than one switch
     time; its choice (starred) is the cheapest it weighed; the schedule drawn and its marked
@@ -547,6 +550,7 @@ def test_runway_picture_draws_the_costs_of_the_resolve_that_chose_the_switch(bag
     assert len(published[0].candidate_switch_times) == 11
 
 
+@pytest.mark.slow
 def test_trajectory_picture_names_each_plans_forecast_and_passes_the_cell(bag, tmp_path):
     drawn = draw(bag, tmp_path / "trajectory", conflict_table=tmp_path / "none.atmr")[
         "trajectory.png"
@@ -580,6 +584,7 @@ def test_trajectory_picture_names_each_plans_forecast_and_passes_the_cell(bag, t
     assert east_min <= GOAL[0] / 1000.0 <= east_max and north_min <= GOAL[1] / 1000.0 <= north_max
 
 
+@pytest.mark.slow
 def test_pictures_agree_with_the_run_summary(bag, tmp_path):
     """The run summary (what the demo writes to summary.json), built from the same messages:
     every conflict in it is drawn, and runway.png marks its switch time."""
@@ -621,6 +626,7 @@ def test_pictures_agree_with_the_run_summary(bag, tmp_path):
     assert figures["plans"] == len(drawn["trajectory.png"].plans)
 
 
+@pytest.mark.slow
 def test_every_conflict_is_drawn_beyond_the_panel_count(tmp_path, table):
     """Eight conflicts (more than MAX_PAIRS): all eight get a panel; a pair below the alert
     threshold does not."""
@@ -701,6 +707,7 @@ def test_ellipse_outline_and_protected_ring():
     np.testing.assert_allclose(distance, 2000.0, atol=2.0)
 
 
+@pytest.mark.slow
 def test_missing_topics_render_what_they_can(tmp_path, table, game_table, caplog):
     """Each picture is skipped, with a log line, when its topics are missing; nothing raises."""
     caplog.set_level(logging.INFO, logger="atm_bringup.pictures")
@@ -729,6 +736,7 @@ def test_missing_topics_render_what_they_can(tmp_path, table, game_table, caplog
     assert "no table)" in caplog.text
 
 
+@pytest.mark.slow
 def test_command_line(table, tmp_path):
     """``pictures BAG --out DIR`` writes the PNGs and exits 0; a bag that is not there is exit code
     2."""

@@ -88,6 +88,7 @@ def test_parameters_that_do_not_load_fail_with_the_childs_reason(tmp_path):
     builder.stop()
 
 
+@pytest.mark.slow
 def test_one_child_serves_many_builds_and_a_dead_one_is_replaced(tmp_path):
     builder = TableBuilder()
     parameters = PROBLEMS["conflict-small"].defaults

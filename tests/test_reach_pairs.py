@@ -107,6 +107,7 @@ def test_candidate_pairs_equal_the_brute_force():
         )
 
 
+@pytest.mark.slow
 def test_closest_pairs_under_the_bound_are_every_pair_in_range():
     for name, positions, altitudes in scenes():
         expected = brute_force_pairs(positions, altitudes, 40e3, 300.0)
@@ -120,6 +121,7 @@ def test_closest_pairs_under_the_bound_are_every_pair_in_range():
             assert selection.in_range == len(expected[0]) and selection.dropped == 0
 
 
+@pytest.mark.slow
 def test_closest_pairs_over_the_bound_keep_the_closest_with_both_orders():
     for name, positions, altitudes in scenes():
         expected = brute_force_pairs(positions, altitudes, 40e3, 300.0)

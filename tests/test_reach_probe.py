@@ -127,6 +127,7 @@ def test_turn_geometry_matches_integration():
         assert float(new_heading) == pytest.approx(heading + change)
 
 
+@pytest.mark.slow
 def test_noise_free_table_is_the_straight_line_reach(lookup):
     """Without wind the value is 1 exactly where the straight line enters the disc within the
     horizon."""
@@ -169,6 +170,7 @@ def test_noise_free_table_is_the_straight_line_reach(lookup):
     assert checked > 250
 
 
+@pytest.mark.slow
 def test_table_agrees_with_monte_carlo_from_20_states(lookup):
     """Independent truth: straight flight in held, correlated wind, checked every second."""
     rng = np.random.default_rng(11)
@@ -198,6 +200,7 @@ def test_table_agrees_with_monte_carlo_from_20_states(lookup):
     assert np.mean(np.abs(errors)) <= 0.03
 
 
+@pytest.mark.slow
 def test_values_are_mirror_symmetric_and_monotone_in_miss_distance(lookup):
     values = lookup.values
     np.testing.assert_allclose(values, values[:, ::-1, :], atol=1e-6)
@@ -208,6 +211,7 @@ def test_values_are_mirror_symmetric_and_monotone_in_miss_distance(lookup):
     assert np.mean(np.diff(values[:, middle:, :], axis=1) > 1e-5) < 1e-3
 
 
+@pytest.mark.slow
 def test_action_values_start_with_the_nominal_and_a_turn_away_helps(lookup):
     speed = 450 * KNOT
     own, intruder = np.array([[0.0, 0.0]]), np.array([[90e3, 2000.0]])
@@ -232,6 +236,7 @@ def test_action_values_start_with_the_nominal_and_a_turn_away_helps(lookup):
     assert value(-4) >= value(-10) >= value(-15) >= value(-20) and value(-20) < 0.01
 
 
+@pytest.mark.slow
 def test_speed_coverage_and_out_of_table_closing_speed(lookup):
     low, high = PARAMETERS.speed_range
     assert list(lookup.speeds_covered(np.array([low, high, low - 1.0, high + 1.0, np.nan]))) == [
@@ -264,6 +269,7 @@ def test_table_file_round_trip_and_role_check(tmp_path):
         load_table(path)
 
 
+@pytest.mark.slow
 def test_whole_pass_sees_a_conflict_beyond_the_look_ahead(lookup):
     """A collision course 10 min out: nothing within the 5 min look-ahead, certain over the whole
     pass."""

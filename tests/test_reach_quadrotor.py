@@ -35,6 +35,7 @@ def solved():
     return parameters, operator, result
 
 
+@pytest.mark.slow
 def test_iteration_converges_to_the_tolerance(solved):
     parameters, _, result = solved
     assert parameters.shape == (61, 41)
@@ -44,6 +45,7 @@ def test_iteration_converges_to_the_tolerance(solved):
     assert 20 <= result.iterations <= 400
 
 
+@pytest.mark.slow
 def test_limit_is_a_fixed_point_of_the_operator(solved):
     _, operator, result = solved
     value = result.info["stationary_value_float64"]
@@ -58,6 +60,7 @@ def test_limit_is_a_fixed_point_of_the_operator(solved):
     np.testing.assert_allclose(picked[decided], h.max(axis=0)[decided], atol=1e-12)
 
 
+@pytest.mark.slow
 def test_finite_horizon_values_increase_to_the_limit(solved):
     _, operator, result = solved
     target, safe = quadrotor_sets(QuadrotorParameters())
@@ -68,6 +71,7 @@ def test_finite_horizon_values_increase_to_the_limit(solved):
     assert (limit - finite.values[-1]).max() < (limit - finite.values[5]).max()
 
 
+@pytest.mark.slow
 def test_value_is_symmetric(solved):
     _, _, result = solved
     value = result.values[1]
@@ -75,6 +79,7 @@ def test_value_is_symmetric(solved):
     assert value.max() == 1.0 and 0.0 < value.min() < 0.5
 
 
+@pytest.mark.slow
 def test_closed_loop_monte_carlo_matches_the_stationary_value(solved):
     parameters, operator, result = solved
     grid = operator.grid

@@ -120,6 +120,7 @@ def conflict_table():
     return PROBLEMS["conflict"].build(parameters, None)
 
 
+@pytest.mark.slow
 def test_scalar_path_matches_vectorised_on_a_conflict_table(conflict_table):
     """Bounded CELL axes and a periodic LINEAR heading (the layout the node serves)."""
     lookup = PolicyLookup(conflict_table)
@@ -132,6 +133,7 @@ def test_scalar_path_matches_vectorised_on_a_conflict_table(conflict_table):
     assert_paths_agree(lookup, states, random_steps(lookup, len(states), rng))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "schemes",
     [["linear", "linear", "linear"], ["cell", "linear", "cell"], ["linear", "cell", "linear"]],

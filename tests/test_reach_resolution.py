@@ -89,6 +89,7 @@ def joint_probability(lookup, traffic, i: int, j: int, change_i: float, change_j
     )
 
 
+@pytest.mark.slow
 def test_head_on_pair_shares_one_turn_each_then_resumes(resolver, small_probe):
     radius = small_probe.parameters.protected_radius
     a = straight("AAA1", (0.0, 0.0), (300e3, 0.0))
@@ -123,6 +124,7 @@ def test_head_on_pair_shares_one_turn_each_then_resumes(resolver, small_probe):
             assert joint_probability(small_probe, traffic, i, j, smaller, partner) > target
 
 
+@pytest.mark.slow
 def test_alone_the_smallest_safe_turn_of_one_aircraft(small_probe):
     """Without sharing, one aircraft takes the whole resolution, and nothing smaller would do."""
     resolver = Resolver(small_probe, ResolutionSettings(share=False))
@@ -151,6 +153,7 @@ def test_alone_the_smallest_safe_turn_of_one_aircraft(small_probe):
     assert values[np.isclose(changes, change)][0] <= resolver.settings.target
 
 
+@pytest.mark.slow
 def test_no_chatter_near_the_threshold(resolver, small_probe):
     """A pair whose straight-line miss sits at the alert edge, seen through positions with 50 m of
     noise (ADS-B position accuracy)."""
@@ -168,6 +171,7 @@ def test_no_chatter_near_the_threshold(resolver, small_probe):
     assert separation[("AAA1", "BBB2")] >= radius
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("share", [False, True])
 def test_three_aircraft_the_vectors_are_safe_against_all(small_probe, share):
     """Without sharing each vector clears every intruder alone (the worst value over intruders);
@@ -229,6 +233,7 @@ def test_three_aircraft_the_vectors_are_safe_against_all(small_probe, share):
                 assert float(small_probe.probability(state)) <= resolver.settings.alert_on
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed", range(12))
 def test_random_encounters_coherent_and_separated(small_probe, seed):
     """Crossing to head-on: the pair's signed miss never passes through zero once resolved."""

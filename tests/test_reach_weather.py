@@ -189,6 +189,7 @@ def case_study_2():
     return parameters, solve_case_study_2(parameters)
 
 
+@pytest.mark.slow
 def test_case_study_2_is_bounded_by_the_storm(case_study_2):
     parameters, solution = case_study_2
     values = solution.result.values

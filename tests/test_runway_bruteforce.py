@@ -237,6 +237,7 @@ CASES = [
 ]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("n, runways, choice, shift, seeds", CASES)
 def test_milp_matches_enumeration(
     n: int, runways: int, choice: bool, shift: int | None, seeds: range

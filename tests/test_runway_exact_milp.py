@@ -144,6 +144,7 @@ def test_arrival_time_set_of_an_edge() -> None:
     assert window.earliest_from(window.latest + 1.0) is None
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed", range(40))
 @pytest.mark.parametrize("mode", ["one runway", "two fixed runways", "runway choice"])
 def test_exact_agrees_with_milp_on_fixed_order(seed: int, mode: str) -> None:

@@ -35,6 +35,7 @@ def test_one_runway_against_enumeration(shift: int, seed: int) -> None:
     assert solve_milp(problem).cost == pytest.approx(truth, abs=1e-3)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("shift", [1, 2])
 @pytest.mark.parametrize("seed", range(3))
 def test_dependent_runways_with_runway_choice_against_enumeration(shift: int, seed: int) -> None:

@@ -96,6 +96,7 @@ def test_optimal_schedules_carry_their_bound_and_feasible_ones_a_gap() -> None:
     assert not failed.ok and np.isnan(failed.bound) and failed.gap == float("inf")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed, time_limit", [(0, 0.3), (1, 0.3), (0, 2.0)])
 def test_a_time_out_returns_the_best_schedule_with_its_gap(seed: int, time_limit: float) -> None:
     # 40 aircraft, 2 runways, more traffic than the runways can take near the targets: HiGHS cannot

@@ -176,6 +176,7 @@ def fly(
     return simulation, plans, last, rejected
 
 
+@pytest.mark.slow
 def test_closed_loop_lands_every_arrival_as_planned_and_separated():
     """The simulation core flies exactly the plans: landing times, runways, Table 5.1, the switch
     partition."""
@@ -208,6 +209,7 @@ def test_closed_loop_lands_every_arrival_as_planned_and_separated():
     assert sum(sum(f.holds) for f in last.values()) > 0
 
 
+@pytest.mark.slow
 def test_late_start_plans_around_uncommanded_traffic():
     """Started ten minutes late, with arrivals flying the simulator's defaults, the planner still
     lands them all."""
@@ -271,6 +273,7 @@ def test_entry_fix_holds_given_are_never_taken_back():
     ]
 
 
+@pytest.mark.slow
 def test_tracker_finds_the_end_of_a_hold_from_crossing_time_and_from_heading():
     """While an arrival holds, the tracker's hold end equals the simulation's, with or without its
     history."""

@@ -105,6 +105,7 @@ def check_switch_result(
                 )
 
 
+@pytest.mark.slow
 def test_best_schedule_of_the_sweep_respects_everything(case, geometry) -> None:
     sweep = run_stage2(case)
     assert sweep.best is not None and sweep.best.ok
@@ -248,6 +249,7 @@ def test_one_sequence_per_runway_node_cannot_carry_the_traffic(case) -> None:
     assert result.status == SolveStatus.INFEASIBLE and "JFK" in result.message
 
 
+@pytest.mark.slow
 def test_perturbed_entry_times_and_a_small_sensitivity_study(case) -> None:
     rng = np.random.default_rng(5)
     moved = perturbed_arrivals(case.arrivals, rng)

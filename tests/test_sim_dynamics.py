@@ -634,6 +634,7 @@ def _trajectory(seed: int, steps: int = 300) -> np.ndarray:
     return np.array([s.position for s in sim.snapshot()])
 
 
+@pytest.mark.slow
 def test_same_seed_same_run_other_seed_other_run():
     """The run is a function of the seed: equal seeds give equal states, another seed differs."""
     first, again, other = _trajectory(5), _trajectory(5), _trajectory(6)

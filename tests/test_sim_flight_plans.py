@@ -185,6 +185,7 @@ def test_plans_cover_every_aircraft_before_it_appears():
         assert plan.requested_speed == pytest.approx(speed_kt * KT * 1.2)
 
 
+@pytest.mark.slow
 def test_spawning_does_not_change_plans_but_leaving_and_landing_do():
     """The version stays while aircraft appear and enter; it changes when an arrival lands and
     when an en-route aircraft leaves the domain, whose plans are then gone."""
@@ -241,6 +242,7 @@ def test_runway_and_route_commands_change_an_arrival_plan():
     assert next(rec for rec in sim.landings if rec.callsign == "ARR1").runway == "31L"
 
 
+@pytest.mark.slow
 def test_snapshot_shows_the_waypoints_still_to_fly():
     """An en-route aircraft's snapshot route is its plan's waypoints not yet sequenced, the next
     one first."""

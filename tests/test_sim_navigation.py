@@ -149,6 +149,7 @@ def noisy_fleet():
     return np.array(times), np.array(xte), np.array(deviation)
 
 
+@pytest.mark.slow
 def test_cross_track_error_matches_the_closed_loop_model(noisy_fleet):
     """Under the thesis's gusts and turn noise the cross-track error stays centred with the
     stationary standard deviation of the linearised loop (about 165 m here), within 12 %, and is
@@ -161,6 +162,7 @@ def test_cross_track_error_matches_the_closed_loop_model(noisy_fleet):
     assert np.abs(xte).max() < 6 * expected
 
 
+@pytest.mark.slow
 def test_heading_deviation_matches_the_closed_loop_model(noisy_fleet):
     """The heading stays within a degree or so of the wind-corrected leg heading: its deviation has
     the standard deviation sqrt((std xte / (v_g tau))^2 + (dt sigma_a)^2) (about 0.7 deg) within 15

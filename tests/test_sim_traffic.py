@@ -51,6 +51,7 @@ def test_type_probabilities_are_the_thesis_values():
     )
 
 
+@pytest.mark.slow
 def test_wake_category_frequencies_chi_square(big_sample):
     """Wake categories of 20000 arrivals fit {0.390, 0.066, 0.179, 0.365} (chi-square, p >
     1e-3)."""
@@ -63,6 +64,7 @@ def test_wake_category_frequencies_chi_square(big_sample):
         assert spec.icao_type == airspace.REPRESENTATIVE_TYPE[spec.wake_category]
 
 
+@pytest.mark.slow
 def test_entry_fixes_uniform_chi_square(big_sample):
     """Entry fixes are uniform over v1, v2, v3 (chi-square, p > 1e-3)."""
     _, specs = big_sample
@@ -71,6 +73,7 @@ def test_entry_fixes_uniform_chi_square(big_sample):
     assert stats.chisquare(observed).pvalue > 1e-3, observed
 
 
+@pytest.mark.slow
 def test_counts_per_interval_exact_and_times_uniform(big_sample):
     """Exactly counts[i] arrivals fall in interval i, all inside [start, start + 8 x 900 s), sorted
     by time, and positions within an interval are U[0, 1) (KS, p > 1e-3). Callsigns numbered in
@@ -198,6 +201,7 @@ def time_to_fix(doc, aircraft, fix):
     return t
 
 
+@pytest.mark.slow
 def test_default_scenario_conflicts_meet_at_their_fix(quiet_default_tracks):
     """The three designed same-level pairs fly to a common fix on straight legs and reach it at the
     same time 10-20 min after they appear (wind-triangle prediction from the YAML, independent of
@@ -221,6 +225,7 @@ def test_default_scenario_conflicts_meet_at_their_fix(quiet_default_tracks):
         assert abs(when - t_a) < 30.0, (a, b, when, t_a)
 
 
+@pytest.mark.slow
 def test_default_scenario_other_traffic_stays_separated(quiet_default_tracks):
     """Apart from the designed pairs, no two en-route aircraft at the same level come within 5
     nmi in the noise-free run; FDX707 shares a conflicting pair's level (FL310) and stays clear
@@ -392,6 +397,7 @@ def test_every_shipped_scenario_still_loads():
         assert all(len(a.route) >= 1 for a in s.en_route), path
 
 
+@pytest.mark.slow
 def test_storm_cell_blocks_afr001(quiet_default_tracks):
     """AFR001, flying straight, enters cell 1's protected region: the nominal ellipse (YAML centre
     drifting with drift_kt, no rotation) inflated by protected_radius_km, i.e. its distance to the

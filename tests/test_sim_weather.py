@@ -80,6 +80,7 @@ def moment_checks(centers, mu, cov, n_tests_extra=0):
     assert abs(np.sum(y[:, 0] * y[:, 1]) / math.sqrt(n)) < stats.norm.isf(alpha / 2)
 
 
+@pytest.mark.slow
 def test_centre_drift_and_spread_eq_4_2():
     """3000 independent cells after steps of 30, 90, 60, 120, 300 s (T = 600 s): centre ~ N(c0 + b
     T, Q T).
@@ -96,6 +97,7 @@ def test_centre_drift_and_spread_eq_4_2():
     moment_checks(truth.centers, C0 + DRIFT * total, Q * total)
 
 
+@pytest.mark.slow
 def test_centre_statistics_after_many_equal_steps():
     """k = 20 steps of dt = 15 s: mean c0 + b k dt and covariance Q k dt (same four statistics)."""
     n, k, dt = 2000, 20, 15.0

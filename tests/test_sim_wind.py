@@ -165,6 +165,7 @@ def test_spatial_correlation_closed_form():
     assert got == pytest.approx(_model_covariance(POSITIONS) / SIGMA**2, rel=1e-12)
 
 
+@pytest.mark.slow
 def test_sample_covariance_matches_exponential_model():
     """Joint sample covariance of 40000 draws at 6 positions equals sigma^2 exp(-beta d) per
     component, with east and north independent.
@@ -201,6 +202,7 @@ def test_sample_covariance_matches_exponential_model():
     assert np.all(np.abs(mean_z) < stats.norm.isf(1e-3 / (2 * 2 * n)))
 
 
+@pytest.mark.slow
 def test_relative_wind_variance_matches_eq_3_30():
     """Per component, Var(w_i - w_j) = 2 sigma^2 (1 - exp(-beta d)) for near (0.3 km) and far (30
     km) pairs.
@@ -222,6 +224,7 @@ def test_relative_wind_variance_matches_eq_3_30():
             assert lo < statistic < hi, (d, component, statistic / n_draws)
 
 
+@pytest.mark.slow
 def test_coincident_positions_sample_perfectly_correlated():
     """Coincident aircraft (singular correlation) still sample: identical wind at identical
     positions, each component with variance sigma^2 (chi-square bound, alpha 1e-3), and the

@@ -96,6 +96,7 @@ def case2():
     return case, planner, run(case, planner)
 
 
+@pytest.mark.slow
 def test_case1_inserts_a_speed_maneuver_that_lowers_the_cost(case1) -> None:
     case, planner, plan = case1
     assert plan.status == PlanStatus.OK
@@ -108,6 +109,7 @@ def test_case1_inserts_a_speed_maneuver_that_lowers_the_cost(case1) -> None:
     assert plan.theta > -case.settings.theta_tolerance
 
 
+@pytest.mark.slow
 def test_case1_plan_keeps_storm_and_envelope_on_an_independent_simulation(case1) -> None:
     case, planner, plan = case1
     times, states = resimulate(planner, plan)
@@ -130,6 +132,7 @@ def test_case1_plan_keeps_storm_and_envelope_on_an_independent_simulation(case1)
     assert abs(cost - plan.cost) < 1e-4 * plan.cost
 
 
+@pytest.mark.slow
 def test_case2_climbs_over_the_storm_and_lowers_the_cost(case2) -> None:
     case, planner, plan = case2
     assert plan.status == PlanStatus.OK
@@ -157,6 +160,7 @@ def test_case2_climbs_over_the_storm_and_lowers_the_cost(case2) -> None:
     assert climb_rate[in_mode3].min() >= wrap.descent_vs_conmach()["minimum"] * (1 + 1e-6)
 
 
+@pytest.mark.slow
 def test_moved_storm_is_detected_and_replanned_warm(case1) -> None:
     case, planner, plan = case1
     moved = EllipsoidObstacle(
@@ -201,6 +205,7 @@ def test_moved_storm_is_detected_and_replanned_warm(case1) -> None:
     assert abs(warm.nlp_cost - cold.nlp_cost) < 1e-3 * cold.nlp_cost
 
 
+@pytest.mark.slow
 def test_invalid_requests_are_reported_with_a_status(case1) -> None:
     case, planner, _ = case1
     heavy = AircraftState(case.initial.position, case.initial.airspeed, 0.0, 1e6)

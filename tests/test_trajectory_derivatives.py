@@ -131,6 +131,7 @@ def _one_sided(control: HybridControl, mode: int, time: float, value: np.ndarray
     return 2 * slopes[1] - slopes[0]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "mode, time, value",
     [

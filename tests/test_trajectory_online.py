@@ -200,6 +200,7 @@ def test_follower_reads_a_turn_ahead_and_wraps_headings():
     assert abs(abs(heading) - math.pi) < 0.1 and -math.pi < heading <= math.pi
 
 
+@pytest.mark.slow
 def test_receding_horizon_replan_reproduces_the_tail_of_the_plan():
     """Bellman: with nothing changed, the plan from the planned state 300 s in is the rest of the
     plan."""

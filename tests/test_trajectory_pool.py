@@ -147,6 +147,7 @@ def run(
     return ticket
 
 
+@pytest.mark.slow
 def test_pool_plans_as_the_core_does_and_keeps_each_callsign_on_its_worker(pool):
     reference = OnlinePlanner(SETTINGS).run(job("REF"))
     assert reference.planned and reference.plan.obstacles
@@ -228,6 +229,7 @@ def test_replans_coalesce_and_yield_to_a_queued_goal(pool):
     assert all(ticket.done.wait(60.0) and ticket.outcome is None for ticket in busy)
 
 
+@pytest.mark.slow
 def test_a_dead_worker_fails_its_job_and_is_replaced(pool):
     victim = threading.Event()
 
