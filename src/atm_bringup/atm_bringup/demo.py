@@ -24,6 +24,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TextIO, cast
 
 from ament_index_python.packages import get_package_prefix, get_package_share_directory
 
@@ -120,8 +121,8 @@ class Graph:
 
     def __init__(self, output: Path, params_file: Path) -> None:
         self.output, self.params_file = output, params_file
-        self.processes: dict[str, subprocess.Popen] = {}
-        self.logs: dict[str, object] = {}
+        self.processes: dict[str, subprocess.Popen[str]] = {}
+        self.logs: dict[str, TextIO] = {}
         self.seen: dict[str, list[str]] = {}
         self.selector = selectors.DefaultSelector()
 
@@ -137,12 +138,14 @@ class Graph:
         self.processes[spec.executable] = process
         self.logs[spec.executable] = open(self.output / f"{spec.executable}.log", "w")
         self.seen[spec.executable] = []
+        assert process.stdout is not None  # a pipe
         self.selector.register(process.stdout, selectors.EVENT_READ, spec.executable)
         print(f"[demo] started {spec.package} {spec.executable} (pid {process.pid})", flush=True)
 
     def pump(self, timeout: float) -> None:
         for key, _ in self.selector.select(timeout=timeout):
-            line = key.fileobj.readline()
+            # The selector holds the processes' standard outputs only.
+            line = cast(TextIO, key.fileobj).readline()
             if not line:
                 self.selector.unregister(key.fileobj)
                 continue

@@ -138,11 +138,12 @@ class GraphSummary:
     def on_advisories(self, message) -> None:
         stamp = seconds(message.header.stamp)
         with self.lock:
-            active = {}
+            active: dict[tuple[str, str], float] = {}
             for advisory in message.advisories:
                 if advisory.status != 0:
                     continue
-                key = tuple(sorted((advisory.ownship, advisory.intruder)))
+                first, second = sorted((advisory.ownship, advisory.intruder))
+                key = (first, second)
                 probability = float(advisory.collision_probability)
                 if (
                     advisory.alert_level == RESOLUTION_ADVISORY

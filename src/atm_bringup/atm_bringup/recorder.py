@@ -76,6 +76,7 @@ from rosbags.interfaces import (
     QosTime,
 )
 from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
+from rosbags.rosbag2.storage_mcap import McapWriter
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from atm_common.ros_common import READY_KEY, node_diagnostics, parameter_descriptor
@@ -306,7 +307,7 @@ class RecorderNode(Node):
             self.create_subscription(
                 message_class(CLOCK_TYPE),
                 CLOCK_TOPIC,
-                self._on_clock,
+                self._on_clock,  # type: ignore[arg-type]  # rclpy: a callback may take the info
                 QoSProfile(depth=QUEUE_DEPTH, reliability=ReliabilityPolicy.BEST_EFFORT),
                 raw=True,
             )
@@ -394,8 +395,16 @@ class RecorderNode(Node):
         )
         topic = RecordedTopic(name, msgtype, connection, qos)
         latched = topic.latched
+
+        def on_message(data: bytes, info: dict) -> None:
+            self._on_message(topic, data, info)
+
         topic.subscription = self.create_subscription(
-            cls, name, lambda data, info: self._on_message(topic, data, info), qos, raw=True
+            cls,
+            name,
+            on_message,  # type: ignore[arg-type]  # rclpy: a callback may take the info
+            qos,
+            raw=True,
         )
         self.recorded[name] = topic
         durabilities = {p.durability for p in offered}
@@ -536,10 +545,9 @@ class RecorderNode(Node):
         """Put the pending chunk on disk (rosbags' MCAP writer otherwise holds up to 1 MiB in
         memory)."""
         storage = self.writer.storage
-        chunk = getattr(storage, "chunk", None)
-        if chunk is None or self._closed:
+        if not isinstance(storage, McapWriter) or self._closed:
             return
-        if chunk.bio.tell():
+        if storage.chunk.bio.tell():
             storage.close_chunk()
         storage.bio.flush()
 

@@ -7,7 +7,7 @@ import logging
 from collections import defaultdict
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -32,7 +32,11 @@ def clock(time: float) -> str:
     return f"{total // 60 % 24:02d}:{total % 60:02d}"
 
 
-def figure(width: float, height: float, layout: str | None = "constrained"):
+def figure(
+    width: float,
+    height: float,
+    layout: Literal["constrained", "compressed", "tight"] | None = "constrained",
+):
     """A matplotlib figure on the Agg canvas (width, height [in]): no pyplot state, no display
     needed."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg

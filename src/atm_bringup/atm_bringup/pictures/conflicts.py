@@ -138,7 +138,7 @@ def conflict_pairs(
                 and key not in resolution
             ):
                 resolution[key] = stamp
-    pairs = []
+    pairs: list[ConflictPair] = []
     if candidates:
 
         def is_conflict(candidate: tuple[str, str, float, float]) -> bool:
@@ -189,7 +189,9 @@ def conflict_pairs(
                 np.abs(s_int[i_int, 2] - s_own[i_own, 2]) < VERTICAL_SEPARATION
             )
             if close.any():
-                times, probe, distance = _pair_track(tracks, own, intruder)
+                track = _pair_track(tracks, own, intruder)
+                assert track is not None  # both tracked, with common times
+                times, probe, distance = track
                 pairs.append(
                     ConflictPair(
                         own,
@@ -261,6 +263,7 @@ def _slice_panel(
             vmax=1.0,
         )
         limits = (u_nodes[0] / KM, u_nodes[-1] / KM, w_nodes[0] / KM, w_nodes[-1] / KM)
+    assert limits is not None  # the caller gives them when there is no table
     circle = np.linspace(0.0, 2 * math.pi, 181)
     ax.plot(
         radius / KM * np.cos(circle),

@@ -356,6 +356,7 @@ def render_trajectory(
     flown: list[str] = []
     flown_span = None
     if drawn:
+        assert latest is not None  # drawn has one entry per pair
         named = {plan.plan_id for plan in drawn[-PLANS_NAMED:]}
         for (first, _), plan in zip(pairs, drawn):
             xy = np.array([[p.x, p.y] for p in first.positions]) / KM
@@ -379,6 +380,7 @@ def render_trajectory(
                 else None
             )
             if bold:
+                assert label is not None  # the latest plan is one of those named
                 modes = ", ".join(str(int(m)) for m in latest.mode_sequence)
                 label += f": modes ({modes}), cost {latest.cost:.1f}"
             ax.plot(
