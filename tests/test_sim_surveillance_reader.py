@@ -72,6 +72,7 @@ def by_report(vectors) -> dict[tuple[str, float], tuple]:
     }
 
 
+@pytest.mark.slow
 def test_the_switzerland_sample_reads_whole():
     """139,098 rows of 842 aircraft from 2018-08-01 05:00Z, every one usable, in SI: checked row by
     row against the plain JSON (feet, knots, degrees, ft/min converted by hand)."""
@@ -96,6 +97,7 @@ def test_the_switzerland_sample_reads_whole():
     assert np.all(np.diff(vectors.time[vectors.icao24 == vectors.icao24[0]]) > 0)
 
 
+@pytest.mark.slow
 def test_bad_rows_of_the_quickstart_sample_are_counted_by_reason():
     """Real gaps (position-only and velocity-only reports: missing fields), impossible altitudes
     (above 20 km) and rows on the ground are skipped, each counted as the plain JSON says."""

@@ -39,6 +39,7 @@ def clean_tracks(replay: Replay, reports: int = 60):
     ]
 
 
+@pytest.mark.slow
 def test_interpolation_matches_held_out_reports(switzerland):
     """Replayed from every other report (20 s apart), the positions at the reports left out are
     within 100 m (median) of where the aircraft reported itself, 50 times closer than holding the
@@ -52,10 +53,14 @@ def test_interpolation_matches_held_out_reports(switzerland):
         if icao24 in chosen:
             keep[np.arange(rows.start, rows.stop)[::2]] = True
     thinned = Replay(vectors.select(keep), FRAME)
-    errors, held = [], []
+    held_out: dict[float, list[tuple]] = {}
     for track in tracks:
         for k in range(1, len(track.times) - 1, 2):
-            snapshot = thinned.snapshot(track.times[k])
+            held_out.setdefault(float(track.times[k]), []).append((track, k))
+    errors, held = [], []
+    for time in sorted(held_out):
+        snapshot = thinned.snapshot(time)
+        for track, k in held_out[time]:
             index = snapshot.icao24.index(track.icao24)
             assert not snapshot.coasting[index]
             errors.append(np.linalg.norm(snapshot.position[index, :2] - track.position[k, :2]))
@@ -96,7 +101,7 @@ def test_stale_positions_coast_then_drop(switzerland):
     dropped once; inside a long gap it coasts, is dropped, and enters again at its next report."""
     vectors, _ = switzerland
     settings = ReplaySettings(stale_timeout=30.0, max_gap=60.0)
-    track = clean_tracks(Replay(vectors, FRAME), 120)[0]
+    track = clean_tracks(switzerland[1], 120)[0]
     rows = vectors.icao24 == track.icao24
     gap_start, gap_end = track.times[40], track.times[40] + 300.0
     keep = ~rows | (vectors.time <= gap_start) | (vectors.time >= gap_end)
@@ -126,12 +131,12 @@ def test_stale_positions_coast_then_drop(switzerland):
     assert len(state(last + 31.0)[0]) == 0 and replay.stale_drops == 2
 
 
-def test_injected_jumps_are_rejected_exactly():
+def test_injected_jumps_are_rejected_exactly(switzerland):
     """A clean real track with a 30 km position spike, a 3 km altitude spike and a first report
     50 km off: exactly those three rejected; a jump that persists is the track again after
     ``reacquire`` reports, not interpolated across."""
-    vectors, _ = read_state_vectors(sample("switzerland.json.gz"))
-    track = clean_tracks(Replay(vectors, FRAME), 120)[1]
+    _, replay = switzerland
+    track = clean_tracks(replay, 120)[1]
     times, position = track.times.copy(), track.position.copy()
     settings = ReplaySettings()
     accepted, breaks = reject_outliers(times, position, settings)
@@ -145,6 +150,7 @@ def test_injected_jumps_are_rejected_exactly():
     assert np.flatnonzero(breaks).tolist() == [80]
 
 
+@pytest.mark.slow
 def test_real_altitude_spikes_are_rejected():
     """The quickstart sample has single reports 2 km or more off both neighbours in altitude
     (a transponder decoding error, the neighbours agreeing): every one is rejected, and fewer
@@ -251,7 +257,7 @@ def test_wake_categories_of_known_types():
         assert kind.wake_category == WakeCategory.LARGE and kind.source == "default"
 
 
-def test_types_from_a_typecode_column_or_an_aircraft_database(tmp_path):
+def test_types_from_a_typecode_column_or_an_aircraft_database(tmp_path, switzerland):
     """A table's typecode column, else OpenSky's aircraft database (icao24 -> typecode), names
     each aircraft's type; an aircraft in neither gets the default."""
     rows = list(records("switzerland.json.gz")[:3000])
@@ -264,7 +270,7 @@ def test_types_from_a_typecode_column_or_an_aircraft_database(tmp_path):
         writer.writerow([addresses[1], "D-ABYA", "BOEING", "B748", "747-830"])
         writer.writerow(["abcdef", "N1", "", "", ""])
     assert read_type_database(database) == {addresses[0]: "A320", addresses[1]: "B748"}
-    vectors, _ = read_state_vectors(sample("switzerland.json.gz"))
+    vectors, _ = switzerland
     chosen = np.isin(vectors.icao24, addresses)
     replay = Replay(vectors.select(chosen), FRAME, type_database=read_type_database(database))
     kinds = {t.icao24: t.aircraft_type for t in replay.tracks}
