@@ -18,7 +18,7 @@ import xml.etree.ElementTree as ElementTree
 
 import pytest
 
-pytestmark = pytest.mark.unit
+pytestmark = [pytest.mark.unit, pytest.mark.slow]
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
 DECISION_PACKAGES = ("atm_reach", "atm_runway", "atm_trajectory")

@@ -13,7 +13,7 @@ import subprocess
 import pytest
 from ros_helpers import executable, ros_args
 
-pytestmark = pytest.mark.unit
+pytestmark = pytest.mark.node
 
 CASES = [
     ("atm_sim", "simulator", {"real_time_factor": -3.0}, "real_time_factor"),

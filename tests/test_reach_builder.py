@@ -42,6 +42,7 @@ def alive(pid: int | None) -> bool:
     return state != "Z"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "name, parameters",
     [
@@ -138,6 +139,7 @@ def test_stop_ends_a_running_build_and_refuses_new_ones(tmp_path):
         )
 
 
+@pytest.mark.slow
 def test_build_dies_with_its_parent(tmp_path):
     """SIGKILL of the process that started a build ends the build: its standard input closes."""
     out = tmp_path / "orphan.atmr"

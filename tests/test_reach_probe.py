@@ -251,6 +251,7 @@ def test_speed_coverage_and_out_of_table_closing_speed(lookup):
     assert float(lookup.probability(np.array([1e6, 0.0, 300.0]))) == 0.0
 
 
+@pytest.mark.slow
 def test_table_file_round_trip_and_role_check(tmp_path):
     table = build_table("probe", PARAMETERS.to_dict())
     path = tmp_path / "probe.atmr"

@@ -193,6 +193,7 @@ def zigzag(turns_deg, leg_km=150.0):
     return waypoints, names, 1000.0 * np.array([waypoints[n] for n in names])
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("wind_kt", [0.0, 20.0])
 def test_noise_free_aircraft_passes_every_waypoint(wind_kt):
     """Without noise an LNAV aircraft passes each fly-by waypoint no farther than the standard-rate

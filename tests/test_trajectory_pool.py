@@ -187,6 +187,7 @@ def test_pool_plans_as_the_core_does_and_keeps_each_callsign_on_its_worker(pool)
     assert clearance(moved, outcome.plan.dense_times, outcome.plan.dense_positions).clear
 
 
+@pytest.mark.slow
 def test_a_new_goal_preempts_only_its_own_callsign(pool):
     blocker = threading.Event()
     first = Ticket(
@@ -209,6 +210,7 @@ def test_a_new_goal_preempts_only_its_own_callsign(pool):
     assert other.outcome.planned and not other.preempted
 
 
+@pytest.mark.slow
 def test_replans_coalesce_and_yield_to_a_queued_goal(pool):
     blocker = threading.Event()
     busy = [
