@@ -291,8 +291,8 @@ def _interchangeable_permutations(
     if width > 4:
         return identity[None, :]
     found = []
-    for permutation in itertools.permutations(range(width)):
-        permutation = np.asarray(permutation)
+    for order in itertools.permutations(range(width)):
+        permutation = np.asarray(order)
         if np.array_equal(allowed[:, permutation], allowed) and np.array_equal(
             dependence[np.ix_(permutation, permutation)], dependence
         ):

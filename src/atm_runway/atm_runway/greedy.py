@@ -23,12 +23,13 @@ def _best_time(
     low: float, high: float, target: float, early: float, late: float
 ) -> tuple[float, float]:
     """Least-cost time in [low, high] [s] of e max(0, T - t) + l max(0, t - T) and that cost."""
-    best = None
+    best: tuple[float, float] | None = None
     for time in (low, min(max(target, low), high), high):
         gap = time - target
         cost = late * gap if gap >= 0 else -early * gap
         if best is None or cost < best[1] - 1e-12:
             best = (time, cost)
+    assert best is not None  # the first candidate always is
     return best
 
 

@@ -38,7 +38,7 @@ from __future__ import annotations
 
 import enum
 import functools
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -79,7 +79,7 @@ def _per_aircraft(value: object, default: float, n: int, name: str) -> np.ndarra
     return array
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, init=False)
 class LandingProblem:
     """A static aircraft landing problem (see the module docstring).
 
@@ -108,23 +108,40 @@ class LandingProblem:
     windows: tuple[ArrivalTimeSet, ...]
     target_times: np.ndarray
     separation: np.ndarray
-    earliness_cost: np.ndarray | float | None = None
-    lateness_cost: np.ndarray | float | None = None
-    hold_cost: float = 0.0
-    runways: tuple[str, ...] = ("runway",)
-    allowed_runways: np.ndarray | None = None
-    runway_dependence: np.ndarray | None = None
-    cross_runway_separation: np.ndarray | None = None
-    order: LandingOrder = LandingOrder.FREE
-    reference_order: tuple[int, ...] = ()
-    position_shift: int | None = None
-    names: tuple[str, ...] = field(default=())
+    earliness_cost: np.ndarray
+    lateness_cost: np.ndarray
+    hold_cost: float
+    runways: tuple[str, ...]
+    allowed_runways: np.ndarray
+    runway_dependence: np.ndarray
+    cross_runway_separation: np.ndarray | None
+    order: LandingOrder
+    reference_order: tuple[int, ...]
+    position_shift: int | None
+    names: tuple[str, ...]
 
-    def __post_init__(self) -> None:
-        n = len(self.windows)
-        windows = tuple(self.windows)
-        target = np.asarray(self.target_times, dtype=float).reshape(-1)
-        separation = np.asarray(self.separation, dtype=float)
+    def __init__(
+        self,
+        windows: tuple[ArrivalTimeSet, ...],
+        target_times: np.ndarray,
+        separation: np.ndarray,
+        earliness_cost: np.ndarray | float | None = None,
+        lateness_cost: np.ndarray | float | None = None,
+        hold_cost: float = 0.0,
+        runways: tuple[str, ...] = ("runway",),
+        allowed_runways: np.ndarray | None = None,
+        runway_dependence: np.ndarray | None = None,
+        cross_runway_separation: np.ndarray | None = None,
+        order: LandingOrder = LandingOrder.FREE,
+        reference_order: tuple[int, ...] = (),
+        position_shift: int | None = None,
+        names: tuple[str, ...] = (),
+    ) -> None:
+        """Checks the problem and stores its arrays as read-only float/bool arrays (costs as (n,)
+        arrays, missing runway masks filled in, the reference order and names filled in)."""
+        n = len(windows)
+        target = np.asarray(target_times, dtype=float).reshape(-1)
+        separation = np.asarray(separation, dtype=float)
         if target.shape != (n,) or separation.shape != (n, n):
             raise ValueError(f"{n} aircraft need target_times (n,) and separation (n, n)")
         if (
@@ -136,24 +153,24 @@ class LandingProblem:
                 "target times and separations must be finite, separations non-negative"
             )
         cross = None
-        if self.cross_runway_separation is not None:
-            cross = np.asarray(self.cross_runway_separation, dtype=float)
+        if cross_runway_separation is not None:
+            cross = np.asarray(cross_runway_separation, dtype=float)
             if cross.shape != (n, n) or not np.all(np.isfinite(cross)) or np.any(cross < 0):
                 raise ValueError("cross_runway_separation must be (n, n), finite and non-negative")
-        early = _per_aircraft(self.earliness_cost, 0.0, n, "earliness_cost")
-        late = _per_aircraft(self.lateness_cost, 1.0, n, "lateness_cost")
+        early = _per_aircraft(earliness_cost, 0.0, n, "earliness_cost")
+        late = _per_aircraft(lateness_cost, 1.0, n, "lateness_cost")
         if np.any(early + late < -1e-12):
             raise ValueError("costs must be convex: earliness + lateness >= 0")
-        runway_count = len(self.runways)
+        runway_count = len(runways)
         allowed = (
             np.ones((n, runway_count), dtype=bool)
-            if self.allowed_runways is None
-            else np.asarray(self.allowed_runways, dtype=bool)
+            if allowed_runways is None
+            else np.asarray(allowed_runways, dtype=bool)
         )
         dependence = (
             np.eye(runway_count, dtype=bool)
-            if self.runway_dependence is None
-            else np.asarray(self.runway_dependence, dtype=bool)
+            if runway_dependence is None
+            else np.asarray(runway_dependence, dtype=bool)
         )
         if allowed.shape != (n, runway_count) or (n and not np.all(allowed.any(axis=1))):
             raise ValueError(
@@ -167,41 +184,45 @@ class LandingProblem:
             raise ValueError(
                 "runway_dependence must be symmetric (R, R) with True on the diagonal"
             )
-        order = tuple(int(i) for i in self.reference_order) or tuple(
+        reference = tuple(int(i) for i in reference_order) or tuple(
             int(i) for i in np.argsort(target, kind="stable")
         )
-        if sorted(order) != list(range(n)):
+        if sorted(reference) != list(range(n)):
             raise ValueError("reference_order must be a permutation of the aircraft")
-        landing_order = LandingOrder(self.order)
+        landing_order = LandingOrder(order)
         if landing_order == LandingOrder.SHIFTED:
-            if self.position_shift is None or int(self.position_shift) < 0:
+            if position_shift is None or int(position_shift) < 0:
                 raise ValueError("order=SHIFTED needs position_shift >= 0")
-        elif self.position_shift is not None:
+        elif position_shift is not None:
             raise ValueError(
                 "position_shift is only meaningful with order=SHIFTED (order is "
                 f"{landing_order.name})"
             )
-        if self.hold_cost < 0:
+        if hold_cost < 0:
             raise ValueError("hold_cost must be non-negative")
-        names = tuple(self.names) or tuple(f"aircraft {i}" for i in range(n))
-        if len(names) != n:
+        all_names = tuple(names) or tuple(f"aircraft {i}" for i in range(n))
+        if len(all_names) != n:
             raise ValueError("names must have one entry per aircraft")
+        for array in (target, separation, early, late, allowed, dependence, cross):
+            if array is not None:
+                array.setflags(write=False)
         for name, value in (
+            ("windows", tuple(windows)),
             ("target_times", target),
             ("separation", separation),
             ("earliness_cost", early),
             ("lateness_cost", late),
+            ("hold_cost", hold_cost),
+            ("runways", runways),
             ("allowed_runways", allowed),
             ("runway_dependence", dependence),
             ("cross_runway_separation", cross),
+            ("order", landing_order),
+            ("reference_order", reference),
+            ("position_shift", position_shift),
+            ("names", all_names),
         ):
-            if value is not None:
-                value.setflags(write=False)
             object.__setattr__(self, name, value)
-        object.__setattr__(self, "windows", windows)
-        object.__setattr__(self, "order", landing_order)
-        object.__setattr__(self, "reference_order", order)
-        object.__setattr__(self, "names", names)
 
     @property
     def size(self) -> int:
@@ -264,7 +285,7 @@ def relative_gap(cost: float, bound: float) -> float:
     return difference / abs(cost) if cost != 0 else float("inf")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, init=False)
 class LandingSchedule:
     """A solution of a LandingProblem.
 
@@ -288,22 +309,43 @@ class LandingSchedule:
     runway_indices: np.ndarray
     holds: np.ndarray
     cost: float
-    solve_time: float = 0.0
-    bound: float | None = None
-    gap: float | None = None
+    solve_time: float
+    bound: float
+    gap: float
 
-    def __post_init__(self) -> None:
-        if self.status == SolveStatus.OPTIMAL:
-            bound = self.cost if self.bound is None else float(self.bound)
-            gap = 0.0 if self.gap is None else float(self.gap)
-        elif self.status == SolveStatus.FEASIBLE:
-            bound = -float("inf") if self.bound is None else float(self.bound)
-            gap = relative_gap(self.cost, bound) if self.gap is None else float(self.gap)
+    def __init__(
+        self,
+        status: SolveStatus,
+        message: str,
+        landing_times: np.ndarray,
+        runway_indices: np.ndarray,
+        holds: np.ndarray,
+        cost: float,
+        solve_time: float = 0.0,
+        bound: float | None = None,
+        gap: float | None = None,
+    ) -> None:
+        if status == SolveStatus.OPTIMAL:
+            bound = cost if bound is None else float(bound)
+            gap = 0.0 if gap is None else float(gap)
+        elif status == SolveStatus.FEASIBLE:
+            bound = -float("inf") if bound is None else float(bound)
+            gap = relative_gap(cost, bound) if gap is None else float(gap)
         else:
-            bound = float("nan") if self.bound is None else float(self.bound)
-            gap = float("inf") if self.gap is None else float(self.gap)
-        object.__setattr__(self, "bound", bound)
-        object.__setattr__(self, "gap", gap)
+            bound = float("nan") if bound is None else float(bound)
+            gap = float("inf") if gap is None else float(gap)
+        for name, value in (
+            ("status", status),
+            ("message", message),
+            ("landing_times", landing_times),
+            ("runway_indices", runway_indices),
+            ("holds", holds),
+            ("cost", cost),
+            ("solve_time", solve_time),
+            ("bound", bound),
+            ("gap", gap),
+        ):
+            object.__setattr__(self, name, value)
 
     @property
     def ok(self) -> bool:
@@ -366,24 +408,26 @@ def separation_violations(
     fixed_order = problem.order == LandingOrder.FIXED
     for i in range(problem.size):
         for j in range(problem.size):
-            needed = (
+            gap = (
                 None
                 if i == j
                 else problem.separation_between(i, j, int(runways[i]), int(runways[j]))
             )
-            if needed is None:
+            if gap is None:
                 continue
             if fixed_order:
                 leader_first = position[i] < position[j]
             else:
                 leader_first = times[i] < times[j] or (times[i] == times[j] and i < j)
-            if leader_first and times[j] < times[i] + needed - tolerance:
+            if leader_first and times[j] < times[i] + gap - tolerance:
                 problems.append(
                     f"{problem.names[j]} lands {times[j] - times[i]:.3f} s after "
                     f"{problem.names[i]}, "
-                    f"needs {needed:.3f} s"
+                    f"needs {gap:.3f} s"
                 )
     if problem.order == LandingOrder.SHIFTED:
+        shift = problem.position_shift
+        assert shift is not None  # LandingProblem requires it with SHIFTED
         for i in range(problem.size):
             dependent = [
                 j
@@ -392,6 +436,6 @@ def separation_violations(
             ]
             place = sum(1 for j in dependent if times[j] < times[i])
             reference = sum(1 for j in dependent if position[j] < position[i])
-            if abs(place - reference) > problem.position_shift:
+            if abs(place - reference) > shift:
                 problems.append(f"{problem.names[i]} moved from place {reference} to {place}")
     return problems

@@ -55,7 +55,6 @@ A limit that stops HiGHS with a schedule in hand returns it as FEASIBLE with HiG
 
 from __future__ import annotations
 
-import dataclasses
 import itertools
 import time as _time
 from dataclasses import dataclass, field
@@ -197,7 +196,7 @@ def build_model(
     _aircraft_columns(model, problem, layout, origin, earliest, latest)
     _break_runway_symmetry(model, problem, layout)
     shifted = problem.order == LandingOrder.SHIFTED
-    shift = int(problem.position_shift) if shifted else 0
+    shift = int(problem.position_shift or 0)  # None unless SHIFTED
     positions_limited = shifted and shift < n - 1
     fixed_order = problem.order == LandingOrder.FIXED
     ranked = np.asarray(problem.reference_order, dtype=int)
@@ -372,9 +371,9 @@ def _indicator(
     products = []
     for r, q in pairs:
         terms = [
-            layout.runway[aircraft][runway]
-            for aircraft, runway in ((a, r), (b, q))
-            if layout.runway[aircraft] is not None
+            choice[runway]
+            for choice, runway in ((layout.runway[a], r), (layout.runway[b], q))
+            if choice is not None
         ]
         fixed_ones = 2 - len(terms)
         if not exact:
@@ -562,10 +561,11 @@ def _cluster_cuts(
     deadline = _time.perf_counter() + budget
     runway_count = len(problem.runways)
     n = problem.size
+    cost_terms = [terms for terms in layout.cost_terms if terms is not None]
     if (
         not problem.allowed_runways.all()
         or not np.array_equal(problem.runway_dependence, np.eye(runway_count))
-        or any(terms is None for terms in layout.cost_terms)
+        or len(cost_terms) < len(layout.cost_terms)
         or any(p is not None for p in layout.pieces)
     ):
         return
@@ -595,7 +595,7 @@ def _cluster_cuts(
             bound = alone.cost if alone.optimal else alone.bound
             if not np.isfinite(bound) or bound <= 1e-9:
                 continue
-            terms = [term for i in members for term in layout.cost_terms[i]]
+            terms = [term for i in members for term in cost_terms[i]]
             model.row([c for c, _ in terms], [v for _, v in terms], bound, INF)
 
 
@@ -633,15 +633,17 @@ def _break_runway_symmetry(model: _Model, problem: LandingProblem, layout: _Layo
     module docstring)."""
     for group in _interchangeable_runways(problem):
         users = [a for a in problem.reference_order if problem.allowed_runways[a, group[0]]]
-        if not users or layout.runway[users[0]] is None:
+        # Each user may take every runway of the group (two or more): each has runway columns.
+        choices = [choice for choice in (layout.runway[a] for a in users) if choice is not None]
+        if not users or len(choices) < len(users):
             continue
-        for k, user in enumerate(users):
+        for k, choice in enumerate(choices):
             for j in range(1, len(group)):
-                column = layout.runway[user][group[j]]
+                column = choice[group[j]]
                 if k < j:  # fewer than j aircraft before: runway j cannot be open yet
                     model.upper[column] = 0.0
                     continue
-                earlier = [layout.runway[u][group[j - 1]] for u in users[:k]]
+                earlier = [c[group[j - 1]] for c in choices[:k]]
                 model.row([column] + earlier, [1.0] + [-1.0] * len(earlier), -INF, 0.0)
 
 
@@ -797,14 +799,16 @@ def solve_milp(
         # stopped before it took the start in: the start is the best known
         if start is not None and start.ok:
             bound = float(info.mip_dual_bound) if np.isfinite(info.mip_dual_bound) else -INF
-            return dataclasses.replace(
-                start,
-                status=SolveStatus.FEASIBLE,
+            return LandingSchedule(
+                SolveStatus.FEASIBLE,
+                f"HiGHS: {highs.modelStatusToString(status)} before a schedule of its own; the "
+                "starting schedule",
+                start.landing_times,
+                start.runway_indices,
+                start.holds,
+                start.cost,
+                elapsed,
                 bound=min(bound, start.cost),
-                gap=None,
-                message=f"HiGHS: {highs.modelStatusToString(status)} before a schedule of its "
-                "own; the starting schedule",
-                solve_time=elapsed,
             )
         return LandingSchedule.failure(
             SolveStatus.FAILED,

@@ -42,6 +42,12 @@ from .landing_problem import (
     schedule_cost,
 )
 
+#: The landings of a label, latest first: (aircraft, runway, time [s], holds, the earlier ones).
+History = tuple[int, int, float, int, "History"] | None
+#: A label: (cost, last aircraft per runway (-1 unused), its landing time per runway (-inf
+#: unused), history).
+Label = tuple[float, tuple[int, ...], tuple[float, ...], History]
+
 
 def _check_applicable(problem: LandingProblem) -> None:
     if problem.order != LandingOrder.SHIFTED:
@@ -79,6 +85,7 @@ def solve_position_shifting(problem: LandingProblem) -> LandingSchedule:
         ValueError: outside the programme's limits.
     """
     _check_applicable(problem)
+    assert problem.position_shift is not None  # LandingProblem requires it with SHIFTED
     started = _time.perf_counter()
     n, runway_count, shift = problem.size, len(problem.runways), int(problem.position_shift)
     if n == 0:
@@ -94,9 +101,6 @@ def solve_position_shifting(problem: LandingProblem) -> LandingSchedule:
     reference = list(problem.reference_order)
     same, cross = problem.separation.tolist(), problem.cross_separation.tolist()
     allowed = [np.flatnonzero(problem.allowed_runways[a]).tolist() for a in range(n)]
-    # A label: (cost, lasts, times, history); lasts/times per runway (-1 / -inf when unused);
-    # history a linked tuple.
-    Label = tuple
     # Mask bit j: reference place p - k + j has landed; places before 0 count as landed.
     stage: dict[int, list[Label]] = {
         (1 << shift) - 1: [(0.0, (-1,) * runway_count, (-np.inf,) * runway_count, None)]
@@ -131,7 +135,7 @@ def solve_position_shifting(problem: LandingProblem) -> LandingSchedule:
                         time, holds = landing
                         new_lasts = lasts[:runway] + (aircraft,) + lasts[runway + 1 :]
                         new_times = times[:runway] + (time,) + times[runway + 1 :]
-                        label = (
+                        label: Label = (
                             cost + problem.aircraft_cost(aircraft, time, holds),
                             new_lasts,
                             new_times,
@@ -149,27 +153,33 @@ def solve_position_shifting(problem: LandingProblem) -> LandingSchedule:
     best = min(
         (label for labels in stage.values() for label in labels), key=lambda label: label[0]
     )
-    times, runways, holds = np.full(n, np.nan), np.full(n, -1, dtype=int), np.zeros(n, dtype=int)
+    landing_times = np.full(n, np.nan)
+    runway_indices = np.full(n, -1, dtype=int)
+    hold_counts = np.zeros(n, dtype=int)
     history = best[3]
     while history is not None:
         aircraft, runway, time, held, history = history
-        times[aircraft], runways[aircraft], holds[aircraft] = time, runway, held
+        landing_times[aircraft], runway_indices[aircraft], hold_counts[aircraft] = (
+            time,
+            runway,
+            held,
+        )
     return LandingSchedule(
         SolveStatus.OPTIMAL,
         "",
-        times,
-        runways,
-        holds,
-        schedule_cost(problem, times, holds),
+        landing_times,
+        runway_indices,
+        hold_counts,
+        schedule_cost(problem, landing_times, hold_counts),
         _time.perf_counter() - started,
     )
 
 
-def _pareto(labels: list[tuple]) -> list[tuple]:
+def _pareto(labels: list[Label]) -> list[Label]:
     """Labels no other one dominates: same last aircraft per runway, no later times, no higher
     cost."""
-    kept: list[tuple] = []
-    by_lasts: dict[tuple, list[tuple]] = {}
+    kept: list[Label] = []
+    by_lasts: dict[tuple[int, ...], list[Label]] = {}
     for label in sorted(labels, key=lambda label: label[0]):
         rivals = by_lasts.setdefault(label[1], [])
         if any(all(a <= b + 1e-9 for a, b in zip(rival[2], label[2])) for rival in rivals):

@@ -66,6 +66,7 @@ from atm_common.conversions import (
     to_time,
     wind_from_message,
 )
+from atm_common.flight_plan import FlightPlan
 from atm_common.ros_common import (
     COMMANDS,
     LATCHED,
@@ -223,9 +224,9 @@ class RunwayManagerNode(Node):
                     description, low=low, high=high, integer=isinstance(default, int)
                 ),
             )
-        for name, (default, options) in CHOICES.items():
+        for name, (choice, options) in CHOICES.items():
             self.declare_parameter(
-                name, default, parameter_descriptor(f"One of {', '.join(options)}")
+                name, choice, parameter_descriptor(f"One of {', '.join(options)}")
             )
         self.declare_parameter(
             "auto_command",
@@ -445,7 +446,8 @@ class RunwayManagerNode(Node):
             for a in message.aircraft
             if a.edge_from or a.edge_to or a.flight_mode in ARRIVAL_MODES
         ]
-        reason, landed = "", ()
+        reason = ""
+        landed: tuple[str, ...] = ()
         with self._lock:
             try:
                 update = self.tracker.update(stamp, observations)
@@ -481,7 +483,7 @@ class RunwayManagerNode(Node):
             self._warn("flight_plans", self._flight_plan_error)
             self._publish_diagnostics(self.get_clock().now().nanoseconds * 1e-9)
             return
-        decoded = []
+        decoded: list[FlightPlan | tuple[str, str]] = []
         for plan in message.plans:
             try:
                 decoded.append(flight_plan_from_message(plan))
@@ -620,6 +622,7 @@ class RunwayManagerNode(Node):
         if problem:
             self._publish_failure(ScheduleStatus.INVALID_INPUT, problem, 0.0)
             return
+        assert wind is not None  # a missing forecast is a problem above
         committed_before = len(self.planner.switches)
         plan = self.planner.plan(now, wind, tracker)
         if epoch != self._epoch:
@@ -791,7 +794,7 @@ class RunwayManagerNode(Node):
             "configuration": "/".join(self.planner.configuration_in_use(now)),
             "next_configuration": "/".join(plan.next_configuration) if plan and plan.ok else "",
             "switch_time": format_clock(plan.switch_time)
-            if plan and plan.ok and plan.next_configuration
+            if plan and plan.ok and plan.next_configuration and plan.switch_time is not None
             else "",
             "switch_committed": str(bool(plan and plan.ok and plan.switch_committed)).lower(),
             "commands_sent": str(self._commands_sent),

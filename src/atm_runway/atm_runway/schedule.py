@@ -146,13 +146,19 @@ class ArrivalRoute:
         return self.shared + (self.runway_nodes[configuration_index],)
 
 
+def _runway_node(graph: AirspaceGraph, designator: str) -> str:
+    """The runway node of the graph that ``designator`` belongs to (ValueError: none)."""
+    node = graph.runway_node_of(designator)
+    if node is None:
+        raise ValueError(f"runway {designator} is not on the airspace graph")
+    return node
+
+
 def runway_nodes_of(graph: AirspaceGraph, configuration: Sequence[str]) -> tuple[str, ...]:
     """Runway nodes of the graph that a configuration's designators belong to."""
-    nodes = []
+    nodes: list[str] = []
     for designator in configuration:
-        node = graph.runway_node_of(designator)
-        if node is None:
-            raise ValueError(f"runway {designator} is not on the airspace graph")
+        node = _runway_node(graph, designator)
         if node not in nodes:
             nodes.append(node)
     return tuple(nodes)
@@ -178,8 +184,11 @@ def plan_routes(
     for spec in arrivals:
         paths = []
         for nodes in configurations:
-            found = [graph.shortest_route(spec.entry_node, node) for node in nodes]
-            found = [p for p in found if p is not None]
+            found = [
+                path
+                for path in (graph.shortest_route(spec.entry_node, node) for node in nodes)
+                if path is not None
+            ]
             if not found:
                 raise ValueError(
                     f"{spec.callsign}: no path from {spec.entry_node} to runways {nodes}"
@@ -255,7 +264,8 @@ def solve_merge_nodes(
         node_times[index][0] = route.spec.entry_time
     depth = max((len(r.shared) for r in routes), default=1)
     total_cost = 0.0
-    status, messages = SolveStatus.OPTIMAL, []
+    status = SolveStatus.OPTIMAL
+    messages: list[str] = []
     for level in range(1, depth):
         at_node: dict[str, list[int]] = {}
         for index, route in enumerate(routes):
@@ -410,11 +420,11 @@ def _lanes(
     """Runway lanes and, per runway node, the lane indices an aircraft bound there may use."""
     designators = list(dict.fromkeys([*initial, *next_configuration]))
     if settings.runway_lanes == "node":
-        nodes = list(dict.fromkeys(graph.runway_node_of(d) for d in designators))
+        nodes = list(dict.fromkeys(_runway_node(graph, d) for d in designators))
         return tuple(nodes), {node: (k,) for k, node in enumerate(nodes)}
     lanes_of: dict[str, list[int]] = {}
     for k, designator in enumerate(designators):
-        lanes_of.setdefault(graph.runway_node_of(designator), []).append(k)
+        lanes_of.setdefault(_runway_node(graph, designator), []).append(k)
     return tuple(designators), {node: tuple(lanes) for node, lanes in lanes_of.items()}
 
 

@@ -133,8 +133,8 @@ def limit_probabilities(
         designator: runway.
         limits: thresholds.
     """
-    tail, cross = wind_components(np.asarray(mean_wind, dtype=float), designator)
-    tail, cross = float(tail), float(cross)
+    tail_wind, cross_wind = wind_components(np.asarray(mean_wind, dtype=float), designator)
+    tail, cross = float(tail_wind), float(cross_wind)
     if wind_std <= 0:
         return RunwayWindProbability(
             float(abs(cross) <= limits.max_crosswind),
@@ -236,10 +236,20 @@ def plan_configurations(
             np.asarray(mean_wind(time), dtype=float).reshape(2), wind_std, configuration, limits
         )
 
-    common = dict(times=times, probabilities=probabilities, mean_winds=winds)
     initial_ok = feasible_on_grid(initial)
     if initial_ok.all():
-        return ConfigurationPlan(True, "", initial, (), None, None, np.zeros(0), **common)
+        return ConfigurationPlan(
+            True,
+            "",
+            initial,
+            (),
+            None,
+            None,
+            np.zeros(0),
+            times=times,
+            probabilities=probabilities,
+            mean_winds=winds,
+        )
     first = int(np.argmin(initial_ok))
     if first == 0:
         lam = float(start)
@@ -271,10 +281,23 @@ def plan_configurations(
             lam,
             window,
             switch_times,
-            **common,
+            times=times,
+            probabilities=probabilities,
+            mean_winds=winds,
         )
     best = max(viable, key=lambda c: (len(c), -viable.index(c)))
-    return ConfigurationPlan(True, "", initial, best, lam, window, switch_times, **common)
+    return ConfigurationPlan(
+        True,
+        "",
+        initial,
+        best,
+        lam,
+        window,
+        switch_times,
+        times=times,
+        probabilities=probabilities,
+        mean_winds=winds,
+    )
 
 
 def plan_from_wind_model(
