@@ -2,7 +2,9 @@
 move.
 
 Thin rclpy layer over :class:`pool.PlannerPool` (Algorithm 2.1 on the A320, in worker
-processes) and the per-aircraft policy of :mod:`online`:
+processes), the per-aircraft jobs of :mod:`online` and the re-planning policy of
+:mod:`replanning` (when a flight is planned, the lead time, the start state, which flights a
+forecast affects, what is stale):
 
 * inputs: ``/aircraft_states`` (the aircraft, by callsign), ``/wind`` (latched; its
   polynomial at a plan's start time is that plan's wind), ``/weather/forecast`` (latched;
@@ -44,11 +46,10 @@ being flown.
 from __future__ import annotations
 
 import math
-import statistics
 import threading
 import time
 from collections import deque
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 from action_msgs.msg import GoalStatus
@@ -90,6 +91,7 @@ from atm_common.ros_common import (
 )
 from atm_common.text import bounded
 from atm_common.units import format_clock
+from atm_common.wind import WindModel
 from atm_msgs.action import PlanTrajectory
 from atm_msgs.msg import (
     AircraftCommand,
@@ -105,22 +107,15 @@ from .a320 import CONTROL_ALTITUDE, CONTROL_HEADING, CONTROL_SPEED
 from .algorithm import IterationRecord
 from .forecast import CellTrack, cell_tracks
 from .guidance import ALTITUDE, HEADING, SPEED, GuidanceSettings, PlanFollower
-from .online import CHECK, PLAN, REPLAN, JobOutcome, PlanningJob, route_goal
+from .online import CHECK, PLAN, REPLAN, JobOutcome, PlanningJob
 from .planner import AircraftState, Plan, PlannerSettings, PlanStatus
 from .pool import PlannerPool, Ticket
+from .replanning import MAX_LEAD, FlightRecord, Ownship, ReplanningPolicy, Request
 from .wind import MAX_DEGREE
 from .wind import WindField as PlannerWind
 
 MODE_NAMES = {CONTROL_SPEED: "speed", CONTROL_HEADING: "heading", CONTROL_ALTITUDE: "altitude"}
 WARNING_PERIOD = 10.0  # wall seconds between repetitions of the same warning
-COLD_SOLVE_ESTIMATE = 6.0  # wall seconds a cold plan may take (before one was measured)
-WARM_SOLVE_ESTIMATE = 1.0  # wall seconds a warm re-plan may take (before one was measured)
-# [s of sim time] a first plan waits for a forecast after the aircraft appears
-FORECAST_WAIT = 10.0
-# wall seconds of state messages that measure the sim rate before a first plan
-RATE_WINDOW = 1.0
-MAX_LEAD = 900.0  # [s] of sim time: a plan never starts further ahead
-AUTO_PERIOD = 30.0  # [s of sim time] between route checks of the automatic mode
 MARKER_IDS = 1000  # marker ids per callsign
 # [m] largest |east|, |north| of a state or goal (half the Earth's circumference)
 MAX_HORIZONTAL = 2.0e7
@@ -159,53 +154,13 @@ def goal_point(goal: tuple[float, ...]) -> Point:
     return Point(x=values[0], y=values[1], z=values[2])
 
 
-@dataclass(frozen=True)
-class Request:
-    """What to plan: the aircraft, the goal (east, north[, altitude]) [m], and solver options.
-
-    ``source`` is "standing" (parameters), "goal" (an action goal) or "auto" (a route that
-    meets the weather; ``waypoint`` names the route waypoint it ends at).
-    """
-
-    callsign: str
-    goal: tuple[float, ...]
-    initial_modes: tuple[int, ...] = ()
-    max_iterations: int = 0
-    source: str = "standing"
-    waypoint: str = ""
-
-    def same_target(self, other: Request | None) -> bool:
-        return other is not None and (other.callsign, other.goal) == (self.callsign, self.goal)
-
-
 @dataclass
-class Ownship:
-    """An aircraft's last state: the planner's AircraftState at ``stamp`` [s], its ground velocity
-    [m/s] and the names of the route waypoints still to fly."""
+class Flight(FlightRecord):
+    """One aircraft the node plans for: what the policy knows of it (its request, the plan it
+    flies and what that plan was made for) and the messages and guidance of that plan."""
 
-    state: AircraftState
-    stamp: float
-    ground_velocity: np.ndarray
-    route: tuple[str, ...] = ()
-
-
-@dataclass
-class Flight:
-    """One aircraft the node plans for: its request, the plan it flies and what that plan was made
-    for."""
-
-    callsign: str
-    request: Request | None = None
-    request_of_plan: Request | None = None
-    plan: Plan | None = None
-    plan_start_time: float = 0.0
     plan_message: TrajectoryPlan | None = None
-    follower: PlanFollower | None = None
     next_follower: PlanFollower | None = None
-    status: tuple[PlanStatus, str] = (PlanStatus.INVALID_INPUT, "waiting for the aircraft")
-    first_seen: float | None = None
-    last_seen: float | None = None
-    off_plan_since: float | None = None
     # the message last published for it (a plan, or a stale copy)
     published: TrajectoryPlan | None = None
     resumed: bool = False  # RESUME_NAV sent at the end of an automatic plan
@@ -467,17 +422,15 @@ class TrajectoryPlannerNode(Node):
         self._ownships: dict[str, Ownship] = {}
         # callsign -> waypoint name -> ENU position [m]
         self._routes: dict[str, dict[str, np.ndarray]] = {}
-        self._wind = None  # atm_common.wind.WindModel
+        self._wind: WindModel | None = None
         self._tracks: tuple[CellTrack, ...] = ()
         self._forecast_id = 0
-        # (wall, sim) [s] of state messages
-        self._sim_rate: deque[tuple[float, float]] = deque(maxlen=200)
+        # when to plan, from where, what is stale (called under _lock)
+        self._policy = ReplanningPolicy()
         self._plan_id = 0
         # callsign of the latest plan or failure
         self._latest = ""
         self._solve_times: deque[float] = deque(maxlen=100)
-        # warm?: wall [s]
-        self._solve_times_by_start = {True: deque(maxlen=20), False: deque(maxlen=20)}
         self._counts = {
             "plans": 0,
             "replans": 0,
@@ -492,9 +445,6 @@ class TrajectoryPlannerNode(Node):
             "dropped_after_reset": 0,
         }
         self._last_trigger = ""
-        self._next_auto_check = -math.inf
-        # clock resets so far; an outcome of an earlier epoch is dropped
-        self._epoch = 0
         self._warn = ThrottledWarnings(self.get_logger(), WARNING_PERIOD)
 
         standing = self._standing_request()
@@ -555,7 +505,7 @@ class TrajectoryPlannerNode(Node):
         """The clock went back: every plan, state, goal and automatic request is of the old run;
         the standing request (parameters) is planned again from the new states."""
         with self._lock:
-            self._epoch += 1
+            self._policy.clock_reset()
             self._counts["clock_resets"] += 1
             forgotten = list(self._flights)
             standing = self._standing_request()
@@ -565,8 +515,6 @@ class TrajectoryPlannerNode(Node):
                 else {}
             )
             self._ownships = {}
-            self._sim_rate.clear()
-            self._next_auto_check = -math.inf
         for callsign in forgotten:
             self.pool.forget(callsign)
         self.get_logger().warning(
@@ -692,33 +640,19 @@ class TrajectoryPlannerNode(Node):
                 tuple(aircraft.route),
             )
         forget_after = float(self.get_parameter("forget_after").value)
+        policy = self._policy
         with self._lock:
-            # The aircraft of this message; an aircraft with a request that this message lacks
-            # keeps its last
-            # state (one partial message must not stop its planning) until it has been absent
-            # forget_after,
-            # every other one is forgotten at once.
-            for callsign, flight in self._flights.items():
-                if callsign in ownships:
-                    flight.last_seen = stamp
-            gone = [
-                c
-                for c, f in self._flights.items()
-                if f.last_seen is not None
-                and stamp - f.last_seen > forget_after
-                and not self._jobs.get(c)
-                and (f.request is None or f.request.source != "standing")
-            ]
+            # The aircraft of this message; a flight this message lacks keeps its last state
+            # (one partial message must not stop its planning) until it has been absent
+            # forget_after, every other aircraft is forgotten at once.
+            policy.note_seen(self._flights, ownships, stamp)
+            gone = policy.absent_too_long(self._flights, stamp, forget_after, self._jobs)
             for callsign in gone:
                 del self._flights[callsign]
-            kept = {
-                c: self._ownships[c]
-                for c in self._flights
-                if c in self._ownships and c not in ownships
-            }
+            kept = policy.kept_states(self._ownships, self._flights, ownships)
             self._ownships = {**kept, **ownships}
-            self._sim_rate.append((time.monotonic(), stamp))
-            rate_known = self._sim_rate[-1][0] - self._sim_rate[0][0] >= RATE_WINDOW
+            policy.note_states(time.monotonic(), stamp)
+            rate_known = policy.rate_known
             flights = [
                 f
                 for f in self._flights.values()
@@ -734,26 +668,22 @@ class TrajectoryPlannerNode(Node):
             )
             self._publish_collection()
         for flight in flights:
-            if flight.first_seen is None:
-                flight.first_seen = stamp
-            ready = rate_known and (
-                self._forecast_id > 0 or stamp - flight.first_seen >= FORECAST_WAIT
-            )
-            if (
-                flight.plan is None
-                and not self._jobs.get(flight.callsign)
-                and ready
-                and flight.status[0] == PlanStatus.INVALID_INPUT
-            ):
+            with self._lock:
+                due = policy.first_plan_due(
+                    flight,
+                    stamp,
+                    busy=bool(self._jobs.get(flight.callsign)),
+                    forecast_known=self._forecast_id > 0,
+                    rate_known=rate_known,
+                )
+            if due:
                 self._submit(flight.callsign, PLAN, f"{flight.callsign} seen", flight.request)
             self._check_off_plan(flight, ownships[flight.callsign])
-        if (
-            bool(self.get_parameter("auto_plan").value)
-            and stamp >= self._next_auto_check
-            and rate_known
-        ):
-            self._next_auto_check = stamp + AUTO_PERIOD
-            self._auto_plan()
+        if bool(self.get_parameter("auto_plan").value):
+            with self._lock:
+                check_routes = policy.auto_check_due(stamp, rate_known)
+            if check_routes:
+                self._auto_plan()
 
     def _on_wind(self, message: WindField) -> None:
         if not self._in_frame("wind", message.header.frame_id):
@@ -779,7 +709,9 @@ class TrajectoryPlannerNode(Node):
             if not message.snapshots:
                 raise ValueError("no snapshots")
             times, snapshots = forecast_from_message(message)
-            tracks = cell_tracks(times, snapshots, issue_time=from_time(message.header.stamp))
+            tracks = cell_tracks(
+                times.tolist(), snapshots, issue_time=from_time(message.header.stamp)
+            )
         except ValueError as error:
             self._counts["bad_inputs"] += 1
             self._warn(
@@ -790,18 +722,12 @@ class TrajectoryPlannerNode(Node):
             return
         with self._lock:
             self._tracks, self._forecast_id = tracks, int(message.forecast_id)
-            flown = [
-                f.callsign
-                for f in self._flights.values()
-                if f.request is not None
-                and (f.plan is not None or f.status[0] != PlanStatus.INVALID_INPUT)
-            ]
-            self._next_auto_check = -math.inf
+            flown = self._policy.forecast_rechecks(self._flights)
+            self._policy.expedite_auto_check()
         # Flights with a plan are re-checked, failed ones planned again; a flight waiting for its
-        # first plan is
-        # started by the states callback (once the sim rate is known).
+        # first plan is started by the states callback (once the sim rate is known).
         if bool(self.get_parameter("replan_on_forecast").value):
-            for callsign in sorted(flown):
+            for callsign in flown:
                 self._submit(callsign, CHECK, f"forecast {message.forecast_id}")
 
     def _on_flight_plans(self, message: FlightPlanArray) -> None:
@@ -825,7 +751,7 @@ class TrajectoryPlannerNode(Node):
         }
         with self._lock:
             self._routes = routes
-            self._next_auto_check = -math.inf
+            self._policy.expedite_auto_check()
 
     def _auto_plan(self) -> None:
         """Request a plan for every en-route aircraft whose remaining route meets a forecast
@@ -834,74 +760,38 @@ class TrajectoryPlannerNode(Node):
             tracks, routes, forecast_id = self._tracks, self._routes, self._forecast_id
             ownships = dict(self._ownships)
             flights = dict(self._flights)
-        if not tracks:
-            return
         limit = int(self.get_parameter("max_flights").value)
-        for callsign in sorted(ownships):
-            ownship, waypoints = ownships[callsign], routes.get(callsign)
-            flight = flights.get(callsign)
-            if (
-                not waypoints
-                or not ownship.route
-                or (
-                    flight is not None
-                    and flight.request is not None
-                    and flight.request.source != "auto"
-                )
-            ):
-                continue
-            remaining = [(name, waypoints[name]) for name in ownship.route if name in waypoints]
-            found = route_goal(
-                ownship.state.position,
-                float(np.hypot(*ownship.ground_velocity)),
-                ownship.stamp,
-                remaining,
-                tracks,
+        requests, refused = self._policy.auto_requests(
+            ownships, routes, tracks, flights, limit, self.settings.vertical
+        )
+        for callsign in refused:
+            self._warn(
+                "max flights",
+                f"{callsign}: route meets forecast {forecast_id} but {limit} aircraft "
+                "already have requests (max_flights): not planned",
             )
-            if found is None or (
-                flight is not None
-                and flight.request is not None
-                and flight.request.waypoint == found[0]
-            ):
-                continue
-            if flight is None and len(flights) >= limit:
-                self._warn(
-                    "max flights",
-                    f"{callsign}: route meets forecast {forecast_id} but {limit} aircraft "
-                    "already have requests (max_flights): not planned",
-                )
-                continue
-            name, position = found
-            goal = (float(position[0]), float(position[1])) + (
-                (float(position[2]),) if self.settings.vertical else ()
-            )
-            request = Request(callsign, goal, source="auto", waypoint=name)
-            flights[callsign] = self._flight(callsign)
+        for request in requests:
+            callsign = request.callsign
+            self._flight(callsign)
             self._counts["auto_requests"] += 1
             self._submit(
                 callsign,
                 PLAN,
-                f"route of {callsign} meets forecast {forecast_id} before {name}",
+                f"route of {callsign} meets forecast {forecast_id} before {request.waypoint}",
                 request,
             )
 
     def _check_off_plan(self, flight: Flight, ownship: Ownship) -> None:
-        follower = flight.follower
-        if (
-            follower is None
-            or not bool(self.get_parameter("auto_command").value)
-            or not follower.start_time <= ownship.stamp <= follower.end_time
-        ):
-            return
-        track = follower.locate(ownship.state.position)
-        if abs(track.cross_track) > float(self.get_parameter("off_plan_distance").value):
-            if flight.off_plan_since is None:
-                flight.off_plan_since = ownship.stamp
-                self._submit(
-                    flight.callsign, REPLAN, f"{abs(track.cross_track) / 1000:.1f} km off plan"
-                )
-        else:
-            flight.off_plan_since = None
+        """Re-plan an aircraft that flies its plan and has just gone off it."""
+        with self._lock:
+            distance = self._policy.off_plan(
+                flight,
+                ownship,
+                float(self.get_parameter("off_plan_distance").value),
+                flying=bool(self.get_parameter("auto_command").value),
+            )
+        if distance is not None:
+            self._submit(flight.callsign, REPLAN, f"{distance / 1000:.1f} km off plan")
 
     # ------------------------------------------------------------------ action server
     def _execute(self, goal_handle) -> PlanTrajectory.Result:
@@ -996,18 +886,12 @@ class TrajectoryPlannerNode(Node):
                 request = flight.request
             ownship = self._ownships.get(callsign)
             wind_model, tracks, forecast_id = self._wind, self._tracks, self._forecast_id
-            has_plan = (
-                flight is not None
-                and flight.plan is not None
-                and flight.plan.ok
-                and request.same_target(flight.request_of_plan)
-            )
+            has_plan = self._policy.has_plan_for(flight, request)
             follower = flight.follower if flight is not None else None
             plan_start = flight.plan_start_time if flight is not None else 0.0
-            context.epoch = self._epoch
+            context.epoch = self._policy.epoch
         context.request, context.warm, context.forecast_id = request, has_plan, forecast_id
-        if kind in (CHECK, REPLAN) and not has_plan:
-            kind = PLAN
+        kind = self._policy.job_kind(kind, has_plan)
         goal = np.asarray(request.goal, dtype=float)
         if ownship is None:
             return JobOutcome(
@@ -1041,17 +925,22 @@ class TrajectoryPlannerNode(Node):
                 PlanStatus.INVALID_INPUT,
                 f"initial mode sequence {request.initial_modes} has modes this model lacks",
             )
-        # A re-plan never starts before the plan it replaces (that plan is not flown yet before its
-        # start).
-        lead = max(self._lead(warm=has_plan), plan_start - ownship.stamp if has_plan else 0.0)
-        start_time = ownship.stamp + lead
-        context.start_time, context.lead, context.checked = start_time, lead, kind == CHECK
+        with self._lock:
+            start = self._policy.start(
+                ownship,
+                float(self.get_parameter("lead_time").value),
+                replaces=plan_start if has_plan else None,
+                follower=follower,
+                flying=bool(self.get_parameter("auto_command").value),
+            )
+        start_time = start.time
+        context.start_time, context.lead, context.checked = start_time, start.lead, kind == CHECK
         if kind == CHECK:
             self._counts["checks"] += 1
         return PlanningJob(
             callsign,
             tuple(float(v) for v in goal),
-            self._start_state(ownship, lead, follower),
+            start.state,
             start_time,
             ground_speed=float(np.hypot(*ownship.ground_velocity)),
             wind=PlannerWind.from_simulator(wind_model, start_time)
@@ -1063,7 +952,7 @@ class TrajectoryPlannerNode(Node):
             margin=float(self.get_parameter("uncertainty_margin").value),
             kind=kind,
             warm=has_plan,
-            elapsed=start_time - plan_start if has_plan else 0.0,
+            elapsed=start.elapsed,
             plan_start_time=plan_start,
             initial_modes=request.initial_modes,
             max_iterations=request.max_iterations,
@@ -1075,15 +964,17 @@ class TrajectoryPlannerNode(Node):
             self._jobs[callsign] = max(self._jobs.get(callsign, 0) - 1, 0)
             if not self._jobs[callsign]:
                 del self._jobs[callsign]
+            current = self._policy.is_current(context.epoch)
         if outcome is None:
             return
-        if context.epoch != self._epoch:
+        if not current:
             self._counts["dropped_after_reset"] += 1
             # planned from states of the run before the clock jumped back
             return
         if outcome.plan is not None:
             self._solve_times.append(outcome.solve_time)
-            self._solve_times_by_start[context.warm].append(outcome.solve_time)
+            with self._lock:
+                self._policy.note_solve(context.warm, outcome.solve_time)
         if outcome.planned:
             context.result = self._publish_plan(callsign, outcome, context)
         elif outcome.status == PlanStatus.OK:
@@ -1093,55 +984,13 @@ class TrajectoryPlannerNode(Node):
                 callsign, outcome.status, outcome.message, context, outcome.solve_time
             )
 
-    # ------------------------------------------------------------------ planning inputs
-    def _lead(self, warm: bool) -> float:
-        """Sim seconds a plan starts ahead of the last state: the expected solve time at the
-        current sim rate."""
-        with self._lock:
-            recent = (
-                [
-                    (wall, sim)
-                    for wall, sim in self._sim_rate
-                    if wall >= self._sim_rate[-1][0] - 10.0
-                ]
-                if self._sim_rate
-                else []
-            )
-        rate = 1.0
-        if len(recent) >= 2 and recent[-1][0] - recent[0][0] > 0.2:
-            rate = max((recent[-1][1] - recent[0][1]) / (recent[-1][0] - recent[0][0]), 0.0)
-        measured = self._solve_times_by_start[warm]
-        expected = (
-            statistics.median(measured)
-            if measured
-            else (WARM_SOLVE_ESTIMATE if warm else COLD_SOLVE_ESTIMATE)
-        )
-        return float(
-            min(max(float(self.get_parameter("lead_time").value), 1.5 * rate * expected), MAX_LEAD)
-        )
-
-    def _start_state(
-        self, ownship: Ownship, lead: float, follower: PlanFollower | None
-    ) -> AircraftState:
-        """Where the aircraft will be ``lead`` seconds after its last state: on the plan it flies,
-        or straight on."""
-        start = ownship.stamp + lead
-        if (
-            follower is not None
-            and follower.start_time <= start <= follower.end_time
-            and bool(self.get_parameter("auto_command").value)
-        ):
-            position, heading, airspeed = follower.state_at(start)
-            return replace(ownship.state, position=position, heading=heading, airspeed=airspeed)
-        position = ownship.state.position.copy()
-        position[:2] += lead * ownship.ground_velocity
-        return replace(ownship.state, position=position)
-
     # ------------------------------------------------------------------ outputs
     def _publish_plan(
         self, callsign: str, outcome: JobOutcome, context: JobContext
     ) -> TrajectoryPlan:
         plan, request, start_time = outcome.plan, context.request, context.start_time
+        # an outcome that planned has its plan; its job was prepared, so it has its request
+        assert plan is not None and request is not None
         forecast_id = context.forecast_id
         replan = outcome.replanned
         with self._lock:
@@ -1189,7 +1038,7 @@ class TrajectoryPlannerNode(Node):
             f"{outcome.solve_time:.2f} s "
             f"(starts {context.lead:.0f} s ahead)"
         )
-        late = self._now() - start_time
+        late = self._policy.lateness(self._now(), start_time)
         if late > 0:
             self._warn(
                 f"late {callsign}",
@@ -1208,7 +1057,7 @@ class TrajectoryPlannerNode(Node):
             message = flight.plan_message if flight is not None else None
             if message is not None:
                 message.forecast_id = forecast_id
-        if message is None:
+        if flight is None or message is None:
             return
         self.get_logger().info(
             f"plan {message.plan_id} of {callsign} still clear of forecast {forecast_id} "
@@ -1282,12 +1131,7 @@ class TrajectoryPlannerNode(Node):
             last is not None,
         )
         message.solve_time = float(solve_time)
-        goal_without_plan = request is not None and request.source == "goal" and flown is None
-        if (
-            status == PlanStatus.PREEMPTED
-            or goal_without_plan
-            or (flown is not None and request is not None and not request.same_target(flown))
-        ):
+        if not self._policy.failure_applies(status, request, flown):
             # A goal that was replaced, or that failed for another target: the plan being flown is
             # unaffected.
             self.get_logger().info(f"goal for {callsign}: {status.name}: {reason}")
