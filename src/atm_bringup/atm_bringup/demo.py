@@ -8,6 +8,12 @@ seconds tells the sim time, the aircraft, the active conflicts, the trajectory p
 the runway configuration. At the end (or on Ctrl-C, which stops every process cleanly) it
 prints and writes the summary, renders the pictures from the recording, and names the
 output folder: node logs, ``summary.json``, ``recording/`` (rosbag2, MCAP) and the PNGs.
+
+With ``--replay FILE`` recorded traffic stands in for the simulator: ``atm_sim
+surveillance_replay`` plays the state vectors of FILE (CSV, JSON, JSON.gz or Parquet) on their
+own UTC time in the map frame about ``--origin`` (default: the recording's centre), and the
+decision nodes (default reach_avoid alone, advising without vectoring: nobody flies its
+commands) run on it; the pictures add ``traffic.png``, the recorded tracks in the map.
 """
 
 from __future__ import annotations
@@ -65,8 +71,37 @@ QUIET = re.compile(
 READY_TIMEOUT = 180.0
 
 
+#: Default decision nodes on recorded traffic (trajectory_planner and runway_manager fly the
+#: simulator's own scenario: its storm and its terminal area).
+REPLAY_NODES = ("reach_avoid",)
+#: Sim seconds per wall second of a replay when not given (the simulator's in atm_params.yaml).
+REPLAY_REAL_TIME_FACTOR = 30.0
+
+
+def replay_node(arguments: argparse.Namespace) -> NodeSpec:
+    """The surveillance replay that stands in for the simulator with ``--replay``."""
+    parameters: dict[str, object] = {
+        "file": str(Path(arguments.replay).resolve()),
+        "real_time_factor": arguments.real_time_factor
+        if arguments.real_time_factor is not None
+        else REPLAY_REAL_TIME_FACTOR,
+    }
+    if arguments.duration is not None:
+        parameters["duration"] = arguments.duration
+    if arguments.origin:
+        values = [float(v) for v in arguments.origin.split(",")]
+        if len(values) == 2:
+            values.append(0.0)
+        if len(values) != 3:
+            raise SystemExit("--origin takes LATITUDE,LONGITUDE[,HEIGHT] (deg, deg, m)")
+        parameters["origin"] = "[" + ", ".join(repr(v) for v in values) + "]"
+    return NodeSpec("atm_sim", "surveillance_replay", parameters)
+
+
 def graph_nodes(arguments: argparse.Namespace, output: Path) -> list[NodeSpec]:
-    """The nodes the demo starts, in start order (the simulator last)."""
+    """The nodes the demo starts, in start order (the traffic source last: the simulator, or
+    the surveillance replay with ``--replay``)."""
+    replay = bool(getattr(arguments, "replay", None))
     simulator: dict[str, object] = {"seed": arguments.seed}
     runway: dict[str, object] = {}
     if arguments.scenario:
@@ -75,7 +110,8 @@ def graph_nodes(arguments: argparse.Namespace, output: Path) -> list[NodeSpec]:
         simulator["real_time_factor"] = arguments.real_time_factor
     if arguments.duration is not None:
         simulator["duration"] = arguments.duration
-    chosen = [name.strip() for name in arguments.nodes.split(",") if name.strip()]
+    nodes = arguments.nodes or ",".join(REPLAY_NODES if replay else NODES)
+    chosen = [name.strip() for name in nodes.split(",") if name.strip()]
     unknown = sorted(set(chosen) - set(NODES))
     if unknown:
         raise SystemExit(f"unknown node(s) {', '.join(unknown)}; choose from {', '.join(NODES)}")
@@ -98,7 +134,11 @@ def graph_nodes(arguments: argparse.Namespace, output: Path) -> list[NodeSpec]:
     for name in NODES:
         if name in chosen:
             parameters = dict(runway) if name == "runway_manager" else {}
+            if replay and name == "reach_avoid":
+                parameters["auto_resolve"] = False  # recorded aircraft obey no commands
             specs.append(NodeSpec(packages[name], name, parameters))
+    if replay:
+        return specs + [replay_node(arguments)]
     return specs + [NodeSpec("atm_sim", "simulator", simulator)]
 
 
@@ -250,9 +290,11 @@ def run(arguments: argparse.Namespace) -> int:
     previous = signal.signal(signal.SIGINT, on_sigint)
     started = time.monotonic()
     try:
-        for spec in graph_nodes(arguments, output):
+        specs = graph_nodes(arguments, output)
+        source = specs[-1].executable  # the simulator, or the surveillance replay
+        for spec in specs:
             graph.start(spec)
-            if spec.executable != "simulator" and not graph.wait_ready(
+            if spec.executable != source and not graph.wait_ready(
                 spec.executable,
                 lambda name: not monitor.readiness.missing([name]),
                 lambda: interrupted,
@@ -267,7 +309,7 @@ def run(arguments: argparse.Namespace) -> int:
                     summary.separation = radius
             if interrupted:
                 break
-        simulator = graph.processes.get("simulator")
+        simulator = graph.processes.get(source)
         next_progress = time.monotonic() + arguments.progress_period
         while not interrupted and simulator is not None and simulator.poll() is None:
             graph.pump(0.2)
@@ -298,6 +340,15 @@ def run(arguments: argparse.Namespace) -> int:
                 print(f"[demo] picture {picture}", flush=True)
         except Exception as error:  # noqa: BLE001 - the recording stays usable without pictures
             print(f"[demo] pictures failed: {type(error).__name__}: {error}", flush=True)
+        if getattr(arguments, "replay", None):
+            try:
+                from .pictures.traffic import render_traffic
+
+                drawing = render_traffic(bag, output / "traffic.png")
+                if drawing is not None:
+                    print(f"[demo] picture {drawing.path}", flush=True)
+            except Exception as error:  # noqa: BLE001 - as above
+                print(f"[demo] traffic.png failed: {type(error).__name__}: {error}", flush=True)
     print(f"[demo] exit codes: {codes}", flush=True)
     print(f"[demo] output folder: {output.resolve()}", flush=True)
     return 0 if all(code == 0 for code in codes.values()) else 1
@@ -321,8 +372,21 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--params-file", help="parameters YAML keyed by node name")
     parser.add_argument(
         "--nodes",
-        default=",".join(NODES),
-        help=f"decision-support nodes to start with the simulator (default: {','.join(NODES)})",
+        default=None,
+        help="decision-support nodes to start with the simulator (default: "
+        f"{','.join(NODES)}; with --replay: {','.join(REPLAY_NODES)})",
+    )
+    parser.add_argument(
+        "--replay",
+        metavar="FILE",
+        help="replay recorded state vectors (CSV, JSON, JSON.gz, Parquet: OpenSky/traffic "
+        "columns) instead of running the simulator",
+    )
+    parser.add_argument(
+        "--origin",
+        metavar="LAT,LON[,H]",
+        help="with --replay: the map frame's origin [deg, deg, m] (default: the recording's "
+        "centre)",
     )
     parser.add_argument(
         "--no-record", dest="record", action="store_false", help="do not record a rosbag2 (MCAP)"
