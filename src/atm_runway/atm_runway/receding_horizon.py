@@ -117,7 +117,7 @@ class RecedingHorizonPlanner:
         candidate_configurations: Sequence[Sequence[str]],
         default_runway: str,
         airport: np.ndarray,
-        settings: RecedingHorizonSettings = RecedingHorizonSettings(),  # noqa: B008 (frozen)
+        settings: RecedingHorizonSettings = RecedingHorizonSettings(),
     ) -> None:
         self.graph = graph
         self.arrivals = tuple(sorted(arrivals, key=lambda a: a.entry_time))

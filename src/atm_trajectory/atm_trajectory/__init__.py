@@ -12,8 +12,10 @@ The core (every module but ``trajectory_node``) imports numpy, CasADi and OpenAP
 * :mod:`a320`, :mod:`wind`, :mod:`obstacles` - the A320 model of section 2.5 (OpenAP data);
 * :mod:`planner` - the planning API (plan, warm re-plan, check);
 * :mod:`forecast`, :mod:`guidance` - moving cells as obstacles, flying a plan;
-* :mod:`online`, :mod:`pool` - one planning job per aircraft, the re-planning policy, the
-  route goal of the automatic mode; planning processes for many aircraft;
+* :mod:`online`, :mod:`pool` - one planning job per aircraft, the route goal of the
+  automatic mode; planning processes for many aircraft;
+* :mod:`replanning` - the node's re-planning policy (when, the lead time, the start state,
+  what is stale), free of ROS;
 * :mod:`cases` - the case studies of section 2.5 (``python -m atm_trajectory.cases``).
 """
 
