@@ -49,6 +49,7 @@ Exit status: 0 when the core figures were measured, 1 when a worker failed, 2 on
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import os
 import pathlib
@@ -329,6 +330,110 @@ def refinement_study() -> list[dict[str, Any]]:
     return rows
 
 
+#: The readings of sigma / sigma_a in the refinement study (names as in ``reference``).
+READINGS = {
+    "default_reading": {},
+    "other_sigma_only": {"sigma_reading": "brownian"},
+    "other_sigma_a_only": {"sigma_a_reading": "per_step_heading_std"},
+    "other_reading": {"sigma_reading": "brownian", "sigma_a_reading": "per_step_heading_std"},
+}
+
+
+def refinement_by_reading(
+    samples: int,
+    seed: int,
+    max_kernel_gb: float,
+    factors: tuple[float, ...] = (1.0, 1.5, 2.0),
+    out: pathlib.Path | None = None,
+) -> list[dict[str, Any]]:
+    """Every reading at 1x, 1.5x, 2x refinement, with the kernel window sized from the noise.
+
+    Per (reading, factor): the table value at the reference state, a closed-loop Monte
+    Carlo of the table's policy against the table's adversary on the continuous dynamics
+    (Eq. 3.29-3.30, ``samples`` runs, out-of-domain runs scored ``exit_value``), the
+    position window and the measured per-step tail. A kernel whose estimated storage
+    (nnz x 8 bytes) exceeds ``max_kernel_gb`` is not built and says so. Rows are written
+    to ``out`` as they come (a long study survives an interruption).
+    """
+    _core_path()
+    import gc
+
+    import numpy as np
+
+    from atm_reach.kernels import Integration, window_width
+    from atm_reach.models.conflict import (
+        ConflictParameters,
+        conflict_grid,
+        position_noise_std,
+        simulate_closed_loop,
+    )
+    from atm_reach.problems import PROBLEMS
+    from atm_reach.query import PolicyLookup
+
+    rows: list[dict[str, Any]] = []
+    state = np.array([CONFLICT_REFERENCE])
+    for name, reading in READINGS.items():
+        for factor in factors:
+            shape = (
+                int(round(89 * factor)) + 1,
+                int(round(66 * factor)) + 1,
+                int(round(65 * factor)),
+            )
+            parameters = ConflictParameters.thesis(shape=shape, **reading)
+            grid = conflict_grid(parameters)
+            corner = np.array([[parameters.x1_bounds[1], parameters.x2_bounds[1], 0.0]])
+            top = float(position_noise_std(corner, parameters)[0])
+            widths = [
+                window_width(top / axis.spacing, Integration.CELL, parameters.max_tail_mass / 3.0)
+                for axis in grid.axes[:2]
+            ]
+            kernel_gb = grid.size / 2 * 3 * widths[0] * widths[1] * 8 / 1e9
+            row: dict[str, Any] = {
+                "reading": name,
+                "factor": factor,
+                "shape": list(shape),
+                "wind_displacement_std_m": parameters.wind_displacement_std,
+                "heading_noise_std_rad": parameters.heading_noise_std,
+                "max_std_cells": top / grid.axes[0].spacing,
+                "position_window": widths,
+                "kernel_gb_estimate": round(kernel_gb, 2),
+            }
+            if kernel_gb > max_kernel_gb:
+                row["skipped"] = (
+                    f"kernel ~{kernel_gb:.1f} GB > --max-kernel-gb {max_kernel_gb} on a shared "
+                    "24 GB machine"
+                )
+                rows.append(row)
+                continue
+            started = time.perf_counter()
+            table = PROBLEMS["conflict"].build(parameters, None)
+            row["build_s"] = round(time.perf_counter() - started, 2)
+            lookup = PolicyLookup(table)
+            row["value"] = float(lookup.query(state, table.n_steps).probability[0])
+            row["max_tail_mass_per_step"] = table.metadata["kernel"]["max_tail_mass_per_step"]
+            row["position_window"] = table.metadata["kernel"]["position_window"]
+            rng = np.random.default_rng(seed)
+            own = lambda x, s, lookup=lookup: np.maximum(lookup.query(x, s).maneuver, 0)  # noqa: E731
+            worst = lambda x, a, s, live, lookup=lookup: np.maximum(  # noqa: E731
+                lookup.adversary_reply(x, a, s), 0
+            )
+            outcome = simulate_closed_loop(
+                parameters, np.repeat(state, samples, axis=0), own, worst, rng, table.grid
+            )
+            row["monte_carlo"] = float(outcome.mean())
+            row["monte_carlo_stderr"] = float(outcome.std(ddof=1) / np.sqrt(samples))
+            row["monte_carlo_samples"] = samples
+            rows.append(row)
+            print(json.dumps(row), flush=True)
+            del table, lookup
+            gc.collect()
+            if out is not None:
+                write_json(out, {"machine": machine_info(), "refinement_by_reading": rows})
+    if out is not None:
+        write_json(out, {"machine": machine_info(), "refinement_by_reading": rows})
+    return rows
+
+
 def weather_reference() -> dict[str, Any]:
     """Case study 1 and 2 success probabilities for the readings of the storm's drift."""
     _core_path()
@@ -383,6 +488,19 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument(
+        "--refinement-by-reading",
+        type=pathlib.Path,
+        metavar="JSON",
+        help="only run the refinement study of every reading (1x, 1.5x, 2x, Monte Carlo) and "
+        "write it to JSON (e.g. benchmarks/results/bench_reach_refinement.json)",
+    )
+    parser.add_argument(
+        "--max-kernel-gb",
+        type=float,
+        default=8.0,
+        help="refinement study: skip kernels estimated above this storage",
+    )
+    parser.add_argument(
         "--query-table",
         choices=("conflict", "game"),
         default="conflict",
@@ -393,6 +511,11 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.worker:
         emit_worker_result(WORKERS[args.worker](args.worker_out))
+        return 0
+    if args.refinement_by_reading is not None:
+        refinement_by_reading(
+            args.mc_samples, args.seed, args.max_kernel_gb, out=args.refinement_by_reading
+        )
         return 0
     if args.out is None:
         parser.error("--out is required")

@@ -134,6 +134,7 @@ def test_planar_operator_equals_the_generic_product_kernel(integration):
         exit_value=0.3,
         integration=integration.value,
         window=6,
+        max_tail_mass=0.01,  # an equivalence check: the same lumping on both sides
     )
     states = grid.states().reshape(-1, 3)
     matrices = []

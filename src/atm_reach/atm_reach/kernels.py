@@ -26,9 +26,14 @@ functions are ramps extended to infinity), so every row sums to one exactly. The
 is then at least ``(width - 2) / 2`` nodes (``LINEAR``) or ``(width - 1) / 2`` cells
 (``CELL``) inside the window's ends, so at most ``2 Phi(-that / std)`` is lumped; the
 lumped mass per row is returned as ``AxisWindow.tail`` and its maximum is recorded in
-every table. Periodic axes in :func:`circulant` use a window
-of one full period, so nothing is truncated there (the mass beyond half a period either
-side, negligible for headings with std << pi, is lumped likewise).
+every table. :func:`window_width` sizes a window from the noise and the cell so that the
+worst case of that lumped mass (:func:`worst_case_tail`) stays below a bound, and
+:func:`check_tail_mass` refuses a kernel whose measured per-step tail exceeds it
+(:data:`MAX_TAIL_MASS` = 1e-4 by default; :class:`KernelTruncationError`): mass piled on a
+window's edge nodes moves the value as if the noise were narrower. Periodic axes in
+:func:`circulant` use a window of one full period, so nothing is truncated there (the
+mass beyond half a period either side, negligible for headings with std << pi, is lumped
+likewise).
 
 Out-of-domain convention (documented, tested): probability that lands outside a
 bounded axis -- on a node index < 0 or >= n -- goes to one absorbing *exit* state whose
@@ -56,6 +61,14 @@ from scipy.special import ndtr
 from .grid import Axis, Grid
 
 _SQRT_2PI = np.sqrt(2.0 * np.pi)
+
+#: Default bound on the probability a kernel may lump onto its windows' end nodes per step
+#: (summed over the axes of one transition).
+MAX_TAIL_MASS = 1e-4
+
+
+class KernelTruncationError(ValueError):
+    """A kernel window lumps more probability per step than the table's bound allows."""
 
 
 class Integration(str, enum.Enum):
@@ -188,6 +201,77 @@ def axis_window(
         tail = _cdf(noise, nodes[..., 0], u, scale) + 1.0 - _cdf(noise, nodes[..., -1], u, scale)
     weights = np.clip(weights, 0.0, None)
     return AxisWindow(start, weights, np.clip(tail, 0.0, 1.0))
+
+
+def worst_case_tail(
+    width: int, std_cells: float, integration: Integration = Integration.LINEAR
+) -> float:
+    """Largest Gaussian probability a ``width``-node window lumps, over every mean position.
+
+    With ``start = round(u - (width - 1) / 2)`` the mean lies between ``L`` and ``L + 1``
+    nodes from the window's lower end and ``span - L`` from its upper one, where
+    ``span = width`` and ``L = (width - 1) / 2`` cells for ``CELL`` (the ends are cell
+    edges) and ``span = width - 1``, ``L = (width - 2) / 2`` for ``LINEAR`` (the ends are
+    the end nodes). The lumped mass ``Phi(-l / s) + Phi(-(span - l) / s)`` is largest at
+    ``l = L``.
+
+    Args:
+        width: nodes in the window (>= 1).
+        std_cells: noise standard deviation in node units (>= 0).
+        integration: the scheme.
+
+    Returns:
+        The bound, in [0, 1].
+    """
+    if std_cells <= 0.0:
+        return 0.0
+    integration = Integration(integration)
+    span = float(width) if integration is Integration.CELL else float(width - 1)
+    near = 0.5 * (width - 1) if integration is Integration.CELL else 0.5 * (width - 2)
+    if near <= 0.0:
+        return 1.0
+    return float(ndtr(-near / std_cells) + ndtr(-(span - near) / std_cells))
+
+
+def window_width(
+    std_cells: float,
+    integration: Integration = Integration.LINEAR,
+    tail_bound: float = MAX_TAIL_MASS,
+    minimum: int = 3,
+) -> int:
+    """The smallest window (>= ``minimum`` nodes) whose :func:`worst_case_tail` is <= the bound.
+
+    For ``CELL`` and a bound near 1e-4 this is close to ``2 ceil(4 s) + 1`` nodes for a
+    per-axis std ``s`` [cells] (4 standard deviations either side of the mean).
+
+    Args:
+        std_cells: the largest per-axis noise std of any row, in node units.
+        integration: the scheme.
+        tail_bound: per-axis bound on the lumped mass per step.
+        minimum: fewest nodes (3 keeps a sub-cell mean away from the window's ends).
+    """
+    if not 0.0 < tail_bound < 1.0:
+        raise ValueError(f"tail_bound must lie in (0, 1), got {tail_bound}")
+    width = max(int(minimum), 1)
+    while worst_case_tail(width, std_cells, integration) > tail_bound:
+        width += 1
+    return width
+
+
+def check_tail_mass(tail: float, bound: float, what: str) -> None:
+    """Raise :class:`KernelTruncationError` if the measured per-step tail exceeds ``bound``.
+
+    Args:
+        tail: largest probability lumped per step by any row of the kernel.
+        bound: the table's ``max_tail_mass``.
+        what: the kernel and its window, for the message.
+    """
+    if tail > bound:
+        raise KernelTruncationError(
+            f"{what}: the kernel window lumps {tail:.3g} of the probability per step onto its "
+            f"end nodes, above the bound {bound:.3g}; widen the window (window=0 sizes it from "
+            "the noise and the cell) or raise max_tail_mass"
+        )
 
 
 def categorical_window(probabilities: np.ndarray) -> AxisWindow:

@@ -187,6 +187,8 @@ def _example(
         metadata=_metadata(
             result,
             event="maxmin reach-avoid probability",
+            max_tail_mass_per_step=0.0,
+            tail_note="uniform noise: the window covers its whole support, nothing is lumped",
             integration="cell",
             exit_value=0.0,
             stationary=False,

@@ -55,12 +55,15 @@ import numpy as np
 from ..dp import DPResult, complementary_reach
 from ..grid import Axis, Grid
 from ..kernels import (
+    MAX_TAIL_MASS,
     Integration,
     axis_window,
+    check_tail_mass,
     circulant,
     circulant_tail,
     identity_window,
     product_csr,
+    window_width,
 )
 
 KM = 1000.0
@@ -95,10 +98,17 @@ class ConflictParameters:
             closed-loop Monte Carlo vs table, mean error 0.085 against 0.14).
         heading_integration: kernel scheme of the heading axis; ``"linear"`` so that the
             0.1 rad turn step (1.034 heading cells) keeps its exact mean.
-        window: nodes per position axis in the kernel window; 0 picks 3 for ``"cell"``
-            (mean >= 1 cell from the window's edges: with std <= 0.34 cell at most 0.17 %
-            of a row is lumped; the table changes by <= 1.3e-4 against a window of 4) and
-            4 for ``"linear"``.
+        window: nodes per position axis in the kernel window; 0 (the default) sizes it
+            from the noise and the cell when the kernel is built: the smallest width whose
+            worst-case lumped Gaussian mass per axis is <= ``max_tail_mass / 3``
+            (:func:`atm_reach.kernels.window_width`, at least 3 nodes for ``"cell"``, 4 for
+            ``"linear"``), with the largest relative std of any row, ``s_w sqrt(2 (1 -
+            exp(-beta r_max)))``. On the thesis's grid that is 5 nodes (std <= 0.34 cell);
+            at 2x refinement 7; for the Brownian reading of sigma 11 at 1x. A fixed window
+            would pile the tail onto the edge nodes as the cells shrink.
+        max_tail_mass: the largest probability the kernel may lump onto its windows' end
+            nodes per step (position plus heading axes); a kernel above it is refused with
+            :class:`atm_reach.kernels.KernelTruncationError` (default 1e-4).
         sigma_reading, sigma_a_reading: how the thesis's sigma and sigma_a were read
             (labels for the record; the model uses ``wind_displacement_std`` and
             ``heading_noise_std``).
@@ -121,6 +131,7 @@ class ConflictParameters:
     integration: str = "cell"
     heading_integration: str = "linear"
     window: int = 0
+    max_tail_mass: float = MAX_TAIL_MASS
     sigma_reading: str = "held_velocity"
     sigma_a_reading: str = "turn_rate_std"
 
@@ -142,12 +153,10 @@ class ConflictParameters:
             raise ValueError(f"exit_value must lie in [0, 1], got {self.exit_value}")
         if len(self.shape) != 3 or min(self.shape) < 2:
             raise ValueError(f"shape must be three axis sizes >= 2, got {self.shape}")
-        if self.window == 0:
-            object.__setattr__(
-                self, "window", 3 if Integration(self.integration) is Integration.CELL else 4
-            )
-        if self.window < 2:
-            raise ValueError("the position kernel window needs at least 2 nodes")
+        if self.window != 0 and self.window < 2:
+            raise ValueError("the position kernel window needs 0 (automatic) or >= 2 nodes")
+        if not 0.0 < self.max_tail_mass < 1.0:
+            raise ValueError(f"max_tail_mass must lie in (0, 1), got {self.max_tail_mass}")
 
     @classmethod
     def thesis(
@@ -360,6 +369,16 @@ class ConflictOperator:
         # Position factor, one sparse matrix per own action, canonical rows only.
         states = self.grid.states().reshape(-1, 3)[self._rows]
         std = position_noise_std(states, parameters)
+        widths = [
+            parameters.window
+            or window_width(
+                float(std.max(initial=0.0)) / axis.spacing,
+                integration,
+                parameters.max_tail_mass / 3.0,
+                minimum=3 if integration is Integration.CELL else 4,
+            )
+            for axis in (axis1, axis2)
+        ]
         heading_index = self._rows % n3
         self._position = []
         position_tail = 0.0
@@ -367,10 +386,10 @@ class ConflictOperator:
         for a in actions:
             mean = relative_step(states, a, 0.0, parameters)
             w1 = axis_window(
-                axis1.coordinate(mean[:, 0]), std / axis1.spacing, parameters.window, integration
+                axis1.coordinate(mean[:, 0]), std / axis1.spacing, widths[0], integration
             )
             w2 = axis_window(
-                axis2.coordinate(mean[:, 1]), std / axis2.spacing, parameters.window, integration
+                axis2.coordinate(mean[:, 1]), std / axis2.spacing, widths[1], integration
             )
             position_tail = max(position_tail, float(np.max(w1.tail + w2.tail)))
             matrix = product_csr(
@@ -378,6 +397,13 @@ class ConflictOperator:
             )
             exit_probability.append(float(np.asarray(matrix[:, -1].sum()) / len(self._rows)))
             self._position.append(matrix)
+        check_tail_mass(
+            position_tail + heading_tail,
+            parameters.max_tail_mass,
+            f"conflict kernel ({widths[0]} x {widths[1]} position nodes, std up to "
+            f"{float(std.max(initial=0.0)):.4g} m on {axis1.spacing:.4g} x {axis2.spacing:.4g} m "
+            "cells)",
+        )
         self._buffers = [np.empty(self.grid.size + 1, dtype=np.float32) for _ in distinct]
         self._mirror_buffers = [np.empty(self.grid.size + 1, dtype=np.float32) for _ in distinct]
         self._diagnostics = {
@@ -389,6 +415,8 @@ class ConflictOperator:
             "max_tail_mass_per_step": float(position_tail + heading_tail),
             "max_position_tail_mass_per_step": position_tail,
             "max_heading_tail_mass_per_step": heading_tail,
+            "tail_mass_bound": float(parameters.max_tail_mass),
+            "position_window": [int(w) for w in widths],
             "mean_exit_probability_per_step": float(np.mean(exit_probability)),
             "kernel_build_s": time.perf_counter() - started,
             "dtype": "float32",

@@ -60,7 +60,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..grid import Axis, Grid
-from ..kernels import Integration, axis_window, product_csr
+from ..kernels import MAX_TAIL_MASS, Integration, axis_window, check_tail_mass, product_csr
 
 KNOT = 1852.0 / 3600.0
 NAUTICAL_MILE = 1852.0
@@ -287,6 +287,9 @@ def slice_matrix(
         Integration.CELL,
     )
     tail = float(np.max(u_window.tail + w_window.tail))
+    check_tail_mass(
+        tail, MAX_TAIL_MASS, f"probe slice kernel (closing {schedule.time_step} s step)"
+    )
     full = product_csr(plane, [u_window, w_window], dtype=np.float32)
     # Column of full-plane node (i, j) -> half-plane node (i, |j - middle|); exit -> exit.
     column = full.indices.astype(np.int64)

@@ -28,7 +28,14 @@ import numpy as np
 
 from ..dp import MAXMIN, DPResult, infinite_horizon
 from ..grid import Axis, Grid
-from ..kernels import Integration, MatrixOperator, axis_window, product_csr
+from ..kernels import (
+    MAX_TAIL_MASS,
+    Integration,
+    MatrixOperator,
+    axis_window,
+    check_tail_mass,
+    product_csr,
+)
 
 GRAVITY = 9.81
 
@@ -45,6 +52,7 @@ class QuadrotorParameters:
     shape: grid nodes (61, 41).
     tolerance: sup-norm stopping criterion (1e-8).
     integration, window: kernel scheme and window width per axis.
+    max_tail_mass: bound on the kernel's lumped tail per step (refused above it).
     """
 
     time_step: float = 0.1
@@ -59,6 +67,7 @@ class QuadrotorParameters:
     tolerance: float = 1e-8
     integration: str = "cell"
     window: int = 9
+    max_tail_mass: float = MAX_TAIL_MASS
 
     def to_dict(self) -> dict:
         data = asdict(self)
@@ -122,6 +131,9 @@ def quadrotor_operator(parameters: QuadrotorParameters) -> MatrixOperator:
             tail = max(tail, float(np.max(w1.tail + w2.tail)))
             row.append(product_csr(grid, [w1, w2], dtype=np.float64))
         matrices.append(row)
+    check_tail_mass(
+        tail, parameters.max_tail_mass, f"quadrotor kernel ({parameters.window} nodes per axis)"
+    )
     return MatrixOperator(grid, matrices, exit_value=0.0, dtype=np.float64, tail_mass=tail)
 
 

@@ -50,7 +50,14 @@ from scipy.spatial import cKDTree
 
 from ..dp import DPResult, maxmin_reach_avoid, stochastic_set_reach_avoid
 from ..grid import Axis, Grid
-from ..kernels import Integration, axis_window, circulant, circulant_tail
+from ..kernels import (
+    MAX_TAIL_MASS,
+    Integration,
+    axis_window,
+    check_tail_mass,
+    circulant,
+    circulant_tail,
+)
 
 KM = 1000.0
 MINUTE = 60.0
@@ -218,6 +225,8 @@ class PlanarOperator:
         position_noise_std: total per-axis std per step [m] (defaults to the aircraft's).
         exit_value: value of leaving the domain.
         integration, window: kernel scheme and position window width.
+        max_tail_mass: bound on the probability lumped per step onto the windows' end nodes;
+            above it the operator raises :class:`atm_reach.kernels.KernelTruncationError`.
     """
 
     def __init__(
@@ -229,6 +238,7 @@ class PlanarOperator:
         exit_value: float = 0.0,
         integration: str = "linear",
         window: int = 8,
+        max_tail_mass: float = MAX_TAIL_MASS,
     ) -> None:
         started = time.perf_counter()
         self.grid = grid
@@ -270,11 +280,17 @@ class PlanarOperator:
             )
             + 1
         )
+        tail = float(self._w1.tail.max() + self._w2.tail.max() + heading_tail)
+        check_tail_mass(
+            tail,
+            max_tail_mass,
+            f"planar aircraft kernel ({window} position nodes, std {std:.4g} m on "
+            f"{axis1.spacing:.4g} x {axis2.spacing:.4g} m cells)",
+        )
         self._diagnostics = {
             "operator": "planar (heading circulant x separable position stencils)",
-            "max_tail_mass_per_step": float(
-                self._w1.tail.max() + self._w2.tail.max() + heading_tail
-            ),
+            "max_tail_mass_per_step": tail,
+            "tail_mass_bound": float(max_tail_mass),
             "kernel_build_s": time.perf_counter() - started,
             "dtype": "float32",
         }
@@ -495,6 +511,7 @@ class CaseStudy1Parameters:
         k1, k2: the boxes (x1 lo, x1 hi, x2 lo, x2 hi) [m]; K = K1 \\ K2.
         shape: grid nodes (thesis 161 x 67 x 20); heading periodic on [-pi, pi).
         integration, window: kernel scheme and position window width.
+        max_tail_mass: bound on the kernel's lumped tail per step (refused above it).
     """
 
     aircraft: AircraftParameters = field(default_factory=AircraftParameters)
@@ -508,6 +525,7 @@ class CaseStudy1Parameters:
     shape: tuple[int, int, int] = (161, 67, 20)
     integration: str = "linear"
     window: int = 10
+    max_tail_mass: float = MAX_TAIL_MASS
 
     def to_dict(self) -> dict:
         data = asdict(self)
@@ -537,6 +555,7 @@ class CaseStudy2Parameters:
         shape: grid nodes (thesis 201 x 101 x 40); heading periodic on [-pi, pi).
         n_rotation_samples, seed: Monte Carlo of the covering functions.
         integration, window: kernel scheme and position window width.
+        max_tail_mass: bound on the kernel's lumped tail per step (refused above it).
         raster_spacing: raster of the covering functions' rotation average and blur [m]
             (a fraction of the grid spacing is enough).
     """
@@ -551,6 +570,7 @@ class CaseStudy2Parameters:
     seed: int = 0
     integration: str = "linear"
     window: int = 6
+    max_tail_mass: float = MAX_TAIL_MASS
     raster_spacing: float = 250.0
 
     def check_grid(self) -> None:
@@ -692,6 +712,7 @@ def solve_case_study_1(
         exit_value=0.0,
         integration=parameters.integration,
         window=parameters.window,
+        max_tail_mass=parameters.max_tail_mass,
     )
     target, safe = case_study_1_sets(grid, parameters)
     result = maxmin_reach_avoid(
@@ -725,6 +746,7 @@ def solve_case_study_2(
         exit_value=0.0,
         integration=parameters.integration,
         window=parameters.window,
+        max_tail_mass=parameters.max_tail_mass,
     )
     x1, x2 = grid.points(0)[:, None], grid.points(1)[None, :]
     lo1, hi1, lo2, hi2 = parameters.target
