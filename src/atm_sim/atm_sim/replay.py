@@ -325,6 +325,25 @@ class Replay:
             )
         self._first = np.array([t.times[0] for t in self.tracks])
         self._last = np.array([t.times[-1] for t in self.tracks])
+        # Every track's reports end to end, and a key that sorts them by track, then time, so that
+        # one searchsorted finds each live track's report at or before a time.
+        self._offsets = np.concatenate([[0], np.cumsum([len(t.times) for t in self.tracks])])
+        flat = [
+            np.concatenate(arrays) if arrays else np.zeros(0)
+            for arrays in (
+                [t.times for t in self.tracks],
+                [t.position for t in self.tracks],
+                [t.velocity for t in self.tracks],
+                [t.joined for t in self.tracks],
+                [t.callsigns for t in self.tracks],
+            )
+        ]
+        self._times, self._position, self._velocity, self._joined, self._callsigns = flat
+        self._position = self._position.reshape(-1, 3)
+        self._velocity = self._velocity.reshape(-1, 3)
+        self._track_index = np.repeat(np.arange(len(self.tracks)), np.diff(self._offsets))
+        self._key_scale = (self.end - self.start) + self.settings.stale_timeout + 1.0
+        self._keys = self._track_index * self._key_scale + (self._times - self.start)
         self._live: dict[int, float] = {}  # track index -> entry time
         self.stale_drops = 0
         self._previous_time = -math.inf
@@ -362,38 +381,42 @@ class Replay:
         self._previous_time = time
         stale = self.settings.stale_timeout
         candidates = np.flatnonzero((self._first <= time) & (self._last + stale >= time))
-        indices, positions, velocities, turn_rates, coasting, callsigns = [], [], [], [], [], []
-        for index in candidates:
-            track = self.tracks[index]
-            k = int(np.searchsorted(track.times, time, side="right")) - 1
-            age = time - track.times[k]
-            if track.joined[k] and age > 0.0:
-                span = track.times[k + 1] - track.times[k]
-                weight = age / span
-                position = (1 - weight) * track.position[k] + weight * track.position[k + 1]
-                velocity = (1 - weight) * track.velocity[k] + weight * track.velocity[k + 1]
-                turn = wrap_angle(
-                    math.atan2(track.velocity[k + 1, 1], track.velocity[k + 1, 0])
-                    - math.atan2(track.velocity[k, 1], track.velocity[k, 0])
-                )
-                turn_rate, coast = float(turn) / span, False
-            elif age <= stale:
-                position = track.position[k] + track.velocity[k] * age
-                velocity, turn_rate, coast = track.velocity[k], 0.0, age > 0.0
-            else:
-                continue
-            indices.append(int(index))
-            positions.append(position)
-            velocities.append(velocity)
-            turn_rates.append(turn_rate)
-            coasting.append(coast)
-            callsigns.append(str(track.callsigns[k]) or track.icao24.upper())
-        live = set(indices)
-        dropped = [self.tracks[i].icao24 for i in self._live if i not in live]
+        k = (
+            np.searchsorted(
+                self._keys, candidates * self._key_scale + (time - self.start), side="right"
+            )
+            - 1
+        )
+        age = time - self._times[k]
+        interpolated = self._joined[k] & (age > 0.0)
+        live = interpolated | (age <= stale)
+        candidates, k, age, interpolated = candidates[live], k[live], age[live], interpolated[live]
+        after = np.where(interpolated, k + 1, k)
+        span = np.where(interpolated, self._times[after] - self._times[k], 1.0)
+        weight = np.where(interpolated, age / span, 0.0)[:, None]
+        position_array = (1 - weight) * self._position[k] + weight * self._position[after]
+        velocity_now = (1 - weight) * self._velocity[k] + weight * self._velocity[after]
+        coasting_position = self._position[k] + self._velocity[k] * age[:, None]
+        position_array = np.where(interpolated[:, None], position_array, coasting_position)
+        ground = np.where(interpolated[:, None], velocity_now, self._velocity[k])
+        turn = np.asarray(
+            wrap_angle(
+                np.arctan2(self._velocity[after, 1], self._velocity[after, 0])
+                - np.arctan2(self._velocity[k, 1], self._velocity[k, 0])
+            )
+        )
+        turn_rates = np.where(interpolated, turn / span, 0.0)
+        coasting = ~interpolated & (age > 0.0)
+        indices = [int(i) for i in candidates]
+        callsigns = [
+            str(self._callsigns[j]) or self.tracks[i].icao24.upper() for i, j in zip(indices, k)
+        ]
+        live_set = set(indices)
+        dropped = [self.tracks[i].icao24 for i in self._live if i not in live_set]
         self.stale_drops += len(dropped)
         self._live = {i: self._live.get(i, time) for i in indices}
-        position_array = np.array(positions, dtype=float).reshape(-1, 3)
-        ground = np.array(velocities, dtype=float).reshape(-1, 3)
+        position_array = position_array.reshape(-1, 3)
+        ground = ground.reshape(-1, 3)
         air = ground[:, :2].copy()
         wind_known = wind is not None or uniform_wind is not None
         if wind is not None and len(indices):
@@ -414,8 +437,8 @@ class Replay:
             ground_velocity=ground,
             true_airspeed=np.hypot(air[:, 0], air[:, 1]),
             heading=np.arctan2(air[:, 1], air[:, 0]),
-            turn_rate=np.array(turn_rates, dtype=float),
-            coasting=np.array(coasting, dtype=bool),
+            turn_rate=np.asarray(turn_rates, dtype=float).reshape(-1),
+            coasting=np.asarray(coasting, dtype=bool).reshape(-1),
             entry_time=np.array([self._live[i] for i in indices], dtype=float),
             types=[self.tracks[i].aircraft_type for i in indices],
             wind_known=wind_known,
