@@ -37,6 +37,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TypeVar
 
 import casadi as ca
 import numpy as np
@@ -49,6 +50,10 @@ from .obstacles import (
 )
 from .switched import Mode, SwitchedSystem
 from .wind import N_WIND_PARAMETERS, WindField, wind_expression
+
+#: A scalar of the physics below: symbolic while the model is built, a float when it is
+#: evaluated (the initial guess); the result is of the arguments' kind.
+Scalar = TypeVar("Scalar", ca.SX, float)
 
 G0 = 9.80665  # [m/s^2], OpenAP's g0
 KNOT = 0.514444  # [m/s], OpenAP's kts
@@ -238,13 +243,13 @@ class A320Model:
 
     def _unpack(self, x: ca.SX, p: ca.SX) -> dict:
         i = self.index
-        values = {name: x[i[name]] for name in self.state_names}
+        values: dict[str, ca.SX | float] = {name: x[i[name]] for name in self.state_names}
         if not self.vertical:
             values["h"] = p[self.layout.altitude]
             values["gamma"] = 0.0
         return values
 
-    def atmosphere(self, h: ca.SX) -> tuple[ca.SX, ca.SX]:
+    def atmosphere(self, h: Scalar) -> tuple[Scalar, Scalar]:
         """ISA density [kg/m^3] and speed of sound [m/s] (OpenAP)."""
         return self._aero.density(h), self._aero.vsound(h)
 
@@ -260,13 +265,13 @@ class A320Model:
         """Fuel flow [kg/s] at total thrust T [N] (OpenAP FuelFlow.at_thrust)."""
         return self._fuel.at_thrust(T)
 
-    def drag(self, CL: ca.SX, V: ca.SX, h: ca.SX) -> ca.SX:
+    def drag(self, CL: Scalar, V: Scalar, h: Scalar) -> Scalar:
         """D = (C_D0 + K C_L^2) S q [N]."""
         rho, _ = self.atmosphere(h)
         q_s = 0.5 * rho * V**2 * self.performance.wing_area
         return (self.performance.cd0 + self.performance.k * CL**2) * q_s
 
-    def lift_coefficient(self, lift: ca.SX, V: ca.SX, h: ca.SX) -> ca.SX:
+    def lift_coefficient(self, lift: Scalar, V: Scalar, h: Scalar) -> Scalar:
         rho, _ = self.atmosphere(h)
         return lift / (0.5 * rho * V**2 * self.performance.wing_area)
 
@@ -341,6 +346,7 @@ class A320Model:
             f, thrust = self.mode_dynamics(label, x, u, p)
             dynamics = ca.Function(f"a320_mode{label}", [x, u, p], [f])
             constraints = None
+            active: tuple[int, ...]
             if label == CONTROL_SPEED:
                 active = (0,)
                 bounds = ca.Function(f"a320_bounds{label}", [x, p], [t_idle, t_max])
@@ -440,7 +446,7 @@ class A320Model:
     # ------------------------------------------------------------------ data
     def parameters(
         self,
-        goal: Sequence[float],
+        goal: Sequence[float] | np.ndarray,
         wind: WindField | None = None,
         obstacles: Sequence[EllipsoidObstacle] = (),
         weights: CostWeights = CostWeights(),
@@ -461,11 +467,11 @@ class A320Model:
             raise ValueError(
                 f"this model holds {self.max_obstacles} obstacles, got {len(obstacles)}"
             )
-        goal = np.asarray(goal, dtype=float).reshape(-1)
-        if goal.size == 2:
-            goal = np.append(goal, altitude)
+        goal_vector = np.asarray(goal, dtype=float).reshape(-1)
+        if goal_vector.size == 2:
+            goal_vector = np.append(goal_vector, altitude)
         vector = np.zeros(self.layout.size(self.max_obstacles))
-        vector[self.layout.goal] = goal
+        vector[self.layout.goal] = goal_vector
         vector[self.layout.weights] = weights.vector()
         vector[self.layout.mass_reference] = mass_reference
         vector[self.layout.altitude] = altitude
@@ -478,7 +484,7 @@ class A320Model:
 
     def state(
         self,
-        position: Sequence[float],
+        position: Sequence[float] | np.ndarray,
         airspeed: float,
         heading: float,
         mass: float,
@@ -486,14 +492,14 @@ class A320Model:
     ) -> np.ndarray:
         """State vector from (east, north[, altitude]) [m], V [m/s], chi [rad], m [kg], gamma
         [rad]."""
-        position = np.asarray(position, dtype=float).reshape(-1)
+        xyz = np.asarray(position, dtype=float).reshape(-1)
         values = {
-            "x": position[0],
-            "y": position[1],
+            "x": xyz[0],
+            "y": xyz[1],
             "V": airspeed,
             "chi": heading,
             "m": mass,
-            "h": position[2] if position.size > 2 else 11000.0,
+            "h": xyz[2] if xyz.size > 2 else 11000.0,
             "gamma": flight_path_angle,
         }
         return np.array([values[name] for name in self.state_names])

@@ -219,12 +219,15 @@ def solve_stage1_feasible(
     """
     started = time.perf_counter()
     nlp = transcription(system, modes, settings.stage1)
-    kwargs = dict(
-        final_time_bounds=settings.final_time_bounds, duration_bounds=settings.duration_bounds
-    )
     backoff = warm_start.backoff.copy() if warm_start is not None else None
     solution = nlp.solve(
-        initial_state, parameters, guess=guess, warm_start=warm_start, backoff=backoff, **kwargs
+        initial_state,
+        parameters,
+        guess=guess,
+        warm_start=warm_start,
+        backoff=backoff,
+        final_time_bounds=settings.final_time_bounds,
+        duration_bounds=settings.duration_bounds,
     )
     first_iterations = solution.iterations
     trajectory = simulate(
@@ -255,7 +258,12 @@ def solve_stage1_feasible(
             },
         )
         solution = nlp.solve(
-            initial_state, parameters, warm_start=solution, backoff=backoff, **kwargs
+            initial_state,
+            parameters,
+            warm_start=solution,
+            backoff=backoff,
+            final_time_bounds=settings.final_time_bounds,
+            duration_bounds=settings.duration_bounds,
         )
         trajectory = simulate(
             system, solution.control(), initial_state, parameters, settings.simulation
@@ -300,6 +308,7 @@ def _stage1_seeds(
             insertion.mode, insertion.time, max(feasible), insertion.input
         )
         seeds.append(simulate(system, control, initial_state, parameters, settings.simulation))
+    assert armijo.trajectory is not None  # an accepted insertion has its trajectory
     seeds.append(armijo.trajectory)
     return seeds
 
@@ -477,6 +486,9 @@ def solve(
             )
         if should_stop is not None and should_stop():
             return finish(STOPPED, "stopped on request", current, theta)
+        # An accepted insertion (control set) has its trajectory and candidate.
+        assert armijo.control is not None and armijo.trajectory is not None
+        assert chosen is not None
         improved, last, spent = None, None, 0.0
         for seed in _stage1_seeds(system, trajectory, chosen, armijo, x0, parameters, settings):
             nlp = transcription(system, seed.control.modes, settings.stage1)
@@ -490,6 +502,7 @@ def solve(
                 improved = replace(last, time=spent)
                 break
         if improved is None:
+            assert last is not None  # there is at least one seed
             return finish(
                 NO_DESCENT,
                 f"Stage 1 on {armijo.control.modes} did not improve on the Armijo point "

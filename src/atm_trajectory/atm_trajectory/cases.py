@@ -229,13 +229,13 @@ def report(case: CaseStudy, plan: Plan) -> str:
     for index, record in enumerate(plan.iterations):
         if record.insertion is None:
             continue
-        thesis = case.thesis[index].inserted if index < len(case.thesis) else None
+        inserted = case.thesis[index].inserted if index < len(case.thesis) else None
         lines.append(
             f"  Stage 2 after iteration {record.iteration}: theta = {record.theta:.4g}, insert "
             "mode "
             f"{record.insertion.mode} at {record.insertion.time:.1f} s for lambda = "
             f"{record.armijo_step:.3g} s"
-            + (f"   (thesis: mode {thesis[0]} at {thesis[1]:.0f} s)" if thesis else "")
+            + (f"   (thesis: mode {inserted[0]} at {inserted[1]:.0f} s)" if inserted else "")
         )
     if plan.trajectory is not None:
         first, last = plan.iterations[0].cost, plan.cost

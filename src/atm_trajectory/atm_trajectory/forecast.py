@@ -71,7 +71,7 @@ class CellTrack:
         if np.any(np.diff(times) <= 0):
             raise ValueError(f"cell {self.cell_id}: valid times must increase")
         diffusion = np.asarray(self.diffusion, dtype=float).reshape(2, 2)
-        values = [
+        values: list[np.ndarray | list[float]] = [
             times,
             centers,
             shapes,

@@ -183,7 +183,7 @@ class PlanFollower:
                 if last
                 else math.inf
             )
-            if change > deadband or now - last[1] >= settings.refresh:
+            if last is None or change > deadband or now - last[1] >= settings.refresh:
                 due.append(Instruction(kind, value))
                 self._last[kind] = (value, now)
         return due

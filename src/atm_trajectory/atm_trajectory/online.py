@@ -361,16 +361,20 @@ def route_goal(
     if not route or not tracks or not ground_speed > 0.0:
         return None
     corners = [np.asarray(position, dtype=float)] + [np.asarray(p, dtype=float) for _, p in route]
-    points, times, legs = [], [], []
+    point_blocks: list[np.ndarray] = []
+    time_blocks: list[np.ndarray] = []
+    leg_blocks: list[np.ndarray] = []
     elapsed = 0.0
     fraction = np.linspace(0.0, 1.0, samples_per_leg)
     for leg, (start, end) in enumerate(zip(corners[:-1], corners[1:])):
         length = float(np.hypot(*(end[:2] - start[:2])))
-        points.append(start + fraction[:, None] * (end - start))
-        times.append(now + elapsed + fraction * length / ground_speed)
-        legs.append(np.full(samples_per_leg, leg))
+        point_blocks.append(start + fraction[:, None] * (end - start))
+        time_blocks.append(now + elapsed + fraction * length / ground_speed)
+        leg_blocks.append(np.full(samples_per_leg, leg))
         elapsed += length / ground_speed
-    points, times, legs = np.concatenate(points), np.concatenate(times), np.concatenate(legs)
+    points = np.concatenate(point_blocks)
+    times = np.concatenate(time_blocks)
+    legs = np.concatenate(leg_blocks)
     inside = np.zeros(times.size, dtype=bool)
     for track in tracks:
         inside |= quadratic_forms(track, times, points, margin) < 1.0

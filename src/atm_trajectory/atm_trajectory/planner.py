@@ -18,6 +18,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from enum import IntEnum
+from typing import TypedDict
 
 import casadi as ca
 import numpy as np
@@ -46,7 +47,7 @@ from .algorithm import (
 )
 from .obstacles import EllipsoidObstacle
 from .simulate import SimulationSettings, Trajectory, simulate
-from .stage1 import Stage1Guess, Stage1Settings, transcription
+from .stage1 import Stage1Guess, Stage1Settings, Stage1Solution, transcription
 from .stage2 import ArmijoSettings, Stage2Settings, optimality_function
 from .wind import WindField
 
@@ -197,12 +198,22 @@ class Plan:
     goal: np.ndarray | None = None
     obstacles: tuple[EllipsoidObstacle, ...] = ()
     wind: WindField | None = None
-    warm_start: object | None = field(default=None, repr=False)
+    warm_start: Stage1Solution | None = field(default=None, repr=False)
     model_key: tuple[bool, int] = (False, 0)
 
     @property
     def ok(self) -> bool:
         return self.status == PlanStatus.OK
+
+
+class _Request(TypedDict):
+    """What a plan was asked for (the fields of ``Plan`` it fills in)."""
+
+    initial_state: AircraftState
+    goal: np.ndarray
+    obstacles: tuple[EllipsoidObstacle, ...]
+    wind: WindField | None
+    model_key: tuple[bool, int]
 
 
 @dataclass(frozen=True)
@@ -294,7 +305,7 @@ class TrajectoryPlanner:
     def plan(
         self,
         initial: AircraftState,
-        goal: Sequence[float],
+        goal: Sequence[float] | np.ndarray,
         wind: WindField | None = None,
         obstacles: Sequence[EllipsoidObstacle] = (),
         previous: Plan | None = None,
@@ -328,17 +339,17 @@ class TrajectoryPlanner:
         started = time.perf_counter()
         obstacles = tuple(obstacles)
         model = self.model(len(obstacles))
-        goal = np.asarray(goal, dtype=float).reshape(-1)
-        if goal.size == 2:
-            goal = np.append(goal, initial.position[2])
-        request = dict(
+        goal_position = np.asarray(goal, dtype=float).reshape(-1)
+        if goal_position.size == 2:
+            goal_position = np.append(goal_position, initial.position[2])
+        request = _Request(
             initial_state=initial,
-            goal=goal,
+            goal=goal_position,
             obstacles=obstacles,
             wind=wind,
             model_key=(model.vertical, model.max_obstacles),
         )
-        reason = self._invalid(initial, goal, model)
+        reason = self._invalid(initial, goal_position, model)
         if reason is not None:
             return Plan(
                 PlanStatus.INVALID_INPUT,
@@ -354,7 +365,7 @@ class TrajectoryPlanner:
             initial.flight_path_angle,
         )
         params = model.parameters(
-            goal,
+            goal_position,
             wind,
             obstacles,
             self.settings.weights,
@@ -391,10 +402,12 @@ class TrajectoryPlanner:
             # the previous plan is flown to its end: start afresh
             if warm is None and guess is None:
                 modes = tuple(initial_modes or self.settings.initial_modes)
-                guess = self.initial_guess(model, x0, params, goal, wind, obstacles, modes)
+                guess = self.initial_guess(
+                    model, x0, params, goal_position, wind, obstacles, modes
+                )
         else:
             modes = tuple(initial_modes or self.settings.initial_modes)
-            guess = self.initial_guess(model, x0, params, goal, wind, obstacles, modes)
+            guess = self.initial_guess(model, x0, params, goal_position, wind, obstacles, modes)
         result = solve(
             model.system,
             x0,
@@ -426,6 +439,8 @@ class TrajectoryPlanner:
             plan's end.
         """
         warm = plan.warm_start
+        if warm is None:
+            raise ValueError("the plan has no Stage-1 solution to shift")
         model = self.model(plan.model_key[1])
         old = warm.durations
         if elapsed >= float(np.sum(old)) - 1e-6:
@@ -439,7 +454,8 @@ class TrajectoryPlanner:
         bounds = np.concatenate([[0.0], np.cumsum(old)])
         # Modes without remaining duration (flown, or shrunk to nothing by Stage 1) are dropped.
         kept = [i for i in range(len(old)) if new[i] > self.settings.algorithm().prune_duration]
-        blocks, inputs = [], []
+        blocks: list[np.ndarray] = []
+        inputs: list[np.ndarray] = []
         for i in kept:
             nodes = np.arange(i * n_s, (i + 1) * n_s + 1)
             read = bounds[i] + cut[i] + new[i] * fractions
@@ -481,7 +497,7 @@ class TrajectoryPlanner:
         result: AlgorithmResult,
         params: np.ndarray,
         started: float,
-        request: dict,
+        request: _Request,
     ) -> Plan:
         status = _ALGORITHM_STATUS.get(result.status, PlanStatus.SOLVER_FAILED)
         if result.trajectory is None:
@@ -579,7 +595,7 @@ class TrajectoryPlanner:
             wind: the new wind (None = the plan's wind).
             compute_theta: also compute theta (Stage 2) under the new data.
         """
-        if plan.trajectory is None or plan.initial_state is None:
+        if plan.trajectory is None or plan.initial_state is None or plan.goal is None:
             raise ValueError("the plan has no trajectory to check")
         obstacles = tuple(obstacles)
         model = self.model(len(obstacles))

@@ -28,6 +28,8 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from multiprocessing.connection import Connection
+from multiprocessing.process import BaseProcess
 
 from .algorithm import IterationRecord
 from .online import JobOutcome, OnlinePlanner, PlanningJob
@@ -147,8 +149,9 @@ class _Worker:
         self.closing = closing
         # the dispatch thread and forget() both write to the pipe
         self.sending = threading.Lock()
-        self.process = None
-        self.connection = None
+        # set by start()
+        self.process: BaseProcess
+        self.connection: Connection
         self.ready = False
         self.start()
 
@@ -362,6 +365,7 @@ class PlannerPool:
                         worker.poll_ready()
                 if self._closing:
                     return
+                assert ticket is not None  # the wait ends on closing or a ticket
                 self._running[index] = ticket
                 self._pins[ticket.callsign] = index
             try:

@@ -364,7 +364,7 @@ def constraint_sensitivities(
         return nu
     A, _ = step_jacobians(system, trajectory) if jacobians is None else jacobians
     hjac = constraint_jacobian(system)
-    start = {}
+    start: dict[int, list[tuple[int, np.ndarray]]] = {}
     for column, (constraint, node) in enumerate(points):
         gradient = np.asarray(hjac(trajectory.states[node], trajectory.parameters))[constraint]
         start.setdefault(node, []).append((column, gradient))

@@ -32,12 +32,18 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from typing import TypeVar
 
 import casadi as ca
 import numpy as np
 
 from .simulate import Trajectory
 from .switched import HybridControl, PiecewiseQuadratic, SwitchedSystem
+
+#: The symbols the NLP is built over.
+_Symbolic = TypeVar("_Symbolic", ca.SX, ca.MX)
+#: One block of identical NLP terms (see ``Stage1Transcription._blocks``).
+_Block = tuple[ca.Function, np.ndarray, np.ndarray | None, bool, np.ndarray]
 
 SCHEMES = ("euler", "hermite_simpson")
 
@@ -298,21 +304,30 @@ class Stage1Transcription:
         )
 
     def _build(self) -> None:
+        if self.settings.derivatives == "casadi":
+            self._build_nlp(ca.SX)
+        else:
+            self._build_nlp(ca.MX)
+
+    def _build_nlp(self, Sym: type[_Symbolic]) -> None:
+        """The NLP over ``Sym`` symbols (SX for nlpsol's own derivatives, MX for the structured
+        ones)."""
         sy, st = self.system, self.settings
         n, npar, nc = sy.n_states, sy.n_parameters, sy.n_constraints
         K, n_s, knots = len(self.modes), st.samples_per_mode, st.knots_per_mode
         M = K * n_s
         euler = st.scheme == "euler"
-        Sym = ca.SX if st.derivatives == "casadi" else ca.MX
         p = Sym.sym("p", npar)
         offset = Sym.sym("x_offset", n)
         backoff = Sym.sym("backoff", nc, M)  # per constraint and interval
         d_scaled = Sym.sym("d", K)
         X_scaled = Sym.sym("X", n, M + 1)
         U_scaled = [Sym.sym(f"U{i}", sy.mode(q).n_active, knots) for i, q in enumerate(self.modes)]
-        g, lbg, ubg = [], [], []
-        defect_rows = []
-        running = 0
+        g: list[_Symbolic] = []
+        lbg: list[float] = []
+        ubg: list[float] = []
+        defect_rows: list[int] = []
+        running: _Symbolic | int = 0
         functions = {q: self._interval_function(q) for q in set(self.modes)}
         self._functions = functions
         # per mode: (first defect row, inequalities per interval, first last-node row)
@@ -360,19 +375,20 @@ class Stage1Transcription:
             ubg.extend([0.0] * terminal.numel())
         objective = (running + sy.final_cost(X_final, p)) / st.cost_scale
         w = ca.veccat(d_scaled, X_scaled, *U_scaled)
-        self._nlp = {
+        nlp: dict[str, _Symbolic] = {
             "x": w,
             "f": objective,
             "g": ca.vertcat(*g),
             "p": ca.vertcat(p, offset, ca.vec(backoff)),
         }
+        self._nlp: dict[str, ca.SX] | dict[str, ca.MX] = nlp
         self._terminal_rows = (self._final_time_row + 1, sum(part.numel() for part in g))
         self._lbg, self._ubg = np.array(lbg, dtype=float), np.array(ubg, dtype=float)
         self._defect_rows = np.array(defect_rows)
         self._n_w = w.numel()
         self._layout = (K, n, M, [U.shape for U in U_scaled])
         self._cost_function = ca.Function(
-            "stage1_cost", [w, self._nlp["p"]], [objective * st.cost_scale]
+            "stage1_cost", [w, nlp["p"]], [objective * st.cost_scale]
         )
 
     @property
@@ -428,7 +444,7 @@ class Stage1Transcription:
         return getattr(self, attribute)
 
     # ------------------------------------------------------------------ structured derivatives
-    def _blocks(self) -> list[tuple[ca.Function, np.ndarray, np.ndarray | None, bool, np.ndarray]]:
+    def _blocks(self) -> list[_Block]:
         """The NLP as a sum of local terms.
 
         Returns, per block of N identical terms: (function (z, P_local) -> (constraints,
@@ -443,7 +459,7 @@ class Stage1Transcription:
         npar, nc = sy.n_parameters, sy.n_constraints
         shared = npar + n
         none = np.zeros((1, 0), dtype=int)
-        blocks = []
+        blocks: list[_Block] = []
         u_start = K + n * (M + 1)
         for i, q in enumerate(self.modes):
             mode = sy.mode(q)
@@ -501,12 +517,12 @@ class Stage1Transcription:
         function = ca.Function(
             "block_final", [z, P], [terminal, sy.final_cost(x_final, P[:npar]) / st.cost_scale]
         )
-        first, last = self._terminal_rows
+        first_row, end_row = self._terminal_rows
         blocks.append(
             (
                 function,
                 np.arange(K + n * M, K + n * (M + 1))[None, :],
-                np.arange(first, last)[None, :] if last > first else None,
+                np.arange(first_row, end_row)[None, :] if end_row > first_row else None,
                 True,
                 none,
             )
@@ -526,7 +542,10 @@ class Stage1Transcription:
     def _structured_derivatives(self) -> dict[str, ca.Function]:
         """grad_f, jac_g and hess_lag assembled from per-block SX derivatives (see
         Stage1Settings)."""
-        w, P = self._nlp["x"], self._nlp["p"]
+        w, P, f, g = self._nlp["x"], self._nlp["p"], self._nlp["f"], self._nlp["g"]
+        # built over MX symbols (_build)
+        assert isinstance(w, ca.MX) and isinstance(P, ca.MX)
+        assert isinstance(f, ca.MX) and isinstance(g, ca.MX)
         n_w, n_g = self._n_w, self._lbg.size
         lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", n_g)
         grad_parts, grad_index = [], []
@@ -553,10 +572,13 @@ class Stage1Transcription:
                 grad_parts.append(ca.vec(gradient.map(N)(Z, P_blocks)))
                 grad_index.append(variables.ravel())
             if r:
+                assert rows is not None  # a block with constraints has their rows
                 jacobian = ca.jacobian(constraints, z)
                 sp = jacobian.sparsity()
                 local_rows, local_cols = np.array(sp.get_triplet())
-                jac = ca.Function("j", [z, Pl], [ca.cse(ca.vertcat(*jacobian.nonzeros()))])
+                # casadi's stubs leave out that vertcat takes the SXElem of nonzeros()
+                nonzeros = ca.vertcat(*jacobian.nonzeros())  # type: ignore[call-overload]
+                jac = ca.Function("j", [z, Pl], [ca.cse(nonzeros)])
                 jac_parts.append(ca.vec(jac.map(N)(Z, P_blocks)))
                 jac_rows.append(rows[:, local_rows].ravel())
                 jac_cols.append(variables[:, local_cols].ravel())
@@ -568,8 +590,13 @@ class Stage1Transcription:
             if h_rows.size:
                 keep = h_rows <= h_cols
                 entries = [hessian.nonzeros()[k] for k in np.flatnonzero(keep)]
-                hess = ca.Function("h", [z, Pl, lam, sigma], [ca.cse(ca.vertcat(*entries))])
-                Lam = ca.reshape(lam_g[rows.ravel().tolist()], r, N) if r else ca.MX(0, N)
+                upper = ca.vertcat(*entries)  # type: ignore[call-overload]  # SXElem, as above
+                hess = ca.Function("h", [z, Pl, lam, sigma], [ca.cse(upper)])
+                if r:
+                    assert rows is not None  # as above
+                    Lam = ca.reshape(lam_g[rows.ravel().tolist()], r, N)
+                else:
+                    Lam = ca.MX(0, N)
                 hess_parts.append(ca.vec(hess.map(N)(Z, P_blocks, Lam, ca.repmat(lam_f, 1, N))))
                 global_a = variables[:, h_rows[keep]].ravel()
                 global_b = variables[:, h_cols[keep]].ravel()
@@ -600,13 +627,11 @@ class Stage1Transcription:
             "grad_f": ca.Function(
                 "nlp_grad_f",
                 [w, P],
-                [self._nlp["f"], ca.densify(grad)],
+                [f, ca.densify(grad)],
                 ["x", "p"],
                 ["f", "grad_f_x"],
             ),
-            "jac_g": ca.Function(
-                "nlp_jac_g", [w, P], [self._nlp["g"], jac], ["x", "p"], ["g", "jac_g_x"]
-            ),
+            "jac_g": ca.Function("nlp_jac_g", [w, P], [g, jac], ["x", "p"], ["g", "jac_g_x"]),
             "hess_lag": ca.Function(
                 "nlp_hess_l",
                 [w, P, lam_f, lam_g],
@@ -739,7 +764,7 @@ class Stage1Transcription:
             "p": np.concatenate([params, x0, b.reshape(-1, order="F")]),
         }
         warm = warm_start is not None
-        if warm:
+        if warm_start is not None:
             if warm_start.primal.size != self._n_w or warm_start.lam_g.size != self._lbg.size:
                 raise ValueError("the warm start comes from a different transcription")
             w0 = warm_start.primal.copy()

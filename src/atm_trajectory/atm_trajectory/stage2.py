@@ -127,7 +127,7 @@ def active_set(trajectory: Trajectory, tolerance: float, max_points: int) -> lis
     if not active:
         return []
     share = max(1, max_points // len(active))
-    points = []
+    points: list[tuple[int, int]] = []
     for c, candidates in sorted(
         active.items(), key=lambda item: -np.max(values[item[1], item[0]])
     ):
@@ -231,7 +231,10 @@ class _Kernels:
         n, m = sy.n_states, sy.n_inputs
         A, k = self.n_points, self.k
         point_fn = ca.Function("theta_parts", list(self._symbols), list(self._expressions))
-        variables, parameters, constraints, objective = [], [], [], 0
+        variables: list[ca.SX] = []
+        parameters: list[ca.SX] = []
+        constraints: list[ca.SX] = []
+        objective: ca.SX | int = 0
         p = ca.SX.sym("p", sy.n_parameters)
         gamma = ca.SX.sym("gamma")
         n_modes = len(sy.labels)
@@ -372,7 +375,7 @@ def _evaluate_grid(system, q_hat, sigma, n_points, X, P, NU, offsets, MU, r_grid
 
 def _grid_cells(trajectory: Trajectory, points: int) -> list[tuple[int, int, int]]:
     """(segment, first node, last node) cells of the insertion-time search grid."""
-    cells = []
+    cells: list[tuple[int, int, int]] = []
     tf = trajectory.control.final_time
     for segment, (first, last) in enumerate(trajectory.segment_nodes):
         if last <= first:
@@ -478,7 +481,8 @@ def optimality_function(
             best_r[members] = np.argmin(theta, axis=1)
             best_theta[members] = theta[np.arange(len(members)), best_r[members]]
         order = np.argsort(best_theta)
-        starts, used_cells = [], set()
+        starts: list[tuple[int, float, np.ndarray]] = []
+        used_cells: set[int] = set()
         for row in order:
             if not np.isfinite(best_theta[row]) or len(starts) >= settings.starts:
                 break

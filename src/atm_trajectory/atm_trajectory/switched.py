@@ -16,9 +16,13 @@ inserting a mode keeps ``mu(t)`` everywhere else.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TypeVar
 
 import casadi as ca
 import numpy as np
+
+#: An input vector, symbolic (SX, MX) or numeric: ``Mode.full_input`` returns the same kind.
+Symbolic = TypeVar("Symbolic", ca.SX, ca.MX, np.ndarray)
 
 
 @dataclass(frozen=True)
@@ -71,7 +75,7 @@ class Mode:
     def n_active(self) -> int:
         return len(self.active_inputs)
 
-    def full_input(self, active_values: ca.SX | ca.MX | np.ndarray) -> ca.SX | ca.MX | np.ndarray:
+    def full_input(self, active_values: Symbolic) -> Symbolic:
         """Embed the active inputs (k,) into the full input vector (m,)."""
         if isinstance(active_values, np.ndarray):
             u = self.nominal_input.copy()
@@ -278,7 +282,8 @@ class PiecewiseQuadratic:
         """The same signal on [start, end] (inside [self.start, self.end] up to rounding)."""
         if end < start:
             raise ValueError(f"restrict needs start <= end, got [{start}, {end}]")
-        breaks, coefficients = [start], []
+        breaks = [start]
+        coefficients: list[np.ndarray] = []
         for k in range(self.coefficients.shape[0]):
             lo, hi = self.breaks[k], self.breaks[k + 1]
             # Extend the first and last piece so that rounding at the ends never loses a piece.

@@ -6,6 +6,7 @@ costates, so they are derivatives of exactly the J and zeta the algorithm evalua
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -127,7 +128,7 @@ def insertion_derivatives(
     mode: int,
     time: float,
     input_value: np.ndarray,
-    points: list[tuple[int, int]] = (),
+    points: Sequence[tuple[int, int]] = (),
     costate: np.ndarray | None = None,
 ) -> InsertionDerivatives:
     """Prop. 2.4 for one insertion, with the state and costate interpolated at t_hat.

@@ -172,6 +172,8 @@ def wind_expression(east: ca.SX, north: ca.SX, parameters: ca.SX) -> tuple[ca.SX
     u_powers = [1.0, u, u * u, u * u * u, (u * u) * (u * u)]
     v_powers = [1.0, v, v * v, v * v * v, (v * v) * (v * v)]
     monomials = [u_powers[i] * v_powers[j] for i, j in monomial_exponents(MAX_DEGREE)]
-    east_wind = sum(parameters[3 + k] * monomials[k] for k in range(n))
-    north_wind = sum(parameters[3 + n + k] * monomials[k] for k in range(n))
+    # An SX start (rather than 0) keeps the sums SX for the type checker; 0 + a term simplifies
+    # to the term either way.
+    east_wind = sum((parameters[3 + k] * monomials[k] for k in range(n)), ca.SX(0))
+    north_wind = sum((parameters[3 + n + k] * monomials[k] for k in range(n)), ca.SX(0))
     return east_wind, north_wind
