@@ -141,8 +141,9 @@ def test_replay_of_a_real_recording(tmp_path):
 
 def test_bad_rows_are_counted_on_diagnostics_and_the_recording_played_to_its_end(tmp_path):
     """A CSV of quickstart's aircraft with impossible altitudes and ten more (real gaps: missing
-    fields) replays with its bad rows counted as the plain JSON says (WARN), and exits 0 once
-    its last report is stale."""
+    fields) replays with its bad rows counted as the plain JSON says (WARN), its airspeeds from
+    the known wind given (air velocity + wind = ground velocity), and exits 0 once its last
+    report is stale."""
     everything = records("quickstart.json.gz")
     fields = [
         "timestamp",
@@ -178,7 +179,7 @@ def test_bad_rows_are_counted_on_diagnostics_and_the_recording_played_to_its_end
     process = NodeProcess(
         "atm_sim",
         "surveillance_replay",
-        {"file": str(path), "real_time_factor": 0.0, "hold": True},
+        {"file": str(path), "real_time_factor": 0.0, "hold": True, "wind": "[10.0, -5.0]"},
         tmp_path / "replay.log",
     )
     try:
@@ -195,6 +196,7 @@ def test_bad_rows_are_counted_on_diagnostics_and_the_recording_played_to_its_end
             if s.name == STATUS
         }
         assert levels == {DiagnosticStatus.WARN}
+        assert status["airspeed_source"] == "the wind parameter"
         set_parameters(listener, "surveillance_replay", hold=False)
         wait_for(lambda: not process.running(), 300, "the replay to end")
     finally:
@@ -203,6 +205,13 @@ def test_bad_rows_are_counted_on_diagnostics_and_the_recording_played_to_its_end
     assert code == 0, process.output()[-3000:]
     clock = [seconds(c.clock) for c in listener.received("/clock")]
     assert clock[-1] == pytest.approx(last + 30.0)  # the last report and stale_timeout
+    flown = [a for m in listener.received("/aircraft_states") for a in m.aircraft]
+    assert len(flown) > 100
+    for aircraft in flown:
+        air_east = aircraft.true_airspeed * math.cos(aircraft.heading)
+        air_north = aircraft.true_airspeed * math.sin(aircraft.heading)
+        assert air_east + 10.0 == pytest.approx(aircraft.ground_velocity.x, abs=1e-6)
+        assert air_north - 5.0 == pytest.approx(aircraft.ground_velocity.y, abs=1e-6)
 
 
 def test_a_truncated_recording_is_fatal(tmp_path):
