@@ -9,6 +9,7 @@ import yaml
 from scipy.stats import norm
 
 from atm_common.scenario import default_scenario_path
+from atm_common.units import parse_clock
 from atm_runway import (
     WindLimits,
     configuration_feasible,
@@ -146,10 +147,14 @@ def test_jfk_default_scenario_window_from_its_keyframes() -> None:
     by_time = {k["time"]: _wind_from(k["from_deg"], k["speed_kt"]) for k in keyframes}
     course = np.radians(220.0)
     along = np.array([np.sin(course), np.cos(course)])
-    tail_2100, tail_2115 = by_time["21:00"] @ along / KT, by_time["21:15"] @ along / KT
-    assert tail_2100 < 8.0 < tail_2115
-    # Linear in time between keyframes, so the mean crosses 8 kt at:
-    crossing = 21 * 3600 + 900.0 * (8.0 - tail_2100) / (tail_2115 - tail_2100)
+    # The tailwind on 22L/22R (linear in time between keyframes) first exceeds 8 kt between
+    # the two keyframes that bracket it (20:45 and 21:00 with the 14 kt keyframe at 21:00).
+    times = sorted(by_time)
+    tails = [by_time[t] @ along / KT for t in times]
+    index = next(i for i in range(1, len(times)) if tails[i - 1] < 8.0 <= tails[i])
+    start = parse_clock(times[index - 1])
+    span = parse_clock(times[index]) - start
+    crossing = start + span * (8.0 - tails[index - 1]) / (tails[index] - tails[index - 1])
     case = jfk_case()
     assert case.plan.first_infeasibility == pytest.approx(crossing, abs=1.0)
     assert case.plan.next == ("31L", "31R")

@@ -44,7 +44,7 @@ wind:
     - {time: "20:15", from_deg: 270, speed_kt: 8}
     - {time: "20:30", from_deg: 295, speed_kt: 9}
     - {time: "20:45", from_deg: 320, speed_kt: 11}
-    - {time: "21:00", from_deg: 345, speed_kt: 13}
+    - {time: "21:00", from_deg: 345, speed_kt: 14}   # 14 kt: the thesis's window 20:30-21:30
     - {time: "21:15", from_deg: 355, speed_kt: 14}
     - {time: "21:30", from_deg: 360, speed_kt: 15}
     - {time: "21:45", from_deg: 5, speed_kt: 16}

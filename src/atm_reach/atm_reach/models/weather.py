@@ -43,6 +43,7 @@ import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field, replace
+from typing import Any
 
 import numpy as np
 from scipy import ndimage
@@ -771,3 +772,150 @@ def with_cells(
 ) -> CaseStudy2Parameters:
     """Case study 2 with a new forecast (what the node does on every forecast)."""
     return replace(parameters, cells=tuple(cells))
+
+
+@dataclass(frozen=True)
+class WeatherVariant:
+    """One reading of a section 4.2 case study, with the thesis's figure it is compared to.
+
+    Attributes:
+        name: registry key.
+        case_study: 1 (Fig. 4.5, relative state) or 2 (Fig. 4.6, Theorem 4.1).
+        figure: what the thesis reports.
+        thesis: the thesis's success probability at the reference state.
+        reference_state: (x1 [m], x2 [m], x3 [rad]) of that figure.
+        reading: how the unstated or ambiguous part was read.
+        default: whether the registered problem (``weather-cs1`` / ``weather-cs2``) uses it.
+        difference: why the value differs from the thesis's, as far as known.
+        overrides: fields replaced in the case study's default parameters.
+    """
+
+    name: str
+    case_study: int
+    figure: str
+    thesis: float
+    reference_state: tuple[float, float, float]
+    reading: str
+    default: bool
+    difference: str
+    overrides: dict[str, Any] = field(default_factory=dict)
+
+    def parameters(self) -> CaseStudy1Parameters | CaseStudy2Parameters:
+        """The case study's parameters in this reading."""
+        base: CaseStudy1Parameters | CaseStudy2Parameters = (
+            CaseStudy1Parameters() if self.case_study == 1 else CaseStudy2Parameters()
+        )
+        return replace(base, **self.overrides)
+
+
+_CS1_STATE = (-60.0 * KM, -10.0 * KM, -0.1571)
+_CS2_STATE = (3620.0 * KM, 830.0 * KM, -0.0785)
+_CS1 = "Fig. 4.5: case study 1 success at (-60 km, -10 km, -0.1571)"
+_CS2 = "Fig. 4.6: case study 2 success at (3620 km, 830 km, -0.0785)"
+#: K centred on the stated waypoint (3700, 800) km with the stated box's 26 km sides.
+WAYPOINT_TARGET = (3687.0 * KM, 3713.0 * KM, 787.0 * KM, 813.0 * KM)
+
+#: The readings of the case studies. Defaults follow the thesis's words where they are
+#: unambiguous: b_t is "the incremental motion of the center per minute" (Example 4.1), and
+#: case study 2's K is the stated box [3742, 3768] x [752, 778] km. Case study 1 states no
+#: motion of its cell at all: its default borrows Example 4.1's b, and that is a choice.
+WEATHER_VARIANTS: dict[str, WeatherVariant] = {
+    v.name: v
+    for v in (
+        WeatherVariant(
+            "cs1-drift-per-minute",
+            1,
+            _CS1,
+            0.8308,
+            _CS1_STATE,
+            "cell moving with Example 4.1's b = (7.1, 6.4) km per minute (case study 1 states "
+            "no motion)",
+            True,
+            "under this drift the reference state succeeds almost surely; an 83 % needs a cell "
+            "closing on the aircraft at 3.5-4.5 km/min, which nothing stated gives",
+            {"drift": (7.1 * KM / MINUTE, 6.4 * KM / MINUTE)},
+        ),
+        WeatherVariant(
+            "cs1-drift-per-5-min",
+            1,
+            _CS1,
+            0.8308,
+            _CS1_STATE,
+            "b read per 5-minute forecast interval",
+            False,
+            "as above: a slower receding cell changes little",
+            {"drift": (7.1 * KM / (5 * MINUTE), 6.4 * KM / (5 * MINUTE))},
+        ),
+        WeatherVariant(
+            "cs1-stationary-cell",
+            1,
+            _CS1,
+            0.8308,
+            _CS1_STATE,
+            "b = 0 (only the centre's random walk)",
+            False,
+            "as above",
+            {"drift": (0.0, 0.0)},
+        ),
+        WeatherVariant(
+            "cs2-drift-per-minute",
+            2,
+            _CS2,
+            0.933,
+            _CS2_STATE,
+            "Example 4.1's cell, b per minute as the thesis defines it; K the stated box",
+            True,
+            "not explained; the thesis does not give its covering-function sampling or kernel "
+            "integration, and states the target twice (next rows)",
+            {"cells": (thesis_cell("minute"),)},
+        ),
+        WeatherVariant(
+            "cs2-drift-per-5-min",
+            2,
+            _CS2,
+            0.933,
+            _CS2_STATE,
+            "b read per 5-minute forecast interval; K the stated box",
+            False,
+            "the other reading of b; closer to the thesis's figure, not chosen for that",
+            {"cells": (thesis_cell("forecast_interval"),)},
+        ),
+        WeatherVariant(
+            "cs2-waypoint-target",
+            2,
+            _CS2,
+            0.933,
+            _CS2_STATE,
+            "b per minute; K centred on the stated waypoint (3700, 800) km, 26 km sides",
+            False,
+            "the thesis states both the waypoint and a box centred 55 km away at (3755, 765)",
+            {"cells": (thesis_cell("minute"),), "target": WAYPOINT_TARGET},
+        ),
+        WeatherVariant(
+            "cs2-drift-per-5-min-waypoint-target",
+            2,
+            _CS2,
+            0.933,
+            _CS2_STATE,
+            "b per 5-minute interval and K centred on the waypoint (3700, 800) km",
+            False,
+            "both ambiguities read the other way",
+            {"cells": (thesis_cell("forecast_interval"),), "target": WAYPOINT_TARGET},
+        ),
+    )
+}
+
+
+def variant_value(name: str) -> float:
+    """Success probability of a :data:`WEATHER_VARIANTS` reading at its reference state.
+
+    Solves the case study in that reading (seconds) and reads the table's value with the
+    full horizon to go, the way the node's lookup does.
+    """
+    from ..problems import PROBLEMS
+    from ..query import PolicyLookup
+
+    variant = WEATHER_VARIANTS[name]
+    table = PROBLEMS[f"weather-cs{variant.case_study}"].build(variant.parameters(), None)
+    answer = PolicyLookup(table).query(np.array([variant.reference_state]), table.n_steps)
+    return float(answer.probability[0])
