@@ -338,7 +338,8 @@ class Replay:
                 [t.callsigns for t in self.tracks],
             )
         ]
-        self._times, self._position, self._velocity, self._joined, self._callsigns = flat
+        self._times, self._position, self._velocity, joined, self._callsigns = flat
+        self._joined: np.ndarray = np.asarray(joined, dtype=bool)
         self._position = self._position.reshape(-1, 3)
         self._velocity = self._velocity.reshape(-1, 3)
         self._track_index = np.repeat(np.arange(len(self.tracks)), np.diff(self._offsets))
