@@ -91,7 +91,7 @@ def case1():
 
 @pytest.fixture(scope="module")
 def case2():
-    case = case_study(2)
+    case = case_study(2, min_altitude=FL360)  # the floor option: the climb over the storm
     planner = TrajectoryPlanner(case.settings)
     return case, planner, run(case, planner)
 
@@ -118,7 +118,9 @@ def test_case1_plan_keeps_storm_and_envelope_on_an_independent_simulation(case1)
     storm = ((x + 3054 * KM) / (21.1 * KM)) ** 2 + ((y - 5018 * KM) / (7.2 * KM)) ** 2
     assert storm.min() >= 1.0 - 1e-6
     mach = V / speed_of_sound(11000.0)
-    assert mach.max() <= MMO * (1 + 1e-6) and mach.min() >= 0.6 and m.min() > OEW
+    # Hermite-Simpson (the default) enforces MMO at the nodes and midpoints; between them the
+    # independent simulation may pass it by a collocation error (measured 1.1e-4 relative).
+    assert mach.max() <= MMO * (1 + 5e-4) and mach.min() >= 0.6 and m.min() > OEW
     # the returned trajectory is the one the inputs fly, and its cost is the reported one
     assert np.max(np.hypot(x[-1] - plan.positions[-1, 0], y[-1] - plan.positions[-1, 1])) < 1.0
     weights = case.settings.weights

@@ -22,8 +22,14 @@ What the thesis leaves open, and what is assumed here:
   available. Case 1 uses a degree-4 least-squares fit of a synthetic westerly jet whose
   28 m/s along the route reproduces the thesis's 1622 s for the turn-only plan
   (400 km / 1622 s - 400 km / 1828 s = 28 m/s of tailwind).
-* Case 2's altitude block is FL360 (10,973 m) to 11,500 m (the thesis states the ceiling
-  only; see ``case_study(min_altitude=...)``).
+* Case 2's altitude block has only the ceiling the thesis states (11,500 m) and the flight
+  envelope's own floor (9,144 m). ``case_study(2, min_altitude=FL360)`` (``--min-altitude
+  10972.8``) adds an FL360 floor that the thesis does not state, which forces the climb over
+  the storm.
+* Scheme: Hermite-Simpson collocation for both cases by default. Under Euler (the
+  thesis's scheme for case 1) the first mode-2 segment of case 1 shrinks to 0 s and the
+  sequence reads (1, 2), an artefact of the discretisation; Hermite-Simpson gives the
+  thesis's (2, 1, 2). ``scheme="euler"`` keeps the thesis's choice.
 * Cost units: see a320.CostWeights (km, 10 kg of fuel burnt, s).
 """
 
@@ -119,26 +125,31 @@ def initial_state(altitude: float = CRUISE_ALTITUDE) -> AircraftState:
 
 
 def case_study(
-    number: int, scheme: str | None = None, samples_per_mode: int = 40, min_altitude: float = FL360
+    number: int,
+    scheme: str | None = None,
+    samples_per_mode: int = 40,
+    min_altitude: float | None = None,
 ) -> CaseStudy:
-    """Case study 1 or 2 of section 2.5 (scheme default: Euler for 1, Hermite-Simpson for 2, as the
-    thesis).
+    """Case study 1 or 2 of section 2.5 (scheme default: Hermite-Simpson for both, module
+    docstring).
 
     Args:
         number: 1 or 2.
-        scheme: Stage-1 transcription.
+        scheme: Stage-1 transcription (default ``"hermite_simpson"``; ``"euler"`` is the
+            thesis's for case 1).
         samples_per_mode: N_s.
-        min_altitude: floor of case 2's altitude block [m]. The thesis gives only the
-            ceiling (11,500 m); with the floor at FL360 the A320 must climb over the storm
-            as in the thesis. Floors below 10,950 m let it pass underneath, which this
-            model finds cheaper (below the tropopause MMO allows a higher TAS).
+        min_altitude: floor of case 2's altitude block [m]; None (default) keeps the flight
+            envelope's floor, since the thesis gives only the ceiling (11,500 m). With
+            ``FL360`` the A320 must climb over the storm; floors below 10,950 m let it pass
+            underneath, which this model may find cheaper (below the tropopause MMO allows a
+            higher TAS).
     """
     if number == 1:
         obstacle = EllipsoidObstacle.ellipse(
             (-3054.0 * KM, 5018.0 * KM), (21.1 * KM, 7.2 * KM), 0.0
         )
         settings = PlannerSettings(
-            vertical=False, scheme=scheme or "euler", samples_per_mode=samples_per_mode
+            vertical=False, scheme=scheme or "hermite_simpson", samples_per_mode=samples_per_mode
         )
         return CaseStudy(
             1,
@@ -165,7 +176,9 @@ def case_study(
             vertical=True,
             scheme=scheme or "hermite_simpson",
             samples_per_mode=samples_per_mode,
-            envelope=FlightEnvelope(max_altitude=11500.0, min_altitude=min_altitude),
+            envelope=FlightEnvelope(max_altitude=11500.0)
+            if min_altitude is None
+            else FlightEnvelope(max_altitude=11500.0, min_altitude=min_altitude),
         )
         return CaseStudy(
             2,
@@ -280,7 +293,8 @@ def main(argv: list[str] | None = None) -> int:
         "--scheme",
         choices=("euler", "hermite_simpson"),
         default=None,
-        help="Stage-1 transcription (default: the thesis's, Euler for 1, Simpson for 2)",
+        help="Stage-1 transcription (default Hermite-Simpson for both; the thesis used Euler "
+        "for case 1)",
     )
     parser.add_argument(
         "--samples", type=int, default=40, help="N_s, samples per mode (default 40)"
@@ -288,9 +302,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--min-altitude",
         type=float,
-        default=FL360,
-        help="floor of case 2's altitude block [m] (default FL360 = 10972.8: climb over the "
-        "storm)",
+        default=None,
+        help="floor of case 2's altitude block [m] (default: none but the envelope's; "
+        "10972.8 = FL360 forces the climb over the storm, a floor the thesis does not state)",
     )
     parser.add_argument(
         "--verbose", action="store_true", help="print each iteration as it finishes"
