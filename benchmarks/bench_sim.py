@@ -1,11 +1,12 @@
 #!/usr/bin/env python3
 """Benchmark of the traffic simulator: simulated seconds per wall second, and peak memory.
 
-For N en-route aircraft (default 50 and 200) placed at random in a 600 km x 600 km
-sector (speeds 250-480 kt, FL290-FL390, random headings), with the stochastic wind on
-(sigma 0.73 km/min, beta 0.1 /km, redrawn every 0.1 min), a uniform deterministic
-wind, actuator noise on the turn rate and one drifting storm cell, at a 1 s physics
-step, it measures:
+For N en-route aircraft (default 200, 1,000 and 5,000) placed at random in a square sector
+(600 km x 600 km up to 200 aircraft, larger fleets at the same density: 1,342 km at 1,000,
+3,000 km at 5,000; speeds 250-480 kt, FL290-FL390, random headings), with the stochastic
+wind on (sigma 0.73 km/min, beta 0.1 /km, redrawn every 0.1 min), a uniform deterministic
+wind, actuator noise on the turn rate and one drifting storm cell, at a 1 s physics step,
+it measures:
 
 * ``sim_speedup_N``: the ROS 2 simulator node (``install/lib/atm_sim/simulator``) run
   as fast as possible (``real_time_factor`` 0) and publishing the aircraft states at
@@ -14,33 +15,37 @@ step, it measures:
   start-up and shut-down are left out. The node's own closing line
   ``finished: simulated S s in W s wall`` is parsed too, as a cross-check and as the
   fallback when /clock cannot be watched.
-* ``peak_rss_mb``: peak resident set size of the node process [MiB], from the rusage
-  that ``os.wait4`` returns for it (largest of the N runs).
-* ``core_speedup_N``: the pure-Python core alone (``engine.Simulation.step`` in a loop,
-  no ROS, no message conversion), in a worker process; median of a few runs. With the
-  node figure it shows where the time goes.
-* ``core_speedup_N_blas1`` and ``sim_speedup_N_blas1`` (diagnostics, largest N): the
-  same with ``OPENBLAS_NUM_THREADS=1``. The stochastic wind's Cholesky factorisation
-  (an N x N matrix every wind sample) is the main BLAS work of the core, and threaded
-  OpenBLAS can be far slower than one thread on a small, busy 2-core machine.
-* ``bluesky_speedup_N`` for the largest N, where the optional PyPI package
-  ``bluesky-simulator`` is installed (in this interpreter or the one given by
-  ``--bluesky-python``; it is never a project dependency): the same aircraft created
-  with CRE commands at the same positions (converted to latitude and longitude around
-  an arbitrary reference), headings, altitudes and true airspeeds, with the same
-  uniform wind, BlueSky's defaults otherwise (OpenAP performance, conflict detection
-  off), stepped headless and detached with ``bluesky.sim.step()`` at a 1 s step.
-  ``bluesky_ratio_N`` = ``sim_speedup_N / bluesky_speedup_N``; null with a reason
-  where BlueSky is not installed.
+* ``sim_peak_rss_N_mb``: peak resident set size of the node process [MiB], from the rusage
+  that ``os.wait4`` returns for it (``peak_rss_mb``: the largest of the N runs).
+* ``bluesky_speedup_N`` and ``bluesky_ratio_N`` = ``sim_speedup_N / bluesky_speedup_N``:
+  BlueSky 1.1.1 (``bluesky-simulator``, never a project dependency: it lives in a virtual
+  environment of its own that ``benchmarks/_bluesky.py`` creates on first use, or the
+  interpreter given by ``--bluesky-python``) flying the same aircraft, created with CRE
+  commands at the same positions (converted to latitude and longitude around an arbitrary
+  reference), headings, altitudes and true airspeeds, with the same uniform wind,
+  BlueSky's defaults otherwise (OpenAP performance, conflict detection off), stepped
+  headless and detached with ``bluesky.sim.step()`` at a 1 s step. Each count is flown in
+  BlueSky right after the node's run of it, so that both see about the same load from the
+  rest of the machine; the ratio is the comparable figure on a shared machine. Null with a
+  reason where BlueSky cannot be run.
+* ``core_speedup_N``: the core alone (``engine.Simulation.step`` in a loop, no ROS, no
+  message conversion), in a worker process; median of a few runs (one above 200
+  aircraft). With the node figure it shows where the time goes.
+* ``core_speedup_200_blas1`` and ``sim_speedup_200_blas1`` (diagnostics): the same with
+  ``OPENBLAS_NUM_THREADS=1``. The stochastic wind's Cholesky factorisation (an N x N matrix
+  every wind sample, up to 500 aircraft; above, the nearest-neighbour draw of
+  ``atm_sim.wind_sampling``) is the main BLAS work of the core, and threaded OpenBLAS can
+  be far slower than one thread on a small, busy 2-core machine.
 
-The goal of the issue: 200 aircraft at a 1 s physics step at least 100 times faster
-than real time on the project's 2-core machine.
+Goals (``goals`` in the JSON, on the project's 2-core machine): ``bluesky_ratio_200`` and
+``bluesky_ratio_1000`` at least 1.5; ``sim_speedup_1000`` at least 50 and
+``sim_speedup_5000`` at least 10; ``sim_speedup_200`` at least 100.
 
 Usage, from the workspace root (``make bench`` runs the first line):
 
     bash scripts/with_env.sh python benchmarks/bench_sim.py --out benchmarks/results/bench_sim.json
     bash scripts/with_env.sh python benchmarks/bench_sim.py --out /tmp/bench.json \\
-        --bluesky-python /tmp/bluesky-venv/bin/python --profile
+        --aircraft 200 1000 --duration-min 10 --profile
 
 Exit status: 0 when the simulator was measured (also when the node is not built yet:
 its figures are then null with a reason, and so are BlueSky's when it is absent),
@@ -58,6 +63,7 @@ import random
 import re
 import shutil
 import statistics
+import struct
 import sys
 import tempfile
 import threading
@@ -93,7 +99,11 @@ MIB = 1024.0 * 1024.0  # [bytes]
 EARTH_RADIUS = 6_371_000.0  # [m], spherical Earth for the BlueSky positions
 
 # The benchmark traffic and environment.
-SECTOR_SIZE = 600.0 * KILOMETRE  # side of the square the aircraft start in [m]
+#: Side of the square the aircraft start in [m] for up to SECTOR_AIRCRAFT aircraft; larger
+#: fleets fly at the same density (the side grows as the square root of the count): 1,342 km
+#: at 1,000 aircraft, 3,000 km at 5,000 (about the density of a national airspace's busy hour).
+SECTOR_SIZE = 600.0 * KILOMETRE
+SECTOR_AIRCRAFT = 200
 SPEED_RANGE = (250.0 * KNOT, 480.0 * KNOT)  # true airspeed [m/s]
 FLIGHT_LEVELS = range(290, 391, 10)  # FL290 ... FL390
 TYPE_MIX = (
@@ -148,10 +158,16 @@ class Flight:
         return (90.0 - math.degrees(self.heading)) % 360.0
 
 
+def sector_size(count: int) -> float:
+    """Side of the square sector of ``count`` aircraft [m] (SECTOR_SIZE's density above
+    SECTOR_AIRCRAFT)."""
+    return SECTOR_SIZE * math.sqrt(max(count, SECTOR_AIRCRAFT) / SECTOR_AIRCRAFT)
+
+
 def generate_traffic(count: int, seed: int) -> list[Flight]:
     """``count`` aircraft at random in the sector, the same for a given (count, seed)."""
     rng = random.Random(seed * 1_000_003 + count)
-    half = SECTOR_SIZE / 2.0
+    half = sector_size(count) / 2.0
     flights = []
     for index in range(count):
         icao_type, wake = rng.choice(TYPE_MIX)
@@ -170,15 +186,16 @@ def generate_traffic(count: int, seed: int) -> list[Flight]:
     return flights
 
 
-def domain_half_width(duration: float) -> float:
-    """Half-width of a square domain no aircraft leaves within ``duration`` [s] -> [m]."""
+def domain_half_width(duration: float, count: int = SECTOR_AIRCRAFT) -> float:
+    """Half-width of a square domain no aircraft of a ``count``-aircraft sector leaves within
+    ``duration`` [s] -> [m]."""
     fastest = SPEED_RANGE[1] + WIND_SPEED + 3.0 * WIND_SIGMA
-    return SECTOR_SIZE / 2.0 + fastest * duration + 100.0 * KILOMETRE
+    return sector_size(count) / 2.0 + fastest * duration + 100.0 * KILOMETRE
 
 
 def scenario_document(flights: Sequence[Flight], duration: float) -> dict[str, Any]:
     """The scenario-file mapping (parse_scenario's keys and units) for the traffic."""
-    reach_km = domain_half_width(duration) / KILOMETRE
+    reach_km = domain_half_width(duration, len(flights)) / KILOMETRE
     return {
         "name": f"bench_sim_{len(flights)}",
         "start_time": START_CLOCK,
@@ -385,12 +402,11 @@ class TopicObserver:
     """Watches the node under test from this process: /clock and /aircraft_states (rclpy).
 
     /clock gives the sim time against this process's wall clock; /aircraft_states is
-    counted, and a few messages are decoded to check how many aircraft the node flies.
-    Both subscriptions are best effort, so the observer never slows the node down by
-    acknowledging or resending. Runs in its own rclpy context and thread.
+    counted, and the aircraft count of every message is read from its serialized form.
+    Both subscriptions are best effort and raw (no message objects are made), so that the
+    observer neither slows the node down by acknowledging or resending nor takes much of
+    the CPU the node runs on. Runs in its own rclpy context and thread.
     """
-
-    DECODE_EVERY = 25
 
     def __init__(self, domain_id: int) -> None:
         self.domain_id = domain_id
@@ -432,7 +448,7 @@ class TopicObserver:
                 depth=10,
                 reliability=ReliabilityPolicy.BEST_EFFORT,
             )
-            self._node.create_subscription(Clock, "/clock", self._on_clock, qos)
+            self._node.create_subscription(Clock, "/clock", self._on_clock, qos, raw=True)
         except Exception as error:  # rclpy raises its own exception types from C
             return f"cannot watch /clock: {error}"
         try:
@@ -457,21 +473,23 @@ class TopicObserver:
         self._thread.start()
         return None
 
-    def _on_clock(self, message) -> None:
+    def _on_clock(self, serialized: bytes) -> None:
         now = time.perf_counter()
-        sim = message.clock.sec + 1e-9 * message.clock.nanosec
+        if len(serialized) < 12 or serialized[1] not in (0, 1):
+            return
+        order = "<" if serialized[1] == 1 else ">"
+        seconds, nanoseconds = struct.unpack_from(f"{order}iI", serialized, 4)
+        sim = seconds + 1e-9 * nanoseconds
         if self.first_clock is None:
             self.first_clock = (now, sim)
         self.last_clock = (now, sim)
         self.clock_messages += 1
 
     def _on_states(self, serialized: bytes) -> None:
-        self.states_messages += 1
-        if self.states_messages % self.DECODE_EVERY == 1:
-            from rclpy.serialization import deserialize_message
+        from atm_common.state_codec import peek_count
 
-            message = deserialize_message(serialized, self._states_type)
-            self.aircraft_max = max(self.aircraft_max, len(message.aircraft))
+        self.states_messages += 1
+        self.aircraft_max = max(self.aircraft_max, peek_count(serialized))
 
     def stop(self) -> None:
         """Stop spinning and release the rclpy context."""
@@ -848,13 +866,14 @@ def measure_bluesky(
     timeout_s: float,
     workdir: pathlib.Path,
     bluesky_workdir: pathlib.Path,
+    tag: str = "",
 ) -> dict[str, Any]:
     """Run ``bluesky_worker`` with ``python``; speedup None and a reason where BlueSky is
     unavailable."""
     version, reason = probe_bluesky(python)
     if version is None:
         return {"speedup": None, "reason": reason, "python": python}
-    spec_path = workdir / "bluesky.json"
+    spec_path = workdir / f"bluesky{tag}.json"
     spec_path.write_text(
         json.dumps(
             bluesky_spec(
@@ -866,7 +885,7 @@ def measure_bluesky(
     run = run_measured(
         [python, str(pathlib.Path(__file__).resolve()), "--bluesky-worker", str(spec_path)],
         timeout_s=timeout_s,
-        log_path=workdir / "bluesky.log",
+        log_path=workdir / f"bluesky{tag}.log",
         env=_clean_env(),
         cwd=bluesky_workdir,
     )
@@ -926,6 +945,7 @@ def _measure_cores(
 ) -> None:
     """core_speedup_N for every count, the one-BLAS-thread diagnostic and the optional profile."""
     largest = max(scenarios)
+    diagnosed = _diagnostic_count(scenarios)
     common = {
         "seed": args.seed,
         "physics_step": args.physics_step,
@@ -934,23 +954,24 @@ def _measure_cores(
     }
     outcome.details["core"] = {}
     for n, path in scenarios.items():
+        repeats = args.core_repeats if n <= SECTOR_AIRCRAFT else 1
         print(f"[bench_sim] core, {n} aircraft ...", flush=True)
-        core = measure_core(path, repeats=args.core_repeats, env=env, tag=str(n), **common)
+        core = measure_core(path, repeats=repeats, env=env, tag=str(n), **common)
         outcome.details["core"][str(n)] = core
         outcome.figures[f"core_speedup_{n}"] = _round(core["speedup"])
         if core["speedup"] is None:
             outcome.failures.append(core["error"])
     if env.get("OPENBLAS_NUM_THREADS") != "1" and not args.no_diagnostics:
-        print(f"[bench_sim] core, {largest} aircraft, OPENBLAS_NUM_THREADS=1 ...", flush=True)
+        print(f"[bench_sim] core, {diagnosed} aircraft, OPENBLAS_NUM_THREADS=1 ...", flush=True)
         core = measure_core(
-            scenarios[largest],
+            scenarios[diagnosed],
             repeats=args.core_repeats,
             env=_child_env(1),
-            tag=f"{largest}_blas1",
+            tag=f"{diagnosed}_blas1",
             **common,
         )
-        outcome.details["core"][f"{largest}_blas1"] = core
-        outcome.figures[f"core_speedup_{largest}_blas1"] = _round(core["speedup"])
+        outcome.details["core"][f"{diagnosed}_blas1"] = core
+        outcome.figures[f"core_speedup_{diagnosed}_blas1"] = _round(core["speedup"])
     if args.profile:
         print(f"[bench_sim] core profile, {largest} aircraft ...", flush=True)
         profiled = measure_core(
@@ -964,15 +985,35 @@ def _measure_cores(
         outcome.details["core_profile"] = profiled.get("profile") or profiled.get("error")
 
 
+def _diagnostic_count(scenarios: dict[int, pathlib.Path]) -> int:
+    """The count of the one-BLAS-thread diagnostics: SECTOR_AIRCRAFT if measured, else the
+    smallest."""
+    return SECTOR_AIRCRAFT if SECTOR_AIRCRAFT in scenarios else min(scenarios)
+
+
+def _bluesky_interpreter(args: argparse.Namespace) -> tuple[str | None, str | None]:
+    """(interpreter with bluesky-simulator, None) or (None, why not): --bluesky-python, else
+    BlueSky 1.1.1's own venv (benchmarks/_bluesky.py; created unless --no-bluesky-venv)."""
+    if args.bluesky_python:
+        version, reason = probe_bluesky(args.bluesky_python)
+        return (args.bluesky_python, None) if version else (None, reason)
+    import _bluesky
+
+    python = _bluesky.bluesky_python(create=not args.no_bluesky_venv)
+    return (python, None) if python else (None, _bluesky.last_reason or "no BlueSky venv")
+
+
 def _measure_nodes(
     args: argparse.Namespace,
     scenarios: dict[int, pathlib.Path],
+    flights: dict[int, list[Flight]],
     env: dict[str, str],
     workdir: pathlib.Path,
     outcome: Outcome,
 ) -> None:
-    """sim_speedup_N for every count, peak_rss_mb, and the one-BLAS-thread diagnostic."""
-    largest = max(scenarios)
+    """sim_speedup_N, sim_peak_rss_N_mb and, right after each node run (so that both see
+    about the same load), bluesky_speedup_N and bluesky_ratio_N; then the one-BLAS-thread
+    diagnostic of the node."""
     duration = args.duration_min * MINUTE
     settings = NodeSettings(
         executable=args.node_executable,
@@ -985,20 +1026,62 @@ def _measure_nodes(
         observe=not args.no_observe,
     )
     nodes: dict[str, Any] = {}
+    blueskies: dict[str, Any] = {}
     outcome.details["node"] = nodes
+    outcome.details["bluesky"] = blueskies
+    python, bluesky_reason = (None, "skipped (--skip-bluesky)")
+    if not args.skip_bluesky:
+        python, bluesky_reason = _bluesky_interpreter(args)
     reason = "skipped (--skip-node)" if args.skip_node else None
-    for n, path in [] if args.skip_node else scenarios.items():
-        print(f"[bench_sim] simulator node, {n} aircraft ...", flush=True)
-        node = measure_node(
-            settings, path, count=n, expected_sim_s=duration, workdir=workdir, env=env, tag=str(n)
-        )
-        nodes[str(n)] = node
-        if node["status"] == "failed":
-            outcome.failures.append(node["reason"])
-        if node["status"] != "ok":
-            reason = reason or node["reason"]
+    for n, path in scenarios.items():
+        if not args.skip_node:
+            print(f"[bench_sim] simulator node, {n} aircraft ...", flush=True)
+            node = measure_node(
+                settings,
+                path,
+                count=n,
+                expected_sim_s=duration,
+                workdir=workdir,
+                env=env,
+                tag=str(n),
+            )
+            node["load_average_after"] = load_average()
+            nodes[str(n)] = node
+            if node["status"] == "failed":
+                outcome.failures.append(node["reason"])
+            if node["status"] != "ok":
+                reason = reason or node["reason"]
+        if python is None or n > args.bluesky_max:
+            why = bluesky_reason or f"more than --bluesky-max {args.bluesky_max} aircraft"
+            bluesky: dict[str, Any] = {"speedup": None, "reason": why}
+        else:
+            print(f"[bench_sim] BlueSky, {n} aircraft ({python}) ...", flush=True)
+            bluesky = measure_bluesky(
+                flights[n],
+                python=python,
+                duration=duration,
+                physics_step=args.physics_step,
+                timeout_s=args.bluesky_timeout,
+                workdir=workdir,
+                bluesky_workdir=args.bluesky_workdir,
+                tag=str(n),
+            )
+            bluesky["load_average_after"] = load_average()
+        blueskies[str(n)] = bluesky
     for n in scenarios:
-        outcome.figures[f"sim_speedup_{n}"] = _round(nodes.get(str(n), {}).get("speedup"))
+        node = nodes.get(str(n), {})
+        bluesky = blueskies[str(n)]
+        outcome.figures[f"sim_speedup_{n}"] = _round(node.get("speedup"))
+        outcome.figures[f"bluesky_speedup_{n}"] = _round(bluesky["speedup"])
+        outcome.figures[f"bluesky_ratio_{n}"] = _round(
+            _ratio(node.get("speedup"), bluesky["speedup"]), 3
+        )
+        outcome.figures[f"bluesky_core_ratio_{n}"] = _round(
+            _ratio(outcome.details["core"].get(str(n), {}).get("speedup"), bluesky["speedup"]), 3
+        )
+        rss = node.get("peak_rss_mb") if node.get("status") == "ok" else None
+        outcome.figures[f"sim_peak_rss_{n}_mb"] = _round(rss)
+        outcome.figures[f"bluesky_peak_rss_{n}_mb"] = _round(bluesky.get("peak_rss_mb"))
     rss = [
         node["peak_rss_mb"]
         for node in nodes.values()
@@ -1007,67 +1090,59 @@ def _measure_nodes(
     outcome.figures["peak_rss_mb"] = _round(max(rss)) if rss else None
     if reason:
         outcome.figures["sim_speedup_reason"] = reason
+    if python is None:
+        outcome.figures["bluesky_reason"] = bluesky_reason
+    diagnosed = _diagnostic_count(scenarios)
     if (
-        nodes.get(str(largest), {}).get("status") == "ok"
+        nodes.get(str(diagnosed), {}).get("status") == "ok"
         and env.get("OPENBLAS_NUM_THREADS") != "1"
         and not args.no_diagnostics
     ):
         print(
-            f"[bench_sim] simulator node, {largest} aircraft, OPENBLAS_NUM_THREADS=1 ...",
+            f"[bench_sim] simulator node, {diagnosed} aircraft, OPENBLAS_NUM_THREADS=1 ...",
             flush=True,
         )
         node = measure_node(
             settings,
-            scenarios[largest],
-            count=largest,
+            scenarios[diagnosed],
+            count=diagnosed,
             expected_sim_s=duration,
             workdir=workdir,
             env=_child_env(1),
-            tag=f"{largest}_blas1",
+            tag=f"{diagnosed}_blas1",
         )
-        outcome.details[f"node_{largest}_blas1"] = node
-        outcome.figures[f"sim_speedup_{largest}_blas1"] = _round(node["speedup"])
+        outcome.details[f"node_{diagnosed}_blas1"] = node
+        outcome.figures[f"sim_speedup_{diagnosed}_blas1"] = _round(node["speedup"])
 
 
-def _measure_bluesky(
-    args: argparse.Namespace, flights: Sequence[Flight], workdir: pathlib.Path, outcome: Outcome
-) -> None:
-    """bluesky_speedup_N and the ratios for the largest count, or null with a reason."""
-    n = len(flights)
-    if args.skip_bluesky:
-        bluesky: dict[str, Any] = {"speedup": None, "reason": "skipped (--skip-bluesky)"}
-    else:
-        print(f"[bench_sim] BlueSky, {n} aircraft ({args.bluesky_python}) ...", flush=True)
-        bluesky = measure_bluesky(
-            flights,
-            python=args.bluesky_python,
-            duration=args.duration_min * MINUTE,
-            physics_step=args.physics_step,
-            timeout_s=args.bluesky_timeout,
-            workdir=workdir,
-            bluesky_workdir=args.bluesky_workdir,
-        )
-    outcome.details["bluesky"] = bluesky
-    outcome.figures[f"bluesky_speedup_{n}"] = _round(bluesky["speedup"])
-    outcome.figures[f"bluesky_ratio_{n}"] = _round(
-        _ratio(outcome.figures.get(f"sim_speedup_{n}"), bluesky["speedup"]), 3
-    )
-    outcome.figures[f"bluesky_core_ratio_{n}"] = _round(
-        _ratio(outcome.details["core"].get(str(n), {}).get("speedup"), bluesky["speedup"]), 3
-    )
-    if bluesky["speedup"] is None:
-        outcome.figures["bluesky_reason"] = bluesky["reason"]
+#: The issue's goals: (figure, at least, what it says).
+GOALS = (
+    ("bluesky_ratio_200", 1.5, "simulator node at least 1.5x BlueSky's speed, 200 aircraft"),
+    ("bluesky_ratio_1000", 1.5, "simulator node at least 1.5x BlueSky's speed, 1,000 aircraft"),
+    ("sim_speedup_1000", 50.0, "simulator node at least 50x real time, 1,000 aircraft"),
+    ("sim_speedup_5000", 10.0, "simulator node at least 10x real time, 5,000 aircraft"),
+    (f"sim_speedup_{GOAL_AIRCRAFT}", GOAL_SPEEDUP, "simulator node at least 100x, 200 aircraft"),
+)
+
+
+def _goals(figures: dict[str, Any], physics_step: float) -> list[dict[str, Any]]:
+    """Each goal with its figure and whether it is met (None: not measured, or another step)."""
+    goals = []
+    for key, least, what in GOALS:
+        value = figures.get(key)
+        met = None if value is None or physics_step != 1.0 else value >= least
+        goals.append({"figure": key, "at_least": least, "value": value, "met": met, "goal": what})
+    return goals
 
 
 def _ordered_figures(figures: dict[str, Any], counts: Sequence[int]) -> dict[str, Any]:
     """The headline keys first (the issue's), then the core figures, diagnostics and reasons."""
-    largest = counts[-1]
-    order = [f"sim_speedup_{n}" for n in counts] + [
-        "peak_rss_mb",
-        f"bluesky_speedup_{largest}",
-        f"bluesky_ratio_{largest}",
-    ]
-    order += [f"core_speedup_{n}" for n in counts] + [f"bluesky_core_ratio_{largest}"]
+    order = [key for key, _, _ in GOALS]
+    for n in counts:
+        order += [f"sim_speedup_{n}", f"bluesky_speedup_{n}", f"bluesky_ratio_{n}"]
+    order += [f"sim_peak_rss_{n}_mb" for n in counts] + ["peak_rss_mb"]
+    order += [f"core_speedup_{n}" for n in counts]
+    order += [f"bluesky_core_ratio_{n}" for n in counts]
     ordered = {key: figures[key] for key in order if key in figures}
     ordered.update((key, value) for key, value in figures.items() if key not in ordered)
     return ordered
@@ -1088,23 +1163,13 @@ def run_benchmark(args: argparse.Namespace) -> int:
     }
     outcome = Outcome(figures={}, details={}, failures=[])
     _measure_cores(args, scenarios, env, scratch, outcome)
-    _measure_nodes(args, scenarios, env, scratch, outcome)
-    _measure_bluesky(args, flights[counts[-1]], scratch, outcome)
+    _measure_nodes(args, scenarios, flights, env, scratch, outcome)
 
     info["load_average_at_end"] = load_average()
     info["other_processes"] = contention.report()
-    goal_figure = outcome.figures.get(f"sim_speedup_{GOAL_AIRCRAFT}")
     report = {
         **_ordered_figures(outcome.figures, counts),
-        "goal": {
-            "aircraft": GOAL_AIRCRAFT,
-            "physics_step_s": 1.0,
-            "required_speedup": GOAL_SPEEDUP,
-            "figure": f"sim_speedup_{GOAL_AIRCRAFT}",
-            "met": None
-            if goal_figure is None or args.physics_step != 1.0
-            else goal_figure >= GOAL_SPEEDUP,
-        },
+        "goals": _goals(outcome.figures, args.physics_step),
         "machine": info,
         "method": _method(args, duration),
         "scenario": _scenario_summary(scenarios[counts[-1]], duration, counts),
@@ -1114,7 +1179,7 @@ def run_benchmark(args: argparse.Namespace) -> int:
     if warnings:
         report["warnings"] = warnings
     print()
-    print(format_table(_table_rows(report, counts, counts[-1])))
+    print(format_table(_table_rows(report, counts)))
     for warning in warnings:
         print(f"WARNING: {warning}")
     node_runs = dict(outcome.details["node"])
@@ -1168,33 +1233,30 @@ def _method(args: argparse.Namespace, duration: float) -> dict[str, str]:
         "sim_speedup": (
             f"the simulator node ({args.node_executable}) run by scripts/with_env.sh with "
             f"real_time_factor 0, physics_step {args.physics_step} s, publish_rate "
-            f"{args.publish_rate} Hz, "
-            "stop_at_end true; timed from the benchmark process over the /clock messages it "
-            "received "
-            "(first to last, so start-up and shut-down are excluded; best-effort subscriptions "
-            "to /clock "
-            "and /aircraft_states), the node's 'finished: simulated S s in W s wall' line as "
-            "cross-check "
-            f"and fallback ('speedup_source' tells which); one run per aircraft count"
+            f"{args.publish_rate} Hz, stop_at_end true; timed from the benchmark process over "
+            "the /clock messages it received (first to last, so start-up and shut-down are "
+            "excluded; best-effort raw subscriptions to /clock and /aircraft_states, read "
+            "without message objects), the node's 'finished: simulated S s in W s wall' line "
+            "as cross-check and fallback ('speedup_source' tells which); one run per aircraft "
+            "count"
         ),
-        "peak_rss_mb": (
+        "sim_peak_rss_mb": (
             "peak resident set size of the node process [MiB = 2^20 bytes], ru_maxrss of the "
-            "rusage "
-            "os.wait4 returns for it (it includes the environment set-up helpers the wrapper "
-            "script "
-            "waited for, which are far smaller); largest over the aircraft counts"
+            "rusage os.wait4 returns for it (it includes the environment set-up helpers the "
+            "wrapper script waited for, which are far smaller); peak_rss_mb is the largest "
+            "over the aircraft counts"
         ),
         "core_speedup": (
             f"engine.Simulation.step() in a loop to the scenario's end ({duration:.0f} s), in a "
-            f"worker process, construction not timed, median (low) of {args.core_repeats} runs; "
-            "no ROS, "
-            f"no message conversion, no snapshot"
+            f"worker process, construction not timed, median (low) of {args.core_repeats} runs "
+            f"up to {SECTOR_AIRCRAFT} aircraft, one run above; no ROS, no message conversion"
         ),
         "bluesky": (
-            "the same aircraft in BlueSky (bluesky-simulator) run headless and detached, stepped "
-            "with "
-            "bluesky.sim.step(); ratio = sim_speedup / bluesky_speedup (bluesky_core_ratio uses "
-            "core_speedup)"
+            "the same aircraft in BlueSky (bluesky-simulator 1.1.1 in its own virtual "
+            "environment, benchmarks/_bluesky.py) run headless and detached, stepped with "
+            "bluesky.sim.step(), each count right after the node's run of it so that both see "
+            "about the same load; ratio = sim_speedup / bluesky_speedup (bluesky_core_ratio "
+            "uses core_speedup)"
         ),
         "blas": "OPENBLAS_NUM_THREADS of the core workers and the node: "
         + (
@@ -1211,8 +1273,10 @@ def _scenario_summary(
     return {
         "aircraft_counts": list(counts),
         "simulated_s": duration,
-        "sector_km": SECTOR_SIZE / KILOMETRE,
-        "domain_half_width_km": round(domain_half_width(duration) / KILOMETRE, 1),
+        "sector_km": {str(n): round(sector_size(n) / KILOMETRE, 1) for n in counts},
+        "domain_half_width_km": {
+            str(n): round(domain_half_width(duration, n) / KILOMETRE, 1) for n in counts
+        },
         "speed_kt": [SPEED_RANGE[0] / KNOT, SPEED_RANGE[1] / KNOT],
         "flight_levels": [FLIGHT_LEVELS[0], FLIGHT_LEVELS[-1]],
         "types": [t for t, _ in TYPE_MIX],
@@ -1229,9 +1293,7 @@ def _scenario_summary(
     }
 
 
-def _table_rows(
-    report: dict[str, Any], counts: Sequence[int], largest: int
-) -> list[tuple[str, str, str]]:
+def _table_rows(report: dict[str, Any], counts: Sequence[int]) -> list[tuple[str, str, str]]:
     def show(value: Any, unit: str = "x") -> str:
         return "null" if value is None else f"{value:,.1f} {unit}".rstrip()
 
@@ -1244,20 +1306,14 @@ def _table_rows(
             spread = ", ".join(f"{run['speedup']:.0f}" for run in core["runs"])
             note = (
                 f"core only, median of {len(core['runs'])} runs ({spread}), {median['steps']} "
-                "steps, "
-                f"{median['mean_step_ms']:.3f} ms/step"
+                f"steps, {median['mean_step_ms']:.3f} ms/step"
             )
         else:
             note = core.get("error", "").splitlines()[0]
         rows.append((f"core_speedup_{n}", show(report[f"core_speedup_{n}"]), note))
-    if f"core_speedup_{largest}_blas1" in report:
-        rows.append(
-            (
-                f"core_speedup_{largest}_blas1",
-                show(report[f"core_speedup_{largest}_blas1"]),
-                "core only, OPENBLAS_NUM_THREADS=1 (diagnostic)",
-            )
-        )
+    for key in report:
+        if key.startswith("core_speedup_") and key.endswith("_blas1"):
+            rows.append((key, show(report[key]), "core only, OPENBLAS_NUM_THREADS=1"))
     for n in counts:
         node = details["node"].get(str(n), {"status": "skipped", "reason": "--skip-node"})
         if node["status"] == "ok":
@@ -1269,38 +1325,31 @@ def _table_rows(
         else:
             note = f"node {node['status']}: {node['reason'].splitlines()[0]}"
         rows.append((f"sim_speedup_{n}", show(report[f"sim_speedup_{n}"]), note))
-    if f"sim_speedup_{largest}_blas1" in report:
+        bluesky = details["bluesky"][str(n)]
+        note = (
+            f"BlueSky {bluesky['version']}, {bluesky['aircraft']} aircraft, "
+            f"{bluesky['simdt_s']} s step, right after the node"
+            if bluesky.get("speedup")
+            else bluesky["reason"].splitlines()[0]
+        )
+        rows.append((f"bluesky_speedup_{n}", show(report[f"bluesky_speedup_{n}"]), note))
+        rows.append(
+            (f"bluesky_ratio_{n}", show(report[f"bluesky_ratio_{n}"], ""), "node / BlueSky")
+        )
         rows.append(
             (
-                f"sim_speedup_{largest}_blas1",
-                show(report[f"sim_speedup_{largest}_blas1"]),
-                "node, OPENBLAS_NUM_THREADS=1 (diagnostic)",
+                f"sim_peak_rss_{n}_mb",
+                show(report[f"sim_peak_rss_{n}_mb"], "MiB"),
+                "node process peak RSS (wait4 rusage); BlueSky's "
+                + show(report.get(f"bluesky_peak_rss_{n}_mb"), "MiB"),
             )
         )
-    rows.append(
-        ("peak_rss_mb", show(report["peak_rss_mb"], "MiB"), "node process peak RSS (wait4 rusage)")
-    )
-    bluesky = details["bluesky"]
-    note = (
-        f"BlueSky {bluesky['version']}, {bluesky['aircraft']} aircraft, {bluesky['simdt_s']} s "
-        "step"
-        if bluesky.get("speedup")
-        else bluesky["reason"].splitlines()[0]
-    )
-    rows.append((f"bluesky_speedup_{largest}", show(report[f"bluesky_speedup_{largest}"]), note))
-    rows.append(
-        (f"bluesky_ratio_{largest}", show(report[f"bluesky_ratio_{largest}"], ""), "sim / BlueSky")
-    )
-    rows.append(
-        (
-            f"bluesky_core_ratio_{largest}",
-            show(report[f"bluesky_core_ratio_{largest}"], ""),
-            "core / BlueSky",
-        )
-    )
-    goal = report["goal"]
-    verdict = {True: "met", False: "NOT met", None: "not measured"}[goal["met"]]
-    rows.append(("goal", verdict, f"{goal['figure']} >= {goal['required_speedup']:.0f}x"))
+    for key in report:
+        if key.startswith("sim_speedup_") and key.endswith("_blas1"):
+            rows.append((key, show(report[key]), "node, OPENBLAS_NUM_THREADS=1"))
+    for goal in report["goals"]:
+        verdict = {True: "met", False: "NOT met", None: "not measured"}[goal["met"]]
+        rows.append(("goal", verdict, f"{goal['figure']} >= {goal['at_least']:g}"))
     return rows
 
 
@@ -1313,7 +1362,7 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         "--out", type=pathlib.Path, help="JSON file to write (its folder is created)"
     )
     parser.add_argument(
-        "--aircraft", type=int, nargs="+", default=[50, 200], help="aircraft counts"
+        "--aircraft", type=int, nargs="+", default=[200, 1000, 5000], help="aircraft counts"
     )
     parser.add_argument(
         "--duration-min", type=float, default=30.0, help="simulated time of every run [min]"
@@ -1339,7 +1388,7 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         help="the simulator node",
     )
     parser.add_argument(
-        "--node-timeout", type=float, default=300.0, help="wall-time limit of one node run [s]"
+        "--node-timeout", type=float, default=1200.0, help="wall-time limit of one node run [s]"
     )
     parser.add_argument(
         "--domain-id",
@@ -1364,7 +1413,7 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     parser.add_argument(
         "--no-diagnostics",
         action="store_true",
-        help="skip the OPENBLAS_NUM_THREADS=1 runs of the core and the node (largest count)",
+        help="skip the OPENBLAS_NUM_THREADS=1 runs of the core and the node (200 aircraft)",
     )
     parser.add_argument(
         "--profile",
@@ -1377,8 +1426,20 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     )
     parser.add_argument(
         "--bluesky-python",
-        default=os.environ.get("ATM_BENCH_BLUESKY_PYTHON", sys.executable),
-        help="interpreter that has bluesky-simulator ($ATM_BENCH_BLUESKY_PYTHON, else this one)",
+        default=os.environ.get("ATM_BENCH_BLUESKY_PYTHON"),
+        help="interpreter that has bluesky-simulator ($ATM_BENCH_BLUESKY_PYTHON; default: "
+        "BlueSky 1.1.1's own venv, see benchmarks/_bluesky.py)",
+    )
+    parser.add_argument(
+        "--no-bluesky-venv",
+        action="store_true",
+        help="do not create BlueSky's venv when it is missing (its figures are then null)",
+    )
+    parser.add_argument(
+        "--bluesky-max",
+        type=int,
+        default=1_000_000,
+        help="largest aircraft count flown in BlueSky too",
     )
     parser.add_argument(
         "--bluesky-workdir",

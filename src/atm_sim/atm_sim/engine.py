@@ -53,12 +53,12 @@ import numpy as np
 from atm_common.aircraft import AircraftSnapshot, Command, CommandType, FlightMode
 from atm_common.airspace import LANDING_SPEED, REPRESENTATIVE_TYPE, ArrivalSpec, WakeCategory
 from atm_common.flight_plan import FlightPlan, arrival_flight_plan, en_route_flight_plan
-from atm_common.scenario import EnRouteSpec, Scenario, exit_waypoint
+from atm_common.scenario import ArrivalSpecs, EnRouteSpec, Scenario, exit_waypoint
 from atm_common.units import wrap_angle
 from atm_common.weather import StormCell, StormTruth
-from atm_common.wind import sample_correlated_wind
 
 from .performance import FuelModel
+from .wind_sampling import CorrelatedWindSampler
 
 GLIDE_SLOPE = math.radians(3.0)
 FUEL_PERIOD = 60.0  # [s] fuel is burnt in steps of this length (mass changes slowly)
@@ -158,6 +158,7 @@ class Simulation:
         self.steps = 0
         self._rng = np.random.default_rng([seed, 0x51A])
         self._fuel = FuelModel()
+        self._wind_sampler = CorrelatedWindSampler()
         self.events: list[str] = []
         self.landings: list[LandingRecord] = []
         self.commands_accepted = 0
@@ -191,6 +192,13 @@ class Simulation:
         self.heading_captured = np.zeros(0, dtype=bool)
         # the next step's turn reaches the commanded heading
         self._capturing = np.zeros(0, dtype=bool)
+        # What a state record says besides numbers (callsign, type, remaining route) changes
+        # when labels_version does: each change takes the next value of one counter, so that a
+        # (callsign, version) names one set of labels. fleet_version changes whenever aircraft
+        # join or leave the en-route fleet (its order changes then).
+        self.labels_version = np.zeros(0, dtype=np.int64)
+        self._labels_counter = 0
+        self.fleet_version = 0
         # Flight plans of the en-route aircraft, active and pending, by callsign.
         self._plans: dict[str, FlightPlan] = {
             spec.callsign: self._en_route_plan(spec) for spec in scenario.en_route
@@ -246,7 +254,7 @@ class Simulation:
         if self._disturbance is not None:
             self.stochastic_wind, self.turn_noise = self._injected_disturbance()
             return
-        self.stochastic_wind = sample_correlated_wind(
+        self.stochastic_wind = self._wind_sampler.sample(
             self.position[:, :2], wind.sigma, wind.beta, self._rng
         )
         self.turn_noise = self.scenario.turn_rate_noise_std * self._rng.standard_normal(
@@ -256,6 +264,8 @@ class Simulation:
     def _injected_disturbance(self) -> tuple[np.ndarray, np.ndarray]:
         """The injected disturbance now, checked: ((n, 2) [m/s], (n,) [rad/s]), finite."""
         n = len(self.callsigns)
+        if self._disturbance is None:
+            raise RuntimeError("no disturbance was injected")
         wind, noise = self._disturbance.sample(
             self.time, list(self.callsigns), self.position[:, :2].copy()
         )
@@ -340,7 +350,7 @@ class Simulation:
             np.abs(self.target_altitude[climbing] - self.position[climbing, 2]) < 1e-6
         ]
         self.target_altitude[reached] = np.nan
-        self.heading = wrap_angle(self.heading + dt * (self.turn_rate + self.turn_noise))
+        self.heading = _wrapped(self.heading + dt * (self.turn_rate + self.turn_noise))
         self.heading_captured |= self._capturing & ~np.isnan(self.target_heading)
         lnav = np.flatnonzero(self.on_route)
         if lnav.size:
@@ -405,7 +415,7 @@ class Simulation:
         )
         track = np.arctan2(unit[:, 1], unit[:, 0]) - intercept
         across_wind = -wind[:, 0] * np.sin(track) + wind[:, 1] * np.cos(track)
-        return wrap_angle(track - np.arcsin(np.clip(across_wind / airspeed, -1.0, 1.0)))
+        return _wrapped(track - np.arcsin(np.clip(across_wind / airspeed, -1.0, 1.0)))
 
     def _sequence_waypoints(self, index: np.ndarray, ground_speed: np.ndarray) -> None:
         """Sequence the waypoints that the LNAV aircraft ``index`` (k,) have reached (fly-by, see
@@ -438,6 +448,12 @@ class Simulation:
         else:
             self.next_waypoint[i] = len(route)
             self.course_change[i] = 0.0
+            self._relabel(i)
+
+    def _relabel(self, i: int) -> None:
+        """The labels of en-route aircraft ``i`` (its remaining route) changed."""
+        self._labels_counter += 1
+        self.labels_version[i] = self._labels_counter
 
     def _set_leg(self, i: int, start: np.ndarray, to: int) -> None:
         """Aircraft ``i`` flies from ``start`` (2,) [m] to waypoint ``to`` of its route.
@@ -450,6 +466,7 @@ class Simulation:
         while to < len(route) and np.linalg.norm(route[to][1][:2] - start) < MIN_LEG_LENGTH:
             start = route[to][1][:2].copy()
             to += 1
+        self._relabel(i)
         if to >= len(route):
             direction = np.array([math.cos(self.heading[i]), math.sin(self.heading[i])])
             self.leg_start[i], self.leg_end[i] = start - 1000.0 * direction, start
@@ -480,8 +497,10 @@ class Simulation:
         ).astype(int)
 
     def _fly_arrivals(self, dt: float) -> None:
-        graph = self.scenario.arrivals.graph if self.scenario.arrivals else None
-        holding_time = self.scenario.arrivals.holding_time if self.scenario.arrivals else 0.0
+        if not self.arrivals:
+            return
+        specs = self._arrival_specs()
+        graph, holding_time = specs.graph, specs.holding_time
         for arrival in self.arrivals:
             remaining = dt
             while remaining > 1e-12 and arrival.landed_time is None:
@@ -518,7 +537,7 @@ class Simulation:
 
     def _enter_node(self, arrival: Arrival, leg: int, holding_time: float) -> None:
         """Start edge ``leg`` of the route: fly pending holds at its first node, set its speed."""
-        graph = self.scenario.arrivals.graph
+        graph = self._arrival_specs().graph
         arrival.leg = leg
         arrival.progress = 0.0
         node = arrival.route[leg]
@@ -558,11 +577,10 @@ class Simulation:
     def _new_arrival(self, spec: ArrivalSpec) -> Arrival:
         """An arrival at its entry fix: default route and runway, nominal speed, holds not yet
         assigned."""
-        specs = self.scenario.arrivals
-        runway_node = specs.graph.runway_node_of(specs.default_runway)
+        specs = self._arrival_specs()
         arrival = Arrival(
             spec=spec,
-            route=specs.graph.shortest_route(spec.entry_node, runway_node),
+            route=self._default_route(spec.entry_node),
             runway=specs.default_runway,
             mass=self._fuel.initial_mass(spec.icao_type, spec.wake_category, landing=True),
         )
@@ -596,6 +614,8 @@ class Simulation:
         self.course_change = np.append(self.course_change, 0.0)
         self.heading_captured = np.append(self.heading_captured, False)
         self._capturing = np.append(self._capturing, False)
+        self.labels_version = np.append(self.labels_version, 0)
+        self.fleet_version += 1
         self._set_leg(len(self.callsigns) - 1, spec.position[:2], 0)
         self.events.append(f"{spec.callsign} ({spec.icao_type}) appeared")
 
@@ -628,6 +648,7 @@ class Simulation:
                 self.flight_plan_version += 1
 
     def _keep_en_route(self, keep: np.ndarray) -> None:
+        self.fleet_version += 1
         self.callsigns = [c for c, k in zip(self.callsigns, keep) if k]
         self.icao_types = [t for t, k in zip(self.icao_types, keep) if k]
         for name in (
@@ -651,6 +672,7 @@ class Simulation:
             "course_change",
             "heading_captured",
             "_capturing",
+            "labels_version",
         ):
             setattr(self, name, getattr(self, name)[keep])
 
@@ -767,7 +789,7 @@ class Simulation:
             self.flight_plan_version += 1
 
     def _obey_arrival(self, arrival: Arrival, command: Command) -> None:
-        specs = self.scenario.arrivals
+        specs = self._arrival_specs()
         graph = specs.graph
         envelope = self.scenario.envelope
         kind = command.command_type
@@ -904,11 +926,47 @@ class Simulation:
                 passed,
             ) in columns
         ]
-        snapshots.extend(self._arrival_snapshot(a) for a in self.arrivals)
+        snapshots.extend(self.arrival_snapshots())
         return snapshots
 
+    def arrival_snapshots(self) -> list[AircraftSnapshot]:
+        """Every arrival now (landed ones included once), as in :meth:`snapshot`."""
+        return [self._arrival_snapshot(a) for a in self.arrivals]
+
+    def en_route_numbers(self) -> np.ndarray:
+        """What changes every step of the en-route aircraft, as :meth:`snapshot` gives it.
+
+        Returns:
+            (n, 11), the order of atm_msgs/AircraftState's float64 fields from ``position``
+            to ``mass``: position (3) [m], true airspeed [m/s], ground velocity (3) [m/s],
+            heading [rad], turn rate [rad/s], flight-path angle [rad], mass [kg]. The flight
+            modes are ``mode``.
+        """
+        numbers = np.empty((len(self.callsigns), 11))
+        numbers[:, 0:3] = self.position
+        numbers[:, 3] = self.airspeed
+        numbers[:, 4:6] = self._ground_velocity()
+        numbers[:, 6] = self.vertical_speed
+        numbers[:, 7] = self.heading
+        numbers[:, 8] = self.turn_rate
+        numbers[:, 9] = np.arctan2(self.vertical_speed, self.airspeed)
+        numbers[:, 10] = self.mass
+        return numbers
+
+    def en_route_labels(self, index: int) -> tuple[str, int, str, tuple[str, ...]]:
+        """(callsign, wake category, ICAO type, remaining route) of en-route aircraft ``index``,
+        as :meth:`snapshot` gives them (they change when ``labels_version[index]`` does)."""
+        callsign = self.callsigns[index]
+        passed = int(self.next_waypoint[index])
+        return (
+            callsign,
+            int(self.wake[index]),
+            self.icao_types[index],
+            self._plans[callsign].route_names[passed:],
+        )
+
     def _arrival_snapshot(self, arrival: Arrival) -> AircraftSnapshot:
-        specs = self.scenario.arrivals
+        specs = self._arrival_specs()
         graph = specs.graph
         start, end = arrival.route[arrival.leg], arrival.route[arrival.leg + 1]
         a, b = graph.positions[start], graph.positions[end]
@@ -926,7 +984,7 @@ class Simulation:
             angle = 2 * math.pi * arrival.hold_elapsed / specs.holding_time
             right = np.array([direction[1], -direction[0]])
             position = a + radius * (right * (1 - math.cos(angle)) + direction * math.sin(angle))
-            heading = wrap_angle(heading - angle)
+            heading = float(wrap_angle(heading - angle))
             velocity = speed * np.array([math.cos(heading), math.sin(heading)])
             mode = FlightMode.HOLDING
         else:
@@ -974,7 +1032,7 @@ class Simulation:
         return plans
 
     def _arrival_plan(self, arrival: Arrival) -> FlightPlan:
-        specs = self.scenario.arrivals
+        specs = self._arrival_specs()
         return arrival_flight_plan(
             arrival.spec,
             arrival.route,
@@ -987,11 +1045,9 @@ class Simulation:
     def _default_arrival_plan(self, spec: ArrivalSpec) -> FlightPlan:
         """The plan of an arrival that has had no command yet: shortest route to the default
         runway."""
-        specs = self.scenario.arrivals
+        specs = self._arrival_specs()
         if spec.entry_node not in self._default_routes:
-            self._default_routes[spec.entry_node] = specs.graph.shortest_route(
-                spec.entry_node, specs.graph.runway_node_of(specs.default_runway)
-            )
+            self._default_routes[spec.entry_node] = self._default_route(spec.entry_node)
         return arrival_flight_plan(
             spec,
             self._default_routes[spec.entry_node],
@@ -1000,6 +1056,26 @@ class Simulation:
             specs.entry_altitude,
             GLIDE_SLOPE,
         )
+
+    def _arrival_specs(self) -> ArrivalSpecs:
+        """The scenario's arrivals (only asked for when there are arrivals)."""
+        specs = self.scenario.arrivals
+        if specs is None:
+            raise RuntimeError(f"scenario {self.scenario.name!r} has no arrivals")
+        return specs
+
+    def _default_route(self, entry_node: str) -> list[str]:
+        """Shortest graph route from ``entry_node`` to the default runway's node."""
+        specs = self._arrival_specs()
+        runway_node = specs.graph.runway_node_of(specs.default_runway)
+        route = (
+            specs.graph.shortest_route(entry_node, runway_node)
+            if runway_node is not None
+            else None
+        )
+        if route is None:
+            raise RuntimeError(f"no route from {entry_node} to runway {specs.default_runway}")
+        return route
 
     def true_cells(self) -> list[StormCell]:
         return self.storms.cells()
@@ -1029,10 +1105,15 @@ def _heading_loop(
         (turn rate (k,) [rad/s] that reaches the commanded heading in one step where the rate
         limit allows, whether it does (k,) bool).
     """
-    error = wrap_angle(commanded - heading)
+    error = _wrapped(commanded - heading)
     error = np.where(np.abs(error) < 1e-12, 0.0, error)
     arriving = np.abs(error) <= max_rate * dt
     return np.where(arriving, error / dt, np.sign(error) * max_rate), arriving
+
+
+def _wrapped(angle: np.ndarray) -> np.ndarray:
+    """Angles [rad] (k,) wrapped into (-pi, pi] (:func:`wrap_angle` on arrays)."""
+    return np.asarray(wrap_angle(angle), dtype=float)
 
 
 def _ground_speed_along(unit: np.ndarray, airspeed: np.ndarray, wind: np.ndarray) -> np.ndarray:

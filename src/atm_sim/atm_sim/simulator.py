@@ -17,6 +17,7 @@ loop faster than real time that a busy machine cannot break).
 from __future__ import annotations
 
 import math
+import struct
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -45,6 +46,7 @@ from atm_common.scenario import (
     load_scenario,
     resolve_scenario,
 )
+from atm_common.state_codec import ENCAPSULATION_LE, rclpy_disagrees
 from atm_common.text import bounded
 from atm_common.units import format_clock
 from atm_msgs.msg import (
@@ -56,6 +58,7 @@ from atm_msgs.msg import (
 )
 
 from .engine import CommandRejected, Simulation
+from .state_stream import StateStream
 
 TICK_PERIOD = 0.01  # wall seconds between pacing ticks
 TICK_BUDGET = 0.05  # most wall seconds of stepping per tick
@@ -186,6 +189,11 @@ class SimulatorNode(Node):
         self.create_subscription(AircraftCommand, "aircraft_commands", self._on_command, COMMANDS)
 
         self.states = conversions.StateArrayBuilder(frame)
+        # States and clock go out serialized (StateStream, _clock_bytes), each checked once
+        # against rclpy's reading of the same message; message objects if that check fails.
+        self._stream: StateStream | None = StateStream(self.sim, frame)
+        self._stream_checked = False
+        self._raw_clock: bool | None = None  # None: not checked yet
         self.forecast_id = 0
         self._flight_plan_version = -1  # the version last published on /flight_plans
         self.done = False
@@ -264,8 +272,8 @@ class SimulatorNode(Node):
         if self.hold or self._at_hold_time():
             if started - self._last_hold_publication >= HOLD_PERIOD:
                 self._last_hold_publication = started
-                self.clock_pub.publish(ClockMessage(clock=conversions.to_time(self.sim.time)))
-                self.states_pub.publish(self.states.build(self.sim.snapshot(), self.sim.time))
+                self._publish_clock()
+                self._publish_states()
             self._anchor()
             return
         if self.real_time_factor > 0:
@@ -279,7 +287,7 @@ class SimulatorNode(Node):
             and self.context.ok()
         ):
             self.sim.step()
-            self.clock_pub.publish(ClockMessage(clock=conversions.to_time(self.sim.time)))
+            self._publish_clock()
             self._publish_due()
             if time.monotonic() - started > TICK_BUDGET:
                 break
@@ -306,7 +314,7 @@ class SimulatorNode(Node):
             self.get_logger().info(f"{format_clock(now)} {event}")
         self._publish_flight_plans_if_changed()
         if now >= self._next["states"] - 1e-9:
-            self.states_pub.publish(self.states.build(self.sim.snapshot(), now))
+            self._publish_states()
             self.sim.remove_landed()
             self._next["states"] = now + 1.0 / self.publish_rate
         if now >= self._next["wind"] - 1e-9:
@@ -334,6 +342,47 @@ class SimulatorNode(Node):
         if now >= self._next["progress"] - 1e-9:
             self._log_progress()
             self._next["progress"] = now + self.progress_period
+
+    def _publish_clock(self) -> None:
+        """/clock at the present sim time (12 serialized bytes; a message object until checked
+        or if rclpy reads them otherwise)."""
+        seconds = self.sim.time
+        if self._raw_clock is False:
+            self.clock_pub.publish(ClockMessage(clock=conversions.to_time(seconds)))
+            return
+        raw = _clock_bytes(seconds)
+        if self._raw_clock is None:
+            from rclpy.serialization import deserialize_message
+
+            expected = ClockMessage(clock=conversions.to_time(seconds))
+            try:
+                self._raw_clock = deserialize_message(raw, ClockMessage) == expected
+            except Exception:  # noqa: BLE001 - rclpy raises its own types from C
+                self._raw_clock = False
+            if not self._raw_clock:
+                self.get_logger().warning("serialized /clock not read back alike: messages used")
+                self.clock_pub.publish(expected)
+                return
+        self.clock_pub.publish(raw)
+
+    def _publish_states(self) -> None:
+        """/aircraft_states now: serialized by the state stream (its first message with aircraft
+        checked against rclpy's reading), else built as message objects."""
+        if self._stream is not None:
+            raw = self._stream.serialized()
+            if not self._stream_checked and (self.sim.callsigns or self.sim.arrivals):
+                self._stream_checked = True
+                why = rclpy_disagrees(raw, self.states.build(self.sim.snapshot(), self.sim.time))
+                if why is not None:
+                    self.get_logger().warning(
+                        f"serialized aircraft states not read back alike ({why}): message "
+                        "objects used"
+                    )
+                    self._stream = None
+            if self._stream is not None:
+                self.states_pub.publish(raw)
+                return
+        self.states_pub.publish(self.states.build(self.sim.snapshot(), self.sim.time))
 
     def _publish_flight_plans_if_changed(self) -> None:
         """Publish /flight_plans when the simulation's plans changed since the last publication."""
@@ -433,6 +482,12 @@ class SimulatorNode(Node):
         self.diagnostics_pub.publish(
             node_diagnostics(self, "atm_sim", level, message, values, stamp)
         )
+
+
+def _clock_bytes(seconds: float) -> bytes:
+    """rosgraph_msgs/Clock at ``seconds`` [s], serialized (little-endian CDR)."""
+    stamp = conversions.to_time(seconds)
+    return ENCAPSULATION_LE + struct.pack("<iI", stamp.sec, stamp.nanosec)
 
 
 def main(args: list[str] | None = None) -> None:
