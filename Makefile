@@ -52,3 +52,8 @@ bench: setup
 
 clean:
 	rm -rf build install log
+
+# docs/FIDELITY.md: every figure the thesis reports beside ours (benchmarks/fidelity.py).
+.PHONY: fidelity
+fidelity: setup
+	$(RUN) python benchmarks/fidelity.py
