@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import pathlib
 import sys
 import time
@@ -198,11 +199,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument(
         "--quick", action="store_true", help="the fast subset: 10 seeds, 2 runs each"
     )
+    parser.add_argument(
+        "--resume",
+        action="store_true",
+        help="go on from the seeds an interrupted run left in OUT's .partial.json",
+    )
     args = parser.parse_args(argv)
     seeds, runs = (10, 2) if args.quick else (args.seeds, args.sensitivity_runs)
     started = time.perf_counter()
     rows: list[dict[str, Any]] = []
-    for seed in range(seeds):
+    partial = args.out.with_suffix(".partial.json")
+    if args.resume and partial.exists():
+        rows = json.loads(partial.read_text())["seeds"][:seeds]
+        print(f"resuming after {len(rows)} seeds of {partial}", flush=True)
+    for seed in range(len(rows), seeds):
         rows.append(seed_row(seed, runs))
         print(
             {k: rows[-1].get(k) for k in ("seed", "best_switch_time", "final_edge_holds")},
