@@ -26,7 +26,6 @@ def solve_landing(problem: LandingProblem, stage2: Stage2Settings) -> LandingSch
         return solve_milp(problem, stage2.milp)
     if stage2.runway_assignment == "earliest":
         allowed_runways = problem.allowed_runways
-        assert allowed_runways is not None  # LandingProblem.__post_init__ fills it in
         if allowed_runways.sum(axis=1).max(initial=1) > 1:
             allowed = np.zeros_like(allowed_runways)
             allowed[np.arange(problem.size), first_come_first_served_runways(problem)] = True

@@ -458,7 +458,6 @@ class RecedingHorizonPlanner:
             )
         problem, schedule, nodes, note = best
         bound, gap = schedule.bound, schedule.gap
-        assert bound is not None and gap is not None  # LandingSchedule.__post_init__ sets both
         if note:
             notes.append(f"Problem 5.8: {note}")
         if not schedule.optimal:
