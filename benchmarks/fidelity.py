@@ -445,12 +445,19 @@ def ensemble_rows() -> list[Row]:
     summary = report["summary"]
     seeds = f"{summary['feasible_seeds']} feasible of {summary['seeds']} seeds"
 
+    def ordinal(value: float) -> str:
+        if not np.isfinite(value):
+            return "unknown"
+        n = int(round(value))
+        suffix = "th" if 10 <= n % 100 <= 20 else {1: "st", 2: "nd", 3: "rd"}.get(n % 10, "th")
+        return f"{n}{suffix}"
+
     def spread(key: str, clock: bool = False, unit: str = "") -> str:
         entry = summary[key]
-        show = (lambda v: format_clock(v)[:5]) if clock else (lambda v: f"{v:g}{unit}")
+        show = (lambda v: format_clock(v)[:5]) if clock else (lambda v: f"{v:.3g}{unit}")
         text = f"median {show(entry['median'])}, 10-90 % {show(entry['p10'])}-{show(entry['p90'])}"
         if "thesis_percentile" in entry:
-            text += f"; thesis at the {entry['thesis_percentile']:.0f}th percentile"
+            text += f"; thesis at the {ordinal(entry['thesis_percentile'])} percentile"
         return text
 
     seed0_rank = summary.get("seed_0_percentiles", {}).get("final_edge_holds", float("nan"))
@@ -472,7 +479,7 @@ def ensemble_rows() -> list[Row]:
             spread("final_edge_holds"),
             seeds,
             command,
-            f"seed 0 at the {seed0_rank:.0f}th percentile",
+            f"seed 0 at the {ordinal(seed0_rank)} percentile",
             "results",
         ),
         Row(
