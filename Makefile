@@ -11,7 +11,7 @@ STAMP_SAMPLES := .cache/samples/SHA256SUMS
 SOURCES := $(shell find src -type f -not -name '*.pyc' -not -path '*/__pycache__/*' 2>/dev/null)
 RUN := bash scripts/with_env.sh
 
-.PHONY: setup build test demo bench clean
+.PHONY: setup build lint test test-fast demo bench fidelity clean
 
 setup: $(STAMP_BUILD) $(STAMP_SAMPLES)
 
@@ -37,8 +37,20 @@ $(STAMP_SAMPLES): scripts/fetch_samples.py $(STAMP_VENV)
 
 build: $(STAMP_BUILD)
 
-test: setup
+# Python sources that ruff lints and formats, and the typed packages that mypy checks.
+LINT_PATHS := src tests benchmarks scripts
+TYPED_PACKAGES := $(foreach p,atm_common atm_sim atm_reach atm_trajectory atm_runway atm_bringup,src/$(p)/$(p))
+
+lint: setup
+	$(VENV)/bin/ruff check $(LINT_PATHS)
+	$(VENV)/bin/ruff format --check $(LINT_PATHS)
+	$(RUN) $(VENV)/bin/mypy --config-file mypy.ini $(TYPED_PACKAGES)
+
+test: setup lint
 	$(RUN) python -m pytest tests
+
+test-fast: setup
+	$(RUN) python -m pytest tests -m "unit and not slow"
 
 demo: setup
 	$(RUN) install/lib/atm_bringup/demo $(DEMO_ARGS)
@@ -54,6 +66,5 @@ clean:
 	rm -rf build install log
 
 # docs/FIDELITY.md: every figure the thesis reports beside ours (benchmarks/fidelity.py).
-.PHONY: fidelity
 fidelity: setup
 	$(RUN) python benchmarks/fidelity.py
