@@ -110,6 +110,24 @@ def candidate_pairs(
     return _both_orders(first[close], second[close])
 
 
+def _blocks(
+    altitudes: np.ndarray, block_size: int, vertical_separation: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """(starts, ends) of the blocks of aircraft sorted by ``altitudes``: at most ``block_size``
+    each, and a new block wherever the altitude steps up by ``vertical_separation`` or more
+    (aircraft on flight levels further apart than that then never share a block, and the
+    pairs of two blocks are either all close enough vertically or none)."""
+    size = max(1, int(block_size))
+    steps = np.flatnonzero(np.diff(altitudes) >= vertical_separation) + 1
+    groups = np.concatenate(([0], steps, [len(altitudes)]))
+    starts = np.concatenate(
+        [np.arange(start, end, size) for start, end in zip(groups[:-1], groups[1:])]
+        + [np.zeros(0, dtype=np.int64)]
+    ).astype(np.intp)
+    ends = np.append(starts[1:], len(altitudes)).astype(np.intp)[: len(starts)]
+    return starts, ends
+
+
 def _count_in_range(tree_a: cKDTree, tree_b: cKDTree, same: bool, horizontal_range: float) -> int:
     """Pairs of an aircraft of block a and one of block b closer than ``horizontal_range``
     horizontally (``same``: a is b, each unordered pair once); exact as the distances NumPy
@@ -132,6 +150,7 @@ def closest_pairs(
     vertical_separation: float,
     max_pairs: int,
     block_size: int = BLOCK_SIZE,
+    owned: np.ndarray | None = None,
 ) -> PairSelection:
     """The ordered pairs close enough to evaluate (as :func:`candidate_pairs`), at most
     ``max_pairs``.
@@ -154,18 +173,29 @@ def closest_pairs(
         vertical_separation: only pairs closer than this vertically [m].
         max_pairs: most ordered pairs returned (>= 0).
         block_size: aircraft per altitude block (>= 1).
+        owned: (n,) bool, the aircraft whose pairs as own ship are wanted (None: all); see
+            :func:`owned_pairs`.
 
     Returns:
         The chosen pairs, sorted by (own, intruder), and the count of ordered pairs in range.
     """
+    if owned is not None:
+        return owned_pairs(
+            positions,
+            altitudes,
+            horizontal_range,
+            vertical_separation,
+            max_pairs,
+            owned,
+            block_size,
+        )
     positions, altitudes, usable = _finite(positions, altitudes)
     capacity = max(0, int(max_pairs)) // 2  # unordered pairs kept
     if len(usable) < 2 or not (horizontal_range > 0.0 and vertical_separation > 0.0):
         return PairSelection(*_both_orders(np.zeros(0, np.intp), np.zeros(0, np.intp)), 0)
     order = usable[np.argsort(altitudes[usable], kind="stable")]
     xy, z = positions[order], altitudes[order]
-    starts = np.arange(0, len(order), max(1, int(block_size)))
-    ends = np.minimum(starts + max(1, int(block_size)), len(order))
+    starts, ends = _blocks(z, block_size, vertical_separation)
     trees = [cKDTree(xy[start:end]) for start, end in zip(starts, ends)]
     in_range = 0
     kept_first, kept_second, kept_distance = (
@@ -241,6 +271,97 @@ def closest_pairs(
                 bound = float(kept_distance.max())
     own, intruder = _both_orders(order[kept_first], order[kept_second])
     return PairSelection(own, intruder, 2 * in_range)
+
+
+def owned_pairs(
+    positions: np.ndarray,
+    altitudes: np.ndarray,
+    horizontal_range: float,
+    vertical_separation: float,
+    max_pairs: int,
+    owned: np.ndarray,
+    block_size: int = BLOCK_SIZE,
+) -> PairSelection:
+    """The ordered pairs close enough to evaluate whose own ship is ``owned``, at most
+    ``max_pairs`` (the closest horizontally; among pairs at one distance the first found).
+
+    The ordered-pair version of :func:`closest_pairs` for an instance that owns some of the
+    aircraft it sees (a region of the airspace, the others a margin around it): a pair of two
+    owned aircraft gives both orders, a pair of an owned and another aircraft only the order
+    with the owned one as own ship, a pair of two others none. Aircraft are compared block
+    by block as in :func:`closest_pairs` (memory of order ``block_size ** 2 + max_pairs``
+    pairs), every pair in range listed (no tree counts: ownership decides what counts).
+
+    Args:
+        owned: (n,) bool.
+        (the others as :func:`closest_pairs`)
+
+    Returns:
+        The chosen pairs sorted by (own, intruder); ``in_range`` counts the ordered pairs in
+        range that have an owned own ship.
+    """
+    positions, altitudes, usable = _finite(positions, altitudes)
+    owned = np.asarray(owned, dtype=bool).reshape(-1)
+    if owned.shape != altitudes.shape:
+        raise ValueError(f"owned has {owned.size} entries for {altitudes.size} aircraft")
+    capacity = max(0, int(max_pairs))  # ordered pairs kept
+    if len(usable) < 2 or not (horizontal_range > 0.0 and vertical_separation > 0.0):
+        return PairSelection(*_both_orders(np.zeros(0, np.intp), np.zeros(0, np.intp)), 0)
+    order = usable[np.argsort(altitudes[usable], kind="stable")]
+    xy, z, mine = positions[order], altitudes[order], owned[order]
+    starts, ends = _blocks(z, block_size, vertical_separation)
+    trees = [cKDTree(xy[start:end]) for start, end in zip(starts, ends)]
+    in_range = 0
+    kept_first, kept_second = np.zeros(0, np.intp), np.zeros(0, np.intp)
+    kept_distance, kept_weight = np.zeros(0), np.zeros(0, np.intp)
+    bound = np.inf if capacity else 0.0  # only pairs closer than this can still be kept [m]
+    for a, (start_a, end_a) in enumerate(zip(starts, ends)):
+        for b in range(a, len(starts)):
+            start_b, end_b = starts[b], ends[b]
+            if z[start_b] - z[end_a - 1] >= vertical_separation:
+                break  # this block and every later one are too high
+            if not (mine[start_a:end_a].any() or mine[start_b:end_b].any()):
+                continue
+            if a == b:
+                found = trees[a].query_pairs(
+                    horizontal_range * (1.0 + _SHELL), output_type="ndarray"
+                )
+                first, second = found[:, 0] + start_a, found[:, 1] + start_a
+            else:
+                found = trees[a].sparse_distance_matrix(
+                    trees[b], horizontal_range * (1.0 + _SHELL), output_type="ndarray"
+                )
+                first = found["i"].astype(np.intp) + start_a
+                second = found["j"].astype(np.intp) + start_b
+            weight = mine[first].astype(np.intp) + mine[second]
+            distance = _horizontal(xy, first, second)
+            close = (
+                (weight > 0)
+                & (distance < horizontal_range)
+                & (np.abs(z[first] - z[second]) < vertical_separation)
+            )
+            in_range += int(weight[close].sum())
+            keep = close & (distance < bound)
+            if not keep.any():
+                continue
+            kept_first = np.concatenate([kept_first, first[keep]])
+            kept_second = np.concatenate([kept_second, second[keep]])
+            kept_distance = np.concatenate([kept_distance, distance[keep]])
+            kept_weight = np.concatenate([kept_weight, weight[keep]])
+            if int(kept_weight.sum()) >= capacity:
+                by_distance = np.argsort(kept_distance, kind="stable")
+                within = np.cumsum(kept_weight[by_distance]) <= capacity
+                chosen = by_distance[within]
+                kept_first, kept_second = kept_first[chosen], kept_second[chosen]
+                kept_distance, kept_weight = kept_distance[chosen], kept_weight[chosen]
+                bound = float(kept_distance.max()) if len(chosen) else 0.0
+    first, second = order[kept_first], order[kept_second]
+    forward = owned[first]
+    backward = owned[second]
+    own = np.concatenate([first[forward], second[backward]]).astype(np.intp)
+    intruder = np.concatenate([second[forward], first[backward]]).astype(np.intp)
+    sort = np.lexsort((intruder, own))
+    return PairSelection(own[sort], intruder[sort], in_range)
 
 
 def relative_states(

@@ -64,6 +64,7 @@ from collections import deque
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -87,8 +88,8 @@ from atm_common.ros_common import (
     on_clock_reset,
     parameter_descriptor,
     run_node,
-    stamp_age,
 )
+from atm_common.state_codec import CodecError, StateColumns, decode_states, peek_count
 from atm_msgs.msg import (
     AircraftCommand,
     AircraftState,
@@ -135,6 +136,106 @@ KM = 1000.0
 MAX_AIRCRAFT = 10_000
 #: GIL switch interval of the node's process [s] (CPython's default is 0.005).
 GIL_SWITCH_INTERVAL_S = 0.0005
+EN_ROUTE_MODES_ARRAY = np.array(sorted(EN_ROUTE_MODES))
+#: The ``region`` that owns the whole airspace.
+UNBOUNDED = (-math.inf, math.inf, -math.inf, math.inf)
+
+
+def region_bounds(value) -> tuple[float, float, float, float]:
+    """The ``region`` parameter -> (east_min, east_max, north_min, north_max) [m].
+
+    Raises:
+        ValueError: not four numbers, a NaN, or a side whose min is not below its max.
+    """
+    bounds = tuple(float(v) for v in value)
+    if len(bounds) != 4 or any(math.isnan(v) for v in bounds):
+        raise ValueError(
+            "region must be four numbers [east_min, east_max, north_min, north_max], got "
+            f"{list(value)}"
+        )
+    east_min, east_max, north_min, north_max = bounds
+    if not (east_min < east_max and north_min < north_max):
+        raise ValueError(f"region {list(bounds)}: each min must be below its max")
+    return east_min, east_max, north_min, north_max
+
+
+def format_region(region: tuple[float, float, float, float]) -> str:
+    """The region in km, e.g. "east [0, inf) x north [-inf, inf) km"."""
+
+    def km(value: float) -> str:
+        return f"{value / KM:g}" if math.isfinite(value) else ("inf" if value > 0 else "-inf")
+
+    east_min, east_max, north_min, north_max = region
+    return f"east [{km(east_min)}, {km(east_max)}) x north [{km(north_min)}, {km(north_max)}) km"
+
+
+def region_mask(
+    region: tuple[float, float, float, float], east: np.ndarray, north: np.ndarray
+) -> np.ndarray:
+    """Which positions (ENU [m]) lie in the region (each side half-open: min <= x < max)."""
+    east_min, east_max, north_min, north_max = region
+    return (east >= east_min) & (east < east_max) & (north >= north_min) & (north < north_max)
+
+
+def in_region(region: tuple[float, float, float, float], east: float, north: float) -> bool:
+    return bool(region_mask(region, np.array([east]), np.array([north]))[0])
+
+
+def within_range(
+    region: tuple[float, float, float, float],
+    east: np.ndarray,
+    north: np.ndarray,
+    distance: float,
+) -> np.ndarray:
+    """Which positions lie closer than ``distance`` [m] to the region horizontally: the only
+    possible intruders of its aircraft."""
+    east_min, east_max, north_min, north_max = region
+    with np.errstate(invalid="ignore"):
+        outside_east = np.maximum(np.maximum(east_min - east, east - east_max), 0.0)
+        outside_north = np.maximum(np.maximum(north_min - north, north - north_max), 0.0)
+    return np.hypot(outside_east, outside_north) < distance
+
+
+def columns_from_message(message: AircraftStateArray) -> StateColumns:
+    """A decoded states message as the columns :func:`decode_states` gives (for encodings
+    other than plain CDR)."""
+    aircraft = message.aircraft
+    doubles = np.array(
+        [
+            [
+                a.position.x,
+                a.position.y,
+                a.position.z,
+                a.true_airspeed,
+                a.ground_velocity.x,
+                a.ground_velocity.y,
+                a.ground_velocity.z,
+                a.heading,
+                a.turn_rate,
+                a.flight_path_angle,
+                a.mass,
+            ]
+            for a in aircraft
+        ],
+        dtype=float,
+    ).reshape(-1, 11)
+    return StateColumns(
+        stamp_sec=int(message.header.stamp.sec),
+        stamp_nanosec=int(message.header.stamp.nanosec),
+        frame_id=message.header.frame_id,
+        callsign=[a.callsign for a in aircraft],
+        wake_category=np.array([a.wake_category for a in aircraft], dtype=int),
+        icao_type=[a.icao_type for a in aircraft],
+        doubles=doubles,
+        flight_mode=np.array([a.flight_mode for a in aircraft], dtype=int),
+        edge_from=[a.edge_from for a in aircraft],
+        edge_to=[a.edge_to for a in aircraft],
+        edge_progress=np.array([a.edge_progress for a in aircraft], dtype=float),
+        route=[tuple(a.route) for a in aircraft],
+        holds_remaining=np.array([a.holds_remaining for a in aircraft], dtype=int),
+        runway=[a.runway for a in aircraft],
+        entry_time=np.array([a.entry_time for a in aircraft], dtype=float),
+    )
 
 
 class ServedTable:
@@ -278,6 +379,17 @@ class ReachAvoidNode(Node):
             parameter_descriptor("ENU frame the aircraft states must be in", read_only=True),
         )
         self.declare_parameter(
+            "region",
+            [-math.inf, math.inf, -math.inf, math.inf],
+            parameter_descriptor(
+                "Airspace this instance owns, [east_min, east_max, north_min, north_max] [m] in "
+                "the ENU frame, each side half-open (min <= x < max); +-inf for no bound. It "
+                "evaluates the pairs whose own ship it owns, against intruders anywhere within "
+                "pair_range, and vectors and weather-advises only its own aircraft",
+                read_only=True,
+            ),
+        )
+        self.declare_parameter(
             "weather_rebuild",
             True,
             parameter_descriptor(
@@ -373,6 +485,7 @@ class ReachAvoidNode(Node):
         self._weather_grid().check_grid()
 
         self.frame_id = str(self.get_parameter("frame_id").value)
+        self.region = region_bounds(self.get_parameter("region").value)  # ValueError if bad
         # replaced whole, never mutated: atomic swaps
         self.tables: dict[str, ServedTable] = {}
         self._lock = threading.Lock()
@@ -382,21 +495,25 @@ class ReachAvoidNode(Node):
         self._weather_job: Future | None = None
         self._tick_job: Future | None = None
         self._tick_due = False  # a timer tick fell due while a tick was running
-        # the states message the last tick evaluated
-        self._evaluated: AircraftStateArray | None = None
+        # the states the last tick evaluated
+        self._evaluated: StateColumns | None = None
         self._pending_forecast: WeatherForecast | None = None
         # Serialized /aircraft_states not decoded yet, oldest first (as bounded as the topic's
         # queue).
         self._raw_states: deque[bytes] = deque(maxlen=STREAM.depth)
         self._decoding = False
-        self._latest_states: AircraftStateArray | None = None
+        # the newest states in the node's frame, as columns, and their serialized form (a
+        # message object is made from it only when the weather advice asks)
+        self._latest_states: StateColumns | None = None
+        self._latest_raw: bytes | None = None
+        self._latest_message: tuple[bytes, AircraftStateArray] | None = None
         # callsign -> waypoint -> ENU [m]
         self._waypoints: dict[str, dict[str, tuple[float, float]]] = {}
         self._resolver: Resolver | None = None
         self._resolver_table = ""
         self._vectors_taken_over = False
         self._advisory_pool: dict[tuple[str, str], ConflictAdvisory] = {}
-        self._stats = {
+        self._stats: dict[str, Any] = {
             "ticks": 0,
             "pairs": 0,
             "advised": 0,
@@ -421,6 +538,12 @@ class ReachAvoidNode(Node):
         }
 
         self._stats["clock_resets"] = 0
+        self._stats.update(
+            region=format_region(self.region),
+            owned_aircraft=0,
+            halo_aircraft=0,
+            decode_ms=0.0,
+        )
         self.create_service(QueryPolicy, "reach/query_policy", self._on_query)
         self.create_subscription(
             AircraftStateArray, "aircraft_states", self._on_states, STREAM, raw=True
@@ -451,7 +574,7 @@ class ReachAvoidNode(Node):
                 settings,
                 int(self.get_parameter("weather_builders").value),
                 self.frame_id,
-                lambda: self._latest_states,
+                self._weather_states,
                 lambda: self._waypoints,
                 EN_ROUTE_MODES,
                 LATCHED,
@@ -461,6 +584,11 @@ class ReachAvoidNode(Node):
                 self._weather_adviser.request,
             )
         self._clock_jump = on_clock_reset(self, self._on_clock_reset)
+        if self.region != UNBOUNDED:
+            self.get_logger().info(
+                f"owning region {format_region(self.region)}: pairs whose own ship lies in it "
+                f"are evaluated, against intruders within pair_range of it"
+            )
         self._load_conflict_table()
         self._load_game_table()
 
@@ -534,6 +662,8 @@ class ReachAvoidNode(Node):
         with self._lock:
             self._raw_states.clear()
         self._latest_states = None
+        self._latest_raw = None
+        self._latest_message = None
         self._resolver = None
         self._vectors_taken_over = False
         self._advisory_pool = {}
@@ -617,6 +747,7 @@ class ReachAvoidNode(Node):
                 self.get_logger().error(f"conflict table refused, serving NO_TABLE: {error}")
                 return
             self._install(served)
+            assert served.probe is not None  # a probe problem's table, checked above
             parameters = served.probe.parameters
             self.get_logger().info(
                 f"conflict table {path} loaded ({table.problem}, "
@@ -709,9 +840,9 @@ class ReachAvoidNode(Node):
             aircraft=replace(
                 defaults.aircraft, speed=float(self.get_parameter("weather_speed").value)
             ),
-            box=tuple(float(v) for v in self.get_parameter("weather_box").value),
-            target=tuple(float(v) for v in self.get_parameter("weather_target").value),
-            shape=tuple(int(v) for v in self.get_parameter("weather_shape").value),
+            box=_four(self.get_parameter("weather_box").value),
+            target=_four(self.get_parameter("weather_target").value),
+            shape=_three(self.get_parameter("weather_shape").value),
         )
 
     def _rebuild_weather(self) -> None:
@@ -766,6 +897,7 @@ class ReachAvoidNode(Node):
         if served.probe is not None:
             return self._query_probe(served.probe, request, response)
         lookup = served.lookup
+        assert lookup is not None  # every table but the probe has one
         steps = int(request.steps_to_go) or lookup.n_steps
         heading = request.relative_heading
         if math.isfinite(heading):
@@ -833,7 +965,7 @@ class ReachAvoidNode(Node):
         response.probability = float(
             probe.pair_probability(
                 own_position[0],
-                velocity(0.0, own_speed),
+                velocity(np.zeros(()), np.asarray(own_speed)),
                 intruder_position[0],
                 intruder_velocity[0],
             )
@@ -921,6 +1053,8 @@ class ReachAvoidNode(Node):
         kept.
 
         A message of more than MAX_AIRCRAFT aircraft is refused whole, before it is decoded.
+        Plain CDR is read into columns without a message object per aircraft
+        (:func:`atm_common.state_codec.decode_states`); any other encoding goes through rclpy.
         """
         while True:
             with self._lock:
@@ -928,15 +1062,9 @@ class ReachAvoidNode(Node):
                     self._decoding = False
                     break
                 raw = self._raw_states.popleft()
-            # Plain CDR: encapsulation (4 bytes), stamp (8), frame_id (length, characters, padding
-            # to 4), then
-            # the aircraft count. Any other encoding is counted once decoded.
-            message, count = None, -1
-            if len(raw) >= 16 and raw[0] == 0 and raw[1] in (0, 1):
-                order = "little" if raw[1] == 1 else "big"
-                at = 4 + ((12 + int.from_bytes(raw[12:16], order) + 3) & ~3)
-                if at + 4 <= len(raw):
-                    count = int.from_bytes(raw[at : at + 4], order)
+            started = time.perf_counter()
+            count = peek_count(raw)
+            message: AircraftStateArray | None = None
             if count < 0:
                 message = deserialize_message(raw, AircraftStateArray)
                 count = len(message.aircraft)
@@ -948,41 +1076,82 @@ class ReachAvoidNode(Node):
                     throttle_duration_sec=10.0,
                 )
                 continue
-            if message is None:
-                message = deserialize_message(raw, AircraftStateArray)
-            if message.header.frame_id != self.frame_id:
+            try:
+                states = (
+                    decode_states(raw, labels=False)
+                    if message is None
+                    else columns_from_message(message)
+                )
+            except CodecError as error:
                 self._stats["rejected_messages"] += 1
                 self.get_logger().warning(
-                    f"aircraft states in frame '{message.header.frame_id[:64]}', expected "
+                    f"aircraft states not readable ({error}): refused, the previous states stay",
+                    throttle_duration_sec=10.0,
+                )
+                continue
+            if states.frame_id != self.frame_id:
+                self._stats["rejected_messages"] += 1
+                self.get_logger().warning(
+                    f"aircraft states in frame '{states.frame_id[:64]}', expected "
                     f"'{self.frame_id}': ignored",
                     throttle_duration_sec=10.0,
                 )
                 continue
-            age = stamp_age(self, message.header.stamp)
+            age = self.get_clock().now().nanoseconds * 1e-9 - states.stamp
             if age > STALE_INPUT_AGE:
                 self._stats["stale_messages"] += 1
                 self.get_logger().warning(
                     f"aircraft states stamped {age:.0f} s behind the clock: stale (used)",
                     throttle_duration_sec=10.0,
                 )
-            self._latest_states = message
+            self._stats["decode_ms"] = (time.perf_counter() - started) * 1e3
+            self._latest_states = states
+            self._latest_raw = raw
             if self._weather_adviser is not None:
                 self._weather_adviser.on_states()
         self._catch_up()
 
-    def _traffic(self, message: AircraftStateArray) -> tuple[list[AircraftState], Traffic]:
-        """The usable en-route aircraft of a states message, and their arrays (bad ones counted and
-        logged)."""
+    def _weather_states(self) -> AircraftStateArray | None:
+        """The newest states as a message, for the weather advice (made from the serialized
+        states when first asked for; only the aircraft this instance owns)."""
+        raw, cached = self._latest_raw, self._latest_message
+        if raw is None:
+            return None
+        if cached is not None and cached[0] is raw:
+            return cached[1]
+        message = deserialize_message(raw, AircraftStateArray)
+        if self.region != UNBOUNDED:
+            message.aircraft = [
+                state
+                for state in message.aircraft
+                if in_region(self.region, state.position.x, state.position.y)
+            ]
+        self._latest_message = (raw, message)
+        return message
+
+    def _traffic(self, states: StateColumns) -> tuple[np.ndarray, Traffic, np.ndarray]:
+        """The usable en-route aircraft of a states message that this instance's pairs can involve
+        (bad ones counted and logged).
+
+        Returns:
+            (their indices in ``states``, their arrays, which of them this instance owns).
+        """
+        modes = states.flight_mode
+        en_route = np.flatnonzero(np.isin(modes, EN_ROUTE_MODES_ARRAY))
+        values = np.column_stack(
+            [states.position[en_route], states.heading[en_route], states.true_airspeed[en_route]]
+        )
+        # A callsign given twice keeps its first en-route state, finite or not.
         seen: set[str] = set()
-        en_route, duplicates = [], []
-        for state in message.aircraft:
-            if state.flight_mode not in EN_ROUTE_MODES:
-                continue
-            if state.callsign in seen:
-                duplicates.append(state.callsign)
-                continue
-            seen.add(state.callsign)
-            en_route.append(state)
+        first = np.zeros(len(en_route), dtype=bool)
+        duplicates = []
+        for row, index in enumerate(en_route.tolist()):
+            callsign = states.callsign[index]
+            if callsign in seen:
+                duplicates.append(callsign)
+            else:
+                seen.add(callsign)
+                first[row] = True
         if duplicates:
             self._stats["duplicate_callsigns"] += len(duplicates)
             self.get_logger().warning(
@@ -990,44 +1159,44 @@ class ReachAvoidNode(Node):
                 f"{', '.join(c[:16] for c in duplicates[:5])}",
                 throttle_duration_sec=10.0,
             )
-        values = np.array(
-            [
-                [a.position.x, a.position.y, a.position.z, a.heading, a.true_airspeed]
-                for a in en_route
-            ]
-        ).reshape(-1, 5)
         finite = np.all(np.isfinite(values), axis=1)
-        if not np.all(finite):
-            bad = [en_route[i].callsign[:16] for i in np.flatnonzero(~finite)]
+        if not np.all(finite[first]):
+            bad = [states.callsign[i][:16] for i in en_route[first & ~finite]]
             self._stats["invalid_states"] += len(bad)
             self.get_logger().warning(
                 f"non-finite state for {', '.join(bad[:5])}: left out of the pair check",
                 throttle_duration_sec=10.0,
             )
-        aircraft = [a for a, ok in zip(en_route, finite) if ok]
-        values = values[finite]
-        waypoints = np.full((len(aircraft), 2), np.nan)
-        for index, state in enumerate(aircraft):
-            if state.route:
-                position = self._waypoints.get(state.callsign, {}).get(state.route[0])
+        keep = finite & first
+        pair_range = float(self.get_parameter("pair_range").value)
+        owned = region_mask(self.region, values[:, 0], values[:, 1])
+        nearby = keep & (owned | within_range(self.region, values[:, 0], values[:, 1], pair_range))
+        index, values, owned = en_route[nearby], values[nearby], owned[nearby]
+        waypoints = np.full((len(index), 2), np.nan)
+        for row, i in enumerate(index.tolist()):
+            route = states.route[i]
+            if route:
+                position = self._waypoints.get(states.callsign[i], {}).get(route[0])
                 if position is not None:
-                    waypoints[index] = position
+                    waypoints[row] = position
         traffic = Traffic(
-            tuple(a.callsign for a in aircraft),
+            tuple(states.callsign[i] for i in index.tolist()),
             values[:, :2],
             values[:, 2],
             values[:, 3],
             values[:, 4],
             waypoints,
         )
-        return aircraft, traffic
+        self._stats["owned_aircraft"] = int(np.count_nonzero(owned))
+        self._stats["halo_aircraft"] = int(len(owned) - np.count_nonzero(owned))
+        return index, traffic, owned
 
-    def _current_resolver(self, served: ServedTable) -> Resolver:
+    def _current_resolver(self, served: ServedTable, probe: ProbeLookup) -> Resolver:
         """The resolver of the served probe with the present settings (its vectors kept across
         setting changes)."""
         settings = self._settings()
         if self._resolver is None or self._resolver_table != served.table_id:
-            self._resolver = Resolver(served.probe, settings)
+            self._resolver = Resolver(probe, settings)
             self._resolver_table = served.table_id
         elif self._resolver.settings != settings:
             self._resolver.settings = settings
@@ -1035,33 +1204,35 @@ class ReachAvoidNode(Node):
         return self._resolver
 
     def _tick(self) -> None:
-        message = self._latest_states
+        states = self._latest_states
         served = self.tables.get("conflict")
-        self._evaluated = message
-        if message is None:
+        self._evaluated = states
+        if states is None:
             return
         started = time.perf_counter()
-        header = Header(stamp=message.header.stamp, frame_id=self.frame_id)
-        aircraft, traffic = self._traffic(message)
+        header = Header(frame_id=self.frame_id)
+        header.stamp.sec, header.stamp.nanosec = states.stamp_sec, states.stamp_nanosec
+        index, traffic, owned = self._traffic(states)
         advisories = ConflictAdvisoryArray(header=header)
         auto_resolve = bool(self.get_parameter("auto_resolve").value)
         max_pairs = int(self.get_parameter("max_pairs").value)
         max_probability = 0.0
         dropped = 0
-        if served is None:
-            if len(aircraft) >= 2:
+        if served is None or served.probe is None:
+            if len(index) >= 2:
                 selection = closest_pairs(
                     traffic.position,
                     traffic.altitude,
                     float(self.get_parameter("pair_range").value),
                     float(self.get_parameter("vertical_separation").value),
                     max_pairs,
+                    owned=None if self.region == UNBOUNDED else owned,
                 )
                 dropped = selection.dropped
                 advisories.advisories = [
                     ConflictAdvisory(
-                        ownship=aircraft[i].callsign,
-                        intruder=aircraft[j].callsign,
+                        ownship=traffic.callsigns[i],
+                        intruder=traffic.callsigns[j],
                         status=ConflictAdvisory.NO_TABLE,
                         status_message="no conflict table loaded yet",
                         collision_probability=math.nan,
@@ -1070,11 +1241,12 @@ class ReachAvoidNode(Node):
                 ]
             self._stats["pairs"] = len(advisories.advisories)
         else:
-            resolver = self._current_resolver(served)
-            now = message.header.stamp.sec + message.header.stamp.nanosec * 1e-9
+            probe = served.probe
+            resolver = self._current_resolver(served, probe)
+            now = states.stamp
             if auto_resolve and not self._vectors_taken_over:
-                self._take_over_vectors(resolver, aircraft, now)
-            result = resolver.tick(now, traffic)
+                self._take_over_vectors(resolver, states, index[owned], now)
+            result = resolver.tick(now, traffic, None if self.region == UNBOUNDED else owned)
             evaluation = time.perf_counter() - started
             self._stats["evaluation_ms"] = evaluation * 1e3
             self._stats["decision_us_per_pair"] = evaluation * 1e6 / max(1, result.pairs)
@@ -1082,9 +1254,9 @@ class ReachAvoidNode(Node):
             dropped = result.pairs_dropped
             self._stats["vectors"] = len(resolver.vectors)
             self._stats["out_of_table_speeds"] = int(
-                np.count_nonzero(~served.probe.speeds_covered(traffic.speed))
+                np.count_nonzero(~probe.speeds_covered(traffic.speed[owned]))
             )
-            advisories.advisories = self._advisories(result.advice, served)
+            advisories.advisories = self._advisories(result.advice, served, probe)
             probabilities = [a.probability for a in result.advice if math.isfinite(a.probability)]
             max_probability = max(probabilities, default=0.0)
             if auto_resolve:
@@ -1100,32 +1272,40 @@ class ReachAvoidNode(Node):
         self._stats["advised"] = len(advisories.advisories)
         self.advisories_pub.publish(advisories)
         if self.markers_pub.get_subscription_count():
-            positions = {a.callsign: (a.position.x, a.position.y, a.position.z) for a in aircraft}
+            row = {callsign: i for i, callsign in zip(index.tolist(), traffic.callsigns)}
+            positions: dict[str, tuple[float, float, float]] = {}
+            for advisory in advisories.advisories:
+                for callsign in (advisory.ownship, advisory.intruder):
+                    x, y, z = (float(v) for v in states.position[row[callsign]])
+                    positions[callsign] = (x, y, z)
             self.markers_pub.publish(self._markers(header, positions, advisories.advisories))
         self._stats["ticks"] += 1
         self._stats["tick_ms"] = (time.perf_counter() - started) * 1e3
         self._stats["max_probability"] = float(max_probability)
 
     def _take_over_vectors(
-        self, resolver: Resolver, aircraft: list[AircraftState], now: float
+        self, resolver: Resolver, states: StateColumns, owned: np.ndarray, now: float
     ) -> None:
         """At the first tick after a (re)start, adopt the vectors an earlier instance of this node
         gave.
 
         An aircraft off its route on a heading (CONTROL_HEADING while it turns onto it,
         CONTROL_SPEED once it holds it) that still has route waypoints keeps that heading
-        until told otherwise: it is ours to resume once its route is clear.
+        until told otherwise: it is ours to resume once its route is clear. Only the aircraft
+        this instance owns (``owned``: their indices in ``states``) are taken over.
         """
         self._vectors_taken_over = True
-        for state in aircraft:
+        for i in owned.tolist():
+            callsign = states.callsign[i]
             if (
-                state.flight_mode in VECTOR_MODES
-                and state.route
-                and state.callsign not in resolver.vectors
+                int(states.flight_mode[i]) in VECTOR_MODES
+                and states.route[i]
+                and callsign not in resolver.vectors
             ):
-                resolver.adopt(state.callsign, float(state.heading), now)
+                heading = float(states.heading[i])
+                resolver.adopt(callsign, heading, now)
                 self.get_logger().info(
-                    f"{state.callsign}: on a vector (heading {math.degrees(state.heading):.0f} "
+                    f"{callsign}: on a vector (heading {math.degrees(heading):.0f} "
                     "deg ENU) when this node started: taken over"
                 )
 
@@ -1156,14 +1336,16 @@ class ReachAvoidNode(Node):
                 )
             self.commands_pub.publish(message)
 
-    def _advisories(self, advice: list[PairAdvice], served: ServedTable) -> list[ConflictAdvisory]:
+    def _advisories(
+        self, advice: list[PairAdvice], served: ServedTable, probe: ProbeLookup
+    ) -> list[ConflictAdvisory]:
         """ConflictAdvisory messages of the resolver's pairs.
 
         One message object per pair is kept and updated from tick to tick: creating
         hundreds of message objects costs more than the whole table lookup.
         """
-        horizon = served.probe.parameters.horizon
-        changes = served.probe.heading_changes.tolist()
+        horizon = probe.parameters.horizon
+        changes = probe.heading_changes.tolist()
         pool, self._advisory_pool = self._advisory_pool, {}
         advisories = []
         for pair in advice:
@@ -1192,7 +1374,7 @@ class ReachAvoidNode(Node):
                 advisory.action_values = pair.action_values.tolist()
             else:
                 advisory.status = ConflictAdvisory.OUT_OF_TABLE_SPEEDS
-                low, high = served.probe.parameters.speed_range
+                low, high = probe.parameters.speed_range
                 advisory.status_message = (
                     f"a speed outside the table's {low:.0f}-{high:.0f} m/s: no advice"
                 )
@@ -1266,6 +1448,18 @@ class ReachAvoidNode(Node):
         self._ticks.shutdown(wait=True, cancel_futures=True)
         self._worker.shutdown(wait=True, cancel_futures=True)
         super().destroy_node()
+
+
+def _four(values) -> tuple[float, float, float, float]:
+    """A four-number parameter (a box [east_min, east_max, north_min, north_max] [m])."""
+    a, b, c, d = (float(v) for v in values)
+    return a, b, c, d
+
+
+def _three(values) -> tuple[int, int, int]:
+    """A three-integer parameter (a grid shape)."""
+    a, b, c = (int(v) for v in values)
+    return a, b, c
 
 
 def make_executor() -> Executor:

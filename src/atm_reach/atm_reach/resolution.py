@@ -279,6 +279,7 @@ class Resolver:
         self.settings = settings or ResolutionSettings()
         self.vectors_flown = vectors_flown
         self._sharing: set[str] = set()  # partners asked, this tick, to share a resolution
+        self._owned: np.ndarray | None = None  # this tick's owned aircraft (None: all)
         self.vectors: dict[str, Vector] = {}
         self.senses: dict[frozenset[str], float] = {}
         self.changes = lookup.heading_changes
@@ -319,15 +320,24 @@ class Resolver:
         self.vectors[callsign] = Vector(float(heading), float(time))
 
     # ------------------------------------------------------------------ the tick
-    def tick(self, time: float, traffic: Traffic) -> TickResult:
+    def tick(self, time: float, traffic: Traffic, owned: np.ndarray | None = None) -> TickResult:
         """Evaluate the pairs in range (the ``max_pairs`` closest), decide vectors and resumes, and
         say what to send.
 
-        Aircraft no longer in ``traffic`` lose their vectors (and senses) silently.
+        Aircraft no longer in ``traffic`` lose their vectors (and senses) silently. ``owned``
+        (n,) bool: the aircraft this resolver owns when several split the airspace (None: all
+        of them): only pairs with an owned own ship are evaluated, only owned aircraft are
+        vectored (the vector of one no longer owned is let go), and a resolution is shared
+        only with an owned partner.
         """
         settings = self.settings
         present = set(traffic.callsigns)
-        self.vectors = {c: v for c, v in self.vectors.items() if c in present}
+        kept = present
+        if owned is not None:
+            owned = np.asarray(owned, dtype=bool).reshape(len(traffic.callsigns))
+            kept = {c for c, mine in zip(traffic.callsigns, owned) if mine}
+        self._owned = owned
+        self.vectors = {c: v for c, v in self.vectors.items() if c in kept}
         self.senses = {k: s for k, s in self.senses.items() if k <= present}
         n = len(traffic.callsigns)
         covered = self.lookup.speeds_covered(traffic.speed)
@@ -346,6 +356,7 @@ class Resolver:
             settings.pair_range,
             settings.vertical_separation,
             settings.max_pairs,
+            owned=None if owned is None else owned[usable],
         )
         own, intruder = usable[selection.own], usable[selection.intruder]
         intent = self._intent(traffic)
@@ -372,16 +383,49 @@ class Resolver:
             (worst > min(settings.target, settings.alert_on)) | (vectored & covered & finite)
         )
         by_own: dict[int, list[int]] = {i: [] for i in deciding.tolist()}
-        for row in np.flatnonzero(ok & np.isin(own, deciding)).tolist():
+        rows = np.flatnonzero(ok & np.isin(own, deciding))
+        for row in rows.tolist():
             by_own[int(own[row])].append(row)
+        # What each deciding own ship's course (its vector, else its intent) has against its
+        # intruders, for all of them in one lookup; a decision recomputes it only when one of
+        # its intruders' intents changed earlier in this tick.
+        bases = intent[own[rows]].copy()
+        for k, i in enumerate(own[rows].tolist()):
+            vector = self.vectors.get(traffic.callsigns[i])
+            if vector is not None:
+                bases[k] = vector.heading
+        held = dict(
+            zip(
+                rows.tolist(), self._probability(traffic, own[rows], intruder[rows], bases, intent)
+            )
+        )
+        redirected: set[int] = set()  # aircraft whose intent a decision of this tick changed
         for i in sorted(by_own, key=lambda k: (-worst[k], traffic.callsigns[k])):
+            intruders = intruder[np.array(by_own[i], dtype=int)]
+            if (
+                worst[i] <= settings.alert_on
+                and traffic.callsigns[i] not in self.vectors
+                and traffic.callsigns[i] not in self._sharing
+                and redirected.isdisjoint(intruders.tolist())
+            ):
+                # _decide would find its navigation's probability (``nominal``, unchanged) at
+                # most alert_on and leave it alone
+                continue
             command = self._decide(
-                time, traffic, intent, i, intruder[np.array(by_own[i], dtype=int)]
+                time,
+                traffic,
+                intent,
+                i,
+                intruders,
+                np.array([held[row] for row in by_own[i]])
+                if redirected.isdisjoint(intruders.tolist())
+                else None,
             )
             if command is not None:
                 commands.append(command)
                 if self.vectors_flown:
                     intent[i] = command.heading
+                    redirected.add(i)
         commands.extend(self._drop_vectors_of(traffic, ~covered))
         # the intents changed: the pairs' probabilities after this tick's decisions
         if commands:
@@ -400,9 +444,19 @@ class Resolver:
         """What each own ship would fly if left alone: its route (the resume course) once
         vectored."""
         nominal = intent.copy()
-        for index, callsign in enumerate(traffic.callsigns):
-            if callsign in self.vectors:
-                nominal[index] = self._resume_course(traffic, index)
+        if self.vectors:
+            vectored = [i for i, c in enumerate(traffic.callsigns) if c in self.vectors]
+            waypoint = traffic.next_waypoint[vectored]
+            known = np.all(np.isfinite(waypoint), axis=1)
+            # as _resume_course: the course to the next waypoint where it is known
+            nominal[vectored] = np.where(
+                known,
+                bearing(traffic.position[vectored], np.where(known[:, None], waypoint, 0.0)),
+                [
+                    self._resume_course(traffic, i) if not k else 0.0
+                    for i, k in zip(vectored, known)
+                ],
+            )
         return nominal
 
     def _states(
@@ -489,16 +543,33 @@ class Resolver:
         return self.lookup.probability(state, True, self.settings.pass_window), state[..., 1]
 
     def _decide(
-        self, time: float, traffic: Traffic, intent: np.ndarray, i: int, intruders: np.ndarray
+        self,
+        time: float,
+        traffic: Traffic,
+        intent: np.ndarray,
+        i: int,
+        intruders: np.ndarray,
+        held: np.ndarray | None = None,
     ) -> ResolutionCommand | None:
+        """What own ship ``i`` does about ``intruders``; ``held``: the probabilities of its course
+        (its vector, else its intent) against them, if already known."""
         settings = self.settings
         callsign = traffic.callsigns[i]
         vector = self.vectors.get(callsign)
         base = vector.heading if vector is not None else float(intent[i])
-        held = self._probability(
-            traffic, np.full(len(intruders), i), intruders, np.full(len(intruders), base), intent
-        )
-        worst = int(np.nanargmax(held)) if len(held) else 0
+        if held is None:
+            held = self._probability(
+                traffic,
+                np.full(len(intruders), i),
+                intruders,
+                np.full(len(intruders), base),
+                intent,
+            )
+        navigation = held
+
+        def worst() -> int:  # the most dangerous intruder of the navigation (when vectoring)
+            return int(intruders[int(np.nanargmax(navigation))]) if len(navigation) else 0
+
         if vector is None:
             if callsign in self._sharing:
                 # The first aircraft of the pair counted on this one to share the resolution: it
@@ -517,11 +588,11 @@ class Resolver:
             if not held.size or not np.nanmax(held) > trigger:
                 return None
             return self._vector(
-                time, traffic, intent, i, intruders, base, float(np.nanmax(held)), intruders[worst]
+                time, traffic, intent, i, intruders, base, float(np.nanmax(held)), worst()
             )
         if held.size and np.nanmax(held) > settings.alert_on:
             return self._vector(
-                time, traffic, intent, i, intruders, base, float(np.nanmax(held)), intruders[worst]
+                time, traffic, intent, i, intruders, base, float(np.nanmax(held)), worst()
             )
         if time - vector.since < settings.min_hold:
             return None
@@ -629,7 +700,9 @@ class Resolver:
             return None
         row = int(np.nanargmax(np.nan_to_num(values[:, 0], nan=-1.0)))
         j = int(intruders[row])
-        if traffic.callsigns[j] in self.vectors:
+        if traffic.callsigns[j] in self.vectors or (
+            self._owned is not None and not self._owned[j]
+        ):
             return None
         speed_i, speed_j = traffic.speed[i], traffic.speed[j]
         rate = self.lookup.parameters.turn_rate
@@ -800,5 +873,6 @@ class Resolver:
             held = any(c in self.vectors and key - {c} <= self.vectors[c].intruders for c in key)
             if key not in active and not held:
                 del self.senses[key]
+        present = set(traffic.callsigns)
         for vector in self.vectors.values():
-            vector.intruders &= set(traffic.callsigns)
+            vector.intruders &= present

@@ -199,6 +199,8 @@ class Simulation:
         self.labels_version = np.zeros(0, dtype=np.int64)
         self._labels_counter = 0
         self.fleet_version = 0
+        self._wind_key: tuple[int, int, int] | None = None  # see _wind_here
+        self._wind_cache = np.zeros((0, 2))
         # Flight plans of the en-route aircraft, active and pending, by callsign.
         self._plans: dict[str, FlightPlan] = {
             spec.callsign: self._en_route_plan(spec) for spec in scenario.en_route
@@ -317,6 +319,15 @@ class Simulation:
         """Deterministic wind now at ENU positions (n, 2) [m] -> (n, 2) [m/s]."""
         return self.scenario.wind.deterministic(positions, self.time)
 
+    def _wind_here(self) -> np.ndarray:
+        """Deterministic wind now at every en-route aircraft (n, 2) [m/s], evaluated once per
+        step: positions move only in ``step`` and the fleet changes with ``fleet_version``."""
+        key = (self.steps, self.fleet_version, len(self.callsigns))
+        if self._wind_key != key:
+            self._wind_cache = self.deterministic_wind(self.position[:, :2])
+            self._wind_key = key
+        return self._wind_cache
+
     def _ground_velocity(self, deterministic: np.ndarray | None = None) -> np.ndarray:
         """Ground velocities (n, 2) [m/s]: air velocity plus deterministic wind
         (``deterministic`` (n, 2) [m/s] if already evaluated at the present positions) and
@@ -327,7 +338,7 @@ class Simulation:
         if len(self.callsigns) == 0:
             return air
         if deterministic is None:
-            deterministic = self.deterministic_wind(self.position[:, :2])
+            deterministic = self._wind_here()
         return air + deterministic + self.stochastic_wind
 
     def _fly_en_route(self, dt: float) -> None:
@@ -343,7 +354,7 @@ class Simulation:
             self.vertical_speed[climbing] = np.clip(
                 gap / dt, -envelope.vertical_rate, envelope.vertical_rate
             )
-        wind = self.deterministic_wind(self.position[:, :2])
+        wind = self._wind_here()
         self.position[:, :2] += dt * self._ground_velocity(wind)
         self.position[:, 2] += dt * self.vertical_speed
         reached = np.flatnonzero(climbing)[
@@ -375,7 +386,7 @@ class Simulation:
         commanded = self.target_heading[index].copy()
         lnav = self.on_route[index]
         if np.any(lnav):
-            wind = self.deterministic_wind(self.position[index[lnav], :2])
+            wind = self._wind_here()[index[lnav]]
             commanded[lnav] = self._lnav_heading(index[lnav], wind)
         steering = ~np.isnan(commanded)
         rate, arriving = _heading_loop(
