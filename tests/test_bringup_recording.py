@@ -78,9 +78,9 @@ def recording(tmp_path_factory):
             recorder.wait_for_output(f"recording {topic} (", 30)
         recording_from = seconds(listener.received("/clock")[-1].clock)
         listener.wait_for(
-            lambda: seconds(listener.received("/clock")[-1].clock) > recording_from + 20.0,
-            60,
-            "20 s of sim time recorded",
+            lambda: seconds(listener.received("/clock")[-1].clock) > recording_from + 60.0,
+            120,
+            "60 s of sim time recorded",
         )
         code = recorder.stop()
         log = recorder.log_path.read_text()
@@ -288,7 +288,8 @@ def test_player_replays_clock_states_and_latched_forecast(recording, tmp_path):
     player = NodeProcess(
         "atm_sim",
         "player",
-        {"bag": str(recording["bag"]), "rate": 10.0, "delay": 3.0},
+        # 3x: the minute recorded plays for 20 s, time for a late subscriber to join
+        {"bag": str(recording["bag"]), "rate": 3.0, "delay": 3.0},
         tmp_path / "player.log",
     )
     try:
@@ -302,10 +303,8 @@ def test_player_replays_clock_states_and_latched_forecast(recording, tmp_path):
             forecast = late.received("/weather/forecast")[-1]
         finally:
             late.close()
-        deadline = time.monotonic() + 60
-        while player.running() and time.monotonic() < deadline:
-            time.sleep(0.2)
-        assert not player.running(), "the player must exit at the end of the bag"
+        # the player exits at the end of the bag
+        assert player.process.wait(timeout=300.0) == 0, player.output()[-3000:]
     finally:
         code = player.stop()
         listener.close()
