@@ -26,6 +26,12 @@ wall time, CPU time and peak RSS are its own):
   floor of a round trip on this machine at the same moment: a service that does no work,
   queried alternately with the node (same executor); ``node_details`` adds the idle node
   and the node during a weather-table build.
+* ``pair_tick_1000_ms`` and ``pair_tick_5000_ms`` (reach_scale.py): the node's tick on
+  bench_sim.py's traffic of 1,000 and 5,000 aircraft (the density of 200 in 600 km x 600 km,
+  FL290-FL390, random headings), every pair in range evaluated (``max_pairs`` raised,
+  ``pair_range`` 200 km); median of the node's own ``tick_ms``, with the pairs evaluated,
+  ``states_decode_N_ms`` (the serialized states read into columns, before the tick) and
+  ``reach_peak_rss_N_mb`` (the node's peak resident memory). Goals: <= 50 ms, <= 250 ms.
 
 Reference states (values next to the thesis's, see ``reference``): collision
 probability at (6.79 km, 2.55 km, 3 pi/4) with both readings of sigma / sigma_a and both
@@ -287,7 +293,11 @@ def conflict_reference(table_path: pathlib.Path | None, samples: int, seed: int)
         "linear_position_scheme": replace(parameters, integration="linear", window=4),
     }
     for name, variant in variants.items():
-        table = PROBLEMS["conflict"].build(variant, None)
+        try:
+            table = PROBLEMS["conflict"].build(variant, None)
+        except ValueError as error:  # e.g. a kernel window the kernel check refuses
+            report[name], report[f"{name}_refused"] = None, str(error)
+            continue
         report[name] = float(PolicyLookup(table).query(state, table.n_steps).probability[0])
     cooperative = PROBLEMS["conflict-cooperative"].build(
         PROBLEMS["conflict-cooperative"].defaults, None
@@ -506,6 +516,13 @@ def main(argv: list[str] | None = None) -> int:
         default="conflict",
         help="table the query benchmark asks: the probe (conflict) or the Model 1 game table",
     )
+    parser.add_argument(
+        "--scale-aircraft",
+        type=int,
+        nargs="*",
+        default=[1000, 5000],
+        help="aircraft counts of the pair-tick figures (none: skip them)",
+    )
     parser.add_argument("--worker", choices=sorted(WORKERS), help=argparse.SUPPRESS)
     parser.add_argument("--worker-out", type=pathlib.Path, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
@@ -526,6 +543,8 @@ def main(argv: list[str] | None = None) -> int:
         "weather_rebuild_s": 10.0,
         "query_p99_ms": 2.0,
         "pair_tick_100_ms": 10.0,
+        "pair_tick_1000_ms": 50.0,
+        "pair_tick_5000_ms": 250.0,
     }
     results: dict[str, Any] = {"machine": machine_info(), "goals": goals}
     failed = False
@@ -585,6 +604,21 @@ def main(argv: list[str] | None = None) -> int:
         results["echo_p50_ms"] = node.get("echo_p50_ms")
         results["pair_tick_100_ms"] = node.get("pair_tick_ms_median")
         results["node_details"] = node
+        scale: dict[str, Any] = {}
+        if args.scale_aircraft and (workdir / "probe.atmr").exists():
+            from reach_scale import measure as measure_scale
+
+            print(f"[bench_reach] pair ticks at {args.scale_aircraft} aircraft ...", flush=True)
+            scale = measure_scale(workdir / "probe.atmr", args.scale_aircraft, args.seed, workdir)
+        for count in args.scale_aircraft:
+            figures = scale.get(str(count), {})
+            results[f"pair_tick_{count}_ms"] = figures.get("tick_ms_median")
+            results[f"pairs_evaluated_{count}"] = figures.get("pairs_evaluated")
+            results[f"states_decode_{count}_ms"] = figures.get("decode_ms_median")
+            results[f"reach_peak_rss_{count}_mb"] = figures.get("peak_rss_mb")
+            if not figures.get("available", False):
+                results[f"pair_tick_{count}_reason"] = figures.get("reason", "not measured")
+        results["scale_details"] = scale
         conflict_values = conflict_reference(workdir / "conflict.atmr", args.mc_samples, args.seed)
         results["reference"] = {"conflict": conflict_values, "weather": weather_reference()}
         if args.refinement:
@@ -663,6 +697,17 @@ def main(argv: list[str] | None = None) -> int:
             str(results["pair_tick_100_ms"]),
             "goal <= 10 ms (9900 ordered pairs, in the node)",
         ),
+        *[
+            (
+                f"pair_tick_{count}_ms",
+                str(results[f"pair_tick_{count}_ms"]),
+                f"goal <= {goals.get(f'pair_tick_{count}_ms', math.nan):g} ms "
+                f"({results[f'pairs_evaluated_{count}']} ordered pairs; decode "
+                f"{results[f'states_decode_{count}_ms']} ms; peak RSS "
+                f"{results[f'reach_peak_rss_{count}_mb']} MiB)",
+            )
+            for count in args.scale_aircraft
+        ],
         (
             "conflict P(collision)",
             f"{conflict_ref['default_reading']:.4f}",

@@ -251,6 +251,8 @@ def measure(
         f"tick_period:={TICK_PERIOD_S}",
         "-p",
         "pair_range:=500000.0",
+        "-p",
+        "max_pairs:=1000000",  # every ordered pair, above the default bound of 4,000
     ]
     if game_table is not None:
         arguments += ["-p", f"game_table:={game_table}"]

@@ -36,6 +36,17 @@ states stay (counted as ``rejected_messages``, logged); a tick evaluates at most
 horizontally are evaluated, both orders of a pair together, and the others are counted as
 ``pairs_dropped`` on ``/diagnostics`` and logged (throttled).
 
+Several instances can split the airspace (``region``, each in its own namespace reading
+the one ``/aircraft_states``): an instance owns the aircraft in its half-open ENU box and
+evaluates the ordered pairs whose own ship it owns, against intruders anywhere within
+``pair_range`` of the box (it keeps those and no others), so boxes that tile the plane
+evaluate every ordered pair in range exactly once; it vectors and weather-advises only its
+own aircraft, and shares a resolution only with a partner it owns.
+
+States are read from their serialized form into NumPy columns
+(:func:`atm_common.state_codec.decode_states`), without a message object per aircraft; a
+message object is made only when the weather advice asks for one.
+
 Threads: the executor thread answers queries (one state, the scalar lookup path) and hands
 everything else on. Decoding ``/aircraft_states``, the pair tick and the diagnostics run in
 order on the ``reach_ticks`` worker. Table builds run in a child process

@@ -394,22 +394,30 @@ class Resolver:
             vector = self.vectors.get(traffic.callsigns[i])
             if vector is not None:
                 bases[k] = vector.heading
-        held = dict(
-            zip(
-                rows.tolist(), self._probability(traffic, own[rows], intruder[rows], bases, intent)
-            )
-        )
+        course = self._probability(traffic, own[rows], intruder[rows], bases, intent)
+        held = dict(zip(rows.tolist(), course))
+        course_worst = np.full(n, -np.inf)  # each own ship's largest, NaN ignored (as nanmax)
+        np.fmax.at(course_worst, own[rows], course)
         redirected: set[int] = set()  # aircraft whose intent a decision of this tick changed
         for i in sorted(by_own, key=lambda k: (-worst[k], traffic.callsigns[k])):
             intruders = intruder[np.array(by_own[i], dtype=int)]
-            if (
-                worst[i] <= settings.alert_on
-                and traffic.callsigns[i] not in self.vectors
-                and traffic.callsigns[i] not in self._sharing
-                and redirected.isdisjoint(intruders.tolist())
+            unchanged = redirected.isdisjoint(intruders.tolist())
+            callsign = traffic.callsigns[i]
+            vector = self.vectors.get(callsign)
+            if unchanged and (
+                (
+                    vector is None
+                    and worst[i] <= settings.alert_on
+                    and callsign not in self._sharing
+                )
+                or (
+                    vector is not None
+                    and not course_worst[i] > settings.alert_on
+                    and time - vector.since < settings.min_hold
+                )
             ):
-                # _decide would find its navigation's probability (``nominal``, unchanged) at
-                # most alert_on and leave it alone
+                # What _decide would do with these probabilities: leave a navigation at most
+                # alert_on alone, and hold a vector at most alert_on for its min_hold.
                 continue
             command = self._decide(
                 time,
@@ -417,9 +425,7 @@ class Resolver:
                 intent,
                 i,
                 intruders,
-                np.array([held[row] for row in by_own[i]])
-                if redirected.isdisjoint(intruders.tolist())
-                else None,
+                np.array([held[row] for row in by_own[i]]) if unchanged else None,
             )
             if command is not None:
                 commands.append(command)
@@ -427,13 +433,18 @@ class Resolver:
                     intent[i] = command.heading
                     redirected.add(i)
         commands.extend(self._drop_vectors_of(traffic, ~covered))
-        # the intents changed: the pairs' probabilities after this tick's decisions
+        # the intents changed: the pairs' probabilities after this tick's decisions, again for
+        # the pairs of a commanded own ship (its nominal heading changed) or, when vectors are
+        # flown, of a commanded intruder (its intent changed); the others keep theirs
         if commands:
-            nominal[ok] = self._probability(
+            commanded = {command.callsign for command in commands}
+            changed = np.array([c in commanded for c in traffic.callsigns], dtype=bool)
+            again = ok & (changed[own] | (changed[intruder] if self.vectors_flown else False))
+            nominal[again] = self._probability(
                 traffic,
-                own[ok],
-                intruder[ok],
-                self._nominal_headings(traffic, intent)[own[ok]],
+                own[again],
+                intruder[again],
+                self._nominal_headings(traffic, intent)[own[again]],
                 intent,
             )
         advice = self._advice(traffic, intent, own, intruder, ok, nominal)
