@@ -167,6 +167,9 @@ class RecordTable:
         self.lengths = np.zeros(0, dtype=np.int64)
         self.doubles_at = np.zeros(0, dtype=np.int64)
         self.modes_at = np.zeros(0, dtype=np.int64)
+        self._version = 0  # changes with every edit
+        # (version, header length, first record) -> where the numbers go, when no extra records
+        self._where: tuple[tuple[int, int, bytes], tuple[np.ndarray, np.ndarray]] | None = None
 
     def __len__(self) -> int:
         return len(self.records)
@@ -176,6 +179,7 @@ class RecordTable:
         if any(record.phase != 0 for record in records):
             raise ValueError("table records must be laid out at phase 0")
         self.records = list(records)
+        self._version += 1
         self._data = [record.data for record in self.records]
         n = len(self.records)
         self.lengths = np.fromiter((len(r.data) for r in self.records), dtype=np.int64, count=n)
@@ -187,6 +191,7 @@ class RecordTable:
         if record.phase != 0:
             raise ValueError("table records must be laid out at phase 0")
         self.records[index] = record
+        self._version += 1
         self._data[index] = record.data
         self.lengths[index] = len(record.data)
         self.doubles_at[index] = record.doubles_at
@@ -254,11 +259,19 @@ class RecordTable:
             )
         buffer += first.data
         buffer += b"".join(data[1:])
-        starts = len(head) + np.concatenate(([0], np.cumsum(lengths[:-1])))
+        key = (self._version, len(head), first.data)
+        if m == 0 and self._where is not None and self._where[0] == key:
+            doubles_index, modes_index = self._where[1]
+        else:
+            starts = len(head) + np.concatenate(([0], np.cumsum(lengths[:-1])))
+            doubles_index = ((starts + doubles_at) // 8)[:, None] + np.arange(N_DOUBLES)
+            modes_index = starts + modes_at
+            if m == 0:
+                self._where = (key, (doubles_index, modes_index))
         body = np.frombuffer(buffer, dtype=np.uint8)[len(ENCAPSULATION_LE) :]
         words = body[: len(body) // 8 * 8].view("<f8")
-        words[((starts + doubles_at) // 8)[:, None] + np.arange(N_DOUBLES)] = doubles
-        body[starts + modes_at] = modes.astype(np.uint8)
+        words[doubles_index] = doubles
+        body[modes_index] = modes.astype(np.uint8)
         return bytes(buffer)
 
 

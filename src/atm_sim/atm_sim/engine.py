@@ -201,6 +201,8 @@ class Simulation:
         self.fleet_version = 0
         self._wind_key: tuple[int, int, int] | None = None  # see _wind_here
         self._wind_cache = np.zeros((0, 2))
+        self._legs_key: tuple[int, int, int] | None = None  # see _legs
+        self._legs_cache = (np.zeros((0, 2)), np.zeros(0))
         # Flight plans of the en-route aircraft, active and pending, by callsign.
         self._plans: dict[str, FlightPlan] = {
             spec.callsign: self._en_route_plan(spec) for spec in scenario.en_route
@@ -400,10 +402,21 @@ class Simulation:
         self._capturing[index[steering]] = arriving
         self._refresh_modes()
 
+    def _legs(self) -> tuple[np.ndarray, np.ndarray]:
+        """Unit vectors (n, 2) along every en-route aircraft's leg and the legs' lengths (n,) [m],
+        made again only when a leg or the fleet changed (legs are set by ``_set_leg``, which
+        relabels the aircraft)."""
+        key = (self._labels_counter, self.fleet_version, len(self.callsigns))
+        if self._legs_key != key:
+            leg = self.leg_end - self.leg_start
+            length = np.linalg.norm(leg, axis=1)
+            self._legs_cache = (leg / np.maximum(length, 1e-9)[:, None], length)
+            self._legs_key = key
+        return self._legs_cache
+
     def _leg_directions(self, index: np.ndarray) -> np.ndarray:
         """Unit vectors (k, 2) along the legs of the aircraft ``index`` (k,)."""
-        leg = self.leg_end[index] - self.leg_start[index]
-        return leg / np.maximum(np.linalg.norm(leg, axis=1), 1e-9)[:, None]
+        return self._legs()[0][index]
 
     def _lnav_heading(self, index: np.ndarray, wind: np.ndarray) -> np.ndarray:
         """Commanded headings [rad] (k,) of the LNAV aircraft ``index`` (k,) in deterministic wind
@@ -437,7 +450,7 @@ class Simulation:
             ground_speed: their ground speeds along the leg (k,) [m/s], for the turn radius.
         """
         leg = self.leg_end[index] - self.leg_start[index]
-        length = np.linalg.norm(leg, axis=1)
+        length = self._legs()[1][index]
         along = np.einsum(
             "ij,ij->i", self.position[index, :2] - self.leg_start[index], leg
         ) / np.maximum(length, 1e-9)

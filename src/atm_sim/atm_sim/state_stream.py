@@ -70,6 +70,8 @@ class StateStream:
         self._versions = np.zeros(0, dtype=np.int64)
         # callsign -> (labels version, template) of every en-route aircraft in the table
         self._templates: dict[str, tuple[int, Record]] = {}
+        # the first aircraft's record at the other phase: ((callsign, version, phase), record)
+        self._first: tuple[tuple[str, int, int], Record] | None = None
 
     def _template(self, index: int, phase: int = 0) -> Record:
         callsign, wake, icao_type, route = self.sim.en_route_labels(index)
@@ -108,8 +110,17 @@ class StateStream:
         n = len(sim.callsigns)
 
         def first_record(phase: int) -> Record:
-            return self._template(0, phase) if n else snapshot_record(arrivals[0], phase)
+            if not n:
+                return snapshot_record(arrivals[0], phase)
+            key = (sim.callsigns[0], int(sim.labels_version[0]), phase)
+            if self._first is None or self._first[0] != key:
+                self._first = (key, self._template(0, phase))
+            return self._first[1]
 
+        if not arrivals:
+            return self._table.encode(
+                sim.time, self.frame_id, sim.en_route_numbers(), sim.mode, first_record
+            )
         return self._table.encode(
             sim.time,
             self.frame_id,
