@@ -24,10 +24,12 @@ it measures:
   commands at the same positions (converted to latitude and longitude around an arbitrary
   reference), headings, altitudes and true airspeeds, with the same uniform wind,
   BlueSky's defaults otherwise (OpenAP performance, conflict detection off), stepped
-  headless and detached with ``bluesky.sim.step()`` at a 1 s step. Each count is flown in
-  BlueSky right after the node's run of it, so that both see about the same load from the
-  rest of the machine; the ratio is the comparable figure on a shared machine. Null with a
-  reason where BlueSky cannot be run.
+  headless and detached with ``bluesky.sim.step()`` at a 1 s step. Up to 1,000 aircraft the
+  node and BlueSky are run alternately ``--rounds`` times (3) and each arm's figure is its
+  fastest run (other work on a shared machine only slows a run down; every run's figure is
+  kept, and ``bluesky_ratio_N_median`` compares the medians); 5,000 aircraft get one run
+  each, BlueSky right after the node. The ratio is the comparable figure on a shared
+  machine. Null with a reason where BlueSky cannot be run.
 * ``core_speedup_N``: the core alone (``engine.Simulation.step`` in a loop, no ROS, no
   message conversion), in a worker process; median of a few runs (one above 200
   aircraft). With the node figure it shows where the time goes.
@@ -408,8 +410,9 @@ class TopicObserver:
     the CPU the node runs on. Runs in its own rclpy context and thread.
     """
 
-    def __init__(self, domain_id: int) -> None:
+    def __init__(self, domain_id: int, states: bool = True) -> None:
         self.domain_id = domain_id
+        self.watch_states = states
         self.first_clock: tuple[float, float] | None = None  # (wall [s], sim [s])
         self.last_clock: tuple[float, float] | None = None
         self.clock_messages = 0
@@ -455,9 +458,12 @@ class TopicObserver:
             from atm_msgs.msg import AircraftStateArray
 
             self._states_type = AircraftStateArray
-            self._node.create_subscription(
-                AircraftStateArray, "/aircraft_states", self._on_states, qos, raw=True
-            )
+            if self.watch_states:
+                self._node.create_subscription(
+                    AircraftStateArray, "/aircraft_states", self._on_states, qos, raw=True
+                )
+            else:
+                self.states_note = "/aircraft_states not subscribed"
         except ImportError as error:
             self.states_note = f"atm_msgs not importable ({error}); aircraft count not checked"
         executor = SingleThreadedExecutor(context=self._context)
@@ -523,6 +529,7 @@ class NodeSettings:
     timeout: float
     domain_id: int
     observe: bool = True
+    observe_states: bool = True
 
 
 def node_command(settings: NodeSettings, scenario_path: pathlib.Path) -> list[str]:
@@ -582,7 +589,7 @@ def measure_node(
     observer: TopicObserver | None = None
     observer_note: str | None = "not observed (--no-observe)"
     if settings.observe:
-        observer = TopicObserver(settings.domain_id)
+        observer = TopicObserver(settings.domain_id, states=settings.observe_states)
         observer_note = observer.start()
         if observer_note is not None:
             observer.stop()
@@ -1034,40 +1041,50 @@ def _measure_nodes(
         python, bluesky_reason = _bluesky_interpreter(args)
     reason = "skipped (--skip-node)" if args.skip_node else None
     for n, path in scenarios.items():
-        if not args.skip_node:
-            print(f"[bench_sim] simulator node, {n} aircraft ...", flush=True)
-            node = measure_node(
-                settings,
-                path,
-                count=n,
-                expected_sim_s=duration,
-                workdir=workdir,
-                env=env,
-                tag=str(n),
-            )
-            node["load_average_after"] = load_average()
-            nodes[str(n)] = node
-            if node["status"] == "failed":
-                outcome.failures.append(node["reason"])
-            if node["status"] != "ok":
-                reason = reason or node["reason"]
-        if python is None or n > args.bluesky_max:
-            why = bluesky_reason or f"more than --bluesky-max {args.bluesky_max} aircraft"
-            bluesky: dict[str, Any] = {"speedup": None, "reason": why}
+        rounds = args.rounds if n <= SECTOR_AIRCRAFT * 5 else 1
+        node_runs: list[dict[str, Any]] = []
+        bluesky_runs: list[dict[str, Any]] = []
+        for round_number in range(rounds):
+            # node, then BlueSky, alternately: both arms see about the same load over the rounds
+            which = f" (round {round_number + 1} of {rounds})" if rounds > 1 else ""
+            if not args.skip_node:
+                print(f"[bench_sim] simulator node, {n} aircraft{which} ...", flush=True)
+                node = measure_node(
+                    settings,
+                    path,
+                    count=n,
+                    expected_sim_s=duration,
+                    workdir=workdir,
+                    env=env,
+                    tag=f"{n}_{round_number}",
+                )
+                node["load_average_after"] = load_average()
+                node_runs.append(node)
+                if node["status"] == "failed":
+                    outcome.failures.append(node["reason"])
+                if node["status"] != "ok":
+                    reason = reason or node["reason"]
+            if python is not None and n <= args.bluesky_max:
+                print(f"[bench_sim] BlueSky, {n} aircraft{which} ({python}) ...", flush=True)
+                bluesky = measure_bluesky(
+                    flights[n],
+                    python=python,
+                    duration=duration,
+                    physics_step=args.physics_step,
+                    timeout_s=args.bluesky_timeout,
+                    workdir=workdir,
+                    bluesky_workdir=args.bluesky_workdir,
+                    tag=f"{n}_{round_number}",
+                )
+                bluesky["load_average_after"] = load_average()
+                bluesky_runs.append(bluesky)
+        if node_runs:
+            nodes[str(n)] = _best(node_runs)
+        if bluesky_runs:
+            blueskies[str(n)] = _best(bluesky_runs)
         else:
-            print(f"[bench_sim] BlueSky, {n} aircraft ({python}) ...", flush=True)
-            bluesky = measure_bluesky(
-                flights[n],
-                python=python,
-                duration=duration,
-                physics_step=args.physics_step,
-                timeout_s=args.bluesky_timeout,
-                workdir=workdir,
-                bluesky_workdir=args.bluesky_workdir,
-                tag=str(n),
-            )
-            bluesky["load_average_after"] = load_average()
-        blueskies[str(n)] = bluesky
+            why = bluesky_reason or f"more than --bluesky-max {args.bluesky_max} aircraft"
+            blueskies[str(n)] = {"speedup": None, "reason": why}
     for n in scenarios:
         node = nodes.get(str(n), {})
         bluesky = blueskies[str(n)]
@@ -1079,6 +1096,14 @@ def _measure_nodes(
         outcome.figures[f"bluesky_core_ratio_{n}"] = _round(
             _ratio(outcome.details["core"].get(str(n), {}).get("speedup"), bluesky["speedup"]), 3
         )
+        if len(node.get("round_speedups", [])) > 1:
+            outcome.figures[f"bluesky_ratio_{n}_median"] = _round(
+                _ratio(
+                    statistics.median(node["round_speedups"]),
+                    statistics.median(bluesky.get("round_speedups") or [math.nan]),
+                ),
+                3,
+            )
         rss = node.get("peak_rss_mb") if node.get("status") == "ok" else None
         outcome.figures[f"sim_peak_rss_{n}_mb"] = _round(rss)
         outcome.figures[f"bluesky_peak_rss_{n}_mb"] = _round(bluesky.get("peak_rss_mb"))
@@ -1113,6 +1138,16 @@ def _measure_nodes(
         )
         outcome.details[f"node_{diagnosed}_blas1"] = node
         outcome.figures[f"sim_speedup_{diagnosed}_blas1"] = _round(node["speedup"])
+
+
+def _best(runs: list[dict[str, Any]]) -> dict[str, Any]:
+    """The fastest of an arm's runs (other work on the machine only ever slows a run down), with
+    every run's speed and load kept beside it."""
+    measured = [run for run in runs if run.get("speedup")]
+    best = dict(max(measured, key=lambda run: run["speedup"]) if measured else runs[-1])
+    best["round_speedups"] = [run["speedup"] for run in measured]
+    best["round_load_averages"] = [run.get("load_average_after") for run in runs]
+    return best
 
 
 #: The issue's goals: (figure, at least, what it says).
@@ -1237,8 +1272,9 @@ def _method(args: argparse.Namespace, duration: float) -> dict[str, str]:
             "the /clock messages it received (first to last, so start-up and shut-down are "
             "excluded; best-effort raw subscriptions to /clock and /aircraft_states, read "
             "without message objects), the node's 'finished: simulated S s in W s wall' line "
-            "as cross-check and fallback ('speedup_source' tells which); one run per aircraft "
-            "count"
+            "as cross-check and fallback ('speedup_source' tells which); up to 1,000 aircraft "
+            f"the fastest of {args.rounds} runs alternating with BlueSky's (every run's figure in "
+            "round_speedups; bluesky_ratio_N_median compares the medians), one run above"
         ),
         "sim_peak_rss_mb": (
             "peak resident set size of the node process [MiB = 2^20 bytes], ru_maxrss of the "
@@ -1254,9 +1290,9 @@ def _method(args: argparse.Namespace, duration: float) -> dict[str, str]:
         "bluesky": (
             "the same aircraft in BlueSky (bluesky-simulator 1.1.1 in its own virtual "
             "environment, benchmarks/_bluesky.py) run headless and detached, stepped with "
-            "bluesky.sim.step(), each count right after the node's run of it so that both see "
-            "about the same load; ratio = sim_speedup / bluesky_speedup (bluesky_core_ratio "
-            "uses core_speedup)"
+            "bluesky.sim.step(), each run right after a node run so that both arms see about "
+            "the same load; the fastest of the runs as for the node; ratio = sim_speedup / "
+            "bluesky_speedup (bluesky_core_ratio uses core_speedup)"
         ),
         "blas": "OPENBLAS_NUM_THREADS of the core workers and the node: "
         + (
@@ -1455,6 +1491,13 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         help="wall-time limit of the BlueSky run [s]",
     )
     parser.add_argument("--skip-bluesky", action="store_true", help="do not look for BlueSky")
+    parser.add_argument(
+        "--rounds",
+        type=int,
+        default=3,
+        help="runs of the node and of BlueSky, alternately, per count up to 1,000 aircraft (the "
+        "fastest of each arm is its figure); one above",
+    )
     parser.add_argument("--core-worker", type=pathlib.Path, help=argparse.SUPPRESS)
     parser.add_argument("--bluesky-worker", type=pathlib.Path, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)

@@ -3,11 +3,12 @@
 The wind's components at every aircraft are ``N(0, sigma^2 C)`` with
 ``C_ij = exp(-beta d_ij)`` (thesis Eq. 3.30, :mod:`atm_common.wind`). Drawing that exactly
 takes a Cholesky factorisation of the n x n matrix C, O(n^3) every wind sample period:
-about 0.1 s of CPU at 1,000 aircraft and 15 s at 5,000 on this project's machine, against a
-sample period of 6 s. :class:`CorrelatedWindSampler` draws exactly (the Cholesky factor,
-:func:`atm_common.wind.sample_correlated_wind`) up to ``exact_limit`` aircraft (500) and,
-above, with a nearest-neighbour conditional approximation (Vecchia's, as used for large
-Gaussian fields in geostatistics): in a random order, each aircraft's wind is drawn from
+about 0.1 s of CPU at 1,000 aircraft on this project's machine (about 10 s at 5,000 by the
+n^3 growth), against a sample period of 6 s. :class:`CorrelatedWindSampler` draws exactly
+(the Cholesky factor, :func:`atm_common.wind.sample_correlated_wind`) up to
+``exact_limit`` aircraft (500) and, above, with a nearest-neighbour conditional
+approximation (Vecchia's, as used for large Gaussian fields in geostatistics): in a random
+order, each aircraft's wind is drawn from
 its exact conditional distribution given the winds already drawn at its parents -- the
 (at most ``neighbours``, 8) nearest aircraft drawn before it that are correlated with it
 by at least ``correlation_floor`` (0.01: within 46 km at beta 0.1 /km) --
