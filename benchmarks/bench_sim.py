@@ -1031,6 +1031,7 @@ def _measure_nodes(
         timeout=args.node_timeout,
         domain_id=args.domain_id,
         observe=not args.no_observe,
+        observe_states=not args.no_observe_states,
     )
     nodes: dict[str, Any] = {}
     blueskies: dict[str, Any] = {}
@@ -1439,6 +1440,12 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         "--no-observe",
         action="store_true",
         help="do not subscribe to /clock; time the node by its own 'finished:' line only",
+    )
+    parser.add_argument(
+        "--no-observe-states",
+        action="store_true",
+        help="watch /clock only (the aircraft count is then not checked): shows what delivering "
+        "the states to a subscriber costs the node",
     )
     parser.add_argument(
         "--blas-threads",
