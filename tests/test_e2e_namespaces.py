@@ -137,20 +137,16 @@ def test_two_graphs_in_two_namespaces_stay_apart(tmp_path):
                 for a in array.aircraft
             }
             assert flown == callsigns[namespace]
-            accepted = latest_status(listener, f"atm_sim: {namespace}/simulator")
+            status = f"atm_sim: {namespace}/simulator"
             wait_for(
-                lambda ns=namespace: (
-                    int(
-                        latest_status(listener, f"atm_sim: {ns}/simulator").get(
-                            "commands_accepted", 0
-                        )
-                    )
-                    > 0
+                lambda status=status: (
+                    int(latest_status(listener, status).get("commands_accepted", 0)) > 0
                 ),
                 PATIENCE,
                 f"{namespace}'s simulator accepting its own graph's vectors",
             )
-            assert accepted.get("commands_rejected", "0") == "0"
+            # read after the wait: the status that counted the accepted vectors
+            assert latest_status(listener, status).get("commands_rejected", "0") == "0"
         east = seconds(listener.received("/east/clock")[-1].clock)
         west = seconds(listener.received("/west/clock")[-1].clock)
         assert east > 20 * 3600.0 and 8 * 3600.0 < west < 9 * 3600.0
