@@ -10,6 +10,8 @@ ROS node that runs it in receding horizon is a thin layer on top.
 * ``exact``: exact first-come-first-served algorithms (greedy; label setting with runway choice).
 * ``greedy``: a fast feasible schedule for any landing problem (the MILP's start).
 * ``milp``: the HiGHS MILP for the general problem (runway choice, any order, any convex costs).
+* ``dominance``: complete orders, pairs whose landing order can be fixed before solving.
+* ``solver``: ``solve_landing_problem``, the exact programme where one applies, else the MILP.
 * ``position_shifting``: exact dynamic programme for constrained position shifting (one landing
   sequence).
 * ``schedule``: Stage 2 - Problem 5.7 at the merge fixes, Problem 5.8 per switch time, the sweep.
@@ -29,6 +31,7 @@ ROS node that runs it in receding horizon is a thin layer on top.
 from .arrival_times import ArrivalControlSettings, ArrivalTimeSet, edge_speed
 from .commands import ArrivalCommand, CommandLedger
 from .configurations import default_configurations, parse_configurations
+from .dominance import complete_orders, respect_orders
 from .exact import earliest_schedule, first_come_first_served_runways, solve_fixed_order
 from .greedy import greedy_schedule
 from .horizon_settings import RecedingHorizonSettings
@@ -82,6 +85,7 @@ from .separation import (
     separation_matrix,
     time_separation,
 )
+from .solver import method_for, solve_landing_problem
 from .status import InvalidInput, ScheduleStatus
 from .tracker import ArrivalObservation, ArrivalTracker
 from .wind_feasibility import (
@@ -106,6 +110,9 @@ __all__ = [
     "earliest_schedule",
     "first_come_first_served_runways",
     "solve_fixed_order",
+    "complete_orders",
+    "respect_orders",
+    "method_for",
     "THESIS_FIGURES",
     "JfkCase",
     "JfkCaseSettings",
@@ -124,6 +131,7 @@ __all__ = [
     "separation_violations",
     "MilpSettings",
     "build_model",
+    "solve_landing_problem",
     "solve_milp",
     "solve_position_shifting",
     "ArrivalPlan",

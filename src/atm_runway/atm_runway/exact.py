@@ -56,17 +56,43 @@ from .landing_problem import (
 from .separation import row_classes
 
 
-def _check_applicable(problem: LandingProblem) -> None:
+def outside_limits(problem: LandingProblem, runway_choice: bool | None = None) -> str:
+    """Why ``solve_fixed_order`` cannot solve ``problem`` exactly, or "" when it can.
+
+    Args:
+        runway_choice: whether some aircraft has several allowed runways (None: look).
+    """
     if problem.order != LandingOrder.FIXED:
-        raise ValueError(
+        return (
             f"the exact algorithm solves the fixed-order case only (order=FIXED, not "
             f"{problem.order.name}); milp.solve_milp solves the others"
         )
     if not problem.has_monotone_costs():
-        raise ValueError(
+        return (
             "the exact algorithm needs costs non-decreasing in time (earliness cost <= 0 <= "
             "lateness)"
         )
+    if runway_choice is None:
+        runway_choice = bool(problem.size) and bool(
+            np.any(problem.allowed_runways.sum(axis=1) > 1)
+        )
+    if runway_choice and not problem.separation_is_metric:
+        return (
+            "runway choice in the exact algorithm needs a separation satisfying the triangle "
+            "inequality"
+        )
+    if runway_choice and problem.has_distinct_cross_separation:
+        return (
+            "runway choice in the exact algorithm needs cross_runway_separation None (or equal to "
+            "separation); milp.solve_milp takes any"
+        )
+    return ""
+
+
+def _check_applicable(problem: LandingProblem) -> None:
+    reason = outside_limits(problem, runway_choice=False)
+    if reason:
+        raise ValueError(reason)
 
 
 def _greedy_pass(
@@ -450,16 +476,9 @@ def solve_fixed_order(problem: LandingProblem) -> LandingSchedule:
     _, first_of_class = np.unique(column_class, return_index=True)
     # [i, c]: separation behind i for trailing class c
     class_rows = problem.separation[:, first_of_class]
-    if not problem.separation_is_metric:
-        raise ValueError(
-            "runway choice in the exact algorithm needs a separation satisfying the triangle "
-            "inequality"
-        )
-    if problem.has_distinct_cross_separation:
-        raise ValueError(
-            "runway choice in the exact algorithm needs cross_runway_separation None (or equal to "
-            "separation); milp.solve_milp takes any"
-        )
+    limits = outside_limits(problem, runway_choice=True)
+    if limits:
+        raise ValueError(limits)
     times = np.full(n, np.nan)
     runways = np.full(n, -1, dtype=int)
     holds = np.zeros(n, dtype=int)

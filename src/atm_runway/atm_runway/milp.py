@@ -62,6 +62,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse
 
+from .dominance import complete_orders, respect_orders
 from .exact import solve_fixed_order
 from .greedy import greedy_schedule
 from .landing_problem import (
@@ -90,6 +91,7 @@ class MilpSettings:
         threads: HiGHS threads (1 keeps a shared machine usable).
         warm_start: give HiGHS the greedy schedule as a MIP start.
         cluster_cuts: add the cluster cost cuts (``_cluster_cuts``) where they apply.
+        complete_orders: fix the orders of ``dominance.complete_orders`` (FREE order only).
     """
 
     mip_rel_gap: float = 0.0
@@ -98,6 +100,7 @@ class MilpSettings:
     threads: int = 1
     warm_start: bool = True
     cluster_cuts: bool = True
+    complete_orders: bool = True
 
 
 class _Model:
@@ -171,6 +174,8 @@ class _Layout:
     #: Per aircraft, its cost as a non-negative sum of (column, coefficient), or None where a cost
     #: may be negative.
     cost_terms: list[list[tuple[int, float]] | None] = field(default_factory=list)
+    #: The complete orders fixed in the model: (i, j) with t_i <= t_j.
+    complete: list[tuple[int, int]] = field(default_factory=list)
 
 
 INF = float("inf")
@@ -220,14 +225,18 @@ def build_model(
         implied = (surely.astype(int) @ surely.astype(int)) > 0
     displacement: list[list[tuple[int, float]]] = [[] for _ in range(n)]
     displacement_constant = np.zeros(n)
+    layout.complete = complete_orders(problem) if settings.complete_orders else []
+    complete = set(layout.complete)
+    for first, second in complete:  # t_first <= t_second on any runways
+        model.row([layout.time[second], layout.time[first]], [1.0, -1.0], 0.0, INF)
     for first_place, second_place in zip(*np.nonzero(may & ~implied)):
         # a precedes b in the reference order
         a, b = int(ranked[first_place]), int(ranked[second_place])
         terms = _relation_terms(model, problem, layout, a, b, exact=positions_limited)
         if not terms:
             continue
-        a_only = _cannot_lead(problem, terms, b, a, earliest, latest, lead=2)
-        b_only = _cannot_lead(problem, terms, a, b, earliest, latest, lead=1)
+        a_only = (a, b) in complete or _cannot_lead(problem, terms, b, a, earliest, latest, lead=2)
+        b_only = (b, a) in complete or _cannot_lead(problem, terms, a, b, earliest, latest, lead=1)
         if positions_limited and all_dependent and second_place - first_place > 2 * shift:
             a_only = True
         order: float | int
@@ -778,6 +787,8 @@ def solve_milp(
     highs.setOptionValue("threads", settings.threads)
     highs.passModel(model.to_highs())
     start = starting_schedule(problem) if settings.warm_start else None
+    if start is not None and start.ok and layout.complete:
+        start = respect_orders(problem, start, layout.complete)
     if start is not None:
         if start.ok:
             indices, values = mip_start(problem, layout, start)

@@ -49,16 +49,17 @@ History = tuple[int, int, float, int, "History"] | None
 Label = tuple[float, tuple[int, ...], tuple[float, ...], History]
 
 
-def _check_applicable(problem: LandingProblem) -> None:
+def outside_limits(problem: LandingProblem) -> str:
+    """Why ``solve_position_shifting`` cannot solve ``problem`` exactly, or "" when it can."""
     if problem.order != LandingOrder.SHIFTED:
-        raise ValueError(f"position shifting needs order=SHIFTED (not {problem.order.name})")
+        return f"position shifting needs order=SHIFTED (not {problem.order.name})"
     if not np.all(problem.runway_dependence):
-        raise ValueError(
+        return (
             "the position-shifting programme needs every runway dependent on every other "
             "(one landing sequence); milp.solve_milp solves the others"
         )
     if not problem.has_monotone_costs():
-        raise ValueError(
+        return (
             "the position-shifting programme needs costs non-decreasing in time "
             "(earliness cost <= 0 <= lateness cost)"
         )
@@ -68,9 +69,14 @@ def _check_applicable(problem: LandingProblem) -> None:
     if np.any(same[:, None, :] > through_same + 1e-9) or (
         len(problem.runways) > 1 and np.any(cross[:, None, :] > through_cross + 1e-9)
     ):
-        raise ValueError(
-            "the position-shifting programme needs S_ik <= S_ij + S_jk and C_ik <= S_ij + C_jk"
-        )
+        return "the position-shifting programme needs S_ik <= S_ij + S_jk and C_ik <= S_ij + C_jk"
+    return ""
+
+
+def _check_applicable(problem: LandingProblem) -> None:
+    reason = outside_limits(problem)
+    if reason:
+        raise ValueError(reason)
 
 
 def solve_position_shifting(problem: LandingProblem) -> LandingSchedule:
