@@ -168,8 +168,11 @@ class RecordTable:
         self.doubles_at = np.zeros(0, dtype=np.int64)
         self.modes_at = np.zeros(0, dtype=np.int64)
         self._version = 0  # changes with every edit
-        # (version, header length, first record) -> where the numbers go, when no extra records
-        self._where: tuple[tuple[int, int, bytes], tuple[np.ndarray, np.ndarray]] | None = None
+        # (version, header length, first record) -> the records' bytes joined and where the
+        # numbers go in the message, when there are no extra records
+        self._joined: tuple[tuple[int, int, bytes], np.ndarray, np.ndarray, np.ndarray] | None = (
+            None
+        )
 
     def __len__(self) -> int:
         return len(self.records)
@@ -243,10 +246,9 @@ class RecordTable:
                 [doubles, np.asarray(extra_doubles, dtype=float).reshape(m, N_DOUBLES)]
             )
             modes = np.concatenate([modes, np.asarray(extra_modes).reshape(m)])
-        buffer = bytearray(ENCAPSULATION_LE)
-        buffer += head
+        prefix = ENCAPSULATION_LE + head
         if first is None:
-            return bytes(buffer)
+            return prefix
         if first.phase != phase:
             first = first_record(phase) if first_record is not None else relayout(first, phase)
             if first.phase != phase:
@@ -257,22 +259,27 @@ class RecordTable:
                 first.doubles_at,
                 first.mode_at,
             )
-        buffer += first.data
-        buffer += b"".join(data[1:])
+        # The records' bytes and where the numbers go in them stay the same from message to
+        # message until the table or the first record changes: kept (without extra records).
         key = (self._version, len(head), first.data)
-        if m == 0 and self._where is not None and self._where[0] == key:
-            doubles_index, modes_index = self._where[1]
+        if m == 0 and self._joined is not None and self._joined[0] == key:
+            _, records, doubles_index, modes_index = self._joined
         else:
+            records = np.frombuffer(first.data + b"".join(data[1:]), dtype=np.uint8)
             starts = len(head) + np.concatenate(([0], np.cumsum(lengths[:-1])))
             doubles_index = ((starts + doubles_at) // 8)[:, None] + np.arange(N_DOUBLES)
             modes_index = starts + modes_at
             if m == 0:
-                self._where = (key, (doubles_index, modes_index))
-        body = np.frombuffer(buffer, dtype=np.uint8)[len(ENCAPSULATION_LE) :]
+                self._joined = (key, records, doubles_index, modes_index)
+        # One buffer: the encapsulation, the header, then the records, numbers written in.
+        message = np.empty(len(prefix) + len(records), dtype=np.uint8)
+        message[: len(prefix)] = np.frombuffer(prefix, dtype=np.uint8)
+        message[len(prefix) :] = records
+        body = message[len(ENCAPSULATION_LE) :]
         words = body[: len(body) // 8 * 8].view("<f8")
         words[doubles_index] = doubles
         body[modes_index] = modes.astype(np.uint8)
-        return bytes(buffer)
+        return message.tobytes()
 
 
 # --------------------------------------------------------------------------- decoding

@@ -46,7 +46,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from typing import Protocol
+from typing import NamedTuple, Protocol
 
 import numpy as np
 
@@ -70,6 +70,39 @@ MAX_INTERCEPT = math.radians(45.0)
 MAX_ANTICIPATED_TURN = math.radians(120.0)
 #: [m] legs shorter than this are sequenced at once.
 MIN_LEG_LENGTH = 1.0
+_TWO_PI = 2.0 * math.pi
+# Flight modes as plain ints (np.where converts an IntEnum member through Python every call).
+_LNAV = int(FlightMode.LATERAL_NAVIGATION)
+_CONTROL_SPEED = int(FlightMode.CONTROL_SPEED)
+_CONTROL_HEADING = int(FlightMode.CONTROL_HEADING)
+_CONTROL_ALTITUDE = int(FlightMode.CONTROL_ALTITUDE)
+#: Every aircraft, as an index: a view where an index array would copy.
+_ALL = slice(None)
+
+
+class _Legs(NamedTuple):
+    """What the en-route aircraft's legs give every step, made again only when a leg changes.
+
+    Attributes:
+        vector: leg_end - leg_start (n, 2) [m]; length: its norm (n,) [m];
+        safe_length: the length, at least 1e-9 m (n,); unit: vector / safe_length (n, 2);
+        track: the leg's track atan2(unit) (n,) [rad];
+        tan_half_turn: tan(min(|course change|, MAX_ANTICIPATED_TURN) / 2) (n,);
+        has_next: a waypoint is left after the one flown to (n,) bool.
+    """
+
+    vector: np.ndarray
+    length: np.ndarray
+    safe_length: np.ndarray
+    unit: np.ndarray
+    track: np.ndarray
+    tan_half_turn: np.ndarray
+    has_next: np.ndarray
+
+
+def _no_legs() -> _Legs:
+    empty = np.zeros(0)
+    return _Legs(np.zeros((0, 2)), empty, empty, np.zeros((0, 2)), empty, empty, empty > 0)
 
 
 class CommandRejected(ValueError):
@@ -202,7 +235,7 @@ class Simulation:
         self._wind_key: tuple[int, int, int] | None = None  # see _wind_here
         self._wind_cache = np.zeros((0, 2))
         self._legs_key: tuple[int, int, int] | None = None  # see _legs
-        self._legs_cache = (np.zeros((0, 2)), np.zeros(0))
+        self._legs_cache = _no_legs()
         # Flight plans of the en-route aircraft, active and pending, by callsign.
         self._plans: dict[str, FlightPlan] = {
             spec.callsign: self._en_route_plan(spec) for spec in scenario.en_route
@@ -334,14 +367,17 @@ class Simulation:
         """Ground velocities (n, 2) [m/s]: air velocity plus deterministic wind
         (``deterministic`` (n, 2) [m/s] if already evaluated at the present positions) and
         stochastic wind."""
-        air = self.airspeed[:, None] * np.stack(
-            [np.cos(self.heading), np.sin(self.heading)], axis=1
-        )
+        direction = np.empty((len(self.heading), 2))
+        np.cos(self.heading, out=direction[:, 0])
+        np.sin(self.heading, out=direction[:, 1])
+        air = np.multiply(self.airspeed[:, None], direction, out=direction)
         if len(self.callsigns) == 0:
             return air
         if deterministic is None:
             deterministic = self._wind_here()
-        return air + deterministic + self.stochastic_wind
+        air += deterministic
+        air += self.stochastic_wind
+        return air
 
     def _fly_en_route(self, dt: float) -> None:
         """Fly one step at the turn rates set by ``_steer`` (or a TURN_RATE command), then sequence
@@ -351,28 +387,32 @@ class Simulation:
         envelope = self.scenario.envelope
         climbing = ~np.isnan(self.target_altitude)
         self.vertical_speed[:] = 0.0
-        if np.any(climbing):
+        wind = self._wind_here()
+        self.position[:, :2] += dt * self._ground_velocity(wind)
+        if climbing.any():
             gap = self.target_altitude[climbing] - self.position[climbing, 2]
             self.vertical_speed[climbing] = np.clip(
                 gap / dt, -envelope.vertical_rate, envelope.vertical_rate
             )
-        wind = self._wind_here()
-        self.position[:, :2] += dt * self._ground_velocity(wind)
-        self.position[:, 2] += dt * self.vertical_speed
-        reached = np.flatnonzero(climbing)[
-            np.abs(self.target_altitude[climbing] - self.position[climbing, 2]) < 1e-6
-        ]
-        self.target_altitude[reached] = np.nan
+            self.position[:, 2] += dt * self.vertical_speed
+            reached = np.flatnonzero(climbing)[
+                np.abs(self.target_altitude[climbing] - self.position[climbing, 2]) < 1e-6
+            ]
+            self.target_altitude[reached] = np.nan
         self.heading = _wrapped(self.heading + dt * (self.turn_rate + self.turn_noise))
         self.heading_captured |= self._capturing & ~np.isnan(self.target_heading)
-        lnav = np.flatnonzero(self.on_route)
-        if lnav.size:
-            # The turn radius needs the ground speed only roughly: the wind at the start of the
-            # step will do.
-            along = _ground_speed_along(
-                self._leg_directions(lnav), self.airspeed[lnav], wind[lnav]
-            )
-            self._sequence_waypoints(lnav, along)
+        lnav = self._lnav_index()
+        if not isinstance(lnav, slice) and not lnav.size:
+            return
+        # The turn radius needs the ground speed only roughly: the wind at the start of the
+        # step will do.
+        along = _ground_speed_along(self._legs().unit[lnav], self.airspeed[lnav], wind[lnav])
+        self._sequence_waypoints(lnav, along)
+
+    def _lnav_index(self) -> np.ndarray | slice:
+        """The aircraft in LNAV: every one (``_ALL``, the common case, where indexing makes views),
+        or their indices."""
+        return _ALL if self.on_route.all() else np.flatnonzero(self.on_route)
 
     def _steer(self, index: np.ndarray | None = None) -> None:
         """Set the turn rates of the next step for the aircraft ``index`` (default: all) that steer
@@ -381,6 +421,17 @@ class Simulation:
         LNAV aircraft steer the heading of ``_lnav_heading``, HEADING vectors their target heading,
         both through the deadbeat heading loop (``_heading_loop``); open turns keep their rate.
         """
+        if index is None and len(self.callsigns) and self.on_route.all():
+            # Every aircraft in LNAV (the common case): whole arrays, no index copies.
+            commanded = self._lnav_heading(_ALL, self._wind_here())
+            if not np.isnan(commanded).any():
+                rate, arriving = _heading_loop(
+                    commanded, self.heading, self.scenario.envelope.standard_turn_rate, self.dt
+                )
+                self.turn_rate[:] = rate
+                self._capturing[:] = arriving
+                self._refresh_modes()
+                return
         index = np.arange(len(self.callsigns)) if index is None else np.asarray(index, dtype=int)
         if index.size == 0:
             self._refresh_modes()
@@ -402,23 +453,34 @@ class Simulation:
         self._capturing[index[steering]] = arriving
         self._refresh_modes()
 
-    def _legs(self) -> tuple[np.ndarray, np.ndarray]:
-        """Unit vectors (n, 2) along every en-route aircraft's leg and the legs' lengths (n,) [m],
-        made again only when a leg or the fleet changed (legs are set by ``_set_leg``, which
-        relabels the aircraft)."""
+    def _legs(self) -> _Legs:
+        """Every en-route aircraft's leg (:class:`_Legs`), made again only when a leg or the
+        fleet changed: legs, their course changes and the waypoints left are set by
+        ``_set_leg`` and ``_advance_leg``, which relabel the aircraft."""
         key = (self._labels_counter, self.fleet_version, len(self.callsigns))
         if self._legs_key != key:
-            leg = self.leg_end - self.leg_start
-            length = np.linalg.norm(leg, axis=1)
-            self._legs_cache = (leg / np.maximum(length, 1e-9)[:, None], length)
+            vector = self.leg_end - self.leg_start
+            length = np.linalg.norm(vector, axis=1)
+            safe_length = np.maximum(length, 1e-9)
+            unit = vector / safe_length[:, None]
+            turn = np.minimum(np.abs(self.course_change), MAX_ANTICIPATED_TURN)
+            self._legs_cache = _Legs(
+                vector=vector,
+                length=length,
+                safe_length=safe_length,
+                unit=unit,
+                track=np.arctan2(unit[:, 1], unit[:, 0]),
+                tan_half_turn=np.tan(turn / 2),
+                has_next=self.next_waypoint < self.route_size,
+            )
             self._legs_key = key
         return self._legs_cache
 
     def _leg_directions(self, index: np.ndarray) -> np.ndarray:
         """Unit vectors (k, 2) along the legs of the aircraft ``index`` (k,)."""
-        return self._legs()[0][index]
+        return self._legs().unit[index]
 
-    def _lnav_heading(self, index: np.ndarray, wind: np.ndarray) -> np.ndarray:
+    def _lnav_heading(self, index: np.ndarray | slice, wind: np.ndarray) -> np.ndarray:
         """Commanded headings [rad] (k,) of the LNAV aircraft ``index`` (k,) in deterministic wind
         (k, 2) [m/s].
 
@@ -426,41 +488,51 @@ class Simulation:
         L = ground speed along the leg x CROSS_TRACK_TIME_CONSTANT; commanded heading = that
         track plus the wind correction angle that makes the air plus wind velocity point along it.
         """
-        unit = self._leg_directions(index)
+        legs = self._legs()
+        unit = legs.unit[index]
         offset = self.position[index, :2] - self.leg_start[index]
         # [m], left of the leg positive
         cross_track = unit[:, 0] * offset[:, 1] - unit[:, 1] * offset[:, 0]
         airspeed = self.airspeed[index]
         along_speed = np.maximum(_ground_speed_along(unit, airspeed, wind), 1.0)
-        intercept = np.clip(
-            np.arctan(cross_track / (along_speed * CROSS_TRACK_TIME_CONSTANT)),
-            -MAX_INTERCEPT,
+        # np.minimum(np.maximum(.)) is np.clip without its Python-level dispatch
+        intercept = np.minimum(
+            np.maximum(
+                np.arctan(cross_track / (along_speed * CROSS_TRACK_TIME_CONSTANT)), -MAX_INTERCEPT
+            ),
             MAX_INTERCEPT,
         )
-        track = np.arctan2(unit[:, 1], unit[:, 0]) - intercept
+        track = legs.track[index] - intercept
         across_wind = -wind[:, 0] * np.sin(track) + wind[:, 1] * np.cos(track)
-        return _wrapped(track - np.arcsin(np.clip(across_wind / airspeed, -1.0, 1.0)))
+        return _wrapped(
+            track - np.arcsin(np.minimum(np.maximum(across_wind / airspeed, -1.0), 1.0))
+        )
 
-    def _sequence_waypoints(self, index: np.ndarray, ground_speed: np.ndarray) -> None:
+    def _sequence_waypoints(self, index: np.ndarray | slice, ground_speed: np.ndarray) -> None:
         """Sequence the waypoints that the LNAV aircraft ``index`` (k,) have reached (fly-by, see
         module docstring).
 
         Args:
-            index: the aircraft (k,).
+            index: the aircraft (k,), or ``_ALL``.
             ground_speed: their ground speeds along the leg (k,) [m/s], for the turn radius.
         """
-        leg = self.leg_end[index] - self.leg_start[index]
-        length = self._legs()[1][index]
-        along = np.einsum(
-            "ij,ij->i", self.position[index, :2] - self.leg_start[index], leg
-        ) / np.maximum(length, 1e-9)
-        turn = np.minimum(np.abs(self.course_change[index]), MAX_ANTICIPATED_TURN)
-        anticipation = ground_speed / self.scenario.envelope.standard_turn_rate * np.tan(turn / 2)
-        due = (length - along <= anticipation) & (
-            self.next_waypoint[index] < self.route_size[index]
+        legs = self._legs()
+        length = legs.length[index]
+        along = (
+            np.einsum(
+                "ij,ij->i", self.position[index, :2] - self.leg_start[index], legs.vector[index]
+            )
+            / legs.safe_length[index]
         )
-        for i in index[due]:
-            self._advance_leg(int(i))
+        anticipation = (
+            ground_speed / self.scenario.envelope.standard_turn_rate * legs.tan_half_turn[index]
+        )
+        due = (length - along <= anticipation) & legs.has_next[index]
+        if not due.any():
+            return
+        passed = np.flatnonzero(due) if isinstance(index, slice) else index[due]
+        for i in passed.tolist():
+            self._advance_leg(i)
 
     def _advance_leg(self, i: int) -> None:
         """Aircraft ``i`` passed the waypoint it flew to: fly the next leg, or hold the last one's
@@ -507,18 +579,20 @@ class Simulation:
 
     def _refresh_modes(self) -> None:
         """Flight modes from the autopilot state (see the module docstring)."""
+        altitude_held = np.isnan(self.target_altitude)
+        if self.on_route.all() and altitude_held.all():
+            self.mode = np.full(len(self.on_route), _LNAV)
+            return
         lateral = np.where(
             self.on_route,
-            FlightMode.LATERAL_NAVIGATION,
+            _LNAV,
             np.where(
                 ~np.isnan(self.target_heading) & self.heading_captured,
-                FlightMode.CONTROL_SPEED,
-                FlightMode.CONTROL_HEADING,
+                _CONTROL_SPEED,
+                _CONTROL_HEADING,
             ),
         )
-        self.mode = np.where(
-            ~np.isnan(self.target_altitude), FlightMode.CONTROL_ALTITUDE, lateral
-        ).astype(int)
+        self.mode = np.where(~altitude_held, _CONTROL_ALTITUDE, lateral).astype(int)
 
     def _fly_arrivals(self, dt: float) -> None:
         if not self.arrivals:
@@ -1136,8 +1210,16 @@ def _heading_loop(
 
 
 def _wrapped(angle: np.ndarray) -> np.ndarray:
-    """Angles [rad] (k,) wrapped into (-pi, pi] (:func:`wrap_angle` on arrays)."""
-    return np.asarray(wrap_angle(angle), dtype=float)
+    """Angles [rad] (k,) wrapped into (-pi, pi], in place: pass a temporary.
+
+    Only the angles outside are wrapped (as :func:`wrap_angle` does); the others, nearly all
+    of them after a step, are left as they are (``np.mod`` costs more than the rest of a
+    heading update).
+    """
+    outside = np.flatnonzero((angle > np.pi) | (angle <= -np.pi))
+    if outside.size:
+        angle[outside] = np.pi - np.mod(np.pi - angle[outside], _TWO_PI)
+    return angle
 
 
 def _ground_speed_along(unit: np.ndarray, airspeed: np.ndarray, wind: np.ndarray) -> np.ndarray:

@@ -36,8 +36,8 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-from scipy.sparse import csc_array
-from scipy.sparse.linalg import splu
+from scipy.sparse import csr_array
+from scipy.sparse.linalg import spsolve_triangular
 from scipy.spatial import cKDTree
 
 from atm_common.wind import sample_correlated_wind
@@ -187,21 +187,31 @@ def draw(
     conditioning: Conditioning, weights: np.ndarray, variance: np.ndarray, normal: np.ndarray
 ) -> np.ndarray:
     """Unit-variance winds (n, 2) from standard normal draws (n, 2): w = (I - B)^-1 D^1/2 z,
-    solved in the drawing order, where I - B is lower triangular (a sparse LU with that order
-    and no pivoting: no fill-in)."""
+    solved in the drawing order, where I - B is unit lower triangular (a triangular solve;
+    nothing to factorise)."""
     rank, parents, count = conditioning
     n, m = parents.shape
-    used = np.arange(m)[None, :] < count[:, None]
-    rows = np.concatenate([rank[np.repeat(np.arange(n), count)], rank])
-    columns = np.concatenate([rank[parents[used]], rank])
-    values = np.concatenate([-weights[used], np.ones(n)])
-    matrix = csc_array((values, (rows, columns)), shape=(n, n))
-    solver = splu(
-        matrix, permc_spec="NATURAL", diag_pivot_thresh=0.0, options={"SymmetricMode": True}
-    )
     scaled = np.sqrt(variance)[:, None] * normal
+    if n == 0:
+        return scaled
+    # Row k of I - B is the k-th aircraft drawn: -b at its parents' ranks, then 1 (CSR).
+    drawn = np.argsort(rank)
+    sizes = count[drawn]
+    used = np.arange(m + 1)[None, :] < sizes[:, None] + 1
+    columns = np.empty((n, m + 1), dtype=np.int32)
+    columns[:, :m] = rank[parents[drawn]]
+    values = np.empty((n, m + 1))
+    values[:, :m] = -weights[drawn]
+    # the diagonal goes in the slot after the last parent
+    columns[np.arange(n), sizes] = np.arange(n, dtype=np.int32)
+    values[np.arange(n), sizes] = 1.0
+    pointers = np.zeros(n + 1, dtype=np.int32)
+    np.cumsum(sizes + 1, out=pointers[1:])
+    matrix = csr_array((values[used], columns[used], pointers), shape=(n, n))
     wind = np.empty_like(scaled)
-    wind[np.argsort(rank)] = solver.solve(scaled[np.argsort(rank)])
+    wind[drawn] = spsolve_triangular(
+        matrix, scaled[drawn], lower=True, unit_diagonal=True, overwrite_A=True, overwrite_b=True
+    )
     return wind
 
 
