@@ -180,4 +180,6 @@ def test_solver_picks_the_exact_programme_where_it_applies() -> None:
     milp = solve_landing_problem(penalised)
     assert milp.status == SolveStatus.OPTIMAL and milp.message.startswith("MILP")
     assert milp.cost == pytest.approx(solve_milp(penalised).cost, abs=1e-4)
-    assert method_for(dataclasses.replace(fixed, order=LandingOrder.FREE))[0] == "MILP"
+    assert method_for(dataclasses.replace(fixed, order=LandingOrder.FREE))[0] == (
+        "cluster decomposition"
+    )

@@ -11,6 +11,8 @@ ROS node that runs it in receding horizon is a thin layer on top.
 * ``greedy``: a fast feasible schedule for any landing problem (the MILP's start).
 * ``milp``: the HiGHS MILP for the general problem (runway choice, any order, any convex costs).
 * ``dominance``: complete orders, pairs whose landing order can be fixed before solving.
+* ``subset_dp``: exact dynamic programme over subsets for small free-order problems.
+* ``decomposition``: free-order problems split exactly into clusters that do not interact.
 * ``solver``: ``solve_landing_problem``, the exact programme where one applies, else the MILP.
 * ``position_shifting``: exact dynamic programme for constrained position shifting (one landing
   sequence).
@@ -31,6 +33,7 @@ ROS node that runs it in receding horizon is a thin layer on top.
 from .arrival_times import ArrivalControlSettings, ArrivalTimeSet, edge_speed
 from .commands import ArrivalCommand, CommandLedger
 from .configurations import default_configurations, parse_configurations
+from .decomposition import solve_by_clusters
 from .dominance import complete_orders, respect_orders
 from .exact import earliest_schedule, first_come_first_served_runways, solve_fixed_order
 from .greedy import greedy_schedule
@@ -87,6 +90,7 @@ from .separation import (
 )
 from .solver import method_for, solve_landing_problem
 from .status import InvalidInput, ScheduleStatus
+from .subset_dp import solve_subsets
 from .tracker import ArrivalObservation, ArrivalTracker
 from .wind_feasibility import (
     ConfigurationPlan,
@@ -133,6 +137,8 @@ __all__ = [
     "build_model",
     "solve_landing_problem",
     "solve_milp",
+    "solve_by_clusters",
+    "solve_subsets",
     "solve_position_shifting",
     "ArrivalPlan",
     "ArrivalRoute",

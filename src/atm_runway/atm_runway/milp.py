@@ -184,10 +184,18 @@ INF = float("inf")
 _Term = tuple[float | int, float, float]
 
 
+#: A cost cut: aircraft indices W and a bound B with sum_{i in W} c_i >= B in every optimal
+#: schedule (e.g. B = OPT(W), the optimum of W alone, see ``decomposition``).
+CostCut = tuple[tuple[int, ...], float]
+
+
 def build_model(
-    problem: LandingProblem, settings: MilpSettings = MilpSettings()
+    problem: LandingProblem,
+    settings: MilpSettings = MilpSettings(),
+    cost_cuts: tuple[CostCut, ...] = (),
 ) -> tuple[_Model, _Layout, float]:
-    """The MILP of ``problem`` (see the module docstring).
+    """The MILP of ``problem`` (see the module docstring), with the given ``cost_cuts`` (made where
+    the costs of their aircraft are non-negative sums of earliness and lateness columns).
 
     Returns:
         The model, where its variables are, and the time origin subtracted from all times [s].
@@ -280,6 +288,11 @@ def build_model(
                 displacement[b].append((overtaken, -1.0))
     if problem.order == LandingOrder.FREE and settings.cluster_cuts:
         _cluster_cuts(model, problem, layout, budget=CLUSTER_CUT_SHARE * settings.time_limit)
+    for members, bound in cost_cuts:
+        member_costs = [layout.cost_terms[i] for i in members]
+        if bound > 0 and all(t is not None for t in member_costs):
+            cost_pairs = [pair for t in member_costs if t is not None for pair in t]
+            model.row([c for c, _ in cost_pairs], [v for _, v in cost_pairs], bound, INF)
     if positions_limited:
         for i in range(n):
             low, high = -shift - displacement_constant[i], shift - displacement_constant[i]
@@ -608,7 +621,7 @@ def _cluster_cuts(
             model.row([c for c, _ in terms], [v for _, v in terms], bound, INF)
 
 
-def _interchangeable_runways(problem: LandingProblem) -> list[list[int]]:
+def interchangeable_runways(problem: LandingProblem) -> list[list[int]]:
     """Sets of two or more runways that relabelling in any way maps onto themselves.
 
     Runways are interchangeable when every aircraft may use all or none of them and
@@ -640,7 +653,7 @@ def _interchangeable_runways(problem: LandingProblem) -> list[list[int]]:
 def _break_runway_symmetry(model: _Model, problem: LandingProblem, layout: _Layout) -> None:
     """Number each set of interchangeable runways in the order of their first aircraft (see the
     module docstring)."""
-    for group in _interchangeable_runways(problem):
+    for group in interchangeable_runways(problem):
         users = [a for a in problem.reference_order if problem.allowed_runways[a, group[0]]]
         # Each user may take every runway of the group (two or more): each has runway columns.
         choices = [choice for choice in (layout.runway[a] for a in users) if choice is not None]
@@ -660,7 +673,7 @@ def symmetric_runway_labels(problem: LandingProblem, runway_indices: np.ndarray)
     """The same schedule with each interchangeable runway set numbered by first aircraft (as the
     MILP requires)."""
     relabelled = np.asarray(runway_indices, dtype=int).copy()
-    for group in _interchangeable_runways(problem):
+    for group in interchangeable_runways(problem):
         users = [a for a in problem.reference_order if problem.allowed_runways[a, group[0]]]
         first_seen: list[int] = []
         for user in users:
@@ -749,9 +762,14 @@ def starting_schedule(problem: LandingProblem) -> LandingSchedule:
 
 
 def solve_milp(
-    problem: LandingProblem, settings: MilpSettings = MilpSettings()
+    problem: LandingProblem,
+    settings: MilpSettings = MilpSettings(),
+    cost_cuts: tuple[CostCut, ...] = (),
 ) -> LandingSchedule:
     """Solve a LandingProblem with HiGHS, to optimality unless a limit stops it.
+
+    Args:
+        cost_cuts: valid cost cuts to add (``build_model``).
 
     Returns:
         OPTIMAL, or FEASIBLE (the best schedule when ``settings.time_limit`` ran out, with
@@ -771,7 +789,7 @@ def solve_milp(
             0.0,
             0.0,
         )
-    model, layout, origin = build_model(problem, settings)
+    model, layout, origin = build_model(problem, settings, cost_cuts)
     if model.infeasible:
         return LandingSchedule.failure(
             SolveStatus.INFEASIBLE, model.infeasible, n, _time.perf_counter() - started
@@ -789,11 +807,10 @@ def solve_milp(
     start = starting_schedule(problem) if settings.warm_start else None
     if start is not None and start.ok and layout.complete:
         start = respect_orders(problem, start, layout.complete)
-    if start is not None:
-        if start.ok:
-            indices, values = mip_start(problem, layout, start)
-            if indices.size:
-                highs.setSolution(int(indices.size), indices, values)
+    if start is not None and start.ok:
+        indices, values = mip_start(problem, layout, start)
+        if indices.size:
+            highs.setSolution(int(indices.size), indices, values)
     highs.run()
     status = highs.getModelStatus()
     info = highs.getInfo()

@@ -1,0 +1,286 @@
+"""Exact decomposition of a free-order landing problem into clusters that do not interact.
+
+Lower bound. Let W_1, ..., W_m partition the aircraft. Dropping aircraft from a feasible
+schedule leaves a feasible schedule of the others (their windows, runways and the
+separations among them are untouched, and a FREE order has nothing to keep), so the
+part of an optimal schedule on W_k costs at least OPT(W_k), the optimum of W_k alone:
+
+    OPT >= sum_k OPT(W_k)                                                  (any costs).
+
+Certificate. If the optimal schedules of the W_k, put together, are separated from each
+other too, their union is feasible for everyone and costs sum_k OPT(W_k): it is optimal.
+
+``solve_by_clusters`` starts from single aircraft, solves every cluster on its own (by
+``subset_dp.solve_subsets`` where it applies: up to 12 aircraft on integer data, else by
+``milp.solve_milp`` with the optima of the clusters inside it as cost cuts), puts the
+schedules together (for interchangeable runways, each cluster's runway labels permuted to
+clash least with the clusters before it) and merges the clusters joined by a remaining
+separation conflict, until no conflict is left. The clusters only grow, so at worst the
+last one is the whole problem. When half the time limit has gone into clusters first,
+the whole problem goes to the MILP for the time left, with every cluster optimum as a
+cost cut, and the bound reported is the larger of HiGHS's and the last partition's sum of
+cluster optima.
+
+With light traffic most aircraft land near their targets in clusters of a few; in a
+saturated bank the clusters merge into one and the method is the MILP plus the cost of
+the smaller solves before it. FREE order only: under SHIFTED, dropping aircraft changes
+the places that the shift limits, and FIXED orders have their exact programme.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import time as _time
+
+import numpy as np
+
+from .landing_problem import (
+    LandingOrder,
+    LandingProblem,
+    LandingSchedule,
+    SolveStatus,
+    relative_gap,
+    schedule_cost,
+)
+from .milp import CostCut, MilpSettings, interchangeable_runways, solve_milp
+from .subset_dp import outside_limits as subset_limits
+from .subset_dp import solve_subsets
+
+
+def subproblem(problem: LandingProblem, members: list[int]) -> LandingProblem:
+    """The landing problem of ``members`` alone (aircraft indices, in the order given)."""
+    index = np.asarray(members, dtype=int)
+    block = np.ix_(index, index)
+    return LandingProblem(
+        tuple(problem.windows[i] for i in members),
+        problem.target_times[index],
+        problem.separation[block],
+        earliness_cost=problem.earliness_cost[index],
+        lateness_cost=problem.lateness_cost[index],
+        hold_cost=problem.hold_cost,
+        runways=problem.runways,
+        allowed_runways=problem.allowed_runways[index],
+        runway_dependence=problem.runway_dependence,
+        cross_runway_separation=(
+            problem.cross_runway_separation[block]
+            if problem.cross_runway_separation is not None
+            else None
+        ),
+        names=tuple(problem.names[i] for i in members),
+    )
+
+
+def conflicts(
+    problem: LandingProblem,
+    times: np.ndarray,
+    runways: np.ndarray,
+    leaders: np.ndarray | None = None,
+    trailers: np.ndarray | None = None,
+    tolerance: float = 1e-4,
+) -> np.ndarray:
+    """Pairs (a, b) of ``leaders`` x ``trailers`` (default: everyone) on dependent runways that
+    land closer than their separation, shape (k, 2) of aircraft indices.
+
+    Of each pair the earlier aircraft leads (ties by index); the separation is the same-runway
+    matrix on one runway, the cross-runway matrix on two dependent ones.
+    """
+    a = np.arange(times.size) if leaders is None else np.asarray(leaders, dtype=int)
+    b = np.arange(times.size) if trailers is None else np.asarray(trailers, dtype=int)
+    ta, tb, ra, rb = times[a][:, None], times[b][None, :], runways[a][:, None], runways[b][None, :]
+    block = np.ix_(a, b)
+    dependent = problem.runway_dependence[ra, rb]
+    needed = np.where(ra == rb, problem.separation[block], problem.cross_separation[block])
+    needed_back = np.where(
+        ra == rb, problem.separation[np.ix_(b, a)].T, problem.cross_separation[np.ix_(b, a)].T
+    )
+    a_first = (ta < tb) | ((ta == tb) & (a[:, None] < b[None, :]))
+    short = np.where(a_first, tb < ta + needed - tolerance, ta < tb + needed_back - tolerance)
+    found = np.argwhere(dependent & short & (a[:, None] != b[None, :]))
+    return np.column_stack([a[found[:, 0]], b[found[:, 1]]]) if found.size else found
+
+
+class _Clusters:
+    """Union-find over aircraft indices."""
+
+    def __init__(self, n: int) -> None:
+        self.parent = list(range(n))
+
+    def find(self, i: int) -> int:
+        while self.parent[i] != i:
+            self.parent[i] = self.parent[self.parent[i]]
+            i = self.parent[i]
+        return i
+
+    def join(self, i: int, j: int) -> None:
+        self.parent[self.find(i)] = self.find(j)
+
+    def groups(self) -> dict[int, list[int]]:
+        found: dict[int, list[int]] = {}
+        for i in range(len(self.parent)):
+            found.setdefault(self.find(i), []).append(i)
+        return found
+
+
+def _assemble(
+    problem: LandingProblem, parts: list[tuple[list[int], LandingSchedule]]
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The clusters' schedules as one, each cluster's interchangeable runways relabelled (in the
+    order of the clusters' first landings) to clash least with the clusters placed before it."""
+    n = problem.size
+    times = np.full(n, np.nan)
+    runways = np.full(n, -1, dtype=int)
+    holds = np.zeros(n, dtype=int)
+    groups = interchangeable_runways(problem)
+    relabellings: list[dict[int, int]] = [{}]
+    for permutations in itertools.product(*(itertools.permutations(group) for group in groups)):
+        mapping: dict[int, int] = {}
+        for group, permuted in zip(groups, permutations):
+            mapping.update(zip(group, permuted))
+        relabellings.append(mapping)
+    placed: list[int] = []
+    for members, schedule in sorted(parts, key=lambda part: float(np.min(part[1].landing_times))):
+        index = np.asarray(members, dtype=int)
+        times[index] = schedule.landing_times
+        holds[index] = schedule.holds
+        best: tuple[int, np.ndarray] | None = None
+        for mapping in relabellings if placed else relabellings[:1]:
+            labels = np.array([mapping.get(int(r), int(r)) for r in schedule.runway_indices])
+            runways[index] = labels
+            clashes = (
+                len(conflicts(problem, times, runways, np.asarray(placed), index)) if placed else 0
+            )
+            if best is None or clashes < best[0]:
+                best = (clashes, labels)
+            if clashes == 0:
+                break
+        assert best is not None
+        runways[index] = best[1]
+        placed.extend(members)
+    return times, runways, holds
+
+
+def _solve_cluster(
+    problem: LandingProblem, settings: MilpSettings, cuts: tuple[CostCut, ...]
+) -> LandingSchedule:
+    """One cluster: by the subset programme where it applies (small, integer data), else by the
+    MILP with the cost cuts of the clusters inside it."""
+    if not subset_limits(problem):
+        return solve_subsets(problem)
+    return solve_milp(problem, settings, cost_cuts=cuts)
+
+
+def _cuts_within(
+    solved: dict[tuple[int, ...], LandingSchedule], members: tuple[int, ...]
+) -> tuple[CostCut, ...]:
+    """sum_{i in W} c_i >= OPT(W) for every cluster W of two or more aircraft solved to
+    optimality inside ``members``, in the positions of ``members``."""
+    place = {aircraft: k for k, aircraft in enumerate(members)}
+    return tuple(
+        (tuple(place[i] for i in cluster), part.cost)
+        for cluster, part in solved.items()
+        if len(cluster) > 1 and part.optimal and all(i in place for i in cluster)
+    )
+
+
+#: At most this share of the time limit goes to the clusters before the whole problem gets the
+#: rest.
+CLUSTER_SHARE = 0.5
+
+
+def solve_by_clusters(
+    problem: LandingProblem, settings: MilpSettings = MilpSettings()
+) -> LandingSchedule:
+    """Optimal schedule of a FREE-order problem by cluster decomposition (module docstring).
+
+    Returns:
+        OPTIMAL (every cluster proven optimal and no conflict between them, or the whole
+        problem proven), FEASIBLE (a limit stopped the proof: the best schedule and the
+        larger of HiGHS's bound and the partition's), INFEASIBLE (some cluster alone is) or
+        FAILED, as ``milp.solve_milp``.
+
+    Raises:
+        ValueError: the order is not FREE.
+    """
+    if problem.order != LandingOrder.FREE:
+        raise ValueError(f"cluster decomposition needs order=FREE (not {problem.order.name})")
+    started = _time.perf_counter()
+    deadline = started + settings.time_limit
+    clusters_until = started + CLUSTER_SHARE * settings.time_limit
+    n = problem.size
+    clusters = _Clusters(n)
+    solved: dict[tuple[int, ...], LandingSchedule] = {}
+    partition_bound = -np.inf  # sum of the cluster optima of the last partition solved whole
+    rounds = 0
+    while True:
+        groups = [tuple(members) for members in clusters.groups().values()]
+        if len(groups) == 1:
+            break  # the whole problem: the MILP below
+        rounds += 1
+        parts = []
+        for members in groups:
+            if members not in solved:
+                remaining = clusters_until - _time.perf_counter()
+                if remaining <= 0:
+                    break
+                solved[members] = _solve_cluster(
+                    subproblem(problem, list(members)),
+                    dataclasses.replace(settings, time_limit=remaining),
+                    _cuts_within(solved, members),
+                )
+            part = solved[members]
+            if part.status == SolveStatus.INFEASIBLE:
+                return LandingSchedule.failure(
+                    SolveStatus.INFEASIBLE,
+                    f"{', '.join(problem.names[i] for i in members)} alone cannot be "
+                    f"scheduled ({part.message})",
+                    n,
+                    _time.perf_counter() - started,
+                )
+            if not part.optimal:
+                break  # a limit: finish with the whole problem
+            parts.append((list(members), part))
+        if len(parts) < len(groups):
+            break
+        times, runways, holds = _assemble(problem, parts)
+        partition_bound = sum(part.cost for _, part in parts)
+        clashes = conflicts(problem, times, runways)
+        if not len(clashes):
+            return LandingSchedule(
+                SolveStatus.OPTIMAL,
+                f"{len(groups)} independent clusters (largest {max(map(len, groups))} "
+                f"aircraft) after {rounds} rounds",
+                times,
+                runways,
+                holds,
+                schedule_cost(problem, times, holds),
+                _time.perf_counter() - started,
+            )
+        for leader, trailer in clashes:
+            clusters.join(int(leader), int(trailer))
+    # the clusters' time is up, or one cluster is left: the MILP on everyone, with every
+    # cluster optimum as a cost cut and the last partition's bound
+    cuts = _cuts_within(solved, tuple(range(n)))
+    whole = _solve_cluster(
+        problem,
+        dataclasses.replace(settings, time_limit=max(1e-3, deadline - _time.perf_counter())),
+        cuts,
+    )
+    elapsed = _time.perf_counter() - started
+    bound = whole.bound
+    status = whole.status
+    if status == SolveStatus.FEASIBLE:
+        bound = min(whole.cost, max(whole.bound, partition_bound))
+        if relative_gap(whole.cost, bound) <= settings.mip_rel_gap:
+            status = SolveStatus.OPTIMAL
+    note = f"{len(solved)} cluster solves in {rounds} rounds, then all {n} aircraft"
+    return LandingSchedule(
+        status,
+        f"{note}; {whole.message}" if whole.message else note,
+        whole.landing_times,
+        whole.runway_indices,
+        whole.holds,
+        whole.cost,
+        elapsed,
+        bound=bound if status != SolveStatus.OPTIMAL else None,
+    )
