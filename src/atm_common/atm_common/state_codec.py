@@ -271,8 +271,13 @@ class RecordTable:
             modes_index = starts + modes_at
             if m == 0:
                 self._joined = (key, records, doubles_index, modes_index)
-        # One buffer: the encapsulation, the header, then the records, numbers written in.
-        message = np.empty(len(prefix) + len(records), dtype=np.uint8)
+        # One buffer: the encapsulation, the header, then the records, numbers written in. It
+        # starts where the CDR origin (after the encapsulation) is 8-aligned in memory: the
+        # float64 view is then aligned, and writing into it several times faster.
+        size = len(prefix) + len(records)
+        storage = np.empty(size + 8, dtype=np.uint8)
+        start = -(storage.ctypes.data + len(ENCAPSULATION_LE)) % 8
+        message = storage[start : start + size]
         message[: len(prefix)] = np.frombuffer(prefix, dtype=np.uint8)
         message[len(prefix) :] = records
         body = message[len(ENCAPSULATION_LE) :]

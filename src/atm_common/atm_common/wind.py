@@ -11,6 +11,7 @@ covariance the reach-avoid model assumes.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -28,6 +29,14 @@ def monomial_exponents(degree: int) -> np.ndarray:
     return np.array(
         [(total - j, j) for total in range(degree + 1) for j in range(total + 1)], dtype=int
     )
+
+
+@functools.lru_cache(maxsize=8)
+def _exponents(degree: int) -> np.ndarray:
+    """monomial_exponents(degree), made once per degree (read-only)."""
+    exponents = monomial_exponents(degree)
+    exponents.flags.writeable = False
+    return exponents
 
 
 def n_coefficients(degree: int) -> int:
@@ -72,7 +81,13 @@ class PolynomialWind:
             Wind velocity, shape (n, 2) [m/s] (east, north).
         """
         uv = np.atleast_2d(np.asarray(normalised_positions, dtype=float))
-        exponents = monomial_exponents(self.degree)
+        if self.degree == 0:
+            # the one monomial is 1 (even at NaN or infinite positions, as u^0 v^0 is)
+            wind = np.empty((len(uv), 2))
+            wind[:, 0] = self.east_coefficients[0]
+            wind[:, 1] = self.north_coefficients[0]
+            return wind
+        exponents = _exponents(self.degree)
         monomials = (
             uv[:, None, 0] ** exponents[None, :, 0] * uv[:, None, 1] ** exponents[None, :, 1]
         )

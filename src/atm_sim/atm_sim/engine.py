@@ -236,6 +236,7 @@ class Simulation:
         self._wind_cache = np.zeros((0, 2))
         self._legs_key: tuple[int, int, int] | None = None  # see _legs
         self._legs_cache = _no_legs()
+        self._directions: tuple[np.ndarray, np.ndarray] | None = None  # see _heading_directions
         # Flight plans of the en-route aircraft, active and pending, by callsign.
         self._plans: dict[str, FlightPlan] = {
             spec.callsign: self._en_route_plan(spec) for spec in scenario.en_route
@@ -367,10 +368,7 @@ class Simulation:
         """Ground velocities (n, 2) [m/s]: air velocity plus deterministic wind
         (``deterministic`` (n, 2) [m/s] if already evaluated at the present positions) and
         stochastic wind."""
-        direction = np.empty((len(self.heading), 2))
-        np.cos(self.heading, out=direction[:, 0])
-        np.sin(self.heading, out=direction[:, 1])
-        air = np.multiply(self.airspeed[:, None], direction, out=direction)
+        air = self.airspeed[:, None] * self._heading_directions()
         if len(self.callsigns) == 0:
             return air
         if deterministic is None:
@@ -378,6 +376,21 @@ class Simulation:
         air += deterministic
         air += self.stochastic_wind
         return air
+
+    def _heading_directions(self) -> np.ndarray:
+        """(cos h, sin h) of every en-route aircraft's heading (n, 2), read-only. Kept while the
+        headings stay the same: the states published after a step and the next step's motion
+        need them at the same headings (sine and cosine cost more than the rest of the motion
+        at 1,000 aircraft). Compared by value, so headings written in place are seen too."""
+        kept = self._directions
+        if kept is not None and np.array_equal(kept[0], self.heading):
+            return kept[1]
+        directions = np.empty((len(self.heading), 2))
+        np.cos(self.heading, out=directions[:, 0])
+        np.sin(self.heading, out=directions[:, 1])
+        directions.flags.writeable = False
+        self._directions = (self.heading.copy(), directions)
+        return directions
 
     def _fly_en_route(self, dt: float) -> None:
         """Fly one step at the turn rates set by ``_steer`` (or a TURN_RATE command), then sequence
@@ -737,6 +750,13 @@ class Simulation:
         east_min, east_max, north_min, north_max = self.scenario.domain
         if self.callsigns:
             x, y = self.position[:, 0], self.position[:, 1]
+            if (
+                x.min() >= east_min
+                and x.max() <= east_max
+                and y.min() >= north_min
+                and y.max() <= north_max
+            ):
+                return  # every aircraft inside (the common case; four reductions)
             outside = (x < east_min) | (x > east_max) | (y < north_min) | (y > north_max)
             if np.any(outside):
                 for index in np.flatnonzero(outside):
@@ -1047,7 +1067,10 @@ class Simulation:
         numbers[:, 6] = self.vertical_speed
         numbers[:, 7] = self.heading
         numbers[:, 8] = self.turn_rate
-        numbers[:, 9] = np.arctan2(self.vertical_speed, self.airspeed)
+        if self.vertical_speed.any():
+            numbers[:, 9] = np.arctan2(self.vertical_speed, self.airspeed)
+        else:
+            numbers[:, 9] = 0.0  # arctan2(0, airspeed > 0), level flight
         numbers[:, 10] = self.mass
         return numbers
 

@@ -484,10 +484,17 @@ class SimulatorNode(Node):
         )
 
 
+_CLOCK = struct.Struct("<4siI")
+
+
 def _clock_bytes(seconds: float) -> bytes:
-    """rosgraph_msgs/Clock at ``seconds`` [s], serialized (little-endian CDR)."""
-    stamp = conversions.to_time(seconds)
-    return ENCAPSULATION_LE + struct.pack("<iI", stamp.sec, stamp.nanosec)
+    """rosgraph_msgs/Clock at ``seconds`` [s], serialized (little-endian CDR); the stamp as
+    :func:`atm_common.conversions.to_time` makes it, without a message object."""
+    whole = math.floor(seconds)
+    nanoseconds = int(round((seconds - whole) * 1e9))
+    if nanoseconds >= 1_000_000_000:
+        whole, nanoseconds = whole + 1, nanoseconds - 1_000_000_000
+    return _CLOCK.pack(ENCAPSULATION_LE, int(whole), nanoseconds)
 
 
 def main(args: list[str] | None = None) -> None:
