@@ -358,6 +358,18 @@ class LandingSchedule:
         return self.status == SolveStatus.OPTIMAL
 
     @classmethod
+    def empty(cls) -> LandingSchedule:
+        """The optimal schedule of a problem without aircraft."""
+        return cls(
+            SolveStatus.OPTIMAL,
+            "",
+            np.zeros(0),
+            np.zeros(0, dtype=int),
+            np.zeros(0, dtype=int),
+            0.0,
+        )
+
+    @classmethod
     def failure(
         cls, status: SolveStatus, message: str, size: int, solve_time: float = 0.0
     ) -> LandingSchedule:

@@ -780,15 +780,7 @@ def solve_milp(
     started = _time.perf_counter()
     n = problem.size
     if n == 0:
-        return LandingSchedule(
-            SolveStatus.OPTIMAL,
-            "",
-            np.zeros(0),
-            np.zeros(0, dtype=int),
-            np.zeros(0, dtype=int),
-            0.0,
-            0.0,
-        )
+        return LandingSchedule.empty()
     model, layout, origin = build_model(problem, settings, cost_cuts)
     if model.infeasible:
         return LandingSchedule.failure(

@@ -95,15 +95,7 @@ def solve_position_shifting(problem: LandingProblem) -> LandingSchedule:
     started = _time.perf_counter()
     n, runway_count, shift = problem.size, len(problem.runways), int(problem.position_shift)
     if n == 0:
-        return LandingSchedule(
-            SolveStatus.OPTIMAL,
-            "",
-            np.zeros(0),
-            np.zeros(0, dtype=int),
-            np.zeros(0, dtype=int),
-            0.0,
-            0.0,
-        )
+        return LandingSchedule.empty()
     reference = list(problem.reference_order)
     same, cross = problem.separation.tolist(), problem.cross_separation.tolist()
     allowed = [np.flatnonzero(problem.allowed_runways[a]).tolist() for a in range(n)]

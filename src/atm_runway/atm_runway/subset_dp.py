@@ -116,15 +116,7 @@ def solve_subsets(problem: LandingProblem) -> LandingSchedule:
     started = _time.perf_counter()
     n, runway_count = problem.size, len(problem.runways)
     if n == 0:
-        return LandingSchedule(
-            SolveStatus.OPTIMAL,
-            "",
-            np.zeros(0),
-            np.zeros(0, dtype=int),
-            np.zeros(0, dtype=int),
-            0.0,
-            0.0,
-        )
+        return LandingSchedule.empty()
     start = greedy_schedule(problem)
     non_negative = bool(
         np.all(problem.earliness_cost >= 0)
