@@ -160,14 +160,52 @@ def _assemble(
     return times, runways, holds
 
 
+def repaired(
+    problem: LandingProblem, times: np.ndarray, runways: np.ndarray
+) -> LandingSchedule | None:
+    """A valid schedule from clashing cluster schedules: aircraft in the order of ``times`` on
+    their ``runways``, each at the earliest time of its window at or after its own time and
+    separated from every aircraft before it on a dependent runway; None when a window ends
+    first."""
+    n = problem.size
+    new_times = np.full(n, np.nan)
+    holds = np.zeros(n, dtype=int)
+    placed: list[int] = []
+    for aircraft in np.argsort(times, kind="stable"):
+        bound = float(times[aircraft])
+        for other in placed:
+            gap = problem.separation_between(
+                other, int(aircraft), int(runways[other]), int(runways[aircraft])
+            )
+            if gap is not None:
+                bound = max(bound, float(new_times[other]) + gap)
+        landing = problem.windows[aircraft].earliest_from(bound)
+        if landing is None:
+            return None
+        new_times[aircraft], holds[aircraft] = landing
+        placed.append(int(aircraft))
+    return LandingSchedule(
+        SolveStatus.FEASIBLE,
+        "cluster schedules repaired",
+        new_times,
+        runways.copy(),
+        holds,
+        schedule_cost(problem, new_times, holds),
+    )
+
+
 def _solve_cluster(
-    problem: LandingProblem, settings: MilpSettings, cuts: tuple[CostCut, ...]
+    problem: LandingProblem,
+    settings: MilpSettings,
+    cuts: tuple[CostCut, ...],
+    start: LandingSchedule | None = None,
 ) -> LandingSchedule:
     """One cluster: by the subset programme where it applies (small, integer data), else by the
-    MILP with the cost cuts of the clusters inside it."""
+    MILP with the cost cuts of the clusters inside it (and ``start`` as its start when it is the
+    better one)."""
     if not subset_limits(problem):
         return solve_subsets(problem)
-    return solve_milp(problem, settings, cost_cuts=cuts)
+    return solve_milp(problem, settings, cost_cuts=cuts, better_start=start)
 
 
 def _cuts_within(
@@ -211,6 +249,7 @@ def solve_by_clusters(
     clusters = _Clusters(n)
     solved: dict[tuple[int, ...], LandingSchedule] = {}
     partition_bound = -np.inf  # sum of the cluster optima of the last partition solved whole
+    start: LandingSchedule | None = None  # that partition's schedules, repaired
     rounds = 0
     while True:
         groups = [tuple(members) for members in clusters.groups().values()]
@@ -256,15 +295,18 @@ def solve_by_clusters(
                 schedule_cost(problem, times, holds),
                 _time.perf_counter() - started,
             )
+        start = repaired(problem, times, runways) or start
         for leader, trailer in clashes:
             clusters.join(int(leader), int(trailer))
     # the clusters' time is up, or one cluster is left: the MILP on everyone, with every
-    # cluster optimum as a cost cut and the last partition's bound
+    # cluster optimum as a cost cut, the last partition's schedules repaired as a start and that
+    # partition's bound
     cuts = _cuts_within(solved, tuple(range(n)))
     whole = _solve_cluster(
         problem,
         dataclasses.replace(settings, time_limit=max(1e-3, deadline - _time.perf_counter())),
         cuts,
+        start,
     )
     elapsed = _time.perf_counter() - started
     bound = whole.bound

@@ -765,8 +765,14 @@ def solve_milp(
     problem: LandingProblem,
     settings: MilpSettings = MilpSettings(),
     cost_cuts: tuple[CostCut, ...] = (),
+    better_start: LandingSchedule | None = None,
 ) -> LandingSchedule:
     """Solve a LandingProblem with HiGHS, to optimality unless a limit stops it.
+
+    Args:
+        cost_cuts: valid cost cuts to add (``build_model``).
+        better_start: a valid schedule to start from instead of ``starting_schedule``'s when
+            it costs less (with ``settings.warm_start``).
 
     Args:
         cost_cuts: valid cost cuts to add (``build_model``).
@@ -797,6 +803,9 @@ def solve_milp(
     highs.setOptionValue("threads", settings.threads)
     highs.passModel(model.to_highs())
     start = starting_schedule(problem) if settings.warm_start else None
+    if start is not None and better_start is not None and better_start.ok:
+        if not start.ok or better_start.cost < start.cost:
+            start = better_start
     if start is not None and start.ok and layout.complete:
         start = respect_orders(problem, start, layout.complete)
     if start is not None and start.ok:
