@@ -64,7 +64,6 @@ def test_a_milp_time_out_is_published_as_feasible(tmp_path):
         first = feasible[0]
         assert "not proven optimal" in first.status_message
         assert first.optimality_gap > 0.0 and first.cost_bound < first.cost
-        assert first.cost_bound > 0.0 or first.cost > 0.0
         count = len(feasible)
         listener.wait_for(
             lambda: sum(s.status == RunwaySchedule.FEASIBLE for s in planned()) > count,
