@@ -131,6 +131,13 @@ def test_subset_programme_limits() -> None:
     )
     assert "FREE" in outside_limits(fixed)
     assert "at most" in outside_limits(generate_instance(13, 1, 0).problem())
+    wide = generate_instance(12, 1, 0).problem()
+    wide = LandingProblem(
+        tuple(ArrivalTimeSet.interval(w.earliest, w.earliest + 20000.0) for w in wide.windows),
+        wide.target_times,
+        wide.separation,
+    )
+    assert "1 GiB" in outside_limits(wide)
     with pytest.raises(ValueError, match="whole seconds"):
         solve_subsets(shifted)
 

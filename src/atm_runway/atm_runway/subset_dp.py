@@ -47,8 +47,11 @@ from .landing_problem import (
 )
 
 #: Largest problem the programme takes: time and memory grow as 2^n n^2 and 2^n n W (W the
-#: longest window in seconds: at most 0.75 GB at n = 12 and W = 1,900 s, 0.15 GB measured).
+#: mean window in seconds; 0.15 GB measured at n = 12 and W ~ 1,300 s, where states pruned by
+#: the upper bound are never stored).
 MAX_AIRCRAFT = 12
+#: Largest memory the programme may need without pruning, 2^n n (W + 1) 8 bytes [bytes].
+MAX_STATE_BYTES = 1 << 30
 
 
 def _integer(values: np.ndarray) -> bool:
@@ -69,6 +72,9 @@ def outside_limits(problem: LandingProblem) -> str:
         return "the subset programme needs identical independent runways"
     if not problem.separation_is_metric:
         return "the subset programme needs a separation with the triangle inequality"
+    lengths = [w.latest - w.earliest + 1.0 for w in problem.windows]
+    if (1 << problem.size) * problem.size * float(np.mean(lengths or [0.0])) * 8 > MAX_STATE_BYTES:
+        return "the subset programme would need more than 1 GiB for these windows"
     pieces = [np.concatenate([w.lower, w.upper]) for w in problem.windows]
     data = [problem.target_times, problem.separation.ravel(), *pieces]
     if not all(_integer(np.asarray(values, dtype=float)) for values in data):
