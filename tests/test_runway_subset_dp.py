@@ -209,9 +209,10 @@ def test_a_time_limit_gives_the_best_schedule_and_the_clusters_bound() -> None:
     schedule = solve_landing_problem(problem, MilpSettings(time_limit=3.0))
     assert schedule.message.startswith("cluster decomposition")
     assert schedule.ok and not separation_violations(problem, schedule)
-    if schedule.status == SolveStatus.FEASIBLE:
-        assert np.isfinite(schedule.bound) and 0 < schedule.bound <= schedule.cost
-        assert 0 < schedule.gap < 1
+    # 30 aircraft on 2 runways at this load are not proven in 3 s (nor in 10 s, measured)
+    assert schedule.status == SolveStatus.FEASIBLE, schedule.message
+    assert np.isfinite(schedule.bound) and 0 < schedule.bound <= schedule.cost
+    assert 0 < schedule.gap < 1
     with pytest.raises(ValueError, match="FREE"):
         solve_by_clusters(
             LandingProblem(
