@@ -3,7 +3,8 @@
 Works without the ROS command line: executables are found the way ``ros2 run`` finds
 them (``<prefix>/lib/<package>/<executable>`` through the ament index), parameters come
 from atm_bringup's ``config/atm_params.yaml``. The recorder and the decision-support
-nodes start first and the simulator once they are ready; a progress line every few wall
+nodes start first and the simulator once they are ready, held (``hold``) until the demo
+receives its first states, then released; a progress line every few wall
 seconds tells the sim time, the aircraft, the active conflicts, the trajectory plans and
 the runway configuration. At the end (or on Ctrl-C, which stops every process cleanly) it
 prints and writes the summary, renders the pictures from the recording, and names the
@@ -95,7 +96,7 @@ def replay_node(arguments: argparse.Namespace) -> NodeSpec:
         if len(values) != 3:
             raise SystemExit("--origin takes LATITUDE,LONGITUDE[,HEIGHT] (deg, deg, m)")
         parameters["origin"] = "[" + ", ".join(repr(v) for v in values) + "]"
-    return NodeSpec("atm_sim", "surveillance_replay", parameters)
+    return NodeSpec("atm_sim", "surveillance_replay", parameters | {"hold": True})
 
 
 def graph_nodes(arguments: argparse.Namespace, output: Path) -> list[NodeSpec]:
@@ -139,7 +140,7 @@ def graph_nodes(arguments: argparse.Namespace, output: Path) -> list[NodeSpec]:
             specs.append(NodeSpec(packages[name], name, parameters))
     if replay:
         return specs + [replay_node(arguments)]
-    return specs + [NodeSpec("atm_sim", "simulator", simulator)]
+    return specs + [NodeSpec("atm_sim", "simulator", simulator | {"hold": True})]
 
 
 def stop(processes: dict[str, subprocess.Popen], timeout: float = 15.0) -> None:
@@ -287,6 +288,9 @@ def run(arguments: argparse.Namespace) -> int:
         nonlocal interrupted
         interrupted = True
 
+    def was_interrupted() -> bool:
+        return interrupted
+
     previous = signal.signal(signal.SIGINT, on_sigint)
     started = time.monotonic()
     try:
@@ -294,10 +298,19 @@ def run(arguments: argparse.Namespace) -> int:
         source = specs[-1].executable  # the simulator, or the surveillance replay
         for spec in specs:
             graph.start(spec)
-            if spec.executable != source and not graph.wait_ready(
+            if spec.executable == source:
+                # Held until the monitor has its states: what a source publishes before the
+                # graph has discovered it is lost, and the run would start late.
+                graph.wait_ready(
+                    source, lambda name: summary.first_time is not None, was_interrupted
+                )
+                if not interrupted and not monitor.release(source):
+                    print(f"[demo] {source} did not take hold:=false; stopping", flush=True)
+                    interrupted = True
+            elif not graph.wait_ready(
                 spec.executable,
                 lambda name: not monitor.readiness.missing([name]),
-                lambda: interrupted,
+                was_interrupted,
             ):
                 print(
                     f"[demo] {spec.executable} is not ready; going on without waiting", flush=True

@@ -391,6 +391,29 @@ class Monitor:
             except Exception:  # noqa: BLE001 - the context was shut down while spinning
                 break
 
+    def release(self, node_name: str, timeout: float = 30.0) -> bool:
+        """Set the parameter ``hold`` of node ``node_name`` false (the traffic source starts or
+        resumes); True when the node accepted it within ``timeout`` [s of wall time]."""
+        from rcl_interfaces.srv import SetParameters
+        from rclpy.parameter import Parameter
+
+        client = self.node.create_client(SetParameters, f"{node_name}/set_parameters")
+        try:
+            if not client.wait_for_service(timeout_sec=timeout):
+                return False
+            request = SetParameters.Request(
+                parameters=[Parameter("hold", Parameter.Type.BOOL, False).to_parameter_msg()]
+            )
+            done = threading.Event()
+            future = client.call_async(request)
+            future.add_done_callback(lambda _: done.set())
+            if not done.wait(timeout):
+                return False
+            response = future.result()
+            return bool(response is not None and all(r.successful for r in response.results))
+        finally:
+            self.node.destroy_client(client)
+
     def close(self) -> None:
         import rclpy
 

@@ -28,9 +28,9 @@ plays it back:
   ``wind`` parameter gives a uniform one.
 
 With ``hold`` true the replay stands still at its current time and republishes ``/clock``
-and the states once per wall second; ``hold_at`` T stands still the same way before passing
-sim time T until it is moved later (the simulator's parameters, for closed loops that a
-busy machine cannot break).
+and the states once per wall second (the start's traffic when held before the first step);
+``hold_at`` T stands still the same way before passing sim time T until it is moved later
+(the simulator's parameters, for closed loops that a busy machine cannot break).
 
 Failure modes: a recording that cannot be read (missing, corrupted, truncated, wrong
 columns: :class:`~atm_sim.state_vectors.RecordingError`), a bad origin, column map or time
@@ -502,10 +502,12 @@ class SurveillanceReplayNode(Node):
             if started - self._last_hold_publication >= HOLD_PERIOD:
                 self._last_hold_publication = started
                 self.clock_pub.publish(ClockMessage(clock=conversions.to_time(self.time)))
-                if self._last_snapshot is not None:
-                    self.states_pub.publish(
-                        self.states.build(self._last_snapshot.aircraft_snapshots(), self.time)
-                    )
+                if self._last_snapshot is None:  # held before the first step: the start's traffic
+                    self._take_snapshot()
+                assert self._last_snapshot is not None
+                self.states_pub.publish(
+                    self.states.build(self._last_snapshot.aircraft_snapshots(), self.time)
+                )
             self._anchor()
             return
         if self.real_time_factor > 0:
@@ -536,14 +538,19 @@ class SurveillanceReplayNode(Node):
         now = self.time
         self.clock_pub.publish(ClockMessage(clock=conversions.to_time(now)))
         if now >= self._next_states - 1e-9:
-            snapshot = self.replay.snapshot(now, self.wind_model, self.uniform_wind)
-            self._last_snapshot = snapshot
-            self._live, self._coasting = len(snapshot), int(snapshot.coasting.sum())
+            snapshot = self._take_snapshot()
             self.states_pub.publish(self.states.build(snapshot.aircraft_snapshots(), now))
             self._next_states = now + 1.0 / self.publish_rate
         if now >= self._next_progress - 1e-9:
             self._log_progress()
             self._next_progress = now + self.progress_period
+
+    def _take_snapshot(self) -> Snapshot:
+        """The live aircraft at the current sim time (kept for the hold and the diagnostics)."""
+        snapshot = self.replay.snapshot(self.time, self.wind_model, self.uniform_wind)
+        self._last_snapshot = snapshot
+        self._live, self._coasting = len(snapshot), int(snapshot.coasting.sum())
+        return snapshot
 
     def _publish_origin(self) -> None:
         message = NavSatFix(
