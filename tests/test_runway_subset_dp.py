@@ -205,11 +205,11 @@ def test_conflicts_agree_with_the_validity_check() -> None:
 
 
 def test_a_time_limit_gives_the_best_schedule_and_the_clusters_bound() -> None:
-    problem = generate_instance(30, 2, 0, load=0.7).problem()
+    problem = generate_instance(100, 2, 0, load=0.7).problem()
     schedule = solve_landing_problem(problem, MilpSettings(time_limit=3.0))
     assert schedule.message.startswith("cluster decomposition")
     assert schedule.ok and not separation_violations(problem, schedule)
-    # 30 aircraft on 2 runways at this load are not proven in 3 s (nor in 10 s, measured)
+    # 100 aircraft on 2 runways at this load are not proven in 3 s (nor in 10 s, measured)
     assert schedule.status == SolveStatus.FEASIBLE, schedule.message
     assert np.isfinite(schedule.bound) and 0 < schedule.bound <= schedule.cost
     assert 0 < schedule.gap < 1

@@ -35,6 +35,8 @@ import time as _time
 
 import numpy as np
 
+from .column_generation import outside_limits as column_limits
+from .column_generation import solve_by_columns
 from .landing_problem import (
     LandingOrder,
     LandingProblem,
@@ -200,12 +202,46 @@ def _solve_cluster(
     cuts: tuple[CostCut, ...],
     start: LandingSchedule | None = None,
 ) -> LandingSchedule:
-    """One cluster: by the subset programme where it applies (small, integer data), else by the
-    MILP with the cost cuts of the clusters inside it (and ``start`` as its start when it is the
-    better one)."""
+    """One cluster: by the subset programme where it applies (small, integer data), else by
+    column generation where it applies, and when that proves nothing by the MILP with the cost
+    cuts of the clusters inside it and the column generation's bound, starting from the best
+    schedule at hand."""
     if not subset_limits(problem):
         return solve_subsets(problem)
-    return solve_milp(problem, settings, cost_cuts=cuts, better_start=start)
+    started = _time.perf_counter()
+    columns = None
+    if not column_limits(problem):
+        columns = solve_by_columns(
+            problem,
+            dataclasses.replace(settings, time_limit=COLUMN_SHARE * settings.time_limit),
+            start,
+        )
+        if columns.optimal or not columns.ok:
+            return columns
+        cuts = cuts + ((tuple(range(problem.size)), columns.bound),)
+        if start is None or columns.cost < start.cost:
+            start = columns
+    remaining = max(1e-3, settings.time_limit - (_time.perf_counter() - started))
+    whole = solve_milp(
+        problem,
+        dataclasses.replace(settings, time_limit=remaining),
+        cost_cuts=cuts,
+        better_start=start,
+    )
+    if columns is None or whole.optimal:
+        return whole
+    best = whole if whole.ok and whole.cost <= columns.cost else columns
+    bound = max(columns.bound, whole.bound if whole.ok else -np.inf)
+    return LandingSchedule(
+        SolveStatus.FEASIBLE,
+        f"{columns.message}; then {whole.message or whole.status.name}",
+        best.landing_times,
+        best.runway_indices,
+        best.holds,
+        best.cost,
+        _time.perf_counter() - started,
+        bound=min(bound, best.cost),
+    )
 
 
 def _cuts_within(
@@ -221,6 +257,8 @@ def _cuts_within(
     )
 
 
+#: Share of a cluster's time limit for column generation before the MILP gets the rest.
+COLUMN_SHARE = 0.7
 #: At most this share of the time limit goes to the clusters before the whole problem gets the
 #: rest.
 CLUSTER_SHARE = 0.5
