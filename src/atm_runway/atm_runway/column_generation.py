@@ -65,8 +65,10 @@ from .subset_dp import _integer, _own_costs
 MAX_LABELS = 4_000_000
 #: A column enters the master when its reduced cost is below -REDUCED_COST_TOLERANCE.
 REDUCED_COST_TOLERANCE = 1e-6
+#: Most suffixes ``enumerate_columns`` may visit before it gives up.
+MAX_ENUMERATED = 200_000
 #: Share of the time limit the column generation may take before the integer programme.
-PRICING_SHARE = 0.8
+PRICING_SHARE = 0.6
 #: Weight of the best bound's duals in the duals priced (Wentges smoothing).
 SMOOTHING = 0.7
 #: No predecessor (the label starts its runway's sequence); no label.
@@ -130,9 +132,10 @@ class Pricing:
         off = ~np.eye(n, dtype=bool)
         self.step = int(max(1, separation[off].min())) if n > 1 else horizon
 
-    def solve(self, duals: np.ndarray) -> np.ndarray:
+    def solve(self, duals: np.ndarray, deadline: float = np.inf) -> np.ndarray | None:
         """Fill the labels for the aircraft duals ``duals`` (shape (n,)); returns, per aircraft,
-        the least reduced cost of a column ending with it (inf when none)."""
+        the least reduced cost of a column ending with it (inf when none), or None when the
+        ``deadline`` [perf_counter s] passed first."""
         n, horizon = self.costs.shape
         reduced = self.costs - duals[:, None]
         self.value1 = np.full((n, horizon), np.inf)  # best label
@@ -151,6 +154,8 @@ class Pricing:
             if active.size:
                 self._block(low, high, active, reduced)
                 self._running(low, high, active)
+            if _time.perf_counter() > deadline:
+                return None
         return self.value1.min(axis=1) if horizon else np.full(n, np.inf)
 
     def _gain(self, low: int, high: int, active: np.ndarray) -> np.ndarray:
@@ -341,6 +346,79 @@ def _timed(order: list[int], costs: np.ndarray, separation: np.ndarray) -> list[
     return times
 
 
+def enumerate_columns(
+    pricing: Pricing,
+    duals: np.ndarray,
+    threshold: float,
+    max_states: int,
+    deadline: float,
+) -> list[Column] | None:
+    """Every elementary column whose cost less the duals of its aircraft is at most
+    ``threshold``, the cheapest sequence per set of aircraft (None when ``max_states``
+    sequences or the ``deadline`` [perf_counter s] are reached first).
+
+    Sequences grow from their last aircraft backwards. A suffix sigma starting with f keeps
+    g(t), the least reduced cost of sigma with f at t; a predecessor i gives
+    g'(t') = c_i(t') - pi_i + min_{t >= t' + S_if} g(t). Any column ending with sigma costs at
+    least min_t (L_f(t) + g(t)), L_f(t) the best 2-cycle-free walk before f at t (the pricing's
+    labels at these duals, a relaxation), so suffixes above the threshold are dropped, as are
+    suffixes with the same aircraft and first aircraft as another and a g no lower anywhere.
+    ``pricing`` must hold the labels of ``duals`` (``Pricing.solve``).
+    """
+    costs, separation = pricing.costs, pricing.separation
+    n = costs.shape[0]
+    reduced = costs - duals[:, None]
+    with np.errstate(invalid="ignore"):  # inf - inf where an aircraft cannot land
+        before = pricing.value1 - reduced  # L_f(t): the best walk's gain before f at t (<= 0)
+    before = np.where(np.isfinite(before), before, np.inf)
+    first, last = pricing.first, pricing.last
+    # (aircraft in order, mask, g over first's times [first[f], last[f]])
+    frontier: list[tuple[tuple[int, ...], int, np.ndarray]] = []
+    for j in range(n):
+        if last[j] < first[j]:
+            continue
+        g = reduced[j, first[j] : last[j] + 1]
+        if np.min(before[j, first[j] : last[j] + 1] + g) <= threshold:
+            frontier.append(((j,), 1 << j, g))
+    best: dict[int, Column] = {}
+    states = 0
+    while frontier:
+        kept: dict[tuple[int, int], list[np.ndarray]] = {}
+        following: list[tuple[tuple[int, ...], int, np.ndarray]] = []
+        for order, mask, g in frontier:
+            states += 1
+            if states > max_states or _time.perf_counter() > deadline:
+                return None
+            if float(g.min()) <= threshold:
+                timed = _timed(list(order), costs, separation)
+                if timed is not None:
+                    cost = float(sum(costs[j, t] for j, t in zip(order, timed)))
+                    if mask not in best or cost < best[mask].cost:
+                        best[mask] = Column(order, tuple(timed), cost)
+            head = order[0]
+            after = np.minimum.accumulate(g[::-1])[::-1]  # min_{t' >= t} g(t')
+            for i in range(n):
+                if mask >> i & 1 or last[i] < first[i]:
+                    continue
+                times = np.arange(first[i], last[i] + 1)
+                index = times + separation[i, head] - first[head]
+                inside = index < g.size
+                if not inside.any():
+                    continue
+                reach = np.where(inside, after[np.clip(index, 0, g.size - 1)], np.inf)
+                extended = reduced[i, first[i] : last[i] + 1] + reach
+                if not np.min(before[i, first[i] : last[i] + 1] + extended) <= threshold:
+                    continue
+                key = (mask | 1 << i, i)
+                rivals = kept.setdefault(key, [])
+                if any(np.all(rival <= extended) for rival in rivals):
+                    continue
+                rivals.append(extended)
+                following.append(((i, *order), mask | 1 << i, extended))
+        frontier = following
+    return list(best.values())
+
+
 class _Master:
     """The linear relaxation of (1) in HiGHS, columns added as they are priced."""
 
@@ -398,12 +476,12 @@ def _integer_master(
     n: int,
     runway_count: int,
     covering: bool,
-    incumbent: list[int],
     time_limit: float,
-) -> list[int] | None:
+) -> tuple[list[int], bool] | None:
     """The best choice of ``columns`` (indices) partitioning (or ``covering``) the aircraft on
-    at most ``runway_count`` runways, starting from ``incumbent``; None when HiGHS found
-    none."""
+    at most ``runway_count`` runways, and whether HiGHS proved it the best of them; None when
+    HiGHS found none. (No MIP start: with one, HiGHS 1.16's presolve has returned a wrong
+    optimum on these models.)"""
     highs = highspy.Highs()
     for option, value in (
         ("output_flag", False),
@@ -424,18 +502,12 @@ def _integer_master(
         np.arange(len(columns), dtype=np.int32),
         np.full(len(columns), highspy.HighsVarType.kInteger),
     )
-    if incumbent:
-        start = np.zeros(len(columns))
-        start[incumbent] = 1.0
-        solution = highspy.HighsSolution()
-        solution.col_value = list(start)
-        solution.value_valid = True
-        highs.setSolution(solution)
     highs.run()
     if highs.getInfo().primal_solution_status != 2:
         return None
     values = np.asarray(highs.getSolution().col_value)
-    return [int(k) for k in np.nonzero(values > 0.5)[0]]
+    chosen = [int(k) for k in np.nonzero(values > 0.5)[0]]
+    return chosen, highs.getModelStatus() == highspy.HighsModelStatus.kOptimal
 
 
 def solve_by_columns(
@@ -518,7 +590,10 @@ def solve_by_columns(
         smoothing = SMOOTHING if center is not None else 0.0
         while True:
             prices = duals if center is None else smoothing * center + (1 - smoothing) * duals
-            least = pricing.solve(prices)
+            priced = pricing.solve(prices, pricing_until)
+            if priced is None:
+                break  # out of time
+            least = priced
             estimate = float(prices.sum()) + runway_count * min(0.0, float(least.min()))
             if estimate > bound:
                 bound, center = estimate, prices
@@ -541,6 +616,8 @@ def solve_by_columns(
             if added or smoothing == 0.0:
                 break
             smoothing = 0.0  # nothing priced out at the smoothed duals: price at the master's
+        if priced is None:
+            break
         if not added:
             converged = True  # no column prices out at the master's duals
             bound = max(bound, value)
@@ -549,34 +626,54 @@ def solve_by_columns(
         bound = min(bound, best_known.cost)  # nothing beats the best known schedule otherwise
     rounded = np.ceil(bound - 1e-6)  # integer data: the optimum is an integer
 
-    elementary = [k for k, c in enumerate(master.columns) if c.elementary]
-    chosen = _integer_master(
-        [master.columns[k] for k in elementary],
-        n,
-        runway_count,
-        covering,
-        [elementary.index(k) for k in incumbent if k in elementary],
-        deadline - _time.perf_counter(),
-    )
-    times = best_known.landing_times.copy()
-    runways = best_known.runway_indices.copy()
-    if chosen is not None:
-        picked = _partition([master.columns[elementary[k]] for k in chosen], costs, separation)
-        if picked is not None and sum(c.cost for c in picked) < best_known.cost - 1e-9:
-            for runway, column in enumerate(picked):
-                for aircraft, time in zip(column.aircraft, column.times):
-                    times[aircraft] = origin + time
-                    runways[aircraft] = runway
-    holds = np.array(
-        [problem.windows[i].holds_at(float(times[i])) or 0 for i in range(n)], dtype=int
-    )
-    total = schedule_cost(problem, times, holds)
+    elementary = [master.columns[k] for k, c in enumerate(master.columns) if c.elementary]
+    incumbent_columns = [master.columns[k] for k in incumbent]
+    best_columns = _best_schedule(
+        elementary, incumbent_columns, n, runway_count, covering, costs, separation, deadline
+    )[0]
+    total = sum(c.cost for c in best_columns) if best_columns else best_known.cost
+    proven = total <= rounded + 1e-6 or relative_gap(total, bound) <= settings.mip_rel_gap
     note = (
         f"column generation: {len(master.columns)} columns in {iterations} pricings"
         f"{'' if converged else ' (stopped by the time limit)'}, bound {bound:.1f}"
     )
+    found = None
+    if not proven and center is not None and _time.perf_counter() < deadline:
+        # every column of a better schedule has a reduced cost within the gap at these duals
+        priced = pricing.solve(center, deadline)
+        if priced is not None:
+            slack = min(0.0, float(priced.min()))
+            threshold = (total - 1.0) - (float(center.sum()) + runway_count * slack) + slack
+            found = enumerate_columns(pricing, center, threshold + 1e-6, MAX_ENUMERATED, deadline)
+    if found is not None:
+        note += f"; {len(found)} columns within the gap enumerated"
+        better, exact = _best_schedule(
+            found,
+            best_columns or _columns_of(best_known, costs, separation),
+            n,
+            runway_count,
+            covering,
+            costs,
+            separation,
+            deadline,
+        )
+        if exact:
+            proven = True
+            if better and sum(c.cost for c in better) < total - 1e-9:
+                best_columns, total = better, sum(c.cost for c in better)
+    times = best_known.landing_times.copy()
+    runways = best_known.runway_indices.copy()
+    if best_columns is not None and total < best_known.cost - 1e-9:
+        for runway, column in enumerate(best_columns):
+            for aircraft, time in zip(column.aircraft, column.times):
+                times[aircraft] = origin + time
+                runways[aircraft] = runway
+    holds = np.array(
+        [problem.windows[i].holds_at(float(times[i])) or 0 for i in range(n)], dtype=int
+    )
+    total = schedule_cost(problem, times, holds)
     elapsed = _time.perf_counter() - started
-    if total <= rounded + 1e-6 or relative_gap(total, bound) <= settings.mip_rel_gap:
+    if proven:
         return LandingSchedule(SolveStatus.OPTIMAL, note, times, runways, holds, total, elapsed)
     return LandingSchedule(
         SolveStatus.FEASIBLE,
@@ -588,3 +685,28 @@ def solve_by_columns(
         elapsed,
         bound=float(min(rounded, total)),
     )
+
+
+def _best_schedule(
+    columns: list[Column],
+    incumbent: list[Column],
+    n: int,
+    runway_count: int,
+    covering: bool,
+    costs: np.ndarray,
+    separation: np.ndarray,
+    deadline: float,
+) -> tuple[list[Column] | None, bool]:
+    """The best schedule made of ``columns`` and ``incumbent`` (a schedule's columns, the
+    start), as one column per runway used, and whether it is proven the best of them; (None,
+    False) when none was found or a shortened column does not fit."""
+    pool = list(incumbent)
+    known = {c.aircraft for c in pool}
+    pool += [c for c in columns if c.aircraft not in known]
+    chosen = _integer_master(pool, n, runway_count, covering, deadline - _time.perf_counter())
+    if chosen is None or (
+        incumbent and sum(pool[k].cost for k in chosen[0]) > sum(c.cost for c in incumbent)
+    ):
+        return (incumbent or None), False
+    picked = _partition([pool[k] for k in chosen[0]], costs, separation)
+    return picked, chosen[1] and picked is not None

@@ -258,10 +258,10 @@ def _cuts_within(
 
 
 #: Share of a cluster's time limit for column generation before the MILP gets the rest.
-COLUMN_SHARE = 0.7
+COLUMN_SHARE = 0.9
 #: At most this share of the time limit goes to the clusters before the whole problem gets the
 #: rest.
-CLUSTER_SHARE = 0.5
+CLUSTER_SHARE = 0.85
 
 
 def solve_by_clusters(
