@@ -12,6 +12,8 @@ ROS node that runs it in receding horizon is a thin layer on top.
 * ``milp``: the HiGHS MILP for the general problem (runway choice, any order, any convex costs).
 * ``dominance``: complete orders, pairs whose landing order can be fixed before solving.
 * ``subset_dp``: exact dynamic programme over subsets for small free-order problems.
+* ``column_generation``: set-covering bound, best schedule and proof by column enumeration for
+  free-order problems on identical runways.
 * ``decomposition``: free-order problems split exactly into clusters that do not interact.
 * ``solver``: ``solve_landing_problem``, the exact programme where one applies, else the MILP.
 * ``position_shifting``: exact dynamic programme for constrained position shifting (one landing
@@ -31,6 +33,7 @@ ROS node that runs it in receding horizon is a thin layer on top.
 """
 
 from .arrival_times import ArrivalControlSettings, ArrivalTimeSet, edge_speed
+from .column_generation import solve_by_columns
 from .commands import ArrivalCommand, CommandLedger
 from .configurations import default_configurations, parse_configurations
 from .decomposition import solve_by_clusters
@@ -138,6 +141,7 @@ __all__ = [
     "solve_landing_problem",
     "solve_milp",
     "solve_by_clusters",
+    "solve_by_columns",
     "solve_subsets",
     "solve_position_shifting",
     "ArrivalPlan",

@@ -11,20 +11,21 @@ Certificate. If the optimal schedules of the W_k, put together, are separated fr
 other too, their union is feasible for everyone and costs sum_k OPT(W_k): it is optimal.
 
 ``solve_by_clusters`` starts from single aircraft, solves every cluster on its own (by
-``subset_dp.solve_subsets`` where it applies: up to 12 aircraft on integer data, else by
-``milp.solve_milp`` with the optima of the clusters inside it as cost cuts), puts the
-schedules together (for interchangeable runways, each cluster's runway labels permuted to
-clash least with the clusters before it) and merges the clusters joined by a remaining
-separation conflict, until no conflict is left. The clusters only grow, so at worst the
-last one is the whole problem. When half the time limit has gone into clusters first,
-the whole problem goes to the MILP for the time left, with every cluster optimum as a
-cost cut, and the bound reported is the larger of HiGHS's and the last partition's sum of
-cluster optima.
+``subset_dp.solve_subsets`` where it applies: up to 12 aircraft on integer data; else by
+``column_generation.solve_by_columns`` on identical runways, and when that proves nothing by
+``milp.solve_milp`` with its bound and the optima of the clusters inside it as cost cuts),
+puts the schedules together (for interchangeable runways, each cluster's runway labels
+permuted to clash least with the clusters before it) and merges the clusters joined by a
+remaining separation conflict, until no conflict is left. The clusters only grow, so at
+worst the last one is the whole problem. When ``CLUSTER_SHARE`` of the time limit has gone
+into clusters first, the whole problem gets the time left the same way, with every cluster
+optimum as a cost cut, and the bound reported is the larger of its own and the last
+partition's sum of cluster optima.
 
 With light traffic most aircraft land near their targets in clusters of a few; in a
-saturated bank the clusters merge into one and the method is the MILP plus the cost of
-the smaller solves before it. FREE order only: under SHIFTED, dropping aircraft changes
-the places that the shift limits, and FIXED orders have their exact programme.
+saturated bank the clusters merge into one and the method is that of the whole problem plus
+the cost of the smaller solves before it. FREE order only: under SHIFTED, dropping aircraft
+changes the places that the shift limits, and FIXED orders have their exact programme.
 """
 
 from __future__ import annotations
@@ -206,7 +207,7 @@ def _solve_cluster(
     column generation where it applies, and when that proves nothing by the MILP with the cost
     cuts of the clusters inside it and the column generation's bound, starting from the best
     schedule at hand."""
-    if not subset_limits(problem):
+    if not subset_limits(problem) and (problem.size <= SUBSET_FIRST or column_limits(problem)):
         return solve_subsets(problem)
     started = _time.perf_counter()
     columns = None
@@ -257,6 +258,9 @@ def _cuts_within(
     )
 
 
+#: Clusters up to this size go to the subset programme even where column generation applies
+#: (beyond it the subset programme's 2^n n^2 grows past column generation's time).
+SUBSET_FIRST = 9
 #: Share of a cluster's time limit for column generation before the MILP gets the rest.
 COLUMN_SHARE = 0.9
 #: At most this share of the time limit goes to the clusters before the whole problem gets the
@@ -289,6 +293,7 @@ def solve_by_clusters(
     partition_bound = -np.inf  # sum of the cluster optima of the last partition solved whole
     start: LandingSchedule | None = None  # that partition's schedules, repaired
     rounds = 0
+    assembled: tuple[np.ndarray, np.ndarray] | None = None  # the last round's times, runways
     while True:
         groups = [tuple(members) for members in clusters.groups().values()]
         if len(groups) == 1:
@@ -300,10 +305,18 @@ def solve_by_clusters(
                 remaining = clusters_until - _time.perf_counter()
                 if remaining <= 0:
                     break
+                cluster = subproblem(problem, list(members))
+                # the last round's schedules of these aircraft, repaired: where to start from
+                known = (
+                    repaired(cluster, assembled[0][list(members)], assembled[1][list(members)])
+                    if assembled is not None
+                    else None
+                )
                 solved[members] = _solve_cluster(
-                    subproblem(problem, list(members)),
+                    cluster,
                     dataclasses.replace(settings, time_limit=remaining),
                     _cuts_within(solved, members),
+                    known,
                 )
             part = solved[members]
             if part.status == SolveStatus.INFEASIBLE:
@@ -320,6 +333,7 @@ def solve_by_clusters(
         if len(parts) < len(groups):
             break
         times, runways, holds = _assemble(problem, parts)
+        assembled = (times, runways)
         partition_bound = sum(part.cost for _, part in parts)
         clashes = conflicts(problem, times, runways)
         if not len(clashes):

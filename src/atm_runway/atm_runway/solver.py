@@ -10,7 +10,8 @@
    (every runway dependent on every other), non-decreasing costs and metric separations;
 3. ``decomposition.solve_by_clusters`` for FREE orders: the problem split into clusters of
    aircraft that do not interact, each solved exactly (``subset_dp`` up to 12 aircraft on
-   integer data, else the MILP), merged where their schedules conflict;
+   integer data, else ``column_generation`` on identical runways, else the MILP), merged
+   where their schedules conflict;
 4. ``milp.solve_milp`` for everything else (FIXED or SHIFTED orders outside the
    programmes' limits: earliness penalised, independent runways, non-metric separations).
 
