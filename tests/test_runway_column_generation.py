@@ -125,16 +125,19 @@ def test_columns_against_the_exhaustive_oracle(runways: int) -> None:
 
 
 @pytest.mark.slow
-def test_bound_below_the_subset_programme_optimum() -> None:
-    for runways in (2, 3):
-        problem = generate_instance(12, runways, 1, load=1.0).problem()
+@pytest.mark.parametrize("runways", [1, 2, 3, 4])
+def test_optimal_as_the_subset_programme(runways: int) -> None:
+    """10-12 aircraft: the bound, the enumeration within the gap and the integer master prove
+    the optimum that the subset programme finds by exhaustion of its states."""
+    for n, seed, load in ((10, 0, 0.7), (11, 1, 1.0), (12, 1, 1.0)):
+        problem = generate_instance(n, runways, seed, load=load).problem()
         optimum = solve_subsets(problem)
-        schedule = solve_by_columns(problem, MilpSettings(time_limit=30.0))
+        schedule = solve_by_columns(problem, MilpSettings(time_limit=60.0))
         assert optimum.optimal and schedule.ok
         assert not separation_violations(problem, schedule)
         assert schedule.bound <= optimum.cost + 1e-6 <= schedule.cost + 2e-6
-        if schedule.optimal:
-            assert schedule.cost == pytest.approx(optimum.cost)
+        assert schedule.optimal, schedule.message
+        assert schedule.cost == pytest.approx(optimum.cost)
 
 
 def test_a_time_limit_gives_a_schedule_and_a_bound() -> None:

@@ -366,24 +366,26 @@ def enumerate_columns(
     ``pricing`` must hold the labels of ``duals`` (``Pricing.solve``).
     """
     costs, separation = pricing.costs, pricing.separation
-    n = costs.shape[0]
+    n, horizon = costs.shape
     reduced = costs - duals[:, None]
     with np.errstate(invalid="ignore"):  # inf - inf where an aircraft cannot land
         before = pricing.value1 - reduced  # L_f(t): the best walk's gain before f at t (<= 0)
     before = np.where(np.isfinite(before), before, np.inf)
     first, last = pricing.first, pricing.last
+    lands = last >= first
     # (aircraft in order, mask, g over first's times [first[f], last[f]])
     frontier: list[tuple[tuple[int, ...], int, np.ndarray]] = []
-    for j in range(n):
-        if last[j] < first[j]:
-            continue
+    for j in np.nonzero(lands)[0]:
         g = reduced[j, first[j] : last[j] + 1]
         if np.min(before[j, first[j] : last[j] + 1] + g) <= threshold:
-            frontier.append(((j,), 1 << j, g))
+            frontier.append(((int(j),), 1 << int(j), g))
     best: dict[int, Column] = {}
     states = 0
+    everyone = np.arange(n)
     while frontier:
-        kept: dict[tuple[int, int], list[np.ndarray]] = {}
+        # per (set, first aircraft): the pointwise least g of the suffixes kept; a suffix no
+        # lower anywhere has no completion cheaper than one of theirs with the same aircraft
+        envelope: dict[tuple[int, int], np.ndarray] = {}
         following: list[tuple[tuple[int, ...], int, np.ndarray]] = []
         for order, mask, g in frontier:
             states += 1
@@ -396,25 +398,34 @@ def enumerate_columns(
                     if mask not in best or cost < best[mask].cost:
                         best[mask] = Column(order, tuple(timed), cost)
             head = order[0]
+            free = lands & ((mask >> everyone) & 1 == 0)
+            free &= first + separation[:, head] <= last[head]
+            candidates = np.nonzero(free)[0]
+            if not candidates.size:
+                continue
+            low = int(first[candidates].min())
+            high = int(last[candidates].max()) + 1
             after = np.minimum.accumulate(g[::-1])[::-1]  # min_{t' >= t} g(t')
-            for i in range(n):
-                if mask >> i & 1 or last[i] < first[i]:
-                    continue
-                times = np.arange(first[i], last[i] + 1)
-                index = times + separation[i, head] - first[head]
-                inside = index < g.size
-                if not inside.any():
-                    continue
-                reach = np.where(inside, after[np.clip(index, 0, g.size - 1)], np.inf)
-                extended = reduced[i, first[i] : last[i] + 1] + reach
-                if not np.min(before[i, first[i] : last[i] + 1] + extended) <= threshold:
-                    continue
+            index = (
+                np.arange(low, high)[None, :] + separation[candidates, head][:, None] - first[head]
+            )
+            reach = np.where(
+                index < g.size, after[np.clip(index, 0, g.size - 1)], np.inf
+            )  # (candidates, times)
+            extended = reduced[candidates, low:high] + reach
+            bounds = np.min(before[candidates, low:high] + extended, axis=1)
+            for m in np.nonzero(bounds <= threshold)[0]:
+                i = int(candidates[m])
+                own = extended[m, first[i] - low : last[i] + 1 - low]
                 key = (mask | 1 << i, i)
-                rivals = kept.setdefault(key, [])
-                if any(np.all(rival <= extended) for rival in rivals):
-                    continue
-                rivals.append(extended)
-                following.append(((i, *order), mask | 1 << i, extended))
+                kept = envelope.get(key)
+                if kept is not None:
+                    if np.all(kept <= own):
+                        continue
+                    np.minimum(kept, own, out=kept)
+                else:
+                    envelope[key] = own.copy()
+                following.append(((i, *order), mask | 1 << i, own))
         frontier = following
     return list(best.values())
 
@@ -514,12 +525,17 @@ def solve_by_columns(
     problem: LandingProblem,
     settings: MilpSettings = MilpSettings(),
     start: LandingSchedule | None = None,
+    pool: list[tuple[int, ...]] | None = None,
 ) -> LandingSchedule:
     """Bound and schedule by column generation (module docstring).
 
     Args:
         start: a valid schedule whose runway sequences join the greedy schedule's as the
             first columns.
+        pool: runway sequences (aircraft indices in landing order) to start the master with,
+            each timed at least cost (those that do not fit are left out); on return it holds
+            every elementary sequence of the master too, for a larger problem that contains
+            this one.
 
     Returns:
         OPTIMAL when the best schedule of the columns reaches the bound; else FEASIBLE with
@@ -576,6 +592,12 @@ def solve_by_columns(
             master.add(column)
         if not incumbent and columns:
             incumbent = [master.index(column) for column in columns]
+    if pool:
+        for sequence in pool:
+            timed = _timed(list(sequence), costs, separation)
+            if timed is not None:
+                worth = float(sum(costs[j, t] for j, t in zip(sequence, timed)))
+                master.add(Column(tuple(sequence), tuple(timed), worth))
     bound = -np.inf
     converged = False
     pricing_until = started + PRICING_SHARE * settings.time_limit
@@ -637,30 +659,25 @@ def solve_by_columns(
         f"column generation: {len(master.columns)} columns in {iterations} pricings"
         f"{'' if converged else ' (stopped by the time limit)'}, bound {bound:.1f}"
     )
-    found = None
     if not proven and center is not None and _time.perf_counter() < deadline:
-        # every column of a better schedule has a reduced cost within the gap at these duals
         priced = pricing.solve(center, deadline)
         if priced is not None:
-            slack = min(0.0, float(priced.min()))
-            threshold = (total - 1.0) - (float(center.sum()) + runway_count * slack) + slack
-            found = enumerate_columns(pricing, center, threshold + 1e-6, MAX_ENUMERATED, deadline)
-    if found is not None:
-        note += f"; {len(found)} columns within the gap enumerated"
-        better, exact = _best_schedule(
-            found,
-            best_columns or _columns_of(best_known, costs, separation),
-            n,
-            runway_count,
-            covering,
-            costs,
-            separation,
-            deadline,
-        )
-        if exact:
-            proven = True
-            if better and sum(c.cost for c in better) < total - 1e-9:
-                best_columns, total = better, sum(c.cost for c in better)
+            proof = _prove_by_enumeration(
+                pricing,
+                center,
+                float(center.sum()) + runway_count * min(0.0, float(priced.min())),
+                min(0.0, float(priced.min())),
+                best_columns or _columns_of(best_known, costs, separation),
+                total,
+                n,
+                runway_count,
+                covering,
+                deadline,
+            )
+            if proof is not None:
+                columns_found, best_columns, total, proven, floor = proof
+                rounded = max(rounded, floor)
+                note += f"; {columns_found} columns enumerated within the gap"
     times = best_known.landing_times.copy()
     runways = best_known.runway_indices.copy()
     if best_columns is not None and total < best_known.cost - 1e-9:
@@ -673,6 +690,9 @@ def solve_by_columns(
     )
     total = schedule_cost(problem, times, holds)
     elapsed = _time.perf_counter() - started
+    if pool is not None:
+        given = set(pool)
+        pool.extend(c.aircraft for c in elementary if c.aircraft not in given)
     if proven:
         return LandingSchedule(SolveStatus.OPTIMAL, note, times, runways, holds, total, elapsed)
     return LandingSchedule(
@@ -685,6 +705,60 @@ def solve_by_columns(
         elapsed,
         bound=float(min(rounded, total)),
     )
+
+
+def _prove_by_enumeration(
+    pricing: Pricing,
+    duals: np.ndarray,
+    bound: float,
+    slack: float,
+    incumbent: list[Column],
+    cost: float,
+    n: int,
+    runway_count: int,
+    covering: bool,
+    deadline: float,
+) -> tuple[int, list[Column], float, bool, float] | None:
+    """Look for a schedule cheaper than ``cost`` among those costing at most U, for
+    U = ceil(bound) + 0, 1, 3, 7, ... up to cost - 1 (integer data).
+    A schedule costing U or less has only columns of reduced cost at most
+    U - bound + slack at ``duals`` (the others' reduced costs are at least ``slack``, the
+    least one, min(0, d*)), so the integer master over those columns finds the best such
+    schedule, or shows there is none and the optimum is above U.
+
+    Returns:
+        (the most columns enumerated, the best schedule's columns, its cost, whether it is
+        proven optimal, a lower bound on the optimum), or None when the first enumeration
+        outgrew its limits.
+    """
+    costs, separation = pricing.costs, pricing.separation
+    best, best_cost = incumbent, cost
+    # U at the bound first (cheap, and enough when the bound is tight), then at distances
+    # 1, 3, 7, ... from it: each enumeration stays small even when ``cost`` is far off
+    distance = 0.0
+    enumerated = 0
+    floor = float(np.ceil(bound - 1e-6))
+    while True:
+        target = min(best_cost - 1.0, floor + distance)
+        if target < floor:
+            return enumerated, best, best_cost, True, best_cost  # nothing is below the bound
+        found = enumerate_columns(
+            pricing, duals, target - bound + slack + 1e-6, MAX_ENUMERATED, deadline
+        )
+        if found is None:
+            return None if not enumerated else (enumerated, best, best_cost, False, floor)
+        enumerated = max(enumerated, len(found))
+        better, exact = _best_schedule(
+            found, best, n, runway_count, covering, costs, separation, deadline
+        )
+        if better and sum(c.cost for c in better) < best_cost - 1e-9:
+            best, best_cost = better, float(sum(c.cost for c in better))
+        if not exact:
+            return enumerated, best, best_cost, False, floor
+        if best_cost <= target + 1e-6 or target >= best_cost - 1.0 - 1e-6:
+            return enumerated, best, best_cost, True, best_cost
+        floor = target + 1.0  # nothing costs U or less
+        distance = 2.0 * distance + 1.0
 
 
 def _best_schedule(

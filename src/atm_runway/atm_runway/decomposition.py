@@ -202,11 +202,13 @@ def _solve_cluster(
     settings: MilpSettings,
     cuts: tuple[CostCut, ...],
     start: LandingSchedule | None = None,
+    pool: list[tuple[int, ...]] | None = None,
 ) -> LandingSchedule:
     """One cluster: by the subset programme where it applies (small, integer data), else by
-    column generation where it applies, and when that proves nothing by the MILP with the cost
-    cuts of the clusters inside it and the column generation's bound, starting from the best
-    schedule at hand."""
+    column generation where it applies (its master started from ``pool``, runway sequences of
+    the cluster's aircraft, which it extends), and when that proves nothing by the MILP with
+    the cost cuts of the clusters inside it and the column generation's bound, starting from
+    the best schedule at hand."""
     if not subset_limits(problem) and (problem.size <= SUBSET_FIRST or column_limits(problem)):
         return solve_subsets(problem)
     started = _time.perf_counter()
@@ -216,6 +218,7 @@ def _solve_cluster(
             problem,
             dataclasses.replace(settings, time_limit=COLUMN_SHARE * settings.time_limit),
             start,
+            pool,
         )
         if columns.optimal or not columns.ok:
             return columns
@@ -294,6 +297,7 @@ def solve_by_clusters(
     start: LandingSchedule | None = None  # that partition's schedules, repaired
     rounds = 0
     assembled: tuple[np.ndarray, np.ndarray] | None = None  # the last round's times, runways
+    sequences: set[tuple[int, ...]] = set()  # runway sequences of column generation's masters
     while True:
         groups = [tuple(members) for members in clusters.groups().values()]
         if len(groups) == 1:
@@ -312,12 +316,21 @@ def solve_by_clusters(
                     if assembled is not None
                     else None
                 )
+                place = {aircraft: k for k, aircraft in enumerate(members)}
+                local = [
+                    tuple(place[i] for i in sequence)
+                    for sequence in sequences
+                    if all(i in place for i in sequence)
+                ]
                 solved[members] = _solve_cluster(
                     cluster,
                     dataclasses.replace(settings, time_limit=remaining),
                     _cuts_within(solved, members),
                     known,
+                    local,
                 )
+                # the runway sequences column generation found, for the clusters to come
+                sequences.update(tuple(members[k] for k in sequence) for sequence in local)
             part = solved[members]
             if part.status == SolveStatus.INFEASIBLE:
                 return LandingSchedule.failure(
