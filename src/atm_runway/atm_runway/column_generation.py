@@ -381,7 +381,6 @@ def enumerate_columns(
             frontier.append(((int(j),), 1 << int(j), g))
     best: dict[int, Column] = {}
     states = 0
-    everyone = np.arange(n)
     while frontier:
         # per (set, first aircraft): the pointwise least g of the suffixes kept; a suffix no
         # lower anywhere has no completion cheaper than one of theirs with the same aircraft
@@ -398,7 +397,8 @@ def enumerate_columns(
                     if mask not in best or cost < best[mask].cost:
                         best[mask] = Column(order, tuple(timed), cost)
             head = order[0]
-            free = lands & ((mask >> everyone) & 1 == 0)
+            free = lands.copy()
+            free[list(order)] = False
             free &= first + separation[:, head] <= last[head]
             candidates = np.nonzero(free)[0]
             if not candidates.size:
