@@ -131,6 +131,9 @@ class Pricing:
         self.last = np.where(finite.any(axis=1), horizon - 1 - finite[:, ::-1].argmax(axis=1), -1)
         off = ~np.eye(n, dtype=bool)
         self.step = int(max(1, separation[off].min())) if n > 1 else horizon
+        self.allowed = off & (self.separation < horizon)  # arcs i -> j that may be used
+        # after last_i + (its longest allowed separation) nothing new reaches from i
+        self.reach_end = self.last + np.where(self.allowed, self.separation, 0).max(axis=1)
 
     def solve(self, duals: np.ndarray, deadline: float = np.inf) -> np.ndarray | None:
         """Fill the labels for the aircraft duals ``duals`` (shape (n,)); returns, per aircraft,
@@ -158,50 +161,62 @@ class Pricing:
                 return None
         return self.value1.min(axis=1) if horizon else np.full(n, np.inf)
 
-    def _gain(self, low: int, high: int, active: np.ndarray) -> np.ndarray:
-        """gain[i, m, t - low]: the best label of i that aircraft active[m] can follow at t in
-        [low, high) without a 2-cycle or a self-loop (inf when none), shape (n, k, w)."""
-        n = self.costs.shape[0]
+    def _gain(self, low: int, high: int, active: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The labels that the ``active`` aircraft can follow at t in [low, high) without a
+        2-cycle or a self-loop: gain[r, m, t - low] (inf when none) and the aircraft it comes
+        from, leader[r, m], shape (r, k, w) and (r, k). The rows are the aircraft whose labels
+        still change the running minima, then the best two of those whose minima are final."""
         k, width = active.size, high - low
-        gain = np.full((n, k, width), np.inf)
-        started = np.nonzero(self.first <= high - 1 - self.step)[0]
-        if not started.size:
-            return gain
+        started = self.first <= high - 1 - self.step
         # the running minima stop changing after an aircraft's last time
-        finished = started[self.last[started] <= low - self.separation[started][:, active].max(1)]
-        recent = np.setdiff1d(started, finished, assume_unique=True)
-        if finished.size:
-            end = self.last[finished]
-            led = self.lead[finished, end][:, None] != active[None, :]
-            gain[finished] = np.where(
-                led, self.run1[finished, end][:, None], self.run2[finished, end][:, None]
-            )[:, :, None]
+        done = started & (self.reach_end <= low)
+        finished = np.nonzero(done)[0]
+        recent = np.nonzero(started & ~done)[0]
+        gains, leaders = [], []
         if recent.size:
             times = np.arange(low, high)
             back = times[None, None, :] - self.separation[recent][:, active][:, :, None]
             reach = back >= 0
-            back = np.clip(back, 0, self.last[recent][:, None, None])
+            back = np.minimum(np.maximum(back, 0), self.last[recent][:, None, None])
             rows = recent[:, None, None]
             led = self.lead[rows, back] != active[None, :, None]
             values = np.where(led, self.run1[rows, back], self.run2[rows, back])
-            gain[recent] = np.where(reach, values, np.inf)
-        gain[active, np.arange(k), :] = np.inf  # no self-loop
-        return gain
+            values = np.where(reach, values, np.inf)
+            values[recent[:, None] == active[None, :]] = np.inf  # no self-loop
+            gains.append(values)
+            leaders.append(np.broadcast_to(recent[:, None], (recent.size, k)))
+        if finished.size:
+            end = self.last[finished]
+            led = self.lead[finished, end][:, None] != active[None, :]
+            value = np.where(
+                led, self.run1[finished, end][:, None], self.run2[finished, end][:, None]
+            )
+            value = np.where(self.allowed[finished][:, active], value, np.inf)  # (f, k)
+            columns = np.arange(k)
+            order = np.argsort(value, axis=0)[:2]  # the best two per active aircraft
+            for place in order:
+                gains.append(np.repeat(value[place, columns][None, :, None], width, axis=2))
+                leaders.append(finished[place][None, :])
+        if not gains:
+            return np.full((1, k, width), np.inf), np.full((1, k), NONE, dtype=np.int64)
+        return np.concatenate(gains), np.concatenate(leaders)
 
     def _block(self, low: int, high: int, active: np.ndarray, reduced: np.ndarray) -> None:
         """Labels of the ``active`` aircraft at times [low, high), (3)."""
-        gain = self._gain(low, high, active)
+        gain, leaders = self._gain(low, high, active)
+        columns = np.arange(active.size)[:, None]
         best = gain.argmin(axis=0)  # (k, w)
         best_value = np.take_along_axis(gain, best[None], axis=0)[0]
         np.put_along_axis(gain, best[None], np.inf, axis=0)
         second = gain.argmin(axis=0)
         second_value = np.take_along_axis(gain, second[None], axis=0)[0]
+        best_leader, second_leader = leaders[best, columns], leaders[second, columns]
         # the empty start (value 0, predecessor START) competes with both
         starts = best_value >= 0.0
         value1 = np.where(starts, 0.0, best_value)
-        pred1 = np.where(starts, START, best)
+        pred1 = np.where(starts, START, best_leader)
         value2 = np.where(starts, best_value, np.minimum(second_value, 0.0))
-        pred2 = np.where(starts, best, np.where(second_value < 0.0, second, START))
+        pred2 = np.where(starts, best_leader, np.where(second_value < 0.0, second_leader, START))
         own = reduced[active, low:high]
         label1, label2 = own + value1, own + value2
         self.value1[active, low:high] = label1
@@ -720,7 +735,7 @@ def _prove_by_enumeration(
     deadline: float,
 ) -> tuple[int, list[Column], float, bool, float] | None:
     """Look for a schedule cheaper than ``cost`` among those costing at most U, for
-    U = ceil(bound) + 0, 1, 3, 7, ... up to cost - 1 (integer data).
+    U = ceil(bound) + 0, 3, 15, 63, ... up to cost - 1 (integer data).
     A schedule costing U or less has only columns of reduced cost at most
     U - bound + slack at ``duals`` (the others' reduced costs are at least ``slack``, the
     least one, min(0, d*)), so the integer master over those columns finds the best such
@@ -734,7 +749,7 @@ def _prove_by_enumeration(
     costs, separation = pricing.costs, pricing.separation
     best, best_cost = incumbent, cost
     # U at the bound first (cheap, and enough when the bound is tight), then at distances
-    # 1, 3, 7, ... from it: each enumeration stays small even when ``cost`` is far off
+    # 3, 15, 63, ... from it: each enumeration stays small even when ``cost`` is far off
     distance = 0.0
     enumerated = 0
     floor = float(np.ceil(bound - 1e-6))
@@ -758,7 +773,7 @@ def _prove_by_enumeration(
         if best_cost <= target + 1e-6 or target >= best_cost - 1.0 - 1e-6:
             return enumerated, best, best_cost, True, best_cost
         floor = target + 1.0  # nothing costs U or less
-        distance = 2.0 * distance + 1.0
+        distance = 4.0 * distance + 3.0
 
 
 def _best_schedule(
