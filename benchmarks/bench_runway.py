@@ -47,9 +47,9 @@ and the landing schedule at t_s*.
 instances of the classical static problem (``_landing_instances``: windows, targets, linear
 earliness and lateness costs, asymmetric separation, 1-4 runways, 10-100 aircraft; the
 default set is short, ``--static-full`` the whole grid), each solved by
-``solve_landing_problem`` (free order: the MILP) and by the plain textbook big-M MILP on the
-same HiGHS with one thread, one after the other in the same run, with the optimum by
-exhaustion for <= 9 aircraft; per instance the times and their ratio; then
+``solve_landing_problem`` (free order: the cluster decomposition) and by the plain textbook
+big-M MILP on the same HiGHS with one thread, one after the other in the same run, with the
+optimum by exhaustion for <= 9 aircraft; per instance the times and their ratio; then
 ``jfk_runway_choice``: the 85-aircraft JFK Problem 5.8 at t_s* with the runway free within
 each node, by ``solve_landing_problem`` (first come first served with monotone costs: the
 exact label-setting programme), and by ``solve_milp`` alone for comparison (``milp``).

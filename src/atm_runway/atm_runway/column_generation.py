@@ -51,7 +51,6 @@ import numpy as np
 from .dominance import complete_orders
 from .greedy import greedy_schedule
 from .landing_problem import (
-    LandingOrder,
     LandingProblem,
     LandingSchedule,
     SolveStatus,
@@ -59,7 +58,7 @@ from .landing_problem import (
     schedule_cost,
 )
 from .milp import MilpSettings
-from .subset_dp import _integer, _own_costs
+from .subset_dp import _own_costs, grid_limits
 
 #: Largest number of (aircraft, second) labels the pricing may hold (n H; 7 arrays of them).
 MAX_LABELS = 4_000_000
@@ -77,20 +76,9 @@ START, NONE = -1, -2
 
 def outside_limits(problem: LandingProblem) -> str:
     """Why ``solve_by_columns`` cannot work on ``problem``, or "" when it can."""
-    if problem.order != LandingOrder.FREE:
-        return f"column generation needs order=FREE (not {problem.order.name})"
-    runway_count = len(problem.runways)
-    if runway_count > 1 and not (
-        problem.allowed_runways.all()
-        and np.array_equal(problem.runway_dependence, np.eye(runway_count, dtype=bool))
-    ):
-        return "column generation needs identical independent runways"
-    if problem.size > 1 and not problem.separation_is_metric:
-        return "column generation needs a separation with the triangle inequality"
-    pieces = [np.concatenate([w.lower, w.upper]) for w in problem.windows]
-    data = [problem.target_times, problem.separation.ravel(), *pieces]
-    if not all(_integer(np.asarray(values, dtype=float)) for values in data):
-        return "column generation needs windows, targets and separations in whole seconds"
+    reason = grid_limits(problem, "column generation")
+    if reason:
+        return reason
     if problem.size:
         earliest = min(w.earliest for w in problem.windows)
         latest = max(w.latest for w in problem.windows)

@@ -11,7 +11,7 @@ Certificate. If the optimal schedules of the W_k, put together, are separated fr
 other too, their union is feasible for everyone and costs sum_k OPT(W_k): it is optimal.
 
 ``solve_by_clusters`` starts from single aircraft, solves every cluster on its own (by
-``subset_dp.solve_subsets`` where it applies: up to 12 aircraft on integer data; else by
+``subset_dp.solve_subsets`` up to ``SUBSET_FIRST`` aircraft on integer data; else by
 ``column_generation.solve_by_columns`` on identical runways, and when that proves nothing by
 ``milp.solve_milp`` with its bound and the optima of the clusters inside it as cost cuts),
 puts the schedules together (for interchangeable runways, each cluster's runway labels

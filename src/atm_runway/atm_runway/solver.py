@@ -9,7 +9,7 @@
 2. ``position_shifting.solve_position_shifting`` for SHIFTED orders on one landing sequence
    (every runway dependent on every other), non-decreasing costs and metric separations;
 3. ``decomposition.solve_by_clusters`` for FREE orders: the problem split into clusters of
-   aircraft that do not interact, each solved exactly (``subset_dp`` up to 12 aircraft on
+   aircraft that do not interact, each solved exactly (``subset_dp`` up to 9 aircraft on
    integer data, else ``column_generation`` on identical runways, else the MILP), merged
    where their schedules conflict;
 4. ``milp.solve_milp`` for everything else (FIXED or SHIFTED orders outside the

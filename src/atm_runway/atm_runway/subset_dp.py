@@ -58,27 +58,38 @@ def _integer(values: np.ndarray) -> bool:
     return bool(np.all(np.isfinite(values)) and np.all(values == np.round(values)))
 
 
-def outside_limits(problem: LandingProblem) -> str:
-    """Why ``solve_subsets`` cannot solve ``problem`` exactly, or "" when it can."""
+def grid_limits(problem: LandingProblem, method: str) -> str:
+    """Why ``problem`` is not a free-order problem on identical independent runways with a
+    separation with the triangle inequality and integer data (the setting of the programmes
+    on the integer time grid, this one and ``column_generation``), or "" when it is;
+    ``method`` names the programme in the reason."""
     if problem.order != LandingOrder.FREE:
-        return f"the subset programme needs order=FREE (not {problem.order.name})"
-    if problem.size > MAX_AIRCRAFT:
-        return f"the subset programme takes at most {MAX_AIRCRAFT} aircraft ({problem.size})"
+        return f"{method} needs order=FREE (not {problem.order.name})"
     runway_count = len(problem.runways)
     if runway_count > 1 and not (
         problem.allowed_runways.all()
         and np.array_equal(problem.runway_dependence, np.eye(runway_count, dtype=bool))
     ):
-        return "the subset programme needs identical independent runways"
-    if not problem.separation_is_metric:
-        return "the subset programme needs a separation with the triangle inequality"
-    lengths = [w.latest - w.earliest + 1.0 for w in problem.windows]
-    if (1 << problem.size) * problem.size * float(np.mean(lengths or [0.0])) * 8 > MAX_STATE_BYTES:
-        return "the subset programme would need more than 1 GiB for these windows"
+        return f"{method} needs identical independent runways"
+    if problem.size > 1 and not problem.separation_is_metric:
+        return f"{method} needs a separation with the triangle inequality"
     pieces = [np.concatenate([w.lower, w.upper]) for w in problem.windows]
     data = [problem.target_times, problem.separation.ravel(), *pieces]
     if not all(_integer(np.asarray(values, dtype=float)) for values in data):
-        return "the subset programme needs windows, targets and separations in whole seconds"
+        return f"{method} needs windows, targets and separations in whole seconds"
+    return ""
+
+
+def outside_limits(problem: LandingProblem) -> str:
+    """Why ``solve_subsets`` cannot solve ``problem`` exactly, or "" when it can."""
+    if problem.size > MAX_AIRCRAFT:
+        return f"the subset programme takes at most {MAX_AIRCRAFT} aircraft ({problem.size})"
+    reason = grid_limits(problem, "the subset programme")
+    if reason:
+        return reason
+    lengths = [w.latest - w.earliest + 1.0 for w in problem.windows]
+    if (1 << problem.size) * problem.size * float(np.mean(lengths or [0.0])) * 8 > MAX_STATE_BYTES:
+        return "the subset programme would need more than 1 GiB for these windows"
     return ""
 
 
