@@ -281,11 +281,10 @@ def _columns_of(
     for runway in np.unique(schedule.runway_indices):
         members = [int(i) for i in np.nonzero(schedule.runway_indices == runway)[0]]
         members.sort(key=lambda i: schedule.landing_times[i])
-        timed = _timed(members, costs, separation)
-        if timed is None:
+        column = _timed(members, costs, separation)
+        if column is None:
             return []
-        cost = float(sum(costs[j, t] for j, t in zip(members, timed)))
-        columns.append(Column(tuple(members), tuple(timed), cost))
+        columns.append(column)
     return columns
 
 
@@ -304,11 +303,10 @@ def _partition(
         if len(order) == len(column.aircraft):
             result.append(column)
             continue
-        timed = _timed(order, costs, separation)
-        if timed is None:
+        shortened = _timed(order, costs, separation)
+        if shortened is None:
             return None
-        cost = float(sum(costs[j, t] for j, t in zip(order, timed)))
-        result.append(Column(tuple(order), tuple(timed), cost))
+        result.append(shortened)
     return result
 
 
@@ -319,17 +317,12 @@ def _elementary(column: Column, costs: np.ndarray, separation: np.ndarray) -> Co
     for aircraft in column.aircraft:
         if aircraft not in order:
             order.append(aircraft)
-    times = _timed(order, costs, separation)
-    if times is None:
-        return None
-    return Column(
-        tuple(order), tuple(times), float(sum(costs[j, t] for j, t in zip(order, times)))
-    )
+    return _timed(order, costs, separation)
 
 
-def _timed(order: list[int], costs: np.ndarray, separation: np.ndarray) -> list[int] | None:
-    """Least-cost integer landing times of ``order`` on one runway (forward recursion over the
-    grid, then back), None when the windows do not allow it."""
+def _timed(order: list[int], costs: np.ndarray, separation: np.ndarray) -> Column | None:
+    """``order`` on one runway at its least-cost integer landing times (forward recursion over
+    the grid, then back), None when the windows do not allow it."""
     horizon = costs.shape[1]
     values = [costs[order[0]].copy()]
     for previous, aircraft in zip(order, order[1:]):
@@ -346,7 +339,8 @@ def _timed(order: list[int], costs: np.ndarray, separation: np.ndarray) -> list[
         stop = times[-1] - int(separation[order[k - 1], order[k]])
         times.append(int(np.argmin(values[k - 1][: stop + 1])))
     times.reverse()
-    return times
+    cost = float(sum(costs[j, t] for j, t in zip(order, times)))
+    return Column(tuple(order), tuple(times), cost)
 
 
 def enumerate_columns(
@@ -394,11 +388,9 @@ def enumerate_columns(
             if states > max_states or _time.perf_counter() > deadline:
                 return None
             if float(g.min()) <= threshold:
-                timed = _timed(list(order), costs, separation)
-                if timed is not None:
-                    cost = float(sum(costs[j, t] for j, t in zip(order, timed)))
-                    if mask not in best or cost < best[mask].cost:
-                        best[mask] = Column(order, tuple(timed), cost)
+                column = _timed(list(order), costs, separation)
+                if column is not None and (mask not in best or column.cost < best[mask].cost):
+                    best[mask] = column
             head = order[0]
             free = lands.copy()
             free[list(order)] = False
@@ -597,10 +589,9 @@ def solve_by_columns(
             incumbent = [master.index(column) for column in columns]
     if pool:
         for sequence in pool:
-            timed = _timed(list(sequence), costs, separation)
-            if timed is not None:
-                worth = float(sum(costs[j, t] for j, t in zip(sequence, timed)))
-                master.add(Column(tuple(sequence), tuple(timed), worth))
+            seeded = _timed(list(sequence), costs, separation)
+            if seeded is not None:
+                master.add(seeded)
     bound = -np.inf
     converged = False
     pricing_until = started + PRICING_SHARE * settings.time_limit
