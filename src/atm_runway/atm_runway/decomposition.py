@@ -209,11 +209,12 @@ def _solve_cluster(
     the cluster's aircraft, which it extends), and when that proves nothing by the MILP with
     the cost cuts of the clusters inside it and the column generation's bound, starting from
     the best schedule at hand."""
-    if not subset_limits(problem) and (problem.size <= SUBSET_FIRST or column_limits(problem)):
+    by_columns = not column_limits(problem)
+    if not subset_limits(problem) and (problem.size <= SUBSET_FIRST or not by_columns):
         return solve_subsets(problem)
     started = _time.perf_counter()
     columns = None
-    if not column_limits(problem):
+    if by_columns:
         columns = solve_by_columns(
             problem,
             dataclasses.replace(settings, time_limit=COLUMN_SHARE * settings.time_limit),
@@ -372,6 +373,7 @@ def solve_by_clusters(
         dataclasses.replace(settings, time_limit=max(1e-3, deadline - _time.perf_counter())),
         cuts,
         start,
+        list(sequences),
     )
     elapsed = _time.perf_counter() - started
     bound = whole.bound

@@ -502,11 +502,11 @@ class SurveillanceReplayNode(Node):
             if started - self._last_hold_publication >= HOLD_PERIOD:
                 self._last_hold_publication = started
                 self.clock_pub.publish(ClockMessage(clock=conversions.to_time(self.time)))
-                if self._last_snapshot is None:  # held before the first step: the start's traffic
-                    self._take_snapshot()
-                assert self._last_snapshot is not None
+                snapshot = self._last_snapshot  # None when held before the first step
+                if snapshot is None:
+                    snapshot = self._take_snapshot()  # the start's traffic
                 self.states_pub.publish(
-                    self.states.build(self._last_snapshot.aircraft_snapshots(), self.time)
+                    self.states.build(snapshot.aircraft_snapshots(), self.time)
                 )
             self._anchor()
             return
